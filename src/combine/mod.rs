@@ -1,0 +1,19 @@
+//! The paper's combiners, on plain matrices of ensemble predictions.
+//!
+//! This module knows nothing about networks or environments: give it, per method, the
+//! members' predictions on a reference set and on query tuples, and [`combine`] returns
+//! SSW (SPEC 9); give it partial-rollout outputs and [`sswpr`] returns SSWPR (SPEC 10).
+//! Predictions from any estimator can be combined this way (`ssw combine` on the command
+//! line).
+
+pub mod ensemble;
+pub mod ssw;
+pub mod sswpr;
+pub mod stats;
+
+pub use ensemble::Ensemble;
+pub use ssw::{
+    Combined, MethodPredictions, MethodSummary, SpreadQuantiles, SswConfig, combine,
+    softmax_weights, two_method_alpha,
+};
+pub use sswpr::{PartialRollout, SswprEstimate, sswpr};

@@ -1,0 +1,298 @@
+//! Soft stability weighting (SPEC 9): per query tuple, weight each method's ensemble
+//! median by how stable its ensemble is there, relative to its own spread on a reference
+//! set.
+//!
+//! For method `m` with ensemble spread `sigma_m` (sample std over members) at a tuple:
+//! `lo_m, hi_m` are the `c` and `1 - c` quantiles of `sigma_m` over the reference set;
+//! `u_m = clamp((sigma_m - lo_m) / (hi_m - lo_m), 0, 1)` is its instability (where
+//! `hi_m == lo_m`: 0 if `sigma_m <= lo_m`, else 1). Two methods weigh the second by
+//! `alpha = sigmoid(log(u_1 / u_2)) = u_1 / (u_1 + u_2)` (1/2 when both are 0);
+//! M methods by `softmax(-log u)`, i.e. proportional to `1 / u_m`, where methods with
+//! `u = 0` share all the weight. The estimate is the weighted sum of medians.
+
+use super::ensemble::Ensemble;
+use super::stats::{median_sorted, quantile_sorted, sort, std_sorted};
+use crate::{Error, Result, Scalar};
+
+/// SSW's one hyperparameter. Default `c = 0.2` (SPEC 9).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SswConfig {
+    /// Quantile level of the reference spreads: `lo = q(c)`, `hi = q(1 - c)`; in (0, 1/2).
+    pub c: Scalar,
+}
+
+impl Default for SswConfig {
+    fn default() -> Self {
+        SswConfig { c: 0.2 }
+    }
+}
+
+impl SswConfig {
+    /// Validates `c`.
+    pub fn check(&self) -> Result<()> {
+        if !(self.c > 0.0 && self.c < 0.5) {
+            return Err(Error::config(
+                "c",
+                format!("must lie strictly between 0 and 0.5, got {}", self.c),
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// One method's ensemble predictions on the reference set and on the query tuples.
+#[derive(Clone, Debug)]
+pub struct MethodPredictions {
+    /// The method's name, used in errors and output.
+    pub name: String,
+    /// Predictions on the reference set (its spreads give the quantiles).
+    pub reference: Ensemble,
+    /// Predictions on the query tuples.
+    pub query: Ensemble,
+}
+
+impl MethodPredictions {
+    /// Validates and bundles one method's predictions given as rows (one per tuple, one
+    /// column per member).
+    pub fn from_rows<R: AsRef<[Scalar]>>(name: &str, reference: &[R], query: &[R]) -> Result<Self> {
+        let reference = Ensemble::from_rows(&format!("method \"{name}\" reference"), reference)?;
+        let query = Ensemble::from_rows(&format!("method \"{name}\" query"), query)?;
+        Ok(MethodPredictions {
+            name: name.to_string(),
+            reference,
+            query,
+        })
+    }
+}
+
+/// A method's reference quantiles of its spread.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SpreadQuantiles {
+    /// `q(c)` of the reference spreads.
+    pub lo: Scalar,
+    /// `q(1 - c)` of the reference spreads.
+    pub hi: Scalar,
+}
+
+impl SpreadQuantiles {
+    /// The quantiles of `reference`'s per-tuple spreads at `c` and `1 - c`.
+    ///
+    /// # Panics
+    /// If `reference` has no tuples (callers check) or `c` is outside `[0, 1]`.
+    pub fn of(reference: &Ensemble, c: Scalar) -> Self {
+        let mut buf = vec![0.0; reference.members()];
+        let mut spreads: Vec<Scalar> = (0..reference.tuples())
+            .map(|i| summarize(reference.tuple(i), &mut buf).1)
+            .collect();
+        sort(&mut spreads);
+        SpreadQuantiles {
+            lo: quantile_sorted(&spreads, c),
+            hi: quantile_sorted(&spreads, 1.0 - c),
+        }
+    }
+
+    /// The instability `u` of a spread (SPEC 9), in `[0, 1]`.
+    pub fn instability(&self, sigma: Scalar) -> Scalar {
+        if self.hi > self.lo {
+            ((sigma - self.lo) / (self.hi - self.lo)).clamp(0.0, 1.0)
+        } else if sigma <= self.lo {
+            0.0
+        } else {
+            1.0
+        }
+    }
+}
+
+/// Median and sample standard deviation of one tuple's member predictions, computed on
+/// the sorted values (so the member order cannot matter). `buf` must have one slot per
+/// member.
+pub fn summarize(members: &[Scalar], buf: &mut [Scalar]) -> (Scalar, Scalar) {
+    buf.copy_from_slice(members);
+    sort(buf);
+    (median_sorted(buf), std_sorted(buf))
+}
+
+/// The two-method weight of the second method: `sigmoid(log(u1 / u2)) = u1 / (u1 + u2)`,
+/// and 1/2 when both are 0. The first method gets `1 - alpha`.
+pub fn two_method_alpha(u1: Scalar, u2: Scalar) -> Scalar {
+    if u1 == 0.0 && u2 == 0.0 {
+        0.5
+    } else {
+        u1 / (u1 + u2)
+    }
+}
+
+/// The M-method weights `softmax(-log u)`, proportional to `1 / u_m`; methods with
+/// `u_m = 0` share the weight equally and the rest get none. Written into `out`.
+///
+/// Computed as `(u_min / u_m) / sum_k (u_min / u_k)`, which cannot overflow.
+///
+/// # Panics
+/// If `u` and `out` differ in length or are empty.
+pub fn softmax_weights(u: &[Scalar], out: &mut [Scalar]) {
+    assert_eq!(u.len(), out.len(), "softmax_weights: length mismatch");
+    assert!(!u.is_empty(), "softmax_weights: no methods");
+    let zeros = u.iter().filter(|&&v| v == 0.0).count();
+    if zeros > 0 {
+        let share = 1.0 / zeros as Scalar;
+        for (o, &v) in out.iter_mut().zip(u) {
+            *o = if v == 0.0 { share } else { 0.0 };
+        }
+        return;
+    }
+    let umin = u.iter().copied().fold(Scalar::INFINITY, Scalar::min);
+    let mut total = 0.0;
+    for (o, &v) in out.iter_mut().zip(u) {
+        *o = umin / v;
+        total += *o;
+    }
+    for o in out.iter_mut() {
+        *o /= total;
+    }
+}
+
+/// Per-method outputs of [`combine`], one entry per query tuple.
+#[derive(Clone, Debug, PartialEq)]
+pub struct MethodSummary {
+    /// The method's name.
+    pub name: String,
+    /// Reference quantiles of its spread.
+    pub quantiles: SpreadQuantiles,
+    /// Ensemble median per query.
+    pub median: Vec<Scalar>,
+    /// Ensemble sample standard deviation per query.
+    pub std: Vec<Scalar>,
+    /// Instability `u` per query.
+    pub instability: Vec<Scalar>,
+    /// SSW weight per query (the weights of all methods sum to 1).
+    pub weight: Vec<Scalar>,
+}
+
+/// The output of [`combine`].
+#[derive(Clone, Debug, PartialEq)]
+pub struct Combined {
+    /// The SSW estimate per query.
+    pub estimate: Vec<Scalar>,
+    /// Per-method details, in input order.
+    pub methods: Vec<MethodSummary>,
+}
+
+/// Combines two or more methods' ensembles by soft stability weighting (SPEC 9).
+///
+/// Two methods use the sigmoid-of-log-ratio form ([`two_method_alpha`]); more use the
+/// softmax form ([`softmax_weights`]); the two agree for two methods. The estimate is
+/// clamped to the range of the medians, which only ever removes rounding.
+///
+/// Errors: fewer than two methods, an invalid `c`, an empty reference set, or query
+/// counts that differ between methods. (Member counts, ragged rows and non-finite values
+/// are checked when each [`Ensemble`] is built.)
+///
+/// ```
+/// use ssw::combine::{MethodPredictions, SswConfig, combine};
+/// let fqe = MethodPredictions::from_rows(
+///     "fqe",
+///     &[vec![1.0, 1.1], vec![1.0, 1.4], vec![1.0, 2.0]],
+///     &[vec![2.0, 2.1]],
+/// ).unwrap();
+/// let mb = MethodPredictions::from_rows(
+///     "mb",
+///     &[vec![0.0, 0.5], vec![0.0, 1.0], vec![0.0, 2.0]],
+///     &[vec![4.0, 6.0]],
+/// ).unwrap();
+/// let out = combine(&[fqe, mb], &SswConfig::default()).unwrap();
+/// // FQE's spread (0.07) is below its reference range: u = 0, so SSW is FQE's median.
+/// assert_eq!(out.estimate, vec![2.05]);
+/// ```
+pub fn combine(methods: &[MethodPredictions], config: &SswConfig) -> Result<Combined> {
+    config.check()?;
+    if methods.len() < 2 {
+        return Err(Error::input(
+            "methods",
+            format!("{} method(s) given: SSW combines at least 2", methods.len()),
+        ));
+    }
+    let queries = methods[0].query.tuples();
+    for m in methods {
+        if m.reference.tuples() == 0 {
+            return Err(Error::input(
+                format!("method \"{}\" reference", m.name),
+                "the reference set is empty: its spreads define the quantiles",
+            ));
+        }
+        if m.query.tuples() != queries {
+            return Err(Error::input(
+                format!("method \"{}\" query", m.name),
+                format!(
+                    "{} query tuples, but method \"{}\" has {queries}: every method must \
+                     predict the same tuples",
+                    m.query.tuples(),
+                    methods[0].name
+                ),
+            ));
+        }
+        if m.query.tuples() > 0 && m.query.members() != m.reference.members() {
+            return Err(Error::input(
+                format!("method \"{}\"", m.name),
+                format!(
+                    "{} members on the query tuples but {} on the reference set",
+                    m.query.members(),
+                    m.reference.members()
+                ),
+            ));
+        }
+    }
+
+    let mut summaries: Vec<MethodSummary> = methods
+        .iter()
+        .map(|m| {
+            let quantiles = SpreadQuantiles::of(&m.reference, config.c);
+            let mut buf = vec![0.0; m.query.members()];
+            let mut median = Vec::with_capacity(queries);
+            let mut std = Vec::with_capacity(queries);
+            let mut instability = Vec::with_capacity(queries);
+            for i in 0..queries {
+                let (med, sd) = summarize(m.query.tuple(i), &mut buf);
+                median.push(med);
+                std.push(sd);
+                instability.push(quantiles.instability(sd));
+            }
+            MethodSummary {
+                name: m.name.clone(),
+                quantiles,
+                median,
+                std,
+                instability,
+                weight: vec![0.0; queries],
+            }
+        })
+        .collect();
+
+    let mut estimate = Vec::with_capacity(queries);
+    let mut u = vec![0.0; methods.len()];
+    let mut w = vec![0.0; methods.len()];
+    for i in 0..queries {
+        if methods.len() == 2 {
+            let alpha = two_method_alpha(summaries[0].instability[i], summaries[1].instability[i]);
+            w[0] = 1.0 - alpha;
+            w[1] = alpha;
+        } else {
+            for (uk, s) in u.iter_mut().zip(&summaries) {
+                *uk = s.instability[i];
+            }
+            softmax_weights(&u, &mut w);
+        }
+        let (mut lo, mut hi, mut est) = (Scalar::INFINITY, Scalar::NEG_INFINITY, 0.0);
+        for (s, &wk) in summaries.iter_mut().zip(&w) {
+            s.weight[i] = wk;
+            let med = s.median[i];
+            est += wk * med;
+            lo = lo.min(med);
+            hi = hi.max(med);
+        }
+        estimate.push(est.clamp(lo, hi));
+    }
+    Ok(Combined {
+        estimate,
+        methods: summaries,
+    })
+}

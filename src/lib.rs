@@ -1,0 +1,28 @@
+//! `ssw`: offline policy evaluation with soft stability weighting.
+//!
+//! This crate implements, from scratch, Park et al., "Offline evaluation in RL: soft
+//! stability weighting to combine fitted Q-learning and model-based methods" (NeurIPS 2022
+//! Offline RL Workshop): ensembles of fitted Q evaluation (FQE) and model-based evaluation
+//! (MBE), combined per state-action by soft stability weighting (SSW) and its
+//! partial-rollout variant (SSWPR).
+//!
+//! Layers, lowest first (a layer never imports a higher one):
+//! - [`nn`]: reverse-mode autodiff on faer matrices, MLPs, initialization, Adam.
+//! - [`combine`]: the SSW and SSWPR combiners, on plain matrices of ensemble predictions
+//!   (independent of [`nn`]: it works on any estimator's outputs).
+//!
+//! The lean library builds with `default-features = false`; the `cli` feature adds the
+//! command-line tool and `json` the JSON helpers.
+
+pub mod combine;
+pub mod error;
+pub mod nn;
+pub mod seed;
+
+pub use error::{Error, Result};
+
+/// The floating-point type of every numeric computation in the crate.
+///
+/// Kept in one place so that gradient checks (which need `f64`) and the training code
+/// always agree.
+pub type Scalar = f64;

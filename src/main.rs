@@ -1,0 +1,40 @@
+//! The `ssw` command-line tool.
+
+use std::process::ExitCode;
+
+use clap::{Parser, Subcommand};
+
+mod cli;
+
+/// Offline policy evaluation with soft stability weighting (SSW) of FQE and model-based
+/// ensembles: reproduce the paper's experiments, or combine your own estimators'
+/// ensemble predictions.
+#[derive(Debug, Parser)]
+#[command(name = "ssw", version, about, long_about = None)]
+struct Args {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Debug, Subcommand)]
+enum Command {
+    /// Run the paper's experiment end to end (not yet built: see the README).
+    Reproduce(cli::reproduce::ReproduceArgs),
+    /// Combine ensemble predictions of two or more methods by soft stability weighting.
+    Combine(cli::combine::CombineArgs),
+}
+
+fn main() -> ExitCode {
+    let args = Args::parse();
+    let result = match args.command {
+        Command::Reproduce(a) => cli::reproduce::run(a),
+        Command::Combine(a) => cli::combine::run(a),
+    };
+    match result {
+        Ok(code) => code,
+        Err(e) => {
+            eprintln!("error: {e}");
+            ExitCode::FAILURE
+        }
+    }
+}

@@ -1,0 +1,119 @@
+//! The Adam optimizer with bias correction (Kingma & Ba), on flat parameter buffers.
+//!
+//! Per step `t` (from 1), for every parameter with gradient `g`:
+//! `m = b1 m + (1 - b1) g`, `v = b2 v + (1 - b2) g^2`,
+//! `p -= lr * (m / (1 - b1^t)) / (sqrt(v / (1 - b2^t)) + eps)`.
+
+use serde::{Deserialize, Serialize};
+
+use super::params::Params;
+use crate::{Error, Result, Scalar};
+
+/// Adam's hyperparameters. Defaults: lr 1e-3, betas 0.9 / 0.999, eps 1e-8 (SPEC 3).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct AdamConfig {
+    /// Learning rate.
+    pub lr: Scalar,
+    /// Decay of the first moment.
+    pub beta1: Scalar,
+    /// Decay of the second moment.
+    pub beta2: Scalar,
+    /// Added to the denominator.
+    pub eps: Scalar,
+}
+
+impl Default for AdamConfig {
+    fn default() -> Self {
+        AdamConfig {
+            lr: 1e-3,
+            beta1: 0.9,
+            beta2: 0.999,
+            eps: 1e-8,
+        }
+    }
+}
+
+impl AdamConfig {
+    /// The default configuration with learning rate `lr`.
+    pub fn with_lr(lr: Scalar) -> Self {
+        AdamConfig {
+            lr,
+            ..Self::default()
+        }
+    }
+
+    /// Validates every field.
+    pub fn check(&self) -> Result<()> {
+        if !(self.lr.is_finite() && self.lr > 0.0) {
+            return Err(Error::config("adam.lr", "must be finite and > 0"));
+        }
+        for (name, b) in [("adam.beta1", self.beta1), ("adam.beta2", self.beta2)] {
+            if !(0.0..1.0).contains(&b) {
+                return Err(Error::config(name, "must lie in [0, 1)"));
+            }
+        }
+        if !(self.eps.is_finite() && self.eps > 0.0) {
+            return Err(Error::config("adam.eps", "must be finite and > 0"));
+        }
+        Ok(())
+    }
+}
+
+/// Adam's state for one set of parameters.
+#[derive(Clone, Debug)]
+pub struct Adam {
+    config: AdamConfig,
+    m: Vec<Scalar>,
+    v: Vec<Scalar>,
+    t: u64,
+}
+
+impl Adam {
+    /// A fresh optimizer for parameters of `params`' size.
+    pub fn new(config: AdamConfig, params: &Params) -> Result<Self> {
+        config.check()?;
+        let n = params.as_slice().len();
+        Ok(Adam {
+            config,
+            m: vec![0.0; n],
+            v: vec![0.0; n],
+            t: 0,
+        })
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> &AdamConfig {
+        &self.config
+    }
+
+    /// Steps taken so far.
+    pub fn steps(&self) -> u64 {
+        self.t
+    }
+
+    /// One update of `params` with `grads` (same layout).
+    ///
+    /// # Panics
+    /// If `params` or `grads` is not the size this optimizer was made for.
+    pub fn step(&mut self, params: &mut Params, grads: &Params) {
+        let p = params.as_mut_slice();
+        let g = grads.as_slice();
+        assert_eq!(p.len(), self.m.len(), "Adam::step: parameter count changed");
+        assert_eq!(g.len(), self.m.len(), "Adam::step: gradient count differs");
+        self.t += 1;
+        let AdamConfig {
+            lr,
+            beta1,
+            beta2,
+            eps,
+        } = self.config;
+        let t = i32::try_from(self.t).unwrap_or(i32::MAX);
+        let c1 = 1.0 / (1.0 - beta1.powi(t));
+        let c2 = 1.0 / (1.0 - beta2.powi(t));
+        for (((p, &g), m), v) in p.iter_mut().zip(g).zip(&mut self.m).zip(&mut self.v) {
+            *m = beta1 * *m + (1.0 - beta1) * g;
+            *v = beta2 * *v + (1.0 - beta2) * g * g;
+            *p -= lr * (*m * c1) / ((*v * c2).sqrt() + eps);
+        }
+    }
+}

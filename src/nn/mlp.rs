@@ -1,0 +1,330 @@
+//! Multi-layer perceptrons: the three network shapes of SPEC 3, 4, 6 and 7.
+//!
+//! A [`NetSpec`] lists layers (affine, ReLU, residual block); a [`Network`] is a spec
+//! with its [`Params`]. Weights are stored `in x out` so a batch `x` (`rows x in`) maps
+//! to `x W + b`. Parameter tensors are laid out in layer order: an affine layer owns
+//! `(W, b)`, a residual block `(W1, b1, W2, b2)`.
+
+use faer::MatRef;
+use serde::{Deserialize, Serialize};
+
+use super::init;
+use super::params::{ParamId, ParamLayout, Params};
+use super::tape::{Recorder, Tape, Var};
+use crate::{Error, Result, Scalar};
+
+/// One layer of a [`NetSpec`].
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Layer {
+    /// `x W + b` with `W: inputs x outputs`.
+    Affine {
+        /// Input width.
+        inputs: usize,
+        /// Output width.
+        outputs: usize,
+    },
+    /// `max(x, 0)`.
+    Relu,
+    /// `x -> relu(x + W2 relu(W1 x + b1) + b2)`, both affine maps `width x width`.
+    Residual {
+        /// Width of the block.
+        width: usize,
+    },
+}
+
+/// The architecture of a network: its layers, in order.
+#[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub struct NetSpec {
+    layers: Vec<Layer>,
+}
+
+impl NetSpec {
+    /// A network from explicit layers; checks that widths chain.
+    pub fn new(layers: Vec<Layer>) -> Result<Self> {
+        let spec = NetSpec { layers };
+        spec.check()?;
+        Ok(spec)
+    }
+
+    /// `inputs -> hidden[0] -> ... -> outputs` with ReLU between affine layers.
+    pub fn plain(inputs: usize, hidden: &[usize], outputs: usize) -> Self {
+        let mut layers = Vec::new();
+        let mut width = inputs;
+        for &h in hidden {
+            layers.push(Layer::Affine {
+                inputs: width,
+                outputs: h,
+            });
+            layers.push(Layer::Relu);
+            width = h;
+        }
+        layers.push(Layer::Affine {
+            inputs: width,
+            outputs,
+        });
+        NetSpec { layers }
+    }
+
+    /// `Affine(inputs, width), ReLU, blocks x Residual(width), Affine(width, outputs)`.
+    pub fn residual(inputs: usize, width: usize, blocks: usize, outputs: usize) -> Self {
+        let mut layers = vec![
+            Layer::Affine {
+                inputs,
+                outputs: width,
+            },
+            Layer::Relu,
+        ];
+        layers.extend(std::iter::repeat_n(Layer::Residual { width }, blocks));
+        layers.push(Layer::Affine {
+            inputs: width,
+            outputs,
+        });
+        NetSpec { layers }
+    }
+
+    /// The DQN Q-network of SPEC 4: `state -> 50 -> 50 -> n_actions`.
+    pub fn dqn(state_dim: usize, n_actions: usize) -> Self {
+        Self::plain(state_dim, &[50, 50], n_actions)
+    }
+
+    /// The FQE Q-network of SPEC 6: `Affine(d, 50)`, ReLU, two residual blocks of width
+    /// 50, `Affine(50, n_actions)`.
+    pub fn fqe(state_dim: usize, n_actions: usize) -> Self {
+        Self::residual(state_dim, 50, 2, n_actions)
+    }
+
+    /// A model-based net of SPEC 7: `inputs -> 200 -> 200 -> 200 -> outputs`.
+    pub fn mbe(inputs: usize, outputs: usize) -> Self {
+        Self::plain(inputs, &[200, 200, 200], outputs)
+    }
+
+    /// The layers.
+    pub fn layers(&self) -> &[Layer] {
+        &self.layers
+    }
+
+    /// Input width (0 if the spec has no affine layer).
+    pub fn inputs(&self) -> usize {
+        self.layers
+            .iter()
+            .find_map(|l| match *l {
+                Layer::Affine { inputs, .. } => Some(inputs),
+                Layer::Residual { width } => Some(width),
+                Layer::Relu => None,
+            })
+            .unwrap_or(0)
+    }
+
+    /// Output width (0 if the spec has no affine layer).
+    pub fn outputs(&self) -> usize {
+        self.layers
+            .iter()
+            .rev()
+            .find_map(|l| match *l {
+                Layer::Affine { outputs, .. } => Some(outputs),
+                Layer::Residual { width } => Some(width),
+                Layer::Relu => None,
+            })
+            .unwrap_or(0)
+    }
+
+    /// Checks that the spec is non-empty, widths are positive and consecutive layers agree.
+    pub fn check(&self) -> Result<()> {
+        let mut width: Option<usize> = None;
+        let mut has_affine = false;
+        for (i, layer) in self.layers.iter().enumerate() {
+            let (inp, out) = match *layer {
+                Layer::Affine { inputs, outputs } => {
+                    has_affine = true;
+                    (inputs, outputs)
+                }
+                Layer::Residual { width } => (width, width),
+                Layer::Relu => continue,
+            };
+            if inp == 0 || out == 0 {
+                return Err(Error::config(format!("layers[{i}]"), "widths must be > 0"));
+            }
+            if let Some(w) = width
+                && w != inp
+            {
+                return Err(Error::config(
+                    format!("layers[{i}]"),
+                    format!("takes {inp} inputs but the previous layer gives {w}"),
+                ));
+            }
+            width = Some(out);
+        }
+        if !has_affine {
+            return Err(Error::config("layers", "need at least one affine layer"));
+        }
+        Ok(())
+    }
+
+    /// The parameter layout of this spec, with the fan-in of every tensor (0 for biases).
+    fn layout(&self) -> (ParamLayout, Vec<usize>) {
+        let mut layout = ParamLayout::new();
+        let mut fan_in = Vec::new();
+        let mut affine = |layout: &mut ParamLayout, i: usize, o: usize| {
+            layout.push(i, o);
+            fan_in.push(i);
+            layout.push(1, o);
+            fan_in.push(0);
+        };
+        for layer in &self.layers {
+            match *layer {
+                Layer::Affine { inputs, outputs } => affine(&mut layout, inputs, outputs),
+                Layer::Residual { width } => {
+                    affine(&mut layout, width, width);
+                    affine(&mut layout, width, width);
+                }
+                Layer::Relu => {}
+            }
+        }
+        (layout, fan_in)
+    }
+}
+
+/// A network: its architecture and parameters.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(try_from = "NetworkRepr", into = "NetworkRepr")]
+pub struct Network {
+    spec: NetSpec,
+    params: Params,
+}
+
+#[derive(Serialize, Deserialize)]
+struct NetworkRepr {
+    spec: NetSpec,
+    params: Params,
+}
+
+impl TryFrom<NetworkRepr> for Network {
+    type Error = Error;
+    fn try_from(r: NetworkRepr) -> Result<Self> {
+        Network::from_parts(r.spec, r.params)
+    }
+}
+
+impl From<Network> for NetworkRepr {
+    fn from(n: Network) -> Self {
+        NetworkRepr {
+            spec: n.spec,
+            params: n.params,
+        }
+    }
+}
+
+impl Network {
+    /// A freshly initialized network (SPEC 3: truncated-normal weights, zero biases).
+    pub fn init<R: rand::Rng + ?Sized>(spec: NetSpec, rng: &mut R) -> Result<Self> {
+        spec.check()?;
+        let (layout, fan_in) = spec.layout();
+        let mut params = Params::zeros(layout);
+        for (i, &f) in fan_in.iter().enumerate() {
+            if f > 0 {
+                init::fill_weights(rng, f, params.slice_mut(ParamId(i)));
+            }
+        }
+        Ok(Network { spec, params })
+    }
+
+    /// A network from a spec and matching parameters (e.g. loaded from disk).
+    pub fn from_parts(spec: NetSpec, params: Params) -> Result<Self> {
+        spec.check()?;
+        let (layout, _) = spec.layout();
+        if &layout != params.layout() {
+            return Err(Error::shape(
+                "network parameters",
+                format!("the layout of {:?}", spec.layers),
+                format!("{} tensors of another layout", params.layout().len()),
+            ));
+        }
+        Ok(Network { spec, params })
+    }
+
+    /// The architecture.
+    pub fn spec(&self) -> &NetSpec {
+        &self.spec
+    }
+
+    /// The parameters.
+    pub fn params(&self) -> &Params {
+        &self.params
+    }
+
+    /// The parameters, mutably (for optimizers).
+    pub fn params_mut(&mut self) -> &mut Params {
+        &mut self.params
+    }
+
+    /// Input width.
+    pub fn inputs(&self) -> usize {
+        self.spec.inputs()
+    }
+
+    /// Output width.
+    pub fn outputs(&self) -> usize {
+        self.spec.outputs()
+    }
+
+    /// Records the forward pass of the batch `x` on `rec` (which must read this
+    /// network's parameters) and returns the output node.
+    pub fn forward(&self, rec: &mut Recorder<'_>, x: Var) -> Var {
+        forward_spec(&self.spec, rec, x)
+    }
+
+    /// Forward pass of the batch `x` (`rows x inputs`) without gradients; the result
+    /// (`rows x outputs`) lives in `tape` until its next recording.
+    pub fn predict<'t>(
+        &self,
+        tape: &'t mut Tape,
+        x: MatRef<'_, Scalar>,
+    ) -> Result<MatRef<'t, Scalar>> {
+        if x.ncols() != self.inputs() {
+            return Err(Error::shape(
+                "network input",
+                format!("{} columns", self.inputs()),
+                x.ncols(),
+            ));
+        }
+        let out = {
+            let mut rec = tape.record_inference(&self.params);
+            let xv = rec.input(x);
+            self.forward(&mut rec, xv)
+        };
+        Ok(tape.value(out))
+    }
+}
+
+/// The forward pass of `spec`, reading parameters in layout order.
+fn forward_spec(spec: &NetSpec, rec: &mut Recorder<'_>, x: Var) -> Var {
+    let mut next = 0usize;
+    let mut take = || {
+        next += 1;
+        ParamId(next - 1)
+    };
+    let mut h = x;
+    for layer in &spec.layers {
+        match *layer {
+            Layer::Affine { .. } => {
+                let (w, b) = (rec.param(take()), rec.param(take()));
+                let z = rec.matmul(h, w);
+                h = rec.add_bias(z, b);
+            }
+            Layer::Relu => h = rec.relu(h),
+            Layer::Residual { .. } => {
+                let (w1, b1) = (rec.param(take()), rec.param(take()));
+                let z1 = rec.matmul(h, w1);
+                let z1 = rec.add_bias(z1, b1);
+                let a1 = rec.relu(z1);
+                let (w2, b2) = (rec.param(take()), rec.param(take()));
+                let z2 = rec.matmul(a1, w2);
+                let z2 = rec.add_bias(z2, b2);
+                let s = rec.add(h, z2);
+                h = rec.relu(s);
+            }
+        }
+    }
+    h
+}

@@ -1,0 +1,152 @@
+//! Training steps: forward, backward and Adam on one batch, allocation-free after the
+//! first step.
+//!
+//! A [`Trainer`] owns the tape, the gradient buffer and the optimizer state of one
+//! network. Two losses cover the project: regression of every output (model-based nets)
+//! and regression of the output picked per row by an action index (Q-networks: FQE and
+//! DQN), with a mean squared or Huber loss. A non-finite loss is reported as an error and
+//! the parameters are left untouched.
+
+use faer::MatRef;
+use serde::{Deserialize, Serialize};
+
+use super::adam::{Adam, AdamConfig};
+use super::mlp::Network;
+use super::params::Params;
+use super::tape::Tape;
+use crate::{Error, Result, Scalar};
+
+/// The regression loss of a training step.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Loss {
+    /// Mean squared error.
+    Mse,
+    /// Mean Huber loss with the given threshold.
+    Huber {
+        /// Where the loss turns from quadratic to linear.
+        delta: Scalar,
+    },
+}
+
+/// The reusable state for training one network: tape, gradients, Adam.
+#[derive(Debug)]
+pub struct Trainer {
+    tape: Tape,
+    grads: Params,
+    adam: Adam,
+}
+
+impl Trainer {
+    /// A trainer for `net` with the given Adam configuration.
+    pub fn new(net: &Network, adam: AdamConfig) -> Result<Self> {
+        Ok(Trainer {
+            tape: Tape::new(),
+            grads: net.params().zeros_like(),
+            adam: Adam::new(adam, net.params())?,
+        })
+    }
+
+    /// Steps taken so far.
+    pub fn steps(&self) -> u64 {
+        self.adam.steps()
+    }
+
+    /// One step regressing every output of `net` on `x` onto `y` (mean squared error).
+    /// Returns the loss before the update.
+    pub fn regression_step(
+        &mut self,
+        net: &mut Network,
+        x: MatRef<'_, Scalar>,
+        y: MatRef<'_, Scalar>,
+    ) -> Result<Scalar> {
+        check_batch(net, x, y.nrows())?;
+        if y.ncols() != net.outputs() {
+            return Err(Error::shape(
+                "regression targets",
+                format!("{} columns", net.outputs()),
+                y.ncols(),
+            ));
+        }
+        let loss = {
+            let mut rec = self.tape.record(net.params());
+            let xv = rec.input(x);
+            let yv = rec.input(y);
+            let out = net.forward(&mut rec, xv);
+            let loss = rec.mse(out, yv);
+            let value = rec.value(loss)[(0, 0)];
+            if !value.is_finite() {
+                return Err(non_finite(self.adam.steps(), value));
+            }
+            rec.backward(loss, &mut self.grads);
+            value
+        };
+        self.adam.step(net.params_mut(), &self.grads);
+        Ok(loss)
+    }
+
+    /// One step regressing output `actions[i]` of row `i` onto `y[i]`. Returns the loss
+    /// before the update.
+    pub fn q_step(
+        &mut self,
+        net: &mut Network,
+        x: MatRef<'_, Scalar>,
+        actions: &[usize],
+        y: &[Scalar],
+        loss: Loss,
+    ) -> Result<Scalar> {
+        check_batch(net, x, y.len())?;
+        if actions.len() != x.nrows() {
+            return Err(Error::shape("actions", x.nrows(), actions.len()));
+        }
+        if let Some(&a) = actions.iter().find(|&&a| a >= net.outputs()) {
+            return Err(Error::input(
+                "actions",
+                format!("action {a} out of range for {} outputs", net.outputs()),
+            ));
+        }
+        let value = {
+            let mut rec = self.tape.record(net.params());
+            let xv = rec.input(x);
+            let yv = rec.input_with(y.len(), 1, |mut dst| {
+                for (i, &v) in y.iter().enumerate() {
+                    dst[(i, 0)] = v;
+                }
+            });
+            let q = net.forward(&mut rec, xv);
+            let qa = rec.gather(q, actions);
+            let l = match loss {
+                Loss::Mse => rec.mse(qa, yv),
+                Loss::Huber { delta } => rec.huber(qa, yv, delta),
+            };
+            let value = rec.value(l)[(0, 0)];
+            if !value.is_finite() {
+                return Err(non_finite(self.adam.steps(), value));
+            }
+            rec.backward(l, &mut self.grads);
+            value
+        };
+        self.adam.step(net.params_mut(), &self.grads);
+        Ok(value)
+    }
+}
+
+fn check_batch(net: &Network, x: MatRef<'_, Scalar>, targets: usize) -> Result<()> {
+    if x.ncols() != net.inputs() {
+        return Err(Error::shape(
+            "batch inputs",
+            format!("{} columns", net.inputs()),
+            x.ncols(),
+        ));
+    }
+    if targets != x.nrows() {
+        return Err(Error::shape("batch targets", x.nrows(), targets));
+    }
+    Ok(())
+}
+
+fn non_finite(step: u64, value: Scalar) -> Error {
+    Error::NonFinite {
+        context: format!("training loss {value} at step {}", step + 1),
+    }
+}

@@ -1,0 +1,393 @@
+//! Finite-difference gradient checks, in f64, of every tape op and of the whole loss of
+//! each of the project's three networks; plus forward values against naive references.
+//!
+//! Error measure: `|analytic - numeric| / max(|analytic|, |numeric|, 1e-3)`, i.e.
+//! relative for gradients above 1e-3 in magnitude and absolute (at 1e-9 for the 1e-6
+//! bound) below. Numeric gradients are central differences with step `H = 1e-5`: their
+//! truncation error is O(H^2) = 1e-10 and their rounding noise about 1e-16 * |loss| / H,
+//! 1e-10 for losses of O(10). ReLU inputs are kept at least `MARGIN = 1e-3` (100 steps)
+//! away from the kink, seeds being redrawn until they are, so no perturbation crosses one.
+
+#![allow(clippy::needless_range_loop)] // parallel arrays indexed together read clearer
+
+use faer::Mat;
+use quickcheck::TestResult;
+
+mod common;
+use rand::{RngExt, SeedableRng};
+use rand_distr::{Distribution, StandardNormal};
+use ssw::Scalar;
+use ssw::nn::{NetSpec, Network, ParamId, ParamLayout, Params, Recorder, Tape, Var};
+use ssw::seed::Rng;
+
+const H: Scalar = 1e-5;
+const MARGIN: Scalar = 1e-3;
+const TOL: Scalar = 1e-6;
+
+fn rel_err(a: Scalar, n: Scalar) -> Scalar {
+    (a - n).abs() / a.abs().max(n.abs()).max(1e-3)
+}
+
+fn loss_of<F: Fn(&mut Recorder<'_>) -> Var>(tape: &mut Tape, p: &Params, build: &F) -> Scalar {
+    let mut rec = tape.record(p);
+    let l = build(&mut rec);
+    rec.value(l)[(0, 0)]
+}
+
+/// Max error over `indices` (all parameters when `None`) of the analytic gradient of
+/// `build`'s loss; `None` if the recording is too close to a ReLU kink.
+fn max_grad_error<F>(params: &Params, build: F, indices: Option<&[usize]>) -> Option<Scalar>
+where
+    F: Fn(&mut Recorder<'_>) -> Var,
+{
+    let mut tape = Tape::new();
+    let mut grads = params.zeros_like();
+    {
+        let mut rec = tape.record(params);
+        let l = build(&mut rec);
+        if rec.relu_margin() < MARGIN {
+            return None;
+        }
+        rec.backward(l, &mut grads);
+    }
+    let all: Vec<usize> = (0..params.as_slice().len()).collect();
+    let indices = indices.unwrap_or(&all);
+    let mut p = params.clone();
+    let mut worst: Scalar = 0.0;
+    for &k in indices {
+        let x0 = p.as_slice()[k];
+        p.as_mut_slice()[k] = x0 + H;
+        let up = loss_of(&mut tape, &p, &build);
+        p.as_mut_slice()[k] = x0 - H;
+        let down = loss_of(&mut tape, &p, &build);
+        p.as_mut_slice()[k] = x0;
+        let numeric = (up - down) / (2.0 * H);
+        worst = worst.max(rel_err(grads.as_slice()[k], numeric));
+    }
+    Some(worst)
+}
+
+fn normal_params(shapes: &[(usize, usize)], rng: &mut Rng) -> (Params, Vec<ParamId>) {
+    let mut layout = ParamLayout::new();
+    let ids: Vec<ParamId> = shapes.iter().map(|&(r, c)| layout.push(r, c)).collect();
+    let mut p = Params::zeros(layout);
+    for v in p.as_mut_slice() {
+        *v = StandardNormal.sample(rng);
+    }
+    (p, ids)
+}
+
+fn normal_mat(rows: usize, cols: usize, rng: &mut Rng) -> Mat<Scalar> {
+    Mat::from_fn(rows, cols, |_, _| StandardNormal.sample(rng))
+}
+
+/// Wraps a non-scalar op output in an MSE against a fixed random target, so every
+/// output entry gets a generic upstream gradient.
+fn mse_against(rec: &mut Recorder<'_>, out: Var, target: &Mat<Scalar>) -> Var {
+    let t = rec.input(target.as_ref());
+    rec.mse(out, t)
+}
+
+fn shape_of(r: usize, c: usize, t: bool) -> (usize, usize) {
+    if t { (c, r) } else { (r, c) }
+}
+
+#[test]
+fn matmul_all_transposes() {
+    let mut rng = Rng::seed_from_u64(1);
+    for (ta, tb) in [(false, false), (true, false), (false, true), (true, true)] {
+        let (m, k, n) = (4, 3, 5);
+        let (p, ids) = normal_params(&[shape_of(m, k, ta), shape_of(k, n, tb)], &mut rng);
+        let target = normal_mat(m, n, &mut rng);
+        let err = max_grad_error(
+            &p,
+            |rec| {
+                let a = rec.param(ids[0]);
+                let b = rec.param(ids[1]);
+                let c = rec.matmul_t(a, ta, b, tb);
+                mse_against(rec, c, &target)
+            },
+            None,
+        )
+        .expect("no relu");
+        assert!(err < TOL, "matmul ta={ta} tb={tb}: {err}");
+    }
+}
+
+/// Every op, on random shapes and seeds.
+fn op_property(seed: u64, r: u8, c: u8, which: u8) -> TestResult {
+    let (rows, cols) = (1 + r as usize % 6, 1 + c as usize % 6);
+    let mut rng = Rng::seed_from_u64(seed);
+    let (p, ids) = normal_params(&[(rows, cols), (rows, cols), (1, cols)], &mut rng);
+    let target = normal_mat(rows, cols, &mut rng);
+    let target_col = normal_mat(rows, 1, &mut rng);
+    let idx: Vec<usize> = (0..rows).map(|_| rng.random_range(0..cols)).collect();
+    let scale_c: Scalar = StandardNormal.sample(&mut rng);
+    let op = which % 9;
+    // Huber: keep |pred - target| away from delta, where the second derivative jumps.
+    let delta = 0.7;
+    if op == 6 {
+        let xs = p.slice(ids[0]);
+        let ts = p.slice(ids[1]);
+        if xs
+            .iter()
+            .zip(ts)
+            .any(|(a, b)| ((a - b).abs() - delta).abs() < 1e-3)
+        {
+            return TestResult::discard();
+        }
+    }
+    let build = |rec: &mut Recorder<'_>| -> Var {
+        let x = rec.param(ids[0]);
+        let y = rec.param(ids[1]);
+        let b = rec.param(ids[2]);
+        match op {
+            0 => {
+                let o = rec.add_bias(x, b);
+                mse_against(rec, o, &target)
+            }
+            1 => {
+                let o = rec.add(x, y);
+                mse_against(rec, o, &target)
+            }
+            2 => {
+                let o = rec.relu(x);
+                mse_against(rec, o, &target)
+            }
+            3 => {
+                let o = rec.gather(x, &idx);
+                mse_against(rec, o, &target_col)
+            }
+            4 => {
+                let o = rec.scale(x, scale_c);
+                mse_against(rec, o, &target)
+            }
+            // Losses and reductions, differentiated in both arguments where they have two.
+            5 => rec.mse(x, y),
+            6 => rec.huber(x, y, delta),
+            7 => {
+                let o = rec.add(x, y);
+                let o = rec.relu(o);
+                rec.sum(o)
+            }
+            _ => {
+                let o = rec.scale(x, 1.5);
+                rec.mean(o)
+            }
+        }
+    };
+    match max_grad_error(&p, build, None) {
+        None => TestResult::discard(),
+        Some(e) if e < TOL => TestResult::passed(),
+        Some(e) => TestResult::error(format!("op {op} {rows}x{cols} seed {seed}: {e}")),
+    }
+}
+
+#[test]
+fn every_op_on_random_shapes() {
+    common::qc(400).quickcheck(op_property as fn(u64, u8, u8, u8) -> TestResult);
+}
+
+fn matmul_property(seed: u64, m: u8, k: u8, n: u8, t: u8) -> TestResult {
+    let (m, k, n) = (1 + m as usize % 7, 1 + k as usize % 7, 1 + n as usize % 7);
+    let (ta, tb) = (t & 1 == 1, t & 2 == 2);
+    let mut rng = Rng::seed_from_u64(seed);
+    let (p, ids) = normal_params(&[shape_of(m, k, ta), shape_of(k, n, tb)], &mut rng);
+    let target = normal_mat(m, n, &mut rng);
+    let err = max_grad_error(
+        &p,
+        |rec| {
+            let a = rec.param(ids[0]);
+            let b = rec.param(ids[1]);
+            let c = rec.matmul_t(a, ta, b, tb);
+            mse_against(rec, c, &target)
+        },
+        None,
+    );
+    match err {
+        Some(e) if e < TOL => TestResult::passed(),
+        other => TestResult::error(format!("{m}x{k}x{n} ta={ta} tb={tb}: {other:?}")),
+    }
+}
+
+#[test]
+fn matmul_on_random_shapes() {
+    common::qc(200).quickcheck(matmul_property as fn(u64, u8, u8, u8, u8) -> TestResult);
+}
+
+/// A parameter used twice in one recording accumulates both contributions.
+#[test]
+fn shared_parameter_accumulates() {
+    let mut rng = Rng::seed_from_u64(5);
+    let (p, ids) = normal_params(&[(3, 3)], &mut rng);
+    let target = normal_mat(3, 3, &mut rng);
+    let err = max_grad_error(
+        &p,
+        |rec| {
+            let a = rec.param(ids[0]);
+            let a2 = rec.param(ids[0]);
+            let c = rec.matmul_t(a, false, a2, true);
+            let d = rec.add(c, a);
+            mse_against(rec, d, &target)
+        },
+        None,
+    )
+    .expect("no relu");
+    assert!(err < TOL, "{err}");
+}
+
+/// Draws a network and a batch until the recording stays clear of ReLU kinks, then
+/// checks the gradient of the whole loss (at `indices`, or all parameters).
+fn check_network<F>(spec: NetSpec, rows: usize, loss: F, per_tensor: Option<usize>)
+where
+    F: Fn(&mut Recorder<'_>, &Network, &Mat<Scalar>) -> Var,
+{
+    for seed in 0..200u64 {
+        let mut rng = Rng::seed_from_u64(seed);
+        let net = Network::init(spec.clone(), &mut rng).unwrap();
+        // Non-zero biases, so their gradients are exercised at a generic point.
+        let mut net = net;
+        let layout = net.params().layout().clone();
+        for t in 0..layout.len() {
+            if layout.shape(ParamId(t)).0 == 1 {
+                for v in net.params_mut().slice_mut(ParamId(t)) {
+                    *v = 0.1 * Distribution::<Scalar>::sample(&StandardNormal, &mut rng);
+                }
+            }
+        }
+        let x = Mat::from_fn(rows, spec.inputs(), |_, _| rng.random_range(-1.0..1.0));
+        let indices: Option<Vec<usize>> = per_tensor.map(|n| {
+            let mut idx = Vec::new();
+            let mut offset = 0;
+            for t in 0..layout.len() {
+                let (r, c) = layout.shape(ParamId(t));
+                let size = r * c;
+                for _ in 0..n.min(size) {
+                    idx.push(offset + rng.random_range(0..size));
+                }
+                offset += size;
+            }
+            idx
+        });
+        let build = |rec: &mut Recorder<'_>| loss(rec, &net, &x);
+        if let Some(err) = max_grad_error(net.params(), build, indices.as_deref()) {
+            assert!(err < TOL, "seed {seed}: max relative error {err}");
+            return;
+        }
+    }
+    panic!("no seed kept the recording clear of ReLU kinks");
+}
+
+#[test]
+fn dqn_loss_gradient() {
+    // Huber TD loss on Q(s, a), as DQN trains it.
+    let target = Mat::from_fn(8, 1, |i, _| (i as Scalar * 0.37).sin() * 3.0);
+    let actions: Vec<usize> = (0..8).map(|i| (i * 5) % 9).collect();
+    check_network(
+        NetSpec::dqn(5, 9),
+        8,
+        |rec, net, x| {
+            let xv = rec.input(x.as_ref());
+            let q = net.forward(rec, xv);
+            let qa = rec.gather(q, &actions);
+            let t = rec.input(target.as_ref());
+            rec.huber(qa, t, 1.0)
+        },
+        None,
+    );
+}
+
+#[test]
+fn fqe_loss_gradient() {
+    let target = Mat::from_fn(8, 1, |i, _| (i as Scalar * 0.71).cos());
+    let actions: Vec<usize> = (0..8).map(|i| (i * 2) % 9).collect();
+    check_network(
+        NetSpec::fqe(5, 9),
+        8,
+        |rec, net, x| {
+            let xv = rec.input(x.as_ref());
+            let q = net.forward(rec, xv);
+            let qa = rec.gather(q, &actions);
+            let t = rec.input(target.as_ref());
+            rec.mse(qa, t)
+        },
+        None,
+    );
+}
+
+#[test]
+fn mbe_loss_gradient() {
+    // 83k parameters: check 40 random entries of every tensor (all 8 tensors).
+    let target = Mat::from_fn(4, 4, |i, j| ((i * 4 + j) as Scalar * 0.3).sin());
+    check_network(
+        NetSpec::mbe(14, 4),
+        4,
+        |rec, net, x| {
+            let xv = rec.input(x.as_ref());
+            let out = net.forward(rec, xv);
+            let t = rec.input(target.as_ref());
+            rec.mse(out, t)
+        },
+        Some(40),
+    );
+}
+
+/// Forward values of every op against naive loops.
+#[test]
+fn forward_matches_naive_reference() {
+    let mut rng = Rng::seed_from_u64(9);
+    let (m, k, n) = (5, 4, 3);
+    let (p, ids) = normal_params(&[(m, k), (k, n), (1, n), (m, n)], &mut rng);
+    let mut tape = Tape::new();
+    let mut rec = tape.record(&p);
+    let a = rec.param(ids[0]);
+    let b = rec.param(ids[1]);
+    let bias = rec.param(ids[2]);
+    let other = rec.param(ids[3]);
+    let c = rec.matmul(a, b);
+    let cb = rec.add_bias(c, bias);
+    let s = rec.add(cb, other);
+    let r = rec.relu(s);
+    let idx = [2usize, 0, 1, 1, 2];
+    let g = rec.gather(r, &idx);
+    let (av, bv, biasv, ov) = (
+        p.view(ids[0]),
+        p.view(ids[1]),
+        p.view(ids[2]),
+        p.view(ids[3]),
+    );
+    for i in 0..m {
+        for j in 0..n {
+            let mut dot = 0.0;
+            for l in 0..k {
+                dot += av[(i, l)] * bv[(l, j)];
+            }
+            assert!((rec.value(c)[(i, j)] - dot).abs() < 1e-12);
+            let want = (dot + biasv[(0, j)] + ov[(i, j)]).max(0.0);
+            assert!((rec.value(r)[(i, j)] - want).abs() < 1e-12);
+        }
+        assert_eq!(rec.value(g)[(i, 0)], rec.value(r)[(i, idx[i])]);
+    }
+    let target = rec.param(ids[3]);
+    let mse = rec.mse(s, target);
+    let naive: Scalar = (0..m)
+        .flat_map(|i| (0..n).map(move |j| (i, j)))
+        .map(|(i, j)| (rec.value(s)[(i, j)] - ov[(i, j)]).powi(2))
+        .sum::<Scalar>()
+        / (m * n) as Scalar;
+    assert!((rec.value(mse)[(0, 0)] - naive).abs() < 1e-12);
+    let hub = rec.huber(s, target, 0.5);
+    let naive_h: Scalar = (0..m)
+        .flat_map(|i| (0..n).map(move |j| (i, j)))
+        .map(|(i, j)| {
+            let e = (rec.value(s)[(i, j)] - ov[(i, j)]).abs();
+            if e <= 0.5 {
+                0.5 * e * e
+            } else {
+                0.5 * (e - 0.25)
+            }
+        })
+        .sum::<Scalar>()
+        / (m * n) as Scalar;
+    assert!((rec.value(hub)[(0, 0)] - naive_h).abs() < 1e-12);
+}

@@ -1,0 +1,115 @@
+//! A training step allocates nothing after the first: a counting global allocator
+//! counts this thread's allocations across steps 2..N of each network's training.
+
+#![allow(clippy::needless_range_loop)] // parallel arrays indexed together read clearer
+
+use std::alloc::{GlobalAlloc, Layout, System};
+use std::cell::Cell;
+
+use faer::Mat;
+use rand::{RngExt, SeedableRng};
+use ssw::Scalar;
+use ssw::nn::{AdamConfig, Loss, NetSpec, Network, Tape, Trainer};
+use ssw::seed::Rng;
+
+struct Counting;
+
+thread_local! {
+    static ALLOCS: Cell<usize> = const { Cell::new(0) };
+}
+
+// SAFETY: forwards to the system allocator; only counts calls on the current thread.
+unsafe impl GlobalAlloc for Counting {
+    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
+        ALLOCS.with(|c| c.set(c.get() + 1));
+        // SAFETY: same contract as ours.
+        unsafe { System.alloc(layout) }
+    }
+    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
+        // SAFETY: same contract as ours.
+        unsafe { System.dealloc(ptr, layout) }
+    }
+    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new: usize) -> *mut u8 {
+        ALLOCS.with(|c| c.set(c.get() + 1));
+        // SAFETY: same contract as ours.
+        unsafe { System.realloc(ptr, layout, new) }
+    }
+}
+
+#[global_allocator]
+static GLOBAL: Counting = Counting;
+
+fn allocations() -> usize {
+    ALLOCS.with(|c| c.get())
+}
+
+fn batch(rows: usize, cols: usize, rng: &mut Rng) -> Mat<Scalar> {
+    Mat::from_fn(rows, cols, |_, _| rng.random_range(-1.0..1.0))
+}
+
+#[test]
+fn q_steps_allocate_nothing_after_the_first() {
+    for spec in [NetSpec::fqe(5, 9), NetSpec::dqn(5, 9)] {
+        let mut rng = Rng::seed_from_u64(3);
+        let mut net = Network::init(spec, &mut rng).unwrap();
+        let mut target_net = net.clone();
+        let mut target_tape = Tape::new();
+        let mut trainer = Trainer::new(&net, AdamConfig::default()).unwrap();
+        let xs: Vec<Mat<Scalar>> = (0..10).map(|_| batch(32, 5, &mut rng)).collect();
+        let actions: Vec<usize> = (0..32).map(|i| i % 9).collect();
+        let mut y = vec![0.0; 32];
+        let mut step = |i: usize, trainer: &mut Trainer, net: &mut Network| {
+            // TD target from the frozen copy, then one step.
+            let q = target_net
+                .predict(&mut target_tape, xs[i].as_ref())
+                .unwrap();
+            for (r, v) in y.iter_mut().enumerate() {
+                *v = -1.0 + 0.99 * q[(r, actions[r])];
+            }
+            trainer
+                .q_step(
+                    net,
+                    xs[i].as_ref(),
+                    &actions,
+                    &y,
+                    Loss::Huber { delta: 1.0 },
+                )
+                .unwrap();
+        };
+        step(0, &mut trainer, &mut net);
+        let before = allocations();
+        for i in 1..10 {
+            step(i, &mut trainer, &mut net);
+        }
+        assert_eq!(allocations() - before, 0, "steps 2..10 allocated");
+        target_net.params_mut().copy_from(net.params());
+    }
+}
+
+#[test]
+fn regression_steps_allocate_nothing_after_the_first() {
+    let mut rng = Rng::seed_from_u64(4);
+    let mut net = Network::init(NetSpec::mbe(14, 4), &mut rng).unwrap();
+    let mut trainer = Trainer::new(&net, AdamConfig::with_lr(5e-4)).unwrap();
+    let xs: Vec<Mat<Scalar>> = (0..6).map(|_| batch(32, 14, &mut rng)).collect();
+    let ys: Vec<Mat<Scalar>> = (0..6).map(|_| batch(32, 4, &mut rng)).collect();
+    trainer
+        .regression_step(&mut net, xs[0].as_ref(), ys[0].as_ref())
+        .unwrap();
+    let before = allocations();
+    for i in 1..6 {
+        trainer
+            .regression_step(&mut net, xs[i].as_ref(), ys[i].as_ref())
+            .unwrap();
+    }
+    assert_eq!(allocations() - before, 0, "steps 2..6 allocated");
+}
+
+#[test]
+fn the_counter_sees_allocations() {
+    // Guards against a counter that never counts (which would make the tests above vacuous).
+    let before = allocations();
+    let v: Vec<u64> = std::hint::black_box(vec![1, 2, 3]);
+    assert!(allocations() > before);
+    drop(v);
+}
