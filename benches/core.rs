@@ -10,7 +10,7 @@ use criterion::{Criterion, criterion_group, criterion_main};
 use faer::Mat;
 use rand::{RngExt, SeedableRng};
 use ssw::Scalar;
-use ssw::nn::{AdamConfig, Loss, NetSpec, Network, Tape, Trainer};
+use ssw::nn::{AdamConfig, Loss, NetSpec, Network, Predictor, Tape, Trainer};
 use ssw::seed::Rng;
 use std::hint::black_box;
 
@@ -88,14 +88,15 @@ fn regression_bench(c: &mut Criterion, name: &str, spec: NetSpec) {
     });
 }
 
+/// Inference through [`Predictor`] (blocks of 256 rows, as the estimators batch it).
 fn forward_bench(c: &mut Criterion, name: &str, spec: NetSpec, rows: usize) {
     let mut rng = Rng::seed_from_u64(3);
     let d = spec.inputs();
     let net = Network::init(spec, &mut rng).unwrap();
     let x = Mat::from_fn(rows, d, |_, _| rng.random_range(-1.0..1.0));
-    let mut tape = Tape::new();
+    let mut pred = Predictor::new();
     c.bench_function(name, |b| {
-        b.iter(|| black_box(net.predict(&mut tape, x.as_ref()).unwrap()[(0, 0)]))
+        b.iter(|| black_box(pred.predict(&net, x.as_ref()).unwrap()[(0, 0)]))
     });
 }
 

@@ -123,7 +123,7 @@ fn op_property(seed: u64, r: u8, c: u8, which: u8) -> TestResult {
     let target_col = normal_mat(rows, 1, &mut rng);
     let idx: Vec<usize> = (0..rows).map(|_| rng.random_range(0..cols)).collect();
     let scale_c: Scalar = StandardNormal.sample(&mut rng);
-    let op = which % 9;
+    let op = which % 12;
     // Huber: keep |pred - target| away from delta, where the second derivative jumps.
     let delta = 0.7;
     if op == 6 {
@@ -170,9 +170,31 @@ fn op_property(seed: u64, r: u8, c: u8, which: u8) -> TestResult {
                 let o = rec.relu(o);
                 rec.sum(o)
             }
-            _ => {
+            8 => {
                 let o = rec.scale(x, 1.5);
                 rec.mean(o)
+            }
+            // Fused ops, with a cols x cols weight built from the operands (so gradients
+            // flow into every argument) and scaled by 1 / rows to keep the loss O(1),
+            // where finite differences are accurate.
+            9 => {
+                let w = rec.matmul_t(x, true, y, false);
+                let w = rec.scale(w, 1.0 / rows as Scalar);
+                let o = rec.affine(x, w, b);
+                mse_against(rec, o, &target)
+            }
+            10 => {
+                let w = rec.matmul_t(y, true, x, false);
+                let w = rec.scale(w, 1.0 / rows as Scalar);
+                let o = rec.affine_relu(x, w, b);
+                mse_against(rec, o, &target)
+            }
+            _ => {
+                let w = rec.matmul_t(x, true, x, false);
+                let w = rec.scale(w, 1.0 / rows as Scalar);
+                let h = rec.affine_relu(y, w, b);
+                let o = rec.residual_relu(x, h, w, b);
+                mse_against(rec, o, &target)
             }
         }
     };
@@ -234,6 +256,133 @@ fn shared_parameter_accumulates() {
     )
     .expect("no relu");
     assert!(err < TOL, "{err}");
+}
+
+/// Fused ops against their unfused compositions, values and gradients.
+#[test]
+fn fused_ops_equal_their_compositions() {
+    let mut rng = Rng::seed_from_u64(13);
+    let (p, ids) = normal_params(&[(6, 4), (4, 5), (1, 5), (6, 5)], &mut rng);
+    let target = normal_mat(6, 5, &mut rng);
+    let fused = |rec: &mut Recorder<'_>| {
+        let (x, w, b, s) = (
+            rec.param(ids[0]),
+            rec.param(ids[1]),
+            rec.param(ids[2]),
+            rec.param(ids[3]),
+        );
+        let h = rec.residual_relu(s, x, w, b);
+        let h2 = rec.affine_relu(x, w, b);
+        let h3 = rec.affine(x, w, b);
+        let t = rec.add(h, h2);
+        let t = rec.add(t, h3);
+        mse_against(rec, t, &target)
+    };
+    let plain = |rec: &mut Recorder<'_>| {
+        let (x, w, b, s) = (
+            rec.param(ids[0]),
+            rec.param(ids[1]),
+            rec.param(ids[2]),
+            rec.param(ids[3]),
+        );
+        let z = rec.matmul(x, w);
+        let z = rec.add_bias(z, b);
+        let r = rec.add(s, z);
+        let h = rec.relu(r);
+        let h2 = rec.relu(z);
+        let t = rec.add(h, h2);
+        let t = rec.add(t, z);
+        mse_against(rec, t, &target)
+    };
+    let run = |f: &dyn Fn(&mut Recorder<'_>) -> Var| {
+        let mut tape = Tape::new();
+        let mut g = p.zeros_like();
+        let mut rec = tape.record(&p);
+        let l = f(&mut rec);
+        let v = rec.value(l)[(0, 0)];
+        rec.backward(l, &mut g);
+        (v, g)
+    };
+    let (vf, gf) = run(&fused);
+    let (vp, gp) = run(&plain);
+    assert!((vf - vp).abs() < 1e-12);
+    for (a, b) in gf.as_slice().iter().zip(gp.as_slice()) {
+        assert!((a - b).abs() < 1e-12, "{a} vs {b}");
+    }
+}
+
+/// Gradient buffers are reused across recordings: a parameter the second loss does not
+/// read, and a node off the loss path, must come back as zero, not stale values.
+#[test]
+fn reused_buffers_do_not_leak_stale_gradients() {
+    let mut rng = Rng::seed_from_u64(17);
+    let (p, ids) = normal_params(&[(3, 3), (3, 3)], &mut rng);
+    let target = normal_mat(3, 3, &mut rng);
+    let mut tape = Tape::new();
+    let mut g = p.zeros_like();
+    {
+        let mut rec = tape.record(&p);
+        let (a, b) = (rec.param(ids[0]), rec.param(ids[1]));
+        let c = rec.matmul(a, b);
+        let l = mse_against(&mut rec, c, &target);
+        rec.backward(l, &mut g);
+    }
+    assert!(g.slice(ids[1]).iter().any(|&v| v != 0.0));
+    let mut rec = tape.record(&p);
+    let (a, b) = (rec.param(ids[0]), rec.param(ids[1]));
+    let side = rec.matmul(a, b); // same node slot as before, now off the loss path
+    let c = rec.scale(a, 2.0);
+    let l = mse_against(&mut rec, c, &target);
+    rec.backward(l, &mut g);
+    assert!(
+        g.slice(ids[1]).iter().all(|&v| v == 0.0),
+        "stale gradient for b"
+    );
+    let gs = rec.grad(side).expect("needs grad");
+    assert!(
+        (0..3).all(|i| (0..3).all(|j| gs[(i, j)] == 0.0)),
+        "stale node gradient"
+    );
+    // a's gradient is exactly the second loss's: 2 * 2 (2a - t) / 9.
+    let want: Vec<Scalar> = p
+        .slice(ids[0])
+        .iter()
+        .zip(
+            (0..3)
+                .flat_map(|j| (0..3).map(move |i| (i, j)))
+                .map(|(i, j)| target[(i, j)]),
+        )
+        .map(|(a, t)| 4.0 * (2.0 * a - t) / 9.0)
+        .collect();
+    for (x, y) in g.slice(ids[0]).iter().zip(&want) {
+        assert!((x - y).abs() < 1e-14);
+    }
+}
+
+/// Blocked prediction equals one forward pass over all rows.
+#[test]
+fn predictor_blocks_match_a_single_pass() {
+    let mut rng = Rng::seed_from_u64(19);
+    let net = Network::init(NetSpec::mbe(14, 4), &mut rng).unwrap();
+    let rows = 2 * ssw::nn::PREDICT_BLOCK_ROWS + 37;
+    let x = Mat::from_fn(rows, 14, |_, _| rng.random_range(-1.0..1.0));
+    let mut tape = Tape::new();
+    let whole = net.predict(&mut tape, x.as_ref()).unwrap().to_owned();
+    let mut pred = ssw::nn::Predictor::new();
+    let blocked = pred.predict(&net, x.as_ref()).unwrap();
+    for i in 0..rows {
+        for j in 0..4 {
+            assert!((whole[(i, j)] - blocked[(i, j)]).abs() < 1e-12);
+        }
+    }
+    assert!(
+        pred.predict(&net, Mat::<Scalar>::zeros(0, 3).as_ref())
+            .is_err()
+    );
+    assert!(
+        pred.predict(&net, Mat::<Scalar>::zeros(5, 3).as_ref())
+            .is_err()
+    );
 }
 
 /// Draws a network and a batch until the recording stays clear of ReLU kinks, then

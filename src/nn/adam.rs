@@ -110,10 +110,16 @@ impl Adam {
         let t = i32::try_from(self.t).unwrap_or(i32::MAX);
         let c1 = 1.0 / (1.0 - beta1.powi(t));
         let c2 = 1.0 / (1.0 - beta2.powi(t));
-        for (((p, &g), m), v) in p.iter_mut().zip(g).zip(&mut self.m).zip(&mut self.v) {
-            *m = beta1 * *m + (1.0 - beta1) * g;
-            *v = beta2 * *v + (1.0 - beta2) * g * g;
-            *p -= lr * (*m * c1) / ((*v * c2).sqrt() + eps);
+        let n = p.len();
+        let (g, m, v) = (&g[..n], &mut self.m[..n], &mut self.v[..n]);
+        // An indexed loop over equal-length slices, which the compiler vectorizes.
+        for i in 0..n {
+            let gi = g[i];
+            let mi = beta1 * m[i] + (1.0 - beta1) * gi;
+            let vi = beta2 * v[i] + (1.0 - beta2) * gi * gi;
+            m[i] = mi;
+            v[i] = vi;
+            p[i] -= lr * (mi * c1) / ((vi * c2).sqrt() + eps);
         }
     }
 }

@@ -17,7 +17,7 @@ pub mod tape;
 pub mod train;
 
 pub use adam::{Adam, AdamConfig};
-pub use mlp::{Layer, NetSpec, Network};
+pub use mlp::{Layer, NetSpec, Network, PREDICT_BLOCK_ROWS, Predictor};
 pub use params::{ParamId, ParamLayout, Params};
 pub use scaling::FeatureScaler;
 pub use tape::{Recorder, Tape, Var};

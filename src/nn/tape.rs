@@ -56,6 +56,12 @@ enum Op {
     MatMul { a: Var, b: Var, ta: bool, tb: bool },
     /// `x + b` with the `1 x n` row `b` added to every row of `x`.
     AddBias { x: Var, b: Var },
+    /// `x w + b` in one pass (fused matmul and bias add).
+    Affine { x: Var, w: Var, b: Var },
+    /// `relu(x w + b)` in one pass.
+    AffineRelu { x: Var, w: Var, b: Var },
+    /// `relu(skip + x w + b)`: the output half of a residual block, in one pass.
+    ResidualRelu { skip: Var, x: Var, w: Var, b: Var },
     /// `a + b` elementwise.
     Add { a: Var, b: Var },
     /// `max(x, 0)` elementwise.
@@ -112,6 +118,8 @@ pub struct Tape {
     grads: Vec<Buf>,
     needs_grad: Vec<bool>,
     indices: Vec<Vec<usize>>,
+    fresh: Vec<bool>,
+    param_fresh: Vec<bool>,
     len: usize,
 }
 
@@ -182,16 +190,36 @@ impl<'b> View<'b> {
     }
 }
 
-/// A mutably borrowed, contiguous column-major matrix.
+/// A gradient buffer to accumulate into. `fresh` means nothing has been written to it
+/// in this backward pass yet (its contents are stale): the first contribution
+/// overwrites instead of adding, which saves zeroing every buffer up front.
 struct ViewMut<'b> {
     data: &'b mut [Scalar],
     rows: usize,
     cols: usize,
+    fresh: bool,
 }
 
 impl<'b> ViewMut<'b> {
+    /// How a matrix product contributes: overwrite a fresh buffer, else add.
+    fn accum(&self) -> Accum {
+        if self.fresh {
+            Accum::Replace
+        } else {
+            Accum::Add
+        }
+    }
+
     fn mat(self) -> MatMut<'b, Scalar> {
         MatMut::from_column_major_slice_mut(self.data, self.rows, self.cols)
+    }
+
+    /// The buffer ready for `+=` accumulation (zeroed first if fresh).
+    fn zeroed(self) -> &'b mut [Scalar] {
+        if self.fresh {
+            self.data.fill(0.0);
+        }
+        self.data
     }
 }
 
@@ -217,32 +245,48 @@ fn resolve<'b>(ops: &[Op], values: &'b [Buf], params: &'b Params, v: Var) -> Vie
     }
 }
 
-/// Resolves where the gradient of node `v` accumulates, if it needs one.
-fn grad_target<'b>(
-    ops: &[Op],
-    needs_grad: &[bool],
-    node_grads: &'b mut [Buf],
+/// `dst (+)= lhs rhs`: overwrites a fresh gradient buffer, adds to a written one.
+fn acc_matmul(dst: ViewMut<'_>, lhs: MatRef<'_, Scalar>, rhs: MatRef<'_, Scalar>) {
+    let beta = dst.accum();
+    matmul(dst.mat(), beta, lhs, rhs, 1.0, Par::Seq);
+}
+
+/// Where gradients accumulate during a backward pass, with their freshness flags.
+struct GradSinks<'b> {
+    ops: &'b [Op],
+    needs_grad: &'b [bool],
+    node_fresh: &'b mut [bool],
+    param_fresh: &'b mut [bool],
     param_grads: &'b mut Params,
-    v: Var,
-) -> Option<ViewMut<'b>> {
-    match ops[v.0] {
-        Op::Param(id) => {
-            let (rows, cols) = param_grads.layout().shape(id);
-            Some(ViewMut {
-                data: param_grads.slice_mut(id),
-                rows,
-                cols,
-            })
+}
+
+impl GradSinks<'_> {
+    /// The buffer for node `v`'s gradient (among `node_grads`, the nodes below the one
+    /// being differentiated), if it needs one; marks it written.
+    fn target<'c>(&'c mut self, node_grads: &'c mut [Buf], v: Var) -> Option<ViewMut<'c>> {
+        match self.ops[v.0] {
+            Op::Param(id) => {
+                let fresh = std::mem::replace(&mut self.param_fresh[id.0], false);
+                let (rows, cols) = self.param_grads.layout().shape(id);
+                Some(ViewMut {
+                    data: self.param_grads.slice_mut(id),
+                    rows,
+                    cols,
+                    fresh,
+                })
+            }
+            _ if self.needs_grad[v.0] => {
+                let fresh = std::mem::replace(&mut self.node_fresh[v.0], false);
+                let b = &mut node_grads[v.0];
+                Some(ViewMut {
+                    data: &mut b.data,
+                    rows: b.rows,
+                    cols: b.cols,
+                    fresh,
+                })
+            }
+            _ => None,
         }
-        _ if needs_grad[v.0] => {
-            let b = &mut node_grads[v.0];
-            Some(ViewMut {
-                data: &mut b.data,
-                rows: b.rows,
-                cols: b.cols,
-            })
-        }
-        _ => None,
     }
 }
 
@@ -268,6 +312,7 @@ impl<'a> Recorder<'a> {
             t.grads.push(Buf::default());
             t.needs_grad.push(false);
             t.indices.push(Vec::new());
+            t.fresh.push(true);
         }
         t.ops[i] = op;
         let needs_grad = needs_grad && self.grad_enabled;
@@ -383,6 +428,83 @@ impl<'a> Recorder<'a> {
             let col = &xv[j * m..(j + 1) * m];
             for (o, &xi) in out[j * m..(j + 1) * m].iter_mut().zip(col) {
                 *o = xi + bj;
+            }
+        }
+        Var(i)
+    }
+
+    /// `x w + b`: an affine layer in one op (the bias row fills the output, then the
+    /// product accumulates into it).
+    ///
+    /// # Panics
+    /// If the shapes do not chain.
+    pub fn affine(&mut self, x: Var, w: Var, b: Var) -> Var {
+        self.fused_affine(None, x, w, b, false)
+    }
+
+    /// `relu(x w + b)`: an affine layer and its activation in one op.
+    ///
+    /// # Panics
+    /// If the shapes do not chain.
+    pub fn affine_relu(&mut self, x: Var, w: Var, b: Var) -> Var {
+        self.fused_affine(None, x, w, b, true)
+    }
+
+    /// `relu(skip + x w + b)`: the output half of a residual block in one op.
+    ///
+    /// # Panics
+    /// If the shapes do not chain or `skip` is not the output's shape.
+    pub fn residual_relu(&mut self, skip: Var, x: Var, w: Var, b: Var) -> Var {
+        self.fused_affine(Some(skip), x, w, b, true)
+    }
+
+    fn fused_affine(&mut self, skip: Option<Var>, x: Var, w: Var, b: Var, relu: bool) -> Var {
+        let (m, k) = self.shape(x);
+        let (k2, n) = self.shape(w);
+        assert_eq!(k, k2, "affine: input width {k} but weight is {k2}x{n}");
+        assert_eq!(self.shape(b), (1, n), "affine: bias must be 1x{n}");
+        if let Some(sk) = skip {
+            assert_eq!(
+                self.shape(sk),
+                (m, n),
+                "residual_relu: skip must be {m}x{n}"
+            );
+        }
+        let ng = self.grad_flows(x)
+            || self.grad_flows(w)
+            || self.grad_flows(b)
+            || skip.is_some_and(|sk| self.grad_flows(sk));
+        let op = match (skip, relu) {
+            (Some(skip), _) => Op::ResidualRelu { skip, x, w, b },
+            (None, true) => Op::AffineRelu { x, w, b },
+            (None, false) => Op::Affine { x, w, b },
+        };
+        let i = self.push(op, m, n, ng);
+        let (ops, values, params, out) = self.split(i);
+        let bv = resolve(ops, values, params, b).data;
+        match skip {
+            Some(sk) => {
+                let sv = resolve(ops, values, params, sk).data;
+                for (j, &bj) in bv.iter().enumerate() {
+                    let col = &sv[j * m..(j + 1) * m];
+                    for (o, &s) in out[j * m..(j + 1) * m].iter_mut().zip(col) {
+                        *o = s + bj;
+                    }
+                }
+            }
+            None => {
+                for (j, &bj) in bv.iter().enumerate() {
+                    out[j * m..(j + 1) * m].fill(bj);
+                }
+            }
+        }
+        let xv = resolve(ops, values, params, x).mat();
+        let wv = resolve(ops, values, params, w).mat();
+        let dst = MatMut::from_column_major_slice_mut(out, m, n);
+        matmul(dst, Accum::Add, xv, wv, 1.0, Par::Seq);
+        if relu {
+            for o in out.iter_mut() {
+                *o = o.max(0.0);
             }
         }
         Var(i)
@@ -543,7 +665,8 @@ impl<'a> Recorder<'a> {
     }
 
     /// Back-propagates from the `1 x 1` node `loss`, overwriting `param_grads` (same
-    /// layout as the recording's parameters) with d loss / d parameter.
+    /// layout as the recording's parameters) with d loss / d parameter (zero for
+    /// parameters the loss does not depend on).
     ///
     /// # Panics
     /// If `loss` is not `1 x 1`, the recording is forward-only, or `param_grads` has
@@ -556,29 +679,41 @@ impl<'a> Recorder<'a> {
             self.params.layout(),
             "backward: gradient layout differs from the parameters'"
         );
-        param_grads.fill_zero();
         let t = &mut *self.tape;
         let len = t.len;
         for i in 0..len {
-            if t.needs_grad[i] {
-                t.grads[i].data.fill(0.0);
-            }
+            t.fresh[i] = true;
         }
-        if !t.needs_grad[loss.0] {
-            return;
-        }
-        t.grads[loss.0].data[0] = 1.0;
+        t.param_fresh.clear();
+        t.param_fresh.resize(param_grads.layout().len(), true);
         let params = self.params;
-        for i in (0..=loss.0).rev() {
-            if !t.needs_grad[i] {
+        let ops = &t.ops[..];
+        let values = &t.values[..];
+        let indices = &t.indices[..];
+        let mut sinks = GradSinks {
+            ops,
+            needs_grad: &t.needs_grad[..],
+            node_fresh: &mut t.fresh[..],
+            param_fresh: &mut t.param_fresh[..],
+            param_grads,
+        };
+        if sinks.needs_grad[loss.0] {
+            t.grads[loss.0].data[0] = 1.0;
+            sinks.node_fresh[loss.0] = false;
+        }
+        let val = |v: Var| resolve(ops, values, params, v);
+        for i in (0..len).rev() {
+            if !sinks.needs_grad[i] || matches!(ops[i], Op::Param(_)) {
                 continue;
             }
             let (lower, upper) = t.grads.split_at_mut(i);
-            let g = &upper[0];
-            let ops = &t.ops[..];
-            let needs = &t.needs_grad[..];
-            let values = &t.values[..];
-            let val = |v: Var| resolve(ops, values, params, v);
+            let g = &mut upper[0];
+            if sinks.node_fresh[i] {
+                // Nothing flowed into this node (it is not on a path to the loss).
+                g.data.fill(0.0);
+                sinks.node_fresh[i] = false;
+                continue;
+            }
             match ops[i] {
                 Op::Input | Op::Param(_) => {}
                 Op::MatMul { a, b, ta, tb } => {
@@ -587,42 +722,77 @@ impl<'a> Recorder<'a> {
                     let gv = g.view();
                     // C = A' B' with A' = op(A), B' = op(B).
                     // dA' = G B'^T, so dA = G B'^T (no ta) or B' G^T (ta).
-                    if let Some(ga) = grad_target(ops, needs, lower, param_grads, a) {
+                    if let Some(ga) = sinks.target(lower, a) {
                         let bp = if tb { bv.transpose() } else { bv };
                         if ta {
-                            matmul(ga.mat(), Accum::Add, bp, gv.transpose(), 1.0, Par::Seq);
+                            acc_matmul(ga, bp, gv.transpose());
                         } else {
-                            matmul(ga.mat(), Accum::Add, gv, bp.transpose(), 1.0, Par::Seq);
+                            acc_matmul(ga, gv, bp.transpose());
                         }
                     }
                     // dB' = A'^T G, so dB = A'^T G (no tb) or G^T A' (tb).
-                    if let Some(gb) = grad_target(ops, needs, lower, param_grads, b) {
+                    if let Some(gb) = sinks.target(lower, b) {
                         let ap = if ta { av.transpose() } else { av };
                         if tb {
-                            matmul(gb.mat(), Accum::Add, gv.transpose(), ap, 1.0, Par::Seq);
+                            acc_matmul(gb, gv.transpose(), ap);
                         } else {
-                            matmul(gb.mat(), Accum::Add, ap.transpose(), gv, 1.0, Par::Seq);
+                            acc_matmul(gb, ap.transpose(), gv);
                         }
+                    }
+                }
+                Op::Affine { x, w, b }
+                | Op::AffineRelu { x, w, b }
+                | Op::ResidualRelu { x, w, b, .. } => {
+                    if !matches!(ops[i], Op::Affine { .. }) {
+                        // Through the ReLU, in place: nothing reads this node's gradient
+                        // after its own backward rule.
+                        for (d, &o) in g.data.iter_mut().zip(&values[i].data) {
+                            if o <= 0.0 {
+                                *d = 0.0;
+                            }
+                        }
+                    }
+                    let gv = g.view();
+                    let m = g.rows;
+                    if let Op::ResidualRelu { skip, .. } = ops[i]
+                        && let Some(gs) = sinks.target(lower, skip)
+                    {
+                        for (d, s) in gs.zeroed().iter_mut().zip(&g.data) {
+                            *d += s;
+                        }
+                    }
+                    if let Some(gw) = sinks.target(lower, w) {
+                        let xv = val(x).mat();
+                        acc_matmul(gw, xv.transpose(), gv);
+                    }
+                    if let Some(gb) = sinks.target(lower, b) {
+                        for (j, d) in gb.zeroed().iter_mut().enumerate() {
+                            *d += g.data[j * m..(j + 1) * m].iter().sum::<Scalar>();
+                        }
+                    }
+                    if let Some(gx) = sinks.target(lower, x) {
+                        let wv = val(w).mat();
+                        acc_matmul(gx, gv, wv.transpose());
                     }
                 }
                 Op::AddBias { x, b } => {
                     let gs = &g.data;
                     let m = g.rows;
-                    if let Some(gx) = grad_target(ops, needs, lower, param_grads, x) {
-                        for (d, s) in gx.data.iter_mut().zip(gs) {
+                    if let Some(gx) = sinks.target(lower, x) {
+                        for (d, s) in gx.zeroed().iter_mut().zip(gs) {
                             *d += s;
                         }
                     }
-                    if let Some(gb) = grad_target(ops, needs, lower, param_grads, b) {
-                        for (j, d) in gb.data.iter_mut().enumerate() {
+                    if let Some(gb) = sinks.target(lower, b) {
+                        for (j, d) in gb.zeroed().iter_mut().enumerate() {
                             *d += gs[j * m..(j + 1) * m].iter().sum::<Scalar>();
                         }
                     }
                 }
                 Op::Add { a, b } => {
                     for v in [a, b] {
-                        if let Some(gv) = grad_target(ops, needs, lower, param_grads, v) {
-                            for (d, s) in gv.data.iter_mut().zip(&g.data) {
+                        if let Some(gv) = sinks.target(lower, v) {
+                            for (d, s) in gv.zeroed().iter_mut().zip(&g.data) {
                                 *d += s;
                             }
                         }
@@ -630,8 +800,8 @@ impl<'a> Recorder<'a> {
                 }
                 Op::Relu { x } => {
                     let out = &values[i].data;
-                    if let Some(gx) = grad_target(ops, needs, lower, param_grads, x) {
-                        for ((d, s), &o) in gx.data.iter_mut().zip(&g.data).zip(out) {
+                    if let Some(gx) = sinks.target(lower, x) {
+                        for ((d, s), &o) in gx.zeroed().iter_mut().zip(&g.data).zip(out) {
                             if o > 0.0 {
                                 *d += s;
                             }
@@ -639,10 +809,10 @@ impl<'a> Recorder<'a> {
                     }
                 }
                 Op::Gather { x } => {
-                    let idx = &t.indices[i];
+                    let idx = &indices[i];
                     let m = g.rows;
-                    if let Some(gx) = grad_target(ops, needs, lower, param_grads, x) {
-                        let d = gx.data;
+                    if let Some(gx) = sinks.target(lower, x) {
+                        let d = gx.zeroed();
                         for (r, (&k, s)) in idx.iter().zip(&g.data).enumerate() {
                             d[r + k * m] += s;
                         }
@@ -652,13 +822,13 @@ impl<'a> Recorder<'a> {
                     let p = val(pred).data;
                     let tv = val(target).data;
                     let c = 2.0 * g.data[0] / p.len().max(1) as Scalar;
-                    if let Some(gp) = grad_target(ops, needs, lower, param_grads, pred) {
-                        for ((d, a), b) in gp.data.iter_mut().zip(p).zip(tv) {
+                    if let Some(gp) = sinks.target(lower, pred) {
+                        for ((d, a), b) in gp.zeroed().iter_mut().zip(p).zip(tv) {
                             *d += c * (a - b);
                         }
                     }
-                    if let Some(gt) = grad_target(ops, needs, lower, param_grads, target) {
-                        for ((d, a), b) in gt.data.iter_mut().zip(p).zip(tv) {
+                    if let Some(gt) = sinks.target(lower, target) {
+                        for ((d, a), b) in gt.zeroed().iter_mut().zip(p).zip(tv) {
                             *d -= c * (a - b);
                         }
                     }
@@ -671,37 +841,44 @@ impl<'a> Recorder<'a> {
                     let p = val(pred).data;
                     let tv = val(target).data;
                     let c = g.data[0] / p.len().max(1) as Scalar;
-                    if let Some(gp) = grad_target(ops, needs, lower, param_grads, pred) {
-                        for ((d, a), b) in gp.data.iter_mut().zip(p).zip(tv) {
+                    if let Some(gp) = sinks.target(lower, pred) {
+                        for ((d, a), b) in gp.zeroed().iter_mut().zip(p).zip(tv) {
                             *d += c * (a - b).clamp(-delta, delta);
                         }
                     }
-                    if let Some(gt) = grad_target(ops, needs, lower, param_grads, target) {
-                        for ((d, a), b) in gt.data.iter_mut().zip(p).zip(tv) {
+                    if let Some(gt) = sinks.target(lower, target) {
+                        for ((d, a), b) in gt.zeroed().iter_mut().zip(p).zip(tv) {
                             *d -= c * (a - b).clamp(-delta, delta);
                         }
                     }
                 }
                 Op::Sum { x } => {
                     let s = g.data[0];
-                    if let Some(gx) = grad_target(ops, needs, lower, param_grads, x) {
-                        gx.data.iter_mut().for_each(|d| *d += s);
+                    if let Some(gx) = sinks.target(lower, x) {
+                        gx.zeroed().iter_mut().for_each(|d| *d += s);
                     }
                 }
                 Op::Mean { x } => {
-                    if let Some(gx) = grad_target(ops, needs, lower, param_grads, x) {
-                        let d = gx.data;
+                    if let Some(gx) = sinks.target(lower, x) {
+                        let d = gx.zeroed();
                         let s = g.data[0] / d.len().max(1) as Scalar;
                         d.iter_mut().for_each(|v| *v += s);
                     }
                 }
                 Op::Scale { x, c } => {
-                    if let Some(gx) = grad_target(ops, needs, lower, param_grads, x) {
-                        for (d, s) in gx.data.iter_mut().zip(&g.data) {
+                    if let Some(gx) = sinks.target(lower, x) {
+                        for (d, s) in gx.zeroed().iter_mut().zip(&g.data) {
                             *d += c * s;
                         }
                     }
                 }
+            }
+        }
+        // Parameters the loss does not depend on (or that this recording never read)
+        // have gradient zero.
+        for (k, fresh) in sinks.param_fresh.iter().enumerate() {
+            if *fresh {
+                sinks.param_grads.slice_mut(ParamId(k)).fill(0.0);
             }
         }
     }
