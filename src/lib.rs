@@ -8,6 +8,9 @@
 //!
 //! Layers, lowest first (a layer never imports a higher one):
 //! - [`nn`]: reverse-mode autodiff on faer matrices, MLPs, initialization, Adam.
+//! - [`env`]: 2DWorld and Mountain Car (SPEC 2).
+//! - [`policy`]: policies, lockstep rollouts, Monte Carlo values, DQN training.
+//! - [`data`]: logged data sets, their on-disk format and summaries.
 //! - [`combine`]: the SSW and SSWPR combiners, on plain matrices of ensemble predictions
 //!   (independent of [`nn`]: it works on any estimator's outputs).
 //!
@@ -15,8 +18,11 @@
 //! command-line tool and `json` the JSON helpers.
 
 pub mod combine;
+pub mod data;
+pub mod env;
 pub mod error;
 pub mod nn;
+pub mod policy;
 pub mod seed;
 
 pub use error::{Error, Result};

@@ -22,6 +22,10 @@ enum Command {
     Reproduce(cli::reproduce::ReproduceArgs),
     /// Combine ensemble predictions of two or more methods by soft stability weighting.
     Combine(cli::combine::CombineArgs),
+    /// Train DQN, pick two behavior and three evaluation policies, write fixtures.
+    TrainPolicies(cli::train_policies::TrainPoliciesArgs),
+    /// Log episodes of a policy on the true environment to a CSV file.
+    Collect(cli::collect::CollectArgs),
 }
 
 fn main() -> ExitCode {
@@ -29,6 +33,8 @@ fn main() -> ExitCode {
     let result = match args.command {
         Command::Reproduce(a) => cli::reproduce::run(a),
         Command::Combine(a) => cli::combine::run(a),
+        Command::TrainPolicies(a) => cli::train_policies::run(a),
+        Command::Collect(a) => cli::collect::run(a),
     };
     match result {
         Ok(code) => code,

@@ -1,0 +1,393 @@
+//! Logged data sets (SPEC 5): episodes of a behavior policy on the true environment,
+//! their one on-disk format, and the summaries of the paper's Table 4.
+//!
+//! ## The transition CSV format
+//!
+//! A header line, then one line per transition:
+//!
+//! ```text
+//! episode,t,s0,...,s{d-1},action,reward,next_s0,...,next_s{d-1},done
+//! 0,0,0.41,0.12,0,0,0,8,-1,0.411,0.121,0.001,0.001,1,false
+//! ```
+//!
+//! `episode` and `t` are non-negative integers, `action` an integer in `0..n_actions`,
+//! `done` is `true` or `false`, everything else a finite decimal number. Numbers are
+//! written in Rust's shortest round-trip form, so a file loads back bit-exactly.
+//! Loading reports the line and field of the first malformed value.
+
+use std::collections::BTreeMap;
+use std::fmt::Write as _;
+use std::path::Path;
+
+use crate::env::Environment;
+use crate::policy::Policy;
+use crate::policy::rollout::{EpisodeOutcome, Starts, run_episodes};
+use crate::{Error, Result, Scalar};
+
+/// A set of logged transitions, stored by column.
+#[derive(Clone, Debug, PartialEq, Default)]
+pub struct Dataset {
+    /// Width of a state.
+    pub state_dim: usize,
+    /// Episode id of each transition.
+    pub episode: Vec<usize>,
+    /// Step index within its episode.
+    pub t: Vec<usize>,
+    /// States, row-major (`len x state_dim`).
+    pub states: Vec<Scalar>,
+    /// Actions.
+    pub actions: Vec<usize>,
+    /// Rewards.
+    pub rewards: Vec<Scalar>,
+    /// Next states, row-major.
+    pub next_states: Vec<Scalar>,
+    /// Whether the next state is terminal.
+    pub done: Vec<bool>,
+}
+
+/// Table 4's statistics of a data set.
+#[derive(Clone, Debug, PartialEq)]
+pub struct DataSummary {
+    /// Number of transitions.
+    pub transitions: usize,
+    /// Number of episodes.
+    pub episodes: usize,
+    /// Mean steps per episode.
+    pub mean_steps: Scalar,
+    /// Mean undiscounted return per episode.
+    pub mean_return: Scalar,
+    /// Share of transitions with each reward value, by increasing value.
+    pub reward_shares: Vec<(Scalar, Scalar)>,
+}
+
+impl Dataset {
+    /// An empty data set for states of width `state_dim`.
+    pub fn new(state_dim: usize) -> Self {
+        Dataset {
+            state_dim,
+            ..Dataset::default()
+        }
+    }
+
+    /// Number of transitions.
+    pub fn len(&self) -> usize {
+        self.actions.len()
+    }
+
+    /// Whether there are no transitions.
+    pub fn is_empty(&self) -> bool {
+        self.actions.is_empty()
+    }
+
+    /// State of transition `i`.
+    pub fn state(&self, i: usize) -> &[Scalar] {
+        &self.states[i * self.state_dim..(i + 1) * self.state_dim]
+    }
+
+    /// Next state of transition `i`.
+    pub fn next_state(&self, i: usize) -> &[Scalar] {
+        &self.next_states[i * self.state_dim..(i + 1) * self.state_dim]
+    }
+
+    /// Appends one transition.
+    #[allow(clippy::too_many_arguments)]
+    pub fn push(
+        &mut self,
+        episode: usize,
+        t: usize,
+        state: &[Scalar],
+        action: usize,
+        reward: Scalar,
+        next_state: &[Scalar],
+        done: bool,
+    ) {
+        self.episode.push(episode);
+        self.t.push(t);
+        self.states.extend_from_slice(state);
+        self.actions.push(action);
+        self.rewards.push(reward);
+        self.next_states.extend_from_slice(next_state);
+        self.done.push(done);
+    }
+
+    /// The transitions of episodes in `range` of the episode ids (e.g. the last 20 for
+    /// FQE's validation split).
+    pub fn episodes_where(&self, keep: impl Fn(usize) -> bool) -> Dataset {
+        let mut out = Dataset::new(self.state_dim);
+        for i in 0..self.len() {
+            if keep(self.episode[i]) {
+                out.push(
+                    self.episode[i],
+                    self.t[i],
+                    self.state(i),
+                    self.actions[i],
+                    self.rewards[i],
+                    self.next_state(i),
+                    self.done[i],
+                );
+            }
+        }
+        out
+    }
+
+    /// Number of distinct episodes.
+    pub fn episode_count(&self) -> usize {
+        let mut n = 0;
+        for i in 0..self.len() {
+            if i == 0 || self.episode[i] != self.episode[i - 1] {
+                n += 1;
+            }
+        }
+        n
+    }
+
+    /// The Table 4 statistics.
+    pub fn summary(&self) -> DataSummary {
+        let episodes = self.episode_count();
+        let mut counts: BTreeMap<u64, (Scalar, usize)> = BTreeMap::new();
+        for &r in &self.rewards {
+            // Order keys by value: map the float to a monotone integer.
+            let bits = r.to_bits();
+            let key = if r < 0.0 { !bits } else { bits | (1 << 63) };
+            counts.entry(key).or_insert((r, 0)).1 += 1;
+        }
+        let n = self.len().max(1) as Scalar;
+        let e = episodes.max(1) as Scalar;
+        DataSummary {
+            transitions: self.len(),
+            episodes,
+            mean_steps: self.len() as Scalar / e,
+            mean_return: self.rewards.iter().sum::<Scalar>() / e,
+            reward_shares: counts
+                .values()
+                .map(|&(r, c)| (r, c as Scalar / n))
+                .collect(),
+        }
+    }
+
+    /// The data set as CSV text (see the [module documentation](self)).
+    pub fn to_csv(&self) -> String {
+        let d = self.state_dim;
+        let mut out = String::with_capacity(self.len() * (24 * (2 * d + 4)));
+        out.push_str("episode,t");
+        for j in 0..d {
+            let _ = write!(out, ",s{j}");
+        }
+        out.push_str(",action,reward");
+        for j in 0..d {
+            let _ = write!(out, ",next_s{j}");
+        }
+        out.push_str(",done\n");
+        for i in 0..self.len() {
+            let _ = write!(out, "{},{}", self.episode[i], self.t[i]);
+            for v in self.state(i) {
+                let _ = write!(out, ",{v}");
+            }
+            let _ = write!(out, ",{},{}", self.actions[i], self.rewards[i]);
+            for v in self.next_state(i) {
+                let _ = write!(out, ",{v}");
+            }
+            let _ = writeln!(out, ",{}", self.done[i]);
+        }
+        out
+    }
+
+    /// Parses CSV text; `source` names it in errors. The state width comes from the
+    /// header; `n_actions`, when given, bounds the actions.
+    pub fn from_csv(text: &str, source: &str, n_actions: Option<usize>) -> Result<Self> {
+        let err = |line: usize, reason: String| Error::Parse {
+            path: source.to_string(),
+            location: format!("line {line}"),
+            reason,
+        };
+        let mut lines = text.lines().enumerate();
+        let header = match lines.next() {
+            Some((_, h)) if !h.trim().is_empty() => h,
+            _ => return Err(err(1, "empty file: expected a header line".into())),
+        };
+        let cols: Vec<&str> = header.split(',').map(str::trim).collect();
+        if cols.len() < 7 || (cols.len() - 5) % 2 != 0 {
+            return Err(err(
+                1,
+                format!(
+                    "header has {} fields; expected episode,t,s0..,action,reward,next_s0..,done",
+                    cols.len()
+                ),
+            ));
+        }
+        let d = (cols.len() - 5) / 2;
+        let mut expected = vec!["episode".to_string(), "t".to_string()];
+        expected.extend((0..d).map(|j| format!("s{j}")));
+        expected.push("action".into());
+        expected.push("reward".into());
+        expected.extend((0..d).map(|j| format!("next_s{j}")));
+        expected.push("done".into());
+        if let Some((j, (got, want))) = cols
+            .iter()
+            .zip(&expected)
+            .enumerate()
+            .find(|(_, (g, w))| *g != w)
+        {
+            return Err(err(
+                1,
+                format!("header field {} is {got:?}, expected {want:?}", j + 1),
+            ));
+        }
+        let mut data = Dataset::new(d);
+        let mut state = vec![0.0; d];
+        let mut next = vec![0.0; d];
+        for (ln, line) in lines {
+            let line_no = ln + 1;
+            if line.trim().is_empty() {
+                continue;
+            }
+            let fields: Vec<&str> = line.split(',').map(str::trim).collect();
+            if fields.len() != expected.len() {
+                return Err(err(
+                    line_no,
+                    format!("{} fields, expected {}", fields.len(), expected.len()),
+                ));
+            }
+            let field_err = |j: usize, what: &str| {
+                err(
+                    line_no,
+                    format!(
+                        "field {} ({}): {what}, got {:?}",
+                        j + 1,
+                        expected[j],
+                        fields[j]
+                    ),
+                )
+            };
+            let int = |j: usize| {
+                fields[j]
+                    .parse::<usize>()
+                    .map_err(|_| field_err(j, "expected a non-negative integer"))
+            };
+            let num = |j: usize| match fields[j].parse::<Scalar>() {
+                Ok(v) if v.is_finite() => Ok(v),
+                Ok(_) => Err(field_err(j, "expected a finite number")),
+                Err(_) => Err(field_err(j, "expected a number")),
+            };
+            let episode = int(0)?;
+            let t = int(1)?;
+            for (k, s) in state.iter_mut().enumerate() {
+                *s = num(2 + k)?;
+            }
+            let action = int(2 + d)?;
+            if let Some(n) = n_actions
+                && action >= n
+            {
+                return Err(field_err(2 + d, &format!("action out of range 0..{n}")));
+            }
+            let reward = num(3 + d)?;
+            for (k, s) in next.iter_mut().enumerate() {
+                *s = num(4 + d + k)?;
+            }
+            let done = match fields[4 + 2 * d] {
+                "true" => true,
+                "false" => false,
+                _ => return Err(field_err(4 + 2 * d, "expected true or false")),
+            };
+            data.push(episode, t, &state, action, reward, &next, done);
+        }
+        Ok(data)
+    }
+
+    /// Writes the CSV form to `path` atomically (a temporary file, then a rename).
+    pub fn save_csv(&self, path: &Path) -> Result<()> {
+        write_atomic(path, self.to_csv().as_bytes())
+    }
+
+    /// Reads a CSV file written by [`save_csv`](Self::save_csv) (or by hand).
+    pub fn load_csv(path: &Path, n_actions: Option<usize>) -> Result<Self> {
+        let text = std::fs::read_to_string(path).map_err(|source| Error::Io {
+            path: path.to_path_buf(),
+            source,
+        })?;
+        Self::from_csv(&text, &path.display().to_string(), n_actions)
+    }
+}
+
+/// Writes `bytes` to `path` via a temporary file in the same directory and a rename, so
+/// a reader never sees a partial file and an interrupted write loses nothing.
+pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
+    let io = |source| Error::Io {
+        path: path.to_path_buf(),
+        source,
+    };
+    if let Some(dir) = path.parent()
+        && !dir.as_os_str().is_empty()
+    {
+        std::fs::create_dir_all(dir).map_err(io)?;
+    }
+    let name = path
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    let tmp = path.with_file_name(format!(".{name}.tmp{}", std::process::id()));
+    std::fs::write(&tmp, bytes).map_err(io)?;
+    std::fs::rename(&tmp, path).map_err(io)
+}
+
+/// Records `episodes` episodes of `policy` on `env` (SPEC 5): episode `i` draws from the
+/// stream `(seed, "<label>/<i>")`; results do not depend on the thread count.
+pub fn collect(
+    env: &dyn Environment,
+    policy: &dyn Policy,
+    episodes: usize,
+    seed: u64,
+    label: &str,
+) -> Result<Dataset> {
+    let outcomes = run_episodes(
+        env,
+        policy,
+        Starts::Reset(episodes),
+        0.99,
+        seed,
+        label,
+        true,
+    )?;
+    Ok(from_outcomes(env.state_dim(), &outcomes))
+}
+
+fn from_outcomes(d: usize, outcomes: &[EpisodeOutcome]) -> Dataset {
+    let mut data = Dataset::new(d);
+    for (e, o) in outcomes.iter().enumerate() {
+        for (t, s) in o.trajectory.iter().enumerate() {
+            data.push(e, t, &s.state, s.action, s.reward, &s.next_state, s.done);
+        }
+    }
+    data
+}
+
+/// Trajectories of a few episodes (states over time, the first state included), for the
+/// paper's Figures 2-3.
+pub fn trajectories(
+    env: &dyn Environment,
+    policy: &dyn Policy,
+    episodes: usize,
+    seed: u64,
+    label: &str,
+) -> Result<Vec<Vec<Vec<Scalar>>>> {
+    let outcomes = run_episodes(
+        env,
+        policy,
+        Starts::Reset(episodes),
+        0.99,
+        seed,
+        label,
+        true,
+    )?;
+    Ok(outcomes
+        .into_iter()
+        .map(|o| {
+            let mut states: Vec<Vec<Scalar>> = Vec::with_capacity(o.trajectory.len() + 1);
+            if let Some(first) = o.trajectory.first() {
+                states.push(first.state.clone());
+            }
+            states.extend(o.trajectory.into_iter().map(|s| s.next_state));
+            states
+        })
+        .collect())
+}

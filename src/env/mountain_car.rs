@@ -1,0 +1,99 @@
+//! Mountain Car (SPEC 2.2): Gymnasium's `MountainCar-v0` dynamics exactly, with a
+//! 300-step horizon and the time step in the state.
+
+use rand::RngExt;
+
+use super::{EnvId, Environment};
+use crate::Scalar;
+use crate::seed::Rng;
+
+/// Engine force per unit of action.
+pub const FORCE: Scalar = 0.001;
+/// Gravity.
+pub const GRAVITY: Scalar = 0.0025;
+/// Leftmost position.
+pub const MIN_POSITION: Scalar = -1.2;
+/// Rightmost position.
+pub const MAX_POSITION: Scalar = 0.6;
+/// Speed limit.
+pub const MAX_SPEED: Scalar = 0.07;
+/// Goal position.
+pub const GOAL_POSITION: Scalar = 0.5;
+/// Goal velocity (reached when at least this).
+pub const GOAL_VELOCITY: Scalar = 0.0;
+
+const LOWER: [Scalar; 3] = [MIN_POSITION, -MAX_SPEED, 0.0];
+const UPPER: [Scalar; 3] = [MAX_POSITION, MAX_SPEED, 300.0];
+
+/// Mountain Car: state `(position, velocity, t)`, 3 actions (push left, none, right).
+#[derive(Debug, Default, Clone, Copy)]
+pub struct MountainCar;
+
+impl MountainCar {
+    /// The environment (it has no parameters).
+    pub const fn new() -> Self {
+        MountainCar
+    }
+
+    /// Gymnasium's physics step on `(position, velocity)`, in its operation order.
+    pub fn physics(position: Scalar, velocity: Scalar, action: usize) -> (Scalar, Scalar) {
+        // Gymnasium: `velocity += (action - 1) * force + cos(3 * position) * (-gravity)`,
+        // i.e. the two terms are summed first (floating-point association matters).
+        let mut v =
+            velocity + ((action as Scalar - 1.0) * FORCE + (3.0 * position).cos() * (-GRAVITY));
+        v = v.clamp(-MAX_SPEED, MAX_SPEED);
+        let mut p = position + v;
+        p = p.clamp(MIN_POSITION, MAX_POSITION);
+        if p == MIN_POSITION && v < 0.0 {
+            v = 0.0;
+        }
+        (p, v)
+    }
+
+    /// Gymnasium's termination: the car at the goal position with non-negative velocity.
+    pub fn at_goal(position: Scalar, velocity: Scalar) -> bool {
+        position >= GOAL_POSITION && velocity >= GOAL_VELOCITY
+    }
+}
+
+impl Environment for MountainCar {
+    fn id(&self) -> EnvId {
+        EnvId::MountainCar
+    }
+    fn state_dim(&self) -> usize {
+        3
+    }
+    fn n_actions(&self) -> usize {
+        3
+    }
+    fn lower(&self) -> &[Scalar] {
+        &LOWER
+    }
+    fn upper(&self) -> &[Scalar] {
+        &UPPER
+    }
+    fn horizon(&self) -> usize {
+        300
+    }
+    fn time_feature(&self) -> usize {
+        2
+    }
+
+    fn reset(&self, rng: &mut Rng, out: &mut [Scalar]) {
+        out[0] = rng.random_range(-0.6..-0.4);
+        out[1] = 0.0;
+        out[2] = 0.0;
+    }
+
+    fn step(&self, s: &[Scalar], action: usize, next: &mut [Scalar]) -> (Scalar, bool) {
+        let (p, v) = Self::physics(s[0], s[1], action);
+        next[0] = p;
+        next[1] = v;
+        next[2] = s[2] + 1.0;
+        (-1.0, self.is_terminal(next))
+    }
+
+    fn is_terminal(&self, s: &[Scalar]) -> bool {
+        Self::at_goal(s[0], s[1]) || s[2] >= self.horizon() as Scalar
+    }
+}

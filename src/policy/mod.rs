@@ -1,0 +1,191 @@
+//! Policies and everything that runs them on the true environment: batched lockstep
+//! rollouts, Monte Carlo values from reset, ground-truth returns from any (state,
+//! action), and the DQN training that produces the paper's policies.
+//!
+//! A [`Policy`] acts on a batch of raw (unscaled) states at once; stochastic policies
+//! draw from a random stream the caller gives each episode, so results depend only on
+//! seeds, never on batching or thread count.
+
+use faer::MatRef;
+use rand::RngExt;
+use serde::{Deserialize, Serialize};
+
+use crate::nn::{FeatureScaler, Network, Predictor};
+use crate::seed::Rng;
+use crate::{Error, Result, Scalar};
+
+pub mod dqn;
+pub mod fixtures;
+pub mod roles;
+pub mod rollout;
+
+/// Reusable buffers for a policy's forward passes.
+#[derive(Debug, Default)]
+pub struct PolicyScratch {
+    predictor: Predictor,
+    scaled: Vec<Scalar>,
+}
+
+/// Chooses actions for states.
+pub trait Policy: Send + Sync + std::fmt::Debug {
+    /// Number of actions it chooses among.
+    fn n_actions(&self) -> usize;
+
+    /// Writes an action for each row of `states` into `out`; stochastic choices for row
+    /// `i` draw from `rngs[i]` (one stream per episode).
+    fn act(
+        &self,
+        states: MatRef<'_, Scalar>,
+        rngs: &mut [Rng],
+        scratch: &mut PolicyScratch,
+        out: &mut [usize],
+    );
+
+    /// Whether the policy never draws random numbers.
+    fn is_deterministic(&self) -> bool;
+}
+
+/// The uniformly random policy.
+#[derive(Clone, Copy, Debug)]
+pub struct UniformRandom {
+    /// Number of actions.
+    pub n_actions: usize,
+}
+
+impl Policy for UniformRandom {
+    fn n_actions(&self) -> usize {
+        self.n_actions
+    }
+    fn act(
+        &self,
+        states: MatRef<'_, Scalar>,
+        rngs: &mut [Rng],
+        _: &mut PolicyScratch,
+        out: &mut [usize],
+    ) {
+        for (o, rng) in out.iter_mut().zip(rngs.iter_mut()).take(states.nrows()) {
+            *o = rng.random_range(0..self.n_actions);
+        }
+    }
+    fn is_deterministic(&self) -> bool {
+        false
+    }
+}
+
+/// A DQN Q-network acting greedily, mixed with a uniformly random action with
+/// probability `epsilon` (SPEC 4: 0 for evaluation policies, 0.25 for behavior ones).
+///
+/// Ties in the greedy choice go to the lowest action index.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct QPolicy {
+    /// The Q-network (inputs are scaled states).
+    pub net: Network,
+    /// The input scaling of the environment the network was trained on.
+    pub scaler: FeatureScaler,
+    /// Probability of a uniformly random action instead of the greedy one.
+    pub epsilon: Scalar,
+}
+
+impl QPolicy {
+    /// A policy from a network, validating widths and `epsilon`.
+    pub fn new(net: Network, scaler: FeatureScaler, epsilon: Scalar) -> Result<Self> {
+        if net.inputs() != scaler.dim() {
+            return Err(Error::shape(
+                "policy network input",
+                format!("{} state features", scaler.dim()),
+                net.inputs(),
+            ));
+        }
+        if !(0.0..=1.0).contains(&epsilon) {
+            return Err(Error::config(
+                "epsilon",
+                format!("must lie in [0, 1], got {epsilon}"),
+            ));
+        }
+        Ok(QPolicy {
+            net,
+            scaler,
+            epsilon,
+        })
+    }
+
+    /// The same network with another `epsilon`.
+    pub fn with_epsilon(&self, epsilon: Scalar) -> Result<Self> {
+        QPolicy::new(self.net.clone(), self.scaler.clone(), epsilon)
+    }
+
+    /// Greedy actions for every row of `states` (raw states).
+    pub fn greedy(
+        &self,
+        states: MatRef<'_, Scalar>,
+        scratch: &mut PolicyScratch,
+        out: &mut [usize],
+    ) {
+        greedy_actions(&self.net, &self.scaler, states, scratch, out);
+    }
+}
+
+/// Greedy actions of a Q-network for every row of raw `states`: scale, forward, argmax
+/// (ties to the lowest index).
+///
+/// # Panics
+/// If the network's input width is not the states' width (callers construct both from
+/// one environment).
+pub(crate) fn greedy_actions(
+    net: &Network,
+    scaler: &FeatureScaler,
+    states: MatRef<'_, Scalar>,
+    scratch: &mut PolicyScratch,
+    out: &mut [usize],
+) {
+    let (rows, d) = (states.nrows(), states.ncols());
+    scratch.scaled.resize(rows * d, 0.0);
+    for j in 0..d {
+        for i in 0..rows {
+            scratch.scaled[j * rows + i] = scaler.scale(j, states[(i, j)]);
+        }
+    }
+    let x = MatRef::from_column_major_slice(&scratch.scaled, rows, d);
+    let q = scratch
+        .predictor
+        .predict(net, x)
+        .expect("policy network width matches the environment's states");
+    for (i, o) in out.iter_mut().enumerate().take(rows) {
+        let mut best = 0;
+        for a in 1..q.ncols() {
+            if q[(i, a)] > q[(i, best)] {
+                best = a;
+            }
+        }
+        *o = best;
+    }
+}
+
+impl Policy for QPolicy {
+    fn n_actions(&self) -> usize {
+        self.net.outputs()
+    }
+
+    fn act(
+        &self,
+        states: MatRef<'_, Scalar>,
+        rngs: &mut [Rng],
+        scratch: &mut PolicyScratch,
+        out: &mut [usize],
+    ) {
+        self.greedy(states, scratch, out);
+        if self.epsilon > 0.0 {
+            let n = self.n_actions();
+            for (o, rng) in out.iter_mut().zip(rngs.iter_mut()).take(states.nrows()) {
+                // One uniform draw per decision, then an action only when it explores.
+                if rng.random::<Scalar>() < self.epsilon {
+                    *o = rng.random_range(0..n);
+                }
+            }
+        }
+    }
+
+    fn is_deterministic(&self) -> bool {
+        self.epsilon == 0.0
+    }
+}
