@@ -11,6 +11,7 @@
 //! - [`env`]: 2DWorld and Mountain Car (SPEC 2).
 //! - [`policy`]: policies, lockstep rollouts, Monte Carlo values, DQN training.
 //! - [`data`]: logged data sets, their on-disk format and summaries.
+//! - [`ope`]: the estimators (FQE so far) as seeded ensembles.
 //! - [`combine`]: the SSW and SSWPR combiners, on plain matrices of ensemble predictions
 //!   (independent of [`nn`]: it works on any estimator's outputs).
 //!
@@ -22,6 +23,7 @@ pub mod data;
 pub mod env;
 pub mod error;
 pub mod nn;
+pub mod ope;
 pub mod policy;
 pub mod seed;
 

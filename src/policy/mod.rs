@@ -24,6 +24,7 @@ pub mod rollout;
 pub struct PolicyScratch {
     predictor: Predictor,
     scaled: Vec<Scalar>,
+    actions: Vec<usize>,
 }
 
 /// Chooses actions for states.
@@ -43,6 +44,15 @@ pub trait Policy: Send + Sync + std::fmt::Debug {
 
     /// Whether the policy never draws random numbers.
     fn is_deterministic(&self) -> bool;
+
+    /// The probability of each action for each row of `states`, written row-major into
+    /// `out` (`rows x n_actions`). FQE's targets take the expectation over these.
+    fn probabilities(
+        &self,
+        states: MatRef<'_, Scalar>,
+        scratch: &mut PolicyScratch,
+        out: &mut [Scalar],
+    );
 }
 
 /// The uniformly random policy.
@@ -69,6 +79,10 @@ impl Policy for UniformRandom {
     }
     fn is_deterministic(&self) -> bool {
         false
+    }
+    fn probabilities(&self, states: MatRef<'_, Scalar>, _: &mut PolicyScratch, out: &mut [Scalar]) {
+        let p = 1.0 / self.n_actions as Scalar;
+        out[..states.nrows() * self.n_actions].fill(p);
     }
 }
 
@@ -187,5 +201,24 @@ impl Policy for QPolicy {
 
     fn is_deterministic(&self) -> bool {
         self.epsilon == 0.0
+    }
+
+    fn probabilities(
+        &self,
+        states: MatRef<'_, Scalar>,
+        scratch: &mut PolicyScratch,
+        out: &mut [Scalar],
+    ) {
+        let (rows, n) = (states.nrows(), self.n_actions());
+        let mut greedy = std::mem::take(&mut scratch.actions);
+        greedy.resize(rows, 0);
+        self.greedy(states, scratch, &mut greedy);
+        let explore = self.epsilon / n as Scalar;
+        for (i, &g) in greedy.iter().enumerate() {
+            let row = &mut out[i * n..(i + 1) * n];
+            row.fill(explore);
+            row[g] += 1.0 - self.epsilon;
+        }
+        scratch.actions = greedy;
     }
 }

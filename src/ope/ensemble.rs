@@ -1,0 +1,93 @@
+//! Seeded ensembles (SPEC 8): N members per method, fitted in parallel, each member's
+//! stream derived from the master seed and its identity, so members (and their
+//! predictions) are byte-identical whatever the thread count.
+
+use faer::{Mat, MatRef};
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+
+use super::fqe::{self, FqeConfig, FqeData, FqeMember};
+use crate::data::Dataset;
+use crate::nn::{FeatureScaler, Predictor};
+use crate::seed::stream;
+use crate::{Error, Result, Scalar};
+
+/// An FQE ensemble for one (behavior data, evaluation policy) pair.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct FqeEnsemble {
+    /// Input scaling of the environment.
+    pub scaler: FeatureScaler,
+    /// The fitted members, in member order.
+    pub members: Vec<FqeMember>,
+}
+
+/// Splits logged data for FQE (SPEC 5): the last `val_episodes` episode ids are the
+/// validation set, the rest the training set.
+pub fn fqe_split(data: &Dataset, val_episodes: usize) -> Result<(Dataset, Dataset)> {
+    let max = data
+        .episode
+        .iter()
+        .copied()
+        .max()
+        .ok_or_else(|| Error::input("FQE data", "is empty"))?;
+    let count = data.episode_count();
+    if val_episodes == 0 || val_episodes >= count {
+        return Err(Error::config(
+            "fqe.val_episodes",
+            format!(
+                "{val_episodes} validation episodes out of {count}: need at least 1 and fewer than all"
+            ),
+        ));
+    }
+    let first_val = max + 1 - val_episodes;
+    Ok((
+        data.episodes_where(|e| e < first_val),
+        data.episodes_where(|e| e >= first_val),
+    ))
+}
+
+impl FqeEnsemble {
+    /// Fits `members` members in parallel; member `k` uses the stream
+    /// `(master, "<identity>/member<k>")`.
+    pub fn fit(
+        train: &FqeData,
+        val: &FqeData,
+        scaler: &FeatureScaler,
+        config: &FqeConfig,
+        members: usize,
+        master: u64,
+        identity: &str,
+    ) -> Result<Self> {
+        if members < 2 {
+            return Err(Error::config(
+                "members",
+                "an ensemble needs at least 2 members",
+            ));
+        }
+        let fitted: Vec<Result<FqeMember>> = (0..members)
+            .into_par_iter()
+            .map(|k| {
+                let id = format!("{identity}/member{k}");
+                let mut rng = stream(master, &id);
+                fqe::fit(train, val, config, &mut rng, &id)
+            })
+            .collect();
+        Ok(FqeEnsemble {
+            scaler: scaler.clone(),
+            members: fitted.into_iter().collect::<Result<_>>()?,
+        })
+    }
+
+    /// Every member's `Q(s_i, a_i)`: a `members x queries` matrix.
+    pub fn predict(&self, states: MatRef<'_, Scalar>, actions: &[usize]) -> Result<Mat<Scalar>> {
+        let mut pred = Predictor::new();
+        let mut out = Mat::zeros(self.members.len(), actions.len());
+        for (k, m) in self.members.iter().enumerate() {
+            let q = m.q(&self.scaler, states, actions, &mut pred)?;
+            for (i, v) in q.into_iter().enumerate() {
+                out[(k, i)] = v;
+            }
+        }
+        Ok(out)
+    }
+}

@@ -1,0 +1,348 @@
+//! Fitted Q evaluation (SPEC 6): a per-action residual Q-network regressed onto
+//! one-step Bellman targets of the evaluation policy, from a frozen copy synced every
+//! 100 steps, with the paper's stopping rule on held-out TD error.
+//!
+//! The target of a transition is `r + gamma (1 - done) sum_a pi(a | s') Q_target(s', a)`:
+//! for a greedy policy that is SPEC 6's `Q_target(s', pi(s'))`; for a stochastic one
+//! (a behavior policy evaluated on its own data) it is the expectation, which is the
+//! Bellman target of that policy.
+
+use faer::{Mat, MatRef};
+use rand::RngExt;
+use serde::{Deserialize, Serialize};
+
+use super::stopping::{Decision, StopReason, StopRule, StoppingRule};
+use crate::data::Dataset;
+use crate::nn::{AdamConfig, FeatureScaler, Loss, NetSpec, Network, Predictor, Trainer};
+use crate::policy::{Policy, PolicyScratch};
+use crate::seed::Rng;
+use crate::{Error, Result, Scalar};
+
+/// FQE's hyperparameters (SPEC 6). `Default` is 2DWorld's (tolerance 0.001).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct FqeConfig {
+    /// Step budget.
+    pub max_steps: usize,
+    /// Minibatch size.
+    pub batch: usize,
+    /// Adam learning rate.
+    pub lr: Scalar,
+    /// Discount.
+    pub gamma: Scalar,
+    /// Steps between syncs of the target copy.
+    pub target_every: usize,
+    /// Steps between validation TD checks.
+    pub check_every: usize,
+    /// Tolerance of the moving-mean rule.
+    pub tol: Scalar,
+    /// Which stopping rule applies.
+    pub rule: StopRule,
+    /// A TD above this multiple of the lowest TD so far counts as divergence.
+    pub diverge_factor: Scalar,
+    /// The lowest TD used in that test (reward units): noise around a near-perfect fit
+    /// is not divergence.
+    pub diverge_floor: Scalar,
+}
+
+impl Default for FqeConfig {
+    fn default() -> Self {
+        FqeConfig {
+            max_steps: 75_000,
+            batch: 32,
+            lr: 1e-3,
+            gamma: 0.99,
+            target_every: 100,
+            check_every: 500,
+            tol: 0.001,
+            rule: StopRule::Paper,
+            diverge_factor: 100.0,
+            diverge_floor: 0.01,
+        }
+    }
+}
+
+impl FqeConfig {
+    /// Validates every field.
+    pub fn check(&self) -> Result<()> {
+        for (name, v) in [
+            ("fqe.max_steps", self.max_steps),
+            ("fqe.batch", self.batch),
+            ("fqe.target_every", self.target_every),
+            ("fqe.check_every", self.check_every),
+        ] {
+            if v == 0 {
+                return Err(Error::config(name, "must be at least 1"));
+            }
+        }
+        if !(self.gamma > 0.0 && self.gamma <= 1.0) {
+            return Err(Error::config("fqe.gamma", "must lie in (0, 1]"));
+        }
+        if !(self.tol.is_finite() && self.tol >= 0.0) {
+            return Err(Error::config("fqe.tol", "must be finite and >= 0"));
+        }
+        if !(self.diverge_floor.is_finite() && self.diverge_floor >= 0.0) {
+            return Err(Error::config(
+                "fqe.diverge_floor",
+                "must be finite and >= 0",
+            ));
+        }
+        if self.diverge_factor.is_nan() || self.diverge_factor <= 1.0 {
+            return Err(Error::config("fqe.diverge_factor", "must exceed 1"));
+        }
+        AdamConfig::with_lr(self.lr).check()
+    }
+}
+
+/// Transitions prepared for FQE: scaled inputs and the policy's next-action
+/// probabilities, computed once.
+#[derive(Clone, Debug)]
+pub struct FqeData {
+    d: usize,
+    n_actions: usize,
+    /// Scaled states, row-major.
+    x: Vec<Scalar>,
+    actions: Vec<usize>,
+    rewards: Vec<Scalar>,
+    /// `1 - done`.
+    live: Vec<Scalar>,
+    /// Scaled next states, row-major.
+    next_x: Vec<Scalar>,
+    /// `pi(a | s')`, row-major `len x n_actions`.
+    next_probs: Vec<Scalar>,
+}
+
+impl FqeData {
+    /// Prepares `data` for evaluating `policy`, scaling states with `scaler`.
+    pub fn new(data: &Dataset, scaler: &FeatureScaler, policy: &dyn Policy) -> Result<Self> {
+        let d = data.state_dim;
+        if scaler.dim() != d {
+            return Err(Error::shape("FQE data states", scaler.dim(), d));
+        }
+        let n_actions = policy.n_actions();
+        if let Some(i) = data.actions.iter().position(|&a| a >= n_actions) {
+            return Err(Error::input(
+                format!("transition {i}"),
+                format!(
+                    "action {} out of range for {n_actions} actions",
+                    data.actions[i]
+                ),
+            ));
+        }
+        let n = data.len();
+        let mut x = vec![0.0; n * d];
+        let mut next_x = vec![0.0; n * d];
+        for i in 0..n {
+            scaler.scale_into(data.state(i), &mut x[i * d..(i + 1) * d]);
+            scaler.scale_into(data.next_state(i), &mut next_x[i * d..(i + 1) * d]);
+        }
+        let mut next_probs = vec![0.0; n * n_actions];
+        let mut scratch = PolicyScratch::default();
+        const BLOCK: usize = 4096;
+        for start in (0..n).step_by(BLOCK) {
+            let len = BLOCK.min(n - start);
+            let states = Mat::from_fn(len, d, |r, c| data.next_state(start + r)[c]);
+            policy.probabilities(
+                states.as_ref(),
+                &mut scratch,
+                &mut next_probs[start * n_actions..(start + len) * n_actions],
+            );
+        }
+        Ok(FqeData {
+            d,
+            n_actions,
+            x,
+            actions: data.actions.clone(),
+            rewards: data.rewards.clone(),
+            live: data
+                .done
+                .iter()
+                .map(|&d| if d { 0.0 } else { 1.0 })
+                .collect(),
+            next_x,
+            next_probs,
+        })
+    }
+
+    /// Number of transitions.
+    pub fn len(&self) -> usize {
+        self.actions.len()
+    }
+
+    /// Whether there are no transitions.
+    pub fn is_empty(&self) -> bool {
+        self.actions.is_empty()
+    }
+
+    fn rows(&self, src: &[Scalar], idx: &[usize], out: &mut Mat<Scalar>) {
+        for (k, &i) in idx.iter().enumerate() {
+            for j in 0..self.d {
+                out[(k, j)] = src[i * self.d + j];
+            }
+        }
+    }
+
+    /// `sum_a pi(a | s'_i) q[(row, a)]`.
+    fn expected(&self, i: usize, q: MatRef<'_, Scalar>, row: usize) -> Scalar {
+        let p = &self.next_probs[i * self.n_actions..(i + 1) * self.n_actions];
+        p.iter().enumerate().map(|(a, &pa)| pa * q[(row, a)]).sum()
+    }
+}
+
+/// A fitted FQE member with its training record.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct FqeMember {
+    /// The kept Q-network (the one at the lowest validation TD).
+    pub net: Network,
+    /// Validation TD error at every check.
+    pub td_curve: Vec<Scalar>,
+    /// Steps trained when it stopped.
+    pub stopped_at: usize,
+    /// Why it stopped.
+    pub reason: StopReason,
+    /// Step of the kept network's check.
+    pub kept_step: usize,
+}
+
+/// Mean `|Q(s, a) - r - gamma (1 - done) E_pi Q(s', .)|` over `data` (online net on
+/// both sides).
+pub fn td_error(
+    net: &Network,
+    data: &FqeData,
+    gamma: Scalar,
+    pred: &mut Predictor,
+) -> Result<Scalar> {
+    let n = data.len();
+    if n == 0 {
+        return Err(Error::input("FQE validation set", "is empty"));
+    }
+    let x = MatRef::from_row_major_slice(&data.x, n, data.d);
+    let q: Vec<Scalar> = {
+        let q = pred.predict(net, x)?;
+        (0..n).map(|i| q[(i, data.actions[i])]).collect()
+    };
+    let x2 = MatRef::from_row_major_slice(&data.next_x, n, data.d);
+    let q2 = pred.predict(net, x2)?;
+    let total: Scalar = (0..n)
+        .map(|i| (q[i] - data.rewards[i] - gamma * data.live[i] * data.expected(i, q2, i)).abs())
+        .sum();
+    Ok(total / n as Scalar)
+}
+
+/// Fits one FQE member on `train`, checking TD on `val`, from the random stream `rng`
+/// (initialization and batch order). `name` labels errors.
+pub fn fit(
+    train: &FqeData,
+    val: &FqeData,
+    config: &FqeConfig,
+    rng: &mut Rng,
+    name: &str,
+) -> Result<FqeMember> {
+    config.check()?;
+    if train.is_empty() {
+        return Err(Error::input(name, "no training transitions"));
+    }
+    let (d, n_act, b) = (train.d, train.n_actions, config.batch);
+    let mut net = Network::init(NetSpec::fqe(d, n_act), rng)?;
+    let mut target = net.clone();
+    let mut trainer = Trainer::new(&net, AdamConfig::with_lr(config.lr))?;
+    let mut pred = Predictor::new();
+    let mut rule = StoppingRule::new(
+        config.rule,
+        config.tol,
+        config.diverge_factor,
+        config.diverge_floor,
+    );
+    let (mut x, mut x2) = (Mat::zeros(b, d), Mat::zeros(b, d));
+    let mut idx = vec![0usize; b];
+    let mut acts = vec![0usize; b];
+    let mut y = vec![0.0; b];
+    let mut best = net.clone();
+    let mut kept_step = 0;
+    let mut reason = StopReason::Capped;
+    let mut step = 0;
+    while step < config.max_steps {
+        for (k, i) in idx.iter_mut().enumerate() {
+            *i = rng.random_range(0..train.len());
+            acts[k] = train.actions[*i];
+        }
+        train.rows(&train.x, &idx, &mut x);
+        train.rows(&train.next_x, &idx, &mut x2);
+        let q2 = pred.predict(&target, x2.as_ref())?;
+        for (k, &i) in idx.iter().enumerate() {
+            y[k] = train.rewards[i] + config.gamma * train.live[i] * train.expected(i, q2, k);
+        }
+        trainer
+            .q_step(&mut net, x.as_ref(), &acts, &y, Loss::Mse)
+            .map_err(|e| Error::NonFinite {
+                context: format!("{name}: {e}"),
+            })?;
+        step += 1;
+        if step % config.target_every == 0 {
+            target.params_mut().copy_from(net.params());
+        }
+        if step % config.check_every == 0 {
+            let td = td_error(&net, val, config.gamma, &mut pred)?;
+            let decision = rule.observe(td);
+            if rule.best_check() == Some(rule.history().len() - 1) {
+                best.params_mut().copy_from(net.params());
+                kept_step = step;
+            }
+            if let Decision::Stop(r) = decision {
+                reason = r;
+                break;
+            }
+        }
+    }
+    if rule.history().is_empty() {
+        // No check ran (budget below one check interval): keep the final net.
+        best = net;
+        kept_step = step;
+    }
+    Ok(FqeMember {
+        net: best,
+        td_curve: rule.history().to_vec(),
+        stopped_at: step,
+        reason,
+        kept_step,
+    })
+}
+
+impl FqeMember {
+    /// `Q(s_i, a_i)` for raw states (`rows x d`) and actions.
+    pub fn q(
+        &self,
+        scaler: &FeatureScaler,
+        states: MatRef<'_, Scalar>,
+        actions: &[usize],
+        pred: &mut Predictor,
+    ) -> Result<Vec<Scalar>> {
+        if actions.len() != states.nrows() {
+            return Err(Error::shape("FQE queries", states.nrows(), actions.len()));
+        }
+        if states.ncols() != scaler.dim() {
+            return Err(Error::shape(
+                "FQE query states",
+                scaler.dim(),
+                states.ncols(),
+            ));
+        }
+        let x = Mat::from_fn(states.nrows(), states.ncols(), |i, j| {
+            scaler.scale(j, states[(i, j)])
+        });
+        let q = pred.predict(&self.net, x.as_ref())?;
+        actions
+            .iter()
+            .enumerate()
+            .map(|(i, &a)| {
+                if a < q.ncols() {
+                    Ok(q[(i, a)])
+                } else {
+                    Err(Error::input(
+                        format!("FQE query {i}"),
+                        format!("action {a} out of range"),
+                    ))
+                }
+            })
+            .collect()
+    }
+}

@@ -1,0 +1,217 @@
+//! FQE (SPEC 6): the stopping rule on constructed TD sequences, closed-form Q on a toy
+//! chain, a behavior policy's value on its own data, and thread-count invariance.
+
+use faer::Mat;
+use rand::SeedableRng;
+use ssw::Scalar;
+use ssw::data::{Dataset, collect};
+use ssw::env::EnvId;
+use ssw::nn::FeatureScaler;
+use ssw::ope::{
+    Decision, FqeConfig, FqeData, FqeEnsemble, StopReason, StopRule, StoppingRule, fqe_split,
+};
+use ssw::policy::fixtures::PolicyFixture;
+use ssw::policy::rollout::mc_value;
+use ssw::policy::{Policy, PolicyScratch, UniformRandom};
+use ssw::seed::Rng;
+
+fn feed(rule: &mut StoppingRule, tds: &[Scalar]) -> Vec<Decision> {
+    tds.iter().map(|&t| rule.observe(t)).collect()
+}
+
+#[test]
+fn stopping_rule_on_constructed_sequences() {
+    use Decision::{Continue as C, Stop};
+    // Moving means of five: m5 = 1.0 (checks 1-5 all 1.0), m6 = 1.0 -> |diff| = 0 < tol:
+    // the rule fires at check 6, the first it may.
+    let mut r = StoppingRule::new(StopRule::Paper, 0.001, 100.0, 0.0);
+    assert_eq!(
+        feed(&mut r, &[1.0; 6]),
+        vec![C, C, C, C, C, Stop(StopReason::Converged)]
+    );
+    // Falling TD: m5 = 3, m6 = 2 (diff 1), m7 = 1 ... never within tol while falling by 1.
+    let mut r = StoppingRule::new(StopRule::Paper, 0.5, 100.0, 0.0);
+    let falling = [5.0, 4.0, 3.0, 2.0, 1.0, 0.0, -1.0];
+    assert!(feed(&mut r, &falling).iter().all(|d| *d == C));
+    // A plateau after the fall: checks 8..12 equal; m12 - m11 = (0.5 - x) / 5 ...
+    let mut r = StoppingRule::new(StopRule::Paper, 0.01, 100.0, 0.0);
+    let seq = [3.0, 2.0, 1.0, 0.9, 0.8, 0.75, 0.74, 0.74, 0.74, 0.74];
+    let d = feed(&mut r, &seq);
+    // m9 = (0.8+0.75+0.74+0.74+0.74)/5 = 0.754, m8 = (0.9+0.8+0.75+0.74+0.74)/5 = 0.786,
+    // m10 = (0.75+0.74*4)/5 = 0.742: |m10 - m9| = 0.012 >= 0.01, so still running at 10.
+    assert!(d.iter().all(|x| *x == C), "{d:?}");
+    assert_eq!(r.observe(0.74), Stop(StopReason::Converged)); // m11 = 0.74, diff 0.002
+    assert_eq!(r.best_check(), Some(6)); // first 0.74 (strictly lower than later ties)
+    // Divergence: non-finite, or above 100x the best so far, stops at once.
+    let mut r = StoppingRule::new(StopRule::Paper, 0.001, 100.0, 0.0);
+    assert_eq!(
+        feed(&mut r, &[1.0, 0.5, 49.0, 50.1]),
+        vec![C, C, C, Stop(StopReason::Diverged)]
+    );
+    let mut r = StoppingRule::new(StopRule::None, 0.001, 100.0, 0.0);
+    assert_eq!(r.observe(Scalar::NAN), Stop(StopReason::Diverged));
+    // The floor: from a best TD of 1e-4, a TD of 0.5 is noise under a 0.01 floor
+    // (limit 100 x 0.01 = 1) but divergence without it (limit 0.01).
+    let mut r = StoppingRule::new(StopRule::None, 0.001, 100.0, 0.01);
+    assert_eq!(
+        feed(&mut r, &[1e-4, 0.5, 1.01]),
+        vec![C, C, Stop(StopReason::Diverged)]
+    );
+    let mut r = StoppingRule::new(StopRule::None, 0.001, 100.0, 0.0);
+    assert_eq!(
+        feed(&mut r, &[1e-4, 0.5]),
+        vec![C, Stop(StopReason::Diverged)]
+    );
+    // Rule `none` never converges.
+    let mut r = StoppingRule::new(StopRule::None, 0.001, 100.0, 0.0);
+    assert!(feed(&mut r, &[1.0; 50]).iter().all(|d| *d == C));
+}
+
+/// A 10-step chain: state t in [0, 10], every action moves to t + 1 with reward -1, the
+/// step into t = 10 is terminal. Q(t, a) = -(1 - gamma^(10 - t)) / (1 - gamma).
+fn chain(episodes: usize) -> Dataset {
+    let mut d = Dataset::new(1);
+    for e in 0..episodes {
+        for t in 0..10 {
+            let a = (e + t) % 2;
+            d.push(e, t, &[t as Scalar], a, -1.0, &[(t + 1) as Scalar], t == 9);
+        }
+    }
+    d
+}
+
+#[test]
+fn fqe_recovers_closed_form_q_on_a_chain() {
+    let scaler = FeatureScaler::new(vec![0.0], vec![10.0]).unwrap();
+    let policy = UniformRandom { n_actions: 2 };
+    let data = chain(40);
+    let (train, val) = fqe_split(&data, 5).unwrap();
+    let (train, val) = (
+        FqeData::new(&train, &scaler, &policy).unwrap(),
+        FqeData::new(&val, &scaler, &policy).unwrap(),
+    );
+    let cfg = FqeConfig {
+        max_steps: 8000,
+        rule: StopRule::None,
+        ..FqeConfig::default()
+    };
+    let ens = FqeEnsemble::fit(&train, &val, &scaler, &cfg, 2, 1, "chain").unwrap();
+    let states = Mat::from_fn(20, 1, |i, _| (i / 2) as Scalar);
+    let actions: Vec<usize> = (0..20).map(|i| i % 2).collect();
+    let q = ens.predict(states.as_ref(), &actions).unwrap();
+    let mut worst: Scalar = 0.0;
+    for i in 0..20 {
+        let t = (i / 2) as i32;
+        let truth = -(1.0 - (0.99 as Scalar).powi(10 - t)) / 0.01;
+        for k in 0..2 {
+            worst = worst.max((q[(k, i)] - truth).abs());
+        }
+    }
+    // Measured 4e-4 (8000 steps, 2 members); the bound leaves room for other seeds.
+    eprintln!("chain: max |Q - Q*| = {worst}");
+    assert!(worst < 0.05, "max error {worst}");
+    for m in &ens.members {
+        assert_eq!(m.reason, StopReason::Capped);
+        assert_eq!(m.td_curve.len(), 16);
+    }
+}
+
+fn fixture(env: EnvId, role: &str) -> PolicyFixture {
+    let path = format!(
+        "{}/fixtures/policies/{env}/{role}.json",
+        env!("CARGO_MANIFEST_DIR")
+    );
+    PolicyFixture::load(std::path::Path::new(&path)).unwrap()
+}
+
+/// FQE of the behavior policy b1 on 200 episodes of its own data: the mean over 300
+/// reset states of `V(s0) = sum_a pi(a | s0) Q(s0, a)` against the Monte Carlo value.
+///
+/// Tolerance 2.0: measured error 0.92 (FQE -79.89 vs MC -80.81, `cargo test --test fqe --
+/// --nocapture`). Its sources are FQE's approximation from 180 training episodes (SPEC
+/// 6's prototype saw 0.9 at 75k steps) and the Monte Carlo value's own standard error
+/// of ~0.4 (1000 episodes, return sd ~12). At 15k steps instead of 40k the error was 7.0
+/// (values had not propagated: 150 target syncs leave gamma^150 = 0.22 of the initial
+/// bias), so the bound does catch under-trained FQE.
+#[test]
+fn fqe_recovers_a_behavior_policy_value_on_its_own_data() {
+    let env = EnvId::MountainCar.env();
+    let b1 = fixture(EnvId::MountainCar, "b1");
+    let data = collect(env, &b1.policy, 200, 7, "test/fqe-data").unwrap();
+    let (train, val) = fqe_split(&data, 20).unwrap();
+    let scaler = env.scaler();
+    let (train, val) = (
+        FqeData::new(&train, &scaler, &b1.policy).unwrap(),
+        FqeData::new(&val, &scaler, &b1.policy).unwrap(),
+    );
+    let cfg = FqeConfig {
+        max_steps: 40_000,
+        rule: StopRule::None,
+        ..FqeConfig::default()
+    };
+    let ens = FqeEnsemble::fit(&train, &val, &scaler, &cfg, 2, 3, "b1-own").unwrap();
+    let mut rng = Rng::seed_from_u64(5);
+    let n = 300;
+    let mut starts = Mat::zeros(n * 3, 3);
+    let mut s = [0.0; 3];
+    for i in 0..n {
+        env.reset(&mut rng, &mut s);
+        for a in 0..3 {
+            for j in 0..3 {
+                starts[(3 * i + a, j)] = s[j];
+            }
+        }
+    }
+    let actions: Vec<usize> = (0..3 * n).map(|i| i % 3).collect();
+    let q = ens.predict(starts.as_ref(), &actions).unwrap();
+    let mut probs = vec![0.0; 3 * n * 3];
+    b1.policy
+        .probabilities(starts.as_ref(), &mut PolicyScratch::default(), &mut probs);
+    let mut v_hat = 0.0;
+    for i in 0..n {
+        for a in 0..3 {
+            let row = 3 * i + a;
+            let med = 0.5 * (q[(0, row)] + q[(1, row)]);
+            v_hat += probs[row * 3 + a] * med;
+        }
+    }
+    v_hat /= n as Scalar;
+    let truth = mc_value(env, &b1.policy, 1000, 0.99, 11, "test/fqe-truth").unwrap();
+    eprintln!("b1 own data: FQE {v_hat:.3} vs MC {truth:.3}");
+    assert!((v_hat - truth).abs() < 2.0, "FQE {v_hat} vs MC {truth}");
+}
+
+#[test]
+fn fqe_ensembles_are_identical_for_any_thread_count() {
+    let scaler = FeatureScaler::new(vec![0.0], vec![10.0]).unwrap();
+    let policy = UniformRandom { n_actions: 2 };
+    let (train, val) = fqe_split(&chain(12), 3).unwrap();
+    let (train, val) = (
+        FqeData::new(&train, &scaler, &policy).unwrap(),
+        FqeData::new(&val, &scaler, &policy).unwrap(),
+    );
+    let cfg = FqeConfig {
+        max_steps: 1500,
+        check_every: 100,
+        ..FqeConfig::default()
+    };
+    let fit = || FqeEnsemble::fit(&train, &val, &scaler, &cfg, 3, 2, "threads").unwrap();
+    let pool = |n| {
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(n)
+            .build()
+            .unwrap()
+    };
+    let a = pool(1).install(fit);
+    let b = pool(2).install(fit);
+    assert_eq!(a, b);
+    let states = Mat::from_fn(4, 1, |i, _| i as Scalar);
+    let (pa, pb) = (
+        a.predict(states.as_ref(), &[0, 1, 0, 1]).unwrap(),
+        b.predict(states.as_ref(), &[0, 1, 0, 1]).unwrap(),
+    );
+    assert_eq!(pa, pb);
+    assert_ne!(a.members[0], a.members[1], "members must differ by seed");
+    assert!(FqeEnsemble::fit(&train, &val, &scaler, &cfg, 1, 2, "one").is_err());
+    assert!(fqe_split(&chain(3), 3).is_err());
+}
