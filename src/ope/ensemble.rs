@@ -7,8 +7,11 @@ use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use super::fqe::{self, FqeConfig, FqeData, FqeMember};
+use super::mbe::{self, MbeConfig, MbeMember, ModelRollouts};
 use crate::data::Dataset;
+use crate::env::Environment;
 use crate::nn::{FeatureScaler, Predictor};
+use crate::policy::Policy;
 use crate::seed::stream;
 use crate::{Error, Result, Scalar};
 
@@ -89,5 +92,93 @@ impl FqeEnsemble {
             }
         }
         Ok(out)
+    }
+}
+
+/// A model-based ensemble for one behavior data set, shared by its evaluation policies.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct MbeEnsemble {
+    /// The fitted members, in member order.
+    pub members: Vec<MbeMember>,
+}
+
+/// Member predictions of a model-based ensemble with its clamping diagnostics.
+#[derive(Clone, Debug, PartialEq)]
+pub struct MbePredictions {
+    /// `members x queries` rollout returns.
+    pub q: Mat<Scalar>,
+    /// Per member, the share of its predicted rewards that were clamped.
+    pub clamped_share: Vec<Scalar>,
+}
+
+impl MbeEnsemble {
+    /// Fits `members` members in parallel on `train` (validating on `val`); member `k`
+    /// uses the stream `(master, "<identity>/member<k>")`.
+    pub fn fit(
+        train: &Dataset,
+        val: &Dataset,
+        env: &dyn Environment,
+        config: &MbeConfig,
+        members: usize,
+        master: u64,
+        identity: &str,
+    ) -> Result<Self> {
+        if members < 2 {
+            return Err(Error::config(
+                "members",
+                "an ensemble needs at least 2 members",
+            ));
+        }
+        let fitted: Vec<Result<MbeMember>> = (0..members)
+            .into_par_iter()
+            .map(|k| {
+                let id = format!("{identity}/member{k}");
+                let mut rng = stream(master, &id);
+                mbe::fit(train, val, env, config, &mut rng, &id)
+            })
+            .collect();
+        Ok(MbeEnsemble {
+            members: fitted.into_iter().collect::<Result<_>>()?,
+        })
+    }
+
+    /// Every member's `Q_MB(s_i, a_i)` under `policy` (members in parallel).
+    #[allow(clippy::too_many_arguments)]
+    pub fn predict(
+        &self,
+        env: &dyn Environment,
+        policy: &dyn Policy,
+        states: &[Vec<Scalar>],
+        actions: &[usize],
+        gamma: Scalar,
+        seed: u64,
+        label: &str,
+    ) -> Result<MbePredictions> {
+        let per: Vec<Result<ModelRollouts>> = self
+            .members
+            .par_iter()
+            .enumerate()
+            .map(|(k, m)| {
+                m.q_values(
+                    env,
+                    policy,
+                    states,
+                    actions,
+                    gamma,
+                    seed,
+                    &format!("{label}/member{k}"),
+                )
+            })
+            .collect();
+        let mut q = Mat::zeros(self.members.len(), states.len());
+        let mut clamped_share = Vec::with_capacity(self.members.len());
+        for (k, r) in per.into_iter().enumerate() {
+            let r = r?;
+            for (i, v) in r.q.iter().enumerate() {
+                q[(k, i)] = *v;
+            }
+            clamped_share.push(r.clamped_rewards as Scalar / r.predicted_rewards.max(1) as Scalar);
+        }
+        Ok(MbePredictions { q, clamped_share })
     }
 }

@@ -1,11 +1,13 @@
 //! The two estimators SSW combines, as seeded ensembles: fitted Q evaluation
 //! ([`fqe`], SPEC 6) with its stopping rule ([`stopping`]), and ensembles of them
-//! ([`ensemble`], SPEC 8).
+//! ([`ensemble`], SPEC 8), and model-based evaluation ([`mbe`], SPEC 7).
 
 pub mod ensemble;
 pub mod fqe;
+pub mod mbe;
 pub mod stopping;
 
-pub use ensemble::{FqeEnsemble, fqe_split};
+pub use ensemble::{FqeEnsemble, MbeEnsemble, MbePredictions, fqe_split};
 pub use fqe::{FqeConfig, FqeData, FqeMember};
+pub use mbe::{MbeConfig, MbeMember, mbe_split};
 pub use stopping::{Decision, StopReason, StopRule, StoppingRule};

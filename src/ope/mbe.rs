@@ -1,0 +1,482 @@
+//! Model-based evaluation (SPEC 7): learned reward and transition nets, rolled out
+//! under the evaluation policy.
+//!
+//! Both nets read `(scaled state, one-hot action)` through `3 x 200` ReLU layers. The
+//! reward net predicts `r`; the transition net predicts the change of the physical
+//! features (all but the time step) in scaled units, each divided by its standard
+//! deviation over the training data. (A deviation from SPEC 7, which regresses the raw
+//! scaled changes: those are about 0.01-0.04 on 2DWorld, below the output noise of a
+//! net trained with Adam at lr 5e-4, and the held-out error plateaued at 40% of the
+//! "no change" baseline. Inputs keep SPEC 1's fixed bounds scaling.) The time step advances by exactly
+//! one and termination is the environment's own rule: both are known structure, not
+//! learned. Each net trains with Adam (lr 5e-4, batch 32) for at most 50000 steps,
+//! checks its validation loss every 1000 steps, stops after 7 checks without
+//! improvement and keeps its best weights.
+//!
+//! `Q_MB(s, a)` rolls the model out from `s` with `a`, then the policy, all queries in
+//! one lockstep batch: predicted physical features are clamped to the environment's
+//! bounds and predicted rewards to the range of rewards in the training data, and the
+//! discounted rewards are summed until the predicted state is terminal.
+
+use faer::Mat;
+use rand::RngExt;
+use rand::seq::SliceRandom;
+use serde::{Deserialize, Serialize};
+
+use crate::data::Dataset;
+use crate::env::Environment;
+use crate::nn::{AdamConfig, FeatureScaler, NetSpec, Network, Predictor, Trainer};
+use crate::policy::{Policy, PolicyScratch};
+use crate::seed::{Rng, stream};
+use crate::{Error, Result, Scalar};
+
+/// Model-based hyperparameters (SPEC 7).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct MbeConfig {
+    /// Step budget per net.
+    pub max_steps: usize,
+    /// Minibatch size.
+    pub batch: usize,
+    /// Adam learning rate.
+    pub lr: Scalar,
+    /// Steps between validation checks.
+    pub check_every: usize,
+    /// Checks without improvement before stopping.
+    pub patience: usize,
+    /// Share of episodes held out for validation.
+    pub val_fraction: Scalar,
+}
+
+impl Default for MbeConfig {
+    fn default() -> Self {
+        MbeConfig {
+            max_steps: 50_000,
+            batch: 32,
+            lr: 5e-4,
+            check_every: 1000,
+            patience: 7,
+            val_fraction: 0.1,
+        }
+    }
+}
+
+impl MbeConfig {
+    /// Validates every field.
+    pub fn check(&self) -> Result<()> {
+        for (name, v) in [
+            ("mbe.max_steps", self.max_steps),
+            ("mbe.batch", self.batch),
+            ("mbe.check_every", self.check_every),
+            ("mbe.patience", self.patience),
+        ] {
+            if v == 0 {
+                return Err(Error::config(name, "must be at least 1"));
+            }
+        }
+        if !(self.val_fraction > 0.0 && self.val_fraction < 1.0) {
+            return Err(Error::config("mbe.val_fraction", "must lie in (0, 1)"));
+        }
+        AdamConfig::with_lr(self.lr).check()
+    }
+}
+
+/// Splits logged data for model training (SPEC 5): a `fraction` of the episodes,
+/// chosen by `seed`, is the validation set.
+pub fn mbe_split(data: &Dataset, fraction: Scalar, seed: u64) -> Result<(Dataset, Dataset)> {
+    let mut ids: Vec<usize> = data.episode.clone();
+    ids.dedup();
+    ids.sort_unstable();
+    ids.dedup();
+    let n_val = ((ids.len() as Scalar) * fraction).round() as usize;
+    if n_val == 0 || n_val >= ids.len() {
+        return Err(Error::config(
+            "mbe.val_fraction",
+            format!(
+                "{fraction} of {} episodes leaves no training or no validation episode",
+                ids.len()
+            ),
+        ));
+    }
+    let mut rng = stream(seed, "mbe/split");
+    ids.shuffle(&mut rng);
+    let mut val: Vec<usize> = ids[..n_val].to_vec();
+    val.sort_unstable();
+    let is_val = |e: usize| val.binary_search(&e).is_ok();
+    Ok((
+        data.episodes_where(|e| !is_val(e)),
+        data.episodes_where(is_val),
+    ))
+}
+
+/// Model inputs and targets of a data set.
+struct ModelData {
+    x: Mat<Scalar>,
+    reward: Mat<Scalar>,
+    delta: Mat<Scalar>,
+}
+
+/// Per-feature standard deviation of the scaled changes (floored so constant features
+/// do not divide by zero).
+fn delta_scales(delta: &Mat<Scalar>) -> Vec<Scalar> {
+    let n = delta.nrows().max(2) as Scalar;
+    (0..delta.ncols())
+        .map(|j| {
+            let mean = (0..delta.nrows()).map(|i| delta[(i, j)]).sum::<Scalar>() / n;
+            let var = (0..delta.nrows())
+                .map(|i| (delta[(i, j)] - mean).powi(2))
+                .sum::<Scalar>()
+                / (n - 1.0);
+            var.sqrt().max(1e-6)
+        })
+        .collect()
+}
+
+fn standardize(delta: &mut Mat<Scalar>, scales: &[Scalar]) {
+    for j in 0..delta.ncols() {
+        for i in 0..delta.nrows() {
+            delta[(i, j)] /= scales[j];
+        }
+    }
+}
+
+fn model_data(data: &Dataset, scaler: &FeatureScaler, n_actions: usize, time: usize) -> ModelData {
+    let (n, d) = (data.len(), data.state_dim);
+    let mut z = vec![0.0; d];
+    let mut z2 = vec![0.0; d];
+    let mut x = Mat::zeros(n, d + n_actions);
+    let mut delta = Mat::zeros(n, d - 1);
+    for i in 0..n {
+        scaler.scale_into(data.state(i), &mut z);
+        scaler.scale_into(data.next_state(i), &mut z2);
+        for j in 0..d {
+            x[(i, j)] = z[j];
+        }
+        x[(i, d + data.actions[i])] = 1.0;
+        for (k, j) in (0..d).filter(|&j| j != time).enumerate() {
+            delta[(i, k)] = z2[j] - z[j];
+        }
+    }
+    ModelData {
+        x,
+        reward: Mat::from_fn(n, 1, |i, _| data.rewards[i]),
+        delta,
+    }
+}
+
+/// One fitted net's training record.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct NetRecord {
+    /// Validation MSE at every check.
+    pub val_curve: Vec<Scalar>,
+    /// Steps trained.
+    pub steps: usize,
+    /// The best validation MSE (that of the kept weights).
+    pub best_val: Scalar,
+}
+
+/// A fitted model-based member: reward and transition nets.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct MbeMember {
+    /// Predicts the reward.
+    pub reward_net: Network,
+    /// Predicts the change of the physical features, in scaled units divided by
+    /// `delta_scale`.
+    pub transition_net: Network,
+    /// Standard deviation of each scaled change over the training data.
+    pub delta_scale: Vec<Scalar>,
+    /// Smallest reward in the training data.
+    pub reward_min: Scalar,
+    /// Largest reward in the training data.
+    pub reward_max: Scalar,
+    /// Training record of the reward net.
+    pub reward_record: NetRecord,
+    /// Training record of the transition net.
+    pub transition_record: NetRecord,
+}
+
+/// Fits one net on `(inputs, targets)` pairs with early stopping on the validation pair.
+fn fit_net(
+    spec: NetSpec,
+    (train_x, train_y): (&Mat<Scalar>, &Mat<Scalar>),
+    (val_x, val_y): (&Mat<Scalar>, &Mat<Scalar>),
+    config: &MbeConfig,
+    rng: &mut Rng,
+    name: &str,
+) -> Result<(Network, NetRecord)> {
+    let mut net = Network::init(spec, rng)?;
+    let mut trainer = Trainer::new(&net, AdamConfig::with_lr(config.lr))?;
+    let mut pred = Predictor::new();
+    let (b, n) = (config.batch, train_x.nrows());
+    let (mut x, mut y) = (
+        Mat::zeros(b, train_x.ncols()),
+        Mat::zeros(b, train_y.ncols()),
+    );
+    let mut best = net.clone();
+    let mut best_val = Scalar::INFINITY;
+    let mut since_best = 0;
+    let mut curve = Vec::new();
+    let mut step = 0;
+    while step < config.max_steps {
+        for k in 0..b {
+            let i = rng.random_range(0..n);
+            for j in 0..x.ncols() {
+                x[(k, j)] = train_x[(i, j)];
+            }
+            for j in 0..y.ncols() {
+                y[(k, j)] = train_y[(i, j)];
+            }
+        }
+        trainer
+            .regression_step(&mut net, x.as_ref(), y.as_ref())
+            .map_err(|e| Error::NonFinite {
+                context: format!("{name}: {e}"),
+            })?;
+        step += 1;
+        if step % config.check_every == 0 {
+            let p = pred.predict(&net, val_x.as_ref())?;
+            let mut se = 0.0;
+            for i in 0..val_y.nrows() {
+                for j in 0..val_y.ncols() {
+                    se += (p[(i, j)] - val_y[(i, j)]).powi(2);
+                }
+            }
+            let mse = se / (val_y.nrows() * val_y.ncols()).max(1) as Scalar;
+            curve.push(mse);
+            if mse < best_val {
+                best_val = mse;
+                best.params_mut().copy_from(net.params());
+                since_best = 0;
+            } else {
+                since_best += 1;
+                if since_best >= config.patience {
+                    break;
+                }
+            }
+        }
+    }
+    if curve.is_empty() {
+        best = net;
+    }
+    Ok((
+        best,
+        NetRecord {
+            val_curve: curve,
+            steps: step,
+            best_val,
+        },
+    ))
+}
+
+/// Fits one member on `train`, validating on `val`, from the stream `rng`.
+pub fn fit(
+    train: &Dataset,
+    val: &Dataset,
+    env: &dyn Environment,
+    config: &MbeConfig,
+    rng: &mut Rng,
+    name: &str,
+) -> Result<MbeMember> {
+    config.check()?;
+    if train.is_empty() || val.is_empty() {
+        return Err(Error::input(
+            name,
+            "needs training and validation transitions",
+        ));
+    }
+    if train.state_dim != env.state_dim() {
+        return Err(Error::shape(
+            format!("{name}: data states"),
+            env.state_dim(),
+            train.state_dim,
+        ));
+    }
+    let (d, n_act, time) = (env.state_dim(), env.n_actions(), env.time_feature());
+    let scaler = env.scaler();
+    let mut tr = model_data(train, &scaler, n_act, time);
+    let mut va = model_data(val, &scaler, n_act, time);
+    let delta_scale = delta_scales(&tr.delta);
+    standardize(&mut tr.delta, &delta_scale);
+    standardize(&mut va.delta, &delta_scale);
+    let (reward_net, reward_record) = fit_net(
+        NetSpec::mbe(d + n_act, 1),
+        (&tr.x, &tr.reward),
+        (&va.x, &va.reward),
+        config,
+        rng,
+        &format!("{name}/reward"),
+    )?;
+    let (transition_net, transition_record) = fit_net(
+        NetSpec::mbe(d + n_act, d - 1),
+        (&tr.x, &tr.delta),
+        (&va.x, &va.delta),
+        config,
+        rng,
+        &format!("{name}/transition"),
+    )?;
+    let reward_min = train
+        .rewards
+        .iter()
+        .copied()
+        .fold(Scalar::INFINITY, Scalar::min);
+    let reward_max = train
+        .rewards
+        .iter()
+        .copied()
+        .fold(Scalar::NEG_INFINITY, Scalar::max);
+    Ok(MbeMember {
+        reward_net,
+        transition_net,
+        delta_scale,
+        reward_min,
+        reward_max,
+        reward_record,
+        transition_record,
+    })
+}
+
+/// The result of rolling a member out from a batch of queries.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ModelRollouts {
+    /// `Q_MB(s_i, a_i)` per query.
+    pub q: Vec<Scalar>,
+    /// Predicted rewards that were clamped to the training range.
+    pub clamped_rewards: usize,
+    /// Predicted rewards in all.
+    pub predicted_rewards: usize,
+}
+
+impl MbeMember {
+    /// One model step for a batch: predicted (clamped) rewards and next states.
+    /// Returns how many rewards were clamped.
+    #[allow(clippy::too_many_arguments)]
+    fn step_batch(
+        &self,
+        env: &dyn Environment,
+        scaler: &FeatureScaler,
+        states: &[Vec<Scalar>],
+        actions: &[usize],
+        pred: &mut Predictor,
+        rewards: &mut [Scalar],
+        next: &mut [Vec<Scalar>],
+    ) -> Result<usize> {
+        let (d, n_act, time) = (env.state_dim(), env.n_actions(), env.time_feature());
+        let m = states.len();
+        let mut x = Mat::zeros(m, d + n_act);
+        for (i, s) in states.iter().enumerate() {
+            for j in 0..d {
+                x[(i, j)] = scaler.scale(j, s[j]);
+            }
+            x[(i, d + actions[i])] = 1.0;
+        }
+        let mut clamped = 0;
+        {
+            let r = pred.predict(&self.reward_net, x.as_ref())?;
+            for i in 0..m {
+                let raw = r[(i, 0)];
+                let c = raw.clamp(self.reward_min, self.reward_max);
+                if c != raw {
+                    clamped += 1;
+                }
+                rewards[i] = c;
+            }
+        }
+        let delta = pred.predict(&self.transition_net, x.as_ref())?;
+        let (lo, hi) = (env.lower(), env.upper());
+        for i in 0..m {
+            let mut k = 0;
+            for j in 0..d {
+                next[i][j] = if j == time {
+                    states[i][j] + 1.0
+                } else {
+                    let z = x[(i, j)] + delta[(i, k)] * self.delta_scale[k];
+                    k += 1;
+                    scaler.unscale(j, z).clamp(lo[j], hi[j])
+                };
+            }
+        }
+        Ok(clamped)
+    }
+
+    /// Rolls the model out from every `(states[i], actions[i])` under `policy` (SPEC 7),
+    /// all queries in lockstep. Query `i` draws policy randomness from
+    /// `(seed, "<label>/<i>")`.
+    #[allow(clippy::too_many_arguments)]
+    pub fn q_values(
+        &self,
+        env: &dyn Environment,
+        policy: &dyn Policy,
+        states: &[Vec<Scalar>],
+        actions: &[usize],
+        gamma: Scalar,
+        seed: u64,
+        label: &str,
+    ) -> Result<ModelRollouts> {
+        if states.len() != actions.len() {
+            return Err(Error::shape("model queries", states.len(), actions.len()));
+        }
+        let d = env.state_dim();
+        for (i, (s, &a)) in states.iter().zip(actions).enumerate() {
+            if s.len() != d || a >= env.n_actions() {
+                return Err(Error::input(
+                    format!("model query {i}"),
+                    "state width or action out of range",
+                ));
+            }
+        }
+        let scaler = env.scaler();
+        let mut pred = Predictor::new();
+        let mut scratch = PolicyScratch::default();
+        let mut q = vec![0.0; states.len()];
+        let mut ids: Vec<usize> = (0..states.len())
+            .filter(|&i| !env.is_terminal(&states[i]))
+            .collect();
+        let mut cur: Vec<Vec<Scalar>> = ids.iter().map(|&i| states[i].clone()).collect();
+        let mut act: Vec<usize> = ids.iter().map(|&i| actions[i]).collect();
+        let mut rngs: Vec<Rng> = ids
+            .iter()
+            .map(|&i| stream(seed, &format!("{label}/{i}")))
+            .collect();
+        let mut next: Vec<Vec<Scalar>> = vec![vec![0.0; d]; ids.len()];
+        let mut rewards = vec![0.0; ids.len()];
+        let (mut clamped, mut predicted) = (0, 0);
+        let mut discount = 1.0;
+        while !ids.is_empty() {
+            let m = ids.len();
+            clamped += self.step_batch(
+                env,
+                &scaler,
+                &cur,
+                &act,
+                &mut pred,
+                &mut rewards[..m],
+                &mut next[..m],
+            )?;
+            predicted += m;
+            let mut keep = Vec::with_capacity(m);
+            for r in 0..m {
+                q[ids[r]] += discount * rewards[r];
+                keep.push(!env.is_terminal(&next[r]));
+            }
+            discount *= gamma;
+            let mut k = keep.iter();
+            ids.retain(|_| *k.next().unwrap_or(&false));
+            let mut k = keep.iter();
+            next.retain(|_| *k.next().unwrap_or(&false));
+            let mut k = keep.iter();
+            rngs.retain(|_| *k.next().unwrap_or(&false));
+            std::mem::swap(&mut cur, &mut next);
+            next.truncate(cur.len());
+            if ids.is_empty() {
+                break;
+            }
+            let batch = Mat::from_fn(ids.len(), d, |r, c| cur[r][c]);
+            act.resize(ids.len(), 0);
+            policy.act(batch.as_ref(), &mut rngs, &mut scratch, &mut act);
+        }
+        Ok(ModelRollouts {
+            q,
+            clamped_rewards: clamped,
+            predicted_rewards: predicted,
+        })
+    }
+}

@@ -1,0 +1,143 @@
+//! Model-based evaluation (SPEC 7): held-out one-step accuracy, rollout mechanics and
+//! thread-count invariance.
+
+use ssw::Scalar;
+use ssw::data::collect;
+use ssw::env::EnvId;
+use ssw::ope::{MbeConfig, MbeEnsemble, mbe_split};
+use ssw::policy::fixtures::PolicyFixture;
+
+fn fixture(env: EnvId, role: &str) -> PolicyFixture {
+    let path = format!(
+        "{}/fixtures/policies/{env}/{role}.json",
+        env!("CARGO_MANIFEST_DIR")
+    );
+    PolicyFixture::load(std::path::Path::new(&path)).unwrap()
+}
+
+fn small() -> MbeConfig {
+    MbeConfig {
+        max_steps: 6000,
+        check_every: 500,
+        ..MbeConfig::default()
+    }
+}
+
+/// One-step accuracy on held-out episodes, against the trivial predictors: "no change"
+/// for the transition (whose MSE is the mean squared scaled step) and "the mean reward"
+/// for the reward (whose MSE is the reward variance).
+///
+/// Measured at 6000 steps (`cargo test --test mbe -- --nocapture`): transition MSE
+/// 9.7e-5 against a baseline of 7.7e-4 (0.125x, still falling), reward MSE 0.29 against
+/// 0.97 (0.30x). Bounds: 0.2x and 0.5x. Without standardized targets the transition
+/// error plateaued at 0.4x, which this bound rejects.
+#[test]
+fn one_step_predictions_beat_trivial_baselines_on_held_out_data() {
+    let env = EnvId::TwoDWorld.env();
+    let b2 = fixture(EnvId::TwoDWorld, "b2");
+    let data = collect(env, &b2.policy, 100, 4, "test/mbe-data").unwrap();
+    let (train, val) = mbe_split(&data, 0.1, 4).unwrap();
+    assert_eq!(val.episode_count(), 10);
+    let ens = MbeEnsemble::fit(&train, &val, env, &small(), 2, 1, "mbe-test").unwrap();
+    let scaler = env.scaler();
+    let mut baseline_t = 0.0;
+    for i in 0..val.len() {
+        for j in 0..4 {
+            let dz = scaler.scale(j, val.next_state(i)[j]) - scaler.scale(j, val.state(i)[j]);
+            baseline_t += dz * dz;
+        }
+    }
+    baseline_t /= (val.len() * 4) as Scalar;
+    let mean_r = val.rewards.iter().sum::<Scalar>() / val.len() as Scalar;
+    let baseline_r = val
+        .rewards
+        .iter()
+        .map(|r| (r - mean_r).powi(2))
+        .sum::<Scalar>()
+        / val.len() as Scalar;
+    for m in &ens.members {
+        // The transition record is in standardized units: convert back to scaled ones.
+        let r = m.reward_record.best_val;
+        let t = m.transition_record.best_val * m.delta_scale.iter().map(|s| s * s).sum::<Scalar>()
+            / 4.0;
+        eprintln!(
+            "transition MSE {t:.3e} (baseline {baseline_t:.3e}), reward MSE {r:.4} (baseline {baseline_r:.4})"
+        );
+        assert!(
+            t < 0.2 * baseline_t,
+            "transition {t} vs baseline {baseline_t}"
+        );
+        assert!(r < 0.5 * baseline_r, "reward {r} vs baseline {baseline_r}");
+        assert_eq!((m.reward_min, m.reward_max), (-2.0, 10.0));
+    }
+}
+
+#[test]
+fn rollouts_follow_the_known_structure() {
+    let env = EnvId::MountainCar.env();
+    let b1 = fixture(EnvId::MountainCar, "b1");
+    let e1 = fixture(EnvId::MountainCar, "e1");
+    let data = collect(env, &b1.policy, 30, 2, "test/mbe-mc").unwrap();
+    let (train, val) = mbe_split(&data, 0.2, 2).unwrap();
+    let cfg = MbeConfig {
+        max_steps: 1500,
+        check_every: 500,
+        ..MbeConfig::default()
+    };
+    let ens = MbeEnsemble::fit(&train, &val, env, &cfg, 2, 3, "mbe-mc").unwrap();
+    // From t = 299 exactly one step remains; rewards are clamped to [-1, -1].
+    let states = vec![
+        vec![-0.5, 0.0, 299.0],
+        vec![-0.5, 0.0, 298.0],
+        vec![-0.5, 0.0, 300.0],
+    ];
+    let p = ens
+        .predict(env, &e1.policy, &states, &[0, 2, 1], 0.99, 0, "q")
+        .unwrap();
+    for k in 0..2 {
+        assert_eq!(p.q[(k, 0)], -1.0);
+        assert_eq!(p.q[(k, 1)], -1.0 - 0.99);
+        assert_eq!(p.q[(k, 2)], 0.0, "a terminal start has value 0");
+        assert!((0.0..=1.0).contains(&p.clamped_share[k]));
+    }
+    assert!(
+        ens.predict(env, &e1.policy, &states, &[0, 3, 1], 0.99, 0, "q")
+            .is_err()
+    );
+}
+
+#[test]
+fn mbe_ensembles_are_identical_for_any_thread_count() {
+    let env = EnvId::TwoDWorld.env();
+    let b1 = fixture(EnvId::TwoDWorld, "b1");
+    let e1 = fixture(EnvId::TwoDWorld, "e1");
+    let data = collect(env, &b1.policy, 20, 9, "test/mbe-threads").unwrap();
+    let (train, val) = mbe_split(&data, 0.2, 9).unwrap();
+    let cfg = MbeConfig {
+        max_steps: 400,
+        check_every: 100,
+        ..MbeConfig::default()
+    };
+    let states: Vec<Vec<Scalar>> = (0..40).map(|i| data.state(i * 7).to_vec()).collect();
+    let actions: Vec<usize> = (0..40).map(|i| i % 9).collect();
+    let run = || {
+        let ens = MbeEnsemble::fit(&train, &val, env, &cfg, 3, 5, "mbe-threads").unwrap();
+        let p = ens
+            .predict(env, &b1.policy, &states, &actions, 0.99, 1, "p")
+            .unwrap();
+        let g = ens
+            .predict(env, &e1.policy, &states, &actions, 0.99, 1, "g")
+            .unwrap();
+        (ens, p, g)
+    };
+    let pool = |n| {
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(n)
+            .build()
+            .unwrap()
+    };
+    let a = pool(1).install(run);
+    let b = pool(2).install(run);
+    assert_eq!(a, b);
+    assert!(mbe_split(&data, 0.0, 1).is_err());
+}
