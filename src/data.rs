@@ -206,7 +206,7 @@ impl Dataset {
             _ => return Err(err(1, "empty file: expected a header line".into())),
         };
         let cols: Vec<&str> = header.split(',').map(str::trim).collect();
-        if cols.len() < 7 || (cols.len() - 5) % 2 != 0 {
+        if cols.len() < 7 || !(cols.len() - 5).is_multiple_of(2) {
             return Err(err(
                 1,
                 format!(

@@ -4,7 +4,7 @@
 use std::path::Path;
 
 use ssw::Scalar;
-use ssw::data::{Dataset, collect};
+use ssw::data::{Dataset, collect, trajectories};
 use ssw::env::EnvId;
 use ssw::policy::dqn::{DqnConfig, train};
 use ssw::policy::fixtures::PolicyFixture;
@@ -312,4 +312,23 @@ fn qpolicy_validates_and_explores() {
     d.actions.iter().for_each(|&a| seen[a] = true);
     assert!(seen.iter().all(|&s| s));
     assert_eq!(env.n_actions(), b.n_actions());
+}
+
+/// Figures 2-3's trajectories: x-y paths from reset, one state per step plus the start.
+#[test]
+fn trajectories_follow_the_policy_from_reset() {
+    let env = EnvId::TwoDWorld.env();
+    let e1 = fixture(EnvId::TwoDWorld, "e1");
+    let paths = trajectories(env, &e1.policy, 3, 0, "test/traj").unwrap();
+    assert_eq!(paths.len(), 3);
+    for p in &paths {
+        assert!(
+            p[0][0] <= 5.0 / 6.0 && p[0][1] <= 5.0 / 6.0,
+            "starts in the lower-left cell"
+        );
+        for (t, s) in p.iter().enumerate() {
+            assert_eq!(s[4], t as Scalar);
+        }
+        assert!(env.is_terminal(p.last().unwrap()));
+    }
 }

@@ -56,7 +56,7 @@ impl Ensemble {
                 format!("{members} member(s): a standard deviation needs at least 2"),
             ));
         }
-        if members > 0 && values.len() % members != 0 {
+        if members > 0 && !values.len().is_multiple_of(members) {
             return Err(Error::shape(
                 what,
                 format!("a multiple of {members} values"),

@@ -12,7 +12,7 @@ use crate::data::Dataset;
 use crate::env::Environment;
 use crate::nn::{FeatureScaler, Predictor};
 use crate::policy::Policy;
-use crate::seed::stream;
+use crate::seed::{Rng, stream};
 use crate::{Error, Result, Scalar};
 
 /// An FQE ensemble for one (behavior data, evaluation policy) pair.
@@ -49,6 +49,30 @@ pub fn fqe_split(data: &Dataset, val_episodes: usize) -> Result<(Dataset, Datase
     ))
 }
 
+/// Fits `members` members in parallel; member `k` gets the stream
+/// `(master, "<identity>/member<k>")` and that identity for its errors.
+fn fit_members<M: Send>(
+    members: usize,
+    master: u64,
+    identity: &str,
+    fit: impl Fn(&mut Rng, &str) -> Result<M> + Sync,
+) -> Result<Vec<M>> {
+    if members < 2 {
+        return Err(Error::config(
+            "members",
+            "an ensemble needs at least 2 members",
+        ));
+    }
+    let fitted: Vec<Result<M>> = (0..members)
+        .into_par_iter()
+        .map(|k| {
+            let id = format!("{identity}/member{k}");
+            fit(&mut stream(master, &id), &id)
+        })
+        .collect();
+    fitted.into_iter().collect()
+}
+
 impl FqeEnsemble {
     /// Fits `members` members in parallel; member `k` uses the stream
     /// `(master, "<identity>/member<k>")`.
@@ -61,23 +85,11 @@ impl FqeEnsemble {
         master: u64,
         identity: &str,
     ) -> Result<Self> {
-        if members < 2 {
-            return Err(Error::config(
-                "members",
-                "an ensemble needs at least 2 members",
-            ));
-        }
-        let fitted: Vec<Result<FqeMember>> = (0..members)
-            .into_par_iter()
-            .map(|k| {
-                let id = format!("{identity}/member{k}");
-                let mut rng = stream(master, &id);
-                fqe::fit(train, val, config, &mut rng, &id)
-            })
-            .collect();
         Ok(FqeEnsemble {
             scaler: scaler.clone(),
-            members: fitted.into_iter().collect::<Result<_>>()?,
+            members: fit_members(members, master, identity, |rng, id| {
+                fqe::fit(train, val, config, rng, id)
+            })?,
         })
     }
 
@@ -123,22 +135,10 @@ impl MbeEnsemble {
         master: u64,
         identity: &str,
     ) -> Result<Self> {
-        if members < 2 {
-            return Err(Error::config(
-                "members",
-                "an ensemble needs at least 2 members",
-            ));
-        }
-        let fitted: Vec<Result<MbeMember>> = (0..members)
-            .into_par_iter()
-            .map(|k| {
-                let id = format!("{identity}/member{k}");
-                let mut rng = stream(master, &id);
-                mbe::fit(train, val, env, config, &mut rng, &id)
-            })
-            .collect();
         Ok(MbeEnsemble {
-            members: fitted.into_iter().collect::<Result<_>>()?,
+            members: fit_members(members, master, identity, |rng, id| {
+                mbe::fit(train, val, env, config, rng, id)
+            })?,
         })
     }
 

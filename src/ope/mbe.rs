@@ -26,6 +26,7 @@ use serde::{Deserialize, Serialize};
 use crate::data::Dataset;
 use crate::env::Environment;
 use crate::nn::{AdamConfig, FeatureScaler, NetSpec, Network, Predictor, Trainer};
+use crate::policy::rollout::retain_by;
 use crate::policy::{Policy, PolicyScratch};
 use crate::seed::{Rng, stream};
 use crate::{Error, Result, Scalar};
@@ -458,12 +459,9 @@ impl MbeMember {
                 keep.push(!env.is_terminal(&next[r]));
             }
             discount *= gamma;
-            let mut k = keep.iter();
-            ids.retain(|_| *k.next().unwrap_or(&false));
-            let mut k = keep.iter();
-            next.retain(|_| *k.next().unwrap_or(&false));
-            let mut k = keep.iter();
-            rngs.retain(|_| *k.next().unwrap_or(&false));
+            retain_by(&mut ids, &keep);
+            retain_by(&mut next, &keep);
+            retain_by(&mut rngs, &keep);
             std::mem::swap(&mut cur, &mut next);
             next.truncate(cur.len());
             if ids.is_empty() {

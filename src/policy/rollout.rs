@@ -196,15 +196,19 @@ fn run_chunk(
         }
         first.iter_mut().for_each(|f| *f = None);
         discount *= gamma;
-        let mut k = keep.iter();
-        ids.retain(|_| *k.next().unwrap_or(&false));
-        let mut k = keep.iter();
-        states.retain(|_| *k.next().unwrap_or(&false));
-        let mut k = keep.iter();
-        rngs.retain(|_| *k.next().unwrap_or(&false));
+        retain_by(&mut ids, &keep);
+        retain_by(&mut states, &keep);
+        retain_by(&mut rngs, &keep);
         first.truncate(ids.len());
     }
     outcomes
+}
+
+/// Keeps the elements of `v` whose flag in `keep` is set (order preserved): drops the
+/// finished rows of a lockstep batch.
+pub(crate) fn retain_by<T>(v: &mut Vec<T>, keep: &[bool]) {
+    let mut flags = keep.iter();
+    v.retain(|_| *flags.next().unwrap_or(&false));
 }
 
 /// Monte Carlo value of `policy` from reset: the mean discounted return of `episodes`
