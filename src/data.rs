@@ -19,6 +19,7 @@ use std::collections::BTreeMap;
 use std::fmt::Write as _;
 use std::path::Path;
 
+use crate::artifact::write_atomic;
 use crate::env::Environment;
 use crate::policy::Policy;
 use crate::policy::rollout::{EpisodeOutcome, Starts, run_episodes};
@@ -307,27 +308,6 @@ impl Dataset {
         })?;
         Self::from_csv(&text, &path.display().to_string(), n_actions)
     }
-}
-
-/// Writes `bytes` to `path` via a temporary file in the same directory and a rename, so
-/// a reader never sees a partial file and an interrupted write loses nothing.
-pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
-    let io = |source| Error::Io {
-        path: path.to_path_buf(),
-        source,
-    };
-    if let Some(dir) = path.parent()
-        && !dir.as_os_str().is_empty()
-    {
-        std::fs::create_dir_all(dir).map_err(io)?;
-    }
-    let name = path
-        .file_name()
-        .map(|n| n.to_string_lossy().into_owned())
-        .unwrap_or_default();
-    let tmp = path.with_file_name(format!(".{name}.tmp{}", std::process::id()));
-    std::fs::write(&tmp, bytes).map_err(io)?;
-    std::fs::rename(&tmp, path).map_err(io)
 }
 
 /// Records `episodes` episodes of `policy` on `env` (SPEC 5): episode `i` draws from the

@@ -8,6 +8,7 @@
 //!
 //! Layers, lowest first (a layer never imports a higher one):
 //! - [`nn`]: reverse-mode autodiff on faer matrices, MLPs, initialization, Adam.
+//! - [`artifact`]: atomic writes and JSON documents on disk.
 //! - [`env`]: 2DWorld and Mountain Car (SPEC 2).
 //! - [`policy`]: policies, lockstep rollouts, Monte Carlo values, DQN training.
 //! - [`data`]: logged data sets, their on-disk format and summaries.
@@ -18,6 +19,7 @@
 //! The lean library builds with `default-features = false`; the `cli` feature adds the
 //! command-line tool and `json` the JSON helpers.
 
+pub mod artifact;
 pub mod combine;
 pub mod data;
 pub mod env;

@@ -20,8 +20,9 @@ pub use two_d_world::TwoDWorld;
 
 /// The dynamics, rewards and declared bounds of an episodic environment.
 pub trait Environment: Send + Sync + std::fmt::Debug {
-    /// The environment's identifier.
-    fn id(&self) -> EnvId;
+    /// The environment's name, used in random-stream labels and messages (for the
+    /// paper's environments, [`EnvId::name`]).
+    fn name(&self) -> &str;
     /// Width of a state, the time step included.
     fn state_dim(&self) -> usize;
     /// Number of discrete actions.

@@ -57,8 +57,8 @@ impl MountainCar {
 }
 
 impl Environment for MountainCar {
-    fn id(&self) -> EnvId {
-        EnvId::MountainCar
+    fn name(&self) -> &str {
+        EnvId::MountainCar.name()
     }
     fn state_dim(&self) -> usize {
         3

@@ -83,8 +83,8 @@ fn axis(p: Scalar, v: Scalar, a: i32) -> (Scalar, Scalar) {
 }
 
 impl Environment for TwoDWorld {
-    fn id(&self) -> EnvId {
-        EnvId::TwoDWorld
+    fn name(&self) -> &str {
+        EnvId::TwoDWorld.name()
     }
     fn state_dim(&self) -> usize {
         5

@@ -182,3 +182,30 @@ impl MbeEnsemble {
         Ok(MbePredictions { q, clamped_share })
     }
 }
+
+#[cfg(feature = "json")]
+impl FqeEnsemble {
+    /// Writes the fitted ensemble to `path` (JSON, atomically), so a long run can resume
+    /// without refitting; [`load`](Self::load) restores it bit-exactly.
+    pub fn save(&self, path: &std::path::Path) -> Result<()> {
+        crate::artifact::save_json(path, self)
+    }
+
+    /// Reads an ensemble written by [`save`](Self::save).
+    pub fn load(path: &std::path::Path) -> Result<Self> {
+        crate::artifact::load_json(path)
+    }
+}
+
+#[cfg(feature = "json")]
+impl MbeEnsemble {
+    /// Writes the fitted ensemble to `path` (JSON, atomically); see [`FqeEnsemble::save`].
+    pub fn save(&self, path: &std::path::Path) -> Result<()> {
+        crate::artifact::save_json(path, self)
+    }
+
+    /// Reads an ensemble written by [`save`](Self::save).
+    pub fn load(path: &std::path::Path) -> Result<Self> {
+        crate::artifact::load_json(path)
+    }
+}

@@ -191,7 +191,7 @@ pub fn train(
     progress: &mut dyn FnMut(TrainProgress),
 ) -> Result<Vec<Snapshot>> {
     config.check()?;
-    let id = format!("dqn/{}/seed{seed}", env.id());
+    let id = format!("dqn/{}/seed{seed}", env.name());
     let d = env.state_dim();
     let n_act = env.n_actions();
     let scaler = env.scaler();

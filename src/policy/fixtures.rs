@@ -200,7 +200,7 @@ fn evaluate_snapshot(
     k: usize,
     snap: &Snapshot,
 ) -> Result<Candidate> {
-    let label = format!("policies/{}/eval", env.id());
+    let label = format!("policies/{}/eval", env.name());
     let gamma = config.dqn.gamma;
     let mut out = [0.0; 2];
     let mut hazard = [0.0; 2];
@@ -238,22 +238,13 @@ fn evaluate_snapshot(
 impl PolicyFixture {
     /// Writes the fixture as JSON, atomically.
     pub fn save(&self, path: &std::path::Path) -> Result<()> {
-        let text = serde_json::to_string_pretty(self)
-            .map_err(|e| Error::input("policy fixture", e.to_string()))?;
-        crate::data::write_atomic(path, format!("{text}\n").as_bytes())
+        crate::artifact::save_json(path, self)
     }
 
-    /// Reads a fixture written by [`save`](Self::save); the network is validated.
+    /// Reads a fixture written by [`save`](Self::save); the network is validated against
+    /// its environment.
     pub fn load(path: &std::path::Path) -> Result<Self> {
-        let text = std::fs::read_to_string(path).map_err(|source| Error::Io {
-            path: path.to_path_buf(),
-            source,
-        })?;
-        let fixture: PolicyFixture = serde_json::from_str(&text).map_err(|e| Error::Parse {
-            path: path.display().to_string(),
-            location: format!("line {}, column {}", e.line(), e.column()),
-            reason: e.to_string(),
-        })?;
+        let fixture: PolicyFixture = crate::artifact::load_json(path)?;
         let env = fixture.env.env();
         if fixture.policy.net.inputs() != env.state_dim()
             || fixture.policy.net.outputs() != env.n_actions()
