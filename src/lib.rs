@@ -12,7 +12,8 @@
 //! - [`env`]: 2DWorld and Mountain Car (SPEC 2).
 //! - [`policy`]: policies, lockstep rollouts, Monte Carlo values, DQN training.
 //! - [`data`]: logged data sets, their on-disk format and summaries.
-//! - [`ope`]: the estimators (FQE so far) as seeded ensembles.
+//! - [`ope`]: the estimators, FQE and model-based, as seeded ensembles.
+//! - `experiment` (feature `json`): the paper's protocol per environment.
 //! - [`combine`]: the SSW and SSWPR combiners, on plain matrices of ensemble predictions
 //!   (independent of [`nn`]: it works on any estimator's outputs).
 //!
@@ -24,6 +25,8 @@ pub mod combine;
 pub mod data;
 pub mod env;
 pub mod error;
+#[cfg(feature = "json")]
+pub mod experiment;
 pub mod nn;
 pub mod ope;
 pub mod policy;

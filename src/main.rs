@@ -26,6 +26,8 @@ enum Command {
     TrainPolicies(cli::train_policies::TrainPoliciesArgs),
     /// Log episodes of a policy on the true environment to a CSV file.
     Collect(cli::collect::CollectArgs),
+    /// Fit one environment's FQE and model-based ensembles and report their errors.
+    FitEstimators(cli::fit_estimators::FitEstimatorsArgs),
 }
 
 fn main() -> ExitCode {
@@ -35,6 +37,7 @@ fn main() -> ExitCode {
         Command::Combine(a) => cli::combine::run(a),
         Command::TrainPolicies(a) => cli::train_policies::run(a),
         Command::Collect(a) => cli::collect::run(a),
+        Command::FitEstimators(a) => cli::fit_estimators::run(a),
     };
     match result {
         Ok(code) => code,

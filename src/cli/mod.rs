@@ -3,6 +3,7 @@
 
 pub mod collect;
 pub mod combine;
+pub mod fit_estimators;
 pub mod progress;
 pub mod reproduce;
 pub mod train_policies;

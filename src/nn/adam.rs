@@ -59,6 +59,19 @@ impl AdamConfig {
     }
 }
 
+/// Moments below this magnitude are stored as zero.
+///
+/// Moments of parameters whose gradients stop flowing decay geometrically into the
+/// subnormal range, where x86 arithmetic is about 100x slower: measured on the MBE net,
+/// steps slowed from 0.52 ms to 2.0 ms over 40k steps. Against `eps = 1e-8` in the
+/// denominator such a moment changes an update by at most 1e-22.
+pub const MOMENT_FLUSH: Scalar = 1e-30;
+
+#[inline(always)]
+fn flush(x: Scalar) -> Scalar {
+    if x.abs() < MOMENT_FLUSH { 0.0 } else { x }
+}
+
 /// Adam's state for one set of parameters.
 #[derive(Clone, Debug)]
 pub struct Adam {
@@ -115,8 +128,8 @@ impl Adam {
         // An indexed loop over equal-length slices, which the compiler vectorizes.
         for i in 0..n {
             let gi = g[i];
-            let mi = beta1 * m[i] + (1.0 - beta1) * gi;
-            let vi = beta2 * v[i] + (1.0 - beta2) * gi * gi;
+            let mi = flush(beta1 * m[i] + (1.0 - beta1) * gi);
+            let vi = flush(beta2 * v[i] + (1.0 - beta2) * gi * gi);
             m[i] = mi;
             v[i] = vi;
             p[i] -= lr * (mi * c1) / ((vi * c2).sqrt() + eps);

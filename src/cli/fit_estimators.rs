@@ -1,0 +1,131 @@
+//! `ssw fit-estimators`: one environment's FQE and model-based ensembles, fitted on the
+//! logged data of both behavior policies, with per-pair errors against ground truth.
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::time::Instant;
+
+use clap::{Args, ValueEnum};
+use indicatif::ProgressBar;
+use ssw::Error;
+use ssw::env::EnvId;
+use ssw::experiment::{ExperimentConfig, Preset, Progress as StageProgress, run_env};
+
+use super::progress::Progress;
+
+/// Arguments of `ssw fit-estimators`.
+#[derive(Debug, Args)]
+pub struct FitEstimatorsArgs {
+    /// Environment: 2dworld or mountaincar.
+    #[arg(long, value_parser = |s: &str| EnvId::parse(s).map_err(|e| e.to_string()))]
+    env: EnvId,
+    /// Scale: the paper's protocol, a few-minute smoke run, or seconds.
+    #[arg(long, value_enum, default_value_t = PresetArg::Full)]
+    preset: PresetArg,
+    /// Master seed.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Output directory: fitted ensembles (reused by a rerun with the same
+    /// configuration) and `<env>/estimators.json`.
+    #[arg(long, default_value = "results")]
+    out: PathBuf,
+    /// Directory of the policy fixtures.
+    #[arg(long, default_value = "fixtures/policies")]
+    policies: PathBuf,
+    /// Members per ensemble (default: the preset's).
+    #[arg(long)]
+    members: Option<usize>,
+}
+
+#[derive(Clone, Copy, Debug, ValueEnum)]
+enum PresetArg {
+    Full,
+    Quick,
+    Tiny,
+}
+
+/// Stage lines plus a bar per stage.
+struct Bars<'a> {
+    progress: &'a Progress,
+    bar: std::sync::Mutex<Option<ProgressBar>>,
+}
+
+impl StageProgress for Bars<'_> {
+    fn stage(&self, name: &str, total: usize) {
+        let mut bar = self.bar.lock().unwrap_or_else(|e| e.into_inner());
+        if let Some(b) = bar.take() {
+            b.finish();
+        }
+        self.progress.stage(&format!("stage: {name} ({total})"));
+        *bar = Some(self.progress.bar(total as u64, name));
+    }
+    fn advance(&self) {
+        if let Some(b) = self.bar.lock().unwrap_or_else(|e| e.into_inner()).as_ref() {
+            b.inc(1);
+        }
+    }
+}
+
+/// Fits, evaluates, prints, writes.
+pub fn run(args: FitEstimatorsArgs) -> Result<ExitCode, Error> {
+    let preset = match args.preset {
+        PresetArg::Full => Preset::Full,
+        PresetArg::Quick => Preset::Quick,
+        PresetArg::Tiny => Preset::Tiny,
+    };
+    let mut config = ExperimentConfig::new(preset, args.env);
+    if let Some(m) = args.members {
+        config.members = m;
+    }
+    config.check()?;
+    let progress = Progress::new();
+    let bars = Bars {
+        progress: &progress,
+        bar: std::sync::Mutex::new(None),
+    };
+    let start = Instant::now();
+    let run = run_env(
+        args.env,
+        &config,
+        &args.policies,
+        Some(&args.out),
+        args.seed,
+        &bars,
+    )?;
+    if let Some(b) = bars.bar.lock().unwrap_or_else(|e| e.into_inner()).take() {
+        b.finish();
+    }
+    let wall = start.elapsed().as_secs_f64();
+    println!(
+        "{} ({:?} preset, {} members, seed {})",
+        args.env, preset, config.members, args.seed
+    );
+    println!("pair      MAE: FQE      MB     AVG     SSW   FQE stops (converged/diverged/capped)");
+    for p in &run.pairs {
+        let count = |r| p.fqe_stops.iter().filter(|(s, _)| *s == r).count();
+        println!(
+            "{}/{}  {:>10.3} {:>7.3} {:>7.3} {:>7.3}   {}/{}/{}",
+            p.behavior,
+            p.policy,
+            p.mae.fqe,
+            p.mae.mb,
+            p.mae.avg,
+            p.mae.ssw,
+            count(ssw::ope::StopReason::Converged),
+            count(ssw::ope::StopReason::Diverged),
+            count(ssw::ope::StopReason::Capped)
+        );
+    }
+    for (stage, secs) in &run.timings {
+        println!("time {stage}: {secs:.1} s");
+    }
+    println!(
+        "total {wall:.1} s ({} ensembles reused from {})",
+        run.reused,
+        args.out.display()
+    );
+    let path = args.out.join(args.env.name()).join("estimators.json");
+    ssw::artifact::save_json(&path, &run)?;
+    println!("wrote {}", path.display());
+    Ok(ExitCode::SUCCESS)
+}

@@ -1,0 +1,149 @@
+//! The experiment's configuration (SPEC 11, 12): every number of the protocol is a field.
+
+use serde::{Deserialize, Serialize};
+
+use crate::env::EnvId;
+use crate::ope::{FqeConfig, MbeConfig};
+use crate::{Error, Result, Scalar};
+
+/// Which scale to run at.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Preset {
+    /// The paper's protocol.
+    Full,
+    /// The same pipeline scaled down for a smoke run of a couple of minutes.
+    Quick,
+    /// Seconds: what the tests run.
+    Tiny,
+}
+
+/// Everything one environment's run depends on.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ExperimentConfig {
+    /// The preset these values came from.
+    pub preset: Preset,
+    /// Logged episodes per behavior policy (SPEC 5).
+    pub episodes: usize,
+    /// Trailing episodes held out for FQE's TD checks.
+    pub fqe_val_episodes: usize,
+    /// Members per ensemble (SPEC 8).
+    pub members: usize,
+    /// FQE settings (SPEC 6).
+    pub fqe: FqeConfig,
+    /// Model-based settings (SPEC 7).
+    pub mbe: MbeConfig,
+    /// Episodes of the evaluation policy the tuples are drawn from (SPEC 11).
+    pub tuple_episodes: usize,
+    /// Evaluation tuples per pair.
+    pub tuples: usize,
+    /// Size of SSW's reference set (SPEC 9).
+    pub reference: usize,
+    /// Rollouts averaged for ground truth when the evaluation policy is stochastic.
+    pub truth_repeats: usize,
+    /// SSW's quantile level.
+    pub c: Scalar,
+    /// Discount.
+    pub gamma: Scalar,
+}
+
+impl ExperimentConfig {
+    /// The configuration of `preset` for `env` (FQE's tolerance is per environment).
+    pub fn new(preset: Preset, env: EnvId) -> Self {
+        let tol = match env {
+            EnvId::TwoDWorld => 0.001,
+            EnvId::MountainCar => 0.00025,
+        };
+        let full = ExperimentConfig {
+            preset,
+            episodes: 1000,
+            fqe_val_episodes: 20,
+            members: 5,
+            fqe: FqeConfig {
+                tol,
+                ..FqeConfig::default()
+            },
+            mbe: MbeConfig::default(),
+            tuple_episodes: 100,
+            tuples: 500,
+            reference: 1000,
+            truth_repeats: 100,
+            c: 0.2,
+            gamma: 0.99,
+        };
+        match preset {
+            Preset::Full => full,
+            Preset::Quick => ExperimentConfig {
+                episodes: 200,
+                members: 3,
+                fqe: FqeConfig {
+                    max_steps: 15_000,
+                    ..full.fqe
+                },
+                mbe: MbeConfig {
+                    max_steps: 8000,
+                    ..full.mbe
+                },
+                tuple_episodes: 30,
+                tuples: 200,
+                reference: 300,
+                truth_repeats: 20,
+                ..full
+            },
+            Preset::Tiny => ExperimentConfig {
+                episodes: 30,
+                fqe_val_episodes: 5,
+                members: 2,
+                fqe: FqeConfig {
+                    max_steps: 600,
+                    check_every: 100,
+                    ..full.fqe
+                },
+                mbe: MbeConfig {
+                    max_steps: 300,
+                    check_every: 100,
+                    val_fraction: 0.2,
+                    ..full.mbe
+                },
+                tuple_episodes: 5,
+                tuples: 20,
+                reference: 30,
+                truth_repeats: 3,
+                ..full
+            },
+        }
+    }
+
+    /// Validates every field.
+    pub fn check(&self) -> Result<()> {
+        self.fqe.check()?;
+        self.mbe.check()?;
+        for (name, v) in [
+            ("episodes", self.episodes),
+            ("tuple_episodes", self.tuple_episodes),
+            ("tuples", self.tuples),
+            ("reference", self.reference),
+            ("truth_repeats", self.truth_repeats),
+        ] {
+            if v == 0 {
+                return Err(Error::config(name, "must be at least 1"));
+            }
+        }
+        if self.members < 2 {
+            return Err(Error::config(
+                "members",
+                "an ensemble needs at least 2 members",
+            ));
+        }
+        if self.fqe_val_episodes == 0 || self.fqe_val_episodes >= self.episodes {
+            return Err(Error::config(
+                "fqe_val_episodes",
+                "must be at least 1 and fewer than the episodes",
+            ));
+        }
+        if !(self.c > 0.0 && self.c < 0.5) {
+            return Err(Error::config("c", "must lie in (0, 0.5)"));
+        }
+        Ok(())
+    }
+}

@@ -1,0 +1,9 @@
+//! The paper's experiment (SPEC 11, 12): configuration presets and the per-environment
+//! pipeline from committed policies to per-pair errors. Needs the `json` feature (its
+//! artifacts are JSON documents).
+
+pub mod config;
+pub mod pipeline;
+
+pub use config::{ExperimentConfig, Preset};
+pub use pipeline::{EnvRun, PairErrors, PairResult, Progress, Silent, run_env};

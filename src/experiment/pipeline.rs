@@ -1,0 +1,464 @@
+//! One environment's run of the evaluation protocol (SPEC 11), stage by stage: logged
+//! data, model-based and FQE ensembles, evaluation tuples with ground truth, member
+//! predictions, and per-pair errors of FQE, MB, AVG and SSW.
+//!
+//! Fitted ensembles are written to the output directory under a key hashed from
+//! everything that produced them (configuration, seeds, identities): a rerun reuses an
+//! artifact whose key matches and refits anything whose key does not, so an
+//! interrupted run resumes and a changed configuration never reuses a stale fit.
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use faer::Mat;
+use rand::seq::SliceRandom;
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+
+use super::config::ExperimentConfig;
+use crate::artifact::{load_json, save_json};
+use crate::combine::{Ensemble, MethodPredictions, SswConfig, combine};
+use crate::data::{DataSummary, Dataset, collect};
+use crate::env::EnvId;
+use crate::ope::{FqeData, FqeEnsemble, MbeEnsemble, StopReason, fqe_split, mbe_split};
+use crate::policy::fixtures::PolicyFixture;
+use crate::policy::rollout::ground_truth;
+use crate::seed::stream;
+use crate::{Error, Result, Scalar};
+
+/// The five policies of an environment.
+pub const ROLES: [&str; 5] = ["b1", "b2", "e1", "e2", "e3"];
+
+/// Progress hooks: one stage at a time, `total` units each.
+pub trait Progress: Sync {
+    /// A stage starts.
+    fn stage(&self, name: &str, total: usize);
+    /// One unit of the current stage finished.
+    fn advance(&self);
+}
+
+/// A [`Progress`] that shows nothing.
+#[derive(Debug, Default)]
+pub struct Silent;
+
+impl Progress for Silent {
+    fn stage(&self, _: &str, _: usize) {}
+    fn advance(&self) {}
+}
+
+/// Mean absolute errors of one pair.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct PairErrors {
+    /// FQE ensemble median.
+    pub fqe: Scalar,
+    /// Model-based ensemble median.
+    pub mb: Scalar,
+    /// `(FQE + MB) / 2`.
+    pub avg: Scalar,
+    /// Soft stability weighting.
+    pub ssw: Scalar,
+}
+
+/// Everything computed for one (behavior data, evaluation policy) pair.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct PairResult {
+    /// Behavior role (`b1`, `b2`).
+    pub behavior: String,
+    /// Evaluation role.
+    pub policy: String,
+    /// Evaluation tuples' states.
+    pub states: Vec<Vec<Scalar>>,
+    /// Evaluation tuples' actions.
+    pub actions: Vec<usize>,
+    /// Ground truth per tuple.
+    pub truth: Vec<Scalar>,
+    /// FQE member predictions, `members x tuples`.
+    pub fqe: Vec<Vec<Scalar>>,
+    /// Model-based member predictions, `members x tuples`.
+    pub mb: Vec<Vec<Scalar>>,
+    /// SSW estimate per tuple.
+    pub ssw: Vec<Scalar>,
+    /// Mean absolute errors.
+    pub mae: PairErrors,
+    /// Per FQE member: why and when it stopped.
+    pub fqe_stops: Vec<(StopReason, usize)>,
+    /// Per model-based member: share of predicted rewards clamped on the tuples.
+    pub mb_clamped_share: Vec<Scalar>,
+}
+
+/// One environment's results.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct EnvRun {
+    /// The environment.
+    pub env: EnvId,
+    /// The configuration.
+    pub config: ExperimentConfig,
+    /// The master seed.
+    pub seed: u64,
+    /// Table 4 statistics of each behavior data set.
+    pub data: Vec<(String, DataSummaryRecord)>,
+    /// The eight pairs.
+    pub pairs: Vec<PairResult>,
+    /// Wall time per stage, seconds.
+    pub timings: Vec<(String, Scalar)>,
+    /// How many ensembles were loaded from earlier runs instead of fitted.
+    pub reused: usize,
+}
+
+/// Serializable form of [`DataSummary`].
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct DataSummaryRecord {
+    /// Transitions.
+    pub transitions: usize,
+    /// Episodes.
+    pub episodes: usize,
+    /// Mean steps per episode.
+    pub mean_steps: Scalar,
+    /// Mean undiscounted return per episode.
+    pub mean_return: Scalar,
+    /// `(reward, share)` pairs.
+    pub reward_shares: Vec<(Scalar, Scalar)>,
+}
+
+impl From<DataSummary> for DataSummaryRecord {
+    fn from(s: DataSummary) -> Self {
+        DataSummaryRecord {
+            transitions: s.transitions,
+            episodes: s.episodes,
+            mean_steps: s.mean_steps,
+            mean_return: s.mean_return,
+            reward_shares: s.reward_shares,
+        }
+    }
+}
+
+/// A saved artifact with the key of what produced it.
+#[derive(Serialize, Deserialize)]
+struct Keyed<T> {
+    key: String,
+    value: T,
+}
+
+/// FNV-1a of a JSON rendering: the key of an artifact's inputs.
+fn key_of<T: Serialize>(inputs: &T) -> Result<String> {
+    let text =
+        serde_json::to_string(inputs).map_err(|e| Error::input("artifact key", e.to_string()))?;
+    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    for b in text.as_bytes() {
+        h ^= u64::from(*b);
+        h = h.wrapping_mul(0x0000_0100_0000_01b3);
+    }
+    Ok(format!("{h:016x}"))
+}
+
+/// Loads the artifact at `path` if its key matches, else computes, saves and returns it.
+fn cached<T, F>(
+    path: Option<PathBuf>,
+    key: &str,
+    reused: &std::sync::atomic::AtomicUsize,
+    make: F,
+) -> Result<T>
+where
+    T: Serialize + serde::de::DeserializeOwned,
+    F: FnOnce() -> Result<T>,
+{
+    if let Some(p) = &path
+        && p.exists()
+        && let Ok(k) = load_json::<Keyed<T>>(p)
+        && k.key == key
+    {
+        reused.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+        return Ok(k.value);
+    }
+    let value = make()?;
+    if let Some(p) = &path {
+        let keyed = Keyed {
+            key: key.to_string(),
+            value,
+        };
+        save_json(p, &keyed)?;
+        return Ok(keyed.value);
+    }
+    Ok(value)
+}
+
+/// Draws `n` distinct transitions of `data` (all of them when there are fewer).
+fn draw(data: &Dataset, n: usize, seed: u64, label: &str) -> (Vec<Vec<Scalar>>, Vec<usize>) {
+    let mut idx: Vec<usize> = (0..data.len()).collect();
+    idx.shuffle(&mut stream(seed, label));
+    idx.truncate(n);
+    (
+        idx.iter().map(|&i| data.state(i).to_vec()).collect(),
+        idx.iter().map(|&i| data.actions[i]).collect(),
+    )
+}
+
+fn rows(m: &Mat<Scalar>) -> Vec<Vec<Scalar>> {
+    (0..m.nrows())
+        .map(|k| (0..m.ncols()).map(|i| m[(k, i)]).collect())
+        .collect()
+}
+
+fn mae(est: &[Scalar], truth: &[Scalar]) -> Scalar {
+    est.iter()
+        .zip(truth)
+        .map(|(e, t)| (e - t).abs())
+        .sum::<Scalar>()
+        / truth.len().max(1) as Scalar
+}
+
+fn median_of(m: &Mat<Scalar>, i: usize) -> Scalar {
+    let mut v: Vec<Scalar> = (0..m.nrows()).map(|k| m[(k, i)]).collect();
+    crate::combine::stats::sort(&mut v);
+    crate::combine::stats::median_sorted(&v)
+}
+
+/// Runs the protocol for one environment. Policies are read from
+/// `fixtures/<env>/<role>.json`; fitted ensembles go to `out/<env>/` when `out` is given.
+pub fn run_env(
+    env_id: EnvId,
+    config: &ExperimentConfig,
+    fixtures: &Path,
+    out: Option<&Path>,
+    seed: u64,
+    progress: &dyn Progress,
+) -> Result<EnvRun> {
+    config.check()?;
+    let env = env_id.env();
+    let name = env_id.name();
+    let mut timings = Vec::new();
+    let reused = std::sync::atomic::AtomicUsize::new(0);
+    let art = |file: String| out.map(|o| o.join(name).join(file));
+    let policies: Vec<PolicyFixture> = ROLES
+        .iter()
+        .map(|r| PolicyFixture::load(&fixtures.join(name).join(format!("{r}.json"))))
+        .collect::<Result<_>>()?;
+    let policy = |role: &str| &policies[ROLES.iter().position(|r| *r == role).unwrap_or(0)];
+
+    // Logged data.
+    let t = Instant::now();
+    progress.stage("logged data", 2);
+    let data: Vec<Dataset> = ["b1", "b2"]
+        .iter()
+        .map(|b| {
+            let d = collect(
+                env,
+                &policy(b).policy,
+                config.episodes,
+                seed,
+                &format!("data/{name}/{b}"),
+            );
+            progress.advance();
+            d
+        })
+        .collect::<Result<_>>()?;
+    timings.push(("data".to_string(), t.elapsed().as_secs_f64()));
+
+    // Model-based ensembles, one per data set.
+    let t = Instant::now();
+    progress.stage("model-based fits (data sets)", 2);
+    let mbe: Vec<MbeEnsemble> = ["b1", "b2"]
+        .par_iter()
+        .zip(&data)
+        .map(|(b, d)| {
+            let identity = format!("mbe/{name}/{b}");
+            // The key covers the behavior policy itself: retrained fixtures refit.
+            let key = key_of(&(
+                &identity,
+                seed,
+                config.episodes,
+                &config.mbe,
+                config.members,
+                &policy(b).policy,
+            ))?;
+            let e = cached(art(format!("mbe-{b}.json")), &key, &reused, || {
+                let (train, val) = mbe_split(d, config.mbe.val_fraction, seed)?;
+                MbeEnsemble::fit(
+                    &train,
+                    &val,
+                    env,
+                    &config.mbe,
+                    config.members,
+                    seed,
+                    &identity,
+                )
+            });
+            progress.advance();
+            e
+        })
+        .collect::<Result<_>>()?;
+    timings.push(("model-based fits".to_string(), t.elapsed().as_secs_f64()));
+
+    // FQE ensembles, one per pair.
+    let pairs: Vec<(usize, &str)> = [(0, "b1"), (1, "b2")]
+        .iter()
+        .flat_map(|&(k, b)| [b, "e1", "e2", "e3"].map(|p| (k, p)))
+        .collect();
+    let t = Instant::now();
+    progress.stage("FQE fits (pairs)", pairs.len());
+    let scaler = env.scaler();
+    let splits: Vec<(Dataset, Dataset)> = data
+        .iter()
+        .map(|d| fqe_split(d, config.fqe_val_episodes))
+        .collect::<Result<_>>()?;
+    let fqe: Vec<FqeEnsemble> = pairs
+        .par_iter()
+        .map(|&(k, p)| {
+            let b = ["b1", "b2"][k];
+            let identity = format!("fqe/{name}/{b}/{p}");
+            let key = key_of(&(
+                (&identity, seed, config.episodes, config.fqe_val_episodes),
+                (&config.fqe, config.members),
+                (&policy(b).policy, &policy(p).policy),
+            ))?;
+            let e = cached(art(format!("fqe-{b}-{p}.json")), &key, &reused, || {
+                let pe = &policy(p).policy;
+                let train = FqeData::new(&splits[k].0, &scaler, pe)?;
+                let val = FqeData::new(&splits[k].1, &scaler, pe)?;
+                FqeEnsemble::fit(
+                    &train,
+                    &val,
+                    &scaler,
+                    &config.fqe,
+                    config.members,
+                    seed,
+                    &identity,
+                )
+            });
+            progress.advance();
+            e
+        })
+        .collect::<Result<_>>()?;
+    timings.push(("FQE fits".to_string(), t.elapsed().as_secs_f64()));
+
+    // Evaluation tuples and ground truth, per evaluation policy.
+    let t = Instant::now();
+    progress.stage("tuples and ground truth", ROLES.len());
+    let tuples: Vec<(Vec<Vec<Scalar>>, Vec<usize>, Vec<Scalar>)> = ROLES
+        .par_iter()
+        .map(|&p| {
+            let pe = &policy(p).policy;
+            let d = collect(
+                env,
+                pe,
+                config.tuple_episodes,
+                seed,
+                &format!("tuples/{name}/{p}"),
+            )?;
+            let (s, a) = draw(&d, config.tuples, seed, &format!("tuples/{name}/{p}/draw"));
+            let truth = ground_truth(
+                env,
+                pe,
+                &s,
+                &a,
+                config.gamma,
+                config.truth_repeats,
+                seed,
+                &format!("truth/{name}/{p}"),
+            )?;
+            progress.advance();
+            Ok((s, a, truth))
+        })
+        .collect::<Result<_>>()?;
+    timings.push(("ground truth".to_string(), t.elapsed().as_secs_f64()));
+
+    // Predictions on tuples and reference sets, and the combination.
+    let t = Instant::now();
+    progress.stage("predictions", pairs.len());
+    let references: Vec<(Vec<Vec<Scalar>>, Vec<usize>)> = splits
+        .iter()
+        .enumerate()
+        .map(|(k, (train, _))| {
+            draw(
+                train,
+                config.reference,
+                seed,
+                &format!("reference/{name}/b{}", k + 1),
+            )
+        })
+        .collect();
+    let results: Vec<PairResult> = pairs
+        .par_iter()
+        .zip(&fqe)
+        .map(|(&(k, p), fqe_ens)| {
+            let b = ["b1", "b2"][k];
+            let pe = &policy(p).policy;
+            let (states, actions, truth) = &tuples[ROLES.iter().position(|r| *r == p).unwrap_or(0)];
+            let (ref_s, ref_a) = &references[k];
+            let as_mat = |s: &[Vec<Scalar>]| Mat::from_fn(s.len(), env.state_dim(), |i, j| s[i][j]);
+            let q_fqe = fqe_ens.predict(as_mat(states).as_ref(), actions)?;
+            let r_fqe = fqe_ens.predict(as_mat(ref_s).as_ref(), ref_a)?;
+            let label = format!("mb/{name}/{b}/{p}");
+            let q_mb = mbe[k].predict(env, pe, states, actions, config.gamma, seed, &label)?;
+            let r_mb = mbe[k].predict(
+                env,
+                pe,
+                ref_s,
+                ref_a,
+                config.gamma,
+                seed,
+                &format!("{label}/reference"),
+            )?;
+            let methods = [("fqe", &r_fqe, &q_fqe), ("mb", &r_mb.q, &q_mb.q)]
+                .iter()
+                .map(|(m, r, q)| {
+                    Ok(MethodPredictions {
+                        name: m.to_string(),
+                        reference: Ensemble::from_members_by_tuples(
+                            &format!("{m} reference"),
+                            r.as_ref(),
+                        )?,
+                        query: Ensemble::from_members_by_tuples(&format!("{m} query"), q.as_ref())?,
+                    })
+                })
+                .collect::<Result<Vec<_>>>()?;
+            let ssw = combine(&methods, &SswConfig { c: config.c })?.estimate;
+            let n = truth.len();
+            let fqe_med: Vec<Scalar> = (0..n).map(|i| median_of(&q_fqe, i)).collect();
+            let mb_med: Vec<Scalar> = (0..n).map(|i| median_of(&q_mb.q, i)).collect();
+            let avg: Vec<Scalar> = fqe_med
+                .iter()
+                .zip(&mb_med)
+                .map(|(a, b)| 0.5 * (a + b))
+                .collect();
+            progress.advance();
+            Ok(PairResult {
+                behavior: b.to_string(),
+                policy: p.to_string(),
+                states: states.clone(),
+                actions: actions.clone(),
+                truth: truth.clone(),
+                fqe: rows(&q_fqe),
+                mb: rows(&q_mb.q),
+                mae: PairErrors {
+                    fqe: mae(&fqe_med, truth),
+                    mb: mae(&mb_med, truth),
+                    avg: mae(&avg, truth),
+                    ssw: mae(&ssw, truth),
+                },
+                ssw,
+                fqe_stops: fqe_ens
+                    .members
+                    .iter()
+                    .map(|m| (m.reason, m.stopped_at))
+                    .collect(),
+                mb_clamped_share: q_mb.clamped_share,
+            })
+        })
+        .collect::<Result<_>>()?;
+    timings.push(("predictions".to_string(), t.elapsed().as_secs_f64()));
+
+    Ok(EnvRun {
+        env: env_id,
+        config: config.clone(),
+        seed,
+        data: ["b1", "b2"]
+            .iter()
+            .zip(&data)
+            .map(|(b, d)| (b.to_string(), d.summary().into()))
+            .collect(),
+        pairs: results,
+        timings,
+        reused: reused.load(std::sync::atomic::Ordering::Relaxed),
+    })
+}
