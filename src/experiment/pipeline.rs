@@ -132,6 +132,13 @@ impl From<DataSummary> for DataSummaryRecord {
     }
 }
 
+/// An evaluation policy's tuples and their ground truth.
+struct TupleSet {
+    states: Vec<Vec<Scalar>>,
+    actions: Vec<usize>,
+    truth: Vec<Scalar>,
+}
+
 /// A saved artifact with the key of what produced it.
 #[derive(Serialize, Deserialize)]
 struct Keyed<T> {
@@ -334,7 +341,7 @@ pub fn run_env(
     // Evaluation tuples and ground truth, per evaluation policy.
     let t = Instant::now();
     progress.stage("tuples and ground truth", ROLES.len());
-    let tuples: Vec<(Vec<Vec<Scalar>>, Vec<usize>, Vec<Scalar>)> = ROLES
+    let tuples: Vec<TupleSet> = ROLES
         .par_iter()
         .map(|&p| {
             let pe = &policy(p).policy;
@@ -357,7 +364,11 @@ pub fn run_env(
                 &format!("truth/{name}/{p}"),
             )?;
             progress.advance();
-            Ok((s, a, truth))
+            Ok(TupleSet {
+                states: s,
+                actions: a,
+                truth,
+            })
         })
         .collect::<Result<_>>()?;
     timings.push(("ground truth".to_string(), t.elapsed().as_secs_f64()));
@@ -383,7 +394,8 @@ pub fn run_env(
         .map(|(&(k, p), fqe_ens)| {
             let b = ["b1", "b2"][k];
             let pe = &policy(p).policy;
-            let (states, actions, truth) = &tuples[ROLES.iter().position(|r| *r == p).unwrap_or(0)];
+            let set = &tuples[ROLES.iter().position(|r| *r == p).unwrap_or(0)];
+            let (states, actions, truth) = (&set.states, &set.actions, &set.truth);
             let (ref_s, ref_a) = &references[k];
             let as_mat = |s: &[Vec<Scalar>]| Mat::from_fn(s.len(), env.state_dim(), |i, j| s[i][j]);
             let q_fqe = fqe_ens.predict(as_mat(states).as_ref(), actions)?;
