@@ -18,7 +18,8 @@ struct Args {
 
 #[derive(Debug, Subcommand)]
 enum Command {
-    /// Run the paper's experiment end to end (not yet built: see the README).
+    /// Run the paper's experiment end to end and write the report (SSWPR, ablations and
+    /// figures are not built yet).
     Reproduce(cli::reproduce::ReproduceArgs),
     /// Combine ensemble predictions of two or more methods by soft stability weighting.
     Combine(cli::combine::CombineArgs),

@@ -141,10 +141,3 @@ fn help_shows_the_schema() {
         assert!(text.contains(n), "help lacks {n}");
     }
 }
-
-#[test]
-fn reproduce_says_it_is_not_built_yet() {
-    let out = ssw(&["reproduce"], None);
-    assert!(!out.status.success());
-    assert!(String::from_utf8_lossy(&out.stderr).contains("not yet built"));
-}

@@ -45,9 +45,26 @@ enum PresetArg {
 }
 
 /// Stage lines plus a bar per stage.
-struct Bars<'a> {
+pub struct Bars<'a> {
     progress: &'a Progress,
     bar: std::sync::Mutex<Option<ProgressBar>>,
+}
+
+impl<'a> Bars<'a> {
+    /// Bars drawn through `progress`.
+    pub fn new(progress: &'a Progress) -> Self {
+        Bars {
+            progress,
+            bar: std::sync::Mutex::new(None),
+        }
+    }
+
+    /// Finishes the current stage's bar.
+    pub fn finish(&self) {
+        if let Some(b) = self.bar.lock().unwrap_or_else(|e| e.into_inner()).take() {
+            b.finish();
+        }
+    }
 }
 
 impl StageProgress for Bars<'_> {
@@ -79,10 +96,7 @@ pub fn run(args: FitEstimatorsArgs) -> Result<ExitCode, Error> {
     }
     config.check()?;
     let progress = Progress::new();
-    let bars = Bars {
-        progress: &progress,
-        bar: std::sync::Mutex::new(None),
-    };
+    let bars = Bars::new(&progress);
     let start = Instant::now();
     let run = run_env(
         args.env,
@@ -92,9 +106,7 @@ pub fn run(args: FitEstimatorsArgs) -> Result<ExitCode, Error> {
         args.seed,
         &bars,
     )?;
-    if let Some(b) = bars.bar.lock().unwrap_or_else(|e| e.into_inner()).take() {
-        b.finish();
-    }
+    bars.finish();
     let wall = start.elapsed().as_secs_f64();
     println!(
         "{} ({:?} preset, {} members, seed {})",

@@ -4,6 +4,7 @@
 
 pub mod config;
 pub mod pipeline;
+pub mod report;
 
 pub use config::{ExperimentConfig, Preset};
 pub use pipeline::{EnvRun, PairErrors, PairResult, Progress, Silent, run_env};

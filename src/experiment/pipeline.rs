@@ -78,6 +78,10 @@ pub struct PairResult {
     pub mb: Vec<Vec<Scalar>>,
     /// SSW estimate per tuple.
     pub ssw: Vec<Scalar>,
+    /// FQE's instability `u` per tuple (SPEC 9).
+    pub u_fqe: Vec<Scalar>,
+    /// The model-based method's instability per tuple.
+    pub u_mb: Vec<Scalar>,
     /// Mean absolute errors.
     pub mae: PairErrors,
     /// Per FQE member: why and when it stopped.
@@ -424,7 +428,10 @@ pub fn run_env(
                     })
                 })
                 .collect::<Result<Vec<_>>>()?;
-            let ssw = combine(&methods, &SswConfig { c: config.c })?.estimate;
+            let combined = combine(&methods, &SswConfig { c: config.c })?;
+            let u_fqe = combined.methods[0].instability.clone();
+            let u_mb = combined.methods[1].instability.clone();
+            let ssw = combined.estimate;
             let n = truth.len();
             let fqe_med: Vec<Scalar> = (0..n).map(|i| median_of(&q_fqe, i)).collect();
             let mb_med: Vec<Scalar> = (0..n).map(|i| median_of(&q_mb.q, i)).collect();
@@ -449,6 +456,8 @@ pub fn run_env(
                     ssw: mae(&ssw, truth),
                 },
                 ssw,
+                u_fqe,
+                u_mb,
                 fqe_stops: fqe_ens
                     .members
                     .iter()
