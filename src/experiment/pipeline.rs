@@ -46,6 +46,22 @@ impl Progress for Silent {
     fn advance(&self) {}
 }
 
+/// `v(pi_e)`: the mean over reset states of `sum_a pi_e(a | s0) Q(s0, a)`, true and
+/// estimated.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct PolicyValues {
+    /// From ground-truth Q.
+    pub truth: Scalar,
+    /// From the FQE ensemble median.
+    pub fqe: Scalar,
+    /// From the model-based ensemble median.
+    pub mb: Scalar,
+    /// From `(FQE + MB) / 2`.
+    pub avg: Scalar,
+    /// From SSW.
+    pub ssw: Scalar,
+}
+
 /// Mean absolute errors of one pair.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct PairErrors {
@@ -84,6 +100,8 @@ pub struct PairResult {
     pub u_mb: Vec<Scalar>,
     /// Mean absolute errors.
     pub mae: PairErrors,
+    /// Policy value `v(pi_e)` over the reset states (SPEC 11, beyond the paper).
+    pub values: PolicyValues,
     /// Per FQE member: why and when it stopped.
     pub fqe_stops: Vec<(StopReason, usize)>,
     /// Per model-based member: share of predicted rewards clamped on the tuples.
@@ -134,6 +152,70 @@ impl From<DataSummary> for DataSummaryRecord {
             reward_shares: s.reward_shares,
         }
     }
+}
+
+/// The (reset state, action) queries of a policy value: each state with every action
+/// the policy takes with positive probability, weighted by that probability.
+struct ValueSet {
+    n_states: usize,
+    states: Vec<Vec<Scalar>>,
+    actions: Vec<usize>,
+    weights: Vec<Scalar>,
+    truth: Vec<Scalar>,
+}
+
+fn value_set(
+    env: &dyn crate::env::Environment,
+    policy: &dyn crate::policy::Policy,
+    config: &ExperimentConfig,
+    seed: u64,
+    label: &str,
+) -> Result<ValueSet> {
+    let (d, n_act) = (env.state_dim(), env.n_actions());
+    let n = config.tuples;
+    let mut rng = stream(seed, &format!("{label}/reset"));
+    let starts: Vec<Vec<Scalar>> = (0..n)
+        .map(|_| {
+            let mut s = vec![0.0; d];
+            env.reset(&mut rng, &mut s);
+            s
+        })
+        .collect();
+    let mut probs = vec![0.0; n * n_act];
+    let m = Mat::from_fn(n, d, |i, j| starts[i][j]);
+    policy.probabilities(
+        m.as_ref(),
+        &mut crate::policy::PolicyScratch::default(),
+        &mut probs,
+    );
+    let (mut states, mut actions, mut weights) = (Vec::new(), Vec::new(), Vec::new());
+    for (i, s) in starts.iter().enumerate() {
+        for a in 0..n_act {
+            let w = probs[i * n_act + a];
+            if w > 0.0 {
+                states.push(s.clone());
+                actions.push(a);
+                weights.push(w);
+            }
+        }
+    }
+    let truth = ground_truth(
+        env,
+        policy,
+        &states,
+        &actions,
+        config.gamma,
+        config.truth_repeats,
+        seed,
+        &format!("{label}/truth"),
+    )?;
+    Ok(ValueSet {
+        n_states: n,
+        states,
+        actions,
+        weights,
+        truth,
+    })
 }
 
 /// An evaluation policy's tuples and their ground truth.
@@ -375,6 +457,18 @@ pub fn run_env(
             })
         })
         .collect::<Result<_>>()?;
+    let value_sets: Vec<ValueSet> = ROLES
+        .par_iter()
+        .map(|&p| {
+            value_set(
+                env,
+                &policy(p).policy,
+                config,
+                seed,
+                &format!("values/{name}/{p}"),
+            )
+        })
+        .collect::<Result<_>>()?;
     timings.push(("ground truth".to_string(), t.elapsed().as_secs_f64()));
 
     // Predictions on tuples and reference sets, and the combination.
@@ -432,6 +526,50 @@ pub fn run_env(
             let u_fqe = combined.methods[0].instability.clone();
             let u_mb = combined.methods[1].instability.clone();
             let ssw = combined.estimate;
+            // Policy value over the reset states: every action the policy can take there.
+            let vs = &value_sets[ROLES.iter().position(|r| *r == p).unwrap_or(0)];
+            let v_fqe = fqe_ens.predict(as_mat(&vs.states).as_ref(), &vs.actions)?;
+            let v_mb = mbe[k].predict(
+                env,
+                pe,
+                &vs.states,
+                &vs.actions,
+                config.gamma,
+                seed,
+                &format!("{label}/values"),
+            )?;
+            let v_methods = [("fqe", &r_fqe, &v_fqe), ("mb", &r_mb.q, &v_mb.q)]
+                .iter()
+                .map(|(m, r, q)| {
+                    Ok(MethodPredictions {
+                        name: m.to_string(),
+                        reference: Ensemble::from_members_by_tuples(
+                            &format!("{m} reference"),
+                            r.as_ref(),
+                        )?,
+                        query: Ensemble::from_members_by_tuples(
+                            &format!("{m} values"),
+                            q.as_ref(),
+                        )?,
+                    })
+                })
+                .collect::<Result<Vec<_>>>()?;
+            let v_ssw = combine(&v_methods, &SswConfig { c: config.c })?.estimate;
+            let weigh = |q: &dyn Fn(usize) -> Scalar| -> Scalar {
+                vs.weights
+                    .iter()
+                    .enumerate()
+                    .map(|(i, w)| w * q(i))
+                    .sum::<Scalar>()
+                    / vs.n_states as Scalar
+            };
+            let values = PolicyValues {
+                truth: weigh(&|i| vs.truth[i]),
+                fqe: weigh(&|i| median_of(&v_fqe, i)),
+                mb: weigh(&|i| median_of(&v_mb.q, i)),
+                avg: weigh(&|i| 0.5 * (median_of(&v_fqe, i) + median_of(&v_mb.q, i))),
+                ssw: weigh(&|i| v_ssw[i]),
+            };
             let n = truth.len();
             let fqe_med: Vec<Scalar> = (0..n).map(|i| median_of(&q_fqe, i)).collect();
             let mb_med: Vec<Scalar> = (0..n).map(|i| median_of(&q_mb.q, i)).collect();
@@ -458,6 +596,7 @@ pub fn run_env(
                 ssw,
                 u_fqe,
                 u_mb,
+                values,
                 fqe_stops: fqe_ens
                     .members
                     .iter()

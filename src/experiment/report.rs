@@ -217,6 +217,38 @@ pub fn agreement(p: &PairResult, e: &PairEstimates) -> Agreement {
     }
 }
 
+/// Spearman rank correlation (average ranks for ties); NaN when either side is constant.
+pub fn spearman(a: &[Scalar], b: &[Scalar]) -> Scalar {
+    fn ranks(v: &[Scalar]) -> Vec<Scalar> {
+        let mut idx: Vec<usize> = (0..v.len()).collect();
+        idx.sort_by(|&i, &j| v[i].total_cmp(&v[j]));
+        let mut r = vec![0.0; v.len()];
+        let mut i = 0;
+        while i < idx.len() {
+            let mut j = i;
+            while j + 1 < idx.len() && v[idx[j + 1]] == v[idx[i]] {
+                j += 1;
+            }
+            for &k in &idx[i..=j] {
+                r[k] = (i + j) as Scalar / 2.0 + 1.0;
+            }
+            i = j + 1;
+        }
+        r
+    }
+    let (ra, rb) = (ranks(a), ranks(b));
+    let n = ra.len() as Scalar;
+    let (ma, mb) = (ra.iter().sum::<Scalar>() / n, rb.iter().sum::<Scalar>() / n);
+    let cov: Scalar = ra.iter().zip(&rb).map(|(x, y)| (x - ma) * (y - mb)).sum();
+    let va: Scalar = ra.iter().map(|x| (x - ma).powi(2)).sum();
+    let vb: Scalar = rb.iter().map(|y| (y - mb).powi(2)).sum();
+    if va == 0.0 || vb == 0.0 {
+        Scalar::NAN
+    } else {
+        cov / (va * vb).sqrt()
+    }
+}
+
 fn f(v: Scalar) -> String {
     if v.is_nan() {
         "-".into()
@@ -231,8 +263,8 @@ pub fn markdown(runs: &[EnvRun]) -> String {
     let _ = writeln!(out, "# SSW reproduction report\n");
     let _ = writeln!(
         out,
-        "Not yet in this report: SSWPR, the ablations (c, k, FQE without its stopping rule), the \
-         policy-value table and the figures. Every number below is computed by this run.\n"
+        "Not yet in this report: SSWPR, the ablations (c, k, FQE without its stopping rule) and \
+         the figures. Every number below is computed by this run.\n"
     );
     for run in runs {
         let est: Vec<PairEstimates> = run.pairs.iter().map(estimates).collect();
@@ -310,6 +342,54 @@ pub fn markdown(runs: &[EnvRun]) -> String {
                 f(a.saturated[0][1]),
                 f(a.saturated[1][0]),
                 f(a.saturated[1][1])
+            );
+        }
+        let _ = writeln!(
+            out,
+            "\n### Policy values v(pi_e) over reset states (beyond the paper)\n"
+        );
+        let _ = writeln!(
+            out,
+            "| pair | true | FQE | MB | AVG | SSW |\n|---|---|---|---|---|---|"
+        );
+        for p in &run.pairs {
+            let v = &p.values;
+            let _ = writeln!(
+                out,
+                "| {}/{} | {} | {} | {} | {} | {} |",
+                p.behavior,
+                p.policy,
+                f(v.truth),
+                f(v.fqe),
+                f(v.mb),
+                f(v.avg),
+                f(v.ssw)
+            );
+        }
+        let _ = writeln!(
+            out,
+            "\nRank correlation (Spearman) of each data set's four estimated values with the true ones:\n"
+        );
+        let _ = writeln!(
+            out,
+            "| data | FQE | MB | AVG | SSW |\n|---|---|---|---|---|"
+        );
+        for b in ["b1", "b2"] {
+            let ps: Vec<_> = run.pairs.iter().filter(|p| p.behavior == b).collect();
+            let truth: Vec<Scalar> = ps.iter().map(|p| p.values.truth).collect();
+            let col = |g: &dyn Fn(&super::pipeline::PolicyValues) -> Scalar| {
+                f(spearman(
+                    &ps.iter().map(|p| g(&p.values)).collect::<Vec<_>>(),
+                    &truth,
+                ))
+            };
+            let _ = writeln!(
+                out,
+                "| {b} | {} | {} | {} | {} |",
+                col(&|v| v.fqe),
+                col(&|v| v.mb),
+                col(&|v| v.avg),
+                col(&|v| v.ssw)
             );
         }
         let _ = writeln!(out, "\n### Diagnostics\n");
