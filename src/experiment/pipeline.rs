@@ -286,6 +286,28 @@ fn draw(data: &Dataset, n: usize, seed: u64, label: &str) -> (Vec<Vec<Scalar>>, 
     )
 }
 
+/// SSW of the FQE and model-based member predictions (`members x tuples`) on queries,
+/// with quantiles from the same methods' predictions on the reference set.
+fn ssw_of(
+    ref_fqe: &Mat<Scalar>,
+    q_fqe: &Mat<Scalar>,
+    ref_mb: &Mat<Scalar>,
+    q_mb: &Mat<Scalar>,
+    c: Scalar,
+) -> Result<crate::combine::Combined> {
+    let methods = [("fqe", ref_fqe, q_fqe), ("mb", ref_mb, q_mb)]
+        .iter()
+        .map(|(m, r, q)| {
+            Ok(MethodPredictions {
+                name: m.to_string(),
+                reference: Ensemble::from_members_by_tuples(&format!("{m} reference"), r.as_ref())?,
+                query: Ensemble::from_members_by_tuples(&format!("{m} query"), q.as_ref())?,
+            })
+        })
+        .collect::<Result<Vec<_>>>()?;
+    combine(&methods, &SswConfig { c })
+}
+
 fn rows(m: &Mat<Scalar>) -> Vec<Vec<Scalar>> {
     (0..m.nrows())
         .map(|k| (0..m.ncols()).map(|i| m[(k, i)]).collect())
@@ -509,20 +531,7 @@ pub fn run_env(
                 seed,
                 &format!("{label}/reference"),
             )?;
-            let methods = [("fqe", &r_fqe, &q_fqe), ("mb", &r_mb.q, &q_mb.q)]
-                .iter()
-                .map(|(m, r, q)| {
-                    Ok(MethodPredictions {
-                        name: m.to_string(),
-                        reference: Ensemble::from_members_by_tuples(
-                            &format!("{m} reference"),
-                            r.as_ref(),
-                        )?,
-                        query: Ensemble::from_members_by_tuples(&format!("{m} query"), q.as_ref())?,
-                    })
-                })
-                .collect::<Result<Vec<_>>>()?;
-            let combined = combine(&methods, &SswConfig { c: config.c })?;
+            let combined = ssw_of(&r_fqe, &q_fqe, &r_mb.q, &q_mb.q, config.c)?;
             let u_fqe = combined.methods[0].instability.clone();
             let u_mb = combined.methods[1].instability.clone();
             let ssw = combined.estimate;
@@ -538,23 +547,7 @@ pub fn run_env(
                 seed,
                 &format!("{label}/values"),
             )?;
-            let v_methods = [("fqe", &r_fqe, &v_fqe), ("mb", &r_mb.q, &v_mb.q)]
-                .iter()
-                .map(|(m, r, q)| {
-                    Ok(MethodPredictions {
-                        name: m.to_string(),
-                        reference: Ensemble::from_members_by_tuples(
-                            &format!("{m} reference"),
-                            r.as_ref(),
-                        )?,
-                        query: Ensemble::from_members_by_tuples(
-                            &format!("{m} values"),
-                            q.as_ref(),
-                        )?,
-                    })
-                })
-                .collect::<Result<Vec<_>>>()?;
-            let v_ssw = combine(&v_methods, &SswConfig { c: config.c })?.estimate;
+            let v_ssw = ssw_of(&r_fqe, &v_fqe, &r_mb.q, &v_mb.q, config.c)?.estimate;
             let weigh = |q: &dyn Fn(usize) -> Scalar| -> Scalar {
                 vs.weights
                     .iter()
