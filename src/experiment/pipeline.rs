@@ -314,7 +314,8 @@ fn rows(m: &Mat<Scalar>) -> Vec<Vec<Scalar>> {
         .collect()
 }
 
-fn mae(est: &[Scalar], truth: &[Scalar]) -> Scalar {
+/// Mean absolute error of estimates against ground truth.
+pub(crate) fn mae(est: &[Scalar], truth: &[Scalar]) -> Scalar {
     est.iter()
         .zip(truth)
         .map(|(e, t)| (e - t).abs())
@@ -322,10 +323,19 @@ fn mae(est: &[Scalar], truth: &[Scalar]) -> Scalar {
         / truth.len().max(1) as Scalar
 }
 
-fn median_of(m: &Mat<Scalar>, i: usize) -> Scalar {
-    let mut v: Vec<Scalar> = (0..m.nrows()).map(|k| m[(k, i)]).collect();
-    crate::combine::stats::sort(&mut v);
-    crate::combine::stats::median_sorted(&v)
+/// Per-tuple median of member predictions given as rows (`members x tuples`).
+pub(crate) fn medians(members: &[Vec<Scalar>]) -> Vec<Scalar> {
+    let n = members.first().map_or(0, Vec::len);
+    let mut buf = vec![0.0; members.len()];
+    (0..n)
+        .map(|i| {
+            for (b, m) in buf.iter_mut().zip(members) {
+                *b = m[i];
+            }
+            crate::combine::stats::sort(&mut buf);
+            crate::combine::stats::median_sorted(&buf)
+        })
+        .collect()
 }
 
 /// Runs the protocol for one environment. Policies are read from
@@ -548,6 +558,7 @@ pub fn run_env(
                 &format!("{label}/values"),
             )?;
             let v_ssw = ssw_of(&r_fqe, &v_fqe, &r_mb.q, &v_mb.q, config.c)?.estimate;
+            let (v_fqe_med, v_mb_med) = (medians(&rows(&v_fqe)), medians(&rows(&v_mb.q)));
             let weigh = |q: &dyn Fn(usize) -> Scalar| -> Scalar {
                 vs.weights
                     .iter()
@@ -558,14 +569,13 @@ pub fn run_env(
             };
             let values = PolicyValues {
                 truth: weigh(&|i| vs.truth[i]),
-                fqe: weigh(&|i| median_of(&v_fqe, i)),
-                mb: weigh(&|i| median_of(&v_mb.q, i)),
-                avg: weigh(&|i| 0.5 * (median_of(&v_fqe, i) + median_of(&v_mb.q, i))),
+                fqe: weigh(&|i| v_fqe_med[i]),
+                mb: weigh(&|i| v_mb_med[i]),
+                avg: weigh(&|i| 0.5 * (v_fqe_med[i] + v_mb_med[i])),
                 ssw: weigh(&|i| v_ssw[i]),
             };
-            let n = truth.len();
-            let fqe_med: Vec<Scalar> = (0..n).map(|i| median_of(&q_fqe, i)).collect();
-            let mb_med: Vec<Scalar> = (0..n).map(|i| median_of(&q_mb.q, i)).collect();
+            let (fqe_rows, mb_rows) = (rows(&q_fqe), rows(&q_mb.q));
+            let (fqe_med, mb_med) = (medians(&fqe_rows), medians(&mb_rows));
             let avg: Vec<Scalar> = fqe_med
                 .iter()
                 .zip(&mb_med)
@@ -578,8 +588,8 @@ pub fn run_env(
                 states: states.clone(),
                 actions: actions.clone(),
                 truth: truth.clone(),
-                fqe: rows(&q_fqe),
-                mb: rows(&q_mb.q),
+                fqe: fqe_rows,
+                mb: mb_rows,
                 mae: PairErrors {
                     fqe: mae(&fqe_med, truth),
                     mb: mae(&mb_med, truth),

@@ -7,9 +7,8 @@ use std::fmt::Write as _;
 
 use serde::{Deserialize, Serialize};
 
-use super::pipeline::{EnvRun, PairResult};
+use super::pipeline::{EnvRun, PairResult, mae, medians};
 use crate::Scalar;
-use crate::combine::stats::{median_sorted, sort};
 use crate::ope::StopReason;
 
 /// The estimates compared, in table order.
@@ -28,29 +27,11 @@ pub struct PairEstimates {
     pub mae: Vec<Scalar>,
 }
 
-fn medians(members: &[Vec<Scalar>], n: usize) -> Vec<Scalar> {
-    (0..n)
-        .map(|i| {
-            let mut v: Vec<Scalar> = members.iter().map(|m| m[i]).collect();
-            sort(&mut v);
-            median_sorted(&v)
-        })
-        .collect()
-}
-
-fn mae(est: &[Scalar], truth: &[Scalar]) -> Scalar {
-    est.iter()
-        .zip(truth)
-        .map(|(e, t)| (e - t).abs())
-        .sum::<Scalar>()
-        / truth.len().max(1) as Scalar
-}
-
 /// Every method's estimates for one pair (ORACLE per tuple, PICK per pair).
 pub fn estimates(p: &PairResult) -> PairEstimates {
     let n = p.truth.len();
-    let fqe = medians(&p.fqe, n);
-    let mb = medians(&p.mb, n);
+    let fqe = medians(&p.fqe);
+    let mb = medians(&p.mb);
     let avg: Vec<Scalar> = fqe.iter().zip(&mb).map(|(a, b)| 0.5 * (a + b)).collect();
     let oracle: Vec<Scalar> = (0..n)
         .map(|i| {
