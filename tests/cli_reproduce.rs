@@ -1,39 +1,53 @@
-//! `ssw reproduce` end to end on the tiny preset: report, results and CSV written, the
-//! summary printed, and a rerun reusing every fitted ensemble.
+//! `ssw reproduce` end to end on the tiny preset: report, results, CSV tables and
+//! figures written, the summary printed, a rerun reusing every artifact, and a run
+//! killed midway resuming to the same numbers as an uninterrupted one.
 #![cfg(feature = "cli")]
 
-use std::process::Command;
+use std::path::Path;
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+
+fn reproduce(out: &Path) -> Command {
+    let mut c = Command::new(env!("CARGO_BIN_EXE_ssw"));
+    c.args([
+        "reproduce",
+        "--preset",
+        "tiny",
+        "--env",
+        "mountaincar",
+        "--threads",
+        "2",
+    ])
+    .arg("--out")
+    .arg(out)
+    .current_dir(env!("CARGO_MANIFEST_DIR"));
+    c
+}
+
+fn temp(name: &str) -> std::path::PathBuf {
+    let out = std::env::temp_dir().join(format!("ssw-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&out);
+    out
+}
 
 #[test]
 fn tiny_reproduce_writes_the_report_and_resumes() {
-    let out = std::env::temp_dir().join(format!("ssw-repro-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&out);
-    let o = out.to_string_lossy().into_owned();
-    let run = || {
-        Command::new(env!("CARGO_BIN_EXE_ssw"))
-            .args([
-                "reproduce",
-                "--preset",
-                "tiny",
-                "--env",
-                "mountaincar",
-                "--out",
-                &o,
-                "--threads",
-                "2",
-            ])
-            .current_dir(env!("CARGO_MANIFEST_DIR"))
-            .output()
-            .expect("ssw runs")
-    };
-    let first = run();
+    let out = temp("repro");
+    let first = reproduce(&out).output().expect("ssw runs");
     assert!(
         first.status.success(),
         "{}",
         String::from_utf8_lossy(&first.stderr)
     );
     let stdout = String::from_utf8_lossy(&first.stdout);
-    for n in ["mean MAE", "SSW", "ORACLE", "report.md", "Not yet built"] {
+    for n in [
+        "mean MAE",
+        "SSWPR",
+        "ORACLE",
+        "report.md",
+        "figures",
+        "peak memory",
+    ] {
         assert!(stdout.contains(n), "stdout lacks {n}: {stdout}");
     }
     let report = std::fs::read_to_string(out.join("report.md")).unwrap();
@@ -42,24 +56,101 @@ fn tiny_reproduce_writes_the_report_and_resumes() {
         "Summary",
         "Partitions",
         "Stability-error agreement",
+        "Ablations (Table 8)",
+        "FQE rule none",
+        "c = 0.15",
+        "k = 7",
+        "SSWPR step weights",
         "Diagnostics",
         "Table 4",
         "b2/e3",
+        "figures/mountaincar-ssw-vs-sswpr.svg",
     ] {
         assert!(report.contains(n), "report lacks {n}");
     }
     let csv = std::fs::read_to_string(out.join("mae.csv")).unwrap();
     assert_eq!(csv.lines().count(), 9, "header + 8 pairs");
+    assert!(csv.starts_with("env,pair,FQE,MB,AVG,SSW,SSWPR,ORACLE,PICK"));
+    for table in [
+        "summary",
+        "partitions",
+        "agreement",
+        "ablations",
+        "values",
+        "data",
+    ] {
+        assert!(out.join(format!("{table}.csv")).exists(), "{table}.csv");
+    }
+    // Figures: 2 per pair, SSW vs SSWPR, trajectories; each titled, labelled, with a legend.
+    let figures: Vec<_> = std::fs::read_dir(out.join("figures")).unwrap().collect();
+    assert_eq!(figures.len(), 8 * 2 + 2);
+    let svg = std::fs::read_to_string(out.join("figures/mountaincar-b1-e2-predicted-vs-true.svg"))
+        .unwrap();
+    for n in [
+        "<svg",
+        "mountaincar b1/e2",
+        "true Q (discounted return)",
+        "predicted = true",
+    ] {
+        assert!(svg.contains(n), "figure lacks {n}");
+    }
     let results: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("results.json")).unwrap()).unwrap();
-    assert_eq!(results["runs"][0]["pairs"].as_array().unwrap().len(), 8);
+    let pairs = results["runs"][0]["pairs"].as_array().unwrap();
+    assert_eq!(pairs.len(), 8);
+    assert_eq!(pairs[0]["sswpr"].as_array().unwrap().len(), 20);
     assert_eq!(results["threads"], 2);
+    assert!(results["wall_seconds"].as_f64().unwrap() > 0.0);
+    assert!(results["runs"][0]["timings"].as_array().unwrap().len() >= 6);
     // The stage lines go to stderr when it is not a terminal.
     assert!(String::from_utf8_lossy(&first.stderr).contains("stage: FQE fits"));
-    let second = run();
+    let second = reproduce(&out).output().expect("ssw runs");
     assert!(second.status.success());
-    assert!(String::from_utf8_lossy(&second.stdout).contains("10 ensembles reused"));
+    assert!(String::from_utf8_lossy(&second.stdout).contains("35 artifacts reused, 0 computed"));
     let csv2 = std::fs::read_to_string(out.join("mae.csv")).unwrap();
     assert_eq!(csv, csv2, "a resumed run reproduces the numbers");
     std::fs::remove_dir_all(&out).unwrap();
+}
+
+/// Kill the process once some FQE members are on disk, rerun, and compare with an
+/// uninterrupted run: same tables, and the rerun reused what the killed run finished.
+#[test]
+fn a_killed_run_resumes_to_the_same_numbers() {
+    let (killed, clean) = (temp("killed"), temp("clean"));
+    let mut child = reproduce(&killed)
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .expect("ssw starts");
+    let marker = killed.join("mountaincar/fqe-b1-b1-m0.json");
+    let start = Instant::now();
+    while !marker.exists() && start.elapsed() < Duration::from_secs(120) {
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    child.kill().expect("kill");
+    let _ = child.wait();
+    assert!(marker.exists(), "the run never reached the FQE fits");
+    assert!(
+        !killed.join("report.md").exists(),
+        "killed before the end: no report yet"
+    );
+    let resumed = reproduce(&killed).output().expect("ssw runs");
+    assert!(
+        resumed.status.success(),
+        "{}",
+        String::from_utf8_lossy(&resumed.stderr)
+    );
+    let stdout = String::from_utf8_lossy(&resumed.stdout);
+    assert!(stdout.contains("artifacts reused"), "{stdout}");
+    let full = reproduce(&clean).output().expect("ssw runs");
+    assert!(full.status.success());
+    for table in ["mae.csv", "ablations.csv", "summary.csv"] {
+        assert_eq!(
+            std::fs::read_to_string(killed.join(table)).unwrap(),
+            std::fs::read_to_string(clean.join(table)).unwrap(),
+            "{table}"
+        );
+    }
+    std::fs::remove_dir_all(&killed).unwrap();
+    std::fs::remove_dir_all(&clean).unwrap();
 }

@@ -1,6 +1,7 @@
-//! The per-environment pipeline on the tiny preset: every pair computed, errors finite,
-//! a rerun reusing every fitted ensemble with identical results, and a changed
-//! configuration reusing none.
+//! The per-environment pipeline on the tiny preset: every pair and ablation computed,
+//! errors finite, a rerun reusing every artifact with identical results, an interrupted
+//! run recomputing only what is missing, and a changed configuration reusing nothing
+//! it affects.
 #![cfg(feature = "json")]
 
 use std::path::Path;
@@ -8,15 +9,20 @@ use std::path::Path;
 use ssw::env::EnvId;
 use ssw::experiment::{ExperimentConfig, Preset, Silent, run_env};
 
+/// Artifacts of one tiny 2DWorld run: 2 data sets, 2 x 2 model-based members, 8 pairs x
+/// 2 FQE members (each with and without the stopping rule), 5 query sets, 8 model-based
+/// prediction sets.
+const TINY_ARTIFACTS: usize = 2 + 4 + 16 + 5 + 8;
+
 #[test]
-fn tiny_run_resumes_and_never_reuses_stale_fits() {
+fn tiny_run_resumes_and_never_reuses_stale_artifacts() {
     let fixtures = Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/fixtures/policies"));
     let out = std::env::temp_dir().join(format!("ssw-exp-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&out);
     let config = ExperimentConfig::new(Preset::Tiny, EnvId::TwoDWorld);
     let first = run_env(EnvId::TwoDWorld, &config, fixtures, Some(&out), 1, &Silent).unwrap();
     assert_eq!(first.pairs.len(), 8);
-    assert_eq!(first.reused, 0);
+    assert_eq!((first.reused, first.computed), (0, TINY_ARTIFACTS));
     let names: Vec<String> = first
         .pairs
         .iter()
@@ -31,31 +37,77 @@ fn tiny_run_resumes_and_never_reuses_stale_fits() {
     for p in &first.pairs {
         assert_eq!(p.truth.len(), config.tuples);
         assert_eq!((p.fqe.len(), p.mb.len()), (config.members, config.members));
-        for v in [p.mae.fqe, p.mae.mb, p.mae.avg, p.mae.ssw] {
+        assert_eq!(p.sswpr.len(), config.tuples);
+        for v in [p.mae.fqe, p.mae.mb, p.mae.avg, p.mae.ssw, p.mae.sswpr] {
             assert!(v.is_finite() && v >= 0.0);
         }
         // SSW lies between the two medians, so its error is at most the worse one's.
         assert!(p.mae.ssw <= p.mae.fqe.max(p.mae.mb) + 1e-9);
+        // SSWPR's step weights: k of them, a distribution.
+        assert_eq!(p.sswpr_weights.len(), config.sswpr_k);
+        assert!((p.sswpr_weights.iter().sum::<f64>() - 1.0).abs() < 1e-9);
+        // Ablations: two c, two k, FQE without its rule; the k ablations keep SSW, the
+        // rule ablation changes FQE (its members run the whole budget).
+        let names: Vec<&str> = p.ablations.iter().map(|a| a.name.as_str()).collect();
+        assert_eq!(
+            names,
+            ["c = 0.15", "c = 0.25", "k = 3", "k = 7", "FQE rule none"]
+        );
+        for a in &p.ablations[2..4] {
+            assert_eq!(a.ssw, p.ssw);
+            assert_eq!(a.mae.fqe, p.mae.fqe);
+        }
+        // Without the rule a member keeps its best-TD network of the whole budget, which
+        // can be the one the rule kept: nothing to assert beyond finite errors here
+        // (tests/fqe.rs checks the two-rule fit against separate fits).
+        assert!(p.ablations[4].mae.fqe.is_finite() && p.ablations[4].mae.sswpr.is_finite());
         // Values over reset states: finite; the true value of a 2DWorld policy lies between
         // "never reach the goal" (-95.1) and the goal's best case.
         let v = &p.values;
         assert!([v.fqe, v.mb, v.avg, v.ssw].iter().all(|x| x.is_finite()));
         assert!(v.truth >= -95.2 && v.truth < 10.0, "{}", v.truth);
     }
-    // Rerun: every ensemble (2 model-based, 8 FQE) comes from disk; results identical.
+    // Rerun: every artifact comes from disk; results identical.
     let second = run_env(EnvId::TwoDWorld, &config, fixtures, Some(&out), 1, &Silent).unwrap();
-    assert_eq!(second.reused, 10);
+    assert_eq!((second.reused, second.computed), (TINY_ARTIFACTS, 0));
     assert_eq!(second.pairs, first.pairs);
-    // A changed configuration (or seed) refits everything it touches.
+    // An interrupted run leaves some artifacts missing (and, at worst, an unreadable
+    // one): exactly those are recomputed, to the same values.
+    let dir = out.join("2dworld");
+    std::fs::remove_file(dir.join("mbe-b2-m1.json")).unwrap();
+    std::fs::remove_file(dir.join("mb-predictions-b1-e2.json")).unwrap();
+    std::fs::write(dir.join("fqe-b2-e3-m0.json"), b"{\"key\": \"trunc").unwrap();
+    let resumed = run_env(EnvId::TwoDWorld, &config, fixtures, Some(&out), 1, &Silent).unwrap();
+    assert_eq!((resumed.reused, resumed.computed), (TINY_ARTIFACTS - 3, 3));
+    assert_eq!(resumed.pairs, first.pairs);
+    // A changed configuration (or seed) recomputes everything it touches, and only that.
+    let mut changed = config.clone();
+    changed.sswpr_k = 4;
+    let fourth = run_env(EnvId::TwoDWorld, &changed, fixtures, Some(&out), 1, &Silent).unwrap();
+    assert_eq!(
+        fourth.computed, 0,
+        "a horizon within the recorded rollouts reuses them"
+    );
+    changed.ablation_k = vec![3, 8];
+    let fifth = run_env(EnvId::TwoDWorld, &changed, fixtures, Some(&out), 1, &Silent).unwrap();
+    assert_eq!(
+        fifth.computed, 8,
+        "longer rollouts redo the model-based predictions"
+    );
+    // Back to the configured horizon: those 8 are stale again.
+    let back = run_env(EnvId::TwoDWorld, &config, fixtures, Some(&out), 1, &Silent).unwrap();
+    assert_eq!(back.computed, 8);
+    assert_eq!(back.pairs, first.pairs);
     let mut changed = config.clone();
     changed.fqe.lr = 2e-3;
     let third = run_env(EnvId::TwoDWorld, &changed, fixtures, Some(&out), 1, &Silent).unwrap();
     assert_eq!(
-        third.reused, 2,
-        "only the model-based fits are unaffected by FQE's lr"
+        (third.reused, third.computed),
+        (TINY_ARTIFACTS - 16, 16),
+        "only the FQE members depend on FQE's lr"
     );
-    let fourth = run_env(EnvId::TwoDWorld, &config, fixtures, Some(&out), 2, &Silent).unwrap();
-    assert_eq!(fourth.reused, 0);
+    let sixth = run_env(EnvId::TwoDWorld, &config, fixtures, Some(&out), 2, &Silent).unwrap();
+    assert_eq!(sixth.reused, 0);
     std::fs::remove_dir_all(&out).unwrap();
 }
 

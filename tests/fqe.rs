@@ -215,3 +215,53 @@ fn fqe_ensembles_are_identical_for_any_thread_count() {
     assert!(FqeEnsemble::fit(&train, &val, &scaler, &cfg, 1, 2, "one").is_err());
     assert!(fqe_split(&chain(3), 3).is_err());
 }
+
+/// One training run followed by both rules gives, for each, exactly the member a
+/// separate fit with that rule gives; the members (and the ensemble fit) match per
+/// member, and the no-rule member trains the whole budget.
+#[test]
+fn one_run_with_two_rules_equals_two_separate_fits() {
+    let scaler = FeatureScaler::new(vec![0.0], vec![10.0]).unwrap();
+    let policy = UniformRandom { n_actions: 2 };
+    let (train, val) = fqe_split(&chain(12), 3).unwrap();
+    let (train, val) = (
+        FqeData::new(&train, &scaler, &policy).unwrap(),
+        FqeData::new(&val, &scaler, &policy).unwrap(),
+    );
+    let cfg = FqeConfig {
+        max_steps: 4000,
+        check_every: 100,
+        tol: 0.01,
+        ..FqeConfig::default()
+    };
+    let none = FqeConfig {
+        rule: StopRule::None,
+        ..cfg.clone()
+    };
+    let ens = FqeEnsemble::fit(&train, &val, &scaler, &cfg, 2, 9, "rules").unwrap();
+    let ens_none = FqeEnsemble::fit(&train, &val, &scaler, &none, 2, 9, "rules").unwrap();
+    for k in 0..2 {
+        let both = FqeEnsemble::fit_member_rules(
+            &train,
+            &val,
+            &cfg,
+            &[StopRule::Paper, StopRule::None],
+            (9, "rules", k),
+        )
+        .unwrap();
+        assert_eq!(both[0], ens.members[k]);
+        assert_eq!(both[1], ens_none.members[k]);
+        assert_eq!(both[1].stopped_at, 4000);
+        assert_eq!(both[1].reason, StopReason::Capped);
+    }
+    assert!(
+        ens.members
+            .iter()
+            .all(|m| m.reason == StopReason::Converged && m.stopped_at < 4000),
+        "the paper rule should stop early on this chain: {:?}",
+        ens.members
+            .iter()
+            .map(|m| (m.reason, m.stopped_at))
+            .collect::<Vec<_>>()
+    );
+}

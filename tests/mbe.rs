@@ -141,3 +141,80 @@ fn mbe_ensembles_are_identical_for_any_thread_count() {
     assert_eq!(a, b);
     assert!(mbe_split(&data, 0.0, 1).is_err());
 }
+
+/// The recorded partial rollouts (SPEC 10) come from the same rollouts as `Q_MB`: the
+/// returns are unchanged by recording, `CR_t + gamma^t tail_t` rebuilds `Q_MB(s, a)`,
+/// each tail equals a fresh rollout from the recorded state (deterministic policy), and
+/// rollouts that end inside the horizon keep their return.
+#[test]
+fn recorded_partial_rollouts_agree_with_fresh_rollouts() {
+    let env = EnvId::TwoDWorld.env();
+    let b2 = fixture(EnvId::TwoDWorld, "b2");
+    let e1 = fixture(EnvId::TwoDWorld, "e1");
+    let data = collect(env, &b2.policy, 30, 5, "test/mbe-rec").unwrap();
+    let (train, val) = mbe_split(&data, 0.2, 5).unwrap();
+    let cfg = MbeConfig {
+        max_steps: 1000,
+        check_every: 500,
+        ..MbeConfig::default()
+    };
+    let ens = MbeEnsemble::fit(&train, &val, env, &cfg, 2, 6, "mbe-rec").unwrap();
+    let (gamma, k) = (0.99, 7);
+    // Ordinary starts, one three steps before the horizon, and a terminal one.
+    let mut states: Vec<Vec<Scalar>> = (0..12).map(|i| data.state(i * 7).to_vec()).collect();
+    states.push(vec![1.0, 1.0, 0.0, 0.0, 297.0]);
+    states.push(vec![1.0, 1.0, 0.0, 0.0, 300.0]);
+    let actions: Vec<usize> = (0..states.len()).map(|i| i % 9).collect();
+    let plain = ens
+        .predict(env, &e1.policy, &states, &actions, gamma, 0, "q")
+        .unwrap();
+    let rec = ens
+        .predict_recording(env, &e1.policy, &states, &actions, gamma, 0, "q", k)
+        .unwrap();
+    assert_eq!(plain.q, rec.q, "recording must not change the returns");
+    assert!(plain.paths.is_empty());
+    for (m, paths) in rec.paths.iter().enumerate() {
+        assert_eq!(paths.len(), states.len());
+        for (i, p) in paths.iter().enumerate() {
+            let q = rec.q[(m, i)];
+            assert_eq!(p.discounted_rewards.len(), k);
+            assert_eq!(p.states.len(), p.actions.len());
+            assert_eq!(p.states.len(), p.tails.len());
+            match p.ended_at {
+                Some(tau) => {
+                    assert_eq!(p.states.len(), tau - 1);
+                    assert!((p.discounted_rewards[k - 1] - q).abs() < 1e-9);
+                }
+                None => assert_eq!(p.states.len(), k),
+            }
+            for (t, tail) in p.tails.iter().enumerate() {
+                let t1 = t + 1;
+                let rebuilt = p.discounted_rewards[t1 - 1] + gamma.powi(t1 as i32) * tail;
+                assert!(
+                    (rebuilt - q).abs() < 1e-9 * (1.0 + q.abs()),
+                    "{rebuilt} vs {q}"
+                );
+                let fresh = ens.members[m]
+                    .q_values(
+                        env,
+                        &e1.policy,
+                        &p.states[t..=t],
+                        &p.actions[t..=t],
+                        gamma,
+                        0,
+                        "fresh",
+                    )
+                    .unwrap()
+                    .q[0];
+                assert!(
+                    (fresh - tail).abs() < 1e-9 * (1.0 + tail.abs()),
+                    "{fresh} vs {tail}"
+                );
+            }
+        }
+        // Three steps before the horizon: ends at step 3; a terminal start at step 1.
+        assert_eq!(paths[12].ended_at, Some(3));
+        assert_eq!(paths[13].ended_at, Some(1));
+        assert_eq!(paths[13].discounted_rewards, vec![0.0; k]);
+    }
+}

@@ -1,11 +1,10 @@
 //! `ssw reproduce`: the paper's experiment end to end, from the committed policies.
 //!
 //! Runs the per-environment pipeline (logged data, FQE and model-based ensembles,
-//! evaluation tuples, ground truth, FQE / MB / AVG / SSW and the ORACLE and PICK
-//! skylines) and writes `report.md`, `results.json` and `mae.csv` to the output
-//! directory, with the fitted ensembles (reused by a rerun with the same
-//! configuration). SSWPR, the ablations and the figures are not built yet; the report
-//! says so.
+//! evaluation tuples, ground truth, FQE / MB / AVG / SSW / SSWPR, the ORACLE and PICK
+//! skylines and the ablations) and writes to the output directory `report.md`,
+//! `results.json`, one CSV per table and the SVG figures under `figures/`, beside the
+//! keyed artifacts a rerun reuses (`<env>/`).
 
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -15,7 +14,8 @@ use clap::{Args, ValueEnum};
 use serde::Serialize;
 use ssw::Error;
 use ssw::env::EnvId;
-use ssw::experiment::report::{estimates, mae_csv, markdown, summarize};
+use ssw::experiment::figures::figure_set;
+use ssw::experiment::report::{csv_tables, estimates, markdown, summarize};
 use ssw::experiment::{EnvRun, ExperimentConfig, Preset, run_env};
 
 use super::fit_estimators::Bars;
@@ -68,7 +68,19 @@ struct Results<'a> {
     seed: u64,
     threads: usize,
     wall_seconds: f64,
+    /// Peak resident memory of the process (Linux `VmHWM`), MiB.
+    peak_memory_mib: Option<f64>,
+    /// Wall time of writing figures and reports, seconds.
+    report_seconds: f64,
     runs: &'a [EnvRun],
+}
+
+/// The process's peak resident set size in MiB, where the OS reports it (Linux).
+fn peak_memory_mib() -> Option<f64> {
+    let status = std::fs::read_to_string("/proc/self/status").ok()?;
+    let line = status.lines().find(|l| l.starts_with("VmHWM:"))?;
+    let kib: f64 = line.split_whitespace().nth(1)?.parse().ok()?;
+    Some(kib / 1024.0)
 }
 
 /// Runs the selected environments and writes the report.
@@ -109,30 +121,61 @@ pub fn run(args: ReproduceArgs) -> Result<ExitCode, Error> {
         )?);
         bars.finish();
     }
+    let t = Instant::now();
+    progress.stage("== figures and reports");
+    let mut figure_files = Vec::new();
+    let fig_dir = args.out.join("figures");
+    for run in &runs {
+        let mut names = Vec::new();
+        for (file, svg) in figure_set(run, &args.policies)? {
+            ssw::artifact::write_atomic(&fig_dir.join(&file), svg.as_bytes())?;
+            names.push(format!("figures/{file}"));
+        }
+        figure_files.push((run.env, names));
+    }
+    ssw::artifact::write_atomic(
+        &args.out.join("report.md"),
+        markdown(&runs, &figure_files).as_bytes(),
+    )?;
+    let mut csv_names = Vec::new();
+    for (name, text) in csv_tables(&runs) {
+        ssw::artifact::write_atomic(&args.out.join(format!("{name}.csv")), text.as_bytes())?;
+        csv_names.push(format!("{name}.csv"));
+    }
+    let report_seconds = t.elapsed().as_secs_f64();
     let wall = start.elapsed().as_secs_f64();
+    let peak = peak_memory_mib();
     let results = Results {
         crate_version: env!("CARGO_PKG_VERSION"),
         seed: args.seed,
         threads: rayon::current_num_threads(),
         wall_seconds: wall,
+        peak_memory_mib: peak,
+        report_seconds,
         runs: &runs,
     };
     ssw::artifact::save_json(&args.out.join("results.json"), &results)?;
-    ssw::artifact::write_atomic(&args.out.join("report.md"), markdown(&runs).as_bytes())?;
-    ssw::artifact::write_atomic(&args.out.join("mae.csv"), mae_csv(&runs).as_bytes())?;
     for run in &runs {
         let est: Vec<_> = run.pairs.iter().map(estimates).collect();
         println!("\n{} : mean MAE over {} pairs", run.env, est.len());
         println!("method   mean MAE  #best  #worst  #beats both");
         for s in summarize(&est) {
             let both = s.beats_both.map_or("-".to_string(), |b| b.to_string());
+            let (best, worst) = if s.method == "ORACLE" || s.method == "PICK" {
+                ("-".to_string(), "-".to_string())
+            } else {
+                (s.best.to_string(), s.worst.to_string())
+            };
             println!(
                 "{:<8} {:>9.3}  {:>5}  {:>6}  {:>6}",
-                s.method, s.mean_mae, s.best, s.worst, both
+                s.method, s.mean_mae, best, worst, both
             );
         }
         let reused = if run.reused > 0 {
-            format!(", {} ensembles reused", run.reused)
+            format!(
+                " ({} artifacts reused, {} computed)",
+                run.reused, run.computed
+            )
         } else {
             String::new()
         };
@@ -141,12 +184,14 @@ pub fn run(args: ReproduceArgs) -> Result<ExitCode, Error> {
             .iter()
             .map(|(s, t)| format!("{s} {t:.0} s"))
             .collect();
-        println!("time: {}{reused}", stages.join(", "));
+        println!("time{reused}: {}", stages.join(", "));
     }
+    let figures: usize = figure_files.iter().map(|(_, f)| f.len()).sum();
+    let memory = peak.map_or(String::new(), |m| format!(", peak memory {m:.0} MiB"));
     println!(
-        "\nwrote {}/report.md, results.json, mae.csv ({wall:.0} s). Not yet built: SSWPR, the \
-         ablations and the figures.",
-        args.out.display()
+        "\nwrote {dir}/report.md, results.json, {csv} and {figures} figures in {dir}/figures ({wall:.0} s{memory}).",
+        dir = args.out.display(),
+        csv = csv_names.join(", "),
     );
     Ok(ExitCode::SUCCESS)
 }

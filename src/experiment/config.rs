@@ -45,6 +45,14 @@ pub struct ExperimentConfig {
     pub c: Scalar,
     /// Discount.
     pub gamma: Scalar,
+    /// SSWPR's horizon `k` (SPEC 10).
+    pub sswpr_k: usize,
+    /// Quantile levels of the `c` ablation (Table 8), beside the main `c`.
+    pub ablation_c: Vec<Scalar>,
+    /// SSWPR horizons of the `k` ablation, beside the main `k`.
+    pub ablation_k: Vec<usize>,
+    /// Also fit FQE without its stopping rule and recompute everything downstream.
+    pub ablation_fqe_no_rule: bool,
 }
 
 impl ExperimentConfig {
@@ -70,6 +78,10 @@ impl ExperimentConfig {
             truth_repeats: 100,
             c: 0.2,
             gamma: 0.99,
+            sswpr_k: 5,
+            ablation_c: vec![0.15, 0.25],
+            ablation_k: vec![3, 7],
+            ablation_fqe_no_rule: true,
         };
         match preset {
             Preset::Full => full,
@@ -96,7 +108,7 @@ impl ExperimentConfig {
                 members: 2,
                 fqe: FqeConfig {
                     max_steps: 600,
-                    check_every: 100,
+                    check_every: 50,
                     ..full.fqe
                 },
                 mbe: MbeConfig {
@@ -112,6 +124,15 @@ impl ExperimentConfig {
                 ..full
             },
         }
+    }
+
+    /// The longest SSWPR horizon any estimate needs: one set of partial rollouts of this
+    /// length serves every horizon.
+    pub fn k_max(&self) -> usize {
+        self.ablation_k
+            .iter()
+            .copied()
+            .fold(self.sswpr_k, usize::max)
     }
 
     /// Validates every field.
@@ -141,8 +162,23 @@ impl ExperimentConfig {
                 "must be at least 1 and fewer than the episodes",
             ));
         }
-        if !(self.c > 0.0 && self.c < 0.5) {
-            return Err(Error::config("c", "must lie in (0, 0.5)"));
+        for (i, &c) in std::iter::once(&self.c).chain(&self.ablation_c).enumerate() {
+            if !(c > 0.0 && c < 0.5) {
+                let name = if i == 0 { "c" } else { "ablation_c" };
+                return Err(Error::config(
+                    name,
+                    format!("must lie in (0, 0.5), got {c}"),
+                ));
+            }
+        }
+        if self.sswpr_k == 0 || self.ablation_k.contains(&0) {
+            return Err(Error::config(
+                "sswpr_k",
+                "SSWPR horizons must be at least 1",
+            ));
+        }
+        if !(self.gamma > 0.0 && self.gamma <= 1.0) {
+            return Err(Error::config("gamma", "must lie in (0, 1]"));
         }
         Ok(())
     }

@@ -1,30 +1,37 @@
 //! One environment's run of the evaluation protocol (SPEC 11), stage by stage: logged
-//! data, model-based and FQE ensembles, evaluation tuples with ground truth, member
-//! predictions, and per-pair errors of FQE, MB, AVG and SSW.
+//! data; model-based and FQE members (FQE also without its stopping rule, for the
+//! ablation); evaluation tuples, policy-value queries and their ground truth; the
+//! model-based members' rollouts (recording the first `k_max` steps for SSWPR, then
+//! every member's `Q_MB` at every partial-rollout state); and per pair FQE, MB, AVG,
+//! SSW, SSWPR with the `c`, `k` and stopping-rule ablations.
 //!
-//! Fitted ensembles are written to the output directory under a key hashed from
-//! everything that produced them (configuration, seeds, identities): a rerun reuses an
-//! artifact whose key matches and refits anything whose key does not, so an
-//! interrupted run resumes and a changed configuration never reuses a stale fit.
+//! Every finished artifact goes through the [`Store`]: data sets, each fitted member,
+//! each evaluation policy's query sets and each pair's model-based predictions, keyed
+//! by everything that produced them, so an interrupted run resumes and a changed
+//! configuration never reuses a stale result. (FQE predictions and the combinations
+//! are recomputed: they take well under a second.)
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, Mutex};
 use std::time::Instant;
 
 use faer::Mat;
-use rand::seq::SliceRandom;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
+use super::artifacts::{Store, key_of};
+use super::combination::{Combination, MethodMatrices, RolloutIndex, combination};
 use super::config::ExperimentConfig;
-use crate::artifact::{load_json, save_json};
-use crate::combine::{Ensemble, MethodPredictions, SswConfig, combine};
+use super::queries::{TupleSet, ValueSet, draw, tuple_set, value_set};
 use crate::data::{DataSummary, Dataset, collect};
-use crate::env::EnvId;
-use crate::ope::{FqeData, FqeEnsemble, MbeEnsemble, StopReason, fqe_split, mbe_split};
+use crate::env::{EnvId, Environment};
+use crate::ope::{
+    FqeData, FqeEnsemble, FqeMember, MbeEnsemble, MbeMember, ModelPath, StopReason, StopRule,
+    fqe_split, mbe_split,
+};
 use crate::policy::fixtures::PolicyFixture;
-use crate::policy::rollout::ground_truth;
-use crate::seed::stream;
-use crate::{Error, Result, Scalar};
+use crate::{Result, Scalar};
 
 /// The five policies of an environment.
 pub const ROLES: [&str; 5] = ["b1", "b2", "e1", "e2", "e3"];
@@ -73,6 +80,23 @@ pub struct PairErrors {
     pub avg: Scalar,
     /// Soft stability weighting.
     pub ssw: Scalar,
+    /// SSW via partial rollouts.
+    pub sswpr: Scalar,
+}
+
+/// One ablation of a pair (Table 8): the estimates under a changed setting.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Ablation {
+    /// What changed: `c = 0.15`, `k = 3`, `FQE rule none`, ...
+    pub name: String,
+    /// FQE median per tuple (differs from the main run only without the stopping rule).
+    pub fqe: Vec<Scalar>,
+    /// SSW per tuple.
+    pub ssw: Vec<Scalar>,
+    /// SSWPR per tuple.
+    pub sswpr: Vec<Scalar>,
+    /// Mean absolute errors (MB is the main run's).
+    pub mae: PairErrors,
 }
 
 /// Everything computed for one (behavior data, evaluation policy) pair.
@@ -94,12 +118,19 @@ pub struct PairResult {
     pub mb: Vec<Vec<Scalar>>,
     /// SSW estimate per tuple.
     pub ssw: Vec<Scalar>,
+    /// SSWPR estimate per tuple (horizon `config.sswpr_k`).
+    pub sswpr: Vec<Scalar>,
+    /// SSWPR's step weights `w_t`, averaged over the tuples.
+    pub sswpr_weights: Vec<Scalar>,
     /// FQE's instability `u` per tuple (SPEC 9).
     pub u_fqe: Vec<Scalar>,
     /// The model-based method's instability per tuple.
     pub u_mb: Vec<Scalar>,
     /// Mean absolute errors.
     pub mae: PairErrors,
+    /// The ablations of SPEC 11, in configuration order: each `c`, each `k`, then FQE
+    /// without its stopping rule.
+    pub ablations: Vec<Ablation>,
     /// Policy value `v(pi_e)` over the reset states (SPEC 11, beyond the paper).
     pub values: PolicyValues,
     /// Per FQE member: why and when it stopped.
@@ -123,8 +154,10 @@ pub struct EnvRun {
     pub pairs: Vec<PairResult>,
     /// Wall time per stage, seconds.
     pub timings: Vec<(String, Scalar)>,
-    /// How many ensembles were loaded from earlier runs instead of fitted.
+    /// Artifacts loaded from earlier runs instead of computed.
     pub reused: usize,
+    /// Artifacts computed by this run.
+    pub computed: usize,
 }
 
 /// Serializable form of [`DataSummary`].
@@ -154,164 +187,37 @@ impl From<DataSummary> for DataSummaryRecord {
     }
 }
 
-/// The (reset state, action) queries of a policy value: each state with every action
-/// the policy takes with positive probability, weighted by that probability.
-struct ValueSet {
-    n_states: usize,
-    states: Vec<Vec<Scalar>>,
-    actions: Vec<usize>,
-    weights: Vec<Scalar>,
-    truth: Vec<Scalar>,
-}
-
-fn value_set(
-    env: &dyn crate::env::Environment,
-    policy: &dyn crate::policy::Policy,
-    config: &ExperimentConfig,
-    seed: u64,
-    label: &str,
-) -> Result<ValueSet> {
-    let (d, n_act) = (env.state_dim(), env.n_actions());
-    let n = config.tuples;
-    let mut rng = stream(seed, &format!("{label}/reset"));
-    let starts: Vec<Vec<Scalar>> = (0..n)
-        .map(|_| {
-            let mut s = vec![0.0; d];
-            env.reset(&mut rng, &mut s);
-            s
-        })
-        .collect();
-    let mut probs = vec![0.0; n * n_act];
-    let m = Mat::from_fn(n, d, |i, j| starts[i][j]);
-    policy.probabilities(
-        m.as_ref(),
-        &mut crate::policy::PolicyScratch::default(),
-        &mut probs,
-    );
-    let (mut states, mut actions, mut weights) = (Vec::new(), Vec::new(), Vec::new());
-    for (i, s) in starts.iter().enumerate() {
-        for a in 0..n_act {
-            let w = probs[i * n_act + a];
-            if w > 0.0 {
-                states.push(s.clone());
-                actions.push(a);
-                weights.push(w);
-            }
-        }
-    }
-    let truth = ground_truth(
-        env,
-        policy,
-        &states,
-        &actions,
-        config.gamma,
-        config.truth_repeats,
-        seed,
-        &format!("{label}/truth"),
-    )?;
-    Ok(ValueSet {
-        n_states: n,
-        states,
-        actions,
-        weights,
-        truth,
-    })
-}
-
-/// An evaluation policy's tuples and their ground truth.
-struct TupleSet {
-    states: Vec<Vec<Scalar>>,
-    actions: Vec<usize>,
-    truth: Vec<Scalar>,
-}
-
-/// A saved artifact with the key of what produced it.
-#[derive(Serialize, Deserialize)]
-struct Keyed<T> {
-    key: String,
-    value: T,
-}
-
-/// FNV-1a of a JSON rendering: the key of an artifact's inputs.
-fn key_of<T: Serialize>(inputs: &T) -> Result<String> {
-    let text =
-        serde_json::to_string(inputs).map_err(|e| Error::input("artifact key", e.to_string()))?;
-    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
-    for b in text.as_bytes() {
-        h ^= u64::from(*b);
-        h = h.wrapping_mul(0x0000_0100_0000_01b3);
-    }
-    Ok(format!("{h:016x}"))
-}
-
-/// Loads the artifact at `path` if its key matches, else computes, saves and returns it.
-fn cached<T, F>(
-    path: Option<PathBuf>,
-    key: &str,
-    reused: &std::sync::atomic::AtomicUsize,
-    make: F,
-) -> Result<T>
-where
-    T: Serialize + serde::de::DeserializeOwned,
-    F: FnOnce() -> Result<T>,
-{
-    if let Some(p) = &path
-        && p.exists()
-        && let Ok(k) = load_json::<Keyed<T>>(p)
-        && k.key == key
-    {
-        reused.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
-        return Ok(k.value);
-    }
-    let value = make()?;
-    if let Some(p) = &path {
-        let keyed = Keyed {
-            key: key.to_string(),
-            value,
-        };
-        save_json(p, &keyed)?;
-        return Ok(keyed.value);
-    }
-    Ok(value)
-}
-
-/// Draws `n` distinct transitions of `data` (all of them when there are fewer).
-fn draw(data: &Dataset, n: usize, seed: u64, label: &str) -> (Vec<Vec<Scalar>>, Vec<usize>) {
-    let mut idx: Vec<usize> = (0..data.len()).collect();
-    idx.shuffle(&mut stream(seed, label));
-    idx.truncate(n);
-    (
-        idx.iter().map(|&i| data.state(i).to_vec()).collect(),
-        idx.iter().map(|&i| data.actions[i]).collect(),
-    )
-}
-
-/// SSW of the FQE and model-based member predictions (`members x tuples`) on queries,
-/// with quantiles from the same methods' predictions on the reference set.
-fn ssw_of(
-    ref_fqe: &Mat<Scalar>,
-    q_fqe: &Mat<Scalar>,
-    ref_mb: &Mat<Scalar>,
-    q_mb: &Mat<Scalar>,
-    c: Scalar,
-) -> Result<crate::combine::Combined> {
-    let methods = [("fqe", ref_fqe, q_fqe), ("mb", ref_mb, q_mb)]
-        .iter()
-        .map(|(m, r, q)| {
-            Ok(MethodPredictions {
-                name: m.to_string(),
-                reference: Ensemble::from_members_by_tuples(&format!("{m} reference"), r.as_ref())?,
-                query: Ensemble::from_members_by_tuples(&format!("{m} query"), q.as_ref())?,
-            })
-        })
-        .collect::<Result<Vec<_>>>()?;
-    combine(&methods, &SswConfig { c })
+/// A pair's model-based member predictions: the expensive artifact of a run.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+struct MbPredictionSet {
+    /// `members x tuples`.
+    tuples: Vec<Vec<Scalar>>,
+    /// Per member: share of clamped rewards on the tuples.
+    clamped_share: Vec<Scalar>,
+    /// `members x reference`.
+    reference: Vec<Vec<Scalar>>,
+    /// `members x value queries`.
+    values: Vec<Vec<Scalar>>,
+    /// `members x tuples`: each member's first `k_max` steps from each tuple.
+    paths: Vec<Vec<ModelPath>>,
+    /// `members x rollout states` ([`RolloutIndex`] order): every member's `Q_MB` at
+    /// every member's rollout states.
+    rollout: Vec<Vec<Scalar>>,
 }
 
 fn rows(m: &Mat<Scalar>) -> Vec<Vec<Scalar>> {
     (0..m.nrows())
         .map(|k| (0..m.ncols()).map(|i| m[(k, i)]).collect())
         .collect()
+}
+
+fn mat(rows: &[Vec<Scalar>]) -> Mat<Scalar> {
+    let n = rows.first().map_or(0, Vec::len);
+    Mat::from_fn(rows.len(), n, |k, i| rows[k][i])
+}
+
+fn states_mat(states: &[Vec<Scalar>], d: usize) -> Mat<Scalar> {
+    Mat::from_fn(states.len(), d, |i, j| states[i][j])
 }
 
 /// Mean absolute error of estimates against ground truth.
@@ -338,8 +244,29 @@ pub(crate) fn medians(members: &[Vec<Scalar>]) -> Vec<Scalar> {
         .collect()
 }
 
+fn average(a: &[Scalar], b: &[Scalar]) -> Vec<Scalar> {
+    a.iter().zip(b).map(|(x, y)| 0.5 * (x + y)).collect()
+}
+
+/// A stage's wall time, recorded when the stage ends.
+struct Stages<'a> {
+    progress: &'a dyn Progress,
+    timings: Vec<(String, Scalar)>,
+}
+
+impl Stages<'_> {
+    fn run<T>(&mut self, name: &str, total: usize, f: impl FnOnce() -> Result<T>) -> Result<T> {
+        let t = Instant::now();
+        self.progress.stage(name, total);
+        let out = f()?;
+        self.timings
+            .push((name.to_string(), t.elapsed().as_secs_f64()));
+        Ok(out)
+    }
+}
+
 /// Runs the protocol for one environment. Policies are read from
-/// `fixtures/<env>/<role>.json`; fitted ensembles go to `out/<env>/` when `out` is given.
+/// `fixtures/<env>/<role>.json`; artifacts go to `out/<env>/` when `out` is given.
 pub fn run_env(
     env_id: EnvId,
     config: &ExperimentConfig,
@@ -351,277 +278,511 @@ pub fn run_env(
     config.check()?;
     let env = env_id.env();
     let name = env_id.name();
-    let mut timings = Vec::new();
-    let reused = std::sync::atomic::AtomicUsize::new(0);
-    let art = |file: String| out.map(|o| o.join(name).join(file));
+    let store = Store::new(out.map(|o| o.join(name)).as_deref());
+    let mut stages = Stages {
+        progress,
+        timings: Vec::new(),
+    };
+    let n_mem = config.members;
+    let k_max = config.k_max();
     let policies: Vec<PolicyFixture> = ROLES
         .iter()
         .map(|r| PolicyFixture::load(&fixtures.join(name).join(format!("{r}.json"))))
         .collect::<Result<_>>()?;
     let policy = |role: &str| &policies[ROLES.iter().position(|r| *r == role).unwrap_or(0)];
-
-    // Logged data.
-    let t = Instant::now();
-    progress.stage("logged data", 2);
-    let data: Vec<Dataset> = ["b1", "b2"]
-        .iter()
-        .map(|b| {
-            let d = collect(
-                env,
-                &policy(b).policy,
-                config.episodes,
-                seed,
-                &format!("data/{name}/{b}"),
-            );
-            progress.advance();
-            d
-        })
-        .collect::<Result<_>>()?;
-    timings.push(("data".to_string(), t.elapsed().as_secs_f64()));
-
-    // Model-based ensembles, one per data set.
-    let t = Instant::now();
-    progress.stage("model-based fits (data sets)", 2);
-    let mbe: Vec<MbeEnsemble> = ["b1", "b2"]
-        .par_iter()
-        .zip(&data)
-        .map(|(b, d)| {
-            let identity = format!("mbe/{name}/{b}");
-            // The key covers the behavior policy itself: retrained fixtures refit.
-            let key = key_of(&(
-                &identity,
-                seed,
-                config.episodes,
-                &config.mbe,
-                config.members,
-                &policy(b).policy,
-            ))?;
-            let e = cached(art(format!("mbe-{b}.json")), &key, &reused, || {
-                let (train, val) = mbe_split(d, config.mbe.val_fraction, seed)?;
-                MbeEnsemble::fit(
-                    &train,
-                    &val,
-                    env,
-                    &config.mbe,
-                    config.members,
-                    seed,
-                    &identity,
-                )
-            });
-            progress.advance();
-            e
-        })
-        .collect::<Result<_>>()?;
-    timings.push(("model-based fits".to_string(), t.elapsed().as_secs_f64()));
-
-    // FQE ensembles, one per pair.
-    let pairs: Vec<(usize, &str)> = [(0, "b1"), (1, "b2")]
-        .iter()
-        .flat_map(|&(k, b)| [b, "e1", "e2", "e3"].map(|p| (k, p)))
-        .collect();
-    let t = Instant::now();
-    progress.stage("FQE fits (pairs)", pairs.len());
-    let scaler = env.scaler();
-    let splits: Vec<(Dataset, Dataset)> = data
-        .iter()
-        .map(|d| fqe_split(d, config.fqe_val_episodes))
-        .collect::<Result<_>>()?;
-    let fqe: Vec<FqeEnsemble> = pairs
-        .par_iter()
-        .map(|&(k, p)| {
-            let b = ["b1", "b2"][k];
-            let identity = format!("fqe/{name}/{b}/{p}");
-            let key = key_of(&(
-                (&identity, seed, config.episodes, config.fqe_val_episodes),
-                (&config.fqe, config.members),
-                (&policy(b).policy, &policy(p).policy),
-            ))?;
-            let e = cached(art(format!("fqe-{b}-{p}.json")), &key, &reused, || {
-                let pe = &policy(p).policy;
-                let train = FqeData::new(&splits[k].0, &scaler, pe)?;
-                let val = FqeData::new(&splits[k].1, &scaler, pe)?;
-                FqeEnsemble::fit(
-                    &train,
-                    &val,
-                    &scaler,
-                    &config.fqe,
-                    config.members,
-                    seed,
-                    &identity,
-                )
-            });
-            progress.advance();
-            e
-        })
-        .collect::<Result<_>>()?;
-    timings.push(("FQE fits".to_string(), t.elapsed().as_secs_f64()));
-
-    // Evaluation tuples and ground truth, per evaluation policy.
-    let t = Instant::now();
-    progress.stage("tuples and ground truth", ROLES.len());
-    let tuples: Vec<TupleSet> = ROLES
-        .par_iter()
-        .map(|&p| {
-            let pe = &policy(p).policy;
-            let d = collect(
-                env,
-                pe,
-                config.tuple_episodes,
-                seed,
-                &format!("tuples/{name}/{p}"),
-            )?;
-            let (s, a) = draw(&d, config.tuples, seed, &format!("tuples/{name}/{p}/draw"));
-            let truth = ground_truth(
-                env,
-                pe,
-                &s,
-                &a,
-                config.gamma,
-                config.truth_repeats,
-                seed,
-                &format!("truth/{name}/{p}"),
-            )?;
-            progress.advance();
-            Ok(TupleSet {
-                states: s,
-                actions: a,
-                truth,
-            })
-        })
-        .collect::<Result<_>>()?;
-    let value_sets: Vec<ValueSet> = ROLES
-        .par_iter()
-        .map(|&p| {
-            value_set(
-                env,
-                &policy(p).policy,
-                config,
-                seed,
-                &format!("values/{name}/{p}"),
-            )
-        })
-        .collect::<Result<_>>()?;
-    timings.push(("ground truth".to_string(), t.elapsed().as_secs_f64()));
-
-    // Predictions on tuples and reference sets, and the combination.
-    let t = Instant::now();
-    progress.stage("predictions", pairs.len());
-    let references: Vec<(Vec<Vec<Scalar>>, Vec<usize>)> = splits
+    let behaviors = ["b1", "b2"];
+    let pairs: Vec<(usize, &str)> = behaviors
         .iter()
         .enumerate()
-        .map(|(k, (train, _))| {
-            draw(
-                train,
+        .flat_map(|(k, &b)| [b, "e1", "e2", "e3"].map(|p| (k, p)))
+        .collect();
+
+    // Logged data, keyed by the behavior policy itself: retrained fixtures recollect.
+    let data_keys: Vec<String> = behaviors
+        .iter()
+        .map(|b| {
+            key_of(&(
+                format!("data/{name}/{b}"),
+                seed,
+                config.episodes,
+                &policy(b).policy,
+            ))
+        })
+        .collect::<Result<_>>()?;
+    let data: Vec<Dataset> = stages.run("logged data", 2, || {
+        behaviors
+            .iter()
+            .zip(&data_keys)
+            .map(|(b, key)| {
+                let csv: String = store.get_or(&format!("data-{b}"), key, || {
+                    let d = collect(
+                        env,
+                        &policy(b).policy,
+                        config.episodes,
+                        seed,
+                        &format!("data/{name}/{b}"),
+                    )?;
+                    Ok(d.to_csv())
+                })?;
+                progress.advance();
+                Dataset::from_csv(&csv, &format!("data-{b}"), Some(env.n_actions()))
+            })
+            .collect()
+    })?;
+
+    // Model-based members, per data set.
+    let mbe_keys: Vec<String> = (0..2)
+        .map(|k| key_of(&(&data_keys[k], &config.mbe, "mbe")))
+        .collect::<Result<_>>()?;
+    let mbe: Vec<MbeEnsemble> = stages.run("model-based fits (members)", 2 * n_mem, || {
+        let splits: Vec<(Dataset, Dataset)> = data
+            .iter()
+            .map(|d| mbe_split(d, config.mbe.val_fraction, seed))
+            .collect::<Result<_>>()?;
+        let members: Vec<MbeMember> = (0..2 * n_mem)
+            .into_par_iter()
+            .map(|t| {
+                let (k, m) = (t / n_mem, t % n_mem);
+                let b = behaviors[k];
+                let identity = format!("mbe/{name}/{b}");
+                let key = key_of(&(&mbe_keys[k], m))?;
+                let member = store.get_or(&format!("mbe-{b}-m{m}"), &key, || {
+                    let (train, val) = &splits[k];
+                    MbeEnsemble::fit_member(train, val, env, &config.mbe, seed, &identity, m)
+                })?;
+                progress.advance();
+                Ok(member)
+            })
+            .collect::<Result<_>>()?;
+        let mut it = members.into_iter();
+        (0..2)
+            .map(|_| MbeEnsemble::from_members(it.by_ref().take(n_mem).collect()))
+            .collect()
+    })?;
+
+    // FQE members per pair, with the paper's stopping rule and (ablation) without: one
+    // training run per member serves both (the rules only choose when to stop).
+    let mut rules = vec![config.fqe.rule];
+    if config.ablation_fqe_no_rule && config.fqe.rule != StopRule::None {
+        rules.push(StopRule::None);
+    }
+    let fqe_keys: Vec<String> = pairs
+        .iter()
+        .map(|&(k, p)| {
+            let cfg = crate::ope::FqeConfig {
+                rule: StopRule::Paper,
+                ..config.fqe.clone()
+            };
+            key_of(&(
+                (&data_keys[k], config.fqe_val_episodes, &rules),
+                &cfg,
+                &policy(p).policy,
+            ))
+        })
+        .collect::<Result<_>>()?;
+    let scaler = env.scaler();
+    let fqe: Vec<Vec<FqeEnsemble>> = stages.run(
+        "FQE fits (members; each also without the stopping rule)",
+        pairs.len() * n_mem,
+        || {
+            let splits: Vec<(Dataset, Dataset)> = data
+                .iter()
+                .map(|d| fqe_split(d, config.fqe_val_episodes))
+                .collect::<Result<_>>()?;
+            pairs
+                .par_iter()
+                .enumerate()
+                .map(|(pi, &(k, p))| {
+                    let b = behaviors[k];
+                    let identity = format!("fqe/{name}/{b}/{p}");
+                    // Fitting data (next-action probabilities under pi_e), built by the
+                    // first member that has to be fitted and shared by the rest.
+                    let fit_data: Mutex<Option<Arc<(FqeData, FqeData)>>> = Mutex::new(None);
+                    let get_data = || -> Result<Arc<(FqeData, FqeData)>> {
+                        let mut guard = fit_data.lock().unwrap_or_else(|e| e.into_inner());
+                        if let Some(d) = guard.as_ref() {
+                            return Ok(Arc::clone(d));
+                        }
+                        let pe = &policy(p).policy;
+                        let d = Arc::new((
+                            FqeData::new(&splits[k].0, &scaler, pe)?,
+                            FqeData::new(&splits[k].1, &scaler, pe)?,
+                        ));
+                        *guard = Some(Arc::clone(&d));
+                        Ok(d)
+                    };
+                    let per_member: Vec<Vec<FqeMember>> = (0..n_mem)
+                        .into_par_iter()
+                        .map(|m| {
+                            let key = key_of(&(&fqe_keys[pi], m))?;
+                            let fits = store.get_or(&format!("fqe-{b}-{p}-m{m}"), &key, || {
+                                let d = get_data()?;
+                                FqeEnsemble::fit_member_rules(
+                                    &d.0,
+                                    &d.1,
+                                    &config.fqe,
+                                    &rules,
+                                    (seed, &identity, m),
+                                )
+                            })?;
+                            progress.advance();
+                            Ok(fits)
+                        })
+                        .collect::<Result<_>>()?;
+                    (0..rules.len())
+                        .map(|r| {
+                            let members = per_member.iter().map(|f| f[r].clone()).collect();
+                            FqeEnsemble::from_members(scaler.clone(), members)
+                        })
+                        .collect()
+                })
+                .collect()
+        },
+    )?;
+
+    // Evaluation tuples and policy-value queries with ground truth, per policy.
+    let query_key = |p: &str| -> Result<String> {
+        key_of(&(
+            (name, p, seed),
+            (config.tuple_episodes, config.tuples, config.truth_repeats),
+            config.gamma,
+            &policy(p).policy,
+        ))
+    };
+    let queries: Vec<(TupleSet, ValueSet)> =
+        stages.run("tuples and ground truth", ROLES.len(), || {
+            ROLES
+                .par_iter()
+                .map(|&p| {
+                    let key = query_key(p)?;
+                    let pe = &policy(p).policy;
+                    let out = store.get_or(&format!("queries-{p}"), &key, || {
+                        let t = tuple_set(
+                            env,
+                            pe,
+                            config,
+                            seed,
+                            &format!("tuples/{name}/{p}"),
+                            &format!("truth/{name}/{p}"),
+                        )?;
+                        let v = value_set(env, pe, config, seed, &format!("values/{name}/{p}"))?;
+                        Ok((t, v))
+                    })?;
+                    progress.advance();
+                    Ok(out)
+                })
+                .collect()
+        })?;
+    let query = |p: &str| &queries[ROLES.iter().position(|r| *r == p).unwrap_or(0)];
+
+    // SSW's reference sets, from each behavior data's FQE training split.
+    let references: Vec<(Vec<Vec<Scalar>>, Vec<usize>)> = data
+        .iter()
+        .enumerate()
+        .map(|(k, d)| {
+            let (train, _) = fqe_split(d, config.fqe_val_episodes)?;
+            Ok(draw(
+                &train,
                 config.reference,
                 seed,
                 &format!("reference/{name}/b{}", k + 1),
-            )
-        })
-        .collect();
-    let results: Vec<PairResult> = pairs
-        .par_iter()
-        .zip(&fqe)
-        .map(|(&(k, p), fqe_ens)| {
-            let b = ["b1", "b2"][k];
-            let pe = &policy(p).policy;
-            let set = &tuples[ROLES.iter().position(|r| *r == p).unwrap_or(0)];
-            let (states, actions, truth) = (&set.states, &set.actions, &set.truth);
-            let (ref_s, ref_a) = &references[k];
-            let as_mat = |s: &[Vec<Scalar>]| Mat::from_fn(s.len(), env.state_dim(), |i, j| s[i][j]);
-            let q_fqe = fqe_ens.predict(as_mat(states).as_ref(), actions)?;
-            let r_fqe = fqe_ens.predict(as_mat(ref_s).as_ref(), ref_a)?;
-            let label = format!("mb/{name}/{b}/{p}");
-            let q_mb = mbe[k].predict(env, pe, states, actions, config.gamma, seed, &label)?;
-            let r_mb = mbe[k].predict(
-                env,
-                pe,
-                ref_s,
-                ref_a,
-                config.gamma,
-                seed,
-                &format!("{label}/reference"),
-            )?;
-            let combined = ssw_of(&r_fqe, &q_fqe, &r_mb.q, &q_mb.q, config.c)?;
-            let u_fqe = combined.methods[0].instability.clone();
-            let u_mb = combined.methods[1].instability.clone();
-            let ssw = combined.estimate;
-            // Policy value over the reset states: every action the policy can take there.
-            let vs = &value_sets[ROLES.iter().position(|r| *r == p).unwrap_or(0)];
-            let v_fqe = fqe_ens.predict(as_mat(&vs.states).as_ref(), &vs.actions)?;
-            let v_mb = mbe[k].predict(
-                env,
-                pe,
-                &vs.states,
-                &vs.actions,
-                config.gamma,
-                seed,
-                &format!("{label}/values"),
-            )?;
-            let v_ssw = ssw_of(&r_fqe, &v_fqe, &r_mb.q, &v_mb.q, config.c)?.estimate;
-            let (v_fqe_med, v_mb_med) = (medians(&rows(&v_fqe)), medians(&rows(&v_mb.q)));
-            let weigh = |q: &dyn Fn(usize) -> Scalar| -> Scalar {
-                vs.weights
-                    .iter()
-                    .enumerate()
-                    .map(|(i, w)| w * q(i))
-                    .sum::<Scalar>()
-                    / vs.n_states as Scalar
-            };
-            let values = PolicyValues {
-                truth: weigh(&|i| vs.truth[i]),
-                fqe: weigh(&|i| v_fqe_med[i]),
-                mb: weigh(&|i| v_mb_med[i]),
-                avg: weigh(&|i| 0.5 * (v_fqe_med[i] + v_mb_med[i])),
-                ssw: weigh(&|i| v_ssw[i]),
-            };
-            let (fqe_rows, mb_rows) = (rows(&q_fqe), rows(&q_mb.q));
-            let (fqe_med, mb_med) = (medians(&fqe_rows), medians(&mb_rows));
-            let avg: Vec<Scalar> = fqe_med
-                .iter()
-                .zip(&mb_med)
-                .map(|(a, b)| 0.5 * (a + b))
-                .collect();
-            progress.advance();
-            Ok(PairResult {
-                behavior: b.to_string(),
-                policy: p.to_string(),
-                states: states.clone(),
-                actions: actions.clone(),
-                truth: truth.clone(),
-                fqe: fqe_rows,
-                mb: mb_rows,
-                mae: PairErrors {
-                    fqe: mae(&fqe_med, truth),
-                    mb: mae(&mb_med, truth),
-                    avg: mae(&avg, truth),
-                    ssw: mae(&ssw, truth),
-                },
-                ssw,
-                u_fqe,
-                u_mb,
-                values,
-                fqe_stops: fqe_ens
-                    .members
-                    .iter()
-                    .map(|m| (m.reason, m.stopped_at))
-                    .collect(),
-                mb_clamped_share: q_mb.clamped_share,
-            })
+            ))
         })
         .collect::<Result<_>>()?;
-    timings.push(("predictions".to_string(), t.elapsed().as_secs_f64()));
+
+    // Model-based predictions per pair: tuples (recording partial rollouts), reference,
+    // value queries, then every member's Q_MB at every rollout state.
+    let mb_preds: Vec<MbPredictionSet> = stages.run(
+        "model rollouts (pair x member)",
+        pairs.len() * (n_mem + 1),
+        || {
+            pairs
+                .par_iter()
+                .map(|&(k, p)| {
+                    let b = behaviors[k];
+                    let key = key_of(&(
+                        (&mbe_keys[k], n_mem, config.gamma, k_max),
+                        (config.reference, config.fqe_val_episodes),
+                        query_key(p)?,
+                        &policy(p).policy,
+                    ))?;
+                    let computed = AtomicBool::new(false);
+                    let set = store.get_or(&format!("mb-predictions-{b}-{p}"), &key, || {
+                        computed.store(true, Ordering::Relaxed);
+                        mb_prediction_set(
+                            env,
+                            &mbe[k],
+                            &policy(p).policy,
+                            query(p),
+                            &references[k],
+                            config,
+                            seed,
+                            &format!("mb/{name}/{b}/{p}"),
+                            progress,
+                        )
+                    })?;
+                    // A reused set counts as the whole pair's units at once.
+                    if !computed.load(Ordering::Relaxed) {
+                        (0..n_mem).for_each(|_| progress.advance());
+                    }
+                    progress.advance();
+                    Ok(set)
+                })
+                .collect()
+        },
+    )?;
+
+    // FQE predictions and every combination, per pair.
+    let results: Vec<PairResult> =
+        stages.run("estimates (SSW, SSWPR, ablations)", pairs.len(), || {
+            pairs
+                .par_iter()
+                .enumerate()
+                .map(|(pi, &(k, p))| {
+                    let r = pair_result(
+                        env,
+                        &fqe[pi],
+                        &mb_preds[pi],
+                        query(p),
+                        &references[k],
+                        config,
+                        (behaviors[k], p),
+                    )?;
+                    progress.advance();
+                    Ok(r)
+                })
+                .collect()
+        })?;
 
     Ok(EnvRun {
         env: env_id,
         config: config.clone(),
         seed,
-        data: ["b1", "b2"]
+        data: behaviors
             .iter()
             .zip(&data)
             .map(|(b, d)| (b.to_string(), d.summary().into()))
             .collect(),
         pairs: results,
-        timings,
-        reused: reused.load(std::sync::atomic::Ordering::Relaxed),
+        timings: stages.timings,
+        reused: store.reused(),
+        computed: store.computed(),
+    })
+}
+
+/// The model-based predictions of one pair (see [`MbPredictionSet`]). Advances
+/// `progress` once per member after the tuples' rollouts.
+#[allow(clippy::too_many_arguments)]
+fn mb_prediction_set(
+    env: &dyn Environment,
+    mbe: &MbeEnsemble,
+    policy: &dyn crate::policy::Policy,
+    (tuples, values): &(TupleSet, ValueSet),
+    (ref_s, ref_a): &(Vec<Vec<Scalar>>, Vec<usize>),
+    config: &ExperimentConfig,
+    seed: u64,
+    label: &str,
+    progress: &dyn Progress,
+) -> Result<MbPredictionSet> {
+    let (gamma, k_max) = (config.gamma, config.k_max());
+    let on_tuples = mbe.predict_recording(
+        env,
+        policy,
+        &tuples.states,
+        &tuples.actions,
+        gamma,
+        seed,
+        label,
+        k_max,
+    )?;
+    let on_ref = mbe.predict(
+        env,
+        policy,
+        ref_s,
+        ref_a,
+        gamma,
+        seed,
+        &format!("{label}/reference"),
+    )?;
+    let on_values = mbe.predict(
+        env,
+        policy,
+        &values.states,
+        &values.actions,
+        gamma,
+        seed,
+        &format!("{label}/values"),
+    )?;
+    let index = RolloutIndex::new(&on_tuples.paths);
+    // Member j's Q_MB at every other member's rollout states (its own are the tails of
+    // the rollouts just run).
+    let rollout: Vec<Vec<Scalar>> = mbe
+        .members
+        .par_iter()
+        .enumerate()
+        .map(|(j, member)| {
+            let others: Vec<usize> = (0..index.len()).filter(|&f| index.member[f] != j).collect();
+            let states: Vec<Vec<Scalar>> =
+                others.iter().map(|&f| index.states[f].clone()).collect();
+            let actions: Vec<usize> = others.iter().map(|&f| index.actions[f]).collect();
+            let q = member
+                .q_values(
+                    env,
+                    policy,
+                    &states,
+                    &actions,
+                    gamma,
+                    seed,
+                    &format!("{label}/sswpr/member{j}"),
+                )?
+                .q;
+            let mut row = vec![0.0; index.len()];
+            for (&f, v) in others.iter().zip(q) {
+                row[f] = v;
+            }
+            for (q, p) in on_tuples.paths[j].iter().enumerate() {
+                let off = index.offsets[j][q];
+                row[off..off + p.tails.len()].copy_from_slice(&p.tails);
+            }
+            progress.advance();
+            Ok(row)
+        })
+        .collect::<Result<_>>()?;
+    Ok(MbPredictionSet {
+        tuples: rows(&on_tuples.q),
+        clamped_share: on_tuples.clamped_share,
+        reference: rows(&on_ref.q),
+        values: rows(&on_values.q),
+        paths: on_tuples.paths,
+        rollout,
+    })
+}
+
+/// FQE's predictions on every query set of a pair.
+fn fqe_matrices(
+    fqe: &FqeEnsemble,
+    d: usize,
+    (tuples, values): &(TupleSet, ValueSet),
+    (ref_s, ref_a): &(Vec<Vec<Scalar>>, Vec<usize>),
+    index: &RolloutIndex,
+) -> Result<MethodMatrices> {
+    Ok(MethodMatrices {
+        tuples: fqe.predict(states_mat(&tuples.states, d).as_ref(), &tuples.actions)?,
+        reference: fqe.predict(states_mat(ref_s, d).as_ref(), ref_a)?,
+        values: fqe.predict(states_mat(&values.states, d).as_ref(), &values.actions)?,
+        rollout: fqe.predict(states_mat(&index.states, d).as_ref(), &index.actions)?,
+    })
+}
+
+/// Every estimate and ablation of one pair from its members' predictions.
+fn pair_result(
+    env: &dyn Environment,
+    fqe: &[FqeEnsemble],
+    mb_set: &MbPredictionSet,
+    queries: &(TupleSet, ValueSet),
+    reference: &(Vec<Vec<Scalar>>, Vec<usize>),
+    config: &ExperimentConfig,
+    (b, p): (&str, &str),
+) -> Result<PairResult> {
+    let (tuples, values) = queries;
+    let truth = &tuples.truth;
+    let index = RolloutIndex::new(&mb_set.paths);
+    let mb = MethodMatrices {
+        tuples: mat(&mb_set.tuples),
+        reference: mat(&mb_set.reference),
+        values: mat(&mb_set.values),
+        rollout: mat(&mb_set.rollout),
+    };
+    let d = env.state_dim();
+    let fqe_main = fqe_matrices(&fqe[0], d, queries, reference, &index)?;
+    let paths = &mb_set.paths;
+    let combine_at = |f: &MethodMatrices, c: Scalar, ks: &[usize]| -> Result<Combination> {
+        combination(f, &mb, paths, &index, c, ks, config.gamma)
+    };
+    // Main: the configured c and k, and the k ablations from the same rollouts.
+    let mut ks = vec![config.sswpr_k];
+    ks.extend(&config.ablation_k);
+    let main = combine_at(&fqe_main, config.c, &ks)?;
+    let fqe_rows = rows(&fqe_main.tuples);
+    let fqe_med = medians(&fqe_rows);
+    let mb_med = medians(&mb_set.tuples);
+    let avg = average(&fqe_med, &mb_med);
+    let errors = |fqe: &[Scalar], ssw: &[Scalar], sswpr: &[Scalar]| PairErrors {
+        fqe: mae(fqe, truth),
+        mb: mae(&mb_med, truth),
+        avg: mae(&average(fqe, &mb_med), truth),
+        ssw: mae(ssw, truth),
+        sswpr: mae(sswpr, truth),
+    };
+    let mut ablations = Vec::new();
+    for &c in &config.ablation_c {
+        let a = combine_at(&fqe_main, c, &[config.sswpr_k])?;
+        ablations.push(Ablation {
+            name: format!("c = {c}"),
+            fqe: fqe_med.clone(),
+            mae: errors(&fqe_med, &a.ssw, &a.sswpr[0]),
+            ssw: a.ssw,
+            sswpr: a.sswpr.into_iter().next().unwrap_or_default(),
+        });
+    }
+    for (h, &k) in config.ablation_k.iter().enumerate() {
+        let sswpr = main.sswpr[h + 1].clone();
+        ablations.push(Ablation {
+            name: format!("k = {k}"),
+            fqe: fqe_med.clone(),
+            mae: errors(&fqe_med, &main.ssw, &sswpr),
+            ssw: main.ssw.clone(),
+            sswpr,
+        });
+    }
+    if let Some(norule) = fqe.get(1) {
+        let f = fqe_matrices(norule, d, queries, reference, &index)?;
+        let a = combine_at(&f, config.c, &[config.sswpr_k])?;
+        let med = medians(&rows(&f.tuples));
+        ablations.push(Ablation {
+            name: "FQE rule none".to_string(),
+            mae: errors(&med, &a.ssw, &a.sswpr[0]),
+            fqe: med,
+            ssw: a.ssw,
+            sswpr: a.sswpr.into_iter().next().unwrap_or_default(),
+        });
+    }
+    let (v_fqe, v_mb) = (medians(&rows(&fqe_main.values)), medians(&mb_set.values));
+    let policy_values = PolicyValues {
+        truth: values.value(&values.truth),
+        fqe: values.value(&v_fqe),
+        mb: values.value(&v_mb),
+        avg: values.value(&average(&v_fqe, &v_mb)),
+        ssw: values.value(&main.value_ssw),
+    };
+    let sswpr = main.sswpr[0].clone();
+    Ok(PairResult {
+        behavior: b.to_string(),
+        policy: p.to_string(),
+        states: tuples.states.clone(),
+        actions: tuples.actions.clone(),
+        truth: truth.clone(),
+        mae: PairErrors {
+            fqe: mae(&fqe_med, truth),
+            mb: mae(&mb_med, truth),
+            avg: mae(&avg, truth),
+            ssw: mae(&main.ssw, truth),
+            sswpr: mae(&sswpr, truth),
+        },
+        fqe: fqe_rows,
+        mb: mb_set.tuples.clone(),
+        ssw: main.ssw,
+        sswpr,
+        sswpr_weights: main.sswpr_weights[0].clone(),
+        u_fqe: main.u_fqe,
+        u_mb: main.u_mb,
+        ablations,
+        values: policy_values,
+        fqe_stops: fqe[0]
+            .members
+            .iter()
+            .map(|m| (m.reason, m.stopped_at))
+            .collect(),
+        mb_clamped_share: mb_set.clamped_share.clone(),
     })
 }

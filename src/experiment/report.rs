@@ -7,14 +7,15 @@ use std::fmt::Write as _;
 
 use serde::{Deserialize, Serialize};
 
-use super::pipeline::{EnvRun, PairResult, mae, medians};
+use super::pipeline::{EnvRun, PairErrors, PairResult, PolicyValues, mae, medians};
 use crate::Scalar;
+use crate::env::EnvId;
 use crate::ope::StopReason;
 
 /// The estimates compared, in table order.
-pub const METHODS: [&str; 6] = ["FQE", "MB", "AVG", "SSW", "ORACLE", "PICK"];
+pub const METHODS: [&str; 7] = ["FQE", "MB", "AVG", "SSW", "SSWPR", "ORACLE", "PICK"];
 /// The estimates that compete (the skylines are excluded from best / worst counts).
-const COMPETING: usize = 4;
+const COMPETING: usize = 5;
 
 /// Per-tuple estimates of every method for one pair.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -47,7 +48,7 @@ pub fn estimates(p: &PairResult) -> PairEstimates {
     } else {
         mb.clone()
     };
-    let estimates = vec![fqe, mb, avg, p.ssw.clone(), oracle, pick];
+    let estimates = vec![fqe, mb, avg, p.ssw.clone(), p.sswpr.clone(), oracle, pick];
     let mae = estimates.iter().map(|e| mae(e, &p.truth)).collect();
     PairEstimates {
         pair: format!("{}/{}", p.behavior, p.policy),
@@ -63,7 +64,7 @@ pub struct Summary {
     pub method: String,
     /// Mean MAE over pairs.
     pub mean_mae: Scalar,
-    /// Pairs where it has the lowest MAE among FQE, MB, AVG, SSW.
+    /// Pairs where it has the lowest MAE among FQE, MB, AVG, SSW, SSWPR.
     pub best: usize,
     /// Pairs where it has the highest.
     pub worst: usize,
@@ -238,182 +239,352 @@ fn f(v: Scalar) -> String {
     }
 }
 
-/// The Markdown report of one or more environments' runs.
-pub fn markdown(runs: &[EnvRun]) -> String {
+/// One table of the report, rendered both as Markdown and as CSV.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Table {
+    /// File stem of its CSV (`mae`, `summary`, ...).
+    pub name: &'static str,
+    /// Heading in the Markdown report.
+    pub title: String,
+    /// Column names.
+    pub header: Vec<String>,
+    /// Rows of cells (numbers already formatted).
+    pub rows: Vec<Vec<String>>,
+}
+
+impl Table {
+    fn new(name: &'static str, title: &str, header: &[&str]) -> Self {
+        Table {
+            name,
+            title: title.to_string(),
+            header: header.iter().map(|h| h.to_string()).collect(),
+            rows: Vec::new(),
+        }
+    }
+
+    /// The table in Markdown.
+    pub fn markdown(&self) -> String {
+        let mut out = format!(
+            "| {} |\n|{}\n",
+            self.header.join(" | "),
+            "---|".repeat(self.header.len())
+        );
+        for r in &self.rows {
+            let _ = writeln!(out, "| {} |", r.join(" | "));
+        }
+        out
+    }
+
+    /// The table's rows in CSV under the header, each prefixed by `prefix` cells.
+    fn csv_rows(&self, prefix: &[&str], out: &mut String) {
+        for r in &self.rows {
+            let cells: Vec<String> = prefix
+                .iter()
+                .map(|p| p.to_string())
+                .chain(r.iter().map(|c| csv_cell(c)))
+                .collect();
+            let _ = writeln!(out, "{}", cells.join(","));
+        }
+    }
+}
+
+fn csv_cell(c: &str) -> String {
+    if c.contains([',', '"', '\n']) {
+        format!("\"{}\"", c.replace('"', "\"\""))
+    } else {
+        c.to_string()
+    }
+}
+
+/// Table 8: mean MAE of each method under each variant, and how often the combinations
+/// beat AVG and both FQE and MB.
+fn ablation_table(run: &EnvRun) -> Table {
+    let mut t = Table::new(
+        "ablations",
+        "Ablations (Table 8): mean MAE over pairs; counts over pairs",
+        &[
+            "variant",
+            "FQE",
+            "MB",
+            "AVG",
+            "SSW",
+            "SSWPR",
+            "SSW < AVG",
+            "SSWPR < AVG",
+            "SSW beats both",
+            "SSWPR beats both",
+        ],
+    );
+    let main: Vec<(String, &PairErrors)> = run
+        .pairs
+        .iter()
+        .map(|p| ("main".to_string(), &p.mae))
+        .collect();
+    let mut variants: Vec<(String, Vec<&PairErrors>)> =
+        vec![(main_label(run), main.iter().map(|(_, e)| *e).collect())];
+    if let Some(first) = run.pairs.first() {
+        for (v, a) in first.ablations.iter().enumerate() {
+            variants.push((
+                a.name.clone(),
+                run.pairs
+                    .iter()
+                    .filter_map(|p| p.ablations.get(v).map(|a| &a.mae))
+                    .collect(),
+            ));
+        }
+    }
+    for (name, errs) in variants {
+        let n = errs.len().max(1) as Scalar;
+        let mean =
+            |g: &dyn Fn(&PairErrors) -> Scalar| f(errs.iter().map(|e| g(e)).sum::<Scalar>() / n);
+        let count =
+            |g: &dyn Fn(&PairErrors) -> bool| errs.iter().filter(|e| g(e)).count().to_string();
+        t.rows.push(vec![
+            name,
+            mean(&|e| e.fqe),
+            mean(&|e| e.mb),
+            mean(&|e| e.avg),
+            mean(&|e| e.ssw),
+            mean(&|e| e.sswpr),
+            count(&|e| e.ssw < e.avg),
+            count(&|e| e.sswpr < e.avg),
+            count(&|e| e.ssw < e.fqe.min(e.mb)),
+            count(&|e| e.sswpr < e.fqe.min(e.mb)),
+        ]);
+    }
+    t
+}
+
+fn main_label(run: &EnvRun) -> String {
+    format!("main (c = {}, k = {})", run.config.c, run.config.sswpr_k)
+}
+
+/// Every table of one environment's run, in report order.
+pub fn tables(run: &EnvRun) -> Vec<Table> {
+    let est: Vec<PairEstimates> = run.pairs.iter().map(estimates).collect();
+    let mut out = Vec::new();
+
+    let mut header = vec!["pair"];
+    header.extend(METHODS);
+    let mut t = Table::new("mae", "MAE per pair (Tables 1, 9)", &header);
+    for e in &est {
+        let mut row = vec![e.pair.clone()];
+        row.extend(e.mae.iter().map(|&v| f(v)));
+        t.rows.push(row);
+    }
+    out.push(t);
+
+    let mut t = Table::new(
+        "summary",
+        "Summary (Tables 2, 3): best / worst among FQE, MB, AVG, SSW, SSWPR",
+        &["method", "mean MAE", "# best", "# worst", "# beats both"],
+    );
+    for s in summarize(&est) {
+        let competing = METHODS[..COMPETING].contains(&s.method.as_str());
+        let count = |c: usize| if competing { c.to_string() } else { "-".into() };
+        t.rows.push(vec![
+            s.method.clone(),
+            f(s.mean_mae),
+            count(s.best),
+            count(s.worst),
+            s.beats_both.map_or("-".into(), |b| b.to_string()),
+        ]);
+    }
+    out.push(t);
+
+    let mut header = vec!["pair".to_string(), "share A".to_string()];
+    for part in ["A", "B"] {
+        header.extend(METHODS[..COMPETING].iter().map(|m| format!("{m} {part}")));
+    }
+    let header: Vec<&str> = header.iter().map(String::as_str).collect();
+    let mut t = Table::new(
+        "partitions",
+        "Partitions (Tables 5, 6): A = tuples where FQE errs less, B = where MB does",
+        &header,
+    );
+    for (p, e) in run.pairs.iter().zip(&est) {
+        let q = partitions(p, e);
+        let mut row = vec![q.pair, f(q.share_a)];
+        row.extend(q.mae_a.iter().chain(&q.mae_b).map(|&v| f(v)));
+        t.rows.push(row);
+    }
+    out.push(t);
+
+    let mut t = Table::new(
+        "agreement",
+        "Stability-error agreement (Table 7): share of untied tuples where the larger u goes with the larger error; saturation of u",
+        &[
+            "pair",
+            "agreement",
+            "tied (left out)",
+            "FQE u=0",
+            "FQE u=1",
+            "MB u=0",
+            "MB u=1",
+        ],
+    );
+    for (p, e) in run.pairs.iter().zip(&est) {
+        let a = agreement(p, e);
+        t.rows.push(vec![
+            a.pair,
+            f(a.agreement),
+            f(a.tied),
+            f(a.saturated[0][0]),
+            f(a.saturated[0][1]),
+            f(a.saturated[1][0]),
+            f(a.saturated[1][1]),
+        ]);
+    }
+    out.push(t);
+
+    out.push(ablation_table(run));
+
+    let k = run.pairs.first().map_or(0, |p| p.sswpr_weights.len());
+    let header: Vec<String> = std::iter::once("pair".to_string())
+        .chain((1..=k).map(|t| format!("w_{t}")))
+        .collect();
+    let header: Vec<&str> = header.iter().map(String::as_str).collect();
+    let mut t = Table::new(
+        "sswpr_weights",
+        "SSWPR step weights softmax(-std_t), mean over tuples",
+        &header,
+    );
+    for p in &run.pairs {
+        let mut row = vec![format!("{}/{}", p.behavior, p.policy)];
+        row.extend(p.sswpr_weights.iter().map(|&w| f(w)));
+        t.rows.push(row);
+    }
+    out.push(t);
+
+    let mut t = Table::new(
+        "values",
+        "Policy values v(pi_e) over reset states (beyond the paper)",
+        &["pair", "true", "FQE", "MB", "AVG", "SSW"],
+    );
+    for p in &run.pairs {
+        let v = &p.values;
+        t.rows.push(vec![
+            format!("{}/{}", p.behavior, p.policy),
+            f(v.truth),
+            f(v.fqe),
+            f(v.mb),
+            f(v.avg),
+            f(v.ssw),
+        ]);
+    }
+    out.push(t);
+
+    let mut t = Table::new(
+        "rank_correlation",
+        "Rank correlation (Spearman) of each data set's four estimated policy values with the true ones",
+        &["data", "FQE", "MB", "AVG", "SSW"],
+    );
+    for b in ["b1", "b2"] {
+        let ps: Vec<_> = run.pairs.iter().filter(|p| p.behavior == b).collect();
+        let truth: Vec<Scalar> = ps.iter().map(|p| p.values.truth).collect();
+        let col = |g: &dyn Fn(&PolicyValues) -> Scalar| {
+            f(spearman(
+                &ps.iter().map(|p| g(&p.values)).collect::<Vec<_>>(),
+                &truth,
+            ))
+        };
+        t.rows.push(vec![
+            b.to_string(),
+            col(&|v| v.fqe),
+            col(&|v| v.mb),
+            col(&|v| v.avg),
+            col(&|v| v.ssw),
+        ]);
+    }
+    out.push(t);
+
+    let mut t = Table::new(
+        "diagnostics",
+        "Diagnostics: FQE members by stopping reason, model-based clamped-reward share",
+        &[
+            "pair",
+            "FQE converged",
+            "FQE diverged",
+            "FQE capped",
+            "MB clamped share",
+        ],
+    );
+    for p in &run.pairs {
+        let c = |r| {
+            p.fqe_stops
+                .iter()
+                .filter(|(s, _)| *s == r)
+                .count()
+                .to_string()
+        };
+        let clamped =
+            p.mb_clamped_share.iter().sum::<Scalar>() / p.mb_clamped_share.len().max(1) as Scalar;
+        t.rows.push(vec![
+            format!("{}/{}", p.behavior, p.policy),
+            c(StopReason::Converged),
+            c(StopReason::Diverged),
+            c(StopReason::Capped),
+            f(clamped),
+        ]);
+    }
+    out.push(t);
+
+    let mut t = Table::new(
+        "data",
+        "Logged data (Table 4)",
+        &[
+            "data",
+            "transitions",
+            "mean steps",
+            "mean return",
+            "reward shares",
+        ],
+    );
+    for (b, d) in &run.data {
+        let shares: Vec<String> = d
+            .reward_shares
+            .iter()
+            .map(|(r, s)| format!("{r}: {:.2}%", 100.0 * s))
+            .collect();
+        t.rows.push(vec![
+            b.clone(),
+            d.transitions.to_string(),
+            format!("{:.1}", d.mean_steps),
+            format!("{:.2}", d.mean_return),
+            shares.join("; "),
+        ]);
+    }
+    out.push(t);
+    out
+}
+
+/// The Markdown report of one or more environments' runs. `figures` lists the figure
+/// files (relative to the report) to link under each environment.
+pub fn markdown(runs: &[EnvRun], figures: &[(EnvId, Vec<String>)]) -> String {
     let mut out = String::new();
     let _ = writeln!(out, "# SSW reproduction report\n");
     let _ = writeln!(
         out,
-        "Not yet in this report: SSWPR, the ablations (c, k, FQE without its stopping rule) and \
-         the figures. Every number below is computed by this run.\n"
+        "Every number below is computed by this run; `results.json` holds the per-tuple \
+         predictions behind them and the CSV files the same tables.\n"
     );
     for run in runs {
-        let est: Vec<PairEstimates> = run.pairs.iter().map(estimates).collect();
         let _ = writeln!(
             out,
             "## {} (preset {:?}, seed {}, {} members)\n",
             run.env, run.config.preset, run.seed, run.config.members
         );
-        let _ = writeln!(out, "### MAE per pair (Tables 1, 9)\n");
-        let _ = writeln!(out, "| pair | {} |", METHODS.join(" | "));
-        let _ = writeln!(out, "|---|{}", "---|".repeat(METHODS.len()));
-        for e in &est {
-            let _ = writeln!(
-                out,
-                "| {} | {} |",
-                e.pair,
-                e.mae.iter().map(|&v| f(v)).collect::<Vec<_>>().join(" | ")
-            );
+        for t in tables(run) {
+            let _ = writeln!(out, "### {}\n\n{}", t.title, t.markdown());
         }
-        let _ = writeln!(out, "\n### Summary (Tables 2, 3)\n");
-        let _ = writeln!(
-            out,
-            "| method | mean MAE | # best | # worst | # beats both |\n|---|---|---|---|---|"
-        );
-        for s in summarize(&est) {
-            let (best, worst) = if METHODS[..COMPETING].contains(&s.method.as_str()) {
-                (s.best.to_string(), s.worst.to_string())
-            } else {
-                ("-".into(), "-".into())
-            };
-            let both = s.beats_both.map_or("-".into(), |b| b.to_string());
-            let _ = writeln!(
-                out,
-                "| {} | {} | {best} | {worst} | {both} |",
-                s.method,
-                f(s.mean_mae)
-            );
+        if let Some((_, files)) = figures.iter().find(|(e, _)| *e == run.env) {
+            let _ = writeln!(out, "### Figures\n");
+            for file in files {
+                let _ = writeln!(out, "- [{file}]({file})");
+            }
+            let _ = writeln!(out);
         }
-        let _ = writeln!(
-            out,
-            "\n### Partitions (Tables 5, 6): A = tuples where FQE errs less\n"
-        );
-        let _ = writeln!(
-            out,
-            "| pair | share A | FQE A | MB A | AVG A | SSW A | FQE B | MB B | AVG B | SSW B |\n|---|---|---|---|---|---|---|---|---|---|"
-        );
-        for (p, e) in run.pairs.iter().zip(&est) {
-            let q = partitions(p, e);
-            let cells: Vec<String> = q.mae_a.iter().chain(&q.mae_b).map(|&v| f(v)).collect();
-            let _ = writeln!(
-                out,
-                "| {} | {} | {} |",
-                q.pair,
-                f(q.share_a),
-                cells.join(" | ")
-            );
-        }
-        let _ = writeln!(
-            out,
-            "\n### Stability-error agreement (Table 7) and saturation\n"
-        );
-        let _ = writeln!(
-            out,
-            "| pair | agreement | tied (left out) | FQE u=0 | FQE u=1 | MB u=0 | MB u=1 |\n|---|---|---|---|---|---|---|"
-        );
-        for (p, e) in run.pairs.iter().zip(&est) {
-            let a = agreement(p, e);
-            let _ = writeln!(
-                out,
-                "| {} | {} | {} | {} | {} | {} | {} |",
-                a.pair,
-                f(a.agreement),
-                f(a.tied),
-                f(a.saturated[0][0]),
-                f(a.saturated[0][1]),
-                f(a.saturated[1][0]),
-                f(a.saturated[1][1])
-            );
-        }
-        let _ = writeln!(
-            out,
-            "\n### Policy values v(pi_e) over reset states (beyond the paper)\n"
-        );
-        let _ = writeln!(
-            out,
-            "| pair | true | FQE | MB | AVG | SSW |\n|---|---|---|---|---|---|"
-        );
-        for p in &run.pairs {
-            let v = &p.values;
-            let _ = writeln!(
-                out,
-                "| {}/{} | {} | {} | {} | {} | {} |",
-                p.behavior,
-                p.policy,
-                f(v.truth),
-                f(v.fqe),
-                f(v.mb),
-                f(v.avg),
-                f(v.ssw)
-            );
-        }
-        let _ = writeln!(
-            out,
-            "\nRank correlation (Spearman) of each data set's four estimated values with the true ones:\n"
-        );
-        let _ = writeln!(
-            out,
-            "| data | FQE | MB | AVG | SSW |\n|---|---|---|---|---|"
-        );
-        for b in ["b1", "b2"] {
-            let ps: Vec<_> = run.pairs.iter().filter(|p| p.behavior == b).collect();
-            let truth: Vec<Scalar> = ps.iter().map(|p| p.values.truth).collect();
-            let col = |g: &dyn Fn(&super::pipeline::PolicyValues) -> Scalar| {
-                f(spearman(
-                    &ps.iter().map(|p| g(&p.values)).collect::<Vec<_>>(),
-                    &truth,
-                ))
-            };
-            let _ = writeln!(
-                out,
-                "| {b} | {} | {} | {} | {} |",
-                col(&|v| v.fqe),
-                col(&|v| v.mb),
-                col(&|v| v.avg),
-                col(&|v| v.ssw)
-            );
-        }
-        let _ = writeln!(out, "\n### Diagnostics\n");
-        let _ = writeln!(
-            out,
-            "| pair | FQE converged / diverged / capped | MB clamped-reward share (mean over members) |\n|---|---|---|"
-        );
-        for p in &run.pairs {
-            let c = |r| p.fqe_stops.iter().filter(|(s, _)| *s == r).count();
-            let clamped = p.mb_clamped_share.iter().sum::<Scalar>()
-                / p.mb_clamped_share.len().max(1) as Scalar;
-            let _ = writeln!(
-                out,
-                "| {}/{} | {} / {} / {} | {} |",
-                p.behavior,
-                p.policy,
-                c(StopReason::Converged),
-                c(StopReason::Diverged),
-                c(StopReason::Capped),
-                f(clamped)
-            );
-        }
-        let _ = writeln!(out, "\n### Logged data (Table 4)\n");
-        let _ = writeln!(
-            out,
-            "| data | transitions | mean steps | mean return | reward shares |\n|---|---|---|---|---|"
-        );
-        for (b, d) in &run.data {
-            let shares: Vec<String> = d
-                .reward_shares
-                .iter()
-                .map(|(r, s)| format!("{r}: {:.2}%", 100.0 * s))
-                .collect();
-            let _ = writeln!(
-                out,
-                "| {b} | {} | {:.1} | {:.2} | {} |",
-                d.transitions,
-                d.mean_steps,
-                d.mean_return,
-                shares.join(", ")
-            );
-        }
-        let _ = writeln!(out, "\n### Time per stage\n");
+        let _ = writeln!(out, "### Time per stage\n");
         for (stage, secs) in &run.timings {
             let _ = writeln!(out, "- {stage}: {secs:.1} s");
         }
@@ -422,15 +593,23 @@ pub fn markdown(runs: &[EnvRun]) -> String {
     out
 }
 
-/// The per-pair MAE table of every run as CSV.
-pub fn mae_csv(runs: &[EnvRun]) -> String {
-    let mut out = format!("env,pair,{}\n", METHODS.join(","));
+/// Each table of every run as CSV (`(file stem, text)`), with `env` as first column.
+pub fn csv_tables(runs: &[EnvRun]) -> Vec<(String, String)> {
+    let mut files: Vec<(String, String)> = Vec::new();
     for run in runs {
-        for p in &run.pairs {
-            let e = estimates(p);
-            let cells: Vec<String> = e.mae.iter().map(|v| v.to_string()).collect();
-            let _ = writeln!(out, "{},{},{}", run.env, e.pair, cells.join(","));
+        for t in tables(run) {
+            let i = match files.iter().position(|(n, _)| n == t.name) {
+                Some(i) => i,
+                None => {
+                    let header: Vec<String> = std::iter::once("env".to_string())
+                        .chain(t.header.iter().map(|h| csv_cell(h)))
+                        .collect();
+                    files.push((t.name.to_string(), format!("{}\n", header.join(","))));
+                    files.len() - 1
+                }
+            };
+            t.csv_rows(&[run.env.name()], &mut files[i].1);
         }
     }
-    out
+    files
 }

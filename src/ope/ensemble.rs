@@ -7,7 +7,7 @@ use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use super::fqe::{self, FqeConfig, FqeData, FqeMember};
-use super::mbe::{self, MbeConfig, MbeMember, ModelRollouts};
+use super::mbe::{self, MbeConfig, MbeMember, ModelPath, ModelRollouts};
 use crate::data::Dataset;
 use crate::env::Environment;
 use crate::nn::{FeatureScaler, Predictor};
@@ -49,6 +49,23 @@ pub fn fqe_split(data: &Dataset, val_episodes: usize) -> Result<(Dataset, Datase
     ))
 }
 
+/// The identity of member `k` of the ensemble `identity`: its seed stream is
+/// `(master, member_identity(identity, k))`. Fitting members one at a time with this
+/// identity gives exactly the members of a whole-ensemble fit.
+pub fn member_identity(identity: &str, k: usize) -> String {
+    format!("{identity}/member{k}")
+}
+
+fn check_members(members: usize) -> Result<()> {
+    if members < 2 {
+        return Err(Error::config(
+            "members",
+            "an ensemble needs at least 2 members",
+        ));
+    }
+    Ok(())
+}
+
 /// Fits `members` members in parallel; member `k` gets the stream
 /// `(master, "<identity>/member<k>")` and that identity for its errors.
 fn fit_members<M: Send>(
@@ -57,16 +74,11 @@ fn fit_members<M: Send>(
     identity: &str,
     fit: impl Fn(&mut Rng, &str) -> Result<M> + Sync,
 ) -> Result<Vec<M>> {
-    if members < 2 {
-        return Err(Error::config(
-            "members",
-            "an ensemble needs at least 2 members",
-        ));
-    }
+    check_members(members)?;
     let fitted: Vec<Result<M>> = (0..members)
         .into_par_iter()
         .map(|k| {
-            let id = format!("{identity}/member{k}");
+            let id = member_identity(identity, k);
             fit(&mut stream(master, &id), &id)
         })
         .collect();
@@ -91,6 +103,41 @@ impl FqeEnsemble {
                 fqe::fit(train, val, config, rng, id)
             })?,
         })
+    }
+
+    /// Fits member `k` alone, exactly as [`fit`](Self::fit) would (so a run can save
+    /// and resume member by member).
+    #[allow(clippy::too_many_arguments)]
+    pub fn fit_member(
+        train: &FqeData,
+        val: &FqeData,
+        config: &FqeConfig,
+        master: u64,
+        identity: &str,
+        k: usize,
+    ) -> Result<FqeMember> {
+        let id = member_identity(identity, k);
+        fqe::fit(train, val, config, &mut stream(master, &id), &id)
+    }
+
+    /// Fits member `k` once per stopping rule along one training run
+    /// ([`fqe::fit_rules`]): entry `r` is exactly what [`fit_member`](Self::fit_member)
+    /// gives with `rules[r]`.
+    pub fn fit_member_rules(
+        train: &FqeData,
+        val: &FqeData,
+        config: &FqeConfig,
+        rules: &[super::StopRule],
+        (master, identity, k): (u64, &str, usize),
+    ) -> Result<Vec<FqeMember>> {
+        let id = member_identity(identity, k);
+        fqe::fit_rules(train, val, config, rules, &mut stream(master, &id), &id)
+    }
+
+    /// An ensemble of members fitted separately (at least two).
+    pub fn from_members(scaler: FeatureScaler, members: Vec<FqeMember>) -> Result<Self> {
+        check_members(members.len())?;
+        Ok(FqeEnsemble { scaler, members })
     }
 
     /// Every member's `Q(s_i, a_i)`: a `members x queries` matrix.
@@ -121,6 +168,8 @@ pub struct MbePredictions {
     pub q: Mat<Scalar>,
     /// Per member, the share of its predicted rewards that were clamped.
     pub clamped_share: Vec<Scalar>,
+    /// Per member, per query: the recorded first rollout steps (empty unless asked for).
+    pub paths: Vec<Vec<ModelPath>>,
 }
 
 impl MbeEnsemble {
@@ -142,6 +191,27 @@ impl MbeEnsemble {
         })
     }
 
+    /// Fits member `k` alone, exactly as [`fit`](Self::fit) would.
+    #[allow(clippy::too_many_arguments)]
+    pub fn fit_member(
+        train: &Dataset,
+        val: &Dataset,
+        env: &dyn Environment,
+        config: &MbeConfig,
+        master: u64,
+        identity: &str,
+        k: usize,
+    ) -> Result<MbeMember> {
+        let id = member_identity(identity, k);
+        mbe::fit(train, val, env, config, &mut stream(master, &id), &id)
+    }
+
+    /// An ensemble of members fitted separately (at least two).
+    pub fn from_members(members: Vec<MbeMember>) -> Result<Self> {
+        check_members(members.len())?;
+        Ok(MbeEnsemble { members })
+    }
+
     /// Every member's `Q_MB(s_i, a_i)` under `policy` (members in parallel).
     #[allow(clippy::too_many_arguments)]
     pub fn predict(
@@ -154,12 +224,29 @@ impl MbeEnsemble {
         seed: u64,
         label: &str,
     ) -> Result<MbePredictions> {
+        self.predict_recording(env, policy, states, actions, gamma, seed, label, 0)
+    }
+
+    /// As [`predict`](Self::predict), also recording every member's first `record`
+    /// rollout steps per query ([`MbePredictions::paths`]).
+    #[allow(clippy::too_many_arguments)]
+    pub fn predict_recording(
+        &self,
+        env: &dyn Environment,
+        policy: &dyn Policy,
+        states: &[Vec<Scalar>],
+        actions: &[usize],
+        gamma: Scalar,
+        seed: u64,
+        label: &str,
+        record: usize,
+    ) -> Result<MbePredictions> {
         let per: Vec<Result<ModelRollouts>> = self
             .members
             .par_iter()
             .enumerate()
             .map(|(k, m)| {
-                m.q_values(
+                m.rollouts(
                     env,
                     policy,
                     states,
@@ -167,19 +254,28 @@ impl MbeEnsemble {
                     gamma,
                     seed,
                     &format!("{label}/member{k}"),
+                    record,
                 )
             })
             .collect();
         let mut q = Mat::zeros(self.members.len(), states.len());
         let mut clamped_share = Vec::with_capacity(self.members.len());
+        let mut paths = Vec::with_capacity(if record > 0 { self.members.len() } else { 0 });
         for (k, r) in per.into_iter().enumerate() {
-            let r = r?;
+            let mut r = r?;
+            if record > 0 {
+                paths.push(std::mem::take(&mut r.paths));
+            }
             for (i, v) in r.q.iter().enumerate() {
                 q[(k, i)] = *v;
             }
             clamped_share.push(r.clamped_rewards as Scalar / r.predicted_rewards.max(1) as Scalar);
         }
-        Ok(MbePredictions { q, clamped_share })
+        Ok(MbePredictions {
+            q,
+            clamped_share,
+            paths,
+        })
     }
 }
 

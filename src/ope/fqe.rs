@@ -237,30 +237,64 @@ pub fn fit(
     rng: &mut Rng,
     name: &str,
 ) -> Result<FqeMember> {
+    let mut members = fit_rules(train, val, config, &[config.rule], rng, name)?;
+    // One rule in, one member out.
+    Ok(members.remove(0))
+}
+
+/// One member's training state under one stopping rule.
+struct RuleTrack {
+    rule: StoppingRule,
+    best: Option<Network>,
+    kept_step: usize,
+    stopped: Option<(StopReason, usize)>,
+}
+
+/// Fits one member per stopping rule in `rules` along a single training trajectory.
+///
+/// The rules only decide when to stop and which checked network to keep; they never
+/// change the updates or the batches drawn. So training once, until every rule has
+/// stopped, gives for each rule exactly the member that [`fit`] would give with it (the
+/// ablation "FQE without its stopping rule" costs only the steps past the rule's stop).
+/// `config.rule` is ignored.
+pub fn fit_rules(
+    train: &FqeData,
+    val: &FqeData,
+    config: &FqeConfig,
+    rules: &[StopRule],
+    rng: &mut Rng,
+    name: &str,
+) -> Result<Vec<FqeMember>> {
     config.check()?;
     if train.is_empty() {
         return Err(Error::input(name, "no training transitions"));
+    }
+    if rules.is_empty() {
+        return Err(Error::config(
+            "fqe rules",
+            "at least one stopping rule is needed",
+        ));
     }
     let (d, n_act, b) = (train.d, train.n_actions, config.batch);
     let mut net = Network::init(NetSpec::fqe(d, n_act), rng)?;
     let mut target = net.clone();
     let mut trainer = Trainer::new(&net, AdamConfig::with_lr(config.lr))?;
     let mut pred = Predictor::new();
-    let mut rule = StoppingRule::new(
-        config.rule,
-        config.tol,
-        config.diverge_factor,
-        config.diverge_floor,
-    );
+    let mut tracks: Vec<RuleTrack> = rules
+        .iter()
+        .map(|&r| RuleTrack {
+            rule: StoppingRule::new(r, config.tol, config.diverge_factor, config.diverge_floor),
+            best: None,
+            kept_step: 0,
+            stopped: None,
+        })
+        .collect();
     let (mut x, mut x2) = (Mat::zeros(b, d), Mat::zeros(b, d));
     let mut idx = vec![0usize; b];
     let mut acts = vec![0usize; b];
     let mut y = vec![0.0; b];
-    let mut best = net.clone();
-    let mut kept_step = 0;
-    let mut reason = StopReason::Capped;
     let mut step = 0;
-    while step < config.max_steps {
+    while step < config.max_steps && tracks.iter().any(|t| t.stopped.is_none()) {
         for (k, i) in idx.iter_mut().enumerate() {
             *i = rng.random_range(0..train.len());
             acts[k] = train.actions[*i];
@@ -274,7 +308,7 @@ pub fn fit(
         trainer
             .q_step(&mut net, x.as_ref(), &acts, &y, Loss::Mse)
             .map_err(|e| Error::NonFinite {
-                context: format!("{name}: {e}"),
+                context: format!("{name}, step {}: {e}", step + 1),
             })?;
         step += 1;
         if step % config.target_every == 0 {
@@ -282,29 +316,39 @@ pub fn fit(
         }
         if step % config.check_every == 0 {
             let td = td_error(&net, val, config.gamma, &mut pred)?;
-            let decision = rule.observe(td);
-            if rule.best_check() == Some(rule.history().len() - 1) {
-                best.params_mut().copy_from(net.params());
-                kept_step = step;
-            }
-            if let Decision::Stop(r) = decision {
-                reason = r;
-                break;
+            for t in tracks.iter_mut().filter(|t| t.stopped.is_none()) {
+                let decision = t.rule.observe(td);
+                if t.rule.best_check() == Some(t.rule.history().len() - 1) {
+                    match &mut t.best {
+                        Some(b) => b.params_mut().copy_from(net.params()),
+                        None => t.best = Some(net.clone()),
+                    }
+                    t.kept_step = step;
+                }
+                if let Decision::Stop(r) = decision {
+                    t.stopped = Some((r, step));
+                }
             }
         }
     }
-    if rule.history().is_empty() {
-        // No check ran (budget below one check interval): keep the final net.
-        best = net;
-        kept_step = step;
-    }
-    Ok(FqeMember {
-        net: best,
-        td_curve: rule.history().to_vec(),
-        stopped_at: step,
-        reason,
-        kept_step,
-    })
+    Ok(tracks
+        .into_iter()
+        .map(|t| {
+            let (reason, stopped_at) = t.stopped.unwrap_or((StopReason::Capped, step));
+            // No check kept a network (budget below one check interval): keep the final one.
+            let (best, kept_step) = match t.best {
+                Some(b) if !t.rule.history().is_empty() => (b, t.kept_step),
+                _ => (net.clone(), stopped_at),
+            };
+            FqeMember {
+                net: best,
+                td_curve: t.rule.history().to_vec(),
+                stopped_at,
+                reason,
+                kept_step,
+            }
+        })
+        .collect())
 }
 
 impl FqeMember {

@@ -344,6 +344,26 @@ pub struct ModelRollouts {
     pub clamped_rewards: usize,
     /// Predicted rewards in all.
     pub predicted_rewards: usize,
+    /// Per query, the first steps of its rollout (empty unless recording was asked for).
+    pub paths: Vec<ModelPath>,
+}
+
+/// The first `k` steps of one model rollout from a query `(s_0, a_0)`: what SSWPR
+/// (SPEC 10) reads.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ModelPath {
+    /// `s_t` for `t = 1..`, up to `k` states or until the rollout ended.
+    pub states: Vec<Vec<Scalar>>,
+    /// `a_t`, the policy's action at each recorded state.
+    pub actions: Vec<usize>,
+    /// `CR_t = sum_{u < t} gamma^u r_u` for `t = 1..=k` (constant once the rollout ended).
+    pub discounted_rewards: Vec<Scalar>,
+    /// The step `tau <= k` at which the predicted state became terminal, if it did (1 for
+    /// a query whose own state is terminal; its rewards are then 0).
+    pub ended_at: Option<usize>,
+    /// This model's own `Q_MB(s_t, a_t)` at each recorded state: the discounted rest of
+    /// the same rollout, `sum_{u >= t} gamma^(u - t) r_u`.
+    pub tails: Vec<Scalar>,
 }
 
 impl MbeMember {
@@ -412,6 +432,24 @@ impl MbeMember {
         seed: u64,
         label: &str,
     ) -> Result<ModelRollouts> {
+        self.rollouts(env, policy, states, actions, gamma, seed, label, 0)
+    }
+
+    /// As [`q_values`](Self::q_values), and records each query's first `record` steps
+    /// in [`ModelRollouts::paths`] (SPEC 10's partial rollouts come from the same
+    /// rollouts as `Q_MB` itself; `record = 0` records nothing).
+    #[allow(clippy::too_many_arguments)]
+    pub fn rollouts(
+        &self,
+        env: &dyn Environment,
+        policy: &dyn Policy,
+        states: &[Vec<Scalar>],
+        actions: &[usize],
+        gamma: Scalar,
+        seed: u64,
+        label: &str,
+        record: usize,
+    ) -> Result<ModelRollouts> {
         if states.len() != actions.len() {
             return Err(Error::shape("model queries", states.len(), actions.len()));
         }
@@ -427,10 +465,32 @@ impl MbeMember {
         let scaler = env.scaler();
         let mut pred = Predictor::new();
         let mut scratch = PolicyScratch::default();
-        let mut q = vec![0.0; states.len()];
-        let mut ids: Vec<usize> = (0..states.len())
-            .filter(|&i| !env.is_terminal(&states[i]))
-            .collect();
+        let n = states.len();
+        let mut q = vec![0.0; n];
+        let recording = record > 0;
+        // Per query: every predicted reward (for the tails) and the recorded steps.
+        let mut all_rewards: Vec<Vec<Scalar>> = vec![Vec::new(); if recording { n } else { 0 }];
+        let mut paths: Vec<ModelPath> = if recording {
+            (0..n)
+                .map(|_| ModelPath {
+                    states: Vec::new(),
+                    actions: Vec::new(),
+                    discounted_rewards: Vec::with_capacity(record),
+                    ended_at: None,
+                    tails: Vec::new(),
+                })
+                .collect()
+        } else {
+            Vec::new()
+        };
+        let mut ids: Vec<usize> = (0..n).filter(|&i| !env.is_terminal(&states[i])).collect();
+        if recording {
+            for (i, s) in states.iter().enumerate() {
+                if env.is_terminal(s) {
+                    paths[i].ended_at = Some(1);
+                }
+            }
+        }
         let mut cur: Vec<Vec<Scalar>> = ids.iter().map(|&i| states[i].clone()).collect();
         let mut act: Vec<usize> = ids.iter().map(|&i| actions[i]).collect();
         let mut rngs: Vec<Rng> = ids
@@ -441,6 +501,7 @@ impl MbeMember {
         let mut rewards = vec![0.0; ids.len()];
         let (mut clamped, mut predicted) = (0, 0);
         let mut discount = 1.0;
+        let mut step = 0;
         while !ids.is_empty() {
             let m = ids.len();
             clamped += self.step_batch(
@@ -453,10 +514,21 @@ impl MbeMember {
                 &mut next[..m],
             )?;
             predicted += m;
+            step += 1;
             let mut keep = Vec::with_capacity(m);
             for r in 0..m {
                 q[ids[r]] += discount * rewards[r];
-                keep.push(!env.is_terminal(&next[r]));
+                let done = env.is_terminal(&next[r]);
+                if recording {
+                    all_rewards[ids[r]].push(rewards[r]);
+                    if step <= record {
+                        paths[ids[r]].discounted_rewards.push(q[ids[r]]);
+                        if done {
+                            paths[ids[r]].ended_at = Some(step);
+                        }
+                    }
+                }
+                keep.push(!done);
             }
             discount *= gamma;
             retain_by(&mut ids, &keep);
@@ -470,11 +542,33 @@ impl MbeMember {
             let batch = Mat::from_fn(ids.len(), d, |r, c| cur[r][c]);
             act.resize(ids.len(), 0);
             policy.act(batch.as_ref(), &mut rngs, &mut scratch, &mut act);
+            if recording && step <= record {
+                for (r, &i) in ids.iter().enumerate() {
+                    paths[i].states.push(cur[r].clone());
+                    paths[i].actions.push(act[r]);
+                }
+            }
+        }
+        for (path, rewards) in paths.iter_mut().zip(&all_rewards) {
+            // CR_t stays at its last value once the rollout ended.
+            let last = path.discounted_rewards.last().copied().unwrap_or(0.0);
+            path.discounted_rewards.resize(record, last);
+            // Tails from the end: tail_u = r_u + gamma tail_(u+1); s_t's is tail_t.
+            let mut tail = 0.0;
+            let mut tails = vec![0.0; path.states.len()];
+            for (u, r) in rewards.iter().enumerate().rev() {
+                tail = r + gamma * tail;
+                if (1..=tails.len()).contains(&u) {
+                    tails[u - 1] = tail;
+                }
+            }
+            path.tails = tails;
         }
         Ok(ModelRollouts {
             q,
             clamped_rewards: clamped,
             predicted_rewards: predicted,
+            paths,
         })
     }
 }

@@ -7,7 +7,7 @@ pub mod fqe;
 pub mod mbe;
 pub mod stopping;
 
-pub use ensemble::{FqeEnsemble, MbeEnsemble, MbePredictions, fqe_split};
+pub use ensemble::{FqeEnsemble, MbeEnsemble, MbePredictions, fqe_split, member_identity};
 pub use fqe::{FqeConfig, FqeData, FqeMember};
-pub use mbe::{MbeConfig, MbeMember, mbe_split};
+pub use mbe::{MbeConfig, MbeMember, ModelPath, ModelRollouts, mbe_split};
 pub use stopping::{Decision, StopReason, StopRule, StoppingRule};
