@@ -746,10 +746,10 @@ impl<'a> Recorder<'a> {
                     if !matches!(ops[i], Op::Affine { .. }) {
                         // Through the ReLU, in place: nothing reads this node's gradient
                         // after its own backward rule.
+                        // A select rather than a branch, so the loop vectorizes (same
+                        // values: zero where the output is <= 0, else kept).
                         for (d, &o) in g.data.iter_mut().zip(&values[i].data) {
-                            if o <= 0.0 {
-                                *d = 0.0;
-                            }
+                            *d = if o <= 0.0 { 0.0 } else { *d };
                         }
                     }
                     let gv = g.view();
