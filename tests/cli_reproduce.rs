@@ -103,7 +103,7 @@ fn tiny_reproduce_writes_the_report_and_resumes() {
     assert!(results["wall_seconds"].as_f64().unwrap() > 0.0);
     assert!(results["runs"][0]["timings"].as_array().unwrap().len() >= 6);
     // The stage lines go to stderr when it is not a terminal.
-    assert!(String::from_utf8_lossy(&first.stderr).contains("stage: FQE fits"));
+    assert!(String::from_utf8_lossy(&first.stderr).contains("stage: mountaincar: FQE fits"));
     let second = reproduce(&out).output().expect("ssw runs");
     assert!(second.status.success());
     assert!(String::from_utf8_lossy(&second.stdout).contains("35 artifacts reused, 0 computed"));

@@ -48,14 +48,21 @@ enum PresetArg {
 pub struct Bars<'a> {
     progress: &'a Progress,
     bar: std::sync::Mutex<Option<ProgressBar>>,
+    label: String,
 }
 
 impl<'a> Bars<'a> {
     /// Bars drawn through `progress`.
     pub fn new(progress: &'a Progress) -> Self {
+        Self::labelled(progress, "")
+    }
+
+    /// Bars whose stage lines and messages start with `label` (runs side by side).
+    pub fn labelled(progress: &'a Progress, label: &str) -> Self {
         Bars {
             progress,
             bar: std::sync::Mutex::new(None),
+            label: label.to_string(),
         }
     }
 
@@ -73,8 +80,9 @@ impl StageProgress for Bars<'_> {
         if let Some(b) = bar.take() {
             b.finish();
         }
+        let name = format!("{}{name}", self.label);
         self.progress.stage(&format!("stage: {name} ({total})"));
-        *bar = Some(self.progress.bar(total as u64, name));
+        *bar = Some(self.progress.bar(total as u64, &name));
     }
     fn advance(&self) {
         if let Some(b) = self.bar.lock().unwrap_or_else(|e| e.into_inner()).as_ref() {

@@ -11,6 +11,7 @@ use std::process::ExitCode;
 use std::time::Instant;
 
 use clap::{Args, ValueEnum};
+use rayon::prelude::*;
 use serde::Serialize;
 use ssw::Error;
 use ssw::env::EnvId;
@@ -106,21 +107,32 @@ pub fn run(args: ReproduceArgs) -> Result<ExitCode, Error> {
     };
     let progress = Progress::new();
     let start = Instant::now();
-    let mut runs = Vec::new();
-    for env in envs {
-        let config = ExperimentConfig::new(preset, env);
-        progress.stage(&format!("== {env} ({preset:?} preset)"));
-        let bars = Bars::new(&progress);
-        runs.push(run_env(
-            env,
-            &config,
-            &args.policies,
-            Some(&args.out),
-            args.seed,
-            &bars,
-        )?);
-        bars.finish();
-    }
+    // The environments run side by side: each one's serial stretches (stage tails,
+    // data collection) leave the cores to the other's work.
+    progress.stage(&format!(
+        "== {} ({preset:?} preset), side by side",
+        envs.iter()
+            .map(|e| e.name())
+            .collect::<Vec<_>>()
+            .join(" and ")
+    ));
+    let runs: Vec<EnvRun> = envs
+        .par_iter()
+        .map(|&env| {
+            let config = ExperimentConfig::new(preset, env);
+            let bars = Bars::labelled(&progress, &format!("{env}: "));
+            let run = run_env(
+                env,
+                &config,
+                &args.policies,
+                Some(&args.out),
+                args.seed,
+                &bars,
+            );
+            bars.finish();
+            run
+        })
+        .collect::<Result<_, Error>>()?;
     let t = Instant::now();
     progress.stage("== figures and reports");
     let mut figure_files = Vec::new();

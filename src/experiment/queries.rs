@@ -25,8 +25,8 @@ pub struct TupleSet {
     pub truth: Vec<Scalar>,
 }
 
-/// The (reset state, action) queries of a policy value: each reset state with every
-/// action the policy takes there with positive probability, weighted by it.
+/// The (reset state, action) queries of a policy value: each reset state with the
+/// policy's action there, weight 1 (the weights allow an expectation over actions).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct ValueSet {
     /// Number of reset states.
@@ -93,8 +93,9 @@ pub fn tuple_set(
     })
 }
 
-/// `config.tuples` reset states with every action `policy` can take there, and
-/// ground truth.
+/// `config.tuples` reset states `s0`, each with the action `pi_e(s0)` (drawn from the
+/// stream `"<label>/action/<i>"` when the policy is stochastic), and ground truth: the
+/// queries of SPEC 11's policy value `mean Q(s0, pi_e(s0))`.
 pub fn value_set(
     env: &dyn Environment,
     policy: &dyn Policy,
@@ -102,30 +103,28 @@ pub fn value_set(
     seed: u64,
     label: &str,
 ) -> Result<ValueSet> {
-    let (d, n_act) = (env.state_dim(), env.n_actions());
+    let d = env.state_dim();
     let n = config.tuples;
     let mut rng = stream(seed, &format!("{label}/reset"));
-    let starts: Vec<Vec<Scalar>> = (0..n)
+    let states: Vec<Vec<Scalar>> = (0..n)
         .map(|_| {
             let mut s = vec![0.0; d];
             env.reset(&mut rng, &mut s);
             s
         })
         .collect();
-    let mut probs = vec![0.0; n * n_act];
-    let m = Mat::from_fn(n, d, |i, j| starts[i][j]);
-    policy.probabilities(m.as_ref(), &mut PolicyScratch::default(), &mut probs);
-    let (mut states, mut actions, mut weights) = (Vec::new(), Vec::new(), Vec::new());
-    for (i, s) in starts.iter().enumerate() {
-        for a in 0..n_act {
-            let w = probs[i * n_act + a];
-            if w > 0.0 {
-                states.push(s.clone());
-                actions.push(a);
-                weights.push(w);
-            }
-        }
-    }
+    let m = Mat::from_fn(n, d, |i, j| states[i][j]);
+    let mut rngs: Vec<_> = (0..n)
+        .map(|i| stream(seed, &format!("{label}/action/{i}")))
+        .collect();
+    let mut actions = vec![0; n];
+    policy.act(
+        m.as_ref(),
+        &mut rngs,
+        &mut PolicyScratch::default(),
+        &mut actions,
+    );
+    let weights = vec![1.0; n];
     let truth = ground_truth(
         env,
         policy,
