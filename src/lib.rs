@@ -26,6 +26,8 @@ pub mod data;
 pub mod env;
 pub mod error;
 #[cfg(feature = "json")]
+pub mod evaluate;
+#[cfg(feature = "json")]
 pub mod experiment;
 pub mod nn;
 pub mod ope;

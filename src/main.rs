@@ -7,8 +7,8 @@ use clap::{Parser, Subcommand};
 mod cli;
 
 /// Offline policy evaluation with soft stability weighting (SSW) of FQE and model-based
-/// ensembles: reproduce the paper's experiments, or combine your own estimators'
-/// ensemble predictions.
+/// ensembles: reproduce the paper's experiments, evaluate a policy on your own logged
+/// data, or combine your own estimators' ensemble predictions.
 #[derive(Debug, Parser)]
 #[command(name = "ssw", version, about, long_about = None)]
 struct Args {
@@ -18,9 +18,10 @@ struct Args {
 
 #[derive(Debug, Subcommand)]
 enum Command {
-    /// Run the paper's experiment end to end and write the report (SSWPR, ablations and
-    /// figures are not built yet).
+    /// Run the paper's experiment end to end: tables, ablations, figures (resumable).
     Reproduce(cli::reproduce::ReproduceArgs),
+    /// Evaluate a policy on your own logged data: FQE, MB, AVG, SSW and SSWPR estimates.
+    Evaluate(cli::evaluate::EvaluateArgs),
     /// Combine ensemble predictions of two or more methods by soft stability weighting.
     Combine(cli::combine::CombineArgs),
     /// Train DQN, pick two behavior and three evaluation policies, write fixtures.
@@ -36,6 +37,7 @@ fn main() -> ExitCode {
     let result = match args.command {
         Command::Reproduce(a) => cli::reproduce::run(a),
         Command::Combine(a) => cli::combine::run(a),
+        Command::Evaluate(a) => cli::evaluate::run(a),
         Command::TrainPolicies(a) => cli::train_policies::run(a),
         Command::Collect(a) => cli::collect::run(a),
         Command::FitEstimators(a) => cli::fit_estimators::run(a),

@@ -177,7 +177,7 @@ fn horizon_is_300_steps() {
         }
         // Neither environment reaches its goal by standing still.
         assert_eq!(steps, 300, "{id}");
-        assert_eq!(s[env.time_feature()], 300.0);
+        assert_eq!(s[env.time_feature().unwrap()], 300.0);
         assert!(env.is_terminal(&s));
     }
 }

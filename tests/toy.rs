@@ -12,7 +12,7 @@ use faer::{Mat, MatRef};
 use rand::RngExt;
 use ssw::Scalar;
 use ssw::data::collect;
-use ssw::env::{EnvId, Environment};
+use ssw::env::{EnvId, Environment, Task};
 use ssw::ope::{
     FqeConfig, FqeData, FqeEnsemble, MbeConfig, MbeEnsemble, StopRule, fqe_split, mbe_split,
 };
@@ -29,7 +29,7 @@ fn step_of(a: usize) -> Scalar {
     if a == 1 { 1.0 } else { 0.5 }
 }
 
-impl Environment for Walk {
+impl Task for Walk {
     fn name(&self) -> &str {
         "walk"
     }
@@ -48,20 +48,25 @@ impl Environment for Walk {
     fn horizon(&self) -> usize {
         20
     }
-    fn time_feature(&self) -> usize {
-        1
+    fn time_feature(&self) -> Option<usize> {
+        Some(1)
     }
+
+    fn is_terminal(&self, s: &[Scalar]) -> bool {
+        s[0] >= 10.0 || s[1] >= 20.0
+    }
+}
+
+impl Environment for Walk {
     fn reset(&self, rng: &mut Rng, out: &mut [Scalar]) {
         out[0] = rng.random_range(0..10) as Scalar + 0.25;
         out[1] = 0.0;
     }
+
     fn step(&self, s: &[Scalar], a: usize, next: &mut [Scalar]) -> (Scalar, bool) {
         next[0] = s[0] + step_of(a); // at most 9.75 + 1 < 11: never clamped
         next[1] = s[1] + 1.0;
         (-1.0, self.is_terminal(next))
-    }
-    fn is_terminal(&self, s: &[Scalar]) -> bool {
-        s[0] >= 10.0 || s[1] >= 20.0
     }
 }
 

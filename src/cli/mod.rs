@@ -3,6 +3,7 @@
 
 pub mod collect;
 pub mod combine;
+pub mod evaluate;
 pub mod fit_estimators;
 pub mod progress;
 pub mod reproduce;

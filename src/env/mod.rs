@@ -1,4 +1,6 @@
-//! The paper's two benchmark environments (SPEC 2) behind one trait.
+//! The paper's two benchmark environments (SPEC 2) and users' own tasks, behind two
+//! traits: [`Task`] (what is known without the dynamics) and [`Environment`] (a task
+//! that can also be simulated).
 //!
 //! Environments are stateless dynamics: [`Environment::step`] maps any state and action to
 //! the next state, reward and termination flag, so ground-truth rollouts can start
@@ -14,16 +16,21 @@ use crate::{Error, Result, Scalar};
 
 pub mod mountain_car;
 pub mod two_d_world;
+pub mod user;
 
 pub use mountain_car::MountainCar;
 pub use two_d_world::TwoDWorld;
+pub use user::{GoalBox, TaskSpec, UserTask};
 
-/// The dynamics, rewards and declared bounds of an episodic environment.
-pub trait Environment: Send + Sync + std::fmt::Debug {
-    /// The environment's name, used in random-stream labels and messages (for the
-    /// paper's environments, [`EnvId::name`]).
+/// What is known of an episodic task without its dynamics: dimensions, declared bounds,
+/// horizon, which feature (if any) is the time step, and the termination rule. This is
+/// all a learned model's rollouts (SPEC 7) and FQE need; a user's own task (a
+/// [`UserTask`] read from a spec file) has only this.
+pub trait Task: Send + Sync + std::fmt::Debug {
+    /// The task's name, used in random-stream labels and messages (for the paper's
+    /// environments, [`EnvId::name`]).
     fn name(&self) -> &str;
-    /// Width of a state, the time step included.
+    /// Width of a state, the time step (if any) included.
     fn state_dim(&self) -> usize;
     /// Number of discrete actions.
     fn n_actions(&self) -> usize;
@@ -31,25 +38,32 @@ pub trait Environment: Send + Sync + std::fmt::Debug {
     fn lower(&self) -> &[Scalar];
     /// Declared per-feature upper bounds.
     fn upper(&self) -> &[Scalar];
-    /// Maximum number of steps in an episode.
+    /// Maximum number of steps in an episode (model rollouts never run longer).
     fn horizon(&self) -> usize;
-    /// Index of the time-step feature.
-    fn time_feature(&self) -> usize;
-    /// Writes a fresh initial state into `out`.
-    fn reset(&self, rng: &mut Rng, out: &mut [Scalar]);
-    /// Applies `action` in `state`, writes the next state into `next` and returns the
-    /// reward and whether the next state is terminal.
-    fn step(&self, state: &[Scalar], action: usize, next: &mut [Scalar]) -> (Scalar, bool);
+    /// Index of the time-step feature, if the state has one: it advances by exactly 1 per
+    /// step and is not learned.
+    fn time_feature(&self) -> Option<usize>;
     /// Whether a state is terminal: the goal, or the horizon reached. Works on any state,
     /// including a model's predictions.
     fn is_terminal(&self, state: &[Scalar]) -> bool;
 
     /// The fixed map of every feature from its declared bounds onto `[-1, 1]` (SPEC 1).
     fn scaler(&self) -> FeatureScaler {
-        // The bounds are compile-time constants with lo < hi (checked by a test).
+        // Every task's bounds have lo < hi: the paper's are constants checked by a test,
+        // a user task's are checked when its spec is parsed.
         FeatureScaler::new(self.lower().to_vec(), self.upper().to_vec())
             .expect("declared bounds are valid")
     }
+}
+
+/// A task with its true dynamics: fresh initial states and steps, so episodes can be
+/// simulated (logged data, ground truth, DQN training).
+pub trait Environment: Task {
+    /// Writes a fresh initial state into `out`.
+    fn reset(&self, rng: &mut Rng, out: &mut [Scalar]);
+    /// Applies `action` in `state`, writes the next state into `next` and returns the
+    /// reward and whether the next state is terminal.
+    fn step(&self, state: &[Scalar], action: usize, next: &mut [Scalar]) -> (Scalar, bool);
 }
 
 /// The environments of the paper.

@@ -3,7 +3,7 @@
 
 use rand::RngExt;
 
-use super::{EnvId, Environment};
+use super::{EnvId, Environment, Task};
 use crate::Scalar;
 use crate::seed::Rng;
 
@@ -56,7 +56,7 @@ impl MountainCar {
     }
 }
 
-impl Environment for MountainCar {
+impl Task for MountainCar {
     fn name(&self) -> &str {
         EnvId::MountainCar.name()
     }
@@ -75,10 +75,16 @@ impl Environment for MountainCar {
     fn horizon(&self) -> usize {
         300
     }
-    fn time_feature(&self) -> usize {
-        2
+    fn time_feature(&self) -> Option<usize> {
+        Some(2)
     }
 
+    fn is_terminal(&self, s: &[Scalar]) -> bool {
+        Self::at_goal(s[0], s[1]) || s[2] >= self.horizon() as Scalar
+    }
+}
+
+impl Environment for MountainCar {
     fn reset(&self, rng: &mut Rng, out: &mut [Scalar]) {
         out[0] = rng.random_range(-0.6..-0.4);
         out[1] = 0.0;
@@ -91,9 +97,5 @@ impl Environment for MountainCar {
         next[1] = v;
         next[2] = s[2] + 1.0;
         (-1.0, self.is_terminal(next))
-    }
-
-    fn is_terminal(&self, s: &[Scalar]) -> bool {
-        Self::at_goal(s[0], s[1]) || s[2] >= self.horizon() as Scalar
     }
 }

@@ -3,7 +3,7 @@
 
 use rand::RngExt;
 
-use super::{EnvId, Environment};
+use super::{EnvId, Environment, Task};
 use crate::Scalar;
 use crate::seed::Rng;
 
@@ -82,7 +82,7 @@ fn axis(p: Scalar, v: Scalar, a: i32) -> (Scalar, Scalar) {
     }
 }
 
-impl Environment for TwoDWorld {
+impl Task for TwoDWorld {
     fn name(&self) -> &str {
         EnvId::TwoDWorld.name()
     }
@@ -101,10 +101,16 @@ impl Environment for TwoDWorld {
     fn horizon(&self) -> usize {
         300
     }
-    fn time_feature(&self) -> usize {
-        4
+    fn time_feature(&self) -> Option<usize> {
+        Some(4)
     }
 
+    fn is_terminal(&self, s: &[Scalar]) -> bool {
+        Self::in_goal(s[0], s[1]) || s[4] >= self.horizon() as Scalar
+    }
+}
+
+impl Environment for TwoDWorld {
     fn reset(&self, rng: &mut Rng, out: &mut [Scalar]) {
         out[0] = rng.random_range(0.0..CELL);
         out[1] = rng.random_range(0.0..CELL);
@@ -123,9 +129,5 @@ impl Environment for TwoDWorld {
         next[3] = vy;
         next[4] = s[4] + 1.0;
         (Self::reward_at(x, y), self.is_terminal(next))
-    }
-
-    fn is_terminal(&self, s: &[Scalar]) -> bool {
-        Self::in_goal(s[0], s[1]) || s[4] >= self.horizon() as Scalar
     }
 }

@@ -80,6 +80,8 @@ pub struct Combination {
     pub u_fqe: Vec<Scalar>,
     /// The model-based method's instability per tuple.
     pub u_mb: Vec<Scalar>,
+    /// SSW's weight on the model-based median per tuple (`alpha`).
+    pub alpha: Vec<Scalar>,
     /// SSW per policy-value query.
     pub value_ssw: Vec<Scalar>,
     /// SSWPR per tuple, one vector per requested horizon.
@@ -130,7 +132,11 @@ pub fn combination(
         ));
     }
     let on_tuples = ssw_of(&fqe.reference, &fqe.tuples, &mb.reference, &mb.tuples, c)?;
-    let on_values = ssw_of(&fqe.reference, &fqe.values, &mb.reference, &mb.values, c)?;
+    let value_ssw = if fqe.values.ncols() == 0 {
+        Vec::new()
+    } else {
+        ssw_of(&fqe.reference, &fqe.values, &mb.reference, &mb.values, c)?.estimate
+    };
     // alpha (the model-based weight) at every rollout state, from the full ensembles.
     let alpha: Vec<Scalar> = if index.is_empty() {
         Vec::new()
@@ -183,7 +189,8 @@ pub fn combination(
         ssw: on_tuples.estimate,
         u_fqe: on_tuples.methods[0].instability.clone(),
         u_mb: on_tuples.methods[1].instability.clone(),
-        value_ssw: on_values.estimate,
+        alpha: on_tuples.methods[1].weight.clone(),
+        value_ssw,
         sswpr: sswpr_est,
         sswpr_weights: weight_sums,
     })

@@ -6,6 +6,7 @@ pub mod artifacts;
 pub mod combination;
 pub mod config;
 pub mod figures;
+pub mod model_rollouts;
 pub mod pipeline;
 pub mod queries;
 pub mod report;

@@ -23,12 +23,13 @@ use serde::{Deserialize, Serialize};
 use super::artifacts::{Store, key_of};
 use super::combination::{Combination, MethodMatrices, RolloutIndex, combination};
 use super::config::ExperimentConfig;
+use super::model_rollouts::{MbPredictionSet, QuerySets, mb_prediction_set};
 use super::queries::{TupleSet, ValueSet, draw, tuple_set, value_set};
 use crate::data::{DataSummary, Dataset, collect};
 use crate::env::{EnvId, Environment};
 use crate::ope::{
-    FqeData, FqeEnsemble, FqeMember, MbeEnsemble, MbeMember, ModelPath, StopReason, StopRule,
-    fqe_split, mbe_split,
+    FqeData, FqeEnsemble, FqeMember, MbeEnsemble, MbeMember, StopReason, StopRule, fqe_split,
+    mbe_split,
 };
 use crate::policy::fixtures::PolicyFixture;
 use crate::{Result, Scalar};
@@ -53,7 +54,7 @@ impl Progress for Silent {
     fn advance(&self) {}
 }
 
-/// `v(pi_e)`: the mean over reset states of `sum_a pi_e(a | s0) Q(s0, a)`, true and
+/// `v(pi_e)`: the mean over reset states of `Q(s0, pi_e(s0))` (SPEC 11), true and
 /// estimated.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct PolicyValues {
@@ -185,24 +186,6 @@ impl From<DataSummary> for DataSummaryRecord {
             reward_shares: s.reward_shares,
         }
     }
-}
-
-/// A pair's model-based member predictions: the expensive artifact of a run.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-struct MbPredictionSet {
-    /// `members x tuples`.
-    tuples: Vec<Vec<Scalar>>,
-    /// Per member: share of clamped rewards on the tuples.
-    clamped_share: Vec<Scalar>,
-    /// `members x reference`.
-    reference: Vec<Vec<Scalar>>,
-    /// `members x value queries`.
-    values: Vec<Vec<Scalar>>,
-    /// `members x tuples`: each member's first `k_max` steps from each tuple.
-    paths: Vec<Vec<ModelPath>>,
-    /// `members x rollout states` ([`RolloutIndex`] order): every member's `Q_MB` at
-    /// every member's rollout states.
-    rollout: Vec<Vec<Scalar>>,
 }
 
 fn rows(m: &Mat<Scalar>) -> Vec<Vec<Scalar>> {
@@ -509,15 +492,18 @@ pub fn run_env(
                     let computed = AtomicBool::new(false);
                     let set = store.get_or(&format!("mb-predictions-{b}-{p}"), &key, || {
                         computed.store(true, Ordering::Relaxed);
+                        let (tuples, values) = query(p);
                         mb_prediction_set(
                             env,
                             &mbe[k],
                             &policy(p).policy,
-                            query(p),
-                            &references[k],
-                            config,
-                            seed,
-                            &format!("mb/{name}/{b}/{p}"),
+                            QuerySets {
+                                tuples: (&tuples.states, &tuples.actions),
+                                reference: (&references[k].0, &references[k].1),
+                                values: (&values.states, &values.actions),
+                            },
+                            (config.gamma, k_max),
+                            (seed, &format!("mb/{name}/{b}/{p}")),
                             progress,
                         )
                     })?;
@@ -567,94 +553,6 @@ pub fn run_env(
         timings: stages.timings,
         reused: store.reused(),
         computed: store.computed(),
-    })
-}
-
-/// The model-based predictions of one pair (see [`MbPredictionSet`]). Advances
-/// `progress` once per member after the tuples' rollouts.
-#[allow(clippy::too_many_arguments)]
-fn mb_prediction_set(
-    env: &dyn Environment,
-    mbe: &MbeEnsemble,
-    policy: &dyn crate::policy::Policy,
-    (tuples, values): &(TupleSet, ValueSet),
-    (ref_s, ref_a): &(Vec<Vec<Scalar>>, Vec<usize>),
-    config: &ExperimentConfig,
-    seed: u64,
-    label: &str,
-    progress: &dyn Progress,
-) -> Result<MbPredictionSet> {
-    let (gamma, k_max) = (config.gamma, config.k_max());
-    let on_tuples = mbe.predict_recording(
-        env,
-        policy,
-        &tuples.states,
-        &tuples.actions,
-        gamma,
-        seed,
-        label,
-        k_max,
-    )?;
-    let on_ref = mbe.predict(
-        env,
-        policy,
-        ref_s,
-        ref_a,
-        gamma,
-        seed,
-        &format!("{label}/reference"),
-    )?;
-    let on_values = mbe.predict(
-        env,
-        policy,
-        &values.states,
-        &values.actions,
-        gamma,
-        seed,
-        &format!("{label}/values"),
-    )?;
-    let index = RolloutIndex::new(&on_tuples.paths);
-    // Member j's Q_MB at every other member's rollout states (its own are the tails of
-    // the rollouts just run).
-    let rollout: Vec<Vec<Scalar>> = mbe
-        .members
-        .par_iter()
-        .enumerate()
-        .map(|(j, member)| {
-            let others: Vec<usize> = (0..index.len()).filter(|&f| index.member[f] != j).collect();
-            let states: Vec<Vec<Scalar>> =
-                others.iter().map(|&f| index.states[f].clone()).collect();
-            let actions: Vec<usize> = others.iter().map(|&f| index.actions[f]).collect();
-            let q = member
-                .q_values(
-                    env,
-                    policy,
-                    &states,
-                    &actions,
-                    gamma,
-                    seed,
-                    &format!("{label}/sswpr/member{j}"),
-                )?
-                .q;
-            let mut row = vec![0.0; index.len()];
-            for (&f, v) in others.iter().zip(q) {
-                row[f] = v;
-            }
-            for (q, p) in on_tuples.paths[j].iter().enumerate() {
-                let off = index.offsets[j][q];
-                row[off..off + p.tails.len()].copy_from_slice(&p.tails);
-            }
-            progress.advance();
-            Ok(row)
-        })
-        .collect::<Result<_>>()?;
-    Ok(MbPredictionSet {
-        tuples: rows(&on_tuples.q),
-        clamped_share: on_tuples.clamped_share,
-        reference: rows(&on_ref.q),
-        values: rows(&on_values.q),
-        paths: on_tuples.paths,
-        rollout,
     })
 }
 

@@ -9,7 +9,7 @@ use serde::{Deserialize, Serialize};
 use super::fqe::{self, FqeConfig, FqeData, FqeMember};
 use super::mbe::{self, MbeConfig, MbeMember, ModelPath, ModelRollouts};
 use crate::data::Dataset;
-use crate::env::Environment;
+use crate::env::Task;
 use crate::nn::{FeatureScaler, Predictor};
 use crate::policy::Policy;
 use crate::seed::{Rng, stream};
@@ -178,7 +178,7 @@ impl MbeEnsemble {
     pub fn fit(
         train: &Dataset,
         val: &Dataset,
-        env: &dyn Environment,
+        env: &dyn Task,
         config: &MbeConfig,
         members: usize,
         master: u64,
@@ -196,7 +196,7 @@ impl MbeEnsemble {
     pub fn fit_member(
         train: &Dataset,
         val: &Dataset,
-        env: &dyn Environment,
+        env: &dyn Task,
         config: &MbeConfig,
         master: u64,
         identity: &str,
@@ -216,7 +216,7 @@ impl MbeEnsemble {
     #[allow(clippy::too_many_arguments)]
     pub fn predict(
         &self,
-        env: &dyn Environment,
+        env: &dyn Task,
         policy: &dyn Policy,
         states: &[Vec<Scalar>],
         actions: &[usize],
@@ -232,7 +232,7 @@ impl MbeEnsemble {
     #[allow(clippy::too_many_arguments)]
     pub fn predict_recording(
         &self,
-        env: &dyn Environment,
+        env: &dyn Task,
         policy: &dyn Policy,
         states: &[Vec<Scalar>],
         actions: &[usize],

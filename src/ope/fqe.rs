@@ -114,27 +114,11 @@ pub struct FqeData {
 impl FqeData {
     /// Prepares `data` for evaluating `policy`, scaling states with `scaler`.
     pub fn new(data: &Dataset, scaler: &FeatureScaler, policy: &dyn Policy) -> Result<Self> {
-        let d = data.state_dim;
+        let (d, n) = (data.state_dim, data.len());
         if scaler.dim() != d {
             return Err(Error::shape("FQE data states", scaler.dim(), d));
         }
         let n_actions = policy.n_actions();
-        if let Some(i) = data.actions.iter().position(|&a| a >= n_actions) {
-            return Err(Error::input(
-                format!("transition {i}"),
-                format!(
-                    "action {} out of range for {n_actions} actions",
-                    data.actions[i]
-                ),
-            ));
-        }
-        let n = data.len();
-        let mut x = vec![0.0; n * d];
-        let mut next_x = vec![0.0; n * d];
-        for i in 0..n {
-            scaler.scale_into(data.state(i), &mut x[i * d..(i + 1) * d]);
-            scaler.scale_into(data.next_state(i), &mut next_x[i * d..(i + 1) * d]);
-        }
         let mut next_probs = vec![0.0; n * n_actions];
         let mut scratch = PolicyScratch::default();
         const BLOCK: usize = 4096;
@@ -146,6 +130,44 @@ impl FqeData {
                 &mut scratch,
                 &mut next_probs[start * n_actions..(start + len) * n_actions],
             );
+        }
+        Self::with_next_probabilities(data, scaler, n_actions, next_probs)
+    }
+
+    /// Prepares `data` for evaluating a policy known only through its action
+    /// probabilities at each transition's next state: `next_probs` is row-major
+    /// `len x n_actions` (a policy given as a table of actions has one-hot rows).
+    pub fn with_next_probabilities(
+        data: &Dataset,
+        scaler: &FeatureScaler,
+        n_actions: usize,
+        next_probs: Vec<Scalar>,
+    ) -> Result<Self> {
+        let (d, n) = (data.state_dim, data.len());
+        if scaler.dim() != d {
+            return Err(Error::shape("FQE data states", scaler.dim(), d));
+        }
+        if next_probs.len() != n * n_actions {
+            return Err(Error::shape(
+                "FQE next-action probabilities",
+                n * n_actions,
+                next_probs.len(),
+            ));
+        }
+        if let Some(i) = data.actions.iter().position(|&a| a >= n_actions) {
+            return Err(Error::input(
+                format!("transition {i}"),
+                format!(
+                    "action {} out of range for {n_actions} actions",
+                    data.actions[i]
+                ),
+            ));
+        }
+        let mut x = vec![0.0; n * d];
+        let mut next_x = vec![0.0; n * d];
+        for i in 0..n {
+            scaler.scale_into(data.state(i), &mut x[i * d..(i + 1) * d]);
+            scaler.scale_into(data.next_state(i), &mut next_x[i * d..(i + 1) * d]);
         }
         Ok(FqeData {
             d,

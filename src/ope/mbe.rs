@@ -16,7 +16,8 @@
 //! `Q_MB(s, a)` rolls the model out from `s` with `a`, then the policy, all queries in
 //! one lockstep batch: predicted physical features are clamped to the environment's
 //! bounds and predicted rewards to the range of rewards in the training data, and the
-//! discounted rewards are summed until the predicted state is terminal.
+//! discounted rewards are summed until the predicted state is terminal (or, for a task
+//! without a time feature, for at most `horizon` steps).
 
 use faer::Mat;
 use rand::RngExt;
@@ -24,7 +25,7 @@ use rand::seq::SliceRandom;
 use serde::{Deserialize, Serialize};
 
 use crate::data::Dataset;
-use crate::env::Environment;
+use crate::env::Task;
 use crate::nn::{AdamConfig, FeatureScaler, NetSpec, Network, Predictor, Trainer};
 use crate::policy::rollout::retain_by;
 use crate::policy::{Policy, PolicyScratch};
@@ -140,12 +141,22 @@ fn standardize(delta: &mut Mat<Scalar>, scales: &[Scalar]) {
     }
 }
 
-fn model_data(data: &Dataset, scaler: &FeatureScaler, n_actions: usize, time: usize) -> ModelData {
+/// Number of learned (physical) features: all but the time step, if there is one.
+fn learned(d: usize, time: Option<usize>) -> usize {
+    d - usize::from(time.is_some())
+}
+
+fn model_data(
+    data: &Dataset,
+    scaler: &FeatureScaler,
+    n_actions: usize,
+    time: Option<usize>,
+) -> ModelData {
     let (n, d) = (data.len(), data.state_dim);
     let mut z = vec![0.0; d];
     let mut z2 = vec![0.0; d];
     let mut x = Mat::zeros(n, d + n_actions);
-    let mut delta = Mat::zeros(n, d - 1);
+    let mut delta = Mat::zeros(n, learned(d, time));
     for i in 0..n {
         scaler.scale_into(data.state(i), &mut z);
         scaler.scale_into(data.next_state(i), &mut z2);
@@ -153,7 +164,7 @@ fn model_data(data: &Dataset, scaler: &FeatureScaler, n_actions: usize, time: us
             x[(i, j)] = z[j];
         }
         x[(i, d + data.actions[i])] = 1.0;
-        for (k, j) in (0..d).filter(|&j| j != time).enumerate() {
+        for (k, j) in (0..d).filter(|&j| Some(j) != time).enumerate() {
             delta[(i, k)] = z2[j] - z[j];
         }
     }
@@ -230,7 +241,7 @@ fn fit_net(
         trainer
             .regression_step(&mut net, x.as_ref(), y.as_ref())
             .map_err(|e| Error::NonFinite {
-                context: format!("{name}: {e}"),
+                context: format!("{name}, step {}: {e}", step + 1),
             })?;
         step += 1;
         if step % config.check_every == 0 {
@@ -272,7 +283,7 @@ fn fit_net(
 pub fn fit(
     train: &Dataset,
     val: &Dataset,
-    env: &dyn Environment,
+    env: &dyn Task,
     config: &MbeConfig,
     rng: &mut Rng,
     name: &str,
@@ -307,7 +318,7 @@ pub fn fit(
         &format!("{name}/reward"),
     )?;
     let (transition_net, transition_record) = fit_net(
-        NetSpec::mbe(d + n_act, d - 1),
+        NetSpec::mbe(d + n_act, learned(d, time)),
         (&tr.x, &tr.delta),
         (&va.x, &va.delta),
         config,
@@ -372,7 +383,7 @@ impl MbeMember {
     #[allow(clippy::too_many_arguments)]
     fn step_batch(
         &self,
-        env: &dyn Environment,
+        env: &dyn Task,
         scaler: &FeatureScaler,
         states: &[Vec<Scalar>],
         actions: &[usize],
@@ -406,7 +417,7 @@ impl MbeMember {
         for i in 0..m {
             let mut k = 0;
             for j in 0..d {
-                next[i][j] = if j == time {
+                next[i][j] = if Some(j) == time {
                     states[i][j] + 1.0
                 } else {
                     let z = x[(i, j)] + delta[(i, k)] * self.delta_scale[k];
@@ -424,7 +435,7 @@ impl MbeMember {
     #[allow(clippy::too_many_arguments)]
     pub fn q_values(
         &self,
-        env: &dyn Environment,
+        env: &dyn Task,
         policy: &dyn Policy,
         states: &[Vec<Scalar>],
         actions: &[usize],
@@ -441,7 +452,7 @@ impl MbeMember {
     #[allow(clippy::too_many_arguments)]
     pub fn rollouts(
         &self,
-        env: &dyn Environment,
+        env: &dyn Task,
         policy: &dyn Policy,
         states: &[Vec<Scalar>],
         actions: &[usize],
@@ -502,6 +513,7 @@ impl MbeMember {
         let (mut clamped, mut predicted) = (0, 0);
         let mut discount = 1.0;
         let mut step = 0;
+        let horizon = env.horizon();
         while !ids.is_empty() {
             let m = ids.len();
             clamped += self.step_batch(
@@ -518,7 +530,8 @@ impl MbeMember {
             let mut keep = Vec::with_capacity(m);
             for r in 0..m {
                 q[ids[r]] += discount * rewards[r];
-                let done = env.is_terminal(&next[r]);
+                // A task without a time feature relies on the step cap to end.
+                let done = env.is_terminal(&next[r]) || step >= horizon;
                 if recording {
                     all_rewards[ids[r]].push(rewards[r]);
                     if step <= record {

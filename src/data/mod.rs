@@ -196,6 +196,15 @@ impl Dataset {
     /// Parses CSV text; `source` names it in errors. The state width comes from the
     /// header; `n_actions`, when given, bounds the actions.
     pub fn from_csv(text: &str, source: &str, n_actions: Option<usize>) -> Result<Self> {
+        Ok(Self::from_csv_lines(text, source, n_actions)?.0)
+    }
+
+    /// [`from_csv`](Self::from_csv), also returning the line number of every row.
+    pub(crate) fn from_csv_lines(
+        text: &str,
+        source: &str,
+        n_actions: Option<usize>,
+    ) -> Result<(Self, Vec<usize>)> {
         let err = |line: usize, reason: String| Error::Parse {
             path: source.to_string(),
             location: format!("line {line}"),
@@ -235,6 +244,7 @@ impl Dataset {
             ));
         }
         let mut data = Dataset::new(d);
+        let mut line_numbers = Vec::new();
         let mut state = vec![0.0; d];
         let mut next = vec![0.0; d];
         for (ln, line) in lines {
@@ -291,8 +301,9 @@ impl Dataset {
                 _ => return Err(field_err(4 + 2 * d, "expected true or false")),
             };
             data.push(episode, t, &state, action, reward, &next, done);
+            line_numbers.push(line_no);
         }
-        Ok(data)
+        Ok((data, line_numbers))
     }
 
     /// Writes the CSV form to `path` atomically (a temporary file, then a rename).
@@ -309,6 +320,8 @@ impl Dataset {
         Self::from_csv(&text, &path.display().to_string(), n_actions)
     }
 }
+
+pub mod log;
 
 /// Records `episodes` episodes of `policy` on `env` (SPEC 5): episode `i` draws from the
 /// stream `(seed, "<label>/<i>")`; results do not depend on the thread count.

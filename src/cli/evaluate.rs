@@ -1,0 +1,204 @@
+//! `ssw evaluate`: a policy's value (and any query's Q) from a user's own logged data,
+//! by FQE, model-based, AVG, SSW and SSWPR.
+//!
+//! Every input is read and checked before anything is fitted; an existing output
+//! directory is refused unless `--force` is given, and the result is written atomically.
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use clap::Args;
+use ssw::Error;
+use ssw::data::log::Log;
+use ssw::env::{TaskSpec, UserTask};
+use ssw::evaluate::{EvaluateConfig, Evaluation, evaluate, load_policy, parse_queries};
+use ssw::ope::{FqeConfig, MbeConfig};
+
+use super::fit_estimators::Bars;
+use super::progress::Progress;
+
+/// Arguments of `ssw evaluate`.
+#[derive(Debug, Args)]
+pub struct EvaluateArgs {
+    /// Logged transitions: the CSV that `ssw collect` writes
+    /// (episode,t,s0..,action,reward,next_s0..,done) or JSON lines with the same fields
+    /// (state and next_state as arrays).
+    #[arg(long)]
+    data: PathBuf,
+    /// The policy to evaluate: a network policy JSON (as in fixtures/policies/), or a CSV
+    /// table episode,t,action of its action at each logged state (FQE only).
+    #[arg(long)]
+    policy: PathBuf,
+    /// Task spec JSON: gamma, horizon, n_actions, lower, upper, optional time_feature and
+    /// goal box (see the README).
+    #[arg(long)]
+    spec: PathBuf,
+    /// Optional (state, action) queries: CSV with header s0,...,s{d-1},action.
+    #[arg(long)]
+    queries: Option<PathBuf>,
+    /// Output directory (must not exist unless --force); gets evaluation.json.
+    #[arg(long, default_value = "evaluation")]
+    out: PathBuf,
+    /// Write into an existing output directory, replacing its evaluation.json.
+    #[arg(long)]
+    force: bool,
+    /// Clamp logged states outside the spec's bounds into them (with a warning) instead
+    /// of stopping with an error.
+    #[arg(long)]
+    clamp_states: bool,
+    /// Members per ensemble.
+    #[arg(long, default_value_t = 5)]
+    members: usize,
+    /// Master seed every random stream derives from.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// FQE step budget per member (the paper's: 75000).
+    #[arg(long, default_value_t = 75_000)]
+    fqe_steps: usize,
+    /// FQE stopping tolerance on the moving mean of the held-out TD error.
+    #[arg(long, default_value_t = 0.001)]
+    fqe_tol: f64,
+    /// Model-based step budget per net (the paper's: 50000).
+    #[arg(long, default_value_t = 50_000)]
+    mbe_steps: usize,
+    /// SSWPR's partial-rollout horizon k.
+    #[arg(long, default_value_t = 5)]
+    k: usize,
+    /// Worker threads (default: all cores).
+    #[arg(long)]
+    threads: Option<usize>,
+}
+
+/// Checks every input, fits, writes `evaluation.json` and prints the summary.
+pub fn run(args: EvaluateArgs) -> Result<ExitCode, Error> {
+    let out_file = args.out.join("evaluation.json");
+    if args.out.exists() && !args.force {
+        return Err(Error::input(
+            args.out.display().to_string(),
+            "the output directory exists; pass --force to replace its evaluation.json \
+             (other files there are left alone)",
+        ));
+    }
+    if let Some(n) = args.threads {
+        if n == 0 {
+            return Err(Error::config("threads", "must be at least 1"));
+        }
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(n)
+            .build_global()
+            .map_err(|e| Error::config("threads", e.to_string()))?;
+    }
+    let spec = TaskSpec::load(&args.spec)?;
+    let task = UserTask::new(spec, &args.spec.display().to_string())?;
+    let n_actions = task.spec().n_actions;
+    let mut log = Log::load(&args.data, n_actions)?;
+    let report = log.check(&task, args.clamp_states)?;
+    for w in &report.warnings {
+        eprintln!("warning: {w}");
+    }
+    let policy = load_policy(&args.policy, &task)?;
+    let queries = match &args.queries {
+        Some(path) => {
+            let bytes = std::fs::read(path).map_err(|source| Error::Io {
+                path: path.clone(),
+                source,
+            })?;
+            parse_queries(&bytes, &path.display().to_string(), &task)?
+        }
+        None => Vec::new(),
+    };
+    let config = EvaluateConfig {
+        members: args.members,
+        seed: args.seed,
+        fqe: FqeConfig {
+            max_steps: args.fqe_steps,
+            tol: args.fqe_tol,
+            ..FqeConfig::default()
+        },
+        mbe: MbeConfig {
+            max_steps: args.mbe_steps,
+            ..MbeConfig::default()
+        },
+        k: args.k,
+        ..EvaluateConfig::default()
+    };
+    config.check()?;
+    let progress = Progress::new();
+    progress.stage(&format!(
+        "evaluating {} on {} ({} transitions)",
+        args.policy.display(),
+        args.data.display(),
+        log.data.len()
+    ));
+    let bars = Bars::new(&progress);
+    let result = evaluate(
+        &task,
+        log,
+        &policy,
+        &queries,
+        &config,
+        report.warnings,
+        &bars,
+    )?;
+    bars.finish();
+    ssw::artifact::save_json(&out_file, &result)?;
+    print_summary(&result);
+    println!("\nwrote {}", out_file.display());
+    Ok(ExitCode::SUCCESS)
+}
+
+fn opt(v: Option<f64>) -> String {
+    v.map_or("-".to_string(), |v| format!("{v:.3}"))
+}
+
+fn print_summary(r: &Evaluation) {
+    println!(
+        "\npolicy value over the {} initial states ({} transitions, {} members per method):",
+        r.episodes, r.transitions, r.config.members
+    );
+    println!("method   estimate");
+    println!("FQE      {:>8.3}", r.value.fqe);
+    for (name, v) in [
+        ("MB", r.value.mb),
+        ("AVG", r.value.avg),
+        ("SSW", r.value.ssw),
+        ("SSWPR", r.value.sswpr),
+    ] {
+        println!("{name:<8} {:>8}", opt(v));
+    }
+    println!(
+        "ensemble spread (mean member std at the initial states): FQE {:.3}, MB {}",
+        r.value_spread.0,
+        opt(r.value_spread.1)
+    );
+    for (what, w) in [
+        ("initial states", &r.value_weights),
+        ("queries", &r.query_weights),
+    ] {
+        if let Some(w) = w {
+            println!(
+                "SSW weight on MB over the {what}: min {:.2}, q25 {:.2}, median {:.2}, q75 {:.2}, max {:.2} (mean {:.2})",
+                w.min, w.q25, w.median, w.q75, w.max, w.mean
+            );
+        }
+    }
+    if !r.queries.is_empty() {
+        println!("\nqueries:");
+        println!("#   action      FQE       MB      AVG      SSW    SSWPR");
+        for (i, q) in r.queries.iter().enumerate() {
+            let e = &q.estimates;
+            println!(
+                "{i:<3} {:>6} {:>8.3} {:>8} {:>8} {:>8} {:>8}",
+                q.action,
+                e.fqe,
+                opt(e.mb),
+                opt(e.avg),
+                opt(e.ssw),
+                opt(e.sswpr)
+            );
+        }
+    }
+    if let Some(why) = &r.skipped {
+        println!("\nmodel-based estimates skipped: {why}");
+    }
+}

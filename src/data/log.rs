@@ -1,0 +1,320 @@
+//! Users' logged transitions: reading them in either format (the transition CSV of
+//! [`Dataset::to_csv`] or JSON lines) and checking them against the declared task before
+//! anything is fitted. Every error names the file, the line, the field and what was
+//! expected.
+//!
+//! A JSON-lines log holds one object per line:
+//!
+//! ```text
+//! {"episode": 0, "t": 0, "state": [0.41, 0.12, 0], "action": 2, "reward": -1,
+//!  "next_state": [0.411, 0.121, 1], "done": false}
+//! ```
+//!
+//! (on one line). Checks: at least one transition; every episode's rows contiguous,
+//! starting at `t = 0` and without gaps in `t`; `done` only on an episode's last row;
+//! actions in `0..n_actions`; state widths equal to the task's; every state and next
+//! state within the declared bounds (or, when asked, clamped into them with a warning).
+
+use super::Dataset;
+#[cfg(feature = "json")]
+use crate::Scalar;
+use crate::env::Task;
+use crate::{Error, Result};
+
+/// A parsed log with the line number of each row (for messages).
+#[derive(Clone, Debug, PartialEq)]
+pub struct Log {
+    /// The transitions.
+    pub data: Dataset,
+    /// Line of the file each row came from.
+    pub lines: Vec<usize>,
+    /// Name of the file (for messages).
+    pub source: String,
+}
+
+/// What checking a log against its task changed.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct LogReport {
+    /// Values clamped into the declared bounds.
+    pub clamped: usize,
+    /// Human-readable warnings (empty when nothing was changed).
+    pub warnings: Vec<String>,
+}
+
+fn parse_err(source: &str, line: usize, reason: impl Into<String>) -> Error {
+    Error::Parse {
+        path: source.to_string(),
+        location: format!("line {line}"),
+        reason: reason.into(),
+    }
+}
+
+impl Log {
+    /// Parses a log from bytes: JSON lines when the first non-blank byte is `{`, the
+    /// transition CSV otherwise. `n_actions` bounds the actions.
+    pub fn parse(bytes: &[u8], source: &str, n_actions: usize) -> Result<Self> {
+        let text = std::str::from_utf8(bytes).map_err(|e| {
+            let line = 1 + bytes[..e.valid_up_to()]
+                .iter()
+                .filter(|&&b| b == b'\n')
+                .count();
+            parse_err(
+                source,
+                line,
+                format!("not UTF-8 text (byte {})", e.valid_up_to()),
+            )
+        })?;
+        let first = text.trim_start().as_bytes().first().copied();
+        let (data, lines) = match first {
+            None => return Err(parse_err(source, 1, "empty file: expected transitions")),
+            Some(b'{') => parse_jsonl(text, source, n_actions)?,
+            Some(_) => Dataset::from_csv_lines(text, source, Some(n_actions))?,
+        };
+        if data.is_empty() {
+            return Err(parse_err(
+                source,
+                lines.last().copied().unwrap_or(1),
+                "no transitions after the header",
+            ));
+        }
+        Ok(Log {
+            data,
+            lines,
+            source: source.to_string(),
+        })
+    }
+
+    /// Reads a log file.
+    pub fn load(path: &std::path::Path, n_actions: usize) -> Result<Self> {
+        let bytes = std::fs::read(path).map_err(|source| Error::Io {
+            path: path.to_path_buf(),
+            source,
+        })?;
+        Self::parse(&bytes, &path.display().to_string(), n_actions)
+    }
+
+    fn at(&self, row: usize, reason: impl Into<String>) -> Error {
+        parse_err(&self.source, self.lines[row], reason)
+    }
+
+    /// Checks the log against `task` (see the [module documentation](self)). States
+    /// outside the declared bounds are an error, or with `clamp` are clamped into them
+    /// and reported in the returned warnings.
+    pub fn check(&mut self, task: &dyn Task, clamp: bool) -> Result<LogReport> {
+        let d = task.state_dim();
+        if self.data.state_dim != d {
+            return Err(self.at(
+                0,
+                format!(
+                    "states have {} features, the task spec declares {d}",
+                    self.data.state_dim
+                ),
+            ));
+        }
+        self.check_episodes()?;
+        let (lo, hi) = (task.lower().to_vec(), task.upper().to_vec());
+        let mut report = LogReport::default();
+        let mut first_clamp: Option<(usize, String)> = None;
+        for row in 0..self.data.len() {
+            if self.data.actions[row] >= task.n_actions() {
+                return Err(self.at(
+                    row,
+                    format!(
+                        "field action: {} is out of range 0..{}",
+                        self.data.actions[row],
+                        task.n_actions()
+                    ),
+                ));
+            }
+            for (which, offset) in [("s", 0), ("next_s", 1)] {
+                for j in 0..d {
+                    let v = if offset == 0 {
+                        self.data.state(row)[j]
+                    } else {
+                        self.data.next_state(row)[j]
+                    };
+                    if v >= lo[j] && v <= hi[j] {
+                        continue;
+                    }
+                    if !clamp {
+                        return Err(self.at(
+                            row,
+                            format!(
+                                "field {which}{j}: {v} lies outside the declared bounds [{}, {}] \
+                                 (widen them in the spec, or pass --clamp-states to clamp)",
+                                lo[j], hi[j]
+                            ),
+                        ));
+                    }
+                    let c = v.clamp(lo[j], hi[j]);
+                    if offset == 0 {
+                        self.data.states[row * d + j] = c;
+                    } else {
+                        self.data.next_states[row * d + j] = c;
+                    }
+                    report.clamped += 1;
+                    if first_clamp.is_none() {
+                        first_clamp = Some((row, format!("{which}{j}")));
+                    }
+                }
+            }
+        }
+        if let Some((row, field)) = first_clamp {
+            report.warnings.push(format!(
+                "{}: clamped {} value(s) into the declared bounds, the first at line {}, field {field}",
+                self.source, report.clamped, self.lines[row]
+            ));
+        }
+        Ok(report)
+    }
+
+    /// Episodes contiguous, from `t = 0`, without gaps, `done` only last.
+    fn check_episodes(&self) -> Result<()> {
+        let data = &self.data;
+        let mut seen = std::collections::HashSet::new();
+        for row in 0..data.len() {
+            let (e, t) = (data.episode[row], data.t[row]);
+            let continues = row > 0 && data.episode[row - 1] == e;
+            if continues {
+                if data.done[row - 1] {
+                    return Err(self.at(
+                        row,
+                        format!(
+                            "episode {e} continues after its terminal transition (done = true at line {})",
+                            self.lines[row - 1]
+                        ),
+                    ));
+                }
+                let want = data.t[row - 1] + 1;
+                if t != want {
+                    return Err(self.at(
+                        row,
+                        format!(
+                            "field t: episode {e} jumps from t = {} to t = {t}, expected {want}",
+                            want - 1
+                        ),
+                    ));
+                }
+            } else {
+                if !seen.insert(e) {
+                    return Err(self.at(
+                        row,
+                        format!("field episode: episode {e} appears again after other episodes; keep its rows together"),
+                    ));
+                }
+                if t != 0 {
+                    return Err(self.at(
+                        row,
+                        format!("field t: episode {e} starts at t = {t}, expected 0 (whole episodes are needed)"),
+                    ));
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// Renumbers the episodes `0, 1, ...` in order of appearance (the splits of FQE and
+    /// the model-based method address episodes by id). Call after [`check`](Self::check).
+    pub fn renumber_episodes(&mut self) {
+        let mut id = 0;
+        for row in 0..self.data.len() {
+            if row > 0 && self.data.episode[row] != self.data.episode[row - 1] {
+                id += 1;
+            }
+            self.data.episode[row] = id;
+        }
+    }
+
+    /// Row indices of each episode's first transition (its initial state).
+    pub fn initial_rows(&self) -> Vec<usize> {
+        (0..self.data.len())
+            .filter(|&r| r == 0 || self.data.episode[r - 1] != self.data.episode[r])
+            .collect()
+    }
+}
+
+/// One JSON-lines record.
+#[cfg(feature = "json")]
+#[derive(serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+struct Record {
+    episode: usize,
+    t: usize,
+    state: Vec<Scalar>,
+    action: usize,
+    reward: Scalar,
+    next_state: Vec<Scalar>,
+    done: bool,
+}
+
+#[cfg(feature = "json")]
+fn parse_jsonl(text: &str, source: &str, n_actions: usize) -> Result<(Dataset, Vec<usize>)> {
+    let mut data: Option<Dataset> = None;
+    let mut lines = Vec::new();
+    for (ln, line) in text.lines().enumerate() {
+        let line_no = ln + 1;
+        if line.trim().is_empty() {
+            continue;
+        }
+        let r: Record = serde_json::from_str(line).map_err(|e| Error::Parse {
+            path: source.to_string(),
+            location: format!("line {line_no}, column {}", e.column()),
+            reason: e.to_string(),
+        })?;
+        let d = data.as_ref().map_or(r.state.len(), |d| d.state_dim);
+        for (field, v) in [("state", &r.state), ("next_state", &r.next_state)] {
+            if v.len() != d || d == 0 {
+                return Err(parse_err(
+                    source,
+                    line_no,
+                    format!(
+                        "field {field}: {} values, expected {d} (and at least 1)",
+                        v.len()
+                    ),
+                ));
+            }
+            if let Some(j) = v.iter().position(|x| !x.is_finite()) {
+                return Err(parse_err(
+                    source,
+                    line_no,
+                    format!("field {field}[{j}]: expected a finite number, got {}", v[j]),
+                ));
+            }
+        }
+        if !r.reward.is_finite() {
+            return Err(parse_err(
+                source,
+                line_no,
+                "field reward: expected a finite number",
+            ));
+        }
+        if r.action >= n_actions {
+            return Err(parse_err(
+                source,
+                line_no,
+                format!("field action: {} is out of range 0..{n_actions}", r.action),
+            ));
+        }
+        let data = data.get_or_insert_with(|| Dataset::new(d));
+        data.push(
+            r.episode,
+            r.t,
+            &r.state,
+            r.action,
+            r.reward,
+            &r.next_state,
+            r.done,
+        );
+        lines.push(line_no);
+    }
+    Ok((data.unwrap_or_else(|| Dataset::new(0)), lines))
+}
+
+#[cfg(not(feature = "json"))]
+fn parse_jsonl(_: &str, source: &str, _: usize) -> Result<(Dataset, Vec<usize>)> {
+    Err(parse_err(
+        source,
+        1,
+        "JSON-lines logs need the `json` feature; use the transition CSV",
+    ))
+}

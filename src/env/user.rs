@@ -1,0 +1,239 @@
+//! A user's own task, declared in a small JSON spec: discount, horizon, number of
+//! actions, per-feature bounds, which feature is the time step (if any) and optionally a
+//! goal box for the termination rule. It carries no dynamics (a [`Task`], not an
+//! [`Environment`](super::Environment)): it is what model-based rollouts and FQE need to
+//! evaluate a policy on logged data.
+//!
+//! ```json
+//! {
+//!   "name": "my-task",
+//!   "gamma": 0.99,
+//!   "horizon": 300,
+//!   "n_actions": 3,
+//!   "lower": [-1.2, -0.07, 0],
+//!   "upper": [0.6, 0.07, 300],
+//!   "time_feature": 2,
+//!   "goal": { "lower": [0.5, null, null], "upper": [null, null, null] }
+//! }
+//! ```
+//!
+//! A state is terminal when every bounded coordinate of the goal box holds (bounds are
+//! inclusive, `null` is unbounded), or when its time feature reaches the horizon. Model
+//! rollouts also stop after `horizon` steps, which ends them on tasks without a time
+//! feature.
+
+use serde::{Deserialize, Serialize};
+
+use super::Task;
+use crate::{Error, Result, Scalar};
+
+/// A goal region: per feature an optional inclusive lower and upper bound.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct GoalBox {
+    /// Lower bound per feature (`null`: none).
+    pub lower: Vec<Option<Scalar>>,
+    /// Upper bound per feature (`null`: none).
+    pub upper: Vec<Option<Scalar>>,
+}
+
+impl GoalBox {
+    /// Whether `state` lies in the box.
+    pub fn contains(&self, state: &[Scalar]) -> bool {
+        state.iter().enumerate().all(|(j, &v)| {
+            self.lower
+                .get(j)
+                .copied()
+                .flatten()
+                .is_none_or(|lo| v >= lo)
+                && self
+                    .upper
+                    .get(j)
+                    .copied()
+                    .flatten()
+                    .is_none_or(|hi| v <= hi)
+        })
+    }
+}
+
+fn default_name() -> String {
+    "user".to_string()
+}
+
+/// The JSON spec of a user's task (see the [module documentation](self)).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TaskSpec {
+    /// A name for messages and random-stream labels (default `user`).
+    #[serde(default = "default_name")]
+    pub name: String,
+    /// Discount in `(0, 1]`.
+    pub gamma: Scalar,
+    /// Maximum steps per episode (at least 1).
+    pub horizon: usize,
+    /// Number of discrete actions (at least 1).
+    pub n_actions: usize,
+    /// Lower bound per state feature.
+    pub lower: Vec<Scalar>,
+    /// Upper bound per state feature (each above its lower bound).
+    pub upper: Vec<Scalar>,
+    /// Index of the time-step feature, if the state has one.
+    #[serde(default)]
+    pub time_feature: Option<usize>,
+    /// Goal region ending an episode, if any.
+    #[serde(default)]
+    pub goal: Option<GoalBox>,
+}
+
+impl TaskSpec {
+    /// Validates the fields; errors name `source` and the field.
+    pub fn check(&self, source: &str) -> Result<()> {
+        let bad = |field: String, reason: String| Error::Parse {
+            path: source.to_string(),
+            location: format!("field `{field}`"),
+            reason,
+        };
+        if !(self.gamma > 0.0 && self.gamma <= 1.0) {
+            return Err(bad(
+                "gamma".into(),
+                format!("must lie in (0, 1], got {}", self.gamma),
+            ));
+        }
+        if self.horizon == 0 {
+            return Err(bad("horizon".into(), "must be at least 1".into()));
+        }
+        if self.n_actions == 0 {
+            return Err(bad("n_actions".into(), "must be at least 1".into()));
+        }
+        let d = self.lower.len();
+        if d == 0 {
+            return Err(bad(
+                "lower".into(),
+                "needs one bound per state feature, got none".into(),
+            ));
+        }
+        if self.upper.len() != d {
+            return Err(bad(
+                "upper".into(),
+                format!("has {} bounds, `lower` has {d}", self.upper.len()),
+            ));
+        }
+        for j in 0..d {
+            let (lo, hi) = (self.lower[j], self.upper[j]);
+            if !(lo.is_finite() && hi.is_finite() && lo < hi) {
+                return Err(bad(
+                    format!("lower[{j}], upper[{j}]"),
+                    format!("need finite bounds with lower < upper, got {lo} and {hi}"),
+                ));
+            }
+        }
+        if let Some(t) = self.time_feature {
+            if t >= d {
+                return Err(bad(
+                    "time_feature".into(),
+                    format!("is {t}, but states have {d} features (0..{d})"),
+                ));
+            }
+            if d == 1 {
+                return Err(bad(
+                    "time_feature".into(),
+                    "a state that is only a time step leaves nothing to learn".into(),
+                ));
+            }
+        }
+        if let Some(g) = &self.goal {
+            for (name, v) in [("goal.lower", &g.lower), ("goal.upper", &g.upper)] {
+                if v.len() != d {
+                    return Err(bad(
+                        name.into(),
+                        format!("has {} entries, states have {d} features", v.len()),
+                    ));
+                }
+                if let Some(j) = v.iter().position(|b| b.is_some_and(|b| !b.is_finite())) {
+                    return Err(bad(format!("{name}[{j}]"), "must be finite or null".into()));
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// Parses and validates a spec from bytes; `source` names it in errors, which give
+    /// the line and column of a syntax error or the field of an invalid value.
+    #[cfg(feature = "json")]
+    pub fn parse(bytes: &[u8], source: &str) -> Result<Self> {
+        if bytes.iter().all(u8::is_ascii_whitespace) {
+            return Err(Error::Parse {
+                path: source.to_string(),
+                location: "line 1".into(),
+                reason: "empty file: expected a JSON task spec".into(),
+            });
+        }
+        let spec: TaskSpec = serde_json::from_slice(bytes).map_err(|e| Error::Parse {
+            path: source.to_string(),
+            location: format!("line {}, column {}", e.line(), e.column()),
+            reason: e.to_string(),
+        })?;
+        spec.check(source)?;
+        Ok(spec)
+    }
+
+    /// Reads and validates a spec file.
+    #[cfg(feature = "json")]
+    pub fn load(path: &std::path::Path) -> Result<Self> {
+        let bytes = std::fs::read(path).map_err(|source| Error::Io {
+            path: path.to_path_buf(),
+            source,
+        })?;
+        Self::parse(&bytes, &path.display().to_string())
+    }
+}
+
+/// A validated [`TaskSpec`] as a [`Task`].
+#[derive(Clone, Debug, PartialEq)]
+pub struct UserTask {
+    spec: TaskSpec,
+}
+
+impl UserTask {
+    /// Validates `spec` (errors name `source`).
+    pub fn new(spec: TaskSpec, source: &str) -> Result<Self> {
+        spec.check(source)?;
+        Ok(UserTask { spec })
+    }
+
+    /// The spec.
+    pub fn spec(&self) -> &TaskSpec {
+        &self.spec
+    }
+}
+
+impl Task for UserTask {
+    fn name(&self) -> &str {
+        &self.spec.name
+    }
+    fn state_dim(&self) -> usize {
+        self.spec.lower.len()
+    }
+    fn n_actions(&self) -> usize {
+        self.spec.n_actions
+    }
+    fn lower(&self) -> &[Scalar] {
+        &self.spec.lower
+    }
+    fn upper(&self) -> &[Scalar] {
+        &self.spec.upper
+    }
+    fn horizon(&self) -> usize {
+        self.spec.horizon
+    }
+    fn time_feature(&self) -> Option<usize> {
+        self.spec.time_feature
+    }
+    fn is_terminal(&self, state: &[Scalar]) -> bool {
+        let at_horizon = self
+            .spec
+            .time_feature
+            .is_some_and(|t| state[t] >= self.spec.horizon as Scalar);
+        at_horizon || self.spec.goal.as_ref().is_some_and(|g| g.contains(state))
+    }
+}

@@ -1,0 +1,659 @@
+//! Bring-your-own-data evaluation: every malformed input is an error naming the file,
+//! the line or row and the field; arbitrary bytes never panic a parser; a non-finite
+//! training loss names the member and the step; outputs are never overwritten without
+//! `--force`; and a collect -> evaluate round trip lands near the Monte Carlo truth.
+#![cfg(feature = "cli")]
+
+mod common;
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+use quickcheck::TestResult;
+use ssw::data::log::Log;
+use ssw::env::{Task, TaskSpec, UserTask};
+use ssw::evaluate::{
+    ActionTable, EvalPolicy, EvaluateConfig, evaluate, parse_policy, parse_queries,
+};
+use ssw::experiment::Silent;
+use ssw::ope::{FqeConfig, MbeConfig};
+
+fn fixture(rel: &str) -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("fixtures")
+        .join(rel)
+}
+
+fn mc_task() -> UserTask {
+    static TASK: std::sync::OnceLock<UserTask> = std::sync::OnceLock::new();
+    TASK.get_or_init(|| {
+        let spec = TaskSpec::load(&fixture("evaluate/mountaincar-spec.json")).unwrap();
+        UserTask::new(spec, "spec").unwrap()
+    })
+    .clone()
+}
+
+const HEADER: &str = "episode,t,s0,s1,s2,action,reward,next_s0,next_s1,next_s2,done";
+
+/// A valid three-transition Mountain Car log with `edit` applied to line `line`.
+fn log_text(edit: Option<(usize, &str)>) -> String {
+    let mut lines = [
+        HEADER.to_string(),
+        "0,0,-0.5,0,0,2,-1,-0.499,0.001,1,false".to_string(),
+        "0,1,-0.499,0.001,1,2,-1,-0.497,0.002,2,false".to_string(),
+        "0,2,-0.497,0.002,2,1,-1,-0.495,0.002,3,true".to_string(),
+        "1,0,-0.45,0,0,0,-1,-0.451,-0.001,1,true".to_string(),
+    ];
+    if let Some((line, text)) = edit {
+        lines[line - 1] = text.to_string();
+    }
+    lines.join("\n") + "\n"
+}
+
+fn check_log(text: &str, clamp: bool) -> ssw::Result<Log> {
+    let task = mc_task();
+    let mut log = Log::parse(text.as_bytes(), "log.csv", 3)?;
+    log.check(&task, clamp)?;
+    Ok(log)
+}
+
+fn err(r: ssw::Result<impl std::fmt::Debug>) -> String {
+    r.expect_err("expected an error").to_string()
+}
+
+fn assert_names(msg: &str, parts: &[&str]) {
+    for p in parts {
+        assert!(msg.contains(p), "{msg:?} lacks {p:?}");
+    }
+}
+
+#[test]
+fn a_valid_log_passes_every_check() {
+    let log = check_log(&log_text(None), false).unwrap();
+    assert_eq!(log.data.len(), 4);
+    assert_eq!(log.lines, vec![2, 3, 4, 5]);
+    assert_eq!(log.initial_rows(), vec![0, 3]);
+}
+
+#[test]
+fn wrong_column_count_names_the_line() {
+    let msg = err(check_log(
+        &log_text(Some((3, "0,1,-0.499,0.001,1,2,-1,-0.497,0.002,false"))),
+        false,
+    ));
+    assert_names(&msg, &["log.csv", "line 3", "10 fields, expected 11"]);
+}
+
+#[test]
+fn non_numeric_and_non_finite_values_name_the_field() {
+    let msg = err(check_log(
+        &log_text(Some((2, "0,0,-0.5,abc,0,2,-1,-0.499,0.001,1,false"))),
+        false,
+    ));
+    assert_names(
+        &msg,
+        &["log.csv", "line 2", "(s1)", "expected a number", "abc"],
+    );
+    let msg = err(check_log(
+        &log_text(Some((4, "0,2,-0.497,0.002,2,1,inf,-0.495,0.002,3,true"))),
+        false,
+    ));
+    assert_names(&msg, &["line 4", "(reward)", "finite"]);
+    let msg = err(check_log(
+        &log_text(Some((5, "1,0,-0.45,0,0,0,-1,NaN,-0.001,1,true"))),
+        false,
+    ));
+    assert_names(&msg, &["line 5", "(next_s0)", "finite"]);
+}
+
+#[test]
+fn actions_out_of_range_name_the_line() {
+    let msg = err(check_log(
+        &log_text(Some((3, "0,1,-0.499,0.001,1,3,-1,-0.497,0.002,2,false"))),
+        false,
+    ));
+    assert_names(&msg, &["log.csv", "line 3", "action", "out of range 0..3"]);
+}
+
+#[test]
+fn states_outside_the_bounds_are_errors_or_clamped_with_a_warning() {
+    let bad = "0,1,-0.499,0.09,1,2,-1,-0.497,0.002,2,false";
+    let msg = err(check_log(&log_text(Some((3, bad))), false));
+    assert_names(
+        &msg,
+        &[
+            "log.csv",
+            "line 3",
+            "field s1",
+            "0.09",
+            "[-0.07, 0.07]",
+            "--clamp-states",
+        ],
+    );
+    let task = mc_task();
+    let text = log_text(Some((3, bad)));
+    let mut log = Log::parse(text.as_bytes(), "log.csv", 3).unwrap();
+    let report = log.check(&task, true).unwrap();
+    assert_eq!(report.clamped, 1);
+    assert_names(
+        &report.warnings.join(" "),
+        &["log.csv", "line 3", "field s1", "clamped 1"],
+    );
+    assert_eq!(log.data.state(1)[1], 0.07);
+}
+
+#[test]
+fn episode_structure_errors_name_the_line() {
+    // A gap in t.
+    let msg = err(check_log(
+        &log_text(Some((4, "0,3,-0.497,0.002,2,1,-1,-0.495,0.002,3,true"))),
+        false,
+    ));
+    assert_names(
+        &msg,
+        &[
+            "line 4",
+            "field t",
+            "episode 0 jumps from t = 1 to t = 3, expected 2",
+        ],
+    );
+    // An episode that does not start at 0.
+    let msg = err(check_log(
+        &log_text(Some((5, "1,4,-0.45,0,0,0,-1,-0.451,-0.001,1,true"))),
+        false,
+    ));
+    assert_names(&msg, &["line 5", "episode 1 starts at t = 4"]);
+    // Rows after the terminal one.
+    let msg = err(check_log(
+        &log_text(Some((3, "0,1,-0.499,0.001,1,2,-1,-0.497,0.002,2,true"))),
+        false,
+    ));
+    assert_names(
+        &msg,
+        &[
+            "line 4",
+            "continues after its terminal transition",
+            "line 3",
+        ],
+    );
+    // An episode split in two.
+    let text = log_text(None) + "0,3,-0.495,0.002,3,1,-1,-0.49,0.002,4,true\n";
+    let msg = err(check_log(&text, false));
+    assert_names(&msg, &["line 6", "episode 0 appears again"]);
+}
+
+#[test]
+fn empty_inputs_are_errors() {
+    for text in ["", "  \n\n", &format!("{HEADER}\n")] {
+        let msg = err(Log::parse(text.as_bytes(), "empty.csv", 3));
+        assert_names(&msg, &["empty.csv", "line"]);
+    }
+    assert_names(
+        &err(TaskSpec::parse(b"", "spec.json")),
+        &["spec.json", "empty"],
+    );
+    assert_names(
+        &err(ActionTable::parse(b"", "table.csv", 3)),
+        &["table.csv", "empty"],
+    );
+}
+
+#[test]
+fn json_lines_logs_parse_and_their_errors_name_line_and_field() {
+    let good = r#"{"episode": 0, "t": 0, "state": [-0.5, 0, 0], "action": 2, "reward": -1, "next_state": [-0.499, 0.001, 1], "done": false}
+{"episode": 0, "t": 1, "state": [-0.499, 0.001, 1], "action": 2, "reward": -1, "next_state": [-0.497, 0.002, 2], "done": true}
+"#;
+    let mut log = Log::parse(good.as_bytes(), "log.jsonl", 3).unwrap();
+    log.check(&mc_task(), false).unwrap();
+    assert_eq!(log.data.len(), 2);
+    let short = good.replace("[-0.497, 0.002, 2]", "[-0.497, 0.002]");
+    assert_names(
+        &err(Log::parse(short.as_bytes(), "log.jsonl", 3)),
+        &[
+            "log.jsonl",
+            "line 2",
+            "field next_state",
+            "2 values, expected 3",
+        ],
+    );
+    let typo = good.replace(
+        "\"reward\": -1, \"next_state\": [-0.499",
+        "\"reward\": \"x\", \"next_state\": [-0.499",
+    );
+    assert_names(
+        &err(Log::parse(typo.as_bytes(), "log.jsonl", 3)),
+        &["log.jsonl", "line 1, column", "invalid type"],
+    );
+    let unknown = good.replace("\"done\": true", "\"done\": true, \"extra\": 1");
+    assert_names(
+        &err(Log::parse(unknown.as_bytes(), "log.jsonl", 3)),
+        &["line 2", "unknown field `extra`"],
+    );
+    let action = good.replace(
+        "\"action\": 2, \"reward\": -1, \"next_state\": [-0.497",
+        "\"action\": 7, \"reward\": -1, \"next_state\": [-0.497",
+    );
+    assert_names(
+        &err(Log::parse(action.as_bytes(), "log.jsonl", 3)),
+        &["line 2", "field action", "out of range"],
+    );
+}
+
+#[test]
+fn spec_errors_name_the_place() {
+    let good = std::fs::read_to_string(fixture("evaluate/mountaincar-spec.json")).unwrap();
+    let syntax = good.replace("\"horizon\": 300,", "\"horizon\": 300");
+    assert_names(
+        &err(TaskSpec::parse(syntax.as_bytes(), "spec.json")),
+        &["spec.json", "line 5, column"],
+    );
+    let bounds = good.replace("[-1.2, -0.07, 0]", "[-1.2, 0.08, 0]");
+    assert_names(
+        &err(TaskSpec::parse(bounds.as_bytes(), "spec.json")),
+        &["spec.json", "lower[1], upper[1]", "lower < upper"],
+    );
+    let time = good.replace("\"time_feature\": 2", "\"time_feature\": 3");
+    assert_names(
+        &err(TaskSpec::parse(time.as_bytes(), "spec.json")),
+        &["field `time_feature`", "3 features"],
+    );
+    let goal = good.replace("[0.5, 0.0, null]", "[0.5, 0.0]");
+    assert_names(
+        &err(TaskSpec::parse(goal.as_bytes(), "spec.json")),
+        &["field `goal.lower`", "2 entries"],
+    );
+    let typo = good.replace("\"gamma\"", "\"gama\"");
+    assert_names(
+        &err(TaskSpec::parse(typo.as_bytes(), "spec.json")),
+        &["spec.json", "unknown field `gama`"],
+    );
+    let gamma = good.replace("0.99", "1.5");
+    assert_names(
+        &err(TaskSpec::parse(gamma.as_bytes(), "spec.json")),
+        &["field `gamma`", "(0, 1]"],
+    );
+}
+
+#[test]
+fn a_policy_of_the_wrong_width_is_refused() {
+    let bytes = std::fs::read(fixture("policies/2dworld/e1.json")).unwrap();
+    let msg = err(parse_policy(&bytes, "e1.json", &mc_task()));
+    assert_names(
+        &msg,
+        &[
+            "e1.json",
+            "network input layer",
+            "reads 5 state features",
+            "states have 3",
+        ],
+    );
+    let ok = std::fs::read(fixture("policies/mountaincar/e1.json")).unwrap();
+    assert!(matches!(
+        parse_policy(&ok, "e1.json", &mc_task()).unwrap(),
+        EvalPolicy::Network(_)
+    ));
+    let msg = err(parse_policy(b"{\"net\": 3", "p.json", &mc_task()));
+    assert_names(&msg, &["p.json", "line 1, column"]);
+}
+
+#[test]
+fn action_tables_and_queries_report_rows_and_fields() {
+    let task = mc_task();
+    let msg = err(ActionTable::parse(
+        b"episode,t,action\n0,0,1\n0,1,5\n",
+        "table.csv",
+        3,
+    ));
+    assert_names(&msg, &["table.csv", "line 3", "field action", "5"]);
+    let msg = err(ActionTable::parse(
+        b"episode,t,action\n0,0,1\n0,0,2\n",
+        "table.csv",
+        3,
+    ));
+    assert_names(&msg, &["line 3", "appears twice"]);
+    let msg = err(ActionTable::parse(b"episode,action\n0,1\n", "table.csv", 3));
+    assert_names(&msg, &["line 1", "header"]);
+    // A table missing the action at a non-terminal next state.
+    let table =
+        ActionTable::parse(b"episode,t,action\n0,0,2\n0,1,2\n1,0,0\n", "table.csv", 3).unwrap();
+    let log = check_log(&log_text(None), false).unwrap();
+    let cfg = EvaluateConfig {
+        members: 2,
+        fqe: FqeConfig {
+            max_steps: 100,
+            check_every: 50,
+            ..FqeConfig::default()
+        },
+        ..EvaluateConfig::default()
+    };
+    let msg = err(evaluate(
+        &task,
+        log,
+        &EvalPolicy::Table(table),
+        &[],
+        &cfg,
+        Vec::new(),
+        &Silent,
+    ));
+    assert_names(&msg, &["table.csv", "episode 0, t = 2", "no row"]);
+    let msg = err(parse_queries(
+        b"s0,s1,s2,action\n-0.5,0,0,1\n-0.5,0.5,0,1\n",
+        "q.csv",
+        &task,
+    ));
+    assert_names(
+        &msg,
+        &["q.csv", "line 3", "field s1", "outside the declared bounds"],
+    );
+    let msg = err(parse_queries(
+        b"s0,s1,s2,action\n-0.5,0,0,x\n",
+        "q.csv",
+        &task,
+    ));
+    assert_names(&msg, &["q.csv", "line 2", "field action"]);
+}
+
+/// A log whose rewards overflow every loss: the first member to see one stops with an
+/// error naming the member and the step.
+#[test]
+fn a_non_finite_training_loss_names_the_member_and_the_step() {
+    let task = mc_task();
+    let mut text = log_text(None).replace(",-1,", ",-1e300,");
+    text.push_str(
+        "2,0,-0.4,0,0,1,-1e300,-0.401,-0.001,1,true\n3,0,-0.41,0,0,1,-1e300,-0.411,-0.001,1,true\n",
+    );
+    let log = check_log(&text, false).unwrap();
+    let policy = parse_policy(
+        &std::fs::read(fixture("policies/mountaincar/e1.json")).unwrap(),
+        "e1.json",
+        &task,
+    )
+    .unwrap();
+    let cfg = EvaluateConfig {
+        members: 2,
+        fqe: FqeConfig {
+            max_steps: 200,
+            check_every: 50,
+            ..FqeConfig::default()
+        },
+        mbe: MbeConfig {
+            max_steps: 200,
+            check_every: 50,
+            val_fraction: 0.25,
+            ..MbeConfig::default()
+        },
+        fqe_val_fraction: 0.25,
+        ..EvaluateConfig::default()
+    };
+    let msg = err(evaluate(
+        &task,
+        log,
+        &policy,
+        &[],
+        &cfg,
+        Vec::new(),
+        &Silent,
+    ));
+    assert_names(&msg, &["non-finite", "evaluate/fqe/member", "step "]);
+}
+
+/// Arbitrary bytes never panic the log, spec, table or query parsers, and are refused.
+#[test]
+fn arbitrary_bytes_are_errors_never_panics() {
+    fn prop(bytes: Vec<u8>) -> TestResult {
+        let task = mc_task();
+        let log = Log::parse(&bytes, "fuzz", 3);
+        let spec = TaskSpec::parse(&bytes, "fuzz");
+        let table = ActionTable::parse(&bytes, "fuzz", 3);
+        let queries = parse_queries(&bytes, "fuzz", &task);
+        TestResult::from_bool(log.is_err() && spec.is_err() && table.is_err() && queries.is_err())
+    }
+    common::qc(2000).quickcheck(prop as fn(Vec<u8>) -> TestResult);
+}
+
+/// Corrupting one byte of a valid log or spec gives `Ok` or `Err`, never a panic; and a
+/// corrupted log that still parses passes or fails its checks without panicking.
+#[test]
+fn one_corrupted_byte_never_panics() {
+    fn prop(at: usize, byte: u8) -> bool {
+        let task = mc_task();
+        let log = log_text(None).into_bytes();
+        let spec = std::fs::read(fixture("evaluate/mountaincar-spec.json")).unwrap();
+        let mut l = log.clone();
+        let i = at % l.len();
+        l[i] = byte;
+        if let Ok(mut parsed) = Log::parse(&l, "fuzz", 3) {
+            let _ = parsed.check(&task, byte.is_multiple_of(2));
+        }
+        let mut s = spec.clone();
+        let j = at % s.len();
+        s[j] = byte;
+        if let Ok(spec) = TaskSpec::parse(&s, "fuzz")
+            && let Ok(t) = UserTask::new(spec, "fuzz")
+        {
+            let _ = t.is_terminal(&vec![0.0; t.state_dim()]);
+        }
+        true
+    }
+    common::qc(3000).quickcheck(prop as fn(usize, u8) -> bool);
+}
+
+fn ssw() -> Command {
+    let mut c = Command::new(env!("CARGO_BIN_EXE_ssw"));
+    c.current_dir(env!("CARGO_MANIFEST_DIR"));
+    c
+}
+
+fn temp(name: &str) -> PathBuf {
+    let p = std::env::temp_dir().join(format!("ssw-eval-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&p);
+    p
+}
+
+#[test]
+fn an_existing_output_is_never_overwritten_without_force() {
+    let out = temp("force");
+    std::fs::create_dir_all(&out).unwrap();
+    std::fs::write(out.join("evaluation.json"), b"precious").unwrap();
+    let args = [
+        "evaluate",
+        "--data",
+        "fixtures/evaluate/mountaincar-b1-log.csv",
+        "--policy",
+        "fixtures/evaluate/mountaincar-e1-actions.csv",
+        "--spec",
+        "fixtures/evaluate/mountaincar-spec.json",
+        "--members",
+        "2",
+        "--fqe-steps",
+        "300",
+    ];
+    let o = ssw().args(args).arg("--out").arg(&out).output().unwrap();
+    assert!(!o.status.success());
+    assert_names(&String::from_utf8_lossy(&o.stderr), &["exists", "--force"]);
+    assert_eq!(
+        std::fs::read(out.join("evaluation.json")).unwrap(),
+        b"precious"
+    );
+    let o = ssw()
+        .args(args)
+        .arg("--out")
+        .arg(&out)
+        .arg("--force")
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert_names(
+        &stdout,
+        &["FQE", "model-based estimates skipped", "network policy"],
+    );
+    let v: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("evaluation.json")).unwrap()).unwrap();
+    assert!(v["value"]["fqe"].as_f64().unwrap().is_finite());
+    assert!(v["value"]["mb"].is_null());
+    std::fs::remove_dir_all(&out).unwrap();
+}
+
+/// The committed action table is the network policy e1's greedy action at every state of
+/// the committed log (and at each episode's last next state): it regenerates from them.
+#[test]
+fn the_action_table_fixture_matches_its_network_policy() {
+    use ssw::policy::{Policy, PolicyScratch};
+    let task = mc_task();
+    let log = check_log(
+        &std::fs::read_to_string(fixture("evaluate/mountaincar-b1-log.csv")).unwrap(),
+        false,
+    )
+    .unwrap();
+    let EvalPolicy::Network(e1) = parse_policy(
+        &std::fs::read(fixture("policies/mountaincar/e1.json")).unwrap(),
+        "e1.json",
+        &task,
+    )
+    .unwrap() else {
+        panic!("a network policy");
+    };
+    let d = &log.data;
+    let mut rows = vec!["episode,t,action".to_string()];
+    let act = |s: &[f64]| {
+        let m = faer::Mat::from_fn(1, 3, |_, j| s[j]);
+        let mut p = vec![0.0; 3];
+        e1.probabilities(m.as_ref(), &mut PolicyScratch::default(), &mut p);
+        p.iter().position(|&x| x == 1.0).unwrap()
+    };
+    for r in 0..d.len() {
+        rows.push(format!("{},{},{}", d.episode[r], d.t[r], act(d.state(r))));
+        let last = r + 1 == d.len() || d.episode[r + 1] != d.episode[r];
+        if last && !d.done[r] {
+            rows.push(format!(
+                "{},{},{}",
+                d.episode[r],
+                d.t[r] + 1,
+                act(d.next_state(r))
+            ));
+        }
+    }
+    let expected = rows.join("\n") + "\n";
+    // The log itself is what `ssw collect` writes for b1, 20 episodes, seed 0.
+    let fresh = temp("fixture-log").with_extension("csv");
+    let o = ssw()
+        .args([
+            "collect",
+            "--env",
+            "mountaincar",
+            "--policy",
+            "b1",
+            "--episodes",
+            "20",
+            "--seed",
+            "0",
+            "--out",
+        ])
+        .arg(&fresh)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert_eq!(
+        std::fs::read(&fresh).unwrap(),
+        std::fs::read(fixture("evaluate/mountaincar-b1-log.csv")).unwrap(),
+        "the log fixture is `ssw collect --env mountaincar --policy b1 --episodes 20 --seed 0`"
+    );
+    let _ = std::fs::remove_file(&fresh);
+    let committed =
+        std::fs::read_to_string(fixture("evaluate/mountaincar-e1-actions.csv")).unwrap();
+    if std::env::var("SSW_WRITE_FIXTURES").is_ok() {
+        std::fs::write(fixture("evaluate/mountaincar-e1-actions.csv"), &expected).unwrap();
+    } else {
+        assert_eq!(committed, expected, "regenerate with SSW_WRITE_FIXTURES=1");
+    }
+}
+
+/// `ssw collect` then `ssw evaluate` of the same (behavior) policy on its own log: the
+/// FQE value at the log's initial states lands near the Monte Carlo value, AVG lies
+/// between FQE and MB, and per initial-state query SSW does too.
+///
+/// Measured (`cargo test --test evaluate collect_then -- --nocapture`): FQE -77.72, MB
+/// -81.05, SSW -79.95, SSWPR -79.93 against MC -80.75 (1000 episodes, standard error
+/// ~0.4). Bounds: 4.0 for FQE (one of its two members stopped by the rule at 29.5k
+/// steps; tests/fqe.rs sees 0.9 when both train 40k steps), 2.0 for MB, SSW and SSWPR.
+/// A wrong discount, horizon or goal in the spec moves these values by tens.
+#[test]
+fn collect_then_evaluate_lands_near_the_monte_carlo_value() {
+    let dir = temp("roundtrip");
+    std::fs::create_dir_all(&dir).unwrap();
+    let log = dir.join("b1.csv");
+    let o = ssw()
+        .args([
+            "collect",
+            "--env",
+            "mountaincar",
+            "--policy",
+            "b1",
+            "--episodes",
+            "200",
+            "--seed",
+            "7",
+            "--out",
+        ])
+        .arg(&log)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let out = dir.join("eval");
+    let o = ssw()
+        .args([
+            "evaluate",
+            "--policy",
+            "fixtures/policies/mountaincar/b1.json",
+            "--spec",
+            "fixtures/evaluate/mountaincar-spec.json",
+            "--members",
+            "2",
+            "--fqe-steps",
+            "40000",
+            "--fqe-tol",
+            "0.00025",
+            "--mbe-steps",
+            "3000",
+            "--data",
+        ])
+        .arg(&log)
+        .arg("--out")
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let v: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("evaluation.json")).unwrap()).unwrap();
+    let val = |m: &str| v["value"][m].as_f64().unwrap();
+    let env = ssw::env::EnvId::MountainCar.env();
+    let b1 = ssw::policy::fixtures::PolicyFixture::load(&fixture("policies/mountaincar/b1.json"))
+        .unwrap();
+    let truth =
+        ssw::policy::rollout::mc_value(env, &b1.policy, 1000, 0.99, 11, "test/eval-truth").unwrap();
+    eprintln!(
+        "round trip: FQE {:.3}, MB {:.3}, SSW {:.3}, SSWPR {:.3} vs MC {truth:.3}; FQE stops {}",
+        val("fqe"),
+        val("mb"),
+        val("ssw"),
+        val("sswpr"),
+        v["fqe_stops"]
+    );
+    assert!(
+        (val("fqe") - truth).abs() < 4.0,
+        "FQE {} vs MC {truth}",
+        val("fqe")
+    );
+    for m in ["mb", "ssw", "sswpr"] {
+        assert!((val(m) - truth).abs() < 2.0, "{m} {} vs MC {truth}", val(m));
+    }
+    let between = |x: f64, a: f64, b: f64| x >= a.min(b) - 1e-9 && x <= a.max(b) + 1e-9;
+    assert!(between(val("avg"), val("fqe"), val("mb")));
+    for q in v["initial"].as_array().unwrap() {
+        let e = |m: &str| q["estimates"][m].as_f64().unwrap();
+        assert!(between(e("ssw"), e("fqe"), e("mb")), "{q}");
+    }
+    assert!(val("sswpr").is_finite());
+    std::fs::remove_dir_all(&dir).unwrap();
+}
