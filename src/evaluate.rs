@@ -23,7 +23,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::combine::stats::{median_sorted, quantile_sorted, sort, std_sorted};
 use crate::data::Dataset;
-use crate::data::log::Log;
+use crate::data::log::{Log, utf8_text};
 use crate::env::{Task, TaskSpec, UserTask};
 use crate::experiment::Progress;
 use crate::experiment::combination::{MethodMatrices, RolloutIndex, combination};
@@ -62,13 +62,7 @@ pub struct ActionTable {
 impl ActionTable {
     /// Parses a table; `source` names it in errors.
     pub fn parse(bytes: &[u8], source: &str, n_actions: usize) -> Result<Self> {
-        let text = std::str::from_utf8(bytes).map_err(|e| {
-            parse_err(
-                source,
-                "line 1",
-                format!("not UTF-8 text (byte {})", e.valid_up_to()),
-            )
-        })?;
+        let text = utf8_text(bytes, source)?;
         let mut lines = text.lines().enumerate();
         match lines.next() {
             Some((_, h)) if h.split(',').map(str::trim).eq(["episode", "t", "action"]) => {}
@@ -228,13 +222,7 @@ pub fn parse_queries(
     source: &str,
     task: &dyn Task,
 ) -> Result<Vec<(Vec<Scalar>, usize)>> {
-    let text = std::str::from_utf8(bytes).map_err(|e| {
-        parse_err(
-            source,
-            "line 1",
-            format!("not UTF-8 text (byte {})", e.valid_up_to()),
-        )
-    })?;
+    let text = utf8_text(bytes, source)?;
     let d = task.state_dim();
     let mut header: Vec<String> = (0..d).map(|j| format!("s{j}")).collect();
     header.push("action".into());

@@ -9,11 +9,14 @@
 //! Layers, lowest first (a layer never imports a higher one):
 //! - [`nn`]: reverse-mode autodiff on faer matrices, MLPs, initialization, Adam.
 //! - [`artifact`]: atomic writes and JSON documents on disk.
-//! - [`env`]: 2DWorld and Mountain Car (SPEC 2).
+//! - [`env`]: 2DWorld and Mountain Car (SPEC 2), and users' own tasks from a JSON spec.
 //! - [`policy`]: policies, lockstep rollouts, Monte Carlo values, DQN training.
-//! - [`data`]: logged data sets, their on-disk format and summaries.
+//! - [`data`]: logged data sets, their on-disk formats (CSV, JSON lines), their checks
+//!   against a task, and summaries.
 //! - [`ope`]: the estimators, FQE and model-based, as seeded ensembles.
-//! - `experiment` (feature `json`): the paper's protocol per environment.
+//! - `experiment` (feature `json`): the paper's protocol per environment, its report,
+//!   tables and figures.
+//! - `evaluate` (feature `json`): a policy's value from a user's own log.
 //! - [`combine`]: the SSW and SSWPR combiners, on plain matrices of ensemble predictions
 //!   (independent of [`nn`]: it works on any estimator's outputs).
 //!

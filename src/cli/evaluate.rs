@@ -79,15 +79,7 @@ pub fn run(args: EvaluateArgs) -> Result<ExitCode, Error> {
              (other files there are left alone)",
         ));
     }
-    if let Some(n) = args.threads {
-        if n == 0 {
-            return Err(Error::config("threads", "must be at least 1"));
-        }
-        rayon::ThreadPoolBuilder::new()
-            .num_threads(n)
-            .build_global()
-            .map_err(|e| Error::config("threads", e.to_string()))?;
-    }
+    super::install_threads(args.threads)?;
     let spec = TaskSpec::load(&args.spec)?;
     let task = UserTask::new(spec, &args.spec.display().to_string())?;
     let n_actions = task.spec().n_actions;

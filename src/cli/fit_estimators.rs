@@ -120,17 +120,20 @@ pub fn run(args: FitEstimatorsArgs) -> Result<ExitCode, Error> {
         "{} ({:?} preset, {} members, seed {})",
         args.env, preset, config.members, args.seed
     );
-    println!("pair      MAE: FQE      MB     AVG     SSW   FQE stops (converged/diverged/capped)");
+    println!(
+        "pair      MAE: FQE      MB     AVG     SSW   SSWPR   FQE stops (converged/diverged/capped)"
+    );
     for p in &run.pairs {
         let count = |r| p.fqe_stops.iter().filter(|(s, _)| *s == r).count();
         println!(
-            "{}/{}  {:>10.3} {:>7.3} {:>7.3} {:>7.3}   {}/{}/{}",
+            "{}/{}  {:>10.3} {:>7.3} {:>7.3} {:>7.3} {:>7.3}   {}/{}/{}",
             p.behavior,
             p.policy,
             p.mae.fqe,
             p.mae.mb,
             p.mae.avg,
             p.mae.ssw,
+            p.mae.sswpr,
             count(ssw::ope::StopReason::Converged),
             count(ssw::ope::StopReason::Diverged),
             count(ssw::ope::StopReason::Capped)
@@ -140,9 +143,10 @@ pub fn run(args: FitEstimatorsArgs) -> Result<ExitCode, Error> {
         println!("time {stage}: {secs:.1} s");
     }
     println!(
-        "total {wall:.1} s ({} ensembles reused from {})",
+        "total {wall:.1} s ({} artifacts reused from {}, {} computed)",
         run.reused,
-        args.out.display()
+        args.out.display(),
+        run.computed
     );
     let path = args.out.join(args.env.name()).join("estimators.json");
     ssw::artifact::save_json(&path, &run)?;

@@ -86,15 +86,7 @@ fn peak_memory_mib() -> Option<f64> {
 
 /// Runs the selected environments and writes the report.
 pub fn run(args: ReproduceArgs) -> Result<ExitCode, Error> {
-    if let Some(n) = args.threads {
-        if n == 0 {
-            return Err(Error::config("threads", "must be at least 1"));
-        }
-        rayon::ThreadPoolBuilder::new()
-            .num_threads(n)
-            .build_global()
-            .map_err(|e| Error::config("threads", e.to_string()))?;
-    }
+    super::install_threads(args.threads)?;
     let preset = match args.preset {
         PresetArg::Full => Preset::Full,
         PresetArg::Quick => Preset::Quick,

@@ -49,21 +49,27 @@ fn parse_err(source: &str, line: usize, reason: impl Into<String>) -> Error {
     }
 }
 
+/// `bytes` as UTF-8 text, or an error naming `source` and the line of the first bad
+/// byte (shared by every parser of user input).
+pub fn utf8_text<'a>(bytes: &'a [u8], source: &str) -> Result<&'a str> {
+    std::str::from_utf8(bytes).map_err(|e| {
+        let line = 1 + bytes[..e.valid_up_to()]
+            .iter()
+            .filter(|&&b| b == b'\n')
+            .count();
+        parse_err(
+            source,
+            line,
+            format!("not UTF-8 text (byte {})", e.valid_up_to()),
+        )
+    })
+}
+
 impl Log {
     /// Parses a log from bytes: JSON lines when the first non-blank byte is `{`, the
     /// transition CSV otherwise. `n_actions` bounds the actions.
     pub fn parse(bytes: &[u8], source: &str, n_actions: usize) -> Result<Self> {
-        let text = std::str::from_utf8(bytes).map_err(|e| {
-            let line = 1 + bytes[..e.valid_up_to()]
-                .iter()
-                .filter(|&&b| b == b'\n')
-                .count();
-            parse_err(
-                source,
-                line,
-                format!("not UTF-8 text (byte {})", e.valid_up_to()),
-            )
-        })?;
+        let text = utf8_text(bytes, source)?;
         let first = text.trim_start().as_bytes().first().copied();
         let (data, lines) = match first {
             None => return Err(parse_err(source, 1, "empty file: expected transitions")),
