@@ -9,7 +9,7 @@
 //! Layers, lowest first (a layer never imports a higher one):
 //! - [`nn`]: reverse-mode autodiff on faer matrices, MLPs, initialization, Adam.
 //! - [`artifact`]: atomic writes and JSON documents on disk.
-//! - [`env`]: 2DWorld and Mountain Car (SPEC 2), and users' own tasks from a JSON spec.
+//! - [`env`](mod@env): 2DWorld and Mountain Car (SPEC 2), and users' own tasks from a JSON spec.
 //! - [`policy`]: policies, lockstep rollouts, Monte Carlo values, DQN training.
 //! - [`data`]: logged data sets, their on-disk formats (CSV, JSON lines), their checks
 //!   against a task, and summaries.
