@@ -21,13 +21,14 @@ use faer::Mat;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
-use crate::combine::stats::{median_sorted, quantile_sorted, sort, std_sorted};
+use crate::combine::ssw::summarize;
+use crate::combine::stats::{median_sorted, quantile_sorted, sort};
 use crate::data::Dataset;
 use crate::data::log::{Log, utf8_text};
 use crate::env::{Task, TaskSpec, UserTask};
 use crate::experiment::Progress;
 use crate::experiment::combination::{MethodMatrices, RolloutIndex, combination};
-use crate::experiment::model_rollouts::{QuerySets, mb_prediction_set};
+use crate::experiment::model_rollouts::{QuerySets, mat, mb_prediction_set, states_mat};
 use crate::experiment::queries::draw;
 use crate::ope::{
     FqeConfig, FqeData, FqeEnsemble, MbeConfig, MbeEnsemble, StopReason, fqe_split, mbe_split,
@@ -469,27 +470,110 @@ pub struct Evaluation {
 /// The model-based side of an evaluation, per query.
 struct ModelBased {
     median: Vec<Scalar>,
+    clamped_share: Vec<Scalar>,
     std: Vec<Scalar>,
     ssw: Vec<Scalar>,
     sswpr: Vec<Scalar>,
     alpha: Vec<Scalar>,
 }
 
+/// Per query (column), the median and spread of the members (rows).
 fn per_member_stats(m: &Mat<Scalar>) -> (Vec<Scalar>, Vec<Scalar>) {
-    let mut buf = vec![0.0; m.nrows()];
+    let (mut col, mut buf) = (vec![0.0; m.nrows()], vec![0.0; m.nrows()]);
     (0..m.ncols())
         .map(|i| {
-            for (k, b) in buf.iter_mut().enumerate() {
-                *b = m[(k, i)];
+            for (k, c) in col.iter_mut().enumerate() {
+                *c = m[(k, i)];
             }
-            sort(&mut buf);
-            (median_sorted(&buf), std_sorted(&buf))
+            summarize(&col, &mut buf)
         })
         .unzip()
 }
 
-fn states_mat(states: &[Vec<Scalar>], d: usize) -> Mat<Scalar> {
-    Mat::from_fn(states.len(), d, |i, j| states[i][j])
+/// The model-based side of an evaluation: fit the members, roll them out (recording
+/// SSWPR's partial rollouts) and combine with FQE's predictions `q_fqe` on the queries.
+#[allow(clippy::too_many_arguments)]
+fn model_based(
+    task: &UserTask,
+    data: &Dataset,
+    p: &QPolicy,
+    (all_s, all_a): (&[Vec<Scalar>], &[usize]),
+    (ref_s, ref_a): (&[Vec<Scalar>], &[usize]),
+    (fqe, q_fqe): (&FqeEnsemble, &Mat<Scalar>),
+    config: &EvaluateConfig,
+    progress: &dyn Progress,
+) -> Result<ModelBased> {
+    let (d, spec) = (task.state_dim(), task.spec());
+    let (mtrain, mval) = mbe_split(data, config.mbe.val_fraction, config.seed)?;
+    progress.stage("model-based fits (members)", config.members);
+    let members = (0..config.members)
+        .into_par_iter()
+        .map(|m| {
+            let f = MbeEnsemble::fit_member(
+                &mtrain,
+                &mval,
+                task,
+                &config.mbe,
+                config.seed,
+                "evaluate/mbe",
+                m,
+            );
+            progress.advance();
+            f
+        })
+        .collect::<Result<Vec<_>>>()?;
+    let mbe = MbeEnsemble::from_members(members)?;
+    progress.stage("model rollouts (members)", config.members);
+    let empty: (&[Vec<Scalar>], &[usize]) = (&[], &[]);
+    let set = mb_prediction_set(
+        task,
+        &mbe,
+        p,
+        QuerySets {
+            tuples: (all_s, all_a),
+            reference: (ref_s, ref_a),
+            values: empty,
+        },
+        (spec.gamma, config.k),
+        (config.seed, "evaluate/mb"),
+        progress,
+    )?;
+    let index = RolloutIndex::new(&set.paths);
+    let none = Mat::<Scalar>::zeros(config.members, 0);
+    let fqe_m = MethodMatrices {
+        tuples: q_fqe.clone(),
+        reference: fqe.predict(states_mat(ref_s, d).as_ref(), ref_a)?,
+        values: none.clone(),
+        rollout: fqe.predict(states_mat(&index.states, d).as_ref(), &index.actions)?,
+    };
+    let mb_m = MethodMatrices {
+        tuples: mat(&set.tuples),
+        reference: mat(&set.reference),
+        values: none,
+        rollout: if index.is_empty() {
+            Mat::zeros(config.members, 0)
+        } else {
+            mat(&set.rollout)
+        },
+    };
+    let comb = combination(
+        &fqe_m,
+        &mb_m,
+        &set.paths,
+        &index,
+        config.c,
+        &[config.k],
+        spec.gamma,
+    )?;
+    let (median, std) = per_member_stats(&mb_m.tuples);
+    Ok(ModelBased {
+        median,
+        std,
+        clamped_share: set.clamped_share,
+        sswpr: comb.sswpr.into_iter().next().unwrap_or_default(),
+        ssw: comb.ssw,
+        alpha: comb.alpha,
+    })
 }
 
 /// Evaluates `policy` on `log` (already [checked](Log::check) against `task`) at the
@@ -617,92 +701,33 @@ pub fn evaluate(
         .map(|m| (m.reason, m.stopped_at))
         .collect();
 
-    let mut result_mb: Option<ModelBased> = None;
-    let mut mb_clamped_share = Vec::new();
-    let skipped = match policy {
-        EvalPolicy::Table(_) => Some(
-            "the policy is an action table: model-based rollouts visit states outside the log, \
-             where only a network policy can act; MB, AVG, SSW and SSWPR need a network policy"
-                .to_string(),
+    let (result_mb, skipped) = match policy {
+        EvalPolicy::Table(_) => (
+            None,
+            Some(
+                "the policy is an action table: model-based rollouts visit states outside the \
+                 log, where only a network policy can act; MB, AVG, SSW and SSWPR need a \
+                 network policy"
+                    .to_string(),
+            ),
         ),
-        EvalPolicy::Network(p) => {
-            let (mtrain, mval) = mbe_split(data, config.mbe.val_fraction, config.seed)?;
-            progress.stage("model-based fits (members)", config.members);
-            let members = (0..config.members)
-                .into_par_iter()
-                .map(|m| {
-                    let f = MbeEnsemble::fit_member(
-                        &mtrain,
-                        &mval,
-                        task,
-                        &config.mbe,
-                        config.seed,
-                        "evaluate/mbe",
-                        m,
-                    );
-                    progress.advance();
-                    f
-                })
-                .collect::<Result<Vec<_>>>()?;
-            let mbe = MbeEnsemble::from_members(members)?;
-            progress.stage("model rollouts (members)", config.members);
-            let empty: (&[Vec<Scalar>], &[usize]) = (&[], &[]);
-            let set = mb_prediction_set(
+        EvalPolicy::Network(p) => (
+            Some(model_based(
                 task,
-                &mbe,
+                data,
                 p,
-                QuerySets {
-                    tuples: (&all_s, &all_a),
-                    reference: (&ref_s, &ref_a),
-                    values: empty,
-                },
-                (spec.gamma, config.k),
-                (config.seed, "evaluate/mb"),
+                (&all_s, &all_a),
+                (&ref_s, &ref_a),
+                (&fqe, &q_fqe),
+                config,
                 progress,
-            )?;
-            let index = RolloutIndex::new(&set.paths);
-            let mat = |rows: &[Vec<Scalar>]| {
-                let n = rows.first().map_or(0, Vec::len);
-                Mat::from_fn(rows.len(), n, |k, i| rows[k][i])
-            };
-            let none = Mat::<Scalar>::zeros(config.members, 0);
-            let fqe_m = MethodMatrices {
-                tuples: q_fqe.clone(),
-                reference: fqe.predict(states_mat(&ref_s, d).as_ref(), &ref_a)?,
-                values: none.clone(),
-                rollout: fqe.predict(states_mat(&index.states, d).as_ref(), &index.actions)?,
-            };
-            let mb_m = MethodMatrices {
-                tuples: mat(&set.tuples),
-                reference: mat(&set.reference),
-                values: none,
-                rollout: if index.is_empty() {
-                    Mat::zeros(config.members, 0)
-                } else {
-                    mat(&set.rollout)
-                },
-            };
-            let comb = combination(
-                &fqe_m,
-                &mb_m,
-                &set.paths,
-                &index,
-                config.c,
-                &[config.k],
-                spec.gamma,
-            )?;
-            let (median, std) = per_member_stats(&mb_m.tuples);
-            mb_clamped_share = set.clamped_share.clone();
-            result_mb = Some(ModelBased {
-                median,
-                std,
-                sswpr: comb.sswpr.into_iter().next().unwrap_or_default(),
-                ssw: comb.ssw,
-                alpha: comb.alpha,
-            });
-            None
-        }
+            )?),
+            None,
+        ),
     };
+    let mb_clamped_share = result_mb
+        .as_ref()
+        .map_or_else(Vec::new, |m| m.clamped_share.clone());
 
     let query_result = |i: usize| -> QueryResult {
         let (mb, mb_std, avg, ssw, sswpr, alpha) = match &result_mb {

@@ -118,33 +118,32 @@ impl Log {
             ));
         }
         self.check_episodes()?;
-        let (lo, hi) = (task.lower().to_vec(), task.upper().to_vec());
+        let (lo, hi) = (task.lower(), task.upper());
         let mut report = LogReport::default();
         let mut first_clamp: Option<(usize, String)> = None;
-        for row in 0..self.data.len() {
-            if self.data.actions[row] >= task.n_actions() {
-                return Err(self.at(
-                    row,
+        let (source, lines, data) = (&self.source, &self.lines, &mut self.data);
+        for (row, &line) in lines.iter().enumerate() {
+            if data.actions[row] >= task.n_actions() {
+                return Err(parse_err(
+                    source,
+                    line,
                     format!(
                         "field action: {} is out of range 0..{}",
-                        self.data.actions[row],
+                        data.actions[row],
                         task.n_actions()
                     ),
                 ));
             }
-            for (which, offset) in [("s", 0), ("next_s", 1)] {
-                for j in 0..d {
-                    let v = if offset == 0 {
-                        self.data.state(row)[j]
-                    } else {
-                        self.data.next_state(row)[j]
-                    };
-                    if v >= lo[j] && v <= hi[j] {
+            let span = row * d..(row + 1) * d;
+            for (which, values) in [("s", &mut data.states), ("next_s", &mut data.next_states)] {
+                for (j, v) in values[span.clone()].iter_mut().enumerate() {
+                    if *v >= lo[j] && *v <= hi[j] {
                         continue;
                     }
                     if !clamp {
-                        return Err(self.at(
-                            row,
+                        return Err(parse_err(
+                            source,
+                            line,
                             format!(
                                 "field {which}{j}: {v} lies outside the declared bounds [{}, {}] \
                                  (widen them in the spec, or pass --clamp-states to clamp)",
@@ -152,12 +151,7 @@ impl Log {
                             ),
                         ));
                     }
-                    let c = v.clamp(lo[j], hi[j]);
-                    if offset == 0 {
-                        self.data.states[row * d + j] = c;
-                    } else {
-                        self.data.next_states[row * d + j] = c;
-                    }
+                    *v = v.clamp(lo[j], hi[j]);
                     report.clamped += 1;
                     if first_clamp.is_none() {
                         first_clamp = Some((row, format!("{which}{j}")));

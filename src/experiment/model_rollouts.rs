@@ -15,10 +15,22 @@ use crate::ope::{MbeEnsemble, ModelPath};
 use crate::policy::Policy;
 use crate::{Result, Scalar};
 
-fn rows(m: &Mat<Scalar>) -> Vec<Vec<Scalar>> {
+/// A `members x queries` matrix as rows (the stored form of predictions).
+pub(crate) fn rows(m: &Mat<Scalar>) -> Vec<Vec<Scalar>> {
     (0..m.nrows())
         .map(|k| (0..m.ncols()).map(|i| m[(k, i)]).collect())
         .collect()
+}
+
+/// Rows back to a matrix (`0 x 0` for no rows).
+pub(crate) fn mat(rows: &[Vec<Scalar>]) -> Mat<Scalar> {
+    let n = rows.first().map_or(0, Vec::len);
+    Mat::from_fn(rows.len(), n, |k, i| rows[k][i])
+}
+
+/// States (`d` features each) as a `states x d` matrix.
+pub(crate) fn states_mat(states: &[Vec<Scalar>], d: usize) -> Mat<Scalar> {
+    Mat::from_fn(states.len(), d, |i, j| states[i][j])
 }
 
 /// Model-based member predictions on one evaluation's query sets: the expensive

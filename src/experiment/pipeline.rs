@@ -16,14 +16,13 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::Instant;
 
-use faer::Mat;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use super::artifacts::{Store, key_of};
 use super::combination::{Combination, MethodMatrices, RolloutIndex, combination};
 use super::config::ExperimentConfig;
-use super::model_rollouts::{MbPredictionSet, QuerySets, mb_prediction_set};
+use super::model_rollouts::{MbPredictionSet, QuerySets, mat, mb_prediction_set, rows, states_mat};
 use super::queries::{TupleSet, ValueSet, draw, tuple_set, value_set};
 use crate::data::{DataSummary, Dataset, collect};
 use crate::env::{EnvId, Environment};
@@ -188,21 +187,6 @@ impl From<DataSummary> for DataSummaryRecord {
     }
 }
 
-fn rows(m: &Mat<Scalar>) -> Vec<Vec<Scalar>> {
-    (0..m.nrows())
-        .map(|k| (0..m.ncols()).map(|i| m[(k, i)]).collect())
-        .collect()
-}
-
-fn mat(rows: &[Vec<Scalar>]) -> Mat<Scalar> {
-    let n = rows.first().map_or(0, Vec::len);
-    Mat::from_fn(rows.len(), n, |k, i| rows[k][i])
-}
-
-fn states_mat(states: &[Vec<Scalar>], d: usize) -> Mat<Scalar> {
-    Mat::from_fn(states.len(), d, |i, j| states[i][j])
-}
-
 /// Mean absolute error of estimates against ground truth.
 pub(crate) fn mae(est: &[Scalar], truth: &[Scalar]) -> Scalar {
     est.iter()
@@ -364,14 +348,16 @@ pub fn run_env(
         })
         .collect::<Result<_>>()?;
     let scaler = env.scaler();
+    // FQE's splits: fitting data for the members, and the source of SSW's reference sets.
+    let fqe_splits: Vec<(Dataset, Dataset)> = data
+        .iter()
+        .map(|d| fqe_split(d, config.fqe_val_episodes))
+        .collect::<Result<_>>()?;
+    let splits = &fqe_splits;
     let fqe: Vec<Vec<FqeEnsemble>> = stages.run(
         "FQE fits (members; each also without the stopping rule)",
         pairs.len() * n_mem,
         || {
-            let splits: Vec<(Dataset, Dataset)> = data
-                .iter()
-                .map(|d| fqe_split(d, config.fqe_val_episodes))
-                .collect::<Result<_>>()?;
             pairs
                 .par_iter()
                 .enumerate()
@@ -459,19 +445,18 @@ pub fn run_env(
     let query = |p: &str| &queries[ROLES.iter().position(|r| *r == p).unwrap_or(0)];
 
     // SSW's reference sets, from each behavior data's FQE training split.
-    let references: Vec<(Vec<Vec<Scalar>>, Vec<usize>)> = data
+    let references: Vec<(Vec<Vec<Scalar>>, Vec<usize>)> = fqe_splits
         .iter()
         .enumerate()
-        .map(|(k, d)| {
-            let (train, _) = fqe_split(d, config.fqe_val_episodes)?;
-            Ok(draw(
-                &train,
+        .map(|(k, (train, _))| {
+            draw(
+                train,
                 config.reference,
                 seed,
                 &format!("reference/{name}/b{}", k + 1),
-            ))
+            )
         })
-        .collect::<Result<_>>()?;
+        .collect();
 
     // Model-based predictions per pair: tuples (recording partial rollouts), reference,
     // value queries, then every member's Q_MB at every rollout state.

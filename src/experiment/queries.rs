@@ -26,30 +26,21 @@ pub struct TupleSet {
 }
 
 /// The (reset state, action) queries of a policy value: each reset state with the
-/// policy's action there, weight 1 (the weights allow an expectation over actions).
+/// policy's action there.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct ValueSet {
-    /// Number of reset states.
-    pub n_states: usize,
-    /// Query states (a reset state repeats once per action).
+    /// Reset states.
     pub states: Vec<Vec<Scalar>>,
-    /// Query actions.
+    /// `pi_e(s0)` per reset state.
     pub actions: Vec<usize>,
-    /// `pi_e(a | s0)` per query.
-    pub weights: Vec<Scalar>,
     /// Ground-truth Q per query.
     pub truth: Vec<Scalar>,
 }
 
 impl ValueSet {
-    /// `v(pi_e)` from per-query Q estimates: `mean_s0 sum_a pi_e(a | s0) Q(s0, a)`.
+    /// `v(pi_e)` from per-query Q estimates: `mean_s0 Q(s0, pi_e(s0))`.
     pub fn value(&self, q: &[Scalar]) -> Scalar {
-        self.weights
-            .iter()
-            .zip(q)
-            .map(|(w, q)| w * q)
-            .sum::<Scalar>()
-            / self.n_states as Scalar
+        q.iter().sum::<Scalar>() / self.states.len().max(1) as Scalar
     }
 }
 
@@ -124,7 +115,6 @@ pub fn value_set(
         &mut PolicyScratch::default(),
         &mut actions,
     );
-    let weights = vec![1.0; n];
     let truth = ground_truth(
         env,
         policy,
@@ -136,10 +126,8 @@ pub fn value_set(
         &format!("{label}/truth"),
     )?;
     Ok(ValueSet {
-        n_states: n,
         states,
         actions,
-        weights,
         truth,
     })
 }
