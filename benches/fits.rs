@@ -10,9 +10,12 @@ use std::path::Path;
 use criterion::{Criterion, criterion_group, criterion_main};
 use ssw::data::collect;
 use ssw::env::EnvId;
-use ssw::ope::{FqeConfig, FqeData, MbeConfig, MbeEnsemble, fqe, fqe_split, mbe, mbe_split};
+use ssw::ope::{
+    FqeConfig, FqeData, MbeConfig, MbeEnsemble, RolloutRequest, fqe, fqe_split, mbe, mbe_split,
+};
 use ssw::policy::fixtures::PolicyFixture;
-use ssw::seed::stream;
+use ssw::seed::{Streams, stream};
+use ssw::states::Queries;
 use std::hint::black_box;
 
 fn fixture(role: &str) -> PolicyFixture {
@@ -27,7 +30,7 @@ fn fits(c: &mut Criterion) {
     let env = EnvId::TwoDWorld.env();
     let (b1, e1) = (fixture("b1"), fixture("e1"));
     let data = collect(env, &b1.policy, 100, 0, "bench/data").unwrap();
-    let scaler = env.scaler();
+    let scaler = env.scaler().unwrap();
     let (train, val) = fqe_split(&data, 20).unwrap();
     let (ftrain, fval) = (
         FqeData::new(&train, &scaler, &e1.policy).unwrap(),
@@ -74,20 +77,19 @@ fn fits(c: &mut Criterion) {
         ..MbeConfig::default()
     };
     let ens = MbeEnsemble::fit(&mtrain, &mval, env, &setup, 5, 0, "bench/mbe5").unwrap();
-    let states: Vec<Vec<f64>> = (0..1500)
-        .map(|i| data.state((i * 97) % data.len()).to_vec())
-        .collect();
-    let actions: Vec<usize> = (0..1500)
-        .map(|i| data.actions[(i * 97) % data.len()])
-        .collect();
+    let rows: Vec<usize> = (0..1500).map(|i| (i * 97) % data.len()).collect();
+    let states = data.states.select(&rows);
+    let actions: Vec<usize> = rows.iter().map(|&i| data.actions[i]).collect();
+    let request = RolloutRequest {
+        task: env,
+        policy: &e1.policy,
+        queries: Queries::new(&states, &actions).unwrap(),
+        gamma: 0.99,
+        streams: Streams::new(0, "bench/q"),
+        record: 0,
+    };
     g.bench_function("mbe_q_1500_states_5_members", |b| {
-        b.iter(|| {
-            black_box(
-                ens.predict(env, &e1.policy, &states, &actions, 0.99, 0, "bench/q")
-                    .unwrap()
-                    .q[(0, 0)],
-            )
-        })
+        b.iter(|| black_box(ens.predict(&request).unwrap().q.get(0, 0)))
     });
     g.finish();
 }

@@ -44,3 +44,31 @@ fn splitmix64(mut z: u64) -> u64 {
     z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
     z ^ (z >> 31)
 }
+
+/// A family of random streams under one label: item `i` draws from
+/// `(seed, "<label>/<i>")`. Episodes, queries and rollouts name their streams this way,
+/// so an item's randomness never depends on which batch or thread runs it.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Streams<'a> {
+    /// The master seed.
+    pub seed: u64,
+    /// The family's label, e.g. `"truth/2dworld/e1/repeat0"`.
+    pub label: &'a str,
+}
+
+impl<'a> Streams<'a> {
+    /// The streams `(seed, "<label>/<i>")`.
+    pub fn new(seed: u64, label: &'a str) -> Self {
+        Streams { seed, label }
+    }
+
+    /// The stream of item `i`.
+    pub fn item(&self, i: usize) -> Rng {
+        stream(self.seed, &format!("{}/{i}", self.label))
+    }
+
+    /// The label of a sub-family, `"<label>/<suffix>"`.
+    pub fn sub_label(&self, suffix: &str) -> String {
+        format!("{}/{suffix}", self.label)
+    }
+}

@@ -137,7 +137,159 @@ fn help_shows_the_schema() {
         "\"estimate\"",
         "instability",
         "(0, 0.5)",
+        "\"partial_rollouts\"",
+        "\"discounted_rewards\"",
+        "\"ended_at\"",
     ] {
         assert!(text.contains(n), "help lacks {n}");
     }
+}
+
+fn sswpr_fixture() -> String {
+    format!(
+        "{}/fixtures/combine-sswpr-example.json",
+        env!("CARGO_MANIFEST_DIR")
+    )
+}
+
+/// SSWPR through the binary equals the library's `sswpr` on partial rollouts assembled by
+/// hand from the same input: `alpha` at each rollout state from SSW on that state alone
+/// (the reference quantiles do not depend on the other states), unread steps after the
+/// end left at zero.
+#[test]
+fn sswpr_from_partial_rollouts_matches_the_library() {
+    use ssw::combine::{MethodPredictions, PartialRollout, SswConfig, combine, sswpr};
+    let out = ssw(&["combine", &sswpr_fixture()], None);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let input: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(sswpr_fixture()).unwrap()).unwrap();
+    let rows = |x: &serde_json::Value| -> Vec<Vec<f64>> {
+        x.as_array().unwrap().iter().map(numbers).collect()
+    };
+    let refs: Vec<Vec<Vec<f64>>> = (0..2)
+        .map(|m| rows(&input["methods"][m]["reference"]))
+        .collect();
+    let c = input["c"].as_f64().unwrap();
+    let alpha_at = |f: &[f64], m: &[f64]| {
+        let methods = [
+            MethodPredictions::from_rows("fqe", &refs[0], &[f.to_vec()]).unwrap(),
+            MethodPredictions::from_rows("mb", &refs[1], &[m.to_vec()]).unwrap(),
+        ];
+        combine(&methods, &SswConfig { c }).unwrap().methods[1].weight[0]
+    };
+    let pr = &input["partial_rollouts"];
+    let (gamma, k) = (pr["gamma"].as_f64().unwrap(), 2);
+    let estimates = numbers(&v["sswpr"]["estimate"]);
+    for (q, query) in pr["queries"].as_array().unwrap().iter().enumerate() {
+        let rollouts: Vec<PartialRollout> = query
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|r| {
+                let cr = numbers(&r["discounted_rewards"]);
+                let (f, m) = (
+                    rows(&r["predictions"]["fqe"]),
+                    rows(&r["predictions"]["mb"]),
+                );
+                let steps = cr.len();
+                let mut p = PartialRollout {
+                    discounted_rewards: cr,
+                    ended_at: r["ended_at"].as_u64().map(|t| t as usize),
+                    alpha: vec![0.0; steps],
+                    fqe: vec![0.0; steps * 3],
+                    mb: vec![0.0; steps * 3],
+                };
+                for t in 0..f.len() {
+                    p.alpha[t] = alpha_at(&f[t], &m[t]);
+                    p.fqe[t * 3..t * 3 + 3].copy_from_slice(&f[t]);
+                    p.mb[t * 3..t * 3 + 3].copy_from_slice(&m[t]);
+                }
+                p
+            })
+            .collect();
+        let want = sswpr(&rollouts, 3, gamma, k).unwrap();
+        assert_eq!(estimates[q].to_bits(), want.estimate.to_bits(), "query {q}");
+        assert_eq!(numbers(&v["sswpr"]["weights"][q]), want.weights);
+    }
+    // Query 0, step 1: FQE's members agree at the first rollout state (spread 0, u = 0),
+    // so alpha = 0 there and that rollout's values are 1 + 0.9 * 10 = 10 for every pair.
+    assert_eq!(numbers(&v["sswpr"]["medians"][0])[0], 10.0);
+    assert_eq!(v["sswpr"]["k"], 2);
+}
+
+#[test]
+fn sswpr_errors_name_method_query_and_member() {
+    let text = std::fs::read_to_string(sswpr_fixture()).unwrap();
+    let mut doc: serde_json::Value = serde_json::from_str(&text).unwrap();
+    let edit = |f: &dyn Fn(&mut serde_json::Value)| {
+        let mut d = doc.clone();
+        f(&mut d);
+        d.to_string()
+    };
+    // A member missing from one state's row.
+    fails_with(
+        &edit(&|d| {
+            d["partial_rollouts"]["queries"][1][2]["predictions"]["mb"][1] =
+                serde_json::json!([10, 12]);
+        }),
+        &[],
+        &[
+            "queries[1][2]",
+            "method \"mb\"",
+            "step 2",
+            "2 member predictions, expected 3",
+        ],
+    );
+    // A method without predictions, and one that is not among the methods.
+    fails_with(
+        &edit(&|d| {
+            let p = d["partial_rollouts"]["queries"][0][0]["predictions"]
+                .as_object_mut()
+                .unwrap();
+            p.remove("fqe");
+        }),
+        &[],
+        &["queries[0][0]", "no predictions of method \"fqe\""],
+    );
+    fails_with(
+        &edit(&|d| {
+            d["partial_rollouts"]["queries"][0][1]["predictions"]["dqn"] = serde_json::json!([]);
+        }),
+        &[],
+        &["queries[0][1]", "\"dqn\" is not one of the methods"],
+    );
+    // Too few states for the horizon (the rollout did not end).
+    fails_with(
+        &edit(&|d| {
+            let r = &mut d["partial_rollouts"]["queries"][1][0]["predictions"];
+            r["fqe"].as_array_mut().unwrap().pop();
+            r["mb"].as_array_mut().unwrap().pop();
+        }),
+        &[],
+        &["queries[1][0]", "1 rollout states", "k = 2 reads 2"],
+    );
+    // A query count unlike the methods', a bad end step, three methods.
+    fails_with(
+        &edit(&|d| {
+            d["partial_rollouts"]["queries"]
+                .as_array_mut()
+                .unwrap()
+                .pop();
+        }),
+        &[],
+        &["partial_rollouts.queries", "1 queries", "predict 2"],
+    );
+    fails_with(
+        &edit(&|d| d["partial_rollouts"]["queries"][0][2]["ended_at"] = serde_json::json!(0)),
+        &[],
+        &["queries[0]", "rollout 2", "ended_at"],
+    );
+    let third = doc["methods"][1].clone();
+    doc["methods"].as_array_mut().unwrap().push(third);
+    fails_with(&doc.to_string(), &[], &["exactly 2 methods", "3 given"]);
 }

@@ -7,9 +7,9 @@ use rand::{Rng as _, RngExt, SeedableRng};
 use ssw::Scalar;
 use ssw::nn::init::{TRUNCATED_STD, standard_truncated, weight};
 use ssw::nn::{
-    Adam, AdamConfig, FeatureScaler, Layer, Loss, NetSpec, Network, ParamLayout, Params, Tape,
-    Trainer,
+    Adam, AdamConfig, Layer, Loss, NetSpec, Network, ParamLayout, Params, Tape, Trainer,
 };
+use ssw::scaling::FeatureScaler;
 use ssw::seed::{Rng, derive_seed, stream};
 
 #[test]

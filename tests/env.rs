@@ -187,7 +187,7 @@ fn declared_bounds_are_valid_and_reset_within_them() {
     for id in EnvId::ALL {
         let env = id.env();
         assert_eq!(env.lower().len(), env.state_dim());
-        let scaler = env.scaler();
+        let scaler = env.scaler().unwrap();
         let mut rng = Rng::seed_from_u64(5);
         let mut s = vec![0.0; env.state_dim()];
         env.reset(&mut rng, &mut s);

@@ -15,8 +15,9 @@ use ssw::env::{Task, TaskSpec, UserTask};
 use ssw::evaluate::{
     ActionTable, EvalPolicy, EvaluateConfig, evaluate, parse_policy, parse_queries,
 };
-use ssw::experiment::Silent;
 use ssw::ope::{FqeConfig, MbeConfig};
+use ssw::progress::Silent;
+use ssw::states::QuerySet;
 
 fn fixture(rel: &str) -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR"))
@@ -330,7 +331,7 @@ fn action_tables_and_queries_report_rows_and_fields() {
         &task,
         log,
         &EvalPolicy::Table(table),
-        &[],
+        &QuerySet::new(3),
         &cfg,
         Vec::new(),
         &Silent,
@@ -389,7 +390,7 @@ fn a_non_finite_training_loss_names_the_member_and_the_step() {
         &task,
         log,
         &policy,
-        &[],
+        &QuerySet::new(3),
         &cfg,
         Vec::new(),
         &Silent,

@@ -7,7 +7,8 @@
 use std::path::Path;
 
 use ssw::env::EnvId;
-use ssw::experiment::{ExperimentConfig, Preset, Silent, run_env};
+use ssw::experiment::{ExperimentConfig, Preset, run_env};
+use ssw::progress::Silent;
 
 /// Artifacts of one tiny 2DWorld run: 2 data sets, 2 x 2 model-based members, 8 pairs x
 /// 2 FQE members (each with and without the stopping rule), 5 query sets, 8 model-based
@@ -36,7 +37,10 @@ fn tiny_run_resumes_and_never_reuses_stale_artifacts() {
     );
     for p in &first.pairs {
         assert_eq!(p.truth.len(), config.tuples);
-        assert_eq!((p.fqe.len(), p.mb.len()), (config.members, config.members));
+        assert_eq!(
+            (p.fqe.members(), p.mb.members()),
+            (config.members, config.members)
+        );
         assert_eq!(p.sswpr.len(), config.tuples);
         for v in [p.mae.fqe, p.mae.mb, p.mae.avg, p.mae.ssw, p.mae.sswpr] {
             assert!(v.is_finite() && v >= 0.0);
@@ -115,7 +119,7 @@ fn tiny_run_resumes_and_never_reuses_stale_artifacts() {
 /// against b = (1, 2, 3, 4): cov 4.5, var_a 4.5, var_b 5, rho = 4.5 / sqrt(22.5) = 0.9487.
 #[test]
 fn spearman_by_hand() {
-    use ssw::experiment::report::spearman;
+    use ssw::experiment::analysis::spearman;
     assert!((spearman(&[1.0, 2.0, 3.0, 4.0], &[10.0, 20.0, 30.0, 40.0]) - 1.0).abs() < 1e-12);
     assert!((spearman(&[4.0, 3.0, 2.0, 1.0], &[10.0, 20.0, 30.0, 40.0]) + 1.0).abs() < 1e-12);
     let rho = spearman(&[1.0, 1.0, 2.0, 3.0], &[1.0, 2.0, 3.0, 4.0]);

@@ -1,19 +1,19 @@
 //! FQE (SPEC 6): the stopping rule on constructed TD sequences, closed-form Q on a toy
 //! chain, a behavior policy's value on its own data, and thread-count invariance.
 
-use faer::Mat;
 use rand::SeedableRng;
 use ssw::Scalar;
-use ssw::data::{Dataset, collect};
+use ssw::data::{Dataset, Transition, collect};
 use ssw::env::EnvId;
-use ssw::nn::FeatureScaler;
 use ssw::ope::{
     Decision, FqeConfig, FqeData, FqeEnsemble, StopReason, StopRule, StoppingRule, fqe_split,
 };
 use ssw::policy::fixtures::PolicyFixture;
 use ssw::policy::rollout::mc_value;
 use ssw::policy::{Policy, PolicyScratch, UniformRandom};
+use ssw::scaling::FeatureScaler;
 use ssw::seed::Rng;
+use ssw::states::{Queries, States};
 
 fn feed(rule: &mut StoppingRule, tds: &[Scalar]) -> Vec<Decision> {
     tds.iter().map(|&t| rule.observe(t)).collect()
@@ -74,7 +74,15 @@ fn chain(episodes: usize) -> Dataset {
     for e in 0..episodes {
         for t in 0..10 {
             let a = (e + t) % 2;
-            d.push(e, t, &[t as Scalar], a, -1.0, &[(t + 1) as Scalar], t == 9);
+            d.push(Transition {
+                episode: e,
+                t,
+                state: &[t as Scalar],
+                action: a,
+                reward: -1.0,
+                next_state: &[(t + 1) as Scalar],
+                done: t == 9,
+            });
         }
     }
     d
@@ -96,15 +104,17 @@ fn fqe_recovers_closed_form_q_on_a_chain() {
         ..FqeConfig::default()
     };
     let ens = FqeEnsemble::fit(&train, &val, &scaler, &cfg, 2, 1, "chain").unwrap();
-    let states = Mat::from_fn(20, 1, |i, _| (i / 2) as Scalar);
+    let states = States::from_flat(1, (0..20).map(|i| (i / 2) as Scalar).collect()).unwrap();
     let actions: Vec<usize> = (0..20).map(|i| i % 2).collect();
-    let q = ens.predict(states.as_ref(), &actions).unwrap();
+    let q = ens
+        .predict(Queries::new(&states, &actions).unwrap())
+        .unwrap();
     let mut worst: Scalar = 0.0;
     for i in 0..20 {
         let t = (i / 2) as i32;
         let truth = -(1.0 - (0.99 as Scalar).powi(10 - t)) / 0.01;
         for k in 0..2 {
-            worst = worst.max((q[(k, i)] - truth).abs());
+            worst = worst.max((q.get(k, i) - truth).abs());
         }
     }
     // Measured 4e-4 (8000 steps, 2 members); the bound leaves room for other seeds.
@@ -139,7 +149,7 @@ fn fqe_recovers_a_behavior_policy_value_on_its_own_data() {
     let b1 = fixture(EnvId::MountainCar, "b1");
     let data = collect(env, &b1.policy, 200, 7, "test/fqe-data").unwrap();
     let (train, val) = fqe_split(&data, 20).unwrap();
-    let scaler = env.scaler();
+    let scaler = env.scaler().unwrap();
     let (train, val) = (
         FqeData::new(&train, &scaler, &b1.policy).unwrap(),
         FqeData::new(&val, &scaler, &b1.policy).unwrap(),
@@ -152,26 +162,26 @@ fn fqe_recovers_a_behavior_policy_value_on_its_own_data() {
     let ens = FqeEnsemble::fit(&train, &val, &scaler, &cfg, 2, 3, "b1-own").unwrap();
     let mut rng = Rng::seed_from_u64(5);
     let n = 300;
-    let mut starts = Mat::zeros(n * 3, 3);
+    let mut starts = States::new(3);
     let mut s = [0.0; 3];
-    for i in 0..n {
+    for _ in 0..n {
         env.reset(&mut rng, &mut s);
-        for a in 0..3 {
-            for j in 0..3 {
-                starts[(3 * i + a, j)] = s[j];
-            }
+        for _ in 0..3 {
+            starts.push(&s);
         }
     }
     let actions: Vec<usize> = (0..3 * n).map(|i| i % 3).collect();
-    let q = ens.predict(starts.as_ref(), &actions).unwrap();
+    let q = ens
+        .predict(Queries::new(&starts, &actions).unwrap())
+        .unwrap();
     let mut probs = vec![0.0; 3 * n * 3];
     b1.policy
-        .probabilities(starts.as_ref(), &mut PolicyScratch::default(), &mut probs);
+        .probabilities(starts.view(), &mut PolicyScratch::default(), &mut probs);
     let mut v_hat = 0.0;
     for i in 0..n {
         for a in 0..3 {
             let row = 3 * i + a;
-            let med = 0.5 * (q[(0, row)] + q[(1, row)]);
+            let med = 0.5 * (q.get(0, row) + q.get(1, row));
             v_hat += probs[row * 3 + a] * med;
         }
     }
@@ -205,11 +215,9 @@ fn fqe_ensembles_are_identical_for_any_thread_count() {
     let a = pool(1).install(fit);
     let b = pool(2).install(fit);
     assert_eq!(a, b);
-    let states = Mat::from_fn(4, 1, |i, _| i as Scalar);
-    let (pa, pb) = (
-        a.predict(states.as_ref(), &[0, 1, 0, 1]).unwrap(),
-        b.predict(states.as_ref(), &[0, 1, 0, 1]).unwrap(),
-    );
+    let states = States::from_flat(1, vec![0.0, 1.0, 2.0, 3.0]).unwrap();
+    let queries = Queries::new(&states, &[0, 1, 0, 1]).unwrap();
+    let (pa, pb) = (a.predict(queries).unwrap(), b.predict(queries).unwrap());
     assert_eq!(pa, pb);
     assert_ne!(a.members[0], a.members[1], "members must differ by seed");
     assert!(FqeEnsemble::fit(&train, &val, &scaler, &cfg, 1, 2, "one").is_err());

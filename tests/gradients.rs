@@ -1,7 +1,8 @@
 //! Finite-difference gradient checks, in f64, of every tape op and of the whole loss of
 //! each of the project's three networks; plus forward values against naive references.
 //!
-//! Error measure: `|analytic - numeric| / max(|analytic|, |numeric|, 1e-3)`, i.e.
+//! The checks run through the library's public [`ssw::nn::GradCheck`]. Error measure:
+//! `|analytic - numeric| / max(|analytic|, |numeric|, 1e-3)`, i.e.
 //! relative for gradients above 1e-3 in magnitude and absolute (at 1e-9 for the 1e-6
 //! bound) below. Numeric gradients are central differences with step `H = 1e-5`: their
 //! truncation error is O(H^2) = 1e-10 and their rounding noise about 1e-16 * |loss| / H,
@@ -17,54 +18,27 @@ mod common;
 use rand::{RngExt, SeedableRng};
 use rand_distr::{Distribution, StandardNormal};
 use ssw::Scalar;
-use ssw::nn::{NetSpec, Network, ParamId, ParamLayout, Params, Recorder, Tape, Var};
+use ssw::nn::{GradCheck, NetSpec, Network, ParamId, ParamLayout, Params, Recorder, Tape, Var};
 use ssw::seed::Rng;
 
 const H: Scalar = 1e-5;
 const MARGIN: Scalar = 1e-3;
 const TOL: Scalar = 1e-6;
 
-fn rel_err(a: Scalar, n: Scalar) -> Scalar {
-    (a - n).abs() / a.abs().max(n.abs()).max(1e-3)
-}
-
-fn loss_of<F: Fn(&mut Recorder<'_>) -> Var>(tape: &mut Tape, p: &Params, build: &F) -> Scalar {
-    let mut rec = tape.record(p);
-    let l = build(&mut rec);
-    rec.value(l)[(0, 0)]
-}
-
 /// Max error over `indices` (all parameters when `None`) of the analytic gradient of
-/// `build`'s loss; `None` if the recording is too close to a ReLU kink.
+/// `build`'s loss, by the library's own [`GradCheck`]; `None` if the recording is too
+/// close to a ReLU kink (fused ReLUs included).
 fn max_grad_error<F>(params: &Params, build: F, indices: Option<&[usize]>) -> Option<Scalar>
 where
     F: Fn(&mut Recorder<'_>) -> Var,
 {
-    let mut tape = Tape::new();
-    let mut grads = params.zeros_like();
-    {
-        let mut rec = tape.record(params);
-        let l = build(&mut rec);
-        if rec.relu_margin() < MARGIN {
-            return None;
-        }
-        rec.backward(l, &mut grads);
-    }
-    let all: Vec<usize> = (0..params.as_slice().len()).collect();
-    let indices = indices.unwrap_or(&all);
-    let mut p = params.clone();
-    let mut worst: Scalar = 0.0;
-    for &k in indices {
-        let x0 = p.as_slice()[k];
-        p.as_mut_slice()[k] = x0 + H;
-        let up = loss_of(&mut tape, &p, &build);
-        p.as_mut_slice()[k] = x0 - H;
-        let down = loss_of(&mut tape, &p, &build);
-        p.as_mut_slice()[k] = x0;
-        let numeric = (up - down) / (2.0 * H);
-        worst = worst.max(rel_err(grads.as_slice()[k], numeric));
-    }
-    Some(worst)
+    let check = GradCheck {
+        step: H,
+        floor: 1e-3,
+        kink_margin: MARGIN,
+    };
+    let report = check.run(params, indices, build);
+    report.kink_free().then_some(report.worst_error)
 }
 
 fn normal_params(shapes: &[(usize, usize)], rng: &mut Rng) -> (Params, Vec<ParamId>) {
@@ -539,4 +513,77 @@ fn forward_matches_naive_reference() {
         .sum::<Scalar>()
         / (m * n) as Scalar;
     assert!((rec.value(hub)[(0, 0)] - naive_h).abs() < 1e-12);
+}
+
+/// The kink guard sees every ReLU, fused or not: a pre-activation placed exactly on the
+/// kink gives a margin of 0 for `relu`, `affine_relu` and `residual_relu`, and a check of
+/// such a recording is reported as not kink-free.
+#[test]
+fn kink_guard_sees_fused_relus() {
+    // x = [1, 2], w = [1, -0.5]^T, b = 0: x w = 0, right on the kink.
+    let mut layout = ParamLayout::new();
+    let (x, w, b, skip) = (
+        layout.push(1, 2),
+        layout.push(2, 1),
+        layout.push(1, 1),
+        layout.push(1, 1),
+    );
+    let mut p = Params::zeros(layout);
+    p.slice_mut(x).copy_from_slice(&[1.0, 2.0]);
+    p.slice_mut(w).copy_from_slice(&[1.0, -0.5]);
+    p.slice_mut(skip).copy_from_slice(&[0.25]);
+    let margin = |which: u8| {
+        let mut tape = Tape::new();
+        let mut rec = tape.record(&p);
+        let (xv, wv, bv, sv) = (rec.param(x), rec.param(w), rec.param(b), rec.param(skip));
+        let _ = match which {
+            0 => {
+                let z = rec.affine(xv, wv, bv);
+                rec.relu(z)
+            }
+            1 => rec.affine_relu(xv, wv, bv),
+            _ => rec.residual_relu(sv, xv, wv, bv),
+        };
+        rec.relu_margin()
+    };
+    assert_eq!(margin(0), 0.0, "unfused ReLU");
+    assert_eq!(margin(1), 0.0, "affine_relu");
+    // With the skip: 0.25 + 0 = 0.25 from the kink.
+    assert_eq!(margin(2), 0.25, "residual_relu reads its skip");
+    let report = GradCheck::default().run(&p, None, |rec| {
+        let (xv, wv, bv) = (rec.param(x), rec.param(w), rec.param(b));
+        let h = rec.affine_relu(xv, wv, bv);
+        rec.sum(h)
+    });
+    assert!(!report.kink_free(), "{report:?}");
+}
+
+/// The report names the worst entry by tensor, row and column (tensors are
+/// column-major), and a check over chosen entries reads only those.
+#[test]
+fn grad_check_reports_the_worst_entry() {
+    let mut rng = Rng::seed_from_u64(23);
+    let (p, ids) = normal_params(&[(2, 2), (3, 2)], &mut rng);
+    let target = normal_mat(2, 2, &mut rng);
+    let build = |rec: &mut Recorder<'_>| {
+        let a = rec.param(ids[0]);
+        let b = rec.param(ids[1]);
+        let aa = rec.matmul_t(a, false, a, true);
+        let c = rec.matmul_t(aa, false, b, true);
+        let c = rec.matmul(c, b);
+        mse_against(rec, c, &target)
+    };
+    // Flat entry 4 + 5 = 9 is tensor 1 (3 x 2), local index 5: row 2, column 1.
+    let report = GradCheck::default().run(&p, Some(&[9]), build);
+    assert_eq!(report.checked, 1);
+    let worst = report.worst.expect("one entry checked");
+    assert_eq!(
+        (worst.tensor, worst.row, worst.col, worst.flat),
+        (ids[1], 2, 1, 9)
+    );
+    assert!(report.worst_error < TOL, "{report:?}");
+    assert!(report.kink_free());
+    let all = GradCheck::default().run(&p, None, build);
+    assert_eq!(all.checked, p.as_slice().len());
+    assert!(all.worst_error < TOL, "{all:?}");
 }

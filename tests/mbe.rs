@@ -1,11 +1,35 @@
-//! Model-based evaluation (SPEC 7): held-out one-step accuracy, rollout mechanics and
+//! Model-based evaluation (docs/method.md §7): held-out one-step accuracy, rollout mechanics and
 //! thread-count invariance.
 
 use ssw::Scalar;
 use ssw::data::collect;
-use ssw::env::EnvId;
-use ssw::ope::{MbeConfig, MbeEnsemble, mbe_split};
+use ssw::env::{EnvId, Task};
+use ssw::ope::{MbeConfig, MbeEnsemble, MbePredictions, RolloutRequest, mbe_split};
+use ssw::policy::Policy;
 use ssw::policy::fixtures::PolicyFixture;
+use ssw::seed::Streams;
+use ssw::states::{Queries, States};
+
+/// `ens`'s predictions from `(states, actions)` under `policy`, recording `record` steps.
+#[allow(clippy::too_many_arguments)] // a test helper mirroring the request's fields
+fn predict(
+    ens: &MbeEnsemble,
+    task: &dyn Task,
+    policy: &dyn Policy,
+    states: &States,
+    actions: &[usize],
+    (gamma, seed, label): (Scalar, u64, &str),
+    record: usize,
+) -> ssw::Result<MbePredictions> {
+    ens.predict(&RolloutRequest {
+        task,
+        policy,
+        queries: Queries::new(states, actions)?,
+        gamma,
+        streams: Streams::new(seed, label),
+        record,
+    })
+}
 
 fn fixture(env: EnvId, role: &str) -> PolicyFixture {
     let path = format!(
@@ -39,7 +63,7 @@ fn one_step_predictions_beat_trivial_baselines_on_held_out_data() {
     let (train, val) = mbe_split(&data, 0.1, 4).unwrap();
     assert_eq!(val.episode_count(), 10);
     let ens = MbeEnsemble::fit(&train, &val, env, &small(), 2, 1, "mbe-test").unwrap();
-    let scaler = env.scaler();
+    let scaler = env.scaler().unwrap();
     let mut baseline_t = 0.0;
     for i in 0..val.len() {
         for j in 0..4 {
@@ -86,23 +110,38 @@ fn rollouts_follow_the_known_structure() {
     };
     let ens = MbeEnsemble::fit(&train, &val, env, &cfg, 2, 3, "mbe-mc").unwrap();
     // From t = 299 exactly one step remains; rewards are clamped to [-1, -1].
-    let states = vec![
-        vec![-0.5, 0.0, 299.0],
-        vec![-0.5, 0.0, 298.0],
-        vec![-0.5, 0.0, 300.0],
-    ];
-    let p = ens
-        .predict(env, &e1.policy, &states, &[0, 2, 1], 0.99, 0, "q")
-        .unwrap();
+    let states = States::from_rows(
+        3,
+        &[[-0.5, 0.0, 299.0], [-0.5, 0.0, 298.0], [-0.5, 0.0, 300.0]],
+    )
+    .unwrap();
+    let p = predict(
+        &ens,
+        env,
+        &e1.policy,
+        &states,
+        &[0, 2, 1],
+        (0.99, 0, "q"),
+        0,
+    )
+    .unwrap();
     for k in 0..2 {
-        assert_eq!(p.q[(k, 0)], -1.0);
-        assert_eq!(p.q[(k, 1)], -1.0 - 0.99);
-        assert_eq!(p.q[(k, 2)], 0.0, "a terminal start has value 0");
+        assert_eq!(p.q.get(k, 0), -1.0);
+        assert_eq!(p.q.get(k, 1), -1.0 - 0.99);
+        assert_eq!(p.q.get(k, 2), 0.0, "a terminal start has value 0");
         assert!((0.0..=1.0).contains(&p.clamped_share[k]));
     }
     assert!(
-        ens.predict(env, &e1.policy, &states, &[0, 3, 1], 0.99, 0, "q")
-            .is_err()
+        predict(
+            &ens,
+            env,
+            &e1.policy,
+            &states,
+            &[0, 3, 1],
+            (0.99, 0, "q"),
+            0
+        )
+        .is_err()
     );
 }
 
@@ -118,16 +157,14 @@ fn mbe_ensembles_are_identical_for_any_thread_count() {
         check_every: 100,
         ..MbeConfig::default()
     };
-    let states: Vec<Vec<Scalar>> = (0..40).map(|i| data.state(i * 7).to_vec()).collect();
+    let states = data
+        .states
+        .select(&(0..40).map(|i| i * 7).collect::<Vec<_>>());
     let actions: Vec<usize> = (0..40).map(|i| i % 9).collect();
     let run = || {
         let ens = MbeEnsemble::fit(&train, &val, env, &cfg, 3, 5, "mbe-threads").unwrap();
-        let p = ens
-            .predict(env, &b1.policy, &states, &actions, 0.99, 1, "p")
-            .unwrap();
-        let g = ens
-            .predict(env, &e1.policy, &states, &actions, 0.99, 1, "g")
-            .unwrap();
+        let p = predict(&ens, env, &b1.policy, &states, &actions, (0.99, 1, "p"), 0).unwrap();
+        let g = predict(&ens, env, &e1.policy, &states, &actions, (0.99, 1, "g"), 3).unwrap();
         (ens, p, g)
     };
     let pool = |n| {
@@ -142,7 +179,7 @@ fn mbe_ensembles_are_identical_for_any_thread_count() {
     assert!(mbe_split(&data, 0.0, 1).is_err());
 }
 
-/// The recorded partial rollouts (SPEC 10) come from the same rollouts as `Q_MB`: the
+/// The recorded partial rollouts (docs/method.md §10) come from the same rollouts as `Q_MB`: the
 /// returns are unchanged by recording, `CR_t + gamma^t tail_t` rebuilds `Q_MB(s, a)`,
 /// each tail equals a fresh rollout from the recorded state (deterministic policy), and
 /// rollouts that end inside the horizon keep their return.
@@ -159,24 +196,22 @@ fn recorded_partial_rollouts_agree_with_fresh_rollouts() {
         ..MbeConfig::default()
     };
     let ens = MbeEnsemble::fit(&train, &val, env, &cfg, 2, 6, "mbe-rec").unwrap();
-    let (gamma, k) = (0.99, 7);
+    let (gamma, k): (Scalar, usize) = (0.99, 7);
     // Ordinary starts, one three steps before the horizon, and a terminal one.
-    let mut states: Vec<Vec<Scalar>> = (0..12).map(|i| data.state(i * 7).to_vec()).collect();
-    states.push(vec![1.0, 1.0, 0.0, 0.0, 297.0]);
-    states.push(vec![1.0, 1.0, 0.0, 0.0, 300.0]);
+    let mut states = data
+        .states
+        .select(&(0..12).map(|i| i * 7).collect::<Vec<_>>());
+    states.push(&[1.0, 1.0, 0.0, 0.0, 297.0]);
+    states.push(&[1.0, 1.0, 0.0, 0.0, 300.0]);
     let actions: Vec<usize> = (0..states.len()).map(|i| i % 9).collect();
-    let plain = ens
-        .predict(env, &e1.policy, &states, &actions, gamma, 0, "q")
-        .unwrap();
-    let rec = ens
-        .predict_recording(env, &e1.policy, &states, &actions, gamma, 0, "q", k)
-        .unwrap();
+    let plain = predict(&ens, env, &e1.policy, &states, &actions, (gamma, 0, "q"), 0).unwrap();
+    let rec = predict(&ens, env, &e1.policy, &states, &actions, (gamma, 0, "q"), k).unwrap();
     assert_eq!(plain.q, rec.q, "recording must not change the returns");
     assert!(plain.paths.is_empty());
     for (m, paths) in rec.paths.iter().enumerate() {
         assert_eq!(paths.len(), states.len());
         for (i, p) in paths.iter().enumerate() {
-            let q = rec.q[(m, i)];
+            let q = rec.q.get(m, i);
             assert_eq!(p.discounted_rewards.len(), k);
             assert_eq!(p.states.len(), p.actions.len());
             assert_eq!(p.states.len(), p.tails.len());
@@ -194,16 +229,16 @@ fn recorded_partial_rollouts_agree_with_fresh_rollouts() {
                     (rebuilt - q).abs() < 1e-9 * (1.0 + q.abs()),
                     "{rebuilt} vs {q}"
                 );
+                let one = p.states.select(&[t]);
                 let fresh = ens.members[m]
-                    .q_values(
-                        env,
-                        &e1.policy,
-                        &p.states[t..=t],
-                        &p.actions[t..=t],
+                    .rollouts(&RolloutRequest {
+                        task: env,
+                        policy: &e1.policy,
+                        queries: Queries::new(&one, &p.actions[t..=t]).unwrap(),
                         gamma,
-                        0,
-                        "fresh",
-                    )
+                        streams: Streams::new(0, "fresh"),
+                        record: 0,
+                    })
                     .unwrap()
                     .q[0];
                 assert!(

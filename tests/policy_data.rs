@@ -4,13 +4,15 @@
 use std::path::Path;
 
 use ssw::Scalar;
-use ssw::data::{Dataset, collect, trajectories};
+use ssw::data::{Dataset, Transition, collect, trajectories};
 use ssw::env::EnvId;
 use ssw::policy::dqn::{DqnConfig, train};
 use ssw::policy::fixtures::PolicyFixture;
 use ssw::policy::roles::{Candidate, pick_roles};
 use ssw::policy::rollout::{Starts, ground_truth, mc_value, run_episodes};
 use ssw::policy::{Policy, QPolicy, UniformRandom};
+use ssw::seed::Streams;
+use ssw::states::{Queries, States};
 
 fn with_threads<T: Send>(n: usize, f: impl FnOnce() -> T + Send) -> T {
     rayon::ThreadPoolBuilder::new()
@@ -88,16 +90,25 @@ fn committed_fixtures_meet_the_roles_and_reproduce_their_values() {
 fn ground_truth_of_a_deterministic_policy_is_one_rollout() {
     let env = EnvId::MountainCar.env();
     let e = fixture(EnvId::MountainCar, "e1");
-    let states = vec![
-        vec![-0.5, 0.0, 0.0],
-        vec![-0.3, 0.02, 100.0],
-        vec![0.4, 0.05, 299.0],
-    ];
+    let states = States::from_rows(
+        3,
+        &[[-0.5, 0.0, 0.0], [-0.3, 0.02, 100.0], [0.4, 0.05, 299.0]],
+    )
+    .unwrap();
     let actions = vec![2, 0, 1];
-    let q = ground_truth(env, &e.policy, &states, &actions, 0.99, 100, 1, "test/gt").unwrap();
+    let queries = Queries::new(&states, &actions).unwrap();
+    let q = ground_truth(
+        env,
+        &e.policy,
+        queries,
+        0.99,
+        100,
+        Streams::new(1, "test/gt"),
+    )
+    .unwrap();
     // By hand: step with the given action, then greedy actions, -1 per step.
-    for (i, s0) in states.iter().enumerate() {
-        let mut s = s0.clone();
+    for (i, s0) in states.rows().enumerate() {
+        let mut s = s0.to_vec();
         let mut next = vec![0.0; 3];
         let mut a = actions[i];
         let (mut total, mut disc) = (0.0, 1.0);
@@ -125,8 +136,9 @@ fn ground_truth_of_a_deterministic_policy_is_one_rollout() {
 fn stochastic_ground_truth_averages_repeats() {
     let env = EnvId::TwoDWorld.env();
     let policy = UniformRandom { n_actions: 9 };
-    let s = vec![vec![2.0, 2.0, 0.0, 0.0, 295.0]];
-    let q = ground_truth(env, &policy, &s, &[4], 0.99, 100, 2, "test/gt").unwrap();
+    let s = States::from_rows(5, &[[2.0, 2.0, 0.0, 0.0, 295.0]]).unwrap();
+    let queries = Queries::new(&s, &[4]).unwrap();
+    let q = ground_truth(env, &policy, queries, 0.99, 100, Streams::new(2, "test/gt")).unwrap();
     // Five steps in the hazard region, rewards in [-4, -1].
     assert!(q[0] < -4.0 && q[0] > -20.0, "{}", q[0]);
     let policy_err = run_episodes(
@@ -222,7 +234,15 @@ fn malformed_csv_names_line_and_field() {
 fn summary_counts_rewards() {
     let mut d = Dataset::new(1);
     for (e, r) in [(0, -1.0), (0, -1.0), (0, 10.0), (1, -4.0)] {
-        d.push(e, 0, &[0.0], 0, r, &[0.0], false);
+        d.push(Transition {
+            episode: e,
+            t: 0,
+            state: &[0.0],
+            action: 0,
+            reward: r,
+            next_state: &[0.0],
+            done: false,
+        });
     }
     let s = d.summary();
     assert_eq!((s.transitions, s.episodes), (4, 2));
@@ -303,7 +323,11 @@ fn qpolicy_validates_and_explores() {
     let b = e.policy.with_epsilon(1.0).unwrap();
     assert!(!b.is_deterministic());
     assert!(e.policy.with_epsilon(1.5).is_err());
-    let wrong = QPolicy::new(e.policy.net.clone(), EnvId::MountainCar.env().scaler(), 0.0);
+    let wrong = QPolicy::new(
+        e.policy.net.clone(),
+        EnvId::MountainCar.env().scaler().unwrap(),
+        0.0,
+    );
     assert!(wrong.is_err());
     // epsilon = 1 acts uniformly: all 9 actions appear over 2000 draws.
     let env = EnvId::TwoDWorld.env();
@@ -323,12 +347,12 @@ fn trajectories_follow_the_policy_from_reset() {
     assert_eq!(paths.len(), 3);
     for p in &paths {
         assert!(
-            p[0][0] <= 5.0 / 6.0 && p[0][1] <= 5.0 / 6.0,
+            p.row(0)[0] <= 5.0 / 6.0 && p.row(0)[1] <= 5.0 / 6.0,
             "starts in the lower-left cell"
         );
-        for (t, s) in p.iter().enumerate() {
+        for (t, s) in p.rows().enumerate() {
             assert_eq!(s[4], t as Scalar);
         }
-        assert!(env.is_terminal(p.last().unwrap()));
+        assert!(env.is_terminal(p.row(p.len() - 1)));
     }
 }

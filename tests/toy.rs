@@ -8,16 +8,18 @@
 //! `Q(x, a) = -(1 - gamma^n) / (1 - gamma)` with `n = 1 + ceil(10 - x - step(a))` steps
 //! (`n = 1` once `x + step(a) >= 10`).
 
-use faer::{Mat, MatRef};
+use faer::MatRef;
 use rand::RngExt;
 use ssw::Scalar;
 use ssw::data::collect;
 use ssw::env::{EnvId, Environment, Task};
 use ssw::ope::{
-    FqeConfig, FqeData, FqeEnsemble, MbeConfig, MbeEnsemble, StopRule, fqe_split, mbe_split,
+    FqeConfig, FqeData, FqeEnsemble, MbeConfig, MbeEnsemble, RolloutRequest, StopRule, fqe_split,
+    mbe_split,
 };
 use ssw::policy::{Policy, PolicyScratch, UniformRandom};
-use ssw::seed::Rng;
+use ssw::seed::{Rng, Streams};
+use ssw::states::QuerySet;
 
 #[derive(Debug)]
 struct Walk;
@@ -102,26 +104,32 @@ fn truth(x: Scalar, a: usize) -> Scalar {
     -(1.0 - (0.99 as Scalar).powi(n)) / 0.01
 }
 
-fn queries() -> (Vec<Vec<Scalar>>, Vec<usize>) {
-    let mut states = Vec::new();
-    let mut actions = Vec::new();
+fn queries() -> QuerySet {
+    let mut q = QuerySet::new(2);
     for k in 0..10 {
         for a in 0..2 {
-            states.push(vec![k as Scalar + 0.25, 0.0]);
-            actions.push(a);
+            q.push(&[k as Scalar + 0.25, 0.0], a);
         }
     }
-    (states, actions)
+    q
 }
 
 #[test]
 fn both_estimators_recover_closed_form_q() {
     let data = collect(&Walk, &UniformRandom { n_actions: 2 }, 300, 1, "toy").unwrap();
-    let (states, actions) = queries();
+    let qs = queries();
+    let request = RolloutRequest {
+        task: &Walk,
+        policy: &Push,
+        queries: qs.queries(),
+        gamma: 0.99,
+        streams: Streams::new(0, "toy/q"),
+        record: 0,
+    };
     let dir = std::env::temp_dir().join(format!("ssw-toy-{}", std::process::id()));
 
     // FQE.
-    let scaler = Walk.scaler();
+    let scaler = Walk.scaler().unwrap();
     let (train, val) = fqe_split(&data, 20).unwrap();
     let (train, val) = (
         FqeData::new(&train, &scaler, &Push).unwrap(),
@@ -133,8 +141,7 @@ fn both_estimators_recover_closed_form_q() {
         ..FqeConfig::default()
     };
     let fqe = FqeEnsemble::fit(&train, &val, &scaler, &cfg, 2, 1, "toy/fqe").unwrap();
-    let m = Mat::from_fn(states.len(), 2, |i, j| states[i][j]);
-    let q_fqe = fqe.predict(m.as_ref(), &actions).unwrap();
+    let q_fqe = fqe.predict(qs.queries()).unwrap();
 
     // Model-based.
     let (mtrain, mval) = mbe_split(&data, 0.1, 1).unwrap();
@@ -144,16 +151,14 @@ fn both_estimators_recover_closed_form_q() {
         ..MbeConfig::default()
     };
     let mbe = MbeEnsemble::fit(&mtrain, &mval, &Walk, &mcfg, 2, 1, "toy/mbe").unwrap();
-    let q_mb = mbe
-        .predict(&Walk, &Push, &states, &actions, 0.99, 0, "toy/q")
-        .unwrap();
+    let q_mb = mbe.predict(&request).unwrap();
 
     let (mut worst_fqe, mut worst_mb): (Scalar, Scalar) = (0.0, 0.0);
-    for (i, s) in states.iter().enumerate() {
-        let t = truth(s[0], actions[i]);
+    for (i, s) in qs.states.rows().enumerate() {
+        let t = truth(s[0], qs.actions[i]);
         for k in 0..2 {
-            worst_fqe = worst_fqe.max((q_fqe[(k, i)] - t).abs());
-            worst_mb = worst_mb.max((q_mb.q[(k, i)] - t).abs());
+            worst_fqe = worst_fqe.max((q_fqe.get(k, i) - t).abs());
+            worst_mb = worst_mb.max((q_mb.q.get(k, i) - t).abs());
         }
     }
     eprintln!("toy: max |Q - Q*| FQE {worst_fqe:.4}, MB {worst_mb:.2e}");
@@ -176,12 +181,8 @@ fn both_estimators_recover_closed_form_q() {
     let mbe2 = MbeEnsemble::load(&dir.join("mbe.json")).unwrap();
     assert_eq!(fqe2, fqe);
     assert_eq!(mbe2, mbe);
-    assert_eq!(fqe2.predict(m.as_ref(), &actions).unwrap(), q_fqe);
-    assert_eq!(
-        mbe2.predict(&Walk, &Push, &states, &actions, 0.99, 0, "toy/q")
-            .unwrap(),
-        q_mb
-    );
+    assert_eq!(fqe2.predict(qs.queries()).unwrap(), q_fqe);
+    assert_eq!(mbe2.predict(&request).unwrap(), q_mb);
     std::fs::write(dir.join("bad.json"), "{\"scaler\": 3").unwrap();
     let e = FqeEnsemble::load(&dir.join("bad.json"))
         .unwrap_err()

@@ -1,4 +1,5 @@
-//! `ssw combine`: SSW of any estimators' ensemble predictions, JSON in, JSON out.
+//! `ssw combine`: SSW of any estimators' ensemble predictions, and SSWPR from their
+//! partial rollouts, JSON in, JSON out.
 
 use std::io::Read;
 use std::path::PathBuf;
@@ -6,7 +7,9 @@ use std::process::ExitCode;
 
 use clap::Args;
 use serde::{Deserialize, Serialize};
-use ssw::combine::{MethodPredictions, SswConfig, combine};
+use ssw::combine::{MethodPredictions, SswConfig, combine, sswpr};
+use ssw::estimate::{RolloutSpan, SswprRequest, ssw_of};
+use ssw::predictions::Predictions;
 use ssw::{Error, Scalar};
 
 const SCHEMA: &str = r#"INPUT (a JSON document, from FILE or standard input):
@@ -29,7 +32,27 @@ OUTPUT (JSON on standard output, methods in input order):
                 "instability": [...], "weight": [...]}, ...]}
 
   estimate[i] = sum over methods of weight[i] * median[i]; the weights of a tuple sum
-  to 1. Errors go to standard error with a non-zero exit status."#;
+  to 1. Errors go to standard error with a non-zero exit status.
+
+SSWPR (optional, exactly 2 methods): add partial rollouts of the same query tuples,
+  one per dynamics model, to the input:
+  "partial_rollouts": {"gamma": 0.99, "k": 2, "queries": [
+     [{"discounted_rewards": [-1.0, -1.99], "ended_at": null,
+       "predictions": {"fqe": [[-9.1, -9.3, -9.0], [-8.2, -8.0, -8.4]],
+                       "mb":  [[-9.6, -9.2, -9.9], [-8.8, -8.1, -8.5]]}},
+      {"discounted_rewards": [-1.0, -1.0], "ended_at": 2,
+       "predictions": {"fqe": [[-9.0, -9.1, -9.2]], "mb": [[-9.4, -9.5, -9.3]]}}]]}
+
+  "queries" holds, per query tuple (as many as "query" rows), its rollouts: for each,
+  CR_t = sum_{u<t} gamma^u r_u for t = 1..k_max ("discounted_rewards"), the step at which
+  the rollout reached a terminal state ("ended_at", 1-based, or null), and each method's
+  member predictions Q(s_t, a_t) at its recorded states s_1, s_2, ... (one row per
+  state, one column per member; only the steps before ended_at are read). Member j of
+  the first method is paired with member j of the second, so both need the same member
+  count. "k" (default: k_max) is the horizon, "gamma" the discount. SSW's weight alpha
+  at every rollout state uses the methods' reference quantiles above.
+  The output gains "sswpr": {"k": ..., "estimate": [...], "weights": [[w_1..w_k], ...],
+  "medians": [[...], ...], "stds": [[...], ...]} (per query)."#;
 
 /// Arguments of `ssw combine`.
 #[derive(Debug, Args)]
@@ -50,6 +73,23 @@ pub struct CombineArgs {
 struct Input {
     c: Option<Scalar>,
     methods: Vec<InputMethod>,
+    partial_rollouts: Option<InputRollouts>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct InputRollouts {
+    gamma: Scalar,
+    k: Option<usize>,
+    queries: Vec<Vec<InputRollout>>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct InputRollout {
+    discounted_rewards: Vec<Scalar>,
+    ended_at: Option<usize>,
+    predictions: std::collections::BTreeMap<String, Vec<Vec<Scalar>>>,
 }
 
 #[derive(Deserialize)]
@@ -64,6 +104,17 @@ struct InputMethod {
 struct Output {
     estimate: Vec<Scalar>,
     methods: Vec<OutputMethod>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    sswpr: Option<OutputSswpr>,
+}
+
+#[derive(Serialize)]
+struct OutputSswpr {
+    k: usize,
+    estimate: Vec<Scalar>,
+    weights: Vec<Vec<Scalar>>,
+    medians: Vec<Vec<Scalar>>,
+    stds: Vec<Vec<Scalar>>,
 }
 
 #[derive(Serialize)]
@@ -92,7 +143,12 @@ pub fn run(args: CombineArgs) -> Result<ExitCode, Error> {
         .map(|m| MethodPredictions::from_rows(&m.name, &m.reference, &m.query))
         .collect::<Result<Vec<_>, _>>()?;
     let combined = combine(&methods, &SswConfig { c })?;
+    let sswpr = match &input.partial_rollouts {
+        Some(r) => Some(partial_rollouts(&methods, r, c)?),
+        None => None,
+    };
     let out = Output {
+        sswpr,
         estimate: combined.estimate,
         methods: combined
             .methods
@@ -116,6 +172,234 @@ pub fn run(args: CombineArgs) -> Result<ExitCode, Error> {
     .map_err(|e| Error::input("output", e.to_string()))?;
     println!("{text}");
     Ok(ExitCode::SUCCESS)
+}
+
+/// SSWPR of the query tuples from the user's partial rollouts (see the schema).
+fn partial_rollouts(
+    methods: &[MethodPredictions],
+    input: &InputRollouts,
+    c: Scalar,
+) -> Result<OutputSswpr, Error> {
+    let [first, second] = methods else {
+        return Err(Error::input(
+            "partial_rollouts",
+            format!(
+                "SSWPR pairs the members of exactly 2 methods; {} given",
+                methods.len()
+            ),
+        ));
+    };
+    let queries = first.query.tuples();
+    if input.queries.len() != queries {
+        return Err(Error::input(
+            "partial_rollouts.queries",
+            format!(
+                "{} queries, but the methods predict {queries} query tuples",
+                input.queries.len()
+            ),
+        ));
+    }
+    let pairs = first.reference.members();
+    if second.reference.members() != pairs {
+        return Err(Error::input(
+            "partial_rollouts",
+            format!(
+                "method \"{}\" has {pairs} members and \"{}\" {}: SSWPR pairs member j \
+                 of one with member j of the other",
+                first.name,
+                second.name,
+                second.reference.members()
+            ),
+        ));
+    }
+    let flat = FlatRollouts::new(input, [&first.name, &second.name], pairs)?;
+    let spans = flat.spans(input);
+    let k_max = input
+        .queries
+        .iter()
+        .flatten()
+        .map(|r| r.discounted_rewards.len())
+        .min()
+        .unwrap_or(0);
+    let k = input.k.unwrap_or(k_max);
+    // Every step SSWPR reads needs the members' predictions at that step's state.
+    for (q, (rollouts, recorded)) in input.queries.iter().zip(&flat.recorded).enumerate() {
+        for (i, (r, &n)) in rollouts.iter().zip(recorded).enumerate() {
+            let needed = r.ended_at.map_or(k, |tau| tau.saturating_sub(1).min(k));
+            if n < needed {
+                return Err(Error::input(
+                    format!("partial_rollouts.queries[{q}][{i}].predictions"),
+                    format!(
+                        "{n} rollout states, but horizon k = {k} reads {needed} (every step \
+                         before the rollout ended)"
+                    ),
+                ));
+            }
+        }
+    }
+    // alpha at every rollout state, from the methods' reference quantiles.
+    let alpha = if flat.states == 0 {
+        Vec::new()
+    } else {
+        let weights = ssw_of(
+            &[
+                (
+                    &first.name,
+                    first.reference.predictions(),
+                    &flat.predictions[0],
+                ),
+                (
+                    &second.name,
+                    second.reference.predictions(),
+                    &flat.predictions[1],
+                ),
+            ],
+            c,
+        )?;
+        weights.methods[1].weight.clone()
+    };
+    let request = SswprRequest {
+        spans: &spans,
+        first: &flat.predictions[0],
+        second: &flat.predictions[1],
+        alpha: &alpha,
+        gamma: input.gamma,
+    };
+    let mut out = OutputSswpr {
+        k,
+        estimate: Vec::with_capacity(queries),
+        weights: Vec::with_capacity(queries),
+        medians: Vec::with_capacity(queries),
+        stds: Vec::with_capacity(queries),
+    };
+    for q in 0..queries {
+        let e = sswpr(&request.rollouts(q)?, pairs, input.gamma, k)
+            .map_err(|e| Error::input(format!("partial_rollouts.queries[{q}]"), e.to_string()))?;
+        out.estimate.push(e.estimate);
+        out.weights.push(e.weights);
+        out.medians.push(e.medians);
+        out.stds.push(e.stds);
+    }
+    Ok(out)
+}
+
+/// Both methods' predictions at every rollout state, flattened in (query, rollout,
+/// step) order, with the number of states each rollout contributes.
+struct FlatRollouts {
+    predictions: [Predictions; 2],
+    /// Per query, per rollout: recorded states.
+    recorded: Vec<Vec<usize>>,
+    states: usize,
+}
+
+impl FlatRollouts {
+    fn new(input: &InputRollouts, names: [&str; 2], pairs: usize) -> Result<Self, Error> {
+        let mut values: [Vec<Scalar>; 2] = [Vec::new(), Vec::new()];
+        let mut recorded = Vec::with_capacity(input.queries.len());
+        let mut states = 0;
+        for (q, rollouts) in input.queries.iter().enumerate() {
+            if rollouts.is_empty() {
+                return Err(Error::input(
+                    format!("partial_rollouts.queries[{q}]"),
+                    "no rollouts: SSWPR needs at least one per query",
+                ));
+            }
+            let mut per_query = Vec::with_capacity(rollouts.len());
+            for (i, r) in rollouts.iter().enumerate() {
+                let at = format!("partial_rollouts.queries[{q}][{i}]");
+                if let Some(unknown) = r.predictions.keys().find(|n| !names.contains(&n.as_str())) {
+                    return Err(Error::input(
+                        format!("{at}.predictions"),
+                        format!("method \"{unknown}\" is not one of the methods"),
+                    ));
+                }
+                let rows: Vec<&Vec<Vec<Scalar>>> = names
+                    .iter()
+                    .map(|n| {
+                        r.predictions.get(*n).ok_or_else(|| {
+                            Error::input(
+                                format!("{at}.predictions"),
+                                format!("no predictions of method \"{n}\""),
+                            )
+                        })
+                    })
+                    .collect::<Result<_, _>>()?;
+                if rows[0].len() != rows[1].len() {
+                    return Err(Error::input(
+                        format!("{at}.predictions"),
+                        format!(
+                            "method \"{}\" has {} rollout states and \"{}\" {}",
+                            names[0],
+                            rows[0].len(),
+                            names[1],
+                            rows[1].len()
+                        ),
+                    ));
+                }
+                for (m, method_rows) in rows.iter().enumerate() {
+                    for (t, row) in method_rows.iter().enumerate() {
+                        let where_ = format!(
+                            "{at}.predictions.{}[{t}] (method \"{}\", query {q}, step {})",
+                            names[m],
+                            names[m],
+                            t + 1
+                        );
+                        if row.len() != pairs {
+                            return Err(Error::input(
+                                where_,
+                                format!("{} member predictions, expected {pairs}", row.len()),
+                            ));
+                        }
+                        if let Some(j) = row.iter().position(|v| !v.is_finite()) {
+                            return Err(Error::input(
+                                format!("{where_}, member {j}"),
+                                format!("prediction {} is not finite", row[j]),
+                            ));
+                        }
+                        values[m].extend_from_slice(row);
+                    }
+                }
+                per_query.push(rows[0].len());
+                states += rows[0].len();
+            }
+            recorded.push(per_query);
+        }
+        let [a, b] = values;
+        Ok(FlatRollouts {
+            predictions: [
+                Predictions::from_query_major(pairs, a)?,
+                Predictions::from_query_major(pairs, b)?,
+            ],
+            recorded,
+            states,
+        })
+    }
+
+    /// Per query, its rollouts as SSWPR reads them.
+    fn spans<'a>(&self, input: &'a InputRollouts) -> Vec<Vec<RolloutSpan<'a>>> {
+        let mut offset = 0;
+        input
+            .queries
+            .iter()
+            .zip(&self.recorded)
+            .map(|(rollouts, recorded)| {
+                rollouts
+                    .iter()
+                    .zip(recorded)
+                    .map(|(r, &n)| {
+                        let span = RolloutSpan {
+                            discounted_rewards: &r.discounted_rewards,
+                            ended_at: r.ended_at,
+                            offset,
+                            recorded: n,
+                        };
+                        offset += n;
+                        span
+                    })
+                    .collect()
+            })
+            .collect()
+    }
 }
 
 fn read_input(file: Option<&PathBuf>) -> Result<(String, String), Error> {

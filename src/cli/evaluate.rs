@@ -10,9 +10,10 @@ use std::process::ExitCode;
 use clap::Args;
 use ssw::Error;
 use ssw::data::log::Log;
-use ssw::env::{TaskSpec, UserTask};
-use ssw::evaluate::{EvaluateConfig, Evaluation, evaluate, load_policy, parse_queries};
+use ssw::env::{Task, TaskSpec, UserTask};
+use ssw::evaluate::{EvaluateConfig, Evaluation, evaluate, load_policy, load_queries};
 use ssw::ope::{FqeConfig, MbeConfig};
+use ssw::states::QuerySet;
 
 use super::fit_estimators::Bars;
 use super::progress::Progress;
@@ -90,14 +91,8 @@ pub fn run(args: EvaluateArgs) -> Result<ExitCode, Error> {
     }
     let policy = load_policy(&args.policy, &task)?;
     let queries = match &args.queries {
-        Some(path) => {
-            let bytes = std::fs::read(path).map_err(|source| Error::Io {
-                path: path.clone(),
-                source,
-            })?;
-            parse_queries(&bytes, &path.display().to_string(), &task)?
-        }
-        None => Vec::new(),
+        Some(path) => load_queries(path, &task)?,
+        None => QuerySet::new(task.state_dim()),
     };
     let config = EvaluateConfig {
         members: args.members,

@@ -9,7 +9,8 @@ use clap::{Args, ValueEnum};
 use indicatif::ProgressBar;
 use ssw::Error;
 use ssw::env::EnvId;
-use ssw::experiment::{ExperimentConfig, Preset, Progress as StageProgress, run_env};
+use ssw::experiment::{ExperimentConfig, Preset, run_env};
+use ssw::progress::Progress as StageProgress;
 
 use super::progress::Progress;
 

@@ -11,12 +11,13 @@ use std::process::ExitCode;
 use std::time::Instant;
 
 use clap::{Args, ValueEnum};
-use rayon::prelude::*;
 use serde::Serialize;
 use ssw::Error;
 use ssw::env::EnvId;
+use ssw::experiment::analysis::{estimates, summarize};
 use ssw::experiment::figures::figure_set;
-use ssw::experiment::report::{csv_tables, estimates, markdown, summarize};
+use ssw::experiment::report::{csv_tables, markdown};
+use ssw::experiment::trajectories::policy_trajectories;
 use ssw::experiment::{EnvRun, ExperimentConfig, Preset, run_env};
 
 use super::fit_estimators::Bars;
@@ -108,30 +109,28 @@ pub fn run(args: ReproduceArgs) -> Result<ExitCode, Error> {
             .collect::<Vec<_>>()
             .join(" and ")
     ));
-    let runs: Vec<EnvRun> = envs
-        .par_iter()
-        .map(|&env| {
-            let config = ExperimentConfig::new(preset, env);
-            let bars = Bars::labelled(&progress, &format!("{env}: "));
-            let run = run_env(
-                env,
-                &config,
-                &args.policies,
-                Some(&args.out),
-                args.seed,
-                &bars,
-            );
-            bars.finish();
-            run
-        })
-        .collect::<Result<_, Error>>()?;
+    let runs: Vec<EnvRun> = ssw::parallel::try_map(&envs, |&env| {
+        let config = ExperimentConfig::new(preset, env);
+        let bars = Bars::labelled(&progress, &format!("{env}: "));
+        let run = run_env(
+            env,
+            &config,
+            &args.policies,
+            Some(&args.out),
+            args.seed,
+            &bars,
+        );
+        bars.finish();
+        run
+    })?;
     let t = Instant::now();
     progress.stage("== figures and reports");
     let mut figure_files = Vec::new();
     let fig_dir = args.out.join("figures");
     for run in &runs {
         let mut names = Vec::new();
-        for (file, svg) in figure_set(run, &args.policies)? {
+        let trajectories = policy_trajectories(run.env, &args.policies, run.seed)?;
+        for (file, svg) in figure_set(run, &trajectories) {
             ssw::artifact::write_atomic(&fig_dir.join(&file), svg.as_bytes())?;
             names.push(format!("figures/{file}"));
         }
@@ -152,7 +151,7 @@ pub fn run(args: ReproduceArgs) -> Result<ExitCode, Error> {
     let results = Results {
         crate_version: env!("CARGO_PKG_VERSION"),
         seed: args.seed,
-        threads: rayon::current_num_threads(),
+        threads: ssw::parallel::threads(),
         wall_seconds: wall,
         peak_memory_mib: peak,
         report_seconds,

@@ -1,17 +1,13 @@
 //! A method's ensemble predictions on a set of (state, action) tuples, validated.
 
-use faer::MatRef;
-
+use crate::predictions::Predictions;
 use crate::{Error, Result, Scalar};
 
-/// Predictions of one method's ensemble members on a list of tuples: for every tuple,
-/// one value per member. At least two members (a spread needs two), every value finite,
-/// every tuple with the same number of members.
+/// Predictions of one method's ensemble members on a list of tuples, checked for what
+/// combining needs: at least two members (a spread needs two) and every value finite.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Ensemble {
-    members: usize,
-    /// Tuple-major: tuple `i`'s members at `i * members .. (i + 1) * members`.
-    values: Vec<Scalar>,
+    predictions: Predictions,
 }
 
 impl Ensemble {
@@ -36,16 +32,22 @@ impl Ensemble {
         Self::from_flat(what, members, values)
     }
 
-    /// From a `members x tuples` matrix (one row per member).
-    pub fn from_members_by_tuples(what: &str, m: MatRef<'_, Scalar>) -> Result<Self> {
-        let (members, tuples) = (m.nrows(), m.ncols());
-        let mut values = Vec::with_capacity(members * tuples);
-        for t in 0..tuples {
-            for k in 0..members {
-                values.push(m[(k, t)]);
-            }
+    /// From a `members x tuples` prediction matrix.
+    pub fn from_predictions(what: &str, predictions: Predictions) -> Result<Self> {
+        let members = predictions.members();
+        if predictions.queries() > 0 && members < 2 {
+            return Err(Error::input(
+                what,
+                format!("{members} member(s): a standard deviation needs at least 2"),
+            ));
         }
-        Self::from_flat(what, members, values)
+        if let Some(pos) = predictions.as_slice().iter().position(|v| !v.is_finite()) {
+            return Err(Error::input(
+                format!("{what}, tuple {}, member {}", pos / members, pos % members),
+                format!("prediction {} is not finite", predictions.as_slice()[pos]),
+            ));
+        }
+        Ok(Ensemble { predictions })
     }
 
     /// From tuple-major values with `members` values per tuple.
@@ -56,34 +58,28 @@ impl Ensemble {
                 format!("{members} member(s): a standard deviation needs at least 2"),
             ));
         }
-        if members > 0 && !values.len().is_multiple_of(members) {
-            return Err(Error::shape(
-                what,
-                format!("a multiple of {members} values"),
-                values.len(),
-            ));
-        }
-        if let Some(pos) = values.iter().position(|v| !v.is_finite()) {
-            return Err(Error::input(
-                format!("{what}, tuple {}, member {}", pos / members, pos % members),
-                format!("prediction {} is not finite", values[pos]),
-            ));
-        }
-        Ok(Ensemble { members, values })
+        let predictions = Predictions::from_query_major(members, values)
+            .map_err(|e| Error::input(what, e.to_string()))?;
+        Self::from_predictions(what, predictions)
     }
 
     /// Number of members.
     pub fn members(&self) -> usize {
-        self.members
+        self.predictions.members()
     }
 
     /// Number of tuples.
     pub fn tuples(&self) -> usize {
-        self.values.len().checked_div(self.members).unwrap_or(0)
+        self.predictions.queries()
     }
 
     /// Every member's prediction for tuple `i`.
     pub fn tuple(&self, i: usize) -> &[Scalar] {
-        &self.values[i * self.members..(i + 1) * self.members]
+        self.predictions.query(i)
+    }
+
+    /// The validated predictions.
+    pub fn predictions(&self) -> &Predictions {
+        &self.predictions
     }
 }

@@ -6,11 +6,13 @@
 //! Predictions from any estimator can be combined this way (`ssw combine` on the command
 //! line).
 
+pub mod average;
 pub mod ensemble;
 pub mod ssw;
 pub mod sswpr;
 pub mod stats;
 
+pub use average::average;
 pub use ensemble::Ensemble;
 pub use ssw::{
     Combined, MethodPredictions, MethodSummary, SpreadQuantiles, SswConfig, combine,

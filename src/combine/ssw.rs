@@ -11,7 +11,7 @@
 //! `u = 0` share all the weight. The estimate is the weighted sum of medians.
 
 use super::ensemble::Ensemble;
-use super::stats::{median_sorted, quantile_sorted, sort, std_sorted};
+use super::stats::{quantile_sorted, sort, summarize};
 use crate::{Error, Result, Scalar};
 
 /// SSW's one hyperparameter. Default `c = 0.2` (SPEC 9).
@@ -101,15 +101,6 @@ impl SpreadQuantiles {
             1.0
         }
     }
-}
-
-/// Median and sample standard deviation of one tuple's member predictions, computed on
-/// the sorted values (so the member order cannot matter). `buf` must have one slot per
-/// member.
-pub fn summarize(members: &[Scalar], buf: &mut [Scalar]) -> (Scalar, Scalar) {
-    buf.copy_from_slice(members);
-    sort(buf);
-    (median_sorted(buf), std_sorted(buf))
 }
 
 /// The two-method weight of the second method: `sigmoid(log(u1 / u2)) = u1 / (u1 + u2)`,

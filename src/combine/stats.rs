@@ -1,4 +1,4 @@
-//! Order statistics and spreads with the conventions of SPEC 1: medians of an even count
+//! Order statistics and spreads with the conventions of docs/method.md §1: medians of an even count
 //! average the two middle values, standard deviations divide by `n - 1`, and quantiles
 //! interpolate linearly between order statistics (numpy's default, Hyndman-Fan type 7).
 //!
@@ -6,6 +6,7 @@
 //! also makes every result independent of the order of ensemble members (bit for bit).
 
 use crate::Scalar;
+use crate::predictions::Predictions;
 
 /// Median of sorted values (mean of the two middle ones for an even count).
 ///
@@ -60,4 +61,42 @@ pub fn quantile_sorted(sorted: &[Scalar], p: Scalar) -> Scalar {
 /// Sorts a slice of finite values in place.
 pub fn sort(values: &mut [Scalar]) {
     values.sort_unstable_by(|a, b| a.total_cmp(b));
+}
+
+/// Median and sample standard deviation of one tuple's member predictions, computed on
+/// the sorted values (so the member order cannot matter). `buf` must have one slot per
+/// member.
+///
+/// # Panics
+/// If `buf` and `members` differ in length, or there are fewer than two members.
+pub fn summarize(members: &[Scalar], buf: &mut [Scalar]) -> (Scalar, Scalar) {
+    buf.copy_from_slice(members);
+    sort(buf);
+    (median_sorted(buf), std_sorted(buf))
+}
+
+/// The median over members of every query of `p`: a method's per-tuple estimate.
+///
+/// # Panics
+/// If `p` has queries but no members.
+pub fn query_medians(p: &Predictions) -> Vec<Scalar> {
+    let mut buf = vec![0.0; p.members()];
+    (0..p.queries())
+        .map(|i| {
+            buf.copy_from_slice(p.query(i));
+            sort(&mut buf);
+            median_sorted(&buf)
+        })
+        .collect()
+}
+
+/// The median and sample standard deviation over members of every query of `p`.
+///
+/// # Panics
+/// If `p` has queries and fewer than two members.
+pub fn query_summaries(p: &Predictions) -> (Vec<Scalar>, Vec<Scalar>) {
+    let mut buf = vec![0.0; p.members()];
+    (0..p.queries())
+        .map(|i| summarize(p.query(i), &mut buf))
+        .unzip()
 }

@@ -17,6 +17,8 @@
 
 use super::Dataset;
 #[cfg(feature = "json")]
+use super::Transition;
+#[cfg(feature = "json")]
 use crate::Scalar;
 use crate::env::Task;
 use crate::{Error, Result};
@@ -108,12 +110,12 @@ impl Log {
     /// and reported in the returned warnings.
     pub fn check(&mut self, task: &dyn Task, clamp: bool) -> Result<LogReport> {
         let d = task.state_dim();
-        if self.data.state_dim != d {
+        if self.data.state_dim() != d {
             return Err(self.at(
                 0,
                 format!(
                     "states have {} features, the task spec declares {d}",
-                    self.data.state_dim
+                    self.data.state_dim()
                 ),
             ));
         }
@@ -136,7 +138,7 @@ impl Log {
             }
             let span = row * d..(row + 1) * d;
             for (which, values) in [("s", &mut data.states), ("next_s", &mut data.next_states)] {
-                for (j, v) in values[span.clone()].iter_mut().enumerate() {
+                for (j, v) in values.as_mut_slice()[span.clone()].iter_mut().enumerate() {
                     if *v >= lo[j] && *v <= hi[j] {
                         continue;
                     }
@@ -261,7 +263,7 @@ fn parse_jsonl(text: &str, source: &str, n_actions: usize) -> Result<(Dataset, V
             location: format!("line {line_no}, column {}", e.column()),
             reason: e.to_string(),
         })?;
-        let d = data.as_ref().map_or(r.state.len(), |d| d.state_dim);
+        let d = data.as_ref().map_or(r.state.len(), Dataset::state_dim);
         for (field, v) in [("state", &r.state), ("next_state", &r.next_state)] {
             if v.len() != d || d == 0 {
                 return Err(parse_err(
@@ -296,15 +298,15 @@ fn parse_jsonl(text: &str, source: &str, n_actions: usize) -> Result<(Dataset, V
             ));
         }
         let data = data.get_or_insert_with(|| Dataset::new(d));
-        data.push(
-            r.episode,
-            r.t,
-            &r.state,
-            r.action,
-            r.reward,
-            &r.next_state,
-            r.done,
-        );
+        data.push(Transition {
+            episode: r.episode,
+            t: r.t,
+            state: &r.state,
+            action: r.action,
+            reward: r.reward,
+            next_state: &r.next_state,
+            done: r.done,
+        });
         lines.push(line_no);
     }
     Ok((data.unwrap_or_else(|| Dataset::new(0)), lines))

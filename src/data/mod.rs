@@ -1,4 +1,4 @@
-//! Logged data sets (SPEC 5): episodes of a behavior policy on the true environment,
+//! Logged data sets (docs/method.md §5): episodes of a behavior policy on the true environment,
 //! their one on-disk format, and the summaries of the paper's Table 4.
 //!
 //! ## The transition CSV format
@@ -19,31 +19,52 @@ use std::collections::BTreeMap;
 use std::fmt::Write as _;
 use std::path::Path;
 
+use rand::seq::SliceRandom;
+
 use crate::artifact::write_atomic;
 use crate::env::Environment;
 use crate::policy::Policy;
 use crate::policy::rollout::{EpisodeOutcome, Starts, run_episodes};
+use crate::seed::stream;
+use crate::states::{QuerySet, States};
 use crate::{Error, Result, Scalar};
 
 /// A set of logged transitions, stored by column.
 #[derive(Clone, Debug, PartialEq, Default)]
 pub struct Dataset {
-    /// Width of a state.
-    pub state_dim: usize,
     /// Episode id of each transition.
     pub episode: Vec<usize>,
     /// Step index within its episode.
     pub t: Vec<usize>,
-    /// States, row-major (`len x state_dim`).
-    pub states: Vec<Scalar>,
+    /// States, one per transition.
+    pub states: States,
     /// Actions.
     pub actions: Vec<usize>,
     /// Rewards.
     pub rewards: Vec<Scalar>,
-    /// Next states, row-major.
-    pub next_states: Vec<Scalar>,
+    /// Next states, one per transition.
+    pub next_states: States,
     /// Whether the next state is terminal.
     pub done: Vec<bool>,
+}
+
+/// One logged transition, as [`Dataset::push`] takes it.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Transition<'a> {
+    /// Episode id.
+    pub episode: usize,
+    /// Step index within the episode.
+    pub t: usize,
+    /// State before the step.
+    pub state: &'a [Scalar],
+    /// Action taken.
+    pub action: usize,
+    /// Reward received.
+    pub reward: Scalar,
+    /// State after the step.
+    pub next_state: &'a [Scalar],
+    /// Whether `next_state` is terminal.
+    pub done: bool,
 }
 
 /// Table 4's statistics of a data set.
@@ -65,9 +86,15 @@ impl Dataset {
     /// An empty data set for states of width `state_dim`.
     pub fn new(state_dim: usize) -> Self {
         Dataset {
-            state_dim,
+            states: States::new(state_dim),
+            next_states: States::new(state_dim),
             ..Dataset::default()
         }
+    }
+
+    /// Width of a state.
+    pub fn state_dim(&self) -> usize {
+        self.states.width()
     }
 
     /// Number of transitions.
@@ -82,53 +109,65 @@ impl Dataset {
 
     /// State of transition `i`.
     pub fn state(&self, i: usize) -> &[Scalar] {
-        &self.states[i * self.state_dim..(i + 1) * self.state_dim]
+        self.states.row(i)
     }
 
     /// Next state of transition `i`.
     pub fn next_state(&self, i: usize) -> &[Scalar] {
-        &self.next_states[i * self.state_dim..(i + 1) * self.state_dim]
+        self.next_states.row(i)
+    }
+
+    /// Transition `i`.
+    pub fn transition(&self, i: usize) -> Transition<'_> {
+        Transition {
+            episode: self.episode[i],
+            t: self.t[i],
+            state: self.state(i),
+            action: self.actions[i],
+            reward: self.rewards[i],
+            next_state: self.next_state(i),
+            done: self.done[i],
+        }
     }
 
     /// Appends one transition.
-    #[allow(clippy::too_many_arguments)]
-    pub fn push(
-        &mut self,
-        episode: usize,
-        t: usize,
-        state: &[Scalar],
-        action: usize,
-        reward: Scalar,
-        next_state: &[Scalar],
-        done: bool,
-    ) {
-        self.episode.push(episode);
-        self.t.push(t);
-        self.states.extend_from_slice(state);
-        self.actions.push(action);
-        self.rewards.push(reward);
-        self.next_states.extend_from_slice(next_state);
-        self.done.push(done);
+    ///
+    /// # Panics
+    /// If a state does not have [`state_dim`](Self::state_dim) features.
+    #[track_caller]
+    pub fn push(&mut self, tr: Transition<'_>) {
+        self.episode.push(tr.episode);
+        self.t.push(tr.t);
+        self.states.push(tr.state);
+        self.actions.push(tr.action);
+        self.rewards.push(tr.reward);
+        self.next_states.push(tr.next_state);
+        self.done.push(tr.done);
     }
 
-    /// The transitions of episodes in `range` of the episode ids (e.g. the last 20 for
+    /// The transitions of the episodes whose id passes `keep` (e.g. the last 20 for
     /// FQE's validation split).
     pub fn episodes_where(&self, keep: impl Fn(usize) -> bool) -> Dataset {
-        let mut out = Dataset::new(self.state_dim);
+        let mut out = Dataset::new(self.state_dim());
         for i in 0..self.len() {
             if keep(self.episode[i]) {
-                out.push(
-                    self.episode[i],
-                    self.t[i],
-                    self.state(i),
-                    self.actions[i],
-                    self.rewards[i],
-                    self.next_state(i),
-                    self.done[i],
-                );
+                out.push(self.transition(i));
             }
         }
         out
+    }
+
+    /// `n` distinct transitions' `(state, action)`, drawn without replacement from the
+    /// stream `(seed, label)` (all of them, shuffled, when there are fewer): e.g. SSW's
+    /// reference set (docs/method.md §9).
+    pub fn draw(&self, n: usize, seed: u64, label: &str) -> QuerySet {
+        let mut idx: Vec<usize> = (0..self.len()).collect();
+        idx.shuffle(&mut stream(seed, label));
+        idx.truncate(n);
+        QuerySet {
+            states: self.states.select(&idx),
+            actions: idx.iter().map(|&i| self.actions[i]).collect(),
+        }
     }
 
     /// Number of distinct episodes.
@@ -168,7 +207,7 @@ impl Dataset {
 
     /// The data set as CSV text (see the [module documentation](self)).
     pub fn to_csv(&self) -> String {
-        let d = self.state_dim;
+        let d = self.state_dim();
         let mut out = String::with_capacity(self.len() * (24 * (2 * d + 4)));
         out.push_str("episode,t");
         for j in 0..d {
@@ -300,7 +339,15 @@ impl Dataset {
                 "false" => false,
                 _ => return Err(field_err(4 + 2 * d, "expected true or false")),
             };
-            data.push(episode, t, &state, action, reward, &next, done);
+            data.push(Transition {
+                episode,
+                t,
+                state: &state,
+                action,
+                reward,
+                next_state: &next,
+                done,
+            });
             line_numbers.push(line_no);
         }
         Ok((data, line_numbers))
@@ -321,10 +368,15 @@ impl Dataset {
     }
 }
 
+pub mod action_table;
 pub mod log;
+#[cfg(feature = "json")]
+pub mod policy_file;
+pub mod query_file;
 
-/// Records `episodes` episodes of `policy` on `env` (SPEC 5): episode `i` draws from the
-/// stream `(seed, "<label>/<i>")`; results do not depend on the thread count.
+/// Records `episodes` episodes of `policy` on `env` (docs/method.md §5): episode `i`
+/// draws from the stream `(seed, "<label>/<i>")`; results do not depend on the thread
+/// count.
 pub fn collect(
     env: &dyn Environment,
     policy: &dyn Policy,
@@ -332,38 +384,58 @@ pub fn collect(
     seed: u64,
     label: &str,
 ) -> Result<Dataset> {
-    let outcomes = run_episodes(
-        env,
-        policy,
-        Starts::Reset(episodes),
-        0.99,
-        seed,
-        label,
-        true,
-    )?;
-    Ok(from_outcomes(env.state_dim(), &outcomes))
-}
-
-fn from_outcomes(d: usize, outcomes: &[EpisodeOutcome]) -> Dataset {
-    let mut data = Dataset::new(d);
+    let outcomes = recorded_episodes(env, policy, episodes, seed, label)?;
+    let mut data = Dataset::new(env.state_dim());
     for (e, o) in outcomes.iter().enumerate() {
         for (t, s) in o.trajectory.iter().enumerate() {
-            data.push(e, t, &s.state, s.action, s.reward, &s.next_state, s.done);
+            data.push(Transition {
+                episode: e,
+                t,
+                state: &s.state,
+                action: s.action,
+                reward: s.reward,
+                next_state: &s.next_state,
+                done: s.done,
+            });
         }
     }
-    data
+    Ok(data)
 }
 
-/// Trajectories of a few episodes (states over time, the first state included), for the
-/// paper's Figures 2-3.
+/// The states visited by a few episodes (the first state included), one batch per
+/// episode, for trajectory figures.
 pub fn trajectories(
     env: &dyn Environment,
     policy: &dyn Policy,
     episodes: usize,
     seed: u64,
     label: &str,
-) -> Result<Vec<Vec<Vec<Scalar>>>> {
-    let outcomes = run_episodes(
+) -> Result<Vec<States>> {
+    let outcomes = recorded_episodes(env, policy, episodes, seed, label)?;
+    Ok(outcomes
+        .into_iter()
+        .map(|o| {
+            let mut states = States::with_capacity(env.state_dim(), o.trajectory.len() + 1);
+            if let Some(first) = o.trajectory.first() {
+                states.push(&first.state);
+            }
+            for s in &o.trajectory {
+                states.push(&s.next_state);
+            }
+            states
+        })
+        .collect())
+}
+
+/// `episodes` recorded episodes from reset (discount 0.99, unused by the callers).
+fn recorded_episodes(
+    env: &dyn Environment,
+    policy: &dyn Policy,
+    episodes: usize,
+    seed: u64,
+    label: &str,
+) -> Result<Vec<EpisodeOutcome>> {
+    run_episodes(
         env,
         policy,
         Starts::Reset(episodes),
@@ -371,16 +443,5 @@ pub fn trajectories(
         seed,
         label,
         true,
-    )?;
-    Ok(outcomes
-        .into_iter()
-        .map(|o| {
-            let mut states: Vec<Vec<Scalar>> = Vec::with_capacity(o.trajectory.len() + 1);
-            if let Some(first) = o.trajectory.first() {
-                states.push(first.state.clone());
-            }
-            states.extend(o.trajectory.into_iter().map(|s| s.next_state));
-            states
-        })
-        .collect())
+    )
 }

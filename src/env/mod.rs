@@ -10,7 +10,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::nn::FeatureScaler;
+use crate::scaling::FeatureScaler;
 use crate::seed::Rng;
 use crate::{Error, Result, Scalar};
 
@@ -47,12 +47,11 @@ pub trait Task: Send + Sync + std::fmt::Debug {
     /// including a model's predictions.
     fn is_terminal(&self, state: &[Scalar]) -> bool;
 
-    /// The fixed map of every feature from its declared bounds onto `[-1, 1]` (SPEC 1).
-    fn scaler(&self) -> FeatureScaler {
-        // Every task's bounds have lo < hi: the paper's are constants checked by a test,
-        // a user task's are checked when its spec is parsed.
+    /// The fixed map of every feature from its declared bounds onto `[-1, 1]`
+    /// (`docs/method.md` §1). Errors when the bounds are not finite with `lower < upper`
+    /// for every feature, or differ in length.
+    fn scaler(&self) -> Result<FeatureScaler> {
         FeatureScaler::new(self.lower().to_vec(), self.upper().to_vec())
-            .expect("declared bounds are valid")
     }
 }
 

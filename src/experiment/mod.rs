@@ -1,15 +1,20 @@
-//! The paper's experiment (SPEC 11, 12): configuration presets and the per-environment
-//! pipeline from committed policies to per-pair errors. Needs the `json` feature (its
-//! artifacts are JSON documents).
+//! The paper's experiment (docs/method.md §11, §12): configuration presets, the
+//! per-environment pipeline from committed policies to per-pair estimates, their
+//! analysis, the report's tables and its figures. Needs the `json` feature (its
+//! artifacts are JSON documents). The estimates themselves come from
+//! [`crate::estimate`].
 
+pub mod analysis;
 pub mod artifacts;
-pub mod combination;
 pub mod config;
 pub mod figures;
-pub mod model_rollouts;
+pub mod pair;
 pub mod pipeline;
 pub mod queries;
 pub mod report;
+mod svg;
+pub mod trajectories;
 
 pub use config::{ExperimentConfig, Preset};
-pub use pipeline::{Ablation, EnvRun, PairErrors, PairResult, Progress, Silent, run_env};
+pub use pair::{Ablation, PairErrors, PairResult, PolicyValues};
+pub use pipeline::{EnvRun, ROLES, run_env};

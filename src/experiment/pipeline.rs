@@ -1,9 +1,9 @@
-//! One environment's run of the evaluation protocol (SPEC 11), stage by stage: logged
-//! data; model-based and FQE members (FQE also without its stopping rule, for the
+//! One environment's run of the evaluation protocol (docs/method.md §11), stage by stage:
+//! logged data; model-based and FQE members (FQE also without its stopping rule, for the
 //! ablation); evaluation tuples, policy-value queries and their ground truth; the
-//! model-based members' rollouts (recording the first `k_max` steps for SSWPR, then
-//! every member's `Q_MB` at every partial-rollout state); and per pair FQE, MB, AVG,
-//! SSW, SSWPR with the `c`, `k` and stopping-rule ablations.
+//! model-based members' rollouts (recording the first `k_max` steps for SSWPR, then every
+//! member's `Q_MB` at every partial-rollout state); and per pair FQE, MB, AVG, SSW, SSWPR
+//! with the `c`, `k` and stopping-rule ablations ([`super::pair`]).
 //!
 //! Every finished artifact goes through the [`Store`]: data sets, each fitted member,
 //! each evaluation policy's query sets and each pair's model-based predictions, keyed
@@ -16,128 +16,33 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::Instant;
 
-use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use super::artifacts::{Store, key_of};
-use super::combination::{Combination, MethodMatrices, RolloutIndex, combination};
 use super::config::ExperimentConfig;
-use super::model_rollouts::{MbPredictionSet, QuerySets, mat, mb_prediction_set, rows, states_mat};
-use super::queries::{TupleSet, ValueSet, draw, tuple_set, value_set};
+use super::pair::{PairInputs, PairResult, pair_result};
+use super::queries::{TupleSet, ValueSet, tuple_set, value_set};
 use crate::data::{DataSummary, Dataset, collect};
 use crate::env::{EnvId, Environment};
+use crate::estimate::{MbPredictionSet, ModelPredictionRequest, QuerySets, mb_prediction_set};
 use crate::ope::{
-    FqeData, FqeEnsemble, FqeMember, MbeEnsemble, MbeMember, StopReason, StopRule, fqe_split,
+    FqeConfig, FqeData, FqeEnsemble, FqeMember, MbeEnsemble, MbeMember, StopRule, fqe_split,
     mbe_split,
 };
+use crate::parallel;
+use crate::policy::QPolicy;
 use crate::policy::fixtures::PolicyFixture;
+use crate::progress::Progress;
+use crate::scaling::FeatureScaler;
+use crate::seed::Streams;
+use crate::states::QuerySet;
 use crate::{Result, Scalar};
 
 /// The five policies of an environment.
 pub const ROLES: [&str; 5] = ["b1", "b2", "e1", "e2", "e3"];
 
-/// Progress hooks: one stage at a time, `total` units each.
-pub trait Progress: Sync {
-    /// A stage starts.
-    fn stage(&self, name: &str, total: usize);
-    /// One unit of the current stage finished.
-    fn advance(&self);
-}
-
-/// A [`Progress`] that shows nothing.
-#[derive(Debug, Default)]
-pub struct Silent;
-
-impl Progress for Silent {
-    fn stage(&self, _: &str, _: usize) {}
-    fn advance(&self) {}
-}
-
-/// `v(pi_e)`: the mean over reset states of `Q(s0, pi_e(s0))` (SPEC 11), true and
-/// estimated.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-pub struct PolicyValues {
-    /// From ground-truth Q.
-    pub truth: Scalar,
-    /// From the FQE ensemble median.
-    pub fqe: Scalar,
-    /// From the model-based ensemble median.
-    pub mb: Scalar,
-    /// From `(FQE + MB) / 2`.
-    pub avg: Scalar,
-    /// From SSW.
-    pub ssw: Scalar,
-}
-
-/// Mean absolute errors of one pair.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-pub struct PairErrors {
-    /// FQE ensemble median.
-    pub fqe: Scalar,
-    /// Model-based ensemble median.
-    pub mb: Scalar,
-    /// `(FQE + MB) / 2`.
-    pub avg: Scalar,
-    /// Soft stability weighting.
-    pub ssw: Scalar,
-    /// SSW via partial rollouts.
-    pub sswpr: Scalar,
-}
-
-/// One ablation of a pair (Table 8): the estimates under a changed setting.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-pub struct Ablation {
-    /// What changed: `c = 0.15`, `k = 3`, `FQE rule none`, ...
-    pub name: String,
-    /// FQE median per tuple (differs from the main run only without the stopping rule).
-    pub fqe: Vec<Scalar>,
-    /// SSW per tuple.
-    pub ssw: Vec<Scalar>,
-    /// SSWPR per tuple.
-    pub sswpr: Vec<Scalar>,
-    /// Mean absolute errors (MB is the main run's).
-    pub mae: PairErrors,
-}
-
-/// Everything computed for one (behavior data, evaluation policy) pair.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-pub struct PairResult {
-    /// Behavior role (`b1`, `b2`).
-    pub behavior: String,
-    /// Evaluation role.
-    pub policy: String,
-    /// Evaluation tuples' states.
-    pub states: Vec<Vec<Scalar>>,
-    /// Evaluation tuples' actions.
-    pub actions: Vec<usize>,
-    /// Ground truth per tuple.
-    pub truth: Vec<Scalar>,
-    /// FQE member predictions, `members x tuples`.
-    pub fqe: Vec<Vec<Scalar>>,
-    /// Model-based member predictions, `members x tuples`.
-    pub mb: Vec<Vec<Scalar>>,
-    /// SSW estimate per tuple.
-    pub ssw: Vec<Scalar>,
-    /// SSWPR estimate per tuple (horizon `config.sswpr_k`).
-    pub sswpr: Vec<Scalar>,
-    /// SSWPR's step weights `w_t`, averaged over the tuples.
-    pub sswpr_weights: Vec<Scalar>,
-    /// FQE's instability `u` per tuple (SPEC 9).
-    pub u_fqe: Vec<Scalar>,
-    /// The model-based method's instability per tuple.
-    pub u_mb: Vec<Scalar>,
-    /// Mean absolute errors.
-    pub mae: PairErrors,
-    /// The ablations of SPEC 11, in configuration order: each `c`, each `k`, then FQE
-    /// without its stopping rule.
-    pub ablations: Vec<Ablation>,
-    /// Policy value `v(pi_e)` over the reset states (SPEC 11, beyond the paper).
-    pub values: PolicyValues,
-    /// Per FQE member: why and when it stopped.
-    pub fqe_stops: Vec<(StopReason, usize)>,
-    /// Per model-based member: share of predicted rewards clamped on the tuples.
-    pub mb_clamped_share: Vec<Scalar>,
-}
+/// The two behavior policies, whose data every estimator learns from.
+const BEHAVIORS: [&str; 2] = ["b1", "b2"];
 
 /// One environment's results.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -187,34 +92,6 @@ impl From<DataSummary> for DataSummaryRecord {
     }
 }
 
-/// Mean absolute error of estimates against ground truth.
-pub(crate) fn mae(est: &[Scalar], truth: &[Scalar]) -> Scalar {
-    est.iter()
-        .zip(truth)
-        .map(|(e, t)| (e - t).abs())
-        .sum::<Scalar>()
-        / truth.len().max(1) as Scalar
-}
-
-/// Per-tuple median of member predictions given as rows (`members x tuples`).
-pub(crate) fn medians(members: &[Vec<Scalar>]) -> Vec<Scalar> {
-    let n = members.first().map_or(0, Vec::len);
-    let mut buf = vec![0.0; members.len()];
-    (0..n)
-        .map(|i| {
-            for (b, m) in buf.iter_mut().zip(members) {
-                *b = m[i];
-            }
-            crate::combine::stats::sort(&mut buf);
-            crate::combine::stats::median_sorted(&buf)
-        })
-        .collect()
-}
-
-fn average(a: &[Scalar], b: &[Scalar]) -> Vec<Scalar> {
-    a.iter().zip(b).map(|(x, y)| 0.5 * (x + y)).collect()
-}
-
 /// A stage's wall time, recorded when the stage ends.
 struct Stages<'a> {
     progress: &'a dyn Progress,
@@ -243,429 +120,371 @@ pub fn run_env(
     progress: &dyn Progress,
 ) -> Result<EnvRun> {
     config.check()?;
-    let env = env_id.env();
-    let name = env_id.name();
-    let store = Store::new(out.map(|o| o.join(name)).as_deref());
+    let run = EnvContext::new(env_id, config, fixtures, out, seed, progress)?;
     let mut stages = Stages {
         progress,
         timings: Vec::new(),
     };
     let n_mem = config.members;
-    let k_max = config.k_max();
-    let policies: Vec<PolicyFixture> = ROLES
-        .iter()
-        .map(|r| PolicyFixture::load(&fixtures.join(name).join(format!("{r}.json"))))
-        .collect::<Result<_>>()?;
-    let policy = |role: &str| &policies[ROLES.iter().position(|r| *r == role).unwrap_or(0)];
-    let behaviors = ["b1", "b2"];
-    let pairs: Vec<(usize, &str)> = behaviors
-        .iter()
-        .enumerate()
-        .flat_map(|(k, &b)| [b, "e1", "e2", "e3"].map(|p| (k, p)))
-        .collect();
-
-    // Logged data, keyed by the behavior policy itself: retrained fixtures recollect.
-    let data_keys: Vec<String> = behaviors
-        .iter()
-        .map(|b| {
-            key_of(&(
-                format!("data/{name}/{b}"),
-                seed,
-                config.episodes,
-                &policy(b).policy,
-            ))
-        })
-        .collect::<Result<_>>()?;
-    let data: Vec<Dataset> = stages.run("logged data", 2, || {
-        behaviors
-            .iter()
-            .zip(&data_keys)
-            .map(|(b, key)| {
-                let csv: String = store.get_or(&format!("data-{b}"), key, || {
-                    let d = collect(
-                        env,
-                        &policy(b).policy,
-                        config.episodes,
-                        seed,
-                        &format!("data/{name}/{b}"),
-                    )?;
-                    Ok(d.to_csv())
-                })?;
-                progress.advance();
-                Dataset::from_csv(&csv, &format!("data-{b}"), Some(env.n_actions()))
-            })
-            .collect()
+    let data = stages.run("logged data", 2, || run.logged_data())?;
+    let mbe = stages.run("model-based fits (members)", 2 * n_mem, || {
+        run.model_based_fits(&data)
     })?;
-
-    // Model-based members, per data set.
-    let mbe_keys: Vec<String> = (0..2)
-        .map(|k| key_of(&(&data_keys[k], &config.mbe, "mbe")))
-        .collect::<Result<_>>()?;
-    let mbe: Vec<MbeEnsemble> = stages.run("model-based fits (members)", 2 * n_mem, || {
-        let splits: Vec<(Dataset, Dataset)> = data
-            .iter()
-            .map(|d| mbe_split(d, config.mbe.val_fraction, seed))
-            .collect::<Result<_>>()?;
-        let members: Vec<MbeMember> = (0..2 * n_mem)
-            .into_par_iter()
-            .map(|t| {
-                let (k, m) = (t / n_mem, t % n_mem);
-                let b = behaviors[k];
-                let identity = format!("mbe/{name}/{b}");
-                let key = key_of(&(&mbe_keys[k], m))?;
-                let member = store.get_or(&format!("mbe-{b}-m{m}"), &key, || {
-                    let (train, val) = &splits[k];
-                    MbeEnsemble::fit_member(train, val, env, &config.mbe, seed, &identity, m)
-                })?;
-                progress.advance();
-                Ok(member)
-            })
-            .collect::<Result<_>>()?;
-        let mut it = members.into_iter();
-        (0..2)
-            .map(|_| MbeEnsemble::from_members(it.by_ref().take(n_mem).collect()))
-            .collect()
-    })?;
-
-    // FQE members per pair, with the paper's stopping rule and (ablation) without: one
-    // training run per member serves both (the rules only choose when to stop).
-    let mut rules = vec![config.fqe.rule];
-    if config.ablation_fqe_no_rule && config.fqe.rule != StopRule::None {
-        rules.push(StopRule::None);
-    }
-    let fqe_keys: Vec<String> = pairs
-        .iter()
-        .map(|&(k, p)| {
-            let cfg = crate::ope::FqeConfig {
-                rule: StopRule::Paper,
-                ..config.fqe.clone()
-            };
-            key_of(&(
-                (&data_keys[k], config.fqe_val_episodes, &rules),
-                &cfg,
-                &policy(p).policy,
-            ))
-        })
-        .collect::<Result<_>>()?;
-    let scaler = env.scaler();
     // FQE's splits: fitting data for the members, and the source of SSW's reference sets.
     let fqe_splits: Vec<(Dataset, Dataset)> = data
         .iter()
         .map(|d| fqe_split(d, config.fqe_val_episodes))
         .collect::<Result<_>>()?;
-    let splits = &fqe_splits;
-    let fqe: Vec<Vec<FqeEnsemble>> = stages.run(
+    let fqe = stages.run(
         "FQE fits (members; each also without the stopping rule)",
-        pairs.len() * n_mem,
-        || {
-            pairs
-                .par_iter()
-                .enumerate()
-                .map(|(pi, &(k, p))| {
-                    let b = behaviors[k];
-                    let identity = format!("fqe/{name}/{b}/{p}");
-                    // Fitting data (next-action probabilities under pi_e), built by the
-                    // first member that has to be fitted and shared by the rest.
-                    let fit_data: Mutex<Option<Arc<(FqeData, FqeData)>>> = Mutex::new(None);
-                    let get_data = || -> Result<Arc<(FqeData, FqeData)>> {
-                        let mut guard = fit_data.lock().unwrap_or_else(|e| e.into_inner());
-                        if let Some(d) = guard.as_ref() {
-                            return Ok(Arc::clone(d));
-                        }
-                        let pe = &policy(p).policy;
-                        let d = Arc::new((
-                            FqeData::new(&splits[k].0, &scaler, pe)?,
-                            FqeData::new(&splits[k].1, &scaler, pe)?,
-                        ));
-                        *guard = Some(Arc::clone(&d));
-                        Ok(d)
-                    };
-                    let per_member: Vec<Vec<FqeMember>> = (0..n_mem)
-                        .into_par_iter()
-                        .map(|m| {
-                            let key = key_of(&(&fqe_keys[pi], m))?;
-                            let fits = store.get_or(&format!("fqe-{b}-{p}-m{m}"), &key, || {
-                                let d = get_data()?;
-                                FqeEnsemble::fit_member_rules(
-                                    &d.0,
-                                    &d.1,
-                                    &config.fqe,
-                                    &rules,
-                                    (seed, &identity, m),
-                                )
-                            })?;
-                            progress.advance();
-                            Ok(fits)
-                        })
-                        .collect::<Result<_>>()?;
-                    (0..rules.len())
-                        .map(|r| {
-                            let members = per_member.iter().map(|f| f[r].clone()).collect();
-                            FqeEnsemble::from_members(scaler.clone(), members)
-                        })
-                        .collect()
-                })
-                .collect()
-        },
+        run.pairs.len() * n_mem,
+        || run.fqe_fits(&fqe_splits),
     )?;
-
-    // Evaluation tuples and policy-value queries with ground truth, per policy.
-    let query_key = |p: &str| -> Result<String> {
-        key_of(&(
-            (name, p, seed),
-            (config.tuple_episodes, config.tuples, config.truth_repeats),
-            config.gamma,
-            &policy(p).policy,
-        ))
-    };
-    let queries: Vec<(TupleSet, ValueSet)> =
-        stages.run("tuples and ground truth", ROLES.len(), || {
-            ROLES
-                .par_iter()
-                .map(|&p| {
-                    let key = query_key(p)?;
-                    let pe = &policy(p).policy;
-                    let out = store.get_or(&format!("queries-{p}"), &key, || {
-                        let t = tuple_set(
-                            env,
-                            pe,
-                            config,
-                            seed,
-                            &format!("tuples/{name}/{p}"),
-                            &format!("truth/{name}/{p}"),
-                        )?;
-                        let v = value_set(env, pe, config, seed, &format!("values/{name}/{p}"))?;
-                        Ok((t, v))
-                    })?;
-                    progress.advance();
-                    Ok(out)
-                })
-                .collect()
-        })?;
-    let query = |p: &str| &queries[ROLES.iter().position(|r| *r == p).unwrap_or(0)];
-
-    // SSW's reference sets, from each behavior data's FQE training split.
-    let references: Vec<(Vec<Vec<Scalar>>, Vec<usize>)> = fqe_splits
-        .iter()
-        .enumerate()
-        .map(|(k, (train, _))| {
-            draw(
-                train,
-                config.reference,
-                seed,
-                &format!("reference/{name}/b{}", k + 1),
-            )
-        })
-        .collect();
-
-    // Model-based predictions per pair: tuples (recording partial rollouts), reference,
-    // value queries, then every member's Q_MB at every rollout state.
-    let mb_preds: Vec<MbPredictionSet> = stages.run(
+    let queries = stages.run("tuples and ground truth", ROLES.len(), || run.query_sets())?;
+    let references = run.reference_sets(&fqe_splits);
+    let mb_preds = stages.run(
         "model rollouts (pair x member)",
-        pairs.len() * (n_mem + 1),
-        || {
-            pairs
-                .par_iter()
-                .map(|&(k, p)| {
-                    let b = behaviors[k];
-                    let key = key_of(&(
-                        (&mbe_keys[k], n_mem, config.gamma, k_max),
-                        (config.reference, config.fqe_val_episodes),
-                        query_key(p)?,
-                        &policy(p).policy,
-                    ))?;
-                    let computed = AtomicBool::new(false);
-                    let set = store.get_or(&format!("mb-predictions-{b}-{p}"), &key, || {
-                        computed.store(true, Ordering::Relaxed);
-                        let (tuples, values) = query(p);
-                        mb_prediction_set(
-                            env,
-                            &mbe[k],
-                            &policy(p).policy,
-                            QuerySets {
-                                tuples: (&tuples.states, &tuples.actions),
-                                reference: (&references[k].0, &references[k].1),
-                                values: (&values.states, &values.actions),
-                            },
-                            (config.gamma, k_max),
-                            (seed, &format!("mb/{name}/{b}/{p}")),
-                            progress,
-                        )
-                    })?;
-                    // A reused set counts as the whole pair's units at once.
-                    if !computed.load(Ordering::Relaxed) {
-                        (0..n_mem).for_each(|_| progress.advance());
-                    }
-                    progress.advance();
-                    Ok(set)
-                })
-                .collect()
-        },
+        run.pairs.len() * (n_mem + 1),
+        || run.model_predictions(&mbe, &queries, &references),
     )?;
-
-    // FQE predictions and every combination, per pair.
-    let results: Vec<PairResult> =
-        stages.run("estimates (SSW, SSWPR, ablations)", pairs.len(), || {
-            pairs
-                .par_iter()
-                .enumerate()
-                .map(|(pi, &(k, p))| {
-                    let r = pair_result(
-                        env,
-                        &fqe[pi],
-                        &mb_preds[pi],
-                        query(p),
-                        &references[k],
-                        config,
-                        (behaviors[k], p),
-                    )?;
-                    progress.advance();
-                    Ok(r)
-                })
-                .collect()
-        })?;
-
+    let results = stages.run("estimates (SSW, SSWPR, ablations)", run.pairs.len(), || {
+        run.pair_results(&fqe, &mb_preds, &queries, &references)
+    })?;
     Ok(EnvRun {
         env: env_id,
         config: config.clone(),
         seed,
-        data: behaviors
+        data: BEHAVIORS
             .iter()
             .zip(&data)
             .map(|(b, d)| (b.to_string(), d.summary().into()))
             .collect(),
         pairs: results,
         timings: stages.timings,
-        reused: store.reused(),
-        computed: store.computed(),
+        reused: run.store.reused(),
+        computed: run.store.computed(),
     })
 }
 
-/// FQE's predictions on every query set of a pair.
-fn fqe_matrices(
-    fqe: &FqeEnsemble,
-    d: usize,
-    (tuples, values): &(TupleSet, ValueSet),
-    (ref_s, ref_a): &(Vec<Vec<Scalar>>, Vec<usize>),
-    index: &RolloutIndex,
-) -> Result<MethodMatrices> {
-    Ok(MethodMatrices {
-        tuples: fqe.predict(states_mat(&tuples.states, d).as_ref(), &tuples.actions)?,
-        reference: fqe.predict(states_mat(ref_s, d).as_ref(), ref_a)?,
-        values: fqe.predict(states_mat(&values.states, d).as_ref(), &values.actions)?,
-        rollout: fqe.predict(states_mat(&index.states, d).as_ref(), &index.actions)?,
-    })
+/// What every stage of one environment's run shares.
+struct EnvContext<'a> {
+    env: &'static dyn Environment,
+    name: &'static str,
+    config: &'a ExperimentConfig,
+    seed: u64,
+    store: Store,
+    policies: Vec<PolicyFixture>,
+    /// `(behavior index, evaluation role)` of the eight pairs.
+    pairs: Vec<(usize, &'static str)>,
+    /// Keys of the two data sets (every later key builds on them).
+    data_keys: Vec<String>,
+    /// Keys of the two model-based ensembles.
+    mbe_keys: Vec<String>,
+    progress: &'a dyn Progress,
 }
 
-/// Every estimate and ablation of one pair from its members' predictions.
-fn pair_result(
-    env: &dyn Environment,
-    fqe: &[FqeEnsemble],
-    mb_set: &MbPredictionSet,
-    queries: &(TupleSet, ValueSet),
-    reference: &(Vec<Vec<Scalar>>, Vec<usize>),
-    config: &ExperimentConfig,
-    (b, p): (&str, &str),
-) -> Result<PairResult> {
-    let (tuples, values) = queries;
-    let truth = &tuples.truth;
-    let index = RolloutIndex::new(&mb_set.paths);
-    let mb = MethodMatrices {
-        tuples: mat(&mb_set.tuples),
-        reference: mat(&mb_set.reference),
-        values: mat(&mb_set.values),
-        rollout: mat(&mb_set.rollout),
-    };
-    let d = env.state_dim();
-    let fqe_main = fqe_matrices(&fqe[0], d, queries, reference, &index)?;
-    let paths = &mb_set.paths;
-    let combine_at = |f: &MethodMatrices, c: Scalar, ks: &[usize]| -> Result<Combination> {
-        combination(f, &mb, paths, &index, c, ks, config.gamma)
-    };
-    // Main: the configured c and k, and the k ablations from the same rollouts.
-    let mut ks = vec![config.sswpr_k];
-    ks.extend(&config.ablation_k);
-    let main = combine_at(&fqe_main, config.c, &ks)?;
-    let fqe_rows = rows(&fqe_main.tuples);
-    let fqe_med = medians(&fqe_rows);
-    let mb_med = medians(&mb_set.tuples);
-    let avg = average(&fqe_med, &mb_med);
-    let errors = |fqe: &[Scalar], ssw: &[Scalar], sswpr: &[Scalar]| PairErrors {
-        fqe: mae(fqe, truth),
-        mb: mae(&mb_med, truth),
-        avg: mae(&average(fqe, &mb_med), truth),
-        ssw: mae(ssw, truth),
-        sswpr: mae(sswpr, truth),
-    };
-    let mut ablations = Vec::new();
-    for &c in &config.ablation_c {
-        let a = combine_at(&fqe_main, c, &[config.sswpr_k])?;
-        ablations.push(Ablation {
-            name: format!("c = {c}"),
-            fqe: fqe_med.clone(),
-            mae: errors(&fqe_med, &a.ssw, &a.sswpr[0]),
-            ssw: a.ssw,
-            sswpr: a.sswpr.into_iter().next().unwrap_or_default(),
-        });
-    }
-    for (h, &k) in config.ablation_k.iter().enumerate() {
-        let sswpr = main.sswpr[h + 1].clone();
-        ablations.push(Ablation {
-            name: format!("k = {k}"),
-            fqe: fqe_med.clone(),
-            mae: errors(&fqe_med, &main.ssw, &sswpr),
-            ssw: main.ssw.clone(),
-            sswpr,
-        });
-    }
-    if let Some(norule) = fqe.get(1) {
-        let f = fqe_matrices(norule, d, queries, reference, &index)?;
-        let a = combine_at(&f, config.c, &[config.sswpr_k])?;
-        let med = medians(&rows(&f.tuples));
-        ablations.push(Ablation {
-            name: "FQE rule none".to_string(),
-            mae: errors(&med, &a.ssw, &a.sswpr[0]),
-            fqe: med,
-            ssw: a.ssw,
-            sswpr: a.sswpr.into_iter().next().unwrap_or_default(),
-        });
-    }
-    let (v_fqe, v_mb) = (medians(&rows(&fqe_main.values)), medians(&mb_set.values));
-    let policy_values = PolicyValues {
-        truth: values.value(&values.truth),
-        fqe: values.value(&v_fqe),
-        mb: values.value(&v_mb),
-        avg: values.value(&average(&v_fqe, &v_mb)),
-        ssw: values.value(&main.value_ssw),
-    };
-    let sswpr = main.sswpr[0].clone();
-    Ok(PairResult {
-        behavior: b.to_string(),
-        policy: p.to_string(),
-        states: tuples.states.clone(),
-        actions: tuples.actions.clone(),
-        truth: truth.clone(),
-        mae: PairErrors {
-            fqe: mae(&fqe_med, truth),
-            mb: mae(&mb_med, truth),
-            avg: mae(&avg, truth),
-            ssw: mae(&main.ssw, truth),
-            sswpr: mae(&sswpr, truth),
-        },
-        fqe: fqe_rows,
-        mb: mb_set.tuples.clone(),
-        ssw: main.ssw,
-        sswpr,
-        sswpr_weights: main.sswpr_weights[0].clone(),
-        u_fqe: main.u_fqe,
-        u_mb: main.u_mb,
-        ablations,
-        values: policy_values,
-        fqe_stops: fqe[0]
-            .members
+impl<'a> EnvContext<'a> {
+    fn new(
+        env_id: EnvId,
+        config: &'a ExperimentConfig,
+        fixtures: &Path,
+        out: Option<&Path>,
+        seed: u64,
+        progress: &'a dyn Progress,
+    ) -> Result<Self> {
+        let name = env_id.name();
+        let policies: Vec<PolicyFixture> = ROLES
             .iter()
-            .map(|m| (m.reason, m.stopped_at))
-            .collect(),
-        mb_clamped_share: mb_set.clamped_share.clone(),
-    })
+            .map(|r| PolicyFixture::load(&fixtures.join(name).join(format!("{r}.json"))))
+            .collect::<Result<_>>()?;
+        let pairs = (0..BEHAVIORS.len())
+            .flat_map(|k| [BEHAVIORS[k], "e1", "e2", "e3"].map(|p| (k, p)))
+            .collect();
+        let mut run = EnvContext {
+            env: env_id.env(),
+            name,
+            config,
+            seed,
+            store: Store::new(out.map(|o| o.join(name)).as_deref()),
+            policies,
+            pairs,
+            data_keys: Vec::new(),
+            mbe_keys: Vec::new(),
+            progress,
+        };
+        // Logged data, keyed by the behavior policy itself: retrained fixtures recollect.
+        run.data_keys = BEHAVIORS
+            .iter()
+            .map(|b| {
+                key_of(&(
+                    format!("data/{name}/{b}"),
+                    seed,
+                    config.episodes,
+                    run.policy(b),
+                ))
+            })
+            .collect::<Result<_>>()?;
+        run.mbe_keys = (0..BEHAVIORS.len())
+            .map(|k| key_of(&(&run.data_keys[k], &config.mbe, "mbe")))
+            .collect::<Result<_>>()?;
+        Ok(run)
+    }
+
+    /// The policy of `role`.
+    fn policy(&self, role: &str) -> &QPolicy {
+        let i = ROLES.iter().position(|r| *r == role).unwrap_or(0);
+        &self.policies[i].policy
+    }
+
+    fn scaler(&self) -> Result<FeatureScaler> {
+        self.env.scaler()
+    }
+
+    /// The two behavior data sets (stored as their CSV text).
+    fn logged_data(&self) -> Result<Vec<Dataset>> {
+        let (env, name) = (self.env, self.name);
+        BEHAVIORS
+            .iter()
+            .zip(&self.data_keys)
+            .map(|(b, key)| {
+                let csv: String = self.store.get_or(&format!("data-{b}"), key, || {
+                    let label = format!("data/{name}/{b}");
+                    let d = collect(env, self.policy(b), self.config.episodes, self.seed, &label)?;
+                    Ok(d.to_csv())
+                })?;
+                self.progress.advance();
+                Dataset::from_csv(&csv, &format!("data-{b}"), Some(env.n_actions()))
+            })
+            .collect()
+    }
+
+    /// The model-based ensemble of each data set, member by member.
+    fn model_based_fits(&self, data: &[Dataset]) -> Result<Vec<MbeEnsemble>> {
+        let (config, n_mem) = (self.config, self.config.members);
+        let splits: Vec<(Dataset, Dataset)> = data
+            .iter()
+            .map(|d| mbe_split(d, config.mbe.val_fraction, self.seed))
+            .collect::<Result<_>>()?;
+        let members: Vec<MbeMember> = parallel::try_map_range(2 * n_mem, |t| {
+            let (k, m) = (t / n_mem, t % n_mem);
+            let b = BEHAVIORS[k];
+            let identity = format!("mbe/{}/{b}", self.name);
+            let key = key_of(&(&self.mbe_keys[k], m))?;
+            let member = self.store.get_or(&format!("mbe-{b}-m{m}"), &key, || {
+                let (train, val) = &splits[k];
+                MbeEnsemble::fit_member(train, val, self.env, &config.mbe, self.seed, &identity, m)
+            })?;
+            self.progress.advance();
+            Ok(member)
+        })?;
+        let mut it = members.into_iter();
+        (0..BEHAVIORS.len())
+            .map(|_| MbeEnsemble::from_members(it.by_ref().take(n_mem).collect()))
+            .collect()
+    }
+
+    /// The stopping rules FQE members are fitted with: the configured one, and `none`
+    /// for the ablation. One training run per member serves both (the rules only choose
+    /// when to stop).
+    fn fqe_rules(&self) -> Vec<StopRule> {
+        let mut rules = vec![self.config.fqe.rule];
+        if self.config.ablation_fqe_no_rule && self.config.fqe.rule != StopRule::None {
+            rules.push(StopRule::None);
+        }
+        rules
+    }
+
+    /// Per pair, one FQE ensemble per stopping rule ([`fqe_rules`](Self::fqe_rules)).
+    fn fqe_fits(&self, splits: &[(Dataset, Dataset)]) -> Result<Vec<Vec<FqeEnsemble>>> {
+        let rules = self.fqe_rules();
+        let scaler = self.scaler()?;
+        parallel::try_map(&self.pairs, |&(k, p)| {
+            let key = self.fqe_key(k, p, &rules)?;
+            self.fqe_pair(&splits[k], (k, p), &key, &rules, &scaler)
+        })
+    }
+
+    fn fqe_key(&self, k: usize, p: &str, rules: &[StopRule]) -> Result<String> {
+        let cfg = FqeConfig {
+            rule: StopRule::Paper,
+            ..self.config.fqe.clone()
+        };
+        key_of(&(
+            (&self.data_keys[k], self.config.fqe_val_episodes, rules),
+            &cfg,
+            self.policy(p),
+        ))
+    }
+
+    /// One pair's FQE members, loaded or fitted, as one ensemble per rule.
+    fn fqe_pair(
+        &self,
+        split: &(Dataset, Dataset),
+        (k, p): (usize, &str),
+        key: &str,
+        rules: &[StopRule],
+        scaler: &FeatureScaler,
+    ) -> Result<Vec<FqeEnsemble>> {
+        let b = BEHAVIORS[k];
+        let identity = format!("fqe/{}/{b}/{p}", self.name);
+        // Fitting data (next-action probabilities under pi_e), built by the first member
+        // that has to be fitted and shared by the rest.
+        let fit_data: Mutex<Option<Arc<(FqeData, FqeData)>>> = Mutex::new(None);
+        let get_data = || -> Result<Arc<(FqeData, FqeData)>> {
+            let mut guard = fit_data.lock().unwrap_or_else(|e| e.into_inner());
+            if let Some(d) = guard.as_ref() {
+                return Ok(Arc::clone(d));
+            }
+            let pe = self.policy(p);
+            let d = Arc::new((
+                FqeData::new(&split.0, scaler, pe)?,
+                FqeData::new(&split.1, scaler, pe)?,
+            ));
+            *guard = Some(Arc::clone(&d));
+            Ok(d)
+        };
+        let per_member: Vec<Vec<FqeMember>> = parallel::try_map_range(self.config.members, |m| {
+            let member_key = key_of(&(key, m))?;
+            let fits = self
+                .store
+                .get_or(&format!("fqe-{b}-{p}-m{m}"), &member_key, || {
+                    let d = get_data()?;
+                    FqeEnsemble::fit_member_rules(
+                        &d.0,
+                        &d.1,
+                        &self.config.fqe,
+                        rules,
+                        (self.seed, &identity, m),
+                    )
+                })?;
+            self.progress.advance();
+            Ok(fits)
+        })?;
+        (0..rules.len())
+            .map(|r| {
+                let members = per_member.iter().map(|f| f[r].clone()).collect();
+                FqeEnsemble::from_members(scaler.clone(), members)
+            })
+            .collect()
+    }
+
+    fn query_key(&self, p: &str) -> Result<String> {
+        let config = self.config;
+        key_of(&(
+            (self.name, p, self.seed),
+            (config.tuple_episodes, config.tuples, config.truth_repeats),
+            config.gamma,
+            self.policy(p),
+        ))
+    }
+
+    /// Evaluation tuples and policy-value queries with ground truth, per policy.
+    fn query_sets(&self) -> Result<Vec<(TupleSet, ValueSet)>> {
+        let (env, name, seed) = (self.env, self.name, self.seed);
+        parallel::try_map(&ROLES, |&p| {
+            let key = self.query_key(p)?;
+            let pe = self.policy(p);
+            let out = self.store.get_or(&format!("queries-{p}"), &key, || {
+                let labels = (format!("tuples/{name}/{p}"), format!("truth/{name}/{p}"));
+                let t = tuple_set(env, pe, self.config, seed, (&labels.0, &labels.1))?;
+                let v = value_set(env, pe, self.config, seed, &format!("values/{name}/{p}"))?;
+                Ok((t, v))
+            })?;
+            self.progress.advance();
+            Ok(out)
+        })
+    }
+
+    /// SSW's reference sets, from each behavior data's FQE training split.
+    fn reference_sets(&self, fqe_splits: &[(Dataset, Dataset)]) -> Vec<QuerySet> {
+        fqe_splits
+            .iter()
+            .enumerate()
+            .map(|(k, (train, _))| {
+                let label = format!("reference/{}/b{}", self.name, k + 1);
+                train.draw(self.config.reference, self.seed, &label)
+            })
+            .collect()
+    }
+
+    /// Model-based predictions per pair: tuples (recording partial rollouts), reference,
+    /// value queries, then every member's Q_MB at every rollout state.
+    fn model_predictions(
+        &self,
+        mbe: &[MbeEnsemble],
+        queries: &[(TupleSet, ValueSet)],
+        references: &[QuerySet],
+    ) -> Result<Vec<MbPredictionSet>> {
+        let config = self.config;
+        let n_mem = config.members;
+        let k_max = config.k_max();
+        parallel::try_map(&self.pairs, |&(k, p)| {
+            let b = BEHAVIORS[k];
+            let key = key_of(&(
+                (&self.mbe_keys[k], n_mem, config.gamma, k_max),
+                (config.reference, config.fqe_val_episodes),
+                self.query_key(p)?,
+                self.policy(p),
+            ))?;
+            let computed = AtomicBool::new(false);
+            let set = self
+                .store
+                .get_or(&format!("mb-predictions-{b}-{p}"), &key, || {
+                    computed.store(true, Ordering::Relaxed);
+                    let (tuples, values) = &queries[role_index(p)];
+                    let label = format!("mb/{}/{b}/{p}", self.name);
+                    mb_prediction_set(&ModelPredictionRequest {
+                        task: self.env,
+                        ensemble: &mbe[k],
+                        policy: self.policy(p),
+                        sets: QuerySets {
+                            tuples: tuples.queries(),
+                            reference: references[k].queries(),
+                            values: values.queries(),
+                        },
+                        gamma: config.gamma,
+                        k_max,
+                        streams: Streams::new(self.seed, &label),
+                        progress: self.progress,
+                    })
+                })?;
+            // A reused set counts as the whole pair's units at once.
+            if !computed.load(Ordering::Relaxed) {
+                (0..n_mem).for_each(|_| self.progress.advance());
+            }
+            self.progress.advance();
+            Ok(set)
+        })
+    }
+
+    /// FQE predictions and every combination, per pair.
+    fn pair_results(
+        &self,
+        fqe: &[Vec<FqeEnsemble>],
+        mb_preds: &[MbPredictionSet],
+        queries: &[(TupleSet, ValueSet)],
+        references: &[QuerySet],
+    ) -> Result<Vec<PairResult>> {
+        let indexed: Vec<(usize, (usize, &str))> = self.pairs.iter().copied().enumerate().collect();
+        parallel::try_map(&indexed, |&(pi, (k, p))| {
+            let (tuples, values) = &queries[role_index(p)];
+            let r = pair_result(&PairInputs {
+                task: self.env,
+                fqe: &fqe[pi],
+                mb: &mb_preds[pi],
+                tuples,
+                values,
+                reference: &references[k],
+                config: self.config,
+                names: (BEHAVIORS[k], p),
+            })?;
+            self.progress.advance();
+            Ok(r)
+        })
+    }
+}
+
+/// Index of `role` in [`ROLES`].
+fn role_index(role: &str) -> usize {
+    ROLES.iter().position(|r| *r == role).unwrap_or(0)
 }

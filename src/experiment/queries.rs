@@ -1,24 +1,24 @@
-//! The query sets of the protocol (SPEC 11) with their ground truth: evaluation tuples
-//! drawn from the evaluation policy's own episodes, the reset states of a policy value,
-//! and SSW's reference set drawn from the behavior data.
+//! The query sets of the protocol (docs/method.md §11) with their ground truth:
+//! evaluation tuples drawn from the evaluation policy's own episodes, and the reset states
+//! of a policy value. (SSW's reference sets are drawn from the behavior data by
+//! [`Dataset::draw`](crate::data::Dataset::draw).)
 
-use faer::Mat;
-use rand::seq::SliceRandom;
 use serde::{Deserialize, Serialize};
 
 use super::config::ExperimentConfig;
-use crate::data::{Dataset, collect};
+use crate::data::collect;
 use crate::env::Environment;
 use crate::policy::rollout::ground_truth;
 use crate::policy::{Policy, PolicyScratch};
-use crate::seed::stream;
+use crate::seed::{Streams, stream};
+use crate::states::{Queries, States};
 use crate::{Result, Scalar};
 
 /// An evaluation policy's tuples `(s, a)` and their ground-truth Q.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct TupleSet {
     /// Tuple states.
-    pub states: Vec<Vec<Scalar>>,
+    pub states: States,
     /// Tuple actions.
     pub actions: Vec<usize>,
     /// Ground truth per tuple.
@@ -30,63 +30,67 @@ pub struct TupleSet {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct ValueSet {
     /// Reset states.
-    pub states: Vec<Vec<Scalar>>,
+    pub states: States,
     /// `pi_e(s0)` per reset state.
     pub actions: Vec<usize>,
     /// Ground-truth Q per query.
     pub truth: Vec<Scalar>,
 }
 
+impl TupleSet {
+    /// The tuples as queries.
+    pub fn queries(&self) -> Queries<'_> {
+        Queries {
+            states: &self.states,
+            actions: &self.actions,
+        }
+    }
+}
+
 impl ValueSet {
+    /// The reset states with their actions, as queries.
+    pub fn queries(&self) -> Queries<'_> {
+        Queries {
+            states: &self.states,
+            actions: &self.actions,
+        }
+    }
+
     /// `v(pi_e)` from per-query Q estimates: `mean_s0 Q(s0, pi_e(s0))`.
     pub fn value(&self, q: &[Scalar]) -> Scalar {
         q.iter().sum::<Scalar>() / self.states.len().max(1) as Scalar
     }
 }
 
-/// Draws `n` distinct transitions of `data` (all of them when there are fewer).
-pub fn draw(data: &Dataset, n: usize, seed: u64, label: &str) -> (Vec<Vec<Scalar>>, Vec<usize>) {
-    let mut idx: Vec<usize> = (0..data.len()).collect();
-    idx.shuffle(&mut stream(seed, label));
-    idx.truncate(n);
-    (
-        idx.iter().map(|&i| data.state(i).to_vec()).collect(),
-        idx.iter().map(|&i| data.actions[i]).collect(),
-    )
-}
-
 /// `config.tuples` tuples from `config.tuple_episodes` episodes of `policy` (streams
-/// `"<label>"` and `"<label>/draw"`), with ground truth (stream `truth_label`).
+/// `"<label>"` and `"<label>/draw"`), with ground truth (streams `truth_label`).
 pub fn tuple_set(
     env: &dyn Environment,
     policy: &dyn Policy,
     config: &ExperimentConfig,
     seed: u64,
-    label: &str,
-    truth_label: &str,
+    (label, truth_label): (&str, &str),
 ) -> Result<TupleSet> {
     let d = collect(env, policy, config.tuple_episodes, seed, label)?;
-    let (states, actions) = draw(&d, config.tuples, seed, &format!("{label}/draw"));
+    let drawn = d.draw(config.tuples, seed, &format!("{label}/draw"));
     let truth = ground_truth(
         env,
         policy,
-        &states,
-        &actions,
+        drawn.queries(),
         config.gamma,
         config.truth_repeats,
-        seed,
-        truth_label,
+        Streams::new(seed, truth_label),
     )?;
     Ok(TupleSet {
-        states,
-        actions,
+        states: drawn.states,
+        actions: drawn.actions,
         truth,
     })
 }
 
 /// `config.tuples` reset states `s0`, each with the action `pi_e(s0)` (drawn from the
 /// stream `"<label>/action/<i>"` when the policy is stochastic), and ground truth: the
-/// queries of SPEC 11's policy value `mean Q(s0, pi_e(s0))`.
+/// queries of the policy value `mean Q(s0, pi_e(s0))` (docs/method.md §11).
 pub fn value_set(
     env: &dyn Environment,
     policy: &dyn Policy,
@@ -97,20 +101,16 @@ pub fn value_set(
     let d = env.state_dim();
     let n = config.tuples;
     let mut rng = stream(seed, &format!("{label}/reset"));
-    let states: Vec<Vec<Scalar>> = (0..n)
-        .map(|_| {
-            let mut s = vec![0.0; d];
-            env.reset(&mut rng, &mut s);
-            s
-        })
-        .collect();
-    let m = Mat::from_fn(n, d, |i, j| states[i][j]);
-    let mut rngs: Vec<_> = (0..n)
-        .map(|i| stream(seed, &format!("{label}/action/{i}")))
-        .collect();
+    let mut states = States::zeros(d, n);
+    for i in 0..n {
+        env.reset(&mut rng, states.row_mut(i));
+    }
+    let action_label = format!("{label}/action");
+    let action_streams = Streams::new(seed, &action_label);
+    let mut rngs: Vec<_> = (0..n).map(|i| action_streams.item(i)).collect();
     let mut actions = vec![0; n];
     policy.act(
-        m.as_ref(),
+        states.view(),
         &mut rngs,
         &mut PolicyScratch::default(),
         &mut actions,
@@ -118,12 +118,13 @@ pub fn value_set(
     let truth = ground_truth(
         env,
         policy,
-        &states,
-        &actions,
+        Queries {
+            states: &states,
+            actions: &actions,
+        },
         config.gamma,
         config.truth_repeats,
-        seed,
-        &format!("{label}/truth"),
+        Streams::new(seed, &format!("{label}/truth")),
     )?;
     Ok(ValueSet {
         states,

@@ -1,235 +1,19 @@
-//! Tables of the evaluation protocol (SPEC 11) from per-pair results: per-pair errors
-//! (paper Tables 1, 9), summaries (Tables 2, 3), data statistics (Table 4), partition
-//! errors (Tables 5, 6), stability-error agreement (Table 7) and diagnostics, rendered
-//! as Markdown and CSV.
+//! The report of a run, rendered as Markdown and CSV: per-pair errors (paper Tables 1,
+//! 9), summaries (Tables 2, 3), data statistics (Table 4), partition errors (Tables 5, 6),
+//! stability-error agreement (Table 7), ablations (Table 8), SSWPR's step weights, policy
+//! values and their rank correlations, and diagnostics. The numbers come from
+//! [`super::analysis`].
 
 use std::fmt::Write as _;
 
-use serde::{Deserialize, Serialize};
-
-use super::pipeline::{EnvRun, PairErrors, PairResult, PolicyValues, mae, medians};
+use super::analysis::{
+    COMPETING, METHODS, PairEstimates, agreement, estimates, partitions, spearman, summarize,
+};
+use super::pair::{PairErrors, PairResult, PolicyValues};
+use super::pipeline::EnvRun;
 use crate::Scalar;
 use crate::env::EnvId;
 use crate::ope::StopReason;
-
-/// The estimates compared, in table order.
-pub const METHODS: [&str; 7] = ["FQE", "MB", "AVG", "SSW", "SSWPR", "ORACLE", "PICK"];
-/// The estimates that compete (the skylines are excluded from best / worst counts).
-const COMPETING: usize = 5;
-
-/// Per-tuple estimates of every method for one pair.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-pub struct PairEstimates {
-    /// `behavior/policy`.
-    pub pair: String,
-    /// Estimates per method (in [`METHODS`] order), per tuple.
-    pub estimates: Vec<Vec<Scalar>>,
-    /// Mean absolute error per method.
-    pub mae: Vec<Scalar>,
-}
-
-/// Every method's estimates for one pair (ORACLE per tuple, PICK per pair).
-pub fn estimates(p: &PairResult) -> PairEstimates {
-    let n = p.truth.len();
-    let fqe = medians(&p.fqe);
-    let mb = medians(&p.mb);
-    let avg: Vec<Scalar> = fqe.iter().zip(&mb).map(|(a, b)| 0.5 * (a + b)).collect();
-    let oracle: Vec<Scalar> = (0..n)
-        .map(|i| {
-            if (fqe[i] - p.truth[i]).abs() <= (mb[i] - p.truth[i]).abs() {
-                fqe[i]
-            } else {
-                mb[i]
-            }
-        })
-        .collect();
-    let pick = if mae(&fqe, &p.truth) <= mae(&mb, &p.truth) {
-        fqe.clone()
-    } else {
-        mb.clone()
-    };
-    let estimates = vec![fqe, mb, avg, p.ssw.clone(), p.sswpr.clone(), oracle, pick];
-    let mae = estimates.iter().map(|e| mae(e, &p.truth)).collect();
-    PairEstimates {
-        pair: format!("{}/{}", p.behavior, p.policy),
-        estimates,
-        mae,
-    }
-}
-
-/// Table 2/3 row of one method over an environment's pairs.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-pub struct Summary {
-    /// Method name.
-    pub method: String,
-    /// Mean MAE over pairs.
-    pub mean_mae: Scalar,
-    /// Pairs where it has the lowest MAE among FQE, MB, AVG, SSW, SSWPR.
-    pub best: usize,
-    /// Pairs where it has the highest.
-    pub worst: usize,
-    /// Pairs where it beats both FQE and MB (for the combinations).
-    pub beats_both: Option<usize>,
-}
-
-/// Summaries of every method over the pairs of one environment.
-pub fn summarize(pairs: &[PairEstimates]) -> Vec<Summary> {
-    METHODS
-        .iter()
-        .enumerate()
-        .map(|(m, name)| {
-            let mean_mae =
-                pairs.iter().map(|p| p.mae[m]).sum::<Scalar>() / pairs.len().max(1) as Scalar;
-            let rank = |p: &PairEstimates, better: bool| {
-                let target = p.mae[..COMPETING].iter().copied().fold(
-                    if better {
-                        Scalar::INFINITY
-                    } else {
-                        Scalar::NEG_INFINITY
-                    },
-                    |a, b| {
-                        if better { a.min(b) } else { a.max(b) }
-                    },
-                );
-                m < COMPETING && p.mae[m] == target
-            };
-            Summary {
-                method: name.to_string(),
-                mean_mae,
-                best: pairs.iter().filter(|p| rank(p, true)).count(),
-                worst: pairs.iter().filter(|p| rank(p, false)).count(),
-                beats_both: (2..COMPETING).contains(&m).then(|| {
-                    pairs
-                        .iter()
-                        .filter(|p| p.mae[m] < p.mae[0].min(p.mae[1]))
-                        .count()
-                }),
-            }
-        })
-        .collect()
-}
-
-/// Errors of each method on the tuples where FQE errs less (partition A) and where MB
-/// does (B), and the share of tuples in A (Tables 5, 6).
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-pub struct Partitions {
-    /// `behavior/policy`.
-    pub pair: String,
-    /// Share of tuples in partition A.
-    pub share_a: Scalar,
-    /// MAE per competing method on A.
-    pub mae_a: Vec<Scalar>,
-    /// MAE per competing method on B.
-    pub mae_b: Vec<Scalar>,
-}
-
-/// Partition errors of one pair.
-pub fn partitions(p: &PairResult, e: &PairEstimates) -> Partitions {
-    let n = p.truth.len();
-    let in_a: Vec<bool> = (0..n)
-        .map(|i| (e.estimates[0][i] - p.truth[i]).abs() <= (e.estimates[1][i] - p.truth[i]).abs())
-        .collect();
-    let part = |want: bool| -> Vec<Scalar> {
-        (0..COMPETING)
-            .map(|m| {
-                let errs: Vec<Scalar> = (0..n)
-                    .filter(|&i| in_a[i] == want)
-                    .map(|i| (e.estimates[m][i] - p.truth[i]).abs())
-                    .collect();
-                if errs.is_empty() {
-                    Scalar::NAN
-                } else {
-                    errs.iter().sum::<Scalar>() / errs.len() as Scalar
-                }
-            })
-            .collect()
-    };
-    Partitions {
-        pair: e.pair.clone(),
-        share_a: in_a.iter().filter(|&&a| a).count() as Scalar / n.max(1) as Scalar,
-        mae_a: part(true),
-        mae_b: part(false),
-    }
-}
-
-/// Table 7: how often the less stable method (larger `u`) has the larger error, over
-/// tuples whose two `u` differ; and the share of tuples left out because they tie.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-pub struct Agreement {
-    /// `behavior/policy`.
-    pub pair: String,
-    /// Share of untied tuples where the larger `u` goes with the larger error.
-    pub agreement: Scalar,
-    /// Share of tuples with equal `u` (left out).
-    pub tied: Scalar,
-    /// Share of tuples with `u` saturated at 0 / 1, for FQE and MB.
-    pub saturated: [[Scalar; 2]; 2],
-}
-
-/// Stability-error agreement of one pair.
-pub fn agreement(p: &PairResult, e: &PairEstimates) -> Agreement {
-    let n = p.truth.len();
-    let (mut agree, mut untied) = (0usize, 0usize);
-    for i in 0..n {
-        if p.u_fqe[i] == p.u_mb[i] {
-            continue;
-        }
-        untied += 1;
-        let fqe_err = (e.estimates[0][i] - p.truth[i]).abs();
-        let mb_err = (e.estimates[1][i] - p.truth[i]).abs();
-        if (p.u_fqe[i] > p.u_mb[i]) == (fqe_err > mb_err) {
-            agree += 1;
-        }
-    }
-    let share = |u: &[Scalar], v: Scalar| {
-        u.iter().filter(|&&x| x == v).count() as Scalar / n.max(1) as Scalar
-    };
-    Agreement {
-        pair: e.pair.clone(),
-        agreement: if untied == 0 {
-            Scalar::NAN
-        } else {
-            agree as Scalar / untied as Scalar
-        },
-        tied: (n - untied) as Scalar / n.max(1) as Scalar,
-        saturated: [
-            [share(&p.u_fqe, 0.0), share(&p.u_fqe, 1.0)],
-            [share(&p.u_mb, 0.0), share(&p.u_mb, 1.0)],
-        ],
-    }
-}
-
-/// Spearman rank correlation (average ranks for ties); NaN when either side is constant.
-pub fn spearman(a: &[Scalar], b: &[Scalar]) -> Scalar {
-    fn ranks(v: &[Scalar]) -> Vec<Scalar> {
-        let mut idx: Vec<usize> = (0..v.len()).collect();
-        idx.sort_by(|&i, &j| v[i].total_cmp(&v[j]));
-        let mut r = vec![0.0; v.len()];
-        let mut i = 0;
-        while i < idx.len() {
-            let mut j = i;
-            while j + 1 < idx.len() && v[idx[j + 1]] == v[idx[i]] {
-                j += 1;
-            }
-            for &k in &idx[i..=j] {
-                r[k] = (i + j) as Scalar / 2.0 + 1.0;
-            }
-            i = j + 1;
-        }
-        r
-    }
-    let (ra, rb) = (ranks(a), ranks(b));
-    let n = ra.len() as Scalar;
-    let (ma, mb) = (ra.iter().sum::<Scalar>() / n, rb.iter().sum::<Scalar>() / n);
-    let cov: Scalar = ra.iter().zip(&rb).map(|(x, y)| (x - ma) * (y - mb)).sum();
-    let va: Scalar = ra.iter().map(|x| (x - ma).powi(2)).sum();
-    let vb: Scalar = rb.iter().map(|y| (y - mb).powi(2)).sum();
-    if va == 0.0 || vb == 0.0 {
-        Scalar::NAN
-    } else {
-        cov / (va * vb).sqrt()
-    }
-}
 
 fn f(v: Scalar) -> String {
     if v.is_nan() {
@@ -362,24 +146,46 @@ fn main_label(run: &EnvRun) -> String {
 /// Every table of one environment's run, in report order.
 pub fn tables(run: &EnvRun) -> Vec<Table> {
     let est: Vec<PairEstimates> = run.pairs.iter().map(estimates).collect();
-    let mut out = Vec::new();
+    vec![
+        mae_table(&est),
+        summary_table(&est),
+        partition_table(run, &est),
+        agreement_table(run, &est),
+        ablation_table(run),
+        sswpr_weight_table(run),
+        value_table(run),
+        rank_correlation_table(run),
+        diagnostics_table(run),
+        data_table(run),
+    ]
+}
 
+/// `behavior/policy` of a pair.
+fn pair_name(p: &PairResult) -> String {
+    format!("{}/{}", p.behavior, p.policy)
+}
+
+/// Tables 1, 9: every method's MAE per pair.
+fn mae_table(est: &[PairEstimates]) -> Table {
     let mut header = vec!["pair"];
     header.extend(METHODS);
     let mut t = Table::new("mae", "MAE per pair (Tables 1, 9)", &header);
-    for e in &est {
+    for e in est {
         let mut row = vec![e.pair.clone()];
         row.extend(e.mae.iter().map(|&v| f(v)));
         t.rows.push(row);
     }
-    out.push(t);
+    t
+}
 
+/// Tables 2, 3: mean MAE, best / worst counts and "beats both" per method.
+fn summary_table(est: &[PairEstimates]) -> Table {
     let mut t = Table::new(
         "summary",
         "Summary (Tables 2, 3): best / worst among FQE, MB, AVG, SSW, SSWPR",
         &["method", "mean MAE", "# best", "# worst", "# beats both"],
     );
-    for s in summarize(&est) {
+    for s in summarize(est) {
         let competing = METHODS[..COMPETING].contains(&s.method.as_str());
         let count = |c: usize| if competing { c.to_string() } else { "-".into() };
         t.rows.push(vec![
@@ -390,8 +196,11 @@ pub fn tables(run: &EnvRun) -> Vec<Table> {
             s.beats_both.map_or("-".into(), |b| b.to_string()),
         ]);
     }
-    out.push(t);
+    t
+}
 
+/// Tables 5, 6: errors on the tuples where FQE errs less (A) and where MB does (B).
+fn partition_table(run: &EnvRun, est: &[PairEstimates]) -> Table {
     let mut header = vec!["pair".to_string(), "share A".to_string()];
     for part in ["A", "B"] {
         header.extend(METHODS[..COMPETING].iter().map(|m| format!("{m} {part}")));
@@ -402,14 +211,17 @@ pub fn tables(run: &EnvRun) -> Vec<Table> {
         "Partitions (Tables 5, 6): A = tuples where FQE errs less, B = where MB does",
         &header,
     );
-    for (p, e) in run.pairs.iter().zip(&est) {
+    for (p, e) in run.pairs.iter().zip(est) {
         let q = partitions(p, e);
         let mut row = vec![q.pair, f(q.share_a)];
         row.extend(q.mae_a.iter().chain(&q.mae_b).map(|&v| f(v)));
         t.rows.push(row);
     }
-    out.push(t);
+    t
+}
 
+/// Table 7: stability-error agreement, ties and saturation of `u`.
+fn agreement_table(run: &EnvRun, est: &[PairEstimates]) -> Table {
     let mut t = Table::new(
         "agreement",
         "Stability-error agreement (Table 7): share of untied tuples where the larger u goes with the larger error; saturation of u",
@@ -423,7 +235,7 @@ pub fn tables(run: &EnvRun) -> Vec<Table> {
             "MB u=1",
         ],
     );
-    for (p, e) in run.pairs.iter().zip(&est) {
+    for (p, e) in run.pairs.iter().zip(est) {
         let a = agreement(p, e);
         t.rows.push(vec![
             a.pair,
@@ -435,10 +247,11 @@ pub fn tables(run: &EnvRun) -> Vec<Table> {
             f(a.saturated[1][1]),
         ]);
     }
-    out.push(t);
+    t
+}
 
-    out.push(ablation_table(run));
-
+/// SSWPR's step weights, mean over each pair's tuples.
+fn sswpr_weight_table(run: &EnvRun) -> Table {
     let k = run.pairs.first().map_or(0, |p| p.sswpr_weights.len());
     let header: Vec<String> = std::iter::once("pair".to_string())
         .chain((1..=k).map(|t| format!("w_{t}")))
@@ -450,12 +263,15 @@ pub fn tables(run: &EnvRun) -> Vec<Table> {
         &header,
     );
     for p in &run.pairs {
-        let mut row = vec![format!("{}/{}", p.behavior, p.policy)];
+        let mut row = vec![pair_name(p)];
         row.extend(p.sswpr_weights.iter().map(|&w| f(w)));
         t.rows.push(row);
     }
-    out.push(t);
+    t
+}
 
+/// Policy values per pair and method.
+fn value_table(run: &EnvRun) -> Table {
     let mut t = Table::new(
         "values",
         "Policy values v(pi_e) over reset states (beyond the paper)",
@@ -464,7 +280,7 @@ pub fn tables(run: &EnvRun) -> Vec<Table> {
     for p in &run.pairs {
         let v = &p.values;
         t.rows.push(vec![
-            format!("{}/{}", p.behavior, p.policy),
+            pair_name(p),
             f(v.truth),
             f(v.fqe),
             f(v.mb),
@@ -472,8 +288,12 @@ pub fn tables(run: &EnvRun) -> Vec<Table> {
             f(v.ssw),
         ]);
     }
-    out.push(t);
+    t
+}
 
+/// Per data set, Spearman's rank correlation of each method's policy values with the
+/// true ones.
+fn rank_correlation_table(run: &EnvRun) -> Table {
     let mut t = Table::new(
         "rank_correlation",
         "Rank correlation (Spearman) of each data set's four estimated policy values with the true ones",
@@ -496,8 +316,11 @@ pub fn tables(run: &EnvRun) -> Vec<Table> {
             col(&|v| v.ssw),
         ]);
     }
-    out.push(t);
+    t
+}
 
+/// FQE members by stopping reason and the model-based clamped-reward share, per pair.
+fn diagnostics_table(run: &EnvRun) -> Table {
     let mut t = Table::new(
         "diagnostics",
         "Diagnostics: FQE members by stopping reason, model-based clamped-reward share",
@@ -520,15 +343,18 @@ pub fn tables(run: &EnvRun) -> Vec<Table> {
         let clamped =
             p.mb_clamped_share.iter().sum::<Scalar>() / p.mb_clamped_share.len().max(1) as Scalar;
         t.rows.push(vec![
-            format!("{}/{}", p.behavior, p.policy),
+            pair_name(p),
             c(StopReason::Converged),
             c(StopReason::Diverged),
             c(StopReason::Capped),
             f(clamped),
         ]);
     }
-    out.push(t);
+    t
+}
 
+/// Table 4: the logged data sets.
+fn data_table(run: &EnvRun) -> Table {
     let mut t = Table::new(
         "data",
         "Logged data (Table 4)",
@@ -554,8 +380,7 @@ pub fn tables(run: &EnvRun) -> Vec<Table> {
             shares.join("; "),
         ]);
     }
-    out.push(t);
-    out
+    t
 }
 
 /// The Markdown report of one or more environments' runs. `figures` lists the figure

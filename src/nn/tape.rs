@@ -37,7 +37,7 @@
 //! ```
 
 use faer::linalg::matmul::matmul;
-use faer::{Accum, MatMut, MatRef, Par};
+use faer::{Accum, Mat, MatMut, MatRef, Par};
 
 use super::params::{ParamId, Params};
 use crate::Scalar;
@@ -650,15 +650,36 @@ impl<'a> Recorder<'a> {
     }
 
     /// The smallest `|input|` over every ReLU of this recording (`inf` if none): how far
-    /// the recording is from a kink, for finite-difference checks.
+    /// the recording is from a kink, for finite-difference checks. Fused ReLUs
+    /// ([`affine_relu`](Self::affine_relu), [`residual_relu`](Self::residual_relu)) keep
+    /// only their outputs, so their inputs `skip + x w + b` are recomputed here.
     pub fn relu_margin(&self) -> Scalar {
         let t = &*self.tape;
+        let val = |v: Var| resolve(&t.ops, &t.values, self.params, v);
         let mut margin = Scalar::INFINITY;
         for op in &t.ops[..t.len] {
-            if let Op::Relu { x } = *op {
-                for v in resolve(&t.ops, &t.values, self.params, x).data {
-                    margin = margin.min(v.abs());
+            match *op {
+                Op::Relu { x } => {
+                    for v in val(x).data {
+                        margin = margin.min(v.abs());
+                    }
                 }
+                Op::AffineRelu { x, w, b } | Op::ResidualRelu { x, w, b, .. } => {
+                    let (xv, wv, bv) = (val(x).mat(), val(w).mat(), val(b).data);
+                    let mut z = Mat::<Scalar>::zeros(xv.nrows(), wv.ncols());
+                    matmul(z.as_mut(), Accum::Replace, xv, wv, 1.0, Par::Seq);
+                    let skip = match *op {
+                        Op::ResidualRelu { skip, .. } => Some(val(skip).mat()),
+                        _ => None,
+                    };
+                    for j in 0..z.ncols() {
+                        for i in 0..z.nrows() {
+                            let pre = z[(i, j)] + bv[j] + skip.map_or(0.0, |s| s[(i, j)]);
+                            margin = margin.min(pre.abs());
+                        }
+                    }
+                }
+                _ => {}
             }
         }
         margin

@@ -1,18 +1,19 @@
-//! Seeded ensembles (SPEC 8): N members per method, fitted in parallel, each member's
-//! stream derived from the master seed and its identity, so members (and their
+//! Seeded ensembles (docs/method.md §8): N members per method, fitted in parallel, each
+//! member's stream derived from the master seed and its identity, so members (and their
 //! predictions) are byte-identical whatever the thread count.
 
-use faer::{Mat, MatRef};
-use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use super::fqe::{self, FqeConfig, FqeData, FqeMember};
-use super::mbe::{self, MbeConfig, MbeMember, ModelPath, ModelRollouts};
+use super::mbe::{self, MbeConfig, MbeMember, ModelPath, RolloutRequest};
 use crate::data::Dataset;
 use crate::env::Task;
-use crate::nn::{FeatureScaler, Predictor};
-use crate::policy::Policy;
-use crate::seed::{Rng, stream};
+use crate::nn::Predictor;
+use crate::parallel;
+use crate::predictions::Predictions;
+use crate::scaling::FeatureScaler;
+use crate::seed::{Rng, Streams, stream};
+use crate::states::Queries;
 use crate::{Error, Result, Scalar};
 
 /// An FQE ensemble for one (behavior data, evaluation policy) pair.
@@ -24,7 +25,7 @@ pub struct FqeEnsemble {
     pub members: Vec<FqeMember>,
 }
 
-/// Splits logged data for FQE (SPEC 5): the last `val_episodes` episode ids are the
+/// Splits logged data for FQE (docs/method.md §5): the last `val_episodes` episode ids are the
 /// validation set, the rest the training set.
 pub fn fqe_split(data: &Dataset, val_episodes: usize) -> Result<(Dataset, Dataset)> {
     let max = data
@@ -75,13 +76,10 @@ fn fit_members<M: Send>(
     fit: impl Fn(&mut Rng, &str) -> Result<M> + Sync,
 ) -> Result<Vec<M>> {
     check_members(members)?;
-    let fitted: Vec<Result<M>> = (0..members)
-        .into_par_iter()
-        .map(|k| {
-            let id = member_identity(identity, k);
-            fit(&mut stream(master, &id), &id)
-        })
-        .collect();
+    let fitted: Vec<Result<M>> = parallel::map_range(members, |k| {
+        let id = member_identity(identity, k);
+        fit(&mut stream(master, &id), &id)
+    });
     fitted.into_iter().collect()
 }
 
@@ -107,7 +105,6 @@ impl FqeEnsemble {
 
     /// Fits member `k` alone, exactly as [`fit`](Self::fit) would (so a run can save
     /// and resume member by member).
-    #[allow(clippy::too_many_arguments)]
     pub fn fit_member(
         train: &FqeData,
         val: &FqeData,
@@ -141,14 +138,12 @@ impl FqeEnsemble {
     }
 
     /// Every member's `Q(s_i, a_i)`: a `members x queries` matrix.
-    pub fn predict(&self, states: MatRef<'_, Scalar>, actions: &[usize]) -> Result<Mat<Scalar>> {
+    pub fn predict(&self, queries: Queries<'_>) -> Result<Predictions> {
         let mut pred = Predictor::new();
-        let mut out = Mat::zeros(self.members.len(), actions.len());
+        let mut out = Predictions::zeros(self.members.len(), queries.len());
         for (k, m) in self.members.iter().enumerate() {
-            let q = m.q(&self.scaler, states, actions, &mut pred)?;
-            for (i, v) in q.into_iter().enumerate() {
-                out[(k, i)] = v;
-            }
+            let q = m.q(&self.scaler, queries, &mut pred)?;
+            out.set_member(k, &q);
         }
         Ok(out)
     }
@@ -165,7 +160,7 @@ pub struct MbeEnsemble {
 #[derive(Clone, Debug, PartialEq)]
 pub struct MbePredictions {
     /// `members x queries` rollout returns.
-    pub q: Mat<Scalar>,
+    pub q: Predictions,
     /// Per member, the share of its predicted rewards that were clamped.
     pub clamped_share: Vec<Scalar>,
     /// Per member, per query: the recorded first rollout steps (empty unless asked for).
@@ -192,7 +187,6 @@ impl MbeEnsemble {
     }
 
     /// Fits member `k` alone, exactly as [`fit`](Self::fit) would.
-    #[allow(clippy::too_many_arguments)]
     pub fn fit_member(
         train: &Dataset,
         val: &Dataset,
@@ -212,64 +206,26 @@ impl MbeEnsemble {
         Ok(MbeEnsemble { members })
     }
 
-    /// Every member's `Q_MB(s_i, a_i)` under `policy` (members in parallel).
-    #[allow(clippy::too_many_arguments)]
-    pub fn predict(
-        &self,
-        env: &dyn Task,
-        policy: &dyn Policy,
-        states: &[Vec<Scalar>],
-        actions: &[usize],
-        gamma: Scalar,
-        seed: u64,
-        label: &str,
-    ) -> Result<MbePredictions> {
-        self.predict_recording(env, policy, states, actions, gamma, seed, label, 0)
-    }
-
-    /// As [`predict`](Self::predict), also recording every member's first `record`
-    /// rollout steps per query ([`MbePredictions::paths`]).
-    #[allow(clippy::too_many_arguments)]
-    pub fn predict_recording(
-        &self,
-        env: &dyn Task,
-        policy: &dyn Policy,
-        states: &[Vec<Scalar>],
-        actions: &[usize],
-        gamma: Scalar,
-        seed: u64,
-        label: &str,
-        record: usize,
-    ) -> Result<MbePredictions> {
-        let per: Vec<Result<ModelRollouts>> = self
-            .members
-            .par_iter()
-            .enumerate()
-            .map(|(k, m)| {
-                m.rollouts(
-                    env,
-                    policy,
-                    states,
-                    actions,
-                    gamma,
-                    seed,
-                    &format!("{label}/member{k}"),
-                    record,
-                )
+    /// Every member's `Q_MB(s_i, a_i)` for the request (members in parallel; member `k`
+    /// draws from the streams `"<label>/member<k>"`), recording `request.record` steps of
+    /// each rollout ([`MbePredictions::paths`]).
+    pub fn predict(&self, request: &RolloutRequest<'_>) -> Result<MbePredictions> {
+        let per = parallel::try_map_range(self.members.len(), |k| {
+            let label = request.streams.sub_label(&format!("member{k}"));
+            self.members[k].rollouts(&RolloutRequest {
+                streams: Streams::new(request.streams.seed, &label),
+                ..*request
             })
-            .collect();
-        let mut q = Mat::zeros(self.members.len(), states.len());
+        })?;
+        let mut q = Predictions::zeros(self.members.len(), request.queries.len());
         let mut clamped_share = Vec::with_capacity(self.members.len());
-        let mut paths = Vec::with_capacity(if record > 0 { self.members.len() } else { 0 });
+        let mut paths = Vec::with_capacity(if request.record > 0 { per.len() } else { 0 });
         for (k, r) in per.into_iter().enumerate() {
-            let mut r = r?;
-            if record > 0 {
-                paths.push(std::mem::take(&mut r.paths));
-            }
-            for (i, v) in r.q.iter().enumerate() {
-                q[(k, i)] = *v;
-            }
+            q.set_member(k, &r.q);
             clamped_share.push(r.clamped_rewards as Scalar / r.predicted_rewards.max(1) as Scalar);
+            if request.record > 0 {
+                paths.push(r.paths);
+            }
         }
         Ok(MbePredictions {
             q,

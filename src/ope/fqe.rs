@@ -13,9 +13,11 @@ use serde::{Deserialize, Serialize};
 
 use super::stopping::{Decision, StopReason, StopRule, StoppingRule};
 use crate::data::Dataset;
-use crate::nn::{AdamConfig, FeatureScaler, Loss, NetSpec, Network, Predictor, Trainer};
+use crate::nn::{AdamConfig, Loss, NetSpec, Network, Predictor, Trainer};
 use crate::policy::{Policy, PolicyScratch};
+use crate::scaling::FeatureScaler;
 use crate::seed::Rng;
+use crate::states::Queries;
 use crate::{Error, Result, Scalar};
 
 /// FQE's hyperparameters (SPEC 6). `Default` is 2DWorld's (tolerance 0.001).
@@ -114,7 +116,7 @@ pub struct FqeData {
 impl FqeData {
     /// Prepares `data` for evaluating `policy`, scaling states with `scaler`.
     pub fn new(data: &Dataset, scaler: &FeatureScaler, policy: &dyn Policy) -> Result<Self> {
-        let (d, n) = (data.state_dim, data.len());
+        let (d, n) = (data.state_dim(), data.len());
         if scaler.dim() != d {
             return Err(Error::shape("FQE data states", scaler.dim(), d));
         }
@@ -143,7 +145,7 @@ impl FqeData {
         n_actions: usize,
         next_probs: Vec<Scalar>,
     ) -> Result<Self> {
-        let (d, n) = (data.state_dim, data.len());
+        let (d, n) = (data.state_dim(), data.len());
         if scaler.dim() != d {
             return Err(Error::shape("FQE data states", scaler.dim(), d));
         }
@@ -374,41 +376,24 @@ pub fn fit_rules(
 }
 
 impl FqeMember {
-    /// `Q(s_i, a_i)` for raw states (`rows x d`) and actions.
+    /// `Q(s_i, a_i)` for raw states and actions.
     pub fn q(
         &self,
         scaler: &FeatureScaler,
-        states: MatRef<'_, Scalar>,
-        actions: &[usize],
+        queries: Queries<'_>,
         pred: &mut Predictor,
     ) -> Result<Vec<Scalar>> {
-        if actions.len() != states.nrows() {
-            return Err(Error::shape("FQE queries", states.nrows(), actions.len()));
-        }
-        if states.ncols() != scaler.dim() {
-            return Err(Error::shape(
-                "FQE query states",
-                scaler.dim(),
-                states.ncols(),
-            ));
-        }
-        let x = Mat::from_fn(states.nrows(), states.ncols(), |i, j| {
-            scaler.scale(j, states[(i, j)])
+        queries.check("FQE queries", scaler.dim(), self.net.outputs())?;
+        let states = queries.states;
+        let x = Mat::from_fn(queries.len(), scaler.dim(), |i, j| {
+            scaler.scale(j, states.row(i)[j])
         });
         let q = pred.predict(&self.net, x.as_ref())?;
-        actions
+        Ok(queries
+            .actions
             .iter()
             .enumerate()
-            .map(|(i, &a)| {
-                if a < q.ncols() {
-                    Ok(q[(i, a)])
-                } else {
-                    Err(Error::input(
-                        format!("FQE query {i}"),
-                        format!("action {a} out of range"),
-                    ))
-                }
-            })
-            .collect()
+            .map(|(i, &a)| q[(i, a)])
+            .collect())
     }
 }

@@ -19,17 +19,19 @@
 //! discounted rewards are summed until the predicted state is terminal (or, for a task
 //! without a time feature, for at most `horizon` steps).
 
-use faer::Mat;
+use faer::{Mat, MatRef};
 use rand::RngExt;
 use rand::seq::SliceRandom;
 use serde::{Deserialize, Serialize};
 
 use crate::data::Dataset;
 use crate::env::Task;
-use crate::nn::{AdamConfig, FeatureScaler, NetSpec, Network, Predictor, Trainer};
+use crate::nn::{AdamConfig, NetSpec, Network, Predictor, Trainer};
 use crate::policy::rollout::retain_by;
 use crate::policy::{Policy, PolicyScratch};
-use crate::seed::{Rng, stream};
+use crate::scaling::FeatureScaler;
+use crate::seed::{Rng, Streams, stream};
+use crate::states::{Queries, States};
 use crate::{Error, Result, Scalar};
 
 /// Model-based hyperparameters (SPEC 7).
@@ -152,7 +154,7 @@ fn model_data(
     n_actions: usize,
     time: Option<usize>,
 ) -> ModelData {
-    let (n, d) = (data.len(), data.state_dim);
+    let (n, d) = (data.len(), data.state_dim());
     let mut z = vec![0.0; d];
     let mut z2 = vec![0.0; d];
     let mut x = Mat::zeros(n, d + n_actions);
@@ -295,15 +297,15 @@ pub fn fit(
             "needs training and validation transitions",
         ));
     }
-    if train.state_dim != env.state_dim() {
+    if train.state_dim() != env.state_dim() {
         return Err(Error::shape(
             format!("{name}: data states"),
             env.state_dim(),
-            train.state_dim,
+            train.state_dim(),
         ));
     }
     let (d, n_act, time) = (env.state_dim(), env.n_actions(), env.time_feature());
-    let scaler = env.scaler();
+    let scaler = env.scaler()?;
     let mut tr = model_data(train, &scaler, n_act, time);
     let mut va = model_data(val, &scaler, n_act, time);
     let delta_scale = delta_scales(&tr.delta);
@@ -346,6 +348,23 @@ pub fn fit(
     })
 }
 
+/// A batch of model rollouts: from which queries, under which policy, how far to record.
+#[derive(Clone, Copy, Debug)]
+pub struct RolloutRequest<'a> {
+    /// What is known of the task: bounds, time feature, termination rule, horizon.
+    pub task: &'a dyn Task,
+    /// The policy the rollouts follow after each query's own first action.
+    pub policy: &'a dyn Policy,
+    /// Where the rollouts start: `(s_0, a_0)` per query.
+    pub queries: Queries<'a>,
+    /// Discount.
+    pub gamma: Scalar,
+    /// Query `i` draws its policy randomness from `streams.item(i)`.
+    pub streams: Streams<'a>,
+    /// Steps of each rollout to record for SSWPR (0: record nothing).
+    pub record: usize,
+}
+
 /// The result of rolling a member out from a batch of queries.
 #[derive(Clone, Debug, PartialEq)]
 pub struct ModelRollouts {
@@ -360,11 +379,11 @@ pub struct ModelRollouts {
 }
 
 /// The first `k` steps of one model rollout from a query `(s_0, a_0)`: what SSWPR
-/// (SPEC 10) reads.
+/// (docs/method.md §10) reads.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct ModelPath {
     /// `s_t` for `t = 1..`, up to `k` states or until the rollout ended.
-    pub states: Vec<Vec<Scalar>>,
+    pub states: States,
     /// `a_t`, the policy's action at each recorded state.
     pub actions: Vec<usize>,
     /// `CR_t = sum_{u < t} gamma^u r_u` for `t = 1..=k` (constant once the rollout ended).
@@ -377,195 +396,130 @@ pub struct ModelPath {
     pub tails: Vec<Scalar>,
 }
 
-impl MbeMember {
-    /// One model step for a batch: predicted (clamped) rewards and next states.
-    /// Returns how many rewards were clamped.
-    #[allow(clippy::too_many_arguments)]
-    fn step_batch(
-        &self,
-        env: &dyn Task,
-        scaler: &FeatureScaler,
-        states: &[Vec<Scalar>],
-        actions: &[usize],
-        pred: &mut Predictor,
-        rewards: &mut [Scalar],
-        next: &mut [Vec<Scalar>],
-    ) -> Result<usize> {
-        let (d, n_act, time) = (env.state_dim(), env.n_actions(), env.time_feature());
-        let m = states.len();
-        let mut x = Mat::zeros(m, d + n_act);
-        for (i, s) in states.iter().enumerate() {
-            for j in 0..d {
-                x[(i, j)] = scaler.scale(j, s[j]);
-            }
-            x[(i, d + actions[i])] = 1.0;
-        }
-        let mut clamped = 0;
-        {
-            let r = pred.predict(&self.reward_net, x.as_ref())?;
-            for i in 0..m {
-                let raw = r[(i, 0)];
-                let c = raw.clamp(self.reward_min, self.reward_max);
-                if c != raw {
-                    clamped += 1;
-                }
-                rewards[i] = c;
-            }
-        }
-        let delta = pred.predict(&self.transition_net, x.as_ref())?;
-        let (lo, hi) = (env.lower(), env.upper());
-        for i in 0..m {
-            let mut k = 0;
-            for j in 0..d {
-                next[i][j] = if Some(j) == time {
-                    states[i][j] + 1.0
-                } else {
-                    let z = x[(i, j)] + delta[(i, k)] * self.delta_scale[k];
-                    k += 1;
-                    scaler.unscale(j, z).clamp(lo[j], hi[j])
-                };
-            }
-        }
-        Ok(clamped)
-    }
+/// The live rows of one member's lockstep rollouts and every buffer a step needs, sized
+/// when the batch starts: a step allocates nothing.
+struct RolloutBatch {
+    /// The query of each live row.
+    ids: Vec<usize>,
+    /// Current states of the live rows.
+    cur: States,
+    /// Predicted next states (at least as many rows as `cur`).
+    next: States,
+    /// The action of each live row at its current state.
+    actions: Vec<usize>,
+    /// Each live query's policy stream.
+    rngs: Vec<Rng>,
+    /// Predicted (clamped) rewards of the last step.
+    rewards: Vec<Scalar>,
+    /// Which rows go on after the last step.
+    keep: Vec<bool>,
+    /// Model inputs `(scaled state, one-hot action)`, column-major.
+    inputs: Vec<Scalar>,
+}
 
-    /// Rolls the model out from every `(states[i], actions[i])` under `policy` (SPEC 7),
-    /// all queries in lockstep. Query `i` draws policy randomness from
-    /// `(seed, "<label>/<i>")`.
-    #[allow(clippy::too_many_arguments)]
-    pub fn q_values(
-        &self,
-        env: &dyn Task,
-        policy: &dyn Policy,
-        states: &[Vec<Scalar>],
-        actions: &[usize],
-        gamma: Scalar,
-        seed: u64,
-        label: &str,
-    ) -> Result<ModelRollouts> {
-        self.rollouts(env, policy, states, actions, gamma, seed, label, 0)
-    }
-
-    /// As [`q_values`](Self::q_values), and records each query's first `record` steps
-    /// in [`ModelRollouts::paths`] (SPEC 10's partial rollouts come from the same
-    /// rollouts as `Q_MB` itself; `record = 0` records nothing).
-    #[allow(clippy::too_many_arguments)]
-    pub fn rollouts(
-        &self,
-        env: &dyn Task,
-        policy: &dyn Policy,
-        states: &[Vec<Scalar>],
-        actions: &[usize],
-        gamma: Scalar,
-        seed: u64,
-        label: &str,
-        record: usize,
-    ) -> Result<ModelRollouts> {
-        if states.len() != actions.len() {
-            return Err(Error::shape("model queries", states.len(), actions.len()));
-        }
-        let d = env.state_dim();
-        for (i, (s, &a)) in states.iter().zip(actions).enumerate() {
-            if s.len() != d || a >= env.n_actions() {
-                return Err(Error::input(
-                    format!("model query {i}"),
-                    "state width or action out of range",
-                ));
-            }
-        }
-        let scaler = env.scaler();
-        let mut pred = Predictor::new();
-        let mut scratch = PolicyScratch::default();
-        let n = states.len();
-        let mut q = vec![0.0; n];
-        let recording = record > 0;
-        // Per query: every predicted reward (for the tails) and the recorded steps.
-        let mut all_rewards: Vec<Vec<Scalar>> = vec![Vec::new(); if recording { n } else { 0 }];
-        let mut paths: Vec<ModelPath> = if recording {
-            (0..n)
-                .map(|_| ModelPath {
-                    states: Vec::new(),
-                    actions: Vec::new(),
-                    discounted_rewards: Vec::with_capacity(record),
-                    ended_at: None,
-                    tails: Vec::new(),
-                })
-                .collect()
-        } else {
-            Vec::new()
-        };
-        let mut ids: Vec<usize> = (0..n).filter(|&i| !env.is_terminal(&states[i])).collect();
-        if recording {
-            for (i, s) in states.iter().enumerate() {
-                if env.is_terminal(s) {
-                    paths[i].ended_at = Some(1);
-                }
-            }
-        }
-        let mut cur: Vec<Vec<Scalar>> = ids.iter().map(|&i| states[i].clone()).collect();
-        let mut act: Vec<usize> = ids.iter().map(|&i| actions[i]).collect();
-        let mut rngs: Vec<Rng> = ids
-            .iter()
-            .map(|&i| stream(seed, &format!("{label}/{i}")))
+impl RolloutBatch {
+    /// The queries whose own state is not terminal, with their first actions.
+    fn start(request: &RolloutRequest<'_>) -> Self {
+        let (task, q) = (request.task, request.queries);
+        let ids: Vec<usize> = (0..q.len())
+            .filter(|&i| !task.is_terminal(q.states.row(i)))
             .collect();
-        let mut next: Vec<Vec<Scalar>> = vec![vec![0.0; d]; ids.len()];
-        let mut rewards = vec![0.0; ids.len()];
-        let (mut clamped, mut predicted) = (0, 0);
-        let mut discount = 1.0;
-        let mut step = 0;
-        let horizon = env.horizon();
-        while !ids.is_empty() {
-            let m = ids.len();
-            clamped += self.step_batch(
-                env,
-                &scaler,
-                &cur,
-                &act,
-                &mut pred,
-                &mut rewards[..m],
-                &mut next[..m],
-            )?;
-            predicted += m;
-            step += 1;
-            let mut keep = Vec::with_capacity(m);
-            for r in 0..m {
-                q[ids[r]] += discount * rewards[r];
-                // A task without a time feature relies on the step cap to end.
-                let done = env.is_terminal(&next[r]) || step >= horizon;
-                if recording {
-                    all_rewards[ids[r]].push(rewards[r]);
-                    if step <= record {
-                        paths[ids[r]].discounted_rewards.push(q[ids[r]]);
-                        if done {
-                            paths[ids[r]].ended_at = Some(step);
-                        }
-                    }
-                }
-                keep.push(!done);
-            }
-            discount *= gamma;
-            retain_by(&mut ids, &keep);
-            retain_by(&mut next, &keep);
-            retain_by(&mut rngs, &keep);
-            std::mem::swap(&mut cur, &mut next);
-            next.truncate(cur.len());
-            if ids.is_empty() {
-                break;
-            }
-            let batch = Mat::from_fn(ids.len(), d, |r, c| cur[r][c]);
-            act.resize(ids.len(), 0);
-            policy.act(batch.as_ref(), &mut rngs, &mut scratch, &mut act);
-            if recording && step <= record {
-                for (r, &i) in ids.iter().enumerate() {
-                    paths[i].states.push(cur[r].clone());
-                    paths[i].actions.push(act[r]);
-                }
+        let m = ids.len();
+        let d = task.state_dim();
+        RolloutBatch {
+            cur: q.states.select(&ids),
+            next: States::zeros(d, m),
+            actions: ids.iter().map(|&i| q.actions[i]).collect(),
+            rngs: ids.iter().map(|&i| request.streams.item(i)).collect(),
+            rewards: vec![0.0; m],
+            keep: Vec::with_capacity(m),
+            inputs: Vec::with_capacity(m * (d + task.n_actions())),
+            ids,
+        }
+    }
+
+    /// Drops the rows that ended and moves the others to their next states.
+    fn advance(&mut self) {
+        retain_by(&mut self.ids, &self.keep);
+        self.next.retain_rows(&self.keep);
+        retain_by(&mut self.rngs, &self.keep);
+        std::mem::swap(&mut self.cur, &mut self.next);
+        self.next.truncate(self.cur.len());
+    }
+}
+
+/// What a recording rollout keeps per query: the first `record` steps and every reward
+/// (for the tails). With `record = 0` it keeps nothing.
+struct PathRecorder {
+    record: usize,
+    paths: Vec<ModelPath>,
+    rewards: Vec<Vec<Scalar>>,
+}
+
+/// Rewards reserved per recorded query up front (longer rollouts grow the buffer).
+const REWARDS_RESERVED: usize = 512;
+
+impl PathRecorder {
+    fn new(request: &RolloutRequest<'_>) -> Self {
+        let (task, q, record) = (request.task, request.queries, request.record);
+        if record == 0 {
+            return PathRecorder {
+                record,
+                paths: Vec::new(),
+                rewards: Vec::new(),
+            };
+        }
+        let d = task.state_dim();
+        let paths = (0..q.len())
+            .map(|i| ModelPath {
+                states: States::with_capacity(d, record),
+                actions: Vec::with_capacity(record),
+                discounted_rewards: Vec::with_capacity(record),
+                // A terminal query takes no step: it "ends" at the first.
+                ended_at: task.is_terminal(q.states.row(i)).then_some(1),
+                tails: Vec::new(),
+            })
+            .collect();
+        let reserve = task.horizon().min(REWARDS_RESERVED);
+        PathRecorder {
+            record,
+            paths,
+            rewards: (0..q.len()).map(|_| Vec::with_capacity(reserve)).collect(),
+        }
+    }
+
+    /// Query `i` earned `reward` at `step`, bringing its return to `q`.
+    fn reward(&mut self, i: usize, step: usize, q: Scalar, reward: Scalar, done: bool) {
+        if self.record == 0 {
+            return;
+        }
+        self.rewards[i].push(reward);
+        if step <= self.record {
+            let path = &mut self.paths[i];
+            path.discounted_rewards.push(q);
+            if done {
+                path.ended_at = Some(step);
             }
         }
-        for (path, rewards) in paths.iter_mut().zip(&all_rewards) {
+    }
+
+    /// The live rows' states and actions after `step` steps.
+    fn states(&mut self, step: usize, batch: &RolloutBatch) {
+        if self.record == 0 || step > self.record {
+            return;
+        }
+        for (r, &i) in batch.ids.iter().enumerate() {
+            self.paths[i].states.push(batch.cur.row(r));
+            self.paths[i].actions.push(batch.actions[r]);
+        }
+    }
+
+    /// The paths, with `CR_t` held after the end and each state's tail.
+    fn finish(mut self, gamma: Scalar) -> Vec<ModelPath> {
+        for (path, rewards) in self.paths.iter_mut().zip(&self.rewards) {
             // CR_t stays at its last value once the rollout ended.
             let last = path.discounted_rewards.last().copied().unwrap_or(0.0);
-            path.discounted_rewards.resize(record, last);
+            path.discounted_rewards.resize(self.record, last);
             // Tails from the end: tail_u = r_u + gamma tail_(u+1); s_t's is tail_t.
             let mut tail = 0.0;
             let mut tails = vec![0.0; path.states.len()];
@@ -577,11 +531,112 @@ impl MbeMember {
             }
             path.tails = tails;
         }
-        Ok(ModelRollouts {
-            q,
-            clamped_rewards: clamped,
-            predicted_rewards: predicted,
-            paths,
-        })
+        self.paths
+    }
+}
+
+impl MbeMember {
+    /// One model step for the batch's live rows: predicted (clamped) rewards into
+    /// `batch.rewards` and next states into `batch.next`. Returns how many rewards were
+    /// clamped.
+    fn step_batch(
+        &self,
+        task: &dyn Task,
+        scaler: &FeatureScaler,
+        batch: &mut RolloutBatch,
+        pred: &mut Predictor,
+    ) -> Result<usize> {
+        let (d, n_act, time) = (task.state_dim(), task.n_actions(), task.time_feature());
+        let m = batch.ids.len();
+        let w = d + n_act;
+        batch.inputs.clear();
+        batch.inputs.resize(m * w, 0.0);
+        for i in 0..m {
+            for (j, &v) in batch.cur.row(i).iter().enumerate() {
+                batch.inputs[j * m + i] = scaler.scale(j, v);
+            }
+            batch.inputs[(d + batch.actions[i]) * m + i] = 1.0;
+        }
+        let x = MatRef::from_column_major_slice(&batch.inputs, m, w);
+        let mut clamped = 0;
+        {
+            let r = pred.predict(&self.reward_net, x)?;
+            for i in 0..m {
+                let raw = r[(i, 0)];
+                let c = raw.clamp(self.reward_min, self.reward_max);
+                if c != raw {
+                    clamped += 1;
+                }
+                batch.rewards[i] = c;
+            }
+        }
+        let delta = pred.predict(&self.transition_net, x)?;
+        let (lo, hi) = (task.lower(), task.upper());
+        for i in 0..m {
+            let mut k = 0;
+            for j in 0..d {
+                let v = if Some(j) == time {
+                    batch.cur.row(i)[j] + 1.0
+                } else {
+                    let z = x[(i, j)] + delta[(i, k)] * self.delta_scale[k];
+                    k += 1;
+                    scaler.unscale(j, z).clamp(lo[j], hi[j])
+                };
+                batch.next.row_mut(i)[j] = v;
+            }
+        }
+        Ok(clamped)
+    }
+
+    /// Rolls the model out from every query of `request` under its policy
+    /// (docs/method.md §7), all queries in lockstep, recording `request.record` steps per
+    /// query in [`ModelRollouts::paths`] (SSWPR's partial rollouts are the first steps of
+    /// the same rollouts that give `Q_MB`).
+    pub fn rollouts(&self, request: &RolloutRequest<'_>) -> Result<ModelRollouts> {
+        let task = request.task;
+        request
+            .queries
+            .check("model queries", task.state_dim(), task.n_actions())?;
+        let scaler = task.scaler()?;
+        let mut pred = Predictor::new();
+        let mut scratch = PolicyScratch::default();
+        let mut out = ModelRollouts {
+            q: vec![0.0; request.queries.len()],
+            clamped_rewards: 0,
+            predicted_rewards: 0,
+            paths: Vec::new(),
+        };
+        let mut recorder = PathRecorder::new(request);
+        let mut batch = RolloutBatch::start(request);
+        let (mut discount, mut step) = (1.0, 0);
+        while !batch.ids.is_empty() {
+            out.clamped_rewards += self.step_batch(task, &scaler, &mut batch, &mut pred)?;
+            out.predicted_rewards += batch.ids.len();
+            step += 1;
+            batch.keep.clear();
+            for r in 0..batch.ids.len() {
+                let i = batch.ids[r];
+                out.q[i] += discount * batch.rewards[r];
+                // A task without a time feature relies on the step cap to end.
+                let done = task.is_terminal(batch.next.row(r)) || step >= task.horizon();
+                recorder.reward(i, step, out.q[i], batch.rewards[r], done);
+                batch.keep.push(!done);
+            }
+            discount *= request.gamma;
+            batch.advance();
+            if batch.ids.is_empty() {
+                break;
+            }
+            batch.actions.truncate(batch.ids.len());
+            request.policy.act(
+                batch.cur.view(),
+                &mut batch.rngs,
+                &mut scratch,
+                &mut batch.actions,
+            );
+            recorder.states(step, &batch);
+        }
+        out.paths = recorder.finish(request.gamma);
+        Ok(out)
     }
 }

@@ -194,7 +194,7 @@ pub fn train(
     let id = format!("dqn/{}/seed{seed}", env.name());
     let d = env.state_dim();
     let n_act = env.n_actions();
-    let scaler = env.scaler();
+    let scaler = env.scaler()?;
     let mut init_rng = stream(seed, &format!("{id}/init"));
     let mut explore = stream(seed, &format!("{id}/explore"));
     let mut sampler = stream(seed, &format!("{id}/replay"));
@@ -320,5 +320,5 @@ fn discounted(pending: &VecDeque<(Vec<Scalar>, usize, Scalar)>, gamma: Scalar) -
 
 /// The snapshot as a policy with exploration `epsilon`.
 pub fn snapshot_policy(env: &dyn Environment, snap: &Snapshot, epsilon: Scalar) -> Result<QPolicy> {
-    QPolicy::new(snap.net.clone(), env.scaler(), epsilon)
+    QPolicy::new(snap.net.clone(), env.scaler()?, epsilon)
 }

@@ -6,7 +6,6 @@
 //! the training steps, the recipe and its online value, so the pipeline never retrains
 //! and a rerun with the same seed reproduces the same files.
 
-use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use super::QPolicy;
@@ -14,6 +13,7 @@ use super::dqn::{self, DqnConfig, Snapshot, TrainProgress};
 use super::roles::{Candidate, RolePick, pick_roles};
 use super::rollout::{Starts, run_episodes};
 use crate::env::{EnvId, Environment};
+use crate::parallel;
 use crate::seed::derive_seed;
 use crate::{Error, Result, Scalar};
 
@@ -115,29 +115,23 @@ pub fn train_policies(
 ) -> Result<TrainedPolicies> {
     config.check()?;
     let env = env_id.env();
-    let runs: Vec<Result<Vec<Snapshot>>> = (0..config.seeds)
-        .into_par_iter()
-        .map(|k| {
-            dqn::train(env, &config.dqn, train_seed(env_id, master, k), &mut |p| {
-                progress(k, p)
-            })
+    let runs: Vec<Result<Vec<Snapshot>>> = parallel::map_range(config.seeds, |k| {
+        dqn::train(env, &config.dqn, train_seed(env_id, master, k), &mut |p| {
+            progress(k, p)
         })
-        .collect();
+    });
     let mut snaps: Vec<(usize, Snapshot)> = Vec::new();
     for (k, r) in runs.into_iter().enumerate() {
         snaps.extend(r?.into_iter().map(|s| (k, s)));
     }
     let total = snaps.len();
     let done = std::sync::atomic::AtomicUsize::new(0);
-    let candidates: Vec<Candidate> = snaps
-        .par_iter()
-        .map(|(k, s)| {
-            let c = evaluate_snapshot(env, config, master, *k, s);
-            let n = done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;
-            on_evaluate(n, total);
-            c
-        })
-        .collect::<Result<_>>()?;
+    let candidates: Vec<Candidate> = parallel::try_map(&snaps, |(k, s)| {
+        let c = evaluate_snapshot(env, config, master, *k, s);
+        let n = done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;
+        on_evaluate(n, total);
+        c
+    })?;
     let pick = pick_roles(&candidates, config.b2_window).ok_or_else(|| {
         Error::config(
             "dqn.snapshot_every",

@@ -10,7 +10,8 @@ use faer::MatRef;
 use rand::RngExt;
 use serde::{Deserialize, Serialize};
 
-use crate::nn::{FeatureScaler, Network, Predictor};
+use crate::nn::{Network, Predictor};
+use crate::scaling::FeatureScaler;
 use crate::seed::Rng;
 use crate::{Error, Result, Scalar};
 

@@ -2,16 +2,15 @@
 //!
 //! Episodes run in fixed chunks of [`CHUNK`] that advance together: one batched policy
 //! forward per step for the chunk's live episodes, finished ones dropping out. Chunks
-//! run in parallel with rayon. Episode `i` draws its reset state and every random
+//! run in parallel ([`crate::parallel`]). Episode `i` draws its reset state and every random
 //! action from its own stream `(seed, "<label>/<i>")`, and chunk composition depends
 //! only on episode indices, so results are byte-identical for any thread count.
 
-use faer::Mat;
-use rayon::prelude::*;
-
 use super::{Policy, PolicyScratch};
 use crate::env::Environment;
-use crate::seed::{Rng, stream};
+use crate::parallel;
+use crate::seed::{Rng, Streams};
+use crate::states::{Queries, States};
 use crate::{Error, Result, Scalar};
 
 /// Episodes per lockstep batch.
@@ -45,20 +44,32 @@ pub struct EpisodeOutcome {
     pub trajectory: Vec<Step>,
 }
 
+impl EpisodeOutcome {
+    /// An episode that has taken no step yet.
+    fn empty() -> Self {
+        EpisodeOutcome {
+            discounted_return: 0.0,
+            undiscounted_return: 0.0,
+            steps: 0,
+            trajectory: Vec::new(),
+        }
+    }
+}
+
 /// How episodes start.
 #[derive(Clone, Copy, Debug)]
 pub enum Starts<'a> {
     /// From the environment's reset distribution (drawn from each episode's stream).
     Reset(usize),
     /// From given states, each with a given first action (ground truth of Q(s, a)).
-    StateActions(&'a [Vec<Scalar>], &'a [usize]),
+    StateActions(Queries<'a>),
 }
 
 impl Starts<'_> {
     fn len(&self) -> usize {
         match self {
             Starts::Reset(n) => *n,
-            Starts::StateActions(s, _) => s.len(),
+            Starts::StateActions(q) => q.len(),
         }
     }
 }
@@ -81,127 +92,104 @@ pub fn run_episodes(
             policy.n_actions(),
         ));
     }
-    if let Starts::StateActions(states, actions) = starts {
-        if states.len() != actions.len() {
-            return Err(Error::shape("start actions", states.len(), actions.len()));
-        }
-        for (i, (s, &a)) in states.iter().zip(actions).enumerate() {
-            if s.len() != env.state_dim() {
-                return Err(Error::shape(
-                    format!("start state {i}"),
-                    env.state_dim(),
-                    s.len(),
-                ));
-            }
-            if a >= env.n_actions() {
-                return Err(Error::input(
-                    format!("start {i}"),
-                    format!("action {a} out of range"),
-                ));
-            }
-        }
+    if let Starts::StateActions(q) = starts {
+        q.check("start states", env.state_dim(), env.n_actions())?;
     }
     let n = starts.len();
     let chunks: Vec<(usize, usize)> = (0..n)
         .step_by(CHUNK)
         .map(|s| (s, (s + CHUNK).min(n)))
         .collect();
-    let results: Vec<Vec<EpisodeOutcome>> = chunks
-        .par_iter()
-        .map(|&(lo, hi)| run_chunk(env, policy, starts, lo, hi, gamma, seed, label, record))
-        .collect();
+    let run = ChunkRun {
+        env,
+        policy,
+        starts,
+        gamma,
+        streams: Streams::new(seed, label),
+        record,
+    };
+    let results = parallel::map(&chunks, |&(lo, hi)| run.chunk(lo, hi));
     Ok(results.into_iter().flatten().collect())
 }
 
-#[allow(clippy::too_many_arguments)]
-fn run_chunk(
-    env: &dyn Environment,
-    policy: &dyn Policy,
-    starts: Starts<'_>,
-    lo: usize,
-    hi: usize,
+/// What every chunk of one [`run_episodes`] call shares.
+struct ChunkRun<'a> {
+    env: &'a dyn Environment,
+    policy: &'a dyn Policy,
+    starts: Starts<'a>,
     gamma: Scalar,
-    seed: u64,
-    label: &str,
+    streams: Streams<'a>,
     record: bool,
-) -> Vec<EpisodeOutcome> {
-    let d = env.state_dim();
-    let mut outcomes: Vec<EpisodeOutcome> = (lo..hi)
-        .map(|_| EpisodeOutcome {
-            discounted_return: 0.0,
-            undiscounted_return: 0.0,
-            steps: 0,
-            trajectory: Vec::new(),
-        })
-        .collect();
-    // Live episodes, in index order: (episode, state, stream, first action).
-    let mut ids: Vec<usize> = Vec::with_capacity(hi - lo);
-    let mut states: Vec<Vec<Scalar>> = Vec::with_capacity(hi - lo);
-    let mut rngs: Vec<Rng> = Vec::with_capacity(hi - lo);
-    let mut first: Vec<Option<usize>> = Vec::with_capacity(hi - lo);
-    for i in lo..hi {
-        let mut rng = stream(seed, &format!("{label}/{i}"));
+}
+
+impl ChunkRun<'_> {
+    /// Episodes `lo..hi` in lockstep: one batched policy call per step for the live ones.
+    fn chunk(&self, lo: usize, hi: usize) -> Vec<EpisodeOutcome> {
+        let env = self.env;
+        let d = env.state_dim();
+        let mut outcomes: Vec<EpisodeOutcome> = (lo..hi).map(|_| EpisodeOutcome::empty()).collect();
+        // Live episodes, in index order: their index in the chunk, state and stream.
+        let mut ids: Vec<usize> = Vec::with_capacity(hi - lo);
+        let mut live = States::with_capacity(d, hi - lo);
+        let mut rngs: Vec<Rng> = Vec::with_capacity(hi - lo);
+        let mut actions = vec![0usize; hi - lo];
         let mut s = vec![0.0; d];
-        let a0 = match starts {
-            Starts::Reset(_) => {
-                env.reset(&mut rng, &mut s);
-                None
+        for i in lo..hi {
+            let mut rng = self.streams.item(i);
+            match self.starts {
+                Starts::Reset(_) => env.reset(&mut rng, &mut s),
+                Starts::StateActions(q) => {
+                    s.copy_from_slice(q.states.row(i));
+                    actions[ids.len()] = q.actions[i];
+                }
             }
-            Starts::StateActions(ss, aa) => {
-                s.copy_from_slice(&ss[i]);
-                Some(aa[i])
+            if env.is_terminal(&s) {
+                continue;
             }
-        };
-        if env.is_terminal(&s) {
-            continue;
+            ids.push(i - lo);
+            live.push(&s);
+            rngs.push(rng);
         }
-        ids.push(i - lo);
-        states.push(s);
-        rngs.push(rng);
-        first.push(a0);
+        // The first actions are given when episodes start from (state, action) pairs.
+        let mut acting = matches!(self.starts, Starts::Reset(_));
+        let mut scratch = PolicyScratch::default();
+        let mut next = vec![0.0; d];
+        let mut keep = Vec::with_capacity(hi - lo);
+        let mut discount = 1.0;
+        while !ids.is_empty() {
+            let m = ids.len();
+            if acting {
+                self.policy
+                    .act(live.view(), &mut rngs, &mut scratch, &mut actions[..m]);
+            }
+            acting = true;
+            keep.clear();
+            for r in 0..m {
+                let a = actions[r];
+                let (reward, done) = env.step(live.row(r), a, &mut next);
+                let out = &mut outcomes[ids[r]];
+                out.discounted_return += discount * reward;
+                out.undiscounted_return += reward;
+                out.steps += 1;
+                if self.record {
+                    out.trajectory.push(Step {
+                        state: live.row(r).to_vec(),
+                        action: a,
+                        reward,
+                        next_state: next.clone(),
+                        done,
+                    });
+                }
+                live.row_mut(r).copy_from_slice(&next);
+                keep.push(!done);
+            }
+            discount *= self.gamma;
+            retain_by(&mut ids, &keep);
+            live.retain_rows(&keep);
+            retain_by(&mut rngs, &keep);
+        }
+        outcomes
     }
-    let mut scratch = PolicyScratch::default();
-    let mut actions = vec![0usize; hi - lo];
-    let mut next = vec![0.0; d];
-    let mut discount = 1.0;
-    while !ids.is_empty() {
-        let m = ids.len();
-        let batch = Mat::from_fn(m, d, |r, c| states[r][c]);
-        if first.iter().all(Option::is_some) {
-            for (a, f) in actions.iter_mut().zip(&first) {
-                *a = f.unwrap_or(0);
-            }
-        } else {
-            policy.act(batch.as_ref(), &mut rngs, &mut scratch, &mut actions[..m]);
-        }
-        let mut keep = Vec::with_capacity(m);
-        for r in 0..m {
-            let a = actions[r];
-            let (reward, done) = env.step(&states[r], a, &mut next);
-            let out = &mut outcomes[ids[r]];
-            out.discounted_return += discount * reward;
-            out.undiscounted_return += reward;
-            out.steps += 1;
-            if record {
-                out.trajectory.push(Step {
-                    state: states[r].clone(),
-                    action: a,
-                    reward,
-                    next_state: next.clone(),
-                    done,
-                });
-            }
-            states[r].copy_from_slice(&next);
-            keep.push(!done);
-        }
-        first.iter_mut().for_each(|f| *f = None);
-        discount *= gamma;
-        retain_by(&mut ids, &keep);
-        retain_by(&mut states, &keep);
-        retain_by(&mut rngs, &keep);
-        first.truncate(ids.len());
-    }
-    outcomes
 }
 
 /// Keeps the elements of `v` whose flag in `keep` is set (order preserved): drops the
@@ -212,7 +200,7 @@ pub(crate) fn retain_by<T>(v: &mut Vec<T>, keep: &[bool]) {
 }
 
 /// Monte Carlo value of `policy` from reset: the mean discounted return of `episodes`
-/// episodes (SPEC 4's "online value").
+/// episodes (docs/method.md §4's "online value").
 pub fn mc_value(
     env: &dyn Environment,
     policy: &dyn Policy,
@@ -236,34 +224,32 @@ pub fn mc_value(
     Ok(out.iter().map(|o| o.discounted_return).sum::<Scalar>() / episodes as Scalar)
 }
 
-/// Ground truth `Q(s, a)` (SPEC 11): the discounted return of taking `a` at `s`, then
-/// following `policy`, averaged over `repeats` rollouts (1 suffices when the
-/// environment and the policy are deterministic).
-#[allow(clippy::too_many_arguments)] // each argument is a distinct protocol input
+/// Ground truth `Q(s, a)` (docs/method.md §11): the discounted return of taking `a` at
+/// `s`, then following `policy`, averaged over `repeats` rollouts (1 suffices when the
+/// environment and the policy are deterministic). Repeat `k` draws from the streams
+/// `"<label>/repeat<k>"`.
 pub fn ground_truth(
     env: &dyn Environment,
     policy: &dyn Policy,
-    states: &[Vec<Scalar>],
-    actions: &[usize],
+    queries: Queries<'_>,
     gamma: Scalar,
     repeats: usize,
-    seed: u64,
-    label: &str,
+    streams: Streams<'_>,
 ) -> Result<Vec<Scalar>> {
     let repeats = if policy.is_deterministic() {
         1
     } else {
         repeats.max(1)
     };
-    let mut total = vec![0.0; states.len()];
+    let mut total = vec![0.0; queries.len()];
     for k in 0..repeats {
         let out = run_episodes(
             env,
             policy,
-            Starts::StateActions(states, actions),
+            Starts::StateActions(queries),
             gamma,
-            seed,
-            &format!("{label}/repeat{k}"),
+            streams.seed,
+            &streams.sub_label(&format!("repeat{k}")),
             false,
         )?;
         for (t, o) in total.iter_mut().zip(&out) {

@@ -8,7 +8,7 @@ use crate::{Error, Result, Scalar};
 /// Maps each feature from `[lo, hi]` onto `[-1, 1]` and back.
 ///
 /// ```
-/// let s = ssw::nn::FeatureScaler::new(vec![0.0, -1.0], vec![5.0, 1.0]).unwrap();
+/// let s = ssw::scaling::FeatureScaler::new(vec![0.0, -1.0], vec![5.0, 1.0]).unwrap();
 /// let mut out = [0.0; 2];
 /// s.scale_into(&[2.5, 1.0], &mut out);
 /// assert_eq!(out, [0.0, 1.0]);

@@ -1,0 +1,92 @@
+//! Reading the policy to evaluate: a network policy in the project's JSON format (a
+//! whole policy fixture, or just its `policy` object), or an action table
+//! ([`super::action_table`]). Networks are checked against the task's state width and
+//! action count.
+
+use super::action_table::ActionTable;
+use crate::env::Task;
+use crate::policy::QPolicy;
+use crate::policy::fixtures::PolicyFixture;
+use crate::{Error, Result};
+
+fn parse_err(source: &str, location: impl Into<String>, reason: impl Into<String>) -> Error {
+    Error::Parse {
+        path: source.to_string(),
+        location: location.into(),
+        reason: reason.into(),
+    }
+}
+
+fn read(path: &std::path::Path) -> Result<Vec<u8>> {
+    std::fs::read(path).map_err(|source| Error::Io {
+        path: path.to_path_buf(),
+        source,
+    })
+}
+
+/// How the policy to evaluate is given.
+#[derive(Clone, Debug)]
+pub enum EvalPolicy {
+    /// A Q-network policy (greedy, or epsilon-greedy).
+    Network(QPolicy),
+    /// Actions at the logged states only.
+    Table(ActionTable),
+}
+
+/// Reads a policy file: JSON (a policy fixture as in `fixtures/policies/`, or a bare
+/// network policy) or an action table (CSV). The network must read the task's state
+/// width and output one value per action.
+pub fn load_policy(path: &std::path::Path, task: &dyn Task) -> Result<EvalPolicy> {
+    let bytes = read(path)?;
+    let source = path.display().to_string();
+    parse_policy(&bytes, &source, task)
+}
+
+/// [`load_policy`] on bytes; `source` names them in errors.
+pub fn parse_policy(bytes: &[u8], source: &str, task: &dyn Task) -> Result<EvalPolicy> {
+    let first = bytes.iter().find(|b| !b.is_ascii_whitespace()).copied();
+    if first != Some(b'{') {
+        return Ok(EvalPolicy::Table(ActionTable::parse(
+            bytes,
+            source,
+            task.n_actions(),
+        )?));
+    }
+    let json_err = |e: serde_json::Error| {
+        parse_err(
+            source,
+            format!("line {}, column {}", e.line(), e.column()),
+            e.to_string(),
+        )
+    };
+    let value: serde_json::Value = serde_json::from_slice(bytes).map_err(json_err)?;
+    let policy: QPolicy = if value.get("policy").is_some() {
+        serde_json::from_value::<PolicyFixture>(value)
+            .map_err(|e| parse_err(source, "policy fixture", e.to_string()))?
+            .policy
+    } else {
+        serde_json::from_value(value)
+            .map_err(|e| parse_err(source, "network policy", e.to_string()))?
+    };
+    let policy = QPolicy::new(policy.net, policy.scaler, policy.epsilon)
+        .map_err(|e| parse_err(source, "network", e.to_string()))?;
+    let (d, n) = (task.state_dim(), task.n_actions());
+    if policy.net.inputs() != d {
+        return Err(parse_err(
+            source,
+            "network input layer",
+            format!(
+                "reads {} state features, the task's states have {d}",
+                policy.net.inputs()
+            ),
+        ));
+    }
+    if policy.net.outputs() != n {
+        return Err(parse_err(
+            source,
+            "network output layer",
+            format!("scores {} actions, the task has {n}", policy.net.outputs()),
+        ));
+    }
+    Ok(EvalPolicy::Network(policy))
+}

@@ -1,0 +1,155 @@
+//! Model-based predictions on one evaluation's query sets: `Q_MB` of every member on the
+//! tuples (recording each rollout's first `k_max` steps for SSWPR), on SSW's reference
+//! set and on the value queries, then every member's `Q_MB` at every member's
+//! partial-rollout states. A member's own values there are the tails of its rollouts;
+//! only the other members roll out again, each in one lockstep batch.
+
+use serde::{Deserialize, Serialize};
+
+use super::rollout_index::RolloutIndex;
+use super::{MethodSets, QuerySets};
+use crate::env::Task;
+use crate::ope::{MbeEnsemble, ModelPath, RolloutRequest};
+use crate::parallel;
+use crate::policy::Policy;
+use crate::predictions::Predictions;
+use crate::progress::Progress;
+use crate::seed::Streams;
+use crate::states::Queries;
+use crate::{Result, Scalar};
+
+/// Model-based member predictions on one evaluation's query sets: the expensive
+/// artifact of a run.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct MbPredictionSet {
+    /// `members x tuples`.
+    pub tuples: Predictions,
+    /// Per member: share of clamped rewards on the tuples.
+    pub clamped_share: Vec<Scalar>,
+    /// `members x reference`.
+    pub reference: Predictions,
+    /// `members x value queries`.
+    pub values: Predictions,
+    /// `members x tuples`: each member's first `k_max` steps from each tuple.
+    pub paths: Vec<Vec<ModelPath>>,
+    /// `members x rollout states` ([`RolloutIndex`] order): every member's `Q_MB` at
+    /// every member's rollout states.
+    pub rollout: Predictions,
+}
+
+impl MbPredictionSet {
+    /// The predictions on every set, borrowed.
+    pub fn as_sets(&self) -> MethodSets<'_> {
+        MethodSets {
+            tuples: &self.tuples,
+            reference: &self.reference,
+            values: &self.values,
+            rollout: &self.rollout,
+        }
+    }
+}
+
+/// What [`mb_prediction_set`] computes from.
+#[derive(Clone, Copy)]
+pub struct ModelPredictionRequest<'a> {
+    /// What is known of the task.
+    pub task: &'a dyn Task,
+    /// The fitted model-based members.
+    pub ensemble: &'a MbeEnsemble,
+    /// The evaluation policy the rollouts follow.
+    pub policy: &'a dyn Policy,
+    /// Where predictions are wanted.
+    pub sets: QuerySets<'a>,
+    /// Discount.
+    pub gamma: Scalar,
+    /// Steps recorded from every tuple for SSWPR.
+    pub k_max: usize,
+    /// Master seed and label of the rollouts' policy streams.
+    pub streams: Streams<'a>,
+    /// Advanced once per member after the tuples' rollouts.
+    pub progress: &'a dyn Progress,
+}
+
+impl<'a> ModelPredictionRequest<'a> {
+    /// Rollouts of this request's members from `queries`, on the streams `label`.
+    fn rollouts<'b>(
+        &self,
+        queries: Queries<'b>,
+        label: &'b str,
+        record: usize,
+    ) -> RolloutRequest<'b>
+    where
+        'a: 'b,
+    {
+        RolloutRequest {
+            task: self.task,
+            policy: self.policy,
+            queries,
+            gamma: self.gamma,
+            streams: Streams::new(self.streams.seed, label),
+            record,
+        }
+    }
+}
+
+impl std::fmt::Debug for ModelPredictionRequest<'_> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("ModelPredictionRequest")
+            .field("task", &self.task)
+            .field("members", &self.ensemble.members.len())
+            .field("policy", &self.policy)
+            .field("sets", &self.sets)
+            .field("gamma", &self.gamma)
+            .field("k_max", &self.k_max)
+            .field("streams", &self.streams)
+            .finish_non_exhaustive()
+    }
+}
+
+/// The model-based predictions of one evaluation (see [`MbPredictionSet`]). The tuples'
+/// rollouts draw from the streams `"<label>/member<k>/<i>"`, the reference set's from
+/// `"<label>/reference/..."`, the value queries' from `"<label>/values/..."` and member
+/// `j`'s rollouts from other members' rollout states from `"<label>/sswpr/member<j>/..."`.
+pub fn mb_prediction_set(request: &ModelPredictionRequest<'_>) -> Result<MbPredictionSet> {
+    let label = request.streams.label;
+    let mbe = request.ensemble;
+    let sets = request.sets;
+    let (ref_label, values_label) = (format!("{label}/reference"), format!("{label}/values"));
+    let on_tuples = mbe.predict(&request.rollouts(sets.tuples, label, request.k_max))?;
+    let on_ref = mbe.predict(&request.rollouts(sets.reference, &ref_label, 0))?;
+    let on_values = mbe.predict(&request.rollouts(sets.values, &values_label, 0))?;
+    let index = RolloutIndex::new(&on_tuples.paths, request.task.state_dim());
+    // Member j's Q_MB at every other member's rollout states (its own are the tails of
+    // the rollouts just run).
+    let rows = parallel::try_map_range(mbe.members.len(), |j| {
+        let others: Vec<usize> = (0..index.len()).filter(|&f| index.member[f] != j).collect();
+        let states = index.set.states.select(&others);
+        let actions: Vec<usize> = others.iter().map(|&f| index.set.actions[f]).collect();
+        let member_label = format!("{label}/sswpr/member{j}");
+        let queries = Queries {
+            states: &states,
+            actions: &actions,
+        };
+        let q = mbe.members[j]
+            .rollouts(&request.rollouts(queries, &member_label, 0))?
+            .q;
+        let mut row = vec![0.0; index.len()];
+        for (&f, v) in others.iter().zip(q) {
+            row[f] = v;
+        }
+        for (q, p) in on_tuples.paths[j].iter().enumerate() {
+            let off = index.offsets[j][q];
+            row[off..off + p.tails.len()].copy_from_slice(&p.tails);
+        }
+        request.progress.advance();
+        Ok(row)
+    })?;
+    Ok(MbPredictionSet {
+        tuples: on_tuples.q,
+        clamped_share: on_tuples.clamped_share,
+        reference: on_ref.q,
+        values: on_values.q,
+        paths: on_tuples.paths,
+        rollout: Predictions::from_member_rows(&rows)?,
+    })
+}

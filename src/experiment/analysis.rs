@@ -1,0 +1,240 @@
+//! The analysis of a run's per-pair results (docs/method.md §11): every method's
+//! per-tuple estimates with the ORACLE and PICK skylines, per-environment summaries
+//! (Tables 2, 3), partition errors (Tables 5, 6), stability-error agreement (Table 7),
+//! rank correlation, and the mean absolute error they all use. Rendering lives in
+//! [`super::report`].
+
+use serde::{Deserialize, Serialize};
+
+use super::pair::PairResult;
+use crate::Scalar;
+use crate::combine::average;
+use crate::combine::stats::query_medians;
+
+/// Mean absolute error of estimates against ground truth.
+pub fn mae(est: &[Scalar], truth: &[Scalar]) -> Scalar {
+    est.iter()
+        .zip(truth)
+        .map(|(e, t)| (e - t).abs())
+        .sum::<Scalar>()
+        / truth.len().max(1) as Scalar
+}
+
+/// The estimates compared, in table order.
+pub const METHODS: [&str; 7] = ["FQE", "MB", "AVG", "SSW", "SSWPR", "ORACLE", "PICK"];
+/// The estimates that compete (the skylines are excluded from best / worst counts).
+pub const COMPETING: usize = 5;
+
+/// Per-tuple estimates of every method for one pair.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct PairEstimates {
+    /// `behavior/policy`.
+    pub pair: String,
+    /// Estimates per method (in [`METHODS`] order), per tuple.
+    pub estimates: Vec<Vec<Scalar>>,
+    /// Mean absolute error per method.
+    pub mae: Vec<Scalar>,
+}
+
+/// Every method's estimates for one pair (ORACLE per tuple, PICK per pair).
+pub fn estimates(p: &PairResult) -> PairEstimates {
+    let n = p.truth.len();
+    let fqe = query_medians(&p.fqe);
+    let mb = query_medians(&p.mb);
+    let avg = average(&fqe, &mb);
+    let oracle: Vec<Scalar> = (0..n)
+        .map(|i| {
+            if (fqe[i] - p.truth[i]).abs() <= (mb[i] - p.truth[i]).abs() {
+                fqe[i]
+            } else {
+                mb[i]
+            }
+        })
+        .collect();
+    let pick = if mae(&fqe, &p.truth) <= mae(&mb, &p.truth) {
+        fqe.clone()
+    } else {
+        mb.clone()
+    };
+    let estimates = vec![fqe, mb, avg, p.ssw.clone(), p.sswpr.clone(), oracle, pick];
+    let mae = estimates.iter().map(|e| mae(e, &p.truth)).collect();
+    PairEstimates {
+        pair: format!("{}/{}", p.behavior, p.policy),
+        estimates,
+        mae,
+    }
+}
+
+/// Table 2/3 row of one method over an environment's pairs.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Summary {
+    /// Method name.
+    pub method: String,
+    /// Mean MAE over pairs.
+    pub mean_mae: Scalar,
+    /// Pairs where it has the lowest MAE among FQE, MB, AVG, SSW, SSWPR.
+    pub best: usize,
+    /// Pairs where it has the highest.
+    pub worst: usize,
+    /// Pairs where it beats both FQE and MB (for the combinations).
+    pub beats_both: Option<usize>,
+}
+
+/// Summaries of every method over the pairs of one environment.
+pub fn summarize(pairs: &[PairEstimates]) -> Vec<Summary> {
+    METHODS
+        .iter()
+        .enumerate()
+        .map(|(m, name)| {
+            let mean_mae =
+                pairs.iter().map(|p| p.mae[m]).sum::<Scalar>() / pairs.len().max(1) as Scalar;
+            let rank = |p: &PairEstimates, better: bool| {
+                let target = p.mae[..COMPETING].iter().copied().fold(
+                    if better {
+                        Scalar::INFINITY
+                    } else {
+                        Scalar::NEG_INFINITY
+                    },
+                    |a, b| {
+                        if better { a.min(b) } else { a.max(b) }
+                    },
+                );
+                m < COMPETING && p.mae[m] == target
+            };
+            Summary {
+                method: name.to_string(),
+                mean_mae,
+                best: pairs.iter().filter(|p| rank(p, true)).count(),
+                worst: pairs.iter().filter(|p| rank(p, false)).count(),
+                beats_both: (2..COMPETING).contains(&m).then(|| {
+                    pairs
+                        .iter()
+                        .filter(|p| p.mae[m] < p.mae[0].min(p.mae[1]))
+                        .count()
+                }),
+            }
+        })
+        .collect()
+}
+
+/// Errors of each method on the tuples where FQE errs less (partition A) and where MB
+/// does (B), and the share of tuples in A (Tables 5, 6).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Partitions {
+    /// `behavior/policy`.
+    pub pair: String,
+    /// Share of tuples in partition A.
+    pub share_a: Scalar,
+    /// MAE per competing method on A.
+    pub mae_a: Vec<Scalar>,
+    /// MAE per competing method on B.
+    pub mae_b: Vec<Scalar>,
+}
+
+/// Partition errors of one pair.
+pub fn partitions(p: &PairResult, e: &PairEstimates) -> Partitions {
+    let n = p.truth.len();
+    let in_a: Vec<bool> = (0..n)
+        .map(|i| (e.estimates[0][i] - p.truth[i]).abs() <= (e.estimates[1][i] - p.truth[i]).abs())
+        .collect();
+    let part = |want: bool| -> Vec<Scalar> {
+        (0..COMPETING)
+            .map(|m| {
+                let errs: Vec<Scalar> = (0..n)
+                    .filter(|&i| in_a[i] == want)
+                    .map(|i| (e.estimates[m][i] - p.truth[i]).abs())
+                    .collect();
+                if errs.is_empty() {
+                    Scalar::NAN
+                } else {
+                    errs.iter().sum::<Scalar>() / errs.len() as Scalar
+                }
+            })
+            .collect()
+    };
+    Partitions {
+        pair: e.pair.clone(),
+        share_a: in_a.iter().filter(|&&a| a).count() as Scalar / n.max(1) as Scalar,
+        mae_a: part(true),
+        mae_b: part(false),
+    }
+}
+
+/// Table 7: how often the less stable method (larger `u`) has the larger error, over
+/// tuples whose two `u` differ; and the share of tuples left out because they tie.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Agreement {
+    /// `behavior/policy`.
+    pub pair: String,
+    /// Share of untied tuples where the larger `u` goes with the larger error.
+    pub agreement: Scalar,
+    /// Share of tuples with equal `u` (left out).
+    pub tied: Scalar,
+    /// Share of tuples with `u` saturated at 0 / 1, for FQE and MB.
+    pub saturated: [[Scalar; 2]; 2],
+}
+
+/// Stability-error agreement of one pair.
+pub fn agreement(p: &PairResult, e: &PairEstimates) -> Agreement {
+    let n = p.truth.len();
+    let (mut agree, mut untied) = (0usize, 0usize);
+    for i in 0..n {
+        if p.u_fqe[i] == p.u_mb[i] {
+            continue;
+        }
+        untied += 1;
+        let fqe_err = (e.estimates[0][i] - p.truth[i]).abs();
+        let mb_err = (e.estimates[1][i] - p.truth[i]).abs();
+        if (p.u_fqe[i] > p.u_mb[i]) == (fqe_err > mb_err) {
+            agree += 1;
+        }
+    }
+    let share = |u: &[Scalar], v: Scalar| {
+        u.iter().filter(|&&x| x == v).count() as Scalar / n.max(1) as Scalar
+    };
+    Agreement {
+        pair: e.pair.clone(),
+        agreement: if untied == 0 {
+            Scalar::NAN
+        } else {
+            agree as Scalar / untied as Scalar
+        },
+        tied: (n - untied) as Scalar / n.max(1) as Scalar,
+        saturated: [
+            [share(&p.u_fqe, 0.0), share(&p.u_fqe, 1.0)],
+            [share(&p.u_mb, 0.0), share(&p.u_mb, 1.0)],
+        ],
+    }
+}
+
+/// Spearman rank correlation (average ranks for ties); NaN when either side is constant.
+pub fn spearman(a: &[Scalar], b: &[Scalar]) -> Scalar {
+    fn ranks(v: &[Scalar]) -> Vec<Scalar> {
+        let mut idx: Vec<usize> = (0..v.len()).collect();
+        idx.sort_by(|&i, &j| v[i].total_cmp(&v[j]));
+        let mut r = vec![0.0; v.len()];
+        let mut i = 0;
+        while i < idx.len() {
+            let mut j = i;
+            while j + 1 < idx.len() && v[idx[j + 1]] == v[idx[i]] {
+                j += 1;
+            }
+            for &k in &idx[i..=j] {
+                r[k] = (i + j) as Scalar / 2.0 + 1.0;
+            }
+            i = j + 1;
+        }
+        r
+    }
+    let (ra, rb) = (ranks(a), ranks(b));
+    let n = ra.len() as Scalar;
+    let (ma, mb) = (ra.iter().sum::<Scalar>() / n, rb.iter().sum::<Scalar>() / n);
+    let cov: Scalar = ra.iter().zip(&rb).map(|(x, y)| (x - ma) * (y - mb)).sum();
+    let va: Scalar = ra.iter().map(|x| (x - ma).powi(2)).sum();
+    let vb: Scalar = rb.iter().map(|y| (y - mb).powi(2)).sum();
+    if va == 0.0 || vb == 0.0 {
+        Scalar::NAN
+    } else {
+        cov / (va * vb).sqrt()
+    }
+}

@@ -1,0 +1,271 @@
+//! Every estimate of one (behavior data, evaluation policy) pair from its members'
+//! predictions: FQE, MB, AVG, SSW and SSWPR on the tuples, their errors, the ablations
+//! of docs/method.md §11 and the policy value.
+
+use serde::{Deserialize, Serialize};
+
+use super::analysis::mae;
+use super::config::ExperimentConfig;
+use super::queries::{TupleSet, ValueSet};
+use crate::combine::average;
+use crate::combine::stats::query_medians;
+use crate::env::Task;
+use crate::estimate::{
+    Combination, CombinationRequest, MbPredictionSet, PredictionSets, QuerySets, RolloutIndex,
+    combination, fqe_prediction_sets,
+};
+use crate::ope::{FqeEnsemble, StopReason};
+use crate::predictions::Predictions;
+use crate::states::{QuerySet, States};
+use crate::{Error, Result, Scalar};
+
+/// `v(pi_e)`: the mean over reset states of `Q(s0, pi_e(s0))` (docs/method.md §11),
+/// true and estimated.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct PolicyValues {
+    /// From ground-truth Q.
+    pub truth: Scalar,
+    /// From the FQE ensemble median.
+    pub fqe: Scalar,
+    /// From the model-based ensemble median.
+    pub mb: Scalar,
+    /// From `(FQE + MB) / 2`.
+    pub avg: Scalar,
+    /// From SSW.
+    pub ssw: Scalar,
+}
+
+/// Mean absolute errors of one pair.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct PairErrors {
+    /// FQE ensemble median.
+    pub fqe: Scalar,
+    /// Model-based ensemble median.
+    pub mb: Scalar,
+    /// `(FQE + MB) / 2`.
+    pub avg: Scalar,
+    /// Soft stability weighting.
+    pub ssw: Scalar,
+    /// SSW via partial rollouts.
+    pub sswpr: Scalar,
+}
+
+/// One ablation of a pair (Table 8): the estimates under a changed setting.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Ablation {
+    /// What changed: `c = 0.15`, `k = 3`, `FQE rule none`, ...
+    pub name: String,
+    /// FQE median per tuple (differs from the main run only without the stopping rule).
+    pub fqe: Vec<Scalar>,
+    /// SSW per tuple.
+    pub ssw: Vec<Scalar>,
+    /// SSWPR per tuple.
+    pub sswpr: Vec<Scalar>,
+    /// Mean absolute errors (MB is the main run's).
+    pub mae: PairErrors,
+}
+
+/// Everything computed for one (behavior data, evaluation policy) pair.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct PairResult {
+    /// Behavior role (`b1`, `b2`).
+    pub behavior: String,
+    /// Evaluation role.
+    pub policy: String,
+    /// Evaluation tuples' states.
+    pub states: States,
+    /// Evaluation tuples' actions.
+    pub actions: Vec<usize>,
+    /// Ground truth per tuple.
+    pub truth: Vec<Scalar>,
+    /// FQE member predictions, `members x tuples`.
+    pub fqe: Predictions,
+    /// Model-based member predictions, `members x tuples`.
+    pub mb: Predictions,
+    /// SSW estimate per tuple.
+    pub ssw: Vec<Scalar>,
+    /// SSWPR estimate per tuple (horizon `config.sswpr_k`).
+    pub sswpr: Vec<Scalar>,
+    /// SSWPR's step weights `w_t`, averaged over the tuples.
+    pub sswpr_weights: Vec<Scalar>,
+    /// FQE's instability `u` per tuple (docs/method.md §9).
+    pub u_fqe: Vec<Scalar>,
+    /// The model-based method's instability per tuple.
+    pub u_mb: Vec<Scalar>,
+    /// Mean absolute errors.
+    pub mae: PairErrors,
+    /// The ablations of docs/method.md §11, in configuration order: each `c`, each `k`,
+    /// then FQE without its stopping rule.
+    pub ablations: Vec<Ablation>,
+    /// Policy value `v(pi_e)` over the reset states (beyond the paper).
+    pub values: PolicyValues,
+    /// Per FQE member: why and when it stopped.
+    pub fqe_stops: Vec<(StopReason, usize)>,
+    /// Per model-based member: share of predicted rewards clamped on the tuples.
+    pub mb_clamped_share: Vec<Scalar>,
+}
+
+/// What one pair's estimates are computed from.
+#[derive(Clone, Copy, Debug)]
+pub struct PairInputs<'a> {
+    /// The task.
+    pub task: &'a dyn Task,
+    /// FQE ensembles: with the configured stopping rule, then (ablation) without.
+    pub fqe: &'a [FqeEnsemble],
+    /// The model-based predictions on every set.
+    pub mb: &'a MbPredictionSet,
+    /// The evaluation tuples with ground truth.
+    pub tuples: &'a TupleSet,
+    /// The policy-value queries with ground truth.
+    pub values: &'a ValueSet,
+    /// SSW's reference set.
+    pub reference: &'a QuerySet,
+    /// The run's configuration.
+    pub config: &'a ExperimentConfig,
+    /// `(behavior role, evaluation role)`.
+    pub names: (&'a str, &'a str),
+}
+
+/// A pair's predictions, shared by the main estimates and every ablation.
+struct PairState<'a> {
+    inputs: &'a PairInputs<'a>,
+    index: RolloutIndex,
+    /// The model-based median per tuple (the same in every ablation).
+    mb_med: Vec<Scalar>,
+}
+
+impl PairState<'_> {
+    fn sets(&self) -> QuerySets<'_> {
+        QuerySets {
+            tuples: self.inputs.tuples.queries(),
+            reference: self.inputs.reference.queries(),
+            values: self.inputs.values.queries(),
+        }
+    }
+
+    /// SSW at quantile level `c` and SSWPR for the horizons `ks`, from FQE's `fqe`.
+    fn combine(&self, fqe: &PredictionSets, c: Scalar, ks: &[usize]) -> Result<Combination> {
+        combination(&CombinationRequest {
+            fqe: fqe.as_sets(),
+            mb: self.inputs.mb.as_sets(),
+            paths: &self.inputs.mb.paths,
+            index: &self.index,
+            c,
+            ks,
+            gamma: self.inputs.config.gamma,
+        })
+    }
+
+    /// MAE of every method given FQE's medians, SSW and SSWPR (MB's is fixed).
+    fn errors(&self, fqe: &[Scalar], ssw: &[Scalar], sswpr: &[Scalar]) -> PairErrors {
+        let truth = &self.inputs.tuples.truth;
+        PairErrors {
+            fqe: mae(fqe, truth),
+            mb: mae(&self.mb_med, truth),
+            avg: mae(&average(fqe, &self.mb_med), truth),
+            ssw: mae(ssw, truth),
+            sswpr: mae(sswpr, truth),
+        }
+    }
+
+    /// The `c` and `k` ablations (from the main combination and FQE ensemble), then FQE
+    /// without its stopping rule (everything downstream recomputed).
+    fn ablations(&self, fqe_main: &PredictionSets, main: &Combination) -> Result<Vec<Ablation>> {
+        let config = self.inputs.config;
+        let fqe_med = query_medians(&fqe_main.tuples);
+        let mut out = Vec::new();
+        for &c in &config.ablation_c {
+            let a = self.combine(fqe_main, c, &[config.sswpr_k])?;
+            out.push(self.ablation(format!("c = {c}"), fqe_med.clone(), a));
+        }
+        for (h, &k) in config.ablation_k.iter().enumerate() {
+            let sswpr = main.sswpr[h + 1].clone();
+            out.push(Ablation {
+                name: format!("k = {k}"),
+                fqe: fqe_med.clone(),
+                mae: self.errors(&fqe_med, &main.ssw, &sswpr),
+                ssw: main.ssw.clone(),
+                sswpr,
+            });
+        }
+        if let Some(norule) = self.inputs.fqe.get(1) {
+            let f = fqe_prediction_sets(norule, self.sets(), &self.index)?;
+            let a = self.combine(&f, config.c, &[config.sswpr_k])?;
+            out.push(self.ablation("FQE rule none".into(), query_medians(&f.tuples), a));
+        }
+        Ok(out)
+    }
+
+    /// An ablation from its FQE medians and a combination at the main horizon.
+    fn ablation(&self, name: String, fqe: Vec<Scalar>, a: Combination) -> Ablation {
+        let sswpr = a.sswpr.into_iter().next().unwrap_or_default();
+        Ablation {
+            mae: self.errors(&fqe, &a.ssw, &sswpr),
+            name,
+            fqe,
+            ssw: a.ssw,
+            sswpr,
+        }
+    }
+
+    /// `v(pi_e)` per method over the reset states.
+    fn policy_values(&self, fqe_main: &PredictionSets, main: &Combination) -> PolicyValues {
+        let values = self.inputs.values;
+        let v_fqe = query_medians(&fqe_main.values);
+        let v_mb = query_medians(&self.inputs.mb.values);
+        PolicyValues {
+            truth: values.value(&values.truth),
+            fqe: values.value(&v_fqe),
+            mb: values.value(&v_mb),
+            avg: values.value(&average(&v_fqe, &v_mb)),
+            ssw: values.value(&main.value_ssw),
+        }
+    }
+}
+
+/// Every estimate and ablation of one pair from its members' predictions.
+pub fn pair_result(inputs: &PairInputs<'_>) -> Result<PairResult> {
+    let (mb, config) = (inputs.mb, inputs.config);
+    let fqe = inputs
+        .fqe
+        .first()
+        .ok_or_else(|| Error::input("pair", "no FQE ensemble"))?;
+    let state = PairState {
+        inputs,
+        index: RolloutIndex::new(&mb.paths, inputs.task.state_dim()),
+        mb_med: query_medians(&mb.tuples),
+    };
+    let fqe_main = fqe_prediction_sets(fqe, state.sets(), &state.index)?;
+    // Main: the configured c and k, and the k ablations from the same rollouts.
+    let mut ks = vec![config.sswpr_k];
+    ks.extend(&config.ablation_k);
+    let main = state.combine(&fqe_main, config.c, &ks)?;
+    let ablations = state.ablations(&fqe_main, &main)?;
+    let values = state.policy_values(&fqe_main, &main);
+    let fqe_med = query_medians(&fqe_main.tuples);
+    let sswpr = main.sswpr[0].clone();
+    let tuples = inputs.tuples;
+    Ok(PairResult {
+        behavior: inputs.names.0.to_string(),
+        policy: inputs.names.1.to_string(),
+        states: tuples.states.clone(),
+        actions: tuples.actions.clone(),
+        truth: tuples.truth.clone(),
+        mae: state.errors(&fqe_med, &main.ssw, &sswpr),
+        fqe: fqe_main.tuples,
+        mb: mb.tuples.clone(),
+        sswpr,
+        sswpr_weights: main.sswpr_weights[0].clone(),
+        ssw: main.ssw,
+        u_fqe: main.u_fqe,
+        u_mb: main.u_mb,
+        ablations,
+        values,
+        fqe_stops: fqe
+            .members
+            .iter()
+            .map(|m| (m.reason, m.stopped_at))
+            .collect(),
+        mb_clamped_share: mb.clamped_share.clone(),
+    })
+}

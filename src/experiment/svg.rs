@@ -1,0 +1,238 @@
+//! SVG primitives for the report's figures: a plotting panel mapping data to pixels
+//! with axes, ticks and labels, points, lines and rectangles, legends and the document
+//! frame. Figure content lives in [`super::figures`].
+
+use std::fmt::Write as _;
+
+use crate::Scalar;
+
+/// A plotting area inside an SVG document, mapping data to pixels.
+pub(super) struct Panel {
+    pub(super) x: Scalar,
+    pub(super) y: Scalar,
+    pub(super) w: Scalar,
+    pub(super) h: Scalar,
+    pub(super) xr: (Scalar, Scalar),
+    pub(super) yr: (Scalar, Scalar),
+}
+
+pub(super) fn esc(s: &str) -> String {
+    s.replace('&', "&amp;")
+        .replace('<', "&lt;")
+        .replace('>', "&gt;")
+}
+
+/// Round tick positions covering `(lo, hi)`: about five at 1, 2 or 5 times a power of 10.
+pub(super) fn ticks(lo: Scalar, hi: Scalar) -> Vec<Scalar> {
+    let span = (hi - lo).abs().max(1e-12);
+    let raw = span / 5.0;
+    let mag = 10f64.powf(raw.log10().floor());
+    let step = [1.0, 2.0, 5.0, 10.0]
+        .iter()
+        .map(|m| m * mag)
+        .find(|s| span / s <= 6.0)
+        .unwrap_or(10.0 * mag);
+    let mut t = (lo / step).ceil() * step;
+    let mut out = Vec::new();
+    while t <= hi + 1e-9 * span {
+        out.push(if t.abs() < 1e-12 * span { 0.0 } else { t });
+        t += step;
+    }
+    out
+}
+
+pub(super) fn tick_label(v: Scalar) -> String {
+    let s = format!("{v:.3}");
+    let s = s.trim_end_matches('0').trim_end_matches('.');
+    if s == "-0" { "0".into() } else { s.to_string() }
+}
+
+/// A padded range of finite values (a unit range around a constant).
+pub(super) fn range(values: impl Iterator<Item = Scalar>) -> (Scalar, Scalar) {
+    let (lo, hi) = values
+        .filter(|v| v.is_finite())
+        .fold((Scalar::INFINITY, Scalar::NEG_INFINITY), |(l, h), v| {
+            (l.min(v), h.max(v))
+        });
+    if !lo.is_finite() {
+        return (0.0, 1.0);
+    }
+    if hi - lo < 1e-9 {
+        return (lo - 0.5, hi + 0.5);
+    }
+    let pad = 0.04 * (hi - lo);
+    (lo - pad, hi + pad)
+}
+
+impl Panel {
+    pub(super) fn px(&self, v: Scalar) -> Scalar {
+        self.x + (v - self.xr.0) / (self.xr.1 - self.xr.0) * self.w
+    }
+    pub(super) fn py(&self, v: Scalar) -> Scalar {
+        self.y + self.h - (v - self.yr.0) / (self.yr.1 - self.yr.0) * self.h
+    }
+
+    /// Frame, ticks, tick labels, axis labels and the panel's title.
+    pub(super) fn axes(&self, out: &mut String, title: &str, xlabel: &str, ylabel: &str) {
+        let _ = writeln!(
+            out,
+            r##"<rect x="{:.1}" y="{:.1}" width="{:.1}" height="{:.1}" fill="none" stroke="#333"/>"##,
+            self.x, self.y, self.w, self.h
+        );
+        for t in ticks(self.xr.0, self.xr.1) {
+            let x = self.px(t);
+            let _ = writeln!(
+                out,
+                r##"<line x1="{x:.1}" y1="{:.1}" x2="{x:.1}" y2="{:.1}" stroke="#333"/><text x="{x:.1}" y="{:.1}" font-size="11" text-anchor="middle">{}</text>"##,
+                self.y + self.h,
+                self.y + self.h + 4.0,
+                self.y + self.h + 16.0,
+                tick_label(t)
+            );
+        }
+        for t in ticks(self.yr.0, self.yr.1) {
+            let y = self.py(t);
+            let _ = writeln!(
+                out,
+                r##"<line x1="{:.1}" y1="{y:.1}" x2="{:.1}" y2="{y:.1}" stroke="#333"/><text x="{:.1}" y="{:.1}" font-size="11" text-anchor="end">{}</text>"##,
+                self.x - 4.0,
+                self.x,
+                self.x - 6.0,
+                y + 4.0,
+                tick_label(t)
+            );
+        }
+        let _ = writeln!(
+            out,
+            r##"<text x="{:.1}" y="{:.1}" font-size="12" text-anchor="middle">{}</text>"##,
+            self.x + self.w / 2.0,
+            self.y + self.h + 34.0,
+            esc(xlabel)
+        );
+        let (lx, ly) = (self.x - 46.0, self.y + self.h / 2.0);
+        let _ = writeln!(
+            out,
+            r##"<text x="{lx:.1}" y="{ly:.1}" font-size="12" text-anchor="middle" transform="rotate(-90 {lx:.1} {ly:.1})">{}</text>"##,
+            esc(ylabel)
+        );
+        let _ = writeln!(
+            out,
+            r##"<text x="{:.1}" y="{:.1}" font-size="13" text-anchor="middle" font-weight="bold">{}</text>"##,
+            self.x + self.w / 2.0,
+            self.y - 8.0,
+            esc(title)
+        );
+    }
+
+    pub(super) fn points(&self, out: &mut String, pts: &[(Scalar, Scalar)], color: &str) {
+        let _ = write!(out, r##"<g fill="{color}" fill-opacity="0.55">"##);
+        for &(x, y) in pts {
+            if x.is_finite() && y.is_finite() {
+                let _ = write!(
+                    out,
+                    r##"<circle cx="{:.1}" cy="{:.1}" r="2.2"/>"##,
+                    self.px(x.clamp(self.xr.0, self.xr.1)),
+                    self.py(y.clamp(self.yr.0, self.yr.1))
+                );
+            }
+        }
+        let _ = writeln!(out, "</g>");
+    }
+
+    pub(super) fn polyline(
+        &self,
+        out: &mut String,
+        pts: &[(Scalar, Scalar)],
+        color: &str,
+        dash: bool,
+    ) {
+        let d: Vec<String> = pts
+            .iter()
+            .map(|&(x, y)| format!("{:.1},{:.1}", self.px(x), self.py(y)))
+            .collect();
+        let dash = if dash {
+            r##" stroke-dasharray="5 4""##
+        } else {
+            ""
+        };
+        let _ = writeln!(
+            out,
+            r##"<polyline points="{}" fill="none" stroke="{color}" stroke-width="1.5"{dash}/>"##,
+            d.join(" ")
+        );
+    }
+
+    pub(super) fn rect(
+        &self,
+        out: &mut String,
+        (x0, y0): (Scalar, Scalar),
+        (x1, y1): (Scalar, Scalar),
+        fill: &str,
+    ) {
+        let (a, b) = (self.px(x0), self.px(x1));
+        let (c, d) = (self.py(y1), self.py(y0));
+        let _ = writeln!(
+            out,
+            r##"<rect x="{a:.1}" y="{c:.1}" width="{:.1}" height="{:.1}" fill="{fill}"/>"##,
+            b - a,
+            d - c
+        );
+    }
+}
+
+/// A legend box at `(x, y)`: a swatch and a label per entry (`line` draws a line swatch).
+pub(super) fn legend(out: &mut String, x: Scalar, y: Scalar, entries: &[(String, &str, bool)]) {
+    for (i, (label, color, line)) in entries.iter().enumerate() {
+        let yy = y + 16.0 * i as Scalar;
+        if *line {
+            let _ = write!(
+                out,
+                r##"<line x1="{x:.1}" y1="{yy:.1}" x2="{:.1}" y2="{yy:.1}" stroke="{color}" stroke-width="2"/>"##,
+                x + 14.0
+            );
+        } else {
+            let _ = write!(
+                out,
+                r##"<circle cx="{:.1}" cy="{yy:.1}" r="4" fill="{color}"/>"##,
+                x + 7.0
+            );
+        }
+        let _ = writeln!(
+            out,
+            r##"<text x="{:.1}" y="{:.1}" font-size="11">{}</text>"##,
+            x + 20.0,
+            yy + 4.0,
+            esc(label)
+        );
+    }
+}
+
+pub(super) fn document(w: Scalar, h: Scalar, title: &str, body: &str) -> String {
+    format!(
+        "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"{w}\" height=\"{h}\" viewBox=\"0 0 {w} {h}\" font-family=\"sans-serif\">\n<title>{}</title>\n<rect width=\"100%\" height=\"100%\" fill=\"white\"/>\n<text x=\"{:.1}\" y=\"22\" font-size=\"15\" text-anchor=\"middle\" font-weight=\"bold\">{}</text>\n{body}</svg>\n",
+        esc(title),
+        w / 2.0,
+        esc(title)
+    )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn ticks_are_round_and_cover_the_range() {
+        assert_eq!(ticks(0.0, 5.0), vec![0.0, 1.0, 2.0, 3.0, 4.0, 5.0]);
+        let t = ticks(-83.0, 12.0);
+        assert!(t.iter().all(|v| (v / 20.0).fract() == 0.0), "{t:?}");
+        assert!(t.first().is_some_and(|&v| v >= -83.0) && t.last().is_some_and(|&v| v <= 12.0));
+        assert_eq!(tick_label(0.5), "0.5");
+        assert_eq!(tick_label(-20.0), "-20");
+    }
+
+    #[test]
+    fn labels_are_escaped() {
+        let doc = document(10.0, 10.0, "a < b & c", "");
+        assert!(doc.contains("a &lt; b &amp; c"));
+    }
+}
