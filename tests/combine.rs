@@ -618,3 +618,14 @@ fn invalid_rollouts_are_errors() {
     ended.ended_at = Some(3);
     assert!(err_of(sswpr(&[ended], 2, 0.99, 1)).contains("ended_at"));
 }
+
+/// The shared QuickCheck runner refuses a property whose every case is discarded: such
+/// a property has tested nothing.
+#[test]
+#[should_panic(expected = "not discarded")]
+fn quickcheck_runner_needs_passed_cases() {
+    fn always_discarded(_: u8) -> TestResult {
+        TestResult::discard()
+    }
+    common::qc(50).quickcheck(always_discarded as fn(u8) -> TestResult);
+}

@@ -180,6 +180,72 @@ fn partial_rollouts(
     input: &InputRollouts,
     c: Scalar,
 ) -> Result<OutputSswpr, Error> {
+    let [first, second] = paired_methods(methods, input)?;
+    let pairs = first.reference.members();
+    let flat = FlatRollouts::new(input, [&first.name, &second.name], pairs)?;
+    let k_max = input
+        .queries
+        .iter()
+        .flatten()
+        .map(|r| r.discounted_rewards.len())
+        .min()
+        .unwrap_or(0);
+    let k = input.k.unwrap_or(k_max);
+    flat.check_horizon(input, k)?;
+    // alpha at every rollout state, from the methods' reference quantiles.
+    let alpha = if flat.states == 0 {
+        Vec::new()
+    } else {
+        let weights = ssw_of(
+            &[
+                (
+                    &first.name,
+                    first.reference.predictions(),
+                    &flat.predictions[0],
+                ),
+                (
+                    &second.name,
+                    second.reference.predictions(),
+                    &flat.predictions[1],
+                ),
+            ],
+            c,
+        )?;
+        weights.methods[1].weight.clone()
+    };
+    let spans = flat.spans(input);
+    let request = SswprRequest {
+        spans: &spans,
+        first: &flat.predictions[0],
+        second: &flat.predictions[1],
+        alpha: &alpha,
+        gamma: input.gamma,
+    };
+    let queries = spans.len();
+    let mut out = OutputSswpr {
+        k,
+        estimate: Vec::with_capacity(queries),
+        weights: Vec::with_capacity(queries),
+        medians: Vec::with_capacity(queries),
+        stds: Vec::with_capacity(queries),
+    };
+    for q in 0..queries {
+        let e = sswpr(&request.rollouts(q)?, pairs, input.gamma, k)
+            .map_err(|e| Error::input(format!("partial_rollouts.queries[{q}]"), e.to_string()))?;
+        out.estimate.push(e.estimate);
+        out.weights.push(e.weights);
+        out.medians.push(e.medians);
+        out.stds.push(e.stds);
+    }
+    Ok(out)
+}
+
+/// The two methods SSWPR pairs, checked against the rollouts: as many queries, as many
+/// members.
+fn paired_methods<'m>(
+    methods: &'m [MethodPredictions],
+    input: &InputRollouts,
+) -> Result<[&'m MethodPredictions; 2], Error> {
     let [first, second] = methods else {
         return Err(Error::input(
             "partial_rollouts",
@@ -212,75 +278,7 @@ fn partial_rollouts(
             ),
         ));
     }
-    let flat = FlatRollouts::new(input, [&first.name, &second.name], pairs)?;
-    let spans = flat.spans(input);
-    let k_max = input
-        .queries
-        .iter()
-        .flatten()
-        .map(|r| r.discounted_rewards.len())
-        .min()
-        .unwrap_or(0);
-    let k = input.k.unwrap_or(k_max);
-    // Every step SSWPR reads needs the members' predictions at that step's state.
-    for (q, (rollouts, recorded)) in input.queries.iter().zip(&flat.recorded).enumerate() {
-        for (i, (r, &n)) in rollouts.iter().zip(recorded).enumerate() {
-            let needed = r.ended_at.map_or(k, |tau| tau.saturating_sub(1).min(k));
-            if n < needed {
-                return Err(Error::input(
-                    format!("partial_rollouts.queries[{q}][{i}].predictions"),
-                    format!(
-                        "{n} rollout states, but horizon k = {k} reads {needed} (every step \
-                         before the rollout ended)"
-                    ),
-                ));
-            }
-        }
-    }
-    // alpha at every rollout state, from the methods' reference quantiles.
-    let alpha = if flat.states == 0 {
-        Vec::new()
-    } else {
-        let weights = ssw_of(
-            &[
-                (
-                    &first.name,
-                    first.reference.predictions(),
-                    &flat.predictions[0],
-                ),
-                (
-                    &second.name,
-                    second.reference.predictions(),
-                    &flat.predictions[1],
-                ),
-            ],
-            c,
-        )?;
-        weights.methods[1].weight.clone()
-    };
-    let request = SswprRequest {
-        spans: &spans,
-        first: &flat.predictions[0],
-        second: &flat.predictions[1],
-        alpha: &alpha,
-        gamma: input.gamma,
-    };
-    let mut out = OutputSswpr {
-        k,
-        estimate: Vec::with_capacity(queries),
-        weights: Vec::with_capacity(queries),
-        medians: Vec::with_capacity(queries),
-        stds: Vec::with_capacity(queries),
-    };
-    for q in 0..queries {
-        let e = sswpr(&request.rollouts(q)?, pairs, input.gamma, k)
-            .map_err(|e| Error::input(format!("partial_rollouts.queries[{q}]"), e.to_string()))?;
-        out.estimate.push(e.estimate);
-        out.weights.push(e.weights);
-        out.medians.push(e.medians);
-        out.stds.push(e.stds);
-    }
-    Ok(out)
+    Ok([first, second])
 }
 
 /// Both methods' predictions at every rollout state, flattened in (query, rollout,
@@ -296,7 +294,6 @@ impl FlatRollouts {
     fn new(input: &InputRollouts, names: [&str; 2], pairs: usize) -> Result<Self, Error> {
         let mut values: [Vec<Scalar>; 2] = [Vec::new(), Vec::new()];
         let mut recorded = Vec::with_capacity(input.queries.len());
-        let mut states = 0;
         for (q, rollouts) in input.queries.iter().enumerate() {
             if rollouts.is_empty() {
                 return Err(Error::input(
@@ -304,66 +301,20 @@ impl FlatRollouts {
                     "no rollouts: SSWPR needs at least one per query",
                 ));
             }
-            let mut per_query = Vec::with_capacity(rollouts.len());
-            for (i, r) in rollouts.iter().enumerate() {
-                let at = format!("partial_rollouts.queries[{q}][{i}]");
-                if let Some(unknown) = r.predictions.keys().find(|n| !names.contains(&n.as_str())) {
-                    return Err(Error::input(
-                        format!("{at}.predictions"),
-                        format!("method \"{unknown}\" is not one of the methods"),
-                    ));
-                }
-                let rows: Vec<&Vec<Vec<Scalar>>> = names
-                    .iter()
-                    .map(|n| {
-                        r.predictions.get(*n).ok_or_else(|| {
-                            Error::input(
-                                format!("{at}.predictions"),
-                                format!("no predictions of method \"{n}\""),
-                            )
-                        })
-                    })
-                    .collect::<Result<_, _>>()?;
-                if rows[0].len() != rows[1].len() {
-                    return Err(Error::input(
-                        format!("{at}.predictions"),
-                        format!(
-                            "method \"{}\" has {} rollout states and \"{}\" {}",
-                            names[0],
-                            rows[0].len(),
-                            names[1],
-                            rows[1].len()
-                        ),
-                    ));
-                }
-                for (m, method_rows) in rows.iter().enumerate() {
-                    for (t, row) in method_rows.iter().enumerate() {
-                        let where_ = format!(
-                            "{at}.predictions.{}[{t}] (method \"{}\", query {q}, step {})",
-                            names[m],
-                            names[m],
-                            t + 1
-                        );
-                        if row.len() != pairs {
-                            return Err(Error::input(
-                                where_,
-                                format!("{} member predictions, expected {pairs}", row.len()),
-                            ));
-                        }
-                        if let Some(j) = row.iter().position(|v| !v.is_finite()) {
-                            return Err(Error::input(
-                                format!("{where_}, member {j}"),
-                                format!("prediction {} is not finite", row[j]),
-                            ));
-                        }
-                        values[m].extend_from_slice(row);
+            let per_query = rollouts
+                .iter()
+                .enumerate()
+                .map(|(i, r)| {
+                    let rows = rollout_rows(r, names, pairs, (q, i))?;
+                    for (m, method_rows) in rows.iter().enumerate() {
+                        values[m].extend(method_rows.iter().flatten());
                     }
-                }
-                per_query.push(rows[0].len());
-                states += rows[0].len();
-            }
+                    Ok(rows[0].len())
+                })
+                .collect::<Result<Vec<usize>, Error>>()?;
             recorded.push(per_query);
         }
+        let states = recorded.iter().flatten().sum();
         let [a, b] = values;
         Ok(FlatRollouts {
             predictions: [
@@ -373,6 +324,26 @@ impl FlatRollouts {
             recorded,
             states,
         })
+    }
+
+    /// Errors unless every step SSWPR reads at horizon `k` (each step before a rollout
+    /// ended) has the members' predictions at its state.
+    fn check_horizon(&self, input: &InputRollouts, k: usize) -> Result<(), Error> {
+        for (q, (rollouts, recorded)) in input.queries.iter().zip(&self.recorded).enumerate() {
+            for (i, (r, &n)) in rollouts.iter().zip(recorded).enumerate() {
+                let needed = r.ended_at.map_or(k, |tau| tau.saturating_sub(1).min(k));
+                if n < needed {
+                    return Err(Error::input(
+                        format!("partial_rollouts.queries[{q}][{i}].predictions"),
+                        format!(
+                            "{n} rollout states, but horizon k = {k} reads {needed} (every \
+                             step before the rollout ended)"
+                        ),
+                    ));
+                }
+            }
+        }
+        Ok(())
     }
 
     /// Per query, its rollouts as SSWPR reads them.
@@ -400,6 +371,66 @@ impl FlatRollouts {
             })
             .collect()
     }
+}
+
+/// Rollout `i` of query `q`'s prediction rows of both methods, checked: both methods
+/// present (and no other), as many states each, `pairs` finite values per state.
+fn rollout_rows<'r>(
+    r: &'r InputRollout,
+    names: [&str; 2],
+    pairs: usize,
+    (q, i): (usize, usize),
+) -> Result<[&'r Vec<Vec<Scalar>>; 2], Error> {
+    let at = format!("partial_rollouts.queries[{q}][{i}]");
+    if let Some(unknown) = r.predictions.keys().find(|n| !names.contains(&n.as_str())) {
+        return Err(Error::input(
+            format!("{at}.predictions"),
+            format!("method \"{unknown}\" is not one of the methods"),
+        ));
+    }
+    let get = |n: &str| {
+        r.predictions.get(n).ok_or_else(|| {
+            Error::input(
+                format!("{at}.predictions"),
+                format!("no predictions of method \"{n}\""),
+            )
+        })
+    };
+    let rows = [get(names[0])?, get(names[1])?];
+    if rows[0].len() != rows[1].len() {
+        return Err(Error::input(
+            format!("{at}.predictions"),
+            format!(
+                "method \"{}\" has {} rollout states and \"{}\" {}",
+                names[0],
+                rows[0].len(),
+                names[1],
+                rows[1].len()
+            ),
+        ));
+    }
+    for (m, method_rows) in rows.iter().enumerate() {
+        for (t, row) in method_rows.iter().enumerate() {
+            let place = format!(
+                "{at}.predictions.{name}[{t}] (method \"{name}\", query {q}, step {})",
+                t + 1,
+                name = names[m],
+            );
+            if row.len() != pairs {
+                return Err(Error::input(
+                    place,
+                    format!("{} member predictions, expected {pairs}", row.len()),
+                ));
+            }
+            if let Some(j) = row.iter().position(|v| !v.is_finite()) {
+                return Err(Error::input(
+                    format!("{place}, member {j}"),
+                    format!("prediction {} is not finite", row[j]),
+                ));
+            }
+        }
+    }
+    Ok(rows)
 }
 
 fn read_input(file: Option<&PathBuf>) -> Result<(String, String), Error> {

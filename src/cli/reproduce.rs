@@ -100,51 +100,10 @@ pub fn run(args: ReproduceArgs) -> Result<ExitCode, Error> {
     };
     let progress = Progress::new();
     let start = Instant::now();
-    // The environments run side by side: each one's serial stretches (stage tails,
-    // data collection) leave the cores to the other's work.
-    progress.stage(&format!(
-        "== {} ({preset:?} preset), side by side",
-        envs.iter()
-            .map(|e| e.name())
-            .collect::<Vec<_>>()
-            .join(" and ")
-    ));
-    let runs: Vec<EnvRun> = ssw::parallel::try_map(&envs, |&env| {
-        let config = ExperimentConfig::new(preset, env);
-        let bars = Bars::labelled(&progress, &format!("{env}: "));
-        let run = run_env(
-            env,
-            &config,
-            &args.policies,
-            Some(&args.out),
-            args.seed,
-            &bars,
-        );
-        bars.finish();
-        run
-    })?;
+    let runs = run_side_by_side(&args, preset, &envs, &progress)?;
     let t = Instant::now();
     progress.stage("== figures and reports");
-    let mut figure_files = Vec::new();
-    let fig_dir = args.out.join("figures");
-    for run in &runs {
-        let mut names = Vec::new();
-        let trajectories = policy_trajectories(run.env, &args.policies, run.seed)?;
-        for (file, svg) in figure_set(run, &trajectories) {
-            ssw::artifact::write_atomic(&fig_dir.join(&file), svg.as_bytes())?;
-            names.push(format!("figures/{file}"));
-        }
-        figure_files.push((run.env, names));
-    }
-    ssw::artifact::write_atomic(
-        &args.out.join("report.md"),
-        markdown(&runs, &figure_files).as_bytes(),
-    )?;
-    let mut csv_names = Vec::new();
-    for (name, text) in csv_tables(&runs) {
-        ssw::artifact::write_atomic(&args.out.join(format!("{name}.csv")), text.as_bytes())?;
-        csv_names.push(format!("{name}.csv"));
-    }
+    let written = write_report(&args, &runs)?;
     let report_seconds = t.elapsed().as_secs_f64();
     let wall = start.elapsed().as_secs_f64();
     let peak = peak_memory_mib();
@@ -159,42 +118,112 @@ pub fn run(args: ReproduceArgs) -> Result<ExitCode, Error> {
     };
     ssw::artifact::save_json(&args.out.join("results.json"), &results)?;
     for run in &runs {
-        let est: Vec<_> = run.pairs.iter().map(estimates).collect();
-        println!("\n{} : mean MAE over {} pairs", run.env, est.len());
-        println!("method   mean MAE  #best  #worst  #beats both");
-        for s in summarize(&est) {
-            let both = s.beats_both.map_or("-".to_string(), |b| b.to_string());
-            let (best, worst) = if s.method == "ORACLE" || s.method == "PICK" {
-                ("-".to_string(), "-".to_string())
-            } else {
-                (s.best.to_string(), s.worst.to_string())
-            };
-            println!(
-                "{:<8} {:>9.3}  {:>5}  {:>6}  {:>6}",
-                s.method, s.mean_mae, best, worst, both
-            );
-        }
-        let reused = if run.reused > 0 {
-            format!(
-                " ({} artifacts reused, {} computed)",
-                run.reused, run.computed
-            )
-        } else {
-            String::new()
-        };
-        let stages: Vec<String> = run
-            .timings
-            .iter()
-            .map(|(s, t)| format!("{s} {t:.0} s"))
-            .collect();
-        println!("time{reused}: {}", stages.join(", "));
+        print_summary(run);
     }
-    let figures: usize = figure_files.iter().map(|(_, f)| f.len()).sum();
     let memory = peak.map_or(String::new(), |m| format!(", peak memory {m:.0} MiB"));
     println!(
         "\nwrote {dir}/report.md, results.json, {csv} and {figures} figures in {dir}/figures ({wall:.0} s{memory}).",
         dir = args.out.display(),
-        csv = csv_names.join(", "),
+        csv = written.csv.join(", "),
+        figures = written.figures,
     );
     Ok(ExitCode::SUCCESS)
+}
+
+/// The environments' runs, side by side: each one's serial stretches (stage tails, data
+/// collection) leave the cores to the other's work.
+fn run_side_by_side(
+    args: &ReproduceArgs,
+    preset: Preset,
+    envs: &[EnvId],
+    progress: &Progress,
+) -> Result<Vec<EnvRun>, Error> {
+    let names: Vec<&str> = envs.iter().map(|e| e.name()).collect();
+    progress.stage(&format!(
+        "== {} ({preset:?} preset), side by side",
+        names.join(" and ")
+    ));
+    ssw::parallel::try_map(envs, |&env| {
+        let config = ExperimentConfig::new(preset, env);
+        let bars = Bars::labelled(progress, &format!("{env}: "));
+        let run = run_env(
+            env,
+            &config,
+            &args.policies,
+            Some(&args.out),
+            args.seed,
+            &bars,
+        );
+        bars.finish();
+        run
+    })
+}
+
+/// What [`write_report`] wrote.
+struct Written {
+    /// CSV file names.
+    csv: Vec<String>,
+    /// Number of figures.
+    figures: usize,
+}
+
+/// Figures (simulating the policies' trajectories), `report.md` and one CSV per table.
+fn write_report(args: &ReproduceArgs, runs: &[EnvRun]) -> Result<Written, Error> {
+    let mut figure_files = Vec::new();
+    let fig_dir = args.out.join("figures");
+    for run in runs {
+        let mut names = Vec::new();
+        let trajectories = policy_trajectories(run.env, &args.policies, run.seed)?;
+        for (file, svg) in figure_set(run, &trajectories) {
+            ssw::artifact::write_atomic(&fig_dir.join(&file), svg.as_bytes())?;
+            names.push(format!("figures/{file}"));
+        }
+        figure_files.push((run.env, names));
+    }
+    ssw::artifact::write_atomic(
+        &args.out.join("report.md"),
+        markdown(runs, &figure_files).as_bytes(),
+    )?;
+    let mut csv = Vec::new();
+    for (name, text) in csv_tables(runs) {
+        ssw::artifact::write_atomic(&args.out.join(format!("{name}.csv")), text.as_bytes())?;
+        csv.push(format!("{name}.csv"));
+    }
+    Ok(Written {
+        csv,
+        figures: figure_files.iter().map(|(_, f)| f.len()).sum(),
+    })
+}
+
+/// One environment's summary table and stage times on standard output.
+fn print_summary(run: &EnvRun) {
+    let est: Vec<_> = run.pairs.iter().map(estimates).collect();
+    println!("\n{} : mean MAE over {} pairs", run.env, est.len());
+    println!("method   mean MAE  #best  #worst  #beats both");
+    for s in summarize(&est) {
+        let both = s.beats_both.map_or("-".to_string(), |b| b.to_string());
+        let (best, worst) = if s.method == "ORACLE" || s.method == "PICK" {
+            ("-".to_string(), "-".to_string())
+        } else {
+            (s.best.to_string(), s.worst.to_string())
+        };
+        println!(
+            "{:<8} {:>9.3}  {:>5}  {:>6}  {:>6}",
+            s.method, s.mean_mae, best, worst, both
+        );
+    }
+    let reused = if run.reused > 0 {
+        format!(
+            " ({} artifacts reused, {} computed)",
+            run.reused, run.computed
+        )
+    } else {
+        String::new()
+    };
+    let stages: Vec<String> = run
+        .timings
+        .iter()
+        .map(|(s, t)| format!("{s} {t:.0} s"))
+        .collect();
+    println!("time{reused}: {}", stages.join(", "));
 }

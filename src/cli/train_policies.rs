@@ -7,7 +7,7 @@ use std::time::Instant;
 use clap::Args;
 use ssw::Error;
 use ssw::env::EnvId;
-use ssw::policy::fixtures::{TrainPoliciesConfig, train_policies};
+use ssw::policy::fixtures::{TrainPoliciesConfig, TrainedPolicies, train_policies};
 
 use super::progress::Progress;
 
@@ -35,7 +35,8 @@ pub struct TrainPoliciesArgs {
     /// Override the steps before learning starts.
     #[arg(long)]
     learning_starts: Option<usize>,
-    /// Write the fixtures even when SPEC 4's roles are not met (for smoke runs).
+    /// Write the fixtures even when the policy roles (docs/method.md §4) are not met (for
+    /// smoke runs).
     #[arg(long)]
     allow_unmet_roles: bool,
 }
@@ -96,6 +97,30 @@ pub fn run(args: TrainPoliciesArgs) -> Result<ExitCode, Error> {
         "trained and evaluated in {:.1} s",
         start.elapsed().as_secs_f64()
     ));
+    print_candidates(&trained);
+    if !trained.pick.met {
+        for p in &trained.pick.problems {
+            eprintln!("roles not met: {p}");
+        }
+        if !args.allow_unmet_roles {
+            eprintln!(
+                "error: the policy roles are not met (docs/method.md §4); nothing was written \
+                 (use --allow-unmet-roles for smoke runs)"
+            );
+            return Ok(ExitCode::FAILURE);
+        }
+    }
+    let dir = args.out.join(args.env.name());
+    for f in &trained.fixtures {
+        let path = dir.join(format!("{}.json", f.role));
+        f.save(&path)?;
+        println!("wrote {}", path.display());
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+/// Every evaluated snapshot, then the five picked policies.
+fn print_candidates(trained: &TrainedPolicies) {
     println!("snapshot  seed  step     greedy   behavior  hazard");
     for (i, c) in trained.candidates.iter().enumerate() {
         println!(
@@ -109,22 +134,4 @@ pub fn run(args: TrainPoliciesArgs) -> Result<ExitCode, Error> {
             f.role, f.train_seed, f.training_steps, f.epsilon, f.online_value, f.hazard_share
         );
     }
-    if !trained.pick.met {
-        for p in &trained.pick.problems {
-            eprintln!("roles not met: {p}");
-        }
-        if !args.allow_unmet_roles {
-            eprintln!(
-                "error: SPEC 4's roles are not met; nothing was written (use --allow-unmet-roles for smoke runs)"
-            );
-            return Ok(ExitCode::FAILURE);
-        }
-    }
-    let dir = args.out.join(args.env.name());
-    for f in &trained.fixtures {
-        let path = dir.join(format!("{}.json", f.role));
-        f.save(&path)?;
-        println!("wrote {}", path.display());
-    }
-    Ok(ExitCode::SUCCESS)
 }

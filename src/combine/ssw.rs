@@ -196,6 +196,45 @@ pub struct Combined {
 /// ```
 pub fn combine(methods: &[MethodPredictions], config: &SswConfig) -> Result<Combined> {
     config.check()?;
+    check_methods(methods)?;
+    let queries = methods[0].query.tuples();
+    let mut summaries: Vec<MethodSummary> = methods
+        .iter()
+        .map(|m| MethodSummary::of(m, config.c))
+        .collect();
+    let mut estimate = Vec::with_capacity(queries);
+    let mut u = vec![0.0; methods.len()];
+    let mut w = vec![0.0; methods.len()];
+    for i in 0..queries {
+        if methods.len() == 2 {
+            let alpha = two_method_alpha(summaries[0].instability[i], summaries[1].instability[i]);
+            w[0] = 1.0 - alpha;
+            w[1] = alpha;
+        } else {
+            for (uk, s) in u.iter_mut().zip(&summaries) {
+                *uk = s.instability[i];
+            }
+            softmax_weights(&u, &mut w);
+        }
+        let (mut lo, mut hi, mut est) = (Scalar::INFINITY, Scalar::NEG_INFINITY, 0.0);
+        for (s, &wk) in summaries.iter_mut().zip(&w) {
+            s.weight[i] = wk;
+            let med = s.median[i];
+            est += wk * med;
+            lo = lo.min(med);
+            hi = hi.max(med);
+        }
+        estimate.push(est.clamp(lo, hi));
+    }
+    Ok(Combined {
+        estimate,
+        methods: summaries,
+    })
+}
+
+/// At least two methods, each with a reference set, all predicting the same tuples with
+/// the members of their reference sets.
+fn check_methods(methods: &[MethodPredictions]) -> Result<()> {
     if methods.len() < 2 {
         return Err(Error::input(
             "methods",
@@ -232,58 +271,32 @@ pub fn combine(methods: &[MethodPredictions], config: &SswConfig) -> Result<Comb
             ));
         }
     }
+    Ok(())
+}
 
-    let mut summaries: Vec<MethodSummary> = methods
-        .iter()
-        .map(|m| {
-            let quantiles = SpreadQuantiles::of(&m.reference, config.c);
-            let mut buf = vec![0.0; m.query.members()];
-            let mut median = Vec::with_capacity(queries);
-            let mut std = Vec::with_capacity(queries);
-            let mut instability = Vec::with_capacity(queries);
-            for i in 0..queries {
-                let (med, sd) = summarize(m.query.tuple(i), &mut buf);
-                median.push(med);
-                std.push(sd);
-                instability.push(quantiles.instability(sd));
-            }
-            MethodSummary {
-                name: m.name.clone(),
-                quantiles,
-                median,
-                std,
-                instability,
-                weight: vec![0.0; queries],
-            }
-        })
-        .collect();
-
-    let mut estimate = Vec::with_capacity(queries);
-    let mut u = vec![0.0; methods.len()];
-    let mut w = vec![0.0; methods.len()];
-    for i in 0..queries {
-        if methods.len() == 2 {
-            let alpha = two_method_alpha(summaries[0].instability[i], summaries[1].instability[i]);
-            w[0] = 1.0 - alpha;
-            w[1] = alpha;
-        } else {
-            for (uk, s) in u.iter_mut().zip(&summaries) {
-                *uk = s.instability[i];
-            }
-            softmax_weights(&u, &mut w);
+impl MethodSummary {
+    /// A method's quantiles and per-query median, spread and instability (weights are
+    /// filled in by [`combine`]).
+    fn of(m: &MethodPredictions, c: Scalar) -> Self {
+        let queries = m.query.tuples();
+        let quantiles = SpreadQuantiles::of(&m.reference, c);
+        let mut buf = vec![0.0; m.query.members()];
+        let mut median = Vec::with_capacity(queries);
+        let mut std = Vec::with_capacity(queries);
+        let mut instability = Vec::with_capacity(queries);
+        for i in 0..queries {
+            let (med, sd) = summarize(m.query.tuple(i), &mut buf);
+            median.push(med);
+            std.push(sd);
+            instability.push(quantiles.instability(sd));
         }
-        let (mut lo, mut hi, mut est) = (Scalar::INFINITY, Scalar::NEG_INFINITY, 0.0);
-        for (s, &wk) in summaries.iter_mut().zip(&w) {
-            s.weight[i] = wk;
-            let med = s.median[i];
-            est += wk * med;
-            lo = lo.min(med);
-            hi = hi.max(med);
+        MethodSummary {
+            name: m.name.clone(),
+            quantiles,
+            median,
+            std,
+            instability,
+            weight: vec![0.0; queries],
         }
-        estimate.push(est.clamp(lo, hi));
     }
-    Ok(Combined {
-        estimate,
-        methods: summaries,
-    })
 }

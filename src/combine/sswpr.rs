@@ -142,65 +142,71 @@ fn validate(rollouts: &[PartialRollout], pairs: usize, gamma: Scalar, k: usize) 
         ));
     }
     for (i, r) in rollouts.iter().enumerate() {
-        let at = |what: &str| format!("rollout {i}, {what}");
-        let steps = r.steps();
-        if k > steps {
+        validate_rollout(i, r, pairs, k)?;
+    }
+    Ok(())
+}
+
+/// Rollout `i`'s lengths and end, and every value the estimate reads at horizon `k`.
+fn validate_rollout(i: usize, r: &PartialRollout, pairs: usize, k: usize) -> Result<()> {
+    let at = |what: &str| format!("rollout {i}, {what}");
+    let steps = r.steps();
+    if k > steps {
+        return Err(Error::input(
+            at("length"),
+            format!("has {steps} steps, horizon k = {k}"),
+        ));
+    }
+    if r.alpha.len() != steps || r.fqe.len() != steps * pairs || r.mb.len() != steps * pairs {
+        return Err(Error::input(
+            at("length"),
+            format!(
+                "{steps} rewards need {steps} alphas and {} predictions per method; got {}, \
+                 {} and {}",
+                steps * pairs,
+                r.alpha.len(),
+                r.fqe.len(),
+                r.mb.len()
+            ),
+        ));
+    }
+    if let Some(tau) = r.ended_at
+        && (tau == 0 || tau > steps)
+    {
+        return Err(Error::input(
+            at("ended_at"),
+            format!("{tau} is not a step in 1..={steps}"),
+        ));
+    }
+    let last_read = r.ended_at.map_or(k, |tau| tau.min(k));
+    for t in 1..=last_read {
+        let cr = r.discounted_rewards[t - 1];
+        if !cr.is_finite() {
             return Err(Error::input(
-                at("length"),
-                format!("has {steps} steps, horizon k = {k}"),
+                at(&format!("step {t}")),
+                format!("reward sum {cr} is not finite"),
             ));
         }
-        if r.alpha.len() != steps || r.fqe.len() != steps * pairs || r.mb.len() != steps * pairs {
+        if r.ended_at.is_some_and(|tau| tau <= t) {
+            continue;
+        }
+        let alpha = r.alpha[t - 1];
+        if !(0.0..=1.0).contains(&alpha) {
             return Err(Error::input(
-                at("length"),
-                format!(
-                    "{steps} rewards need {steps} alphas and {} predictions per method; got {}, \
-                     {} and {}",
-                    steps * pairs,
-                    r.alpha.len(),
-                    r.fqe.len(),
-                    r.mb.len()
-                ),
+                at(&format!("step {t}")),
+                format!("alpha {alpha} is outside [0, 1]"),
             ));
         }
-        if let Some(tau) = r.ended_at
-            && (tau == 0 || tau > steps)
-        {
-            return Err(Error::input(
-                at("ended_at"),
-                format!("{tau} is not a step in 1..={steps}"),
-            ));
-        }
-        let last_read = r.ended_at.map_or(k, |tau| tau.min(k));
-        for t in 1..=last_read {
-            let cr = r.discounted_rewards[t - 1];
-            if !cr.is_finite() {
-                return Err(Error::input(
-                    at(&format!("step {t}")),
-                    format!("reward sum {cr} is not finite"),
-                ));
-            }
-            if r.ended_at.is_some_and(|tau| tau <= t) {
-                continue;
-            }
-            let alpha = r.alpha[t - 1];
-            if !(0.0..=1.0).contains(&alpha) {
-                return Err(Error::input(
-                    at(&format!("step {t}")),
-                    format!("alpha {alpha} is outside [0, 1]"),
-                ));
-            }
-            for j in 0..pairs {
-                for (name, v) in [
-                    ("fqe", r.fqe[(t - 1) * pairs + j]),
-                    ("mb", r.mb[(t - 1) * pairs + j]),
-                ] {
-                    if !v.is_finite() {
-                        return Err(Error::input(
-                            at(&format!("step {t}, pair {j}")),
-                            format!("{name} prediction {v} is not finite"),
-                        ));
-                    }
+        for j in 0..pairs {
+            for (name, v) in [
+                ("fqe", r.fqe[(t - 1) * pairs + j]),
+                ("mb", r.mb[(t - 1) * pairs + j]),
+            ] {
+                if !v.is_finite() {
+                    return Err(Error::input(
+                        at(&format!("step {t}, pair {j}")),
+                        format!("{name} prediction {v} is not finite"),
+                    ));
                 }
             }
         }

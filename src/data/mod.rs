@@ -254,91 +254,30 @@ impl Dataset {
             Some((_, h)) if !h.trim().is_empty() => h,
             _ => return Err(err(1, "empty file: expected a header line".into())),
         };
-        let cols: Vec<&str> = header.split(',').map(str::trim).collect();
-        if cols.len() < 7 || !(cols.len() - 5).is_multiple_of(2) {
-            return Err(err(
-                1,
-                format!(
-                    "header has {} fields; expected episode,t,s0..,action,reward,next_s0..,done",
-                    cols.len()
-                ),
-            ));
-        }
-        let d = (cols.len() - 5) / 2;
-        let mut expected = vec!["episode".to_string(), "t".to_string()];
-        expected.extend((0..d).map(|j| format!("s{j}")));
-        expected.push("action".into());
-        expected.push("reward".into());
-        expected.extend((0..d).map(|j| format!("next_s{j}")));
-        expected.push("done".into());
-        if let Some((j, (got, want))) = cols
-            .iter()
-            .zip(&expected)
-            .enumerate()
-            .find(|(_, (g, w))| *g != w)
-        {
-            return Err(err(
-                1,
-                format!("header field {} is {got:?}, expected {want:?}", j + 1),
-            ));
-        }
+        let expected = csv_header(header).map_err(|reason| err(1, reason))?;
+        let d = (expected.len() - 5) / 2;
         let mut data = Dataset::new(d);
         let mut line_numbers = Vec::new();
         let mut state = vec![0.0; d];
         let mut next = vec![0.0; d];
         for (ln, line) in lines {
-            let line_no = ln + 1;
             if line.trim().is_empty() {
                 continue;
             }
-            let fields: Vec<&str> = line.split(',').map(str::trim).collect();
-            if fields.len() != expected.len() {
+            let row = CsvLine {
+                fields: line.split(',').map(str::trim).collect(),
+                expected: &expected,
+                number: ln + 1,
+                source,
+            };
+            if row.fields.len() != expected.len() {
                 return Err(err(
-                    line_no,
-                    format!("{} fields, expected {}", fields.len(), expected.len()),
+                    row.number,
+                    format!("{} fields, expected {}", row.fields.len(), expected.len()),
                 ));
             }
-            let field_err = |j: usize, what: &str| {
-                err(
-                    line_no,
-                    format!(
-                        "field {} ({}): {what}, got {:?}",
-                        j + 1,
-                        expected[j],
-                        fields[j]
-                    ),
-                )
-            };
-            let int = |j: usize| {
-                fields[j]
-                    .parse::<usize>()
-                    .map_err(|_| field_err(j, "expected a non-negative integer"))
-            };
-            let num = |j: usize| match fields[j].parse::<Scalar>() {
-                Ok(v) if v.is_finite() => Ok(v),
-                Ok(_) => Err(field_err(j, "expected a finite number")),
-                Err(_) => Err(field_err(j, "expected a number")),
-            };
-            let episode = int(0)?;
-            let t = int(1)?;
-            for (k, s) in state.iter_mut().enumerate() {
-                *s = num(2 + k)?;
-            }
-            let action = int(2 + d)?;
-            if let Some(n) = n_actions
-                && action >= n
-            {
-                return Err(field_err(2 + d, &format!("action out of range 0..{n}")));
-            }
-            let reward = num(3 + d)?;
-            for (k, s) in next.iter_mut().enumerate() {
-                *s = num(4 + d + k)?;
-            }
-            let done = match fields[4 + 2 * d] {
-                "true" => true,
-                "false" => false,
-                _ => return Err(field_err(4 + 2 * d, "expected true or false")),
-            };
+            let (episode, t, action, reward, done) =
+                row.transition(n_actions, &mut state, &mut next)?;
             data.push(Transition {
                 episode,
                 t,
@@ -348,7 +287,7 @@ impl Dataset {
                 next_state: &next,
                 done,
             });
-            line_numbers.push(line_no);
+            line_numbers.push(row.number);
         }
         Ok((data, line_numbers))
     }
@@ -365,6 +304,106 @@ impl Dataset {
             source,
         })?;
         Self::from_csv(&text, &path.display().to_string(), n_actions)
+    }
+}
+
+/// The field names a transition CSV header must have, given its field count (or why
+/// the header is wrong).
+fn csv_header(header: &str) -> std::result::Result<Vec<String>, String> {
+    let cols: Vec<&str> = header.split(',').map(str::trim).collect();
+    if cols.len() < 7 || !(cols.len() - 5).is_multiple_of(2) {
+        return Err(format!(
+            "header has {} fields; expected episode,t,s0..,action,reward,next_s0..,done",
+            cols.len()
+        ));
+    }
+    let d = (cols.len() - 5) / 2;
+    let mut expected = vec!["episode".to_string(), "t".to_string()];
+    expected.extend((0..d).map(|j| format!("s{j}")));
+    expected.push("action".into());
+    expected.push("reward".into());
+    expected.extend((0..d).map(|j| format!("next_s{j}")));
+    expected.push("done".into());
+    if let Some((j, (got, want))) = cols
+        .iter()
+        .zip(&expected)
+        .enumerate()
+        .find(|(_, (g, w))| *g != w)
+    {
+        return Err(format!(
+            "header field {} is {got:?}, expected {want:?}",
+            j + 1
+        ));
+    }
+    Ok(expected)
+}
+
+/// One data line of a transition CSV, split into its fields.
+struct CsvLine<'a> {
+    fields: Vec<&'a str>,
+    expected: &'a [String],
+    number: usize,
+    source: &'a str,
+}
+
+impl CsvLine<'_> {
+    fn err(&self, j: usize, what: &str) -> Error {
+        Error::Parse {
+            path: self.source.to_string(),
+            location: format!("line {}", self.number),
+            reason: format!(
+                "field {} ({}): {what}, got {:?}",
+                j + 1,
+                self.expected[j],
+                self.fields[j]
+            ),
+        }
+    }
+
+    fn int(&self, j: usize) -> Result<usize> {
+        self.fields[j]
+            .parse::<usize>()
+            .map_err(|_| self.err(j, "expected a non-negative integer"))
+    }
+
+    fn num(&self, j: usize) -> Result<Scalar> {
+        match self.fields[j].parse::<Scalar>() {
+            Ok(v) if v.is_finite() => Ok(v),
+            Ok(_) => Err(self.err(j, "expected a finite number")),
+            Err(_) => Err(self.err(j, "expected a number")),
+        }
+    }
+
+    /// The line's `(episode, t, action, reward, done)`, its states written into `state`
+    /// and `next` (each of the header's width).
+    fn transition(
+        &self,
+        n_actions: Option<usize>,
+        state: &mut [Scalar],
+        next: &mut [Scalar],
+    ) -> Result<(usize, usize, usize, Scalar, bool)> {
+        let d = state.len();
+        let episode = self.int(0)?;
+        let t = self.int(1)?;
+        for (k, s) in state.iter_mut().enumerate() {
+            *s = self.num(2 + k)?;
+        }
+        let action = self.int(2 + d)?;
+        if let Some(n) = n_actions
+            && action >= n
+        {
+            return Err(self.err(2 + d, &format!("action out of range 0..{n}")));
+        }
+        let reward = self.num(3 + d)?;
+        for (k, s) in next.iter_mut().enumerate() {
+            *s = self.num(4 + d + k)?;
+        }
+        let done = match self.fields[4 + 2 * d] {
+            "true" => true,
+            "false" => false,
+            _ => return Err(self.err(4 + 2 * d, "expected true or false")),
+        };
+        Ok((episode, t, action, reward, done))
     }
 }
 

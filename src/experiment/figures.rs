@@ -106,33 +106,7 @@ pub fn error_histograms(env: EnvId, p: &PairResult) -> String {
                 .collect()
         })
         .collect();
-    let mut sorted: Vec<Scalar> = errs
-        .iter()
-        .flatten()
-        .copied()
-        .filter(|v| v.is_finite())
-        .collect();
-    sorted.sort_by(Scalar::total_cmp);
-    // Bins up to the 99th percentile; larger errors go to the last bin.
-    let top = sorted
-        .get(((sorted.len() as Scalar * 0.99) as usize).min(sorted.len().saturating_sub(1)))
-        .copied()
-        .unwrap_or(1.0)
-        .max(1e-9);
-    let bins = 30;
-    let width = top / bins as Scalar;
-    let counts: Vec<Vec<usize>> = errs
-        .iter()
-        .map(|es| {
-            let mut c = vec![0; bins];
-            for &v in es {
-                if v.is_finite() {
-                    c[((v / width) as usize).min(bins - 1)] += 1;
-                }
-            }
-            c
-        })
-        .collect();
+    let (top, width, counts) = histograms(&errs, 30);
     let max = counts.iter().flatten().copied().max().unwrap_or(1).max(1);
     let panel = Panel {
         x: 80.0,
@@ -181,6 +155,39 @@ pub fn error_histograms(env: EnvId, p: &PairResult) -> String {
         ),
         &body,
     )
+}
+
+/// Shared bins for several samples: `bins` bins of equal width up to the 99th percentile
+/// of all values (larger ones go to the last bin). Returns the top, the width and each
+/// sample's counts.
+fn histograms(samples: &[Vec<Scalar>], bins: usize) -> (Scalar, Scalar, Vec<Vec<usize>>) {
+    let mut sorted: Vec<Scalar> = samples
+        .iter()
+        .flatten()
+        .copied()
+        .filter(|v| v.is_finite())
+        .collect();
+    sorted.sort_by(Scalar::total_cmp);
+    // Bins up to the 99th percentile; larger errors go to the last bin.
+    let top = sorted
+        .get(((sorted.len() as Scalar * 0.99) as usize).min(sorted.len().saturating_sub(1)))
+        .copied()
+        .unwrap_or(1.0)
+        .max(1e-9);
+    let width = top / bins as Scalar;
+    let counts: Vec<Vec<usize>> = samples
+        .iter()
+        .map(|es| {
+            let mut c = vec![0; bins];
+            for &v in es {
+                if v.is_finite() {
+                    c[((v / width) as usize).min(bins - 1)] += 1;
+                }
+            }
+            c
+        })
+        .collect();
+    (top, width, counts)
 }
 
 /// 2DWorld tuples in the x-y plane, coloured by which of FQE and MB errs less, over the

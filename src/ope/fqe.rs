@@ -274,6 +274,41 @@ struct RuleTrack {
     stopped: Option<(StopReason, usize)>,
 }
 
+impl RuleTrack {
+    /// The TD check at `step` of the network `net`: keeps `net` when it is this rule's
+    /// best so far, and stops when the rule says so.
+    fn observe(&mut self, td: Scalar, net: &Network, step: usize) {
+        let decision = self.rule.observe(td);
+        if self.rule.best_check() == Some(self.rule.history().len() - 1) {
+            match &mut self.best {
+                Some(b) => b.params_mut().copy_from(net.params()),
+                None => self.best = Some(net.clone()),
+            }
+            self.kept_step = step;
+        }
+        if let Decision::Stop(r) = decision {
+            self.stopped = Some((r, step));
+        }
+    }
+
+    /// The member this rule keeps after training stopped at `step` with `net`.
+    fn member(self, net: &Network, step: usize) -> FqeMember {
+        let (reason, stopped_at) = self.stopped.unwrap_or((StopReason::Capped, step));
+        // No check kept a network (budget below one check interval): keep the final one.
+        let (best, kept_step) = match self.best {
+            Some(b) if !self.rule.history().is_empty() => (b, self.kept_step),
+            _ => (net.clone(), stopped_at),
+        };
+        FqeMember {
+            net: best,
+            td_curve: self.rule.history().to_vec(),
+            stopped_at,
+            reason,
+            kept_step,
+        }
+    }
+}
+
 /// Fits one member per stopping rule in `rules` along a single training trajectory.
 ///
 /// The rules only decide when to stop and which checked network to keep; they never
@@ -341,38 +376,11 @@ pub fn fit_rules(
         if step % config.check_every == 0 {
             let td = td_error(&net, val, config.gamma, &mut pred)?;
             for t in tracks.iter_mut().filter(|t| t.stopped.is_none()) {
-                let decision = t.rule.observe(td);
-                if t.rule.best_check() == Some(t.rule.history().len() - 1) {
-                    match &mut t.best {
-                        Some(b) => b.params_mut().copy_from(net.params()),
-                        None => t.best = Some(net.clone()),
-                    }
-                    t.kept_step = step;
-                }
-                if let Decision::Stop(r) = decision {
-                    t.stopped = Some((r, step));
-                }
+                t.observe(td, &net, step);
             }
         }
     }
-    Ok(tracks
-        .into_iter()
-        .map(|t| {
-            let (reason, stopped_at) = t.stopped.unwrap_or((StopReason::Capped, step));
-            // No check kept a network (budget below one check interval): keep the final one.
-            let (best, kept_step) = match t.best {
-                Some(b) if !t.rule.history().is_empty() => (b, t.kept_step),
-                _ => (net.clone(), stopped_at),
-            };
-            FqeMember {
-                net: best,
-                td_curve: t.rule.history().to_vec(),
-                stopped_at,
-                reason,
-                kept_step,
-            }
-        })
-        .collect())
+    Ok(tracks.into_iter().map(|t| t.member(&net, step)).collect())
 }
 
 impl FqeMember {

@@ -15,7 +15,8 @@ use serde::{Deserialize, Serialize};
 use super::{PolicyScratch, QPolicy};
 use crate::env::{EnvId, Environment};
 use crate::nn::{AdamConfig, Loss, NetSpec, Network, Predictor, Trainer};
-use crate::seed::stream;
+use crate::scaling::FeatureScaler;
+use crate::seed::{Rng, stream};
 use crate::{Error, Result, Scalar};
 
 /// DQN hyperparameters (SPEC 4). `Default` is the Mountain Car recipe;
@@ -182,6 +183,109 @@ impl Replay {
     }
 }
 
+/// The online and target networks with everything one gradient step needs, sized once.
+struct Learner {
+    net: Network,
+    target: Network,
+    trainer: Trainer,
+    predictor: Predictor,
+    scaler: FeatureScaler,
+    x: Mat<Scalar>,
+    x2: Mat<Scalar>,
+    acts: Vec<usize>,
+    y: Vec<Scalar>,
+    idx: Vec<usize>,
+}
+
+impl Learner {
+    fn new(env: &dyn Environment, config: &DqnConfig, init_rng: &mut Rng) -> Result<Self> {
+        let (d, b) = (env.state_dim(), config.batch);
+        let net = Network::init(NetSpec::dqn(d, env.n_actions()), init_rng)?;
+        Ok(Learner {
+            target: net.clone(),
+            trainer: Trainer::new(&net, AdamConfig::with_lr(config.lr))?,
+            net,
+            predictor: Predictor::new(),
+            scaler: env.scaler()?,
+            x: Mat::zeros(b, d),
+            x2: Mat::zeros(b, d),
+            acts: vec![0; b],
+            y: vec![0.0; b],
+            idx: vec![0; b],
+        })
+    }
+
+    /// One update on a minibatch drawn from `replay` with `sampler`: MSE to
+    /// `return + bootstrap * max_a Q_target(s', a)`.
+    fn update(&mut self, replay: &Replay, sampler: &mut Rng) -> Result<()> {
+        let d = replay.d;
+        for (k, i) in self.idx.iter_mut().enumerate() {
+            *i = sampler.random_range(0..replay.len);
+            for j in 0..d {
+                self.x[(k, j)] = self.scaler.scale(j, replay.states[*i * d + j]);
+                self.x2[(k, j)] = self.scaler.scale(j, replay.next_states[*i * d + j]);
+            }
+            self.acts[k] = replay.actions[*i];
+        }
+        let n_act = self.net.outputs();
+        let q2 = self.predictor.predict(&self.target, self.x2.as_ref())?;
+        for (k, &i) in self.idx.iter().enumerate() {
+            let best = (0..n_act)
+                .map(|a| q2[(k, a)])
+                .fold(Scalar::NEG_INFINITY, Scalar::max);
+            self.y[k] = replay.returns[i] + replay.bootstrap[i] * best;
+        }
+        self.trainer.q_step(
+            &mut self.net,
+            self.x.as_ref(),
+            &self.acts,
+            &self.y,
+            Loss::Mse,
+        )?;
+        Ok(())
+    }
+}
+
+/// The last `n` steps awaiting their n-step return.
+struct NStep {
+    pending: VecDeque<(Vec<Scalar>, usize, Scalar)>,
+    n: usize,
+    gamma: Scalar,
+}
+
+impl NStep {
+    /// Records a step; pushes to `replay` the transitions whose n-step return is now
+    /// known: the oldest one after `n` steps, every pending one at the episode's end.
+    fn step(
+        &mut self,
+        replay: &mut Replay,
+        (s, a, r): (&[Scalar], usize, Scalar),
+        next: &[Scalar],
+        done: bool,
+    ) {
+        self.pending.push_back((s.to_vec(), a, r));
+        if self.pending.len() == self.n && !done {
+            let ret = discounted(&self.pending, self.gamma);
+            let (s0, a0, _) = self
+                .pending
+                .pop_front()
+                .unwrap_or_else(|| unreachable!("len == n_step"));
+            replay.push(&s0, a0, ret, next, self.gamma.powi(self.n as i32));
+        }
+        if done {
+            // Flush: every pending start gets its (shorter) terminal return.
+            while !self.pending.is_empty() {
+                let ret = discounted(&self.pending, self.gamma);
+                let (s0, a0, _) = self
+                    .pending
+                    .pop_front()
+                    .unwrap_or_else(|| unreachable!("non-empty"));
+                replay.push(&s0, a0, ret, next, 0.0);
+            }
+        }
+    }
+}
+
 /// Trains a DQN on `env` with seed `seed` and returns its snapshots (every
 /// `snapshot_every` steps, and the final net). `progress` is called every 1000 steps.
 pub fn train(
@@ -192,64 +296,38 @@ pub fn train(
 ) -> Result<Vec<Snapshot>> {
     config.check()?;
     let id = format!("dqn/{}/seed{seed}", env.name());
-    let d = env.state_dim();
-    let n_act = env.n_actions();
-    let scaler = env.scaler()?;
+    let (d, n_act) = (env.state_dim(), env.n_actions());
     let mut init_rng = stream(seed, &format!("{id}/init"));
     let mut explore = stream(seed, &format!("{id}/explore"));
     let mut sampler = stream(seed, &format!("{id}/replay"));
-    let mut net = Network::init(NetSpec::dqn(d, n_act), &mut init_rng)?;
-    let mut target = net.clone();
-    let mut trainer = Trainer::new(&net, AdamConfig::with_lr(config.lr))?;
+    let mut learner = Learner::new(env, config, &mut init_rng)?;
     let mut replay = Replay::new(d, config.buffer);
-    let mut predictor = Predictor::new();
     let mut scratch = PolicyScratch::default();
-
-    let mut state = vec![0.0; d];
-    let mut next = vec![0.0; d];
+    let mut nstep = NStep {
+        pending: VecDeque::new(),
+        n: config.n_step,
+        gamma: config.gamma,
+    };
+    let (mut state, mut next) = (vec![0.0; d], vec![0.0; d]);
     env.reset(&mut explore, &mut state);
-    let mut pending: VecDeque<(Vec<Scalar>, usize, Scalar)> = VecDeque::new();
     let mut episode_return = 0.0;
     let mut recent: VecDeque<Scalar> = VecDeque::new();
     let mut snapshots = Vec::new();
-
-    let b = config.batch;
-    let mut x = Mat::<Scalar>::zeros(b, d);
-    let mut x2 = Mat::<Scalar>::zeros(b, d);
-    let mut acts = vec![0usize; b];
-    let mut y = vec![0.0; b];
-    let mut idx = vec![0usize; b];
     let mut one_action = [0usize];
-    let gamma_n = config.gamma.powi(config.n_step as i32);
-
     for step in 0..config.steps {
         let eps = config.epsilon(step);
         let action = if explore.random::<Scalar>() < eps {
             explore.random_range(0..n_act)
         } else {
             let s = Mat::from_fn(1, d, |_, j| state[j]);
-            super::greedy_actions(&net, &scaler, s.as_ref(), &mut scratch, &mut one_action);
+            let (net, scaler) = (&learner.net, &learner.scaler);
+            super::greedy_actions(net, scaler, s.as_ref(), &mut scratch, &mut one_action);
             one_action[0]
         };
         let (reward, done) = env.step(&state, action, &mut next);
         episode_return += reward;
-        pending.push_back((state.clone(), action, reward));
-        if pending.len() == config.n_step && !done {
-            let ret = discounted(&pending, config.gamma);
-            let (s0, a0, _) = pending
-                .pop_front()
-                .unwrap_or_else(|| unreachable!("len == n_step"));
-            replay.push(&s0, a0, ret, &next, gamma_n);
-        }
+        nstep.step(&mut replay, (&state, action, reward), &next, done);
         if done {
-            // Flush: every pending start gets its (shorter) terminal return.
-            while !pending.is_empty() {
-                let ret = discounted(&pending, config.gamma);
-                let (s0, a0, _) = pending
-                    .pop_front()
-                    .unwrap_or_else(|| unreachable!("non-empty"));
-                replay.push(&s0, a0, ret, &next, 0.0);
-            }
             recent.push_back(episode_return);
             if recent.len() > 20 {
                 recent.pop_front();
@@ -259,52 +337,41 @@ pub fn train(
         } else {
             state.copy_from_slice(&next);
         }
-
-        if step >= config.learning_starts && replay.len >= b {
-            for (k, i) in idx.iter_mut().enumerate() {
-                *i = sampler.random_range(0..replay.len);
-                for j in 0..d {
-                    x[(k, j)] = scaler.scale(j, replay.states[*i * d + j]);
-                    x2[(k, j)] = scaler.scale(j, replay.next_states[*i * d + j]);
-                }
-                acts[k] = replay.actions[*i];
-            }
-            let q2 = predictor.predict(&target, x2.as_ref())?;
-            for (k, &i) in idx.iter().enumerate() {
-                let best = (0..n_act)
-                    .map(|a| q2[(k, a)])
-                    .fold(Scalar::NEG_INFINITY, Scalar::max);
-                y[k] = replay.returns[i] + replay.bootstrap[i] * best;
-            }
-            trainer
-                .q_step(&mut net, x.as_ref(), &acts, &y, Loss::Mse)
+        if step >= config.learning_starts && replay.len >= config.batch {
+            learner
+                .update(&replay, &mut sampler)
                 .map_err(|e| Error::NonFinite {
                     context: format!("{id}: at environment step {}: {e}", step + 1),
                 })?;
         }
-        if (step + 1) % config.target_every == 0 {
-            target.params_mut().copy_from(net.params());
+        let done_steps = step + 1;
+        if done_steps % config.target_every == 0 {
+            learner.target.params_mut().copy_from(learner.net.params());
         }
-        if (step + 1) % config.snapshot_every == 0 || step + 1 == config.steps {
+        if done_steps % config.snapshot_every == 0 || done_steps == config.steps {
             snapshots.push(Snapshot {
-                step: step + 1,
-                net: net.clone(),
+                step: done_steps,
+                net: learner.net.clone(),
             });
         }
-        if (step + 1) % 1000 == 0 || step + 1 == config.steps {
-            let recent_return = if recent.is_empty() {
-                Scalar::NAN
-            } else {
-                recent.iter().sum::<Scalar>() / recent.len() as Scalar
-            };
+        if done_steps % 1000 == 0 || done_steps == config.steps {
             progress(TrainProgress {
-                step: step + 1,
-                recent_return,
+                step: done_steps,
+                recent_return: mean_or_nan(&recent),
                 epsilon: eps,
             });
         }
     }
     Ok(snapshots)
+}
+
+/// The mean of the recent episode returns (NaN before the first episode ends).
+fn mean_or_nan(recent: &VecDeque<Scalar>) -> Scalar {
+    if recent.is_empty() {
+        Scalar::NAN
+    } else {
+        recent.iter().sum::<Scalar>() / recent.len() as Scalar
+    }
 }
 
 /// `sum_k gamma^k r_k` over the pending steps.

@@ -110,26 +110,7 @@ pub fn pick_roles(c: &[Candidate], b2_window: Scalar) -> Option<RolePick> {
     let free: Vec<usize> = free.into_iter().filter(|&i| i != e3).collect();
     let mid = 0.5 * (c[e1].greedy_value + c[e3].greedy_value);
     let e2 = by(&|x| -(x.greedy_value - mid).abs(), &free)?;
-
-    let mut problems = Vec::new();
-    if c[e1].greedy_value <= hi_b {
-        problems.push(format!(
-            "no evaluation policy beats both behaviors (best greedy {:.2}, behaviors up to {hi_b:.2})",
-            c[e1].greedy_value
-        ));
-    }
-    if c[e3].greedy_value >= lo_b {
-        problems.push(format!(
-            "no evaluation policy is worse than both behaviors (worst greedy {:.2}, behaviors from {lo_b:.2})",
-            c[e3].greedy_value
-        ));
-    }
-    if c[e1].greedy_value - c[e3].greedy_value < 10.0 {
-        problems.push(format!(
-            "evaluation values spread by {:.2} < 10",
-            c[e1].greedy_value - c[e3].greedy_value
-        ));
-    }
+    let problems = role_problems((lo_b, hi_b), (c[e1].greedy_value, c[e3].greedy_value));
     Some(RolePick {
         b1,
         b2,
@@ -139,4 +120,27 @@ pub fn pick_roles(c: &[Candidate], b2_window: Scalar) -> Option<RolePick> {
         met: problems.is_empty(),
         problems,
     })
+}
+
+/// The role constraints that fail, given the behaviors' value range and the best and
+/// worst evaluation values.
+fn role_problems((lo_b, hi_b): (Scalar, Scalar), (best, worst): (Scalar, Scalar)) -> Vec<String> {
+    let mut problems = Vec::new();
+    if best <= hi_b {
+        problems.push(format!(
+            "no evaluation policy beats both behaviors (best greedy {best:.2}, behaviors up to {hi_b:.2})"
+        ));
+    }
+    if worst >= lo_b {
+        problems.push(format!(
+            "no evaluation policy is worse than both behaviors (worst greedy {worst:.2}, behaviors from {lo_b:.2})"
+        ));
+    }
+    if best - worst < 10.0 {
+        problems.push(format!(
+            "evaluation values spread by {:.2} < 10",
+            best - worst
+        ));
+    }
+    problems
 }

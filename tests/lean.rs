@@ -1,0 +1,120 @@
+//! The lean build gives the parallel build's results: a small run through every layer
+//! (data collection, FQE and model-based fits, rollouts with partial-rollout recording,
+//! ground truth, SSW and SSWPR) reduced to one digest of its output bits, pinned here.
+//! `cargo test --test lean` checks it with rayon, `cargo test --no-default-features --test
+//! lean` without (members, chunks and pairs then run in order on one thread).
+
+use ssw::Scalar;
+use ssw::data::collect;
+use ssw::env::{EnvId, Task};
+use ssw::estimate::{
+    CombinationRequest, ModelPredictionRequest, QuerySets, RolloutIndex, combination,
+    fqe_prediction_sets, mb_prediction_set,
+};
+use ssw::ope::{FqeConfig, FqeData, FqeEnsemble, MbeConfig, MbeEnsemble, fqe_split, mbe_split};
+use ssw::policy::QPolicy;
+use ssw::policy::rollout::ground_truth;
+use ssw::progress::Silent;
+use ssw::seed::{Streams, stream};
+use ssw::states::QuerySet;
+
+/// FNV-1a over the bits of every value.
+fn digest(values: &[Scalar]) -> u64 {
+    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    for v in values {
+        for b in v.to_bits().to_le_bytes() {
+            h ^= u64::from(b);
+            h = h.wrapping_mul(0x0000_0100_0000_01b3);
+        }
+    }
+    h
+}
+
+/// A 2DWorld greedy policy from a freshly initialized DQN network (no fixture needed).
+fn policy(env: &dyn Task, seed: u64) -> QPolicy {
+    let net = ssw::nn::Network::init(
+        ssw::nn::NetSpec::dqn(env.state_dim(), env.n_actions()),
+        &mut stream(seed, "lean/policy"),
+    )
+    .unwrap();
+    QPolicy::new(net, env.scaler().unwrap(), 0.0).unwrap()
+}
+
+#[test]
+fn a_small_run_through_every_layer_is_pinned() {
+    let env = EnvId::TwoDWorld.env();
+    let behavior = policy(env, 1).with_epsilon(0.5).unwrap();
+    let target = policy(env, 2);
+    let data = collect(env, &behavior, 12, 3, "lean/data").unwrap();
+    let scaler = env.scaler().unwrap();
+    let (train, val) = fqe_split(&data, 3).unwrap();
+    let fqe_cfg = FqeConfig {
+        max_steps: 300,
+        check_every: 50,
+        ..FqeConfig::default()
+    };
+    let (ftrain, fval) = (
+        FqeData::new(&train, &scaler, &target).unwrap(),
+        FqeData::new(&val, &scaler, &target).unwrap(),
+    );
+    let fqe = FqeEnsemble::fit(&ftrain, &fval, &scaler, &fqe_cfg, 2, 4, "lean/fqe").unwrap();
+    let (mtrain, mval) = mbe_split(&data, 0.25, 4).unwrap();
+    let mbe_cfg = MbeConfig {
+        max_steps: 200,
+        check_every: 100,
+        ..MbeConfig::default()
+    };
+    let mbe = MbeEnsemble::fit(&mtrain, &mval, env, &mbe_cfg, 2, 4, "lean/mbe").unwrap();
+    let tuples = data.draw(10, 5, "lean/tuples");
+    let reference = train.draw(20, 5, "lean/reference");
+    let values = QuerySet::new(env.state_dim());
+    let sets = QuerySets {
+        tuples: tuples.queries(),
+        reference: reference.queries(),
+        values: values.queries(),
+    };
+    let mb = mb_prediction_set(&ModelPredictionRequest {
+        task: env,
+        ensemble: &mbe,
+        policy: &target,
+        sets,
+        gamma: 0.99,
+        k_max: 3,
+        streams: Streams::new(6, "lean/mb"),
+        progress: &Silent,
+    })
+    .unwrap();
+    let index = RolloutIndex::new(&mb.paths, env.state_dim());
+    let fqe_sets = fqe_prediction_sets(&fqe, sets, &index).unwrap();
+    let comb = combination(&CombinationRequest {
+        fqe: fqe_sets.as_sets(),
+        mb: mb.as_sets(),
+        paths: &mb.paths,
+        index: &index,
+        c: 0.2,
+        ks: &[1, 3],
+        gamma: 0.99,
+    })
+    .unwrap();
+    let truth = ground_truth(
+        env,
+        &behavior,
+        tuples.queries(),
+        0.99,
+        3,
+        Streams::new(7, "lean/truth"),
+    )
+    .unwrap();
+    let mut all: Vec<Scalar> = data.rewards.clone();
+    all.extend(fqe_sets.tuples.as_slice());
+    all.extend(mb.tuples.as_slice());
+    all.extend(mb.rollout.as_slice());
+    all.extend(&comb.ssw);
+    all.extend(comb.sswpr.iter().flatten());
+    all.extend(&truth);
+    assert!(all.iter().all(|v| v.is_finite()));
+    assert_eq!(digest(&all), PINNED, "digest {:#018x}", digest(&all));
+}
+
+/// The digest of the run above, measured with the default (parallel) build.
+const PINNED: u64 = 0xbbcc_cc86_e141_ea87;
