@@ -3,8 +3,9 @@
 //!
 //! Each step cycles through a pool of pre-drawn batches. The FQE and DQN steps include
 //! the TD target's forward pass through a frozen copy, as in training. `peer_*` benches
-//! use exactly the shapes of `../shared/peers` (W1: 14 -> 50 -> 2 res -> 1; W2/W3:
-//! 14 -> 200^3 -> 5; W4 = the DQN step) so their figures can be set side by side.
+//! use exactly the workloads of the PyTorch and JAX scripts in `benches/peers/` (W1:
+//! 14 -> 50 -> 2 res -> 1; W2/W3: 14 -> 200^3 -> 5; W4 = the DQN step) so their figures
+//! can be set side by side.
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use faer::Mat;

@@ -34,7 +34,7 @@ use crate::seed::Streams;
 use crate::states::QuerySet;
 use crate::{Error, Result, Scalar};
 
-/// Settings of an evaluation; `Default` is the paper's (SPEC 6-10) with 5 members.
+/// Settings of an evaluation; `Default` is the paper's (docs/method.md §6-10) with 5 members.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct EvaluateConfig {
     /// Members per ensemble.

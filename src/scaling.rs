@@ -1,5 +1,5 @@
 //! Input scaling: the one fixed affine map of each feature from its declared bounds onto
-//! `[-1, 1]` (SPEC 1). No data statistics are used, so scaling is deterministic.
+//! `[-1, 1]` (docs/method.md §1). No data statistics are used, so scaling is deterministic.
 
 use serde::{Deserialize, Serialize};
 

@@ -1,5 +1,5 @@
-//! SSW and SSWPR: a hand-computed worked example, numpy-checked quantiles, every SPEC 13
-//! invariant as a QuickCheck property, and every invalid-input error.
+//! SSW and SSWPR: a hand-computed worked example, numpy-checked quantiles, every invariant
+//! of docs/method.md §13 as a QuickCheck property, and every invalid-input error.
 
 #![allow(clippy::needless_range_loop)] // parallel arrays indexed together read clearer
 
@@ -466,8 +466,8 @@ fn prop_sswpr_order_is_irrelevant(c: RolloutCase) -> bool {
 
 /// Translation: with every Q prediction moved by b and every reward sum CR_t by
 /// b (1 - gamma^t) (the consistent shift of a value function), rollouts that do not
-/// end move the estimate by exactly b. With gamma = 1 this is SPEC 13's literal
-/// "adding b to every prediction adds b to SSWPR".
+/// end move the estimate by exactly b. With gamma = 1 it reduces to "adding b to every
+/// prediction adds b to SSWPR" (docs/method.md §13, §14).
 fn prop_sswpr_translation(c: RolloutCase, b: i16, unit: bool) -> bool {
     let gamma: Scalar = if unit { 1.0 } else { 0.9 };
     let b = Scalar::from(b) / 16.0;

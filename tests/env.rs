@@ -1,4 +1,4 @@
-//! The environments of SPEC 2: Mountain Car against Gymnasium's own recordings, and
+//! The environments of docs/method.md §2: Mountain Car against Gymnasium's own recordings, and
 //! 2DWorld's clamps, walls, penalty map, goal, horizon and action layout.
 #![allow(clippy::needless_range_loop)] // parallel arrays indexed together read clearer
 
@@ -136,7 +136,7 @@ fn two_d_world_penalty_map_cell_by_cell() {
             assert_eq!(TwoDWorld::reward_at(x, y), want, "cell ({i}, {j})");
         }
     }
-    // The SPEC's map: the hazard's -4 core and its -2 ring.
+    // The map of docs/method.md §2.1: the hazard's -4 core and its -2 ring.
     assert_eq!(PENALTY[2][2], -4.0);
     assert_eq!(PENALTY[3][3], -4.0);
     assert_eq!(PENALTY[4][2], -2.0);
@@ -198,4 +198,54 @@ fn declared_bounds_are_valid_and_reset_within_them() {
         assert_eq!(EnvId::parse(id.name()).unwrap(), id);
     }
     assert!(EnvId::parse("cartpole").is_err());
+}
+
+/// A task whose declared bounds are unusable (here `lower == upper` in one feature) is an
+/// error wherever its scaling is needed, never a panic.
+#[test]
+fn bad_task_bounds_are_errors() {
+    use ssw::data::collect;
+    use ssw::ope::{MbeConfig, mbe_split};
+    use ssw::policy::UniformRandom;
+
+    #[derive(Debug)]
+    struct Flat;
+    impl ssw::env::Task for Flat {
+        fn name(&self) -> &str {
+            "flat"
+        }
+        fn state_dim(&self) -> usize {
+            5
+        }
+        fn n_actions(&self) -> usize {
+            9
+        }
+        fn lower(&self) -> &[Scalar] {
+            &[0.0, 0.0, -0.1, -0.1, 0.0]
+        }
+        fn upper(&self) -> &[Scalar] {
+            &[5.0, 0.0, 0.1, 0.1, 300.0]
+        }
+        fn horizon(&self) -> usize {
+            300
+        }
+        fn time_feature(&self) -> Option<usize> {
+            Some(4)
+        }
+        fn is_terminal(&self, s: &[Scalar]) -> bool {
+            s[4] >= 300.0
+        }
+    }
+    let err = ssw::env::Task::scaler(&Flat).unwrap_err().to_string();
+    assert!(err.contains("bounds[1]"), "{err}");
+    let env = EnvId::TwoDWorld.env();
+    let data = collect(env, &UniformRandom { n_actions: 9 }, 10, 0, "test/flat").unwrap();
+    let (train, val) = mbe_split(&data, 0.2, 0).unwrap();
+    let cfg = MbeConfig {
+        max_steps: 10,
+        check_every: 5,
+        ..MbeConfig::default()
+    };
+    let fit = ssw::ope::MbeEnsemble::fit(&train, &val, &Flat, &cfg, 2, 0, "flat");
+    assert!(fit.unwrap_err().to_string().contains("bounds[1]"));
 }

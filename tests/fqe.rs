@@ -1,4 +1,4 @@
-//! FQE (SPEC 6): the stopping rule on constructed TD sequences, closed-form Q on a toy
+//! FQE (docs/method.md §6): the stopping rule on constructed TD sequences, closed-form Q on a toy
 //! chain, a behavior policy's value on its own data, and thread-count invariance.
 
 use rand::SeedableRng;
@@ -138,8 +138,8 @@ fn fixture(env: EnvId, role: &str) -> PolicyFixture {
 /// reset states of `V(s0) = sum_a pi(a | s0) Q(s0, a)` against the Monte Carlo value.
 ///
 /// Tolerance 2.0: measured error 0.92 (FQE -79.89 vs MC -80.81, `cargo test --test fqe --
-/// --nocapture`). Its sources are FQE's approximation from 180 training episodes (SPEC
-/// 6's prototype saw 0.9 at 75k steps) and the Monte Carlo value's own standard error
+/// --nocapture`). Its sources are FQE's approximation from 180 training episodes (a
+/// prototype of the method saw 0.9 at 75k steps) and the Monte Carlo value's own standard error
 /// of ~0.4 (1000 episodes, return sd ~12). At 15k steps instead of 40k the error was 7.0
 /// (values had not propagated: 150 target syncs leave gamma^150 = 0.22 of the initial
 /// bias), so the bound does catch under-trained FQE.

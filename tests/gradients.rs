@@ -361,7 +361,7 @@ fn predictor_blocks_match_a_single_pass() {
 
 /// Draws a network and a batch until the recording stays clear of ReLU kinks, then
 /// checks the gradient of the whole loss (at `indices`, or all parameters).
-fn check_network<F>(spec: NetSpec, rows: usize, loss: F, per_tensor: Option<usize>)
+fn check_network<F>(name: &str, spec: NetSpec, rows: usize, loss: F, per_tensor: Option<usize>)
 where
     F: Fn(&mut Recorder<'_>, &Network, &Mat<Scalar>) -> Var,
 {
@@ -394,6 +394,7 @@ where
         });
         let build = |rec: &mut Recorder<'_>| loss(rec, &net, &x);
         if let Some(err) = max_grad_error(net.params(), build, indices.as_deref()) {
+            eprintln!("{name}: first kink-free seed {seed}, max error {err:.1e}");
             assert!(err < TOL, "seed {seed}: max relative error {err}");
             return;
         }
@@ -407,6 +408,7 @@ fn dqn_loss_gradient() {
     let target = Mat::from_fn(8, 1, |i, _| (i as Scalar * 0.37).sin() * 3.0);
     let actions: Vec<usize> = (0..8).map(|i| (i * 5) % 9).collect();
     check_network(
+        "DQN net",
         NetSpec::dqn(5, 9),
         8,
         |rec, net, x| {
@@ -425,6 +427,7 @@ fn fqe_loss_gradient() {
     let target = Mat::from_fn(8, 1, |i, _| (i as Scalar * 0.71).cos());
     let actions: Vec<usize> = (0..8).map(|i| (i * 2) % 9).collect();
     check_network(
+        "FQE net",
         NetSpec::fqe(5, 9),
         8,
         |rec, net, x| {
@@ -443,6 +446,7 @@ fn mbe_loss_gradient() {
     // 83k parameters: check 40 random entries of every tensor (all 8 tensors).
     let target = Mat::from_fn(4, 4, |i, j| ((i * 4 + j) as Scalar * 0.3).sin());
     check_network(
+        "MBE net",
         NetSpec::mbe(14, 4),
         4,
         |rec, net, x| {

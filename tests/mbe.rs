@@ -11,7 +11,6 @@ use ssw::seed::Streams;
 use ssw::states::{Queries, States};
 
 /// `ens`'s predictions from `(states, actions)` under `policy`, recording `record` steps.
-#[allow(clippy::too_many_arguments)] // a test helper mirroring the request's fields
 fn predict(
     ens: &MbeEnsemble,
     task: &dyn Task,

@@ -113,3 +113,88 @@ fn the_counter_sees_allocations() {
     assert!(allocations() > before);
     drop(v);
 }
+
+/// Model rollouts allocate nothing per step: on a task whose rollouts end only at the
+/// horizon, 60 steps allocate exactly as often as 5 (the set-up, done once per call, is
+/// the same), with and without recording partial rollouts.
+#[test]
+fn model_rollout_steps_allocate_nothing() {
+    use ssw::data::{Dataset, Transition};
+    use ssw::env::{Task, TaskSpec, UserTask};
+    use ssw::ope::{MbeConfig, RolloutRequest, mbe, mbe_split};
+    use ssw::policy::QPolicy;
+    use ssw::seed::Streams;
+    use ssw::states::QuerySet;
+
+    let task = |horizon| {
+        let spec = TaskSpec {
+            name: "alloc".into(),
+            gamma: 0.99,
+            horizon,
+            n_actions: 3,
+            lower: vec![-1.0; 2],
+            upper: vec![1.0; 2],
+            time_feature: None,
+            goal: None,
+        };
+        UserTask::new(spec, "alloc").unwrap()
+    };
+    let (short, long) = (task(5), task(60));
+    let mut rng = Rng::seed_from_u64(9);
+    let mut data = Dataset::new(2);
+    for e in 0..20 {
+        for t in 0..10 {
+            let s = [rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0)];
+            let s2 = [rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0)];
+            data.push(Transition {
+                episode: e,
+                t,
+                state: &s,
+                action: (e + t) % 3,
+                reward: -1.0 - s[0].abs(),
+                next_state: &s2,
+                done: t == 9,
+            });
+        }
+    }
+    let (train, val) = mbe_split(&data, 0.2, 1).unwrap();
+    let config = MbeConfig {
+        max_steps: 100,
+        check_every: 50,
+        ..MbeConfig::default()
+    };
+    let member = mbe::fit(&train, &val, &short, &config, &mut rng, "alloc").unwrap();
+    let net = Network::init(NetSpec::dqn(2, 3), &mut rng).unwrap();
+    let policy = QPolicy::new(net, short.scaler().unwrap(), 0.0).unwrap();
+    let mut queries = QuerySet::new(2);
+    for i in 0..16 {
+        queries.push(train.state(i * 3), i % 3);
+    }
+    for record in [0, 3] {
+        let count = |task: &UserTask| {
+            let request = RolloutRequest {
+                task,
+                policy: &policy,
+                queries: queries.queries(),
+                gamma: 0.99,
+                streams: Streams::new(0, "alloc"),
+                record,
+            };
+            let before = allocations();
+            let out = member.rollouts(&request).unwrap();
+            let n = allocations() - before;
+            assert_eq!(
+                out.predicted_rewards,
+                16 * task.horizon(),
+                "every query runs to the horizon"
+            );
+            drop(out);
+            n
+        };
+        let (a, b) = (count(&short), count(&long));
+        assert_eq!(
+            a, b,
+            "record {record}: {a} allocations for 5 steps, {b} for 60: steps allocate"
+        );
+    }
+}

@@ -47,7 +47,7 @@ pub struct ReproduceArgs {
     policies: PathBuf,
 }
 
-/// Configuration presets (SPEC 12).
+/// Configuration presets (docs/method.md §12).
 #[derive(Clone, Copy, Debug, ValueEnum)]
 enum PresetArg {
     Full,

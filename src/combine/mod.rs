@@ -2,9 +2,9 @@
 //!
 //! This module knows nothing about networks or environments: give it, per method, the
 //! members' predictions on a reference set and on query tuples, and [`combine`] returns
-//! SSW (SPEC 9); give it partial-rollout outputs and [`sswpr`](fn@sswpr) returns SSWPR (SPEC 10).
-//! Predictions from any estimator can be combined this way (`ssw combine` on the command
-//! line).
+//! SSW (docs/method.md §9); give it partial-rollout outputs and [`sswpr`](fn@sswpr)
+//! returns SSWPR (§10); [`average`](fn@average) is the AVG baseline. Predictions from any
+//! estimator can be combined this way (`ssw combine` on the command line).
 
 pub mod average;
 pub mod ensemble;

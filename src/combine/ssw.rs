@@ -1,4 +1,4 @@
-//! Soft stability weighting (SPEC 9): per query tuple, weight each method's ensemble
+//! Soft stability weighting (docs/method.md §9): per query tuple, weight each method's ensemble
 //! median by how stable its ensemble is there, relative to its own spread on a reference
 //! set.
 //!
@@ -14,7 +14,7 @@ use super::ensemble::Ensemble;
 use super::stats::{quantile_sorted, sort, summarize};
 use crate::{Error, Result, Scalar};
 
-/// SSW's one hyperparameter. Default `c = 0.2` (SPEC 9).
+/// SSW's one hyperparameter. Default `c = 0.2` (docs/method.md §9).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct SswConfig {
     /// Quantile level of the reference spreads: `lo = q(c)`, `hi = q(1 - c)`; in (0, 1/2).
@@ -91,7 +91,7 @@ impl SpreadQuantiles {
         }
     }
 
-    /// The instability `u` of a spread (SPEC 9), in `[0, 1]`.
+    /// The instability `u` of a spread (docs/method.md §9), in `[0, 1]`.
     pub fn instability(&self, sigma: Scalar) -> Scalar {
         if self.hi > self.lo {
             ((sigma - self.lo) / (self.hi - self.lo)).clamp(0.0, 1.0)
@@ -168,7 +168,7 @@ pub struct Combined {
     pub methods: Vec<MethodSummary>,
 }
 
-/// Combines two or more methods' ensembles by soft stability weighting (SPEC 9).
+/// Combines two or more methods' ensembles by soft stability weighting (docs/method.md §9).
 ///
 /// Two methods use the sigmoid-of-log-ratio form ([`two_method_alpha`]); more use the
 /// softmax form ([`softmax_weights`]); the two agree for two methods. The estimate is

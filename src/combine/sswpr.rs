@@ -1,4 +1,4 @@
-//! SSW via partial rollouts (SPEC 10), as a function of the rollouts' outputs.
+//! SSW via partial rollouts (docs/method.md §10), as a function of the rollouts' outputs.
 //!
 //! For one query `(s, a)`: each learned dynamics model `i` is rolled out from `(s, a)`
 //! under the evaluation policy for up to `k_max` steps. At step `t` the rollout has
@@ -23,7 +23,8 @@ pub struct PartialRollout {
     /// The step `tau` (1-based) at which the rollout reached a terminal state, if it did.
     /// Entries of the other fields at steps after `tau` are not read.
     pub ended_at: Option<usize>,
-    /// `alpha` at the rollout state of each step `t = 1..=k_max` (SPEC 9, full ensembles).
+    /// `alpha` at the rollout state of each step `t = 1..=k_max` (docs/method.md §9, from
+    /// the full ensembles).
     pub alpha: Vec<Scalar>,
     /// `Q_FQE,j(s_t, a_t)`, step-major: step `t` (1-based) holds pairs `j` at
     /// `(t - 1) * pairs .. t * pairs`.

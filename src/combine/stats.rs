@@ -1,6 +1,7 @@
-//! Order statistics and spreads with the conventions of docs/method.md §1: medians of an even count
-//! average the two middle values, standard deviations divide by `n - 1`, and quantiles
-//! interpolate linearly between order statistics (numpy's default, Hyndman-Fan type 7).
+//! Order statistics and spreads with the conventions of docs/method.md §1: medians of an
+//! even count average the two middle values, standard deviations divide by `n - 1`, and
+//! quantiles interpolate linearly between order statistics (numpy's default, Hyndman-Fan
+//! type 7). [`query_medians`] is every method's per-tuple estimate.
 //!
 //! Every function takes **sorted** values: callers sort once and reuse the order, which
 //! also makes every result independent of the order of ensemble members (bit for bit).

@@ -1,12 +1,12 @@
-//! The paper's two benchmark environments (SPEC 2) and users' own tasks, behind two
+//! The paper's two benchmark environments (docs/method.md §2) and users' own tasks, behind two
 //! traits: [`Task`] (what is known without the dynamics) and [`Environment`] (a task
 //! that can also be simulated).
 //!
 //! Environments are stateless dynamics: [`Environment::step`] maps any state and action to
 //! the next state, reward and termination flag, so ground-truth rollouts can start
 //! mid-episode and model-predicted states can be tested for termination. Every state
-//! includes the time step `t` (SPEC 1), so the time limit keeps the MDP Markov; the last
-//! step of an episode, at the goal or at the horizon, is terminal.
+//! includes the time step `t` (docs/method.md §1), so the time limit keeps the MDP
+//! Markov; the last step of an episode, at the goal or at the horizon, is terminal.
 
 use serde::{Deserialize, Serialize};
 
@@ -24,7 +24,7 @@ pub use user::{GoalBox, TaskSpec, UserTask};
 
 /// What is known of an episodic task without its dynamics: dimensions, declared bounds,
 /// horizon, which feature (if any) is the time step, and the termination rule. This is
-/// all a learned model's rollouts (SPEC 7) and FQE need; a user's own task (a
+/// all a learned model's rollouts (docs/method.md §7) and FQE need; a user's own task (a
 /// [`UserTask`] read from a spec file) has only this.
 pub trait Task: Send + Sync + std::fmt::Debug {
     /// The task's name, used in random-stream labels and messages (for the paper's
@@ -68,10 +68,10 @@ pub trait Environment: Task {
 /// The environments of the paper.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
 pub enum EnvId {
-    /// The 2DWorld navigation task (SPEC 2.1).
+    /// The 2DWorld navigation task (docs/method.md §2.1).
     #[serde(rename = "2dworld")]
     TwoDWorld,
-    /// Gymnasium's Mountain Car with a 300-step horizon (SPEC 2.2).
+    /// Gymnasium's Mountain Car with a 300-step horizon (docs/method.md §2.2).
     #[serde(rename = "mountaincar")]
     MountainCar,
 }

@@ -1,4 +1,4 @@
-//! Mountain Car (SPEC 2.2): Gymnasium's `MountainCar-v0` dynamics exactly, with a
+//! Mountain Car (docs/method.md §2.2): Gymnasium's `MountainCar-v0` dynamics exactly, with a
 //! 300-step horizon and the time step in the state.
 
 use rand::RngExt;

@@ -1,4 +1,4 @@
-//! 2DWorld (SPEC 2.1): a point mass on `[0, 5]^2` steering to the upper-right cell of a
+//! 2DWorld (docs/method.md §2.1): a point mass on `[0, 5]^2` steering to the upper-right cell of a
 //! 6x6 grid past a hazard in the middle.
 
 use rand::RngExt;

@@ -1,4 +1,5 @@
-//! The experiment's configuration (SPEC 11, 12): every number of the protocol is a field.
+//! The experiment's configuration (docs/method.md §11, §12): every number of the protocol
+//! is a field.
 
 use serde::{Deserialize, Serialize};
 
@@ -23,21 +24,21 @@ pub enum Preset {
 pub struct ExperimentConfig {
     /// The preset these values came from.
     pub preset: Preset,
-    /// Logged episodes per behavior policy (SPEC 5).
+    /// Logged episodes per behavior policy (docs/method.md §5).
     pub episodes: usize,
     /// Trailing episodes held out for FQE's TD checks.
     pub fqe_val_episodes: usize,
-    /// Members per ensemble (SPEC 8).
+    /// Members per ensemble (docs/method.md §8).
     pub members: usize,
-    /// FQE settings (SPEC 6).
+    /// FQE settings (docs/method.md §6).
     pub fqe: FqeConfig,
-    /// Model-based settings (SPEC 7).
+    /// Model-based settings (docs/method.md §7).
     pub mbe: MbeConfig,
-    /// Episodes of the evaluation policy the tuples are drawn from (SPEC 11).
+    /// Episodes of the evaluation policy the tuples are drawn from (docs/method.md §11).
     pub tuple_episodes: usize,
     /// Evaluation tuples per pair.
     pub tuples: usize,
-    /// Size of SSW's reference set (SPEC 9).
+    /// Size of SSW's reference set (docs/method.md §9).
     pub reference: usize,
     /// Rollouts averaged for ground truth when the evaluation policy is stochastic.
     pub truth_repeats: usize,
@@ -45,7 +46,7 @@ pub struct ExperimentConfig {
     pub c: Scalar,
     /// Discount.
     pub gamma: Scalar,
-    /// SSWPR's horizon `k` (SPEC 10).
+    /// SSWPR's horizon `k` (docs/method.md §10).
     pub sswpr_k: usize,
     /// Quantile levels of the `c` ablation (Table 8), beside the main `c`.
     pub ablation_c: Vec<Scalar>,

@@ -9,7 +9,7 @@ use serde::{Deserialize, Serialize};
 use super::params::Params;
 use crate::{Error, Result, Scalar};
 
-/// Adam's hyperparameters. Defaults: lr 1e-3, betas 0.9 / 0.999, eps 1e-8 (SPEC 3).
+/// Adam's hyperparameters. Defaults: lr 1e-3, betas 0.9 / 0.999, eps 1e-8 (docs/method.md §3).
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct AdamConfig {
     /// Learning rate.

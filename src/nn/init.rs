@@ -1,4 +1,4 @@
-//! Weight initialization: truncated normal with variance `1 / fan_in` (SPEC 3).
+//! Weight initialization: truncated normal with variance `1 / fan_in` (docs/method.md §3).
 //!
 //! A weight is `z * sqrt(1 / fan_in) / 0.87962566103423978`, where `z` is a standard
 //! normal redrawn until `|z| <= 2`. Truncating at two standard deviations shrinks the

@@ -1,4 +1,4 @@
-//! Multi-layer perceptrons: the three network shapes of SPEC 3, 4, 6 and 7.
+//! Multi-layer perceptrons: the three network shapes of docs/method.md (§4, §6, §7).
 //!
 //! A [`NetSpec`] lists layers (affine, ReLU, residual block); a [`Network`] is a spec
 //! with its [`Params`]. Weights are stored `in x out` so a batch `x` (`rows x in`) maps
@@ -83,18 +83,18 @@ impl NetSpec {
         NetSpec { layers }
     }
 
-    /// The DQN Q-network of SPEC 4: `state -> 50 -> 50 -> n_actions`.
+    /// The DQN Q-network of docs/method.md §4: `state -> 50 -> 50 -> n_actions`.
     pub fn dqn(state_dim: usize, n_actions: usize) -> Self {
         Self::plain(state_dim, &[50, 50], n_actions)
     }
 
-    /// The FQE Q-network of SPEC 6: `Affine(d, 50)`, ReLU, two residual blocks of width
+    /// The FQE Q-network of docs/method.md §6: `Affine(d, 50)`, ReLU, two residual blocks of width
     /// 50, `Affine(50, n_actions)`.
     pub fn fqe(state_dim: usize, n_actions: usize) -> Self {
         Self::residual(state_dim, 50, 2, n_actions)
     }
 
-    /// A model-based net of SPEC 7: `inputs -> 200 -> 200 -> 200 -> outputs`.
+    /// A model-based net of docs/method.md §7: `inputs -> 200 -> 200 -> 200 -> outputs`.
     pub fn mbe(inputs: usize, outputs: usize) -> Self {
         Self::plain(inputs, &[200, 200, 200], outputs)
     }
@@ -216,7 +216,7 @@ impl From<Network> for NetworkRepr {
 }
 
 impl Network {
-    /// A freshly initialized network (SPEC 3: truncated-normal weights, zero biases).
+    /// A freshly initialized network (docs/method.md §3: truncated-normal weights, zero biases).
     pub fn init<R: rand::Rng + ?Sized>(spec: NetSpec, rng: &mut R) -> Result<Self> {
         spec.check()?;
         let (layout, fan_in) = spec.layout();

@@ -1,11 +1,11 @@
-//! Fitted Q evaluation (SPEC 6): a per-action residual Q-network regressed onto
+//! Fitted Q evaluation (docs/method.md §6): a per-action residual Q-network regressed onto
 //! one-step Bellman targets of the evaluation policy, from a frozen copy synced every
 //! 100 steps, with the paper's stopping rule on held-out TD error.
 //!
 //! The target of a transition is `r + gamma (1 - done) sum_a pi(a | s') Q_target(s', a)`:
-//! for a greedy policy that is SPEC 6's `Q_target(s', pi(s'))`; for a stochastic one
-//! (a behavior policy evaluated on its own data) it is the expectation, which is the
-//! Bellman target of that policy.
+//! for a greedy policy that is the paper's `Q_target(s', pi(s'))`; for a stochastic one (a
+//! behavior policy evaluated on its own data) it is the expectation, which is the Bellman
+//! target of that policy (docs/method.md §14).
 
 use faer::{Mat, MatRef};
 use rand::RngExt;
@@ -20,7 +20,7 @@ use crate::seed::Rng;
 use crate::states::Queries;
 use crate::{Error, Result, Scalar};
 
-/// FQE's hyperparameters (SPEC 6). `Default` is 2DWorld's (tolerance 0.001).
+/// FQE's hyperparameters (docs/method.md §6). `Default` is 2DWorld's (tolerance 0.001).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct FqeConfig {
     /// Step budget.

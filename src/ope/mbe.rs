@@ -1,15 +1,15 @@
-//! Model-based evaluation (SPEC 7): learned reward and transition nets, rolled out
+//! Model-based evaluation (docs/method.md §7): learned reward and transition nets, rolled out
 //! under the evaluation policy.
 //!
 //! Both nets read `(scaled state, one-hot action)` through `3 x 200` ReLU layers. The
 //! reward net predicts `r`; the transition net predicts the change of the physical
 //! features (all but the time step) in scaled units, each divided by its standard
-//! deviation over the training data. (A deviation from SPEC 7, which regresses the raw
-//! scaled changes: those are about 0.01-0.04 on 2DWorld, below the output noise of a
-//! net trained with Adam at lr 5e-4, and the held-out error plateaued at 40% of the
-//! "no change" baseline. Inputs keep SPEC 1's fixed bounds scaling.) The time step advances by exactly
-//! one and termination is the environment's own rule: both are known structure, not
-//! learned. Each net trains with Adam (lr 5e-4, batch 32) for at most 50000 steps,
+//! deviation over the training data (a deviation, docs/method.md §14: the raw scaled
+//! changes are about 0.01-0.04 on 2DWorld, below the output noise of a net trained with
+//! Adam at lr 5e-4, and their held-out error plateaued at 40% of the "no change"
+//! baseline). Inputs keep the fixed bounds scaling of §1. The time step advances by
+//! exactly one and termination is the environment's own rule: both are known structure,
+//! not learned. Each net trains with Adam (lr 5e-4, batch 32) for at most 50000 steps,
 //! checks its validation loss every 1000 steps, stops after 7 checks without
 //! improvement and keeps its best weights.
 //!
@@ -34,7 +34,7 @@ use crate::seed::{Rng, Streams, stream};
 use crate::states::{Queries, States};
 use crate::{Error, Result, Scalar};
 
-/// Model-based hyperparameters (SPEC 7).
+/// Model-based hyperparameters (docs/method.md §7).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct MbeConfig {
     /// Step budget per net.
@@ -84,7 +84,7 @@ impl MbeConfig {
     }
 }
 
-/// Splits logged data for model training (SPEC 5): a `fraction` of the episodes,
+/// Splits logged data for model training (docs/method.md §5): a `fraction` of the episodes,
 /// chosen by `seed`, is the validation set.
 pub fn mbe_split(data: &Dataset, fraction: Scalar, seed: u64) -> Result<(Dataset, Dataset)> {
     let mut ids: Vec<usize> = data.episode.clone();

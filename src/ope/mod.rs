@@ -1,6 +1,6 @@
 //! The two estimators SSW combines, as seeded ensembles: fitted Q evaluation
-//! ([`fqe`], SPEC 6) with its stopping rule ([`stopping`]), and ensembles of them
-//! ([`ensemble`], SPEC 8), and model-based evaluation ([`mbe`], SPEC 7).
+//! ([`fqe`], docs/method.md §6) with its stopping rule ([`stopping`]), and ensembles of them
+//! ([`ensemble`], docs/method.md §8), and model-based evaluation ([`mbe`], docs/method.md §7).
 
 pub mod ensemble;
 pub mod fqe;

@@ -1,11 +1,11 @@
-//! FQE's stopping rule (SPEC 6), as a state machine over validation TD checks.
+//! FQE's stopping rule (docs/method.md §6), as a state machine over validation TD checks.
 //!
 //! With `m_i` the mean of the last five TD checks (defined for `i >= 5`, checks counted
 //! from 1), training converges at the first check `i >= 6` with `|m_i - m_{i-1}| < tol`.
 //! Independently, a member diverges at once when its TD is non-finite or exceeds
-//! `diverge_factor` times the lowest TD so far, floored at `diverge_floor` (a deviation
-//! from SPEC 6, which has no floor: without one, a near-perfect fit whose TD reached
-//! 1e-4 is flagged as diverged by ordinary noise of 0.01). The net kept is the one at the check
+//! `diverge_factor` times the lowest TD so far, floored at `diverge_floor` (a deviation,
+//! docs/method.md §14: without a floor, a near-perfect fit whose TD reached 1e-4 is
+//! flagged as diverged by ordinary noise of 0.01). The net kept is the one at the check
 //! with the lowest TD.
 
 use serde::{Deserialize, Serialize};
@@ -26,7 +26,7 @@ pub enum StopRule {
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum StopReason {
-    /// The moving mean of the TD error settled (SPEC 6).
+    /// The moving mean of the TD error settled (docs/method.md §6).
     Converged,
     /// The TD error became non-finite or exploded.
     Diverged,

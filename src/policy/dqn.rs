@@ -1,7 +1,7 @@
-//! DQN training on the true environment (SPEC 4), producing snapshots to pick the
+//! DQN training on the true environment (docs/method.md §4), producing snapshots to pick the
 //! paper's behavior and evaluation policies from.
 //!
-//! The recipe measured to work (SPEC 4): replay buffer 100k, learning after 1000 steps,
+//! The recipe measured to work (docs/method.md §4): replay buffer 100k, learning after 1000 steps,
 //! one update per environment step, hard target copy every 1000 steps, epsilon linear
 //! from 1.0 to 0.05 over the first 10% of steps, MSE loss, n-step returns (3 on 2DWorld,
 //! 1 on Mountain Car), the time-limit step terminal (t is in the state).
@@ -19,7 +19,7 @@ use crate::scaling::FeatureScaler;
 use crate::seed::{Rng, stream};
 use crate::{Error, Result, Scalar};
 
-/// DQN hyperparameters (SPEC 4). `Default` is the Mountain Car recipe;
+/// DQN hyperparameters (docs/method.md §4). `Default` is the Mountain Car recipe;
 /// [`DqnConfig::for_env`] gives each environment's.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct DqnConfig {
@@ -69,8 +69,8 @@ impl Default for DqnConfig {
 }
 
 impl DqnConfig {
-    /// SPEC 4's recipe for `env`: Mountain Car 500k steps of 1-step DQN, 2DWorld 300k
-    /// steps with 3-step returns.
+    /// The recipe of docs/method.md §4 for `env`: Mountain Car 500k steps of 1-step DQN,
+    /// 2DWorld 300k steps with 3-step returns.
     pub fn for_env(env: EnvId) -> Self {
         match env {
             EnvId::MountainCar => DqnConfig::default(),

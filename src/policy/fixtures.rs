@@ -33,7 +33,7 @@ pub struct TrainPoliciesConfig {
 }
 
 impl TrainPoliciesConfig {
-    /// SPEC 4's configuration for `env`.
+    /// The configuration of docs/method.md §4 for `env`.
     pub fn for_env(env: EnvId) -> Self {
         TrainPoliciesConfig {
             dqn: DqnConfig::for_env(env),
@@ -95,7 +95,7 @@ pub struct TrainedPolicies {
     pub fixtures: Vec<PolicyFixture>,
     /// Every evaluated snapshot.
     pub candidates: Vec<Candidate>,
-    /// The role assignment (with whether SPEC 4's roles are met).
+    /// The role assignment (with whether the roles of docs/method.md §4 are met).
     pub pick: RolePick,
 }
 

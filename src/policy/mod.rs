@@ -88,7 +88,7 @@ impl Policy for UniformRandom {
 }
 
 /// A DQN Q-network acting greedily, mixed with a uniformly random action with
-/// probability `epsilon` (SPEC 4: 0 for evaluation policies, 0.25 for behavior ones).
+/// probability `epsilon` (docs/method.md §4: 0 for evaluation policies, 0.25 for behavior ones).
 ///
 /// Ties in the greedy choice go to the lowest action index.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]

@@ -1,4 +1,4 @@
-//! Picking the paper's five policies from DQN snapshots (SPEC 4).
+//! Picking the paper's five policies from DQN snapshots (docs/method.md §4).
 //!
 //! Every snapshot is evaluated twice from reset, over the same episode streams: greedy
 //! (a candidate evaluation policy) and mixed with 25% random actions (a candidate
@@ -37,7 +37,7 @@ pub struct Candidate {
     pub greedy_hazard: Scalar,
 }
 
-/// Which candidate fills each role, and whether SPEC 4's constraints hold.
+/// Which candidate fills each role, and whether the constraints of docs/method.md §4 hold.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct RolePick {
     /// Index of `b1`, `b2`, `e1`, `e2`, `e3` in the candidate list.

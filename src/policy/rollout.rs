@@ -200,7 +200,7 @@ pub(crate) fn retain_by<T>(v: &mut Vec<T>, keep: &[bool]) {
 }
 
 /// Monte Carlo value of `policy` from reset: the mean discounted return of `episodes`
-/// episodes (docs/method.md §4's "online value").
+/// episodes (the "online value" of docs/method.md §4).
 pub fn mc_value(
     env: &dyn Environment,
     policy: &dyn Policy,
