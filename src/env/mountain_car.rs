@@ -3,9 +3,12 @@
 
 use rand::RngExt;
 
-use super::{EnvId, Environment, Task};
+use super::task::{Environment, Task};
 use crate::Scalar;
 use crate::seed::Rng;
+
+/// The environment's name on the command line and in file paths.
+pub const NAME: &str = "mountaincar";
 
 /// Engine force per unit of action.
 pub const FORCE: Scalar = 0.001;
@@ -58,7 +61,7 @@ impl MountainCar {
 
 impl Task for MountainCar {
     fn name(&self) -> &str {
-        EnvId::MountainCar.name()
+        NAME
     }
     fn state_dim(&self) -> usize {
         3

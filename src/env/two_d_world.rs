@@ -3,9 +3,12 @@
 
 use rand::RngExt;
 
-use super::{EnvId, Environment, Task};
+use super::task::{Environment, Task};
 use crate::Scalar;
 use crate::seed::Rng;
+
+/// The environment's name on the command line and in file paths.
+pub const NAME: &str = "2dworld";
 
 /// Width of a grid cell.
 const CELL: Scalar = 5.0 / 6.0;
@@ -84,7 +87,7 @@ fn axis(p: Scalar, v: Scalar, a: i32) -> (Scalar, Scalar) {
 
 impl Task for TwoDWorld {
     fn name(&self) -> &str {
-        EnvId::TwoDWorld.name()
+        NAME
     }
     fn state_dim(&self) -> usize {
         5

@@ -24,7 +24,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use super::Task;
+use super::task::Task;
 use crate::{Error, Result, Scalar};
 
 /// A goal region: per feature an optional inclusive lower and upper bound.

@@ -3,9 +3,9 @@
 //! rollouts, for any quantile level `c` and horizons `k` (ablations re-run it on the
 //! same predictions).
 
-use super::MethodSets;
 use super::partial_rollouts::{SswprRequest, sswpr_set};
 use super::rollout_index::RolloutIndex;
+use super::sets::MethodSets;
 use crate::combine::{Combined, Ensemble, MethodPredictions, SswConfig, combine};
 use crate::ope::ModelPath;
 use crate::predictions::Predictions;

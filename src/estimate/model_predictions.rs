@@ -7,7 +7,7 @@
 use serde::{Deserialize, Serialize};
 
 use super::rollout_index::RolloutIndex;
-use super::{MethodSets, QuerySets};
+use super::sets::{MethodSets, QuerySets};
 use crate::env::Task;
 use crate::ope::{MbeEnsemble, ModelPath, RolloutRequest};
 use crate::parallel;

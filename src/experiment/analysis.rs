@@ -1,24 +1,15 @@
 //! The analysis of a run's per-pair results (docs/method.md §11): every method's
 //! per-tuple estimates with the ORACLE and PICK skylines, per-environment summaries
 //! (Tables 2, 3), partition errors (Tables 5, 6), stability-error agreement (Table 7),
-//! rank correlation, and the mean absolute error they all use. Rendering lives in
-//! [`super::report`].
+//! and rank correlation. Rendering lives in [`super::report`].
 
 use serde::{Deserialize, Serialize};
 
+use super::metrics::mae;
 use super::pair::PairResult;
 use crate::Scalar;
 use crate::combine::average;
 use crate::combine::stats::query_medians;
-
-/// Mean absolute error of estimates against ground truth.
-pub fn mae(est: &[Scalar], truth: &[Scalar]) -> Scalar {
-    est.iter()
-        .zip(truth)
-        .map(|(e, t)| (e - t).abs())
-        .sum::<Scalar>()
-        / truth.len().max(1) as Scalar
-}
 
 /// The estimates compared, in table order.
 pub const METHODS: [&str; 7] = ["FQE", "MB", "AVG", "SSW", "SSWPR", "ORACLE", "PICK"];

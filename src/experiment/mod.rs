@@ -8,6 +8,7 @@ pub mod analysis;
 pub mod artifacts;
 pub mod config;
 pub mod figures;
+pub mod metrics;
 pub mod pair;
 pub mod pipeline;
 pub mod queries;

@@ -4,8 +4,8 @@
 
 use serde::{Deserialize, Serialize};
 
-use super::analysis::mae;
 use super::config::ExperimentConfig;
+use super::metrics::mae;
 use super::queries::{TupleSet, ValueSet};
 use crate::combine::average;
 use crate::combine::stats::query_medians;

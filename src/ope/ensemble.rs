@@ -6,6 +6,7 @@ use serde::{Deserialize, Serialize};
 
 use super::fqe::{self, FqeConfig, FqeData, FqeMember};
 use super::mbe::{self, MbeConfig, MbeMember, ModelPath, RolloutRequest};
+use super::stopping::StopRule;
 use crate::data::Dataset;
 use crate::env::Task;
 use crate::nn::Predictor;
@@ -124,7 +125,7 @@ impl FqeEnsemble {
         train: &FqeData,
         val: &FqeData,
         config: &FqeConfig,
-        rules: &[super::StopRule],
+        rules: &[StopRule],
         (master, identity, k): (u64, &str, usize),
     ) -> Result<Vec<FqeMember>> {
         let id = member_identity(identity, k);

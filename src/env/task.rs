@@ -1,0 +1,49 @@
+//! The two traits every task implements: [`Task`], what is known without the dynamics,
+//! and [`Environment`], a task that can also be simulated.
+
+use crate::scaling::FeatureScaler;
+use crate::seed::Rng;
+use crate::{Result, Scalar};
+
+/// What is known of an episodic task without its dynamics: dimensions, declared bounds,
+/// horizon, which feature (if any) is the time step, and the termination rule. This is
+/// all a learned model's rollouts (docs/method.md §7) and FQE need; a user's own task (a
+/// `UserTask` read from a spec file) has only this.
+pub trait Task: Send + Sync + std::fmt::Debug {
+    /// The task's name, used in random-stream labels and messages (for the paper's
+    /// environments, `EnvId::name`).
+    fn name(&self) -> &str;
+    /// Width of a state, the time step (if any) included.
+    fn state_dim(&self) -> usize;
+    /// Number of discrete actions.
+    fn n_actions(&self) -> usize;
+    /// Declared per-feature lower bounds (used for input scaling and clamping).
+    fn lower(&self) -> &[Scalar];
+    /// Declared per-feature upper bounds.
+    fn upper(&self) -> &[Scalar];
+    /// Maximum number of steps in an episode (model rollouts never run longer).
+    fn horizon(&self) -> usize;
+    /// Index of the time-step feature, if the state has one: it advances by exactly 1 per
+    /// step and is not learned.
+    fn time_feature(&self) -> Option<usize>;
+    /// Whether a state is terminal: the goal, or the horizon reached. Works on any state,
+    /// including a model's predictions.
+    fn is_terminal(&self, state: &[Scalar]) -> bool;
+
+    /// The fixed map of every feature from its declared bounds onto `[-1, 1]`
+    /// (`docs/method.md` §1). Errors when the bounds are not finite with `lower < upper`
+    /// for every feature, or differ in length.
+    fn scaler(&self) -> Result<FeatureScaler> {
+        FeatureScaler::new(self.lower().to_vec(), self.upper().to_vec())
+    }
+}
+
+/// A task with its true dynamics: fresh initial states and steps, so episodes can be
+/// simulated (logged data, ground truth, DQN training).
+pub trait Environment: Task {
+    /// Writes a fresh initial state into `out`.
+    fn reset(&self, rng: &mut Rng, out: &mut [Scalar]);
+    /// Applies `action` in `state`, writes the next state into `next` and returns the
+    /// reward and whether the next state is terminal.
+    fn step(&self, state: &[Scalar], action: usize, next: &mut [Scalar]) -> (Scalar, bool);
+}

@@ -1,0 +1,71 @@
+//! The query sets of one evaluation and each method's member predictions on them.
+
+use super::rollout_index::RolloutIndex;
+use crate::Result;
+use crate::ope::FqeEnsemble;
+use crate::predictions::Predictions;
+use crate::states::Queries;
+
+/// The query sets of one evaluation.
+#[derive(Clone, Copy, Debug)]
+pub struct QuerySets<'a> {
+    /// Where SSW and SSWPR are wanted (partial rollouts are recorded from these).
+    pub tuples: Queries<'a>,
+    /// SSW's reference set (its spreads give the quantiles).
+    pub reference: Queries<'a>,
+    /// Where SSW alone is wanted (may be empty), e.g. a policy value's reset states.
+    pub values: Queries<'a>,
+}
+
+/// One method's member predictions (`members x queries`) on every query set of an
+/// evaluation, borrowed.
+#[derive(Clone, Copy, Debug)]
+pub struct MethodSets<'a> {
+    /// On the tuples.
+    pub tuples: &'a Predictions,
+    /// On SSW's reference set.
+    pub reference: &'a Predictions,
+    /// On the value queries.
+    pub values: &'a Predictions,
+    /// On the partial-rollout states, in [`RolloutIndex`] order.
+    pub rollout: &'a Predictions,
+}
+
+/// One method's member predictions on every query set, owned (see [`MethodSets`]).
+#[derive(Clone, Debug, PartialEq)]
+pub struct PredictionSets {
+    /// On the tuples.
+    pub tuples: Predictions,
+    /// On SSW's reference set.
+    pub reference: Predictions,
+    /// On the value queries.
+    pub values: Predictions,
+    /// On the partial-rollout states, in [`RolloutIndex`] order.
+    pub rollout: Predictions,
+}
+
+impl PredictionSets {
+    /// The sets, borrowed.
+    pub fn as_sets(&self) -> MethodSets<'_> {
+        MethodSets {
+            tuples: &self.tuples,
+            reference: &self.reference,
+            values: &self.values,
+            rollout: &self.rollout,
+        }
+    }
+}
+
+/// The FQE members' predictions on every query set and at every partial-rollout state.
+pub fn fqe_prediction_sets(
+    fqe: &FqeEnsemble,
+    sets: QuerySets<'_>,
+    index: &RolloutIndex,
+) -> Result<PredictionSets> {
+    Ok(PredictionSets {
+        tuples: fqe.predict(sets.tuples)?,
+        reference: fqe.predict(sets.reference)?,
+        values: fqe.predict(sets.values)?,
+        rollout: fqe.predict(index.queries())?,
+    })
+}
