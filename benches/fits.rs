@@ -1,8 +1,8 @@
 //! Estimator benchmarks (`cargo bench --bench fits`), at the paper's settings on a
 //! 100-episode 2DWorld data set of b1: a full FQE fit of e1 (paper stopping rule, at most
-//! 75000 steps), a full model-based fit (reward and transition nets, at most 50000 steps
-//! each with early stopping), and model-based Q for 1500 start states with 5 members
-//! (whose models train for 10k steps, to keep the setup short).
+//! 75000 steps), a full model-based fit (transition net and termination-aware reward
+//! nets, at most 50000 steps each with early stopping), and model-based Q for 1500 start
+//! states with 5 members (whose models train for 10k steps, to keep the setup short).
 //! Each fit is one thread; the 5-member prediction runs members in parallel.
 
 use std::path::Path;
@@ -65,7 +65,8 @@ fn fits(c: &mut Criterion) {
                     "bench",
                 )
                 .unwrap()
-                .reward_record
+                .transition
+                .record
                 .steps,
             )
         })

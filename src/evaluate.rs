@@ -24,7 +24,8 @@ use crate::estimate::{
     combination, mb_prediction_set,
 };
 use crate::ope::{
-    FqeConfig, FqeData, FqeEnsemble, MbeConfig, MbeEnsemble, StopReason, fqe_split, mbe_split,
+    FqeConfig, FqeData, FqeEnsemble, MbeConfig, MbeEnsemble, RolloutDiagnostics, StopReason,
+    fqe_split, mbe_split,
 };
 use crate::parallel;
 use crate::policy::{Policy, PolicyScratch, QPolicy};
@@ -191,8 +192,9 @@ pub struct Evaluation {
     pub query_weights: Option<WeightDistribution>,
     /// Per FQE member: why and when it stopped.
     pub fqe_stops: Vec<(StopReason, usize)>,
-    /// Per model-based member: share of predicted rewards clamped.
-    pub mb_clamped_share: Vec<Scalar>,
+    /// Per model-based member: clamped-reward share, horizon endings, bonuses without
+    /// termination and rollout length at the queries.
+    pub mb_diagnostics: Vec<RolloutDiagnostics>,
     /// Why the model-based estimates are missing, if they are.
     pub skipped: Option<String>,
     /// Warnings about the inputs (e.g. clamped states).
@@ -202,7 +204,7 @@ pub struct Evaluation {
 /// The model-based side of an evaluation, per query.
 struct ModelBased {
     median: Vec<Scalar>,
-    clamped_share: Vec<Scalar>,
+    diagnostics: Vec<RolloutDiagnostics>,
     std: Vec<Scalar>,
     ssw: Vec<Scalar>,
     sswpr: Vec<Scalar>,
@@ -415,7 +417,7 @@ fn model_based(inputs: &ModelBasedInputs<'_>) -> Result<ModelBased> {
     Ok(ModelBased {
         median,
         std,
-        clamped_share: set.clamped_share,
+        diagnostics: set.diagnostics,
         sswpr: comb.sswpr.into_iter().next().unwrap_or_default(),
         ssw: comb.ssw,
         alpha: comb.alpha,
@@ -494,7 +496,7 @@ pub fn evaluate(
             .iter()
             .map(|m| (m.reason, m.stopped_at))
             .collect(),
-        mb_clamped_share: mb.map_or_else(Vec::new, |m| m.clamped_share),
+        mb_diagnostics: mb.map_or_else(Vec::new, |m| m.diagnostics),
         skipped,
         warnings,
     })

@@ -62,6 +62,9 @@ fn tiny_reproduce_writes_the_report_and_resumes() {
         "k = 7",
         "SSWPR step weights",
         "Diagnostics",
+        "Reward models",
+        "state_action",
+        "The paper's claims",
         "Table 4",
         "b2/e3",
         "figures/mountaincar-ssw-vs-sswpr.svg",
@@ -78,6 +81,9 @@ fn tiny_reproduce_writes_the_report_and_resumes() {
         "ablations",
         "values",
         "data",
+        "reward_models",
+        "reward_model_summary",
+        "claims",
     ] {
         assert!(out.join(format!("{table}.csv")).exists(), "{table}.csv");
     }
@@ -106,7 +112,10 @@ fn tiny_reproduce_writes_the_report_and_resumes() {
     assert!(String::from_utf8_lossy(&first.stderr).contains("stage: mountaincar: FQE fits"));
     let second = reproduce(&out).output().expect("ssw runs");
     assert!(second.status.success());
-    assert!(String::from_utf8_lossy(&second.stdout).contains("35 artifacts reused, 0 computed"));
+    // 51 artifacts as on 2DWorld (tests/experiment.rs) but for the literal reward model's
+    // 8 prediction sets: every Mountain Car reward is -1, so both reward models are that
+    // constant and share the main model's predictions.
+    assert!(String::from_utf8_lossy(&second.stdout).contains("43 artifacts reused, 0 computed"));
     let csv2 = std::fs::read_to_string(out.join("mae.csv")).unwrap();
     assert_eq!(csv, csv2, "a resumed run reproduces the numbers");
     std::fs::remove_dir_all(&out).unwrap();

@@ -232,8 +232,8 @@ fn bad_task_bounds_are_errors() {
         fn time_feature(&self) -> Option<usize> {
             Some(4)
         }
-        fn is_terminal(&self, s: &[Scalar]) -> bool {
-            s[4] >= 300.0
+        fn is_goal(&self, _: &[Scalar]) -> bool {
+            false
         }
     }
     let err = ssw::env::Task::scaler(&Flat).unwrap_err().to_string();

@@ -8,12 +8,14 @@ use std::path::Path;
 
 use ssw::env::EnvId;
 use ssw::experiment::{ExperimentConfig, Preset, run_env};
+use ssw::ope::RewardModel;
 use ssw::progress::Silent;
 
-/// Artifacts of one tiny 2DWorld run: 2 data sets, 2 x 2 model-based members, 8 pairs x
-/// 2 FQE members (each with and without the stopping rule), 5 query sets, 8 model-based
-/// prediction sets.
-const TINY_ARTIFACTS: usize = 2 + 4 + 16 + 5 + 8;
+/// Artifacts of one tiny 2DWorld run: 2 data sets; 2 x 2 model-based members, each a
+/// transition model and two reward models (termination-aware, and the literal one
+/// reported beside it); 8 pairs x 2 FQE members (each with and without the stopping
+/// rule); 5 query sets; 8 model-based prediction sets per reward model.
+const TINY_ARTIFACTS: usize = 2 + 4 + 8 + 16 + 5 + 16;
 
 #[test]
 fn tiny_run_resumes_and_never_reuses_stale_artifacts() {
@@ -70,6 +72,16 @@ fn tiny_run_resumes_and_never_reuses_stale_artifacts() {
         let v = &p.values;
         assert!([v.fqe, v.mb, v.avg, v.ssw].iter().all(|x| x.is_finite()));
         assert!(v.truth >= -95.2 && v.truth < 10.0, "{}", v.truth);
+        // The literal reward model beside the main one, with its own MB, SSW, SSWPR.
+        assert_eq!(p.reward_model, RewardModel::TerminationAware);
+        let literal = &p.reward_variants[0];
+        assert_eq!(literal.reward_model, RewardModel::StateAction);
+        assert_eq!(literal.mae.fqe, p.mae.fqe, "FQE is shared");
+        assert_eq!(literal.ssw.len(), config.tuples);
+        for d in p.mb_diagnostics.iter().chain(&literal.mb_diagnostics) {
+            assert!((0.0..=1.0).contains(&d.horizon_share) && d.mean_length >= 1.0);
+        }
+        assert!(p.truth_mean_steps >= 1.0);
     }
     // Rerun: every artifact comes from disk; results identical.
     let second = run_env(EnvId::TwoDWorld, &config, fixtures, Some(&out), 1, &Silent).unwrap();
@@ -78,8 +90,8 @@ fn tiny_run_resumes_and_never_reuses_stale_artifacts() {
     // An interrupted run leaves some artifacts missing (and, at worst, an unreadable
     // one): exactly those are recomputed, to the same values.
     let dir = out.join("2dworld");
-    std::fs::remove_file(dir.join("mbe-b2-m1.json")).unwrap();
-    std::fs::remove_file(dir.join("mb-predictions-b1-e2.json")).unwrap();
+    std::fs::remove_file(dir.join("mbe-transition-b2-m1.json")).unwrap();
+    std::fs::remove_file(dir.join("mb-predictions-termination_aware-b1-e2.json")).unwrap();
     std::fs::write(dir.join("fqe-b2-e3-m0.json"), b"{\"key\": \"trunc").unwrap();
     let resumed = run_env(EnvId::TwoDWorld, &config, fixtures, Some(&out), 1, &Silent).unwrap();
     assert_eq!((resumed.reused, resumed.computed), (TINY_ARTIFACTS - 3, 3));
@@ -95,12 +107,12 @@ fn tiny_run_resumes_and_never_reuses_stale_artifacts() {
     changed.ablation_k = vec![3, 8];
     let fifth = run_env(EnvId::TwoDWorld, &changed, fixtures, Some(&out), 1, &Silent).unwrap();
     assert_eq!(
-        fifth.computed, 8,
-        "longer rollouts redo the model-based predictions"
+        fifth.computed, 16,
+        "longer rollouts redo the model-based predictions (both reward models)"
     );
-    // Back to the configured horizon: those 8 are stale again.
+    // Back to the configured horizon: those 16 are stale again.
     let back = run_env(EnvId::TwoDWorld, &config, fixtures, Some(&out), 1, &Silent).unwrap();
-    assert_eq!(back.computed, 8);
+    assert_eq!(back.computed, 16);
     assert_eq!(back.pairs, first.pairs);
     let mut changed = config.clone();
     changed.fqe.lr = 2e-3;
@@ -112,6 +124,38 @@ fn tiny_run_resumes_and_never_reuses_stale_artifacts() {
     );
     let sixth = run_env(EnvId::TwoDWorld, &config, fixtures, Some(&out), 2, &Silent).unwrap();
     assert_eq!(sixth.reused, 0);
+    // A run without the literal reward model, then with it: adding it fits only its 4
+    // reward models and its 8 prediction sets (the transition nets are shared).
+    let mut main_only = config.clone();
+    main_only.ablation_reward_models.clear();
+    let other = out.join("other");
+    let fresh = run_env(
+        EnvId::TwoDWorld,
+        &main_only,
+        fixtures,
+        Some(&other),
+        1,
+        &Silent,
+    )
+    .unwrap();
+    let added = run_env(
+        EnvId::TwoDWorld,
+        &config,
+        fixtures,
+        Some(&other),
+        1,
+        &Silent,
+    )
+    .unwrap();
+    assert!(fresh.pairs.iter().all(|p| p.reward_variants.is_empty()));
+    assert_eq!((fresh.computed, added.computed), (TINY_ARTIFACTS - 12, 12));
+    for (a, f) in added.pairs.iter().zip(&fresh.pairs) {
+        assert_eq!(
+            a.mae, f.mae,
+            "the main estimates do not depend on the variant"
+        );
+        assert_eq!(a.reward_variants.len(), 1);
+    }
     std::fs::remove_dir_all(&out).unwrap();
 }
 

@@ -117,4 +117,4 @@ fn a_small_run_through_every_layer_is_pinned() {
 }
 
 /// The digest of the run above, measured with the default (parallel) build.
-const PINNED: u64 = 0xbbcc_cc86_e141_ea87;
+const PINNED: u64 = 0x3c3c_d7cf_f000_fa8c;

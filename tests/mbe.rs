@@ -4,7 +4,8 @@
 use ssw::Scalar;
 use ssw::data::collect;
 use ssw::env::{EnvId, Task};
-use ssw::ope::{MbeConfig, MbeEnsemble, MbePredictions, RolloutRequest, mbe_split};
+use ssw::ope::mbe::{RewardFit, RewardNets};
+use ssw::ope::{MbeConfig, MbeEnsemble, MbePredictions, RewardModel, RolloutRequest, mbe_split};
 use ssw::policy::Policy;
 use ssw::policy::fixtures::PolicyFixture;
 use ssw::seed::Streams;
@@ -48,7 +49,7 @@ fn small() -> MbeConfig {
 
 /// One-step accuracy on held-out episodes, against the trivial predictors: "no change"
 /// for the transition (whose MSE is the mean squared scaled step) and "the mean reward"
-/// for the reward (whose MSE is the reward variance).
+/// for the paper's `(s, a)` reward net (whose MSE is the reward variance).
 ///
 /// Measured at 6000 steps (`cargo test --test mbe -- --nocapture`): transition MSE
 /// 9.7e-5 against a baseline of 7.7e-4 (0.125x, still falling), reward MSE 0.29 against
@@ -61,7 +62,11 @@ fn one_step_predictions_beat_trivial_baselines_on_held_out_data() {
     let data = collect(env, &b2.policy, 100, 4, "test/mbe-data").unwrap();
     let (train, val) = mbe_split(&data, 0.1, 4).unwrap();
     assert_eq!(val.episode_count(), 10);
-    let ens = MbeEnsemble::fit(&train, &val, env, &small(), 2, 1, "mbe-test").unwrap();
+    let literal = MbeConfig {
+        reward_model: RewardModel::StateAction,
+        ..small()
+    };
+    let ens = MbeEnsemble::fit(&train, &val, env, &literal, 2, 1, "mbe-test").unwrap();
     let scaler = env.scaler().unwrap();
     let mut baseline_t = 0.0;
     for i in 0..val.len() {
@@ -79,10 +84,13 @@ fn one_step_predictions_beat_trivial_baselines_on_held_out_data() {
         .sum::<Scalar>()
         / val.len() as Scalar;
     for m in &ens.members {
+        let RewardNets::StateAction(RewardFit::Net(net)) = &m.reward else {
+            panic!("the state_action model fits one net")
+        };
         // The transition record is in standardized units: convert back to scaled ones.
-        let r = m.reward_record.best_val;
-        let t = m.transition_record.best_val * m.delta_scale.iter().map(|s| s * s).sum::<Scalar>()
-            / 4.0;
+        let r = net.record.best_val;
+        let tr = &m.transition;
+        let t = tr.record.best_val * tr.delta_scale.iter().map(|s| s * s).sum::<Scalar>() / 4.0;
         eprintln!(
             "transition MSE {t:.3e} (baseline {baseline_t:.3e}), reward MSE {r:.4} (baseline {baseline_r:.4})"
         );
@@ -91,7 +99,27 @@ fn one_step_predictions_beat_trivial_baselines_on_held_out_data() {
             "transition {t} vs baseline {baseline_t}"
         );
         assert!(r < 0.5 * baseline_r, "reward {r} vs baseline {baseline_r}");
-        assert_eq!((m.reward_min, m.reward_max), (-2.0, 10.0));
+        assert_eq!((net.min, net.max), (-2.0, 10.0));
+        assert_eq!(m.step_reward_max, -1.0);
+    }
+    // The termination-aware model on the same data: the same transition nets (the
+    // reward model has its own stream), a step net clamped to the non-goal rewards, and
+    // for the goal entries, which all pay +10, that value (no net).
+    let aware = MbeEnsemble::fit(&train, &val, env, &small(), 2, 1, "mbe-test").unwrap();
+    for (a, l) in aware.members.iter().zip(&ens.members) {
+        assert_eq!(a.transition, l.transition, "transition nets are shared");
+        let RewardNets::TerminationAware {
+            step: RewardFit::Net(step),
+            goal,
+        } = &a.reward
+        else {
+            panic!("the default model is termination-aware, with a step net")
+        };
+        assert_eq!((step.min, step.max), (-2.0, -1.0));
+        match goal {
+            Some(RewardFit::Fixed { value, count }) => assert!(*value == 10.0 && *count > 32),
+            other => panic!("the goal entries all pay +10: {other:?}"),
+        }
     }
 }
 
@@ -128,7 +156,7 @@ fn rollouts_follow_the_known_structure() {
         assert_eq!(p.q.get(k, 0), -1.0);
         assert_eq!(p.q.get(k, 1), -1.0 - 0.99);
         assert_eq!(p.q.get(k, 2), 0.0, "a terminal start has value 0");
-        assert!((0.0..=1.0).contains(&p.clamped_share[k]));
+        assert!((0.0..=1.0).contains(&p.diagnostics[k].clamped_share));
     }
     assert!(
         predict(

@@ -54,8 +54,8 @@ impl Task for Walk {
         Some(1)
     }
 
-    fn is_terminal(&self, s: &[Scalar]) -> bool {
-        s[0] >= 10.0 || s[1] >= 20.0
+    fn is_goal(&self, s: &[Scalar]) -> bool {
+        s[0] >= 10.0
     }
 }
 
@@ -163,16 +163,15 @@ fn both_estimators_recover_closed_form_q() {
     }
     eprintln!("toy: max |Q - Q*| FQE {worst_fqe:.4}, MB {worst_mb:.2e}");
     // Measured (`cargo test --test toy -- --nocapture`): FQE 0.22 at 30k steps (0.46 at
-    // 10k, which the bound rejects; values are -1 to -10.5); MB 2e-14: rewards clamp to
-    // the data's only value, -1, and every predicted crossing of x = 10 falls on the
-    // true step. (With the walk clamped at x = 10 the crossing from 9.25 landed exactly
-    // on the threshold and the model took one step too many.)
+    // 10k, which the bound rejects; values are -1 to -10.5); MB 2e-14: every reward is
+    // the data's only value, -1 (no reward net is fitted for a constant), and every
+    // predicted crossing of x = 10 falls on the true step. (With the walk clamped at
+    // x = 10 the crossing from 9.25 landed exactly on the threshold and the model took one
+    // step too many.)
     assert!(worst_fqe < 0.4, "FQE {worst_fqe}");
     assert!(worst_mb < 1e-9, "MB {worst_mb}");
-    assert!(
-        q_mb.clamped_share.iter().all(|&c| c > 0.0),
-        "rewards of -1 +/- noise clamp"
-    );
+    assert!(mbe.members.iter().all(|m| m.reward.constant() == Some(-1.0)));
+    assert!(q_mb.diagnostics.iter().all(|d| d.clamped_share == 0.0));
 
     // Save and load: bit-exact, and the loaded ensembles predict the same.
     fqe.save(&dir.join("fqe.json")).unwrap();

@@ -7,12 +7,12 @@
 use std::path::PathBuf;
 use std::process::ExitCode;
 
-use clap::Args;
+use clap::{Args, ValueEnum};
 use ssw::Error;
 use ssw::data::log::Log;
 use ssw::env::{Task, TaskSpec, UserTask};
 use ssw::evaluate::{EvaluateConfig, Evaluation, evaluate, load_policy, load_queries};
-use ssw::ope::{FqeConfig, MbeConfig};
+use ssw::ope::{FqeConfig, MbeConfig, RewardModel};
 use ssw::states::QuerySet;
 
 use super::fit_estimators::Bars;
@@ -65,9 +65,21 @@ pub struct EvaluateArgs {
     /// SSWPR's partial-rollout horizon k.
     #[arg(long, default_value_t = 5)]
     k: usize,
+    /// How the model-based method predicts rewards: termination_aware ties the goal's
+    /// reward to predicted goal entries (one net for steps into the spec's goal box, one
+    /// for all other steps); state_action is the paper's single (s, a) net.
+    #[arg(long, value_enum, default_value_t = RewardArg::TerminationAware)]
+    reward_model: RewardArg,
     /// Worker threads (default: all cores).
     #[arg(long)]
     threads: Option<usize>,
+}
+
+/// The reward models (`ssw::ope::RewardModel`).
+#[derive(Clone, Copy, Debug, ValueEnum)]
+enum RewardArg {
+    TerminationAware,
+    StateAction,
 }
 
 /// Checks every input, fits, writes `evaluation.json` and prints the summary.
@@ -104,6 +116,10 @@ pub fn run(args: EvaluateArgs) -> Result<ExitCode, Error> {
         },
         mbe: MbeConfig {
             max_steps: args.mbe_steps,
+            reward_model: match args.reward_model {
+                RewardArg::TerminationAware => RewardModel::TerminationAware,
+                RewardArg::StateAction => RewardModel::StateAction,
+            },
             ..MbeConfig::default()
         },
         k: args.k,
@@ -184,6 +200,26 @@ fn print_summary(r: &Evaluation) {
                 opt(e.sswpr)
             );
         }
+    }
+    if !r.mb_diagnostics.is_empty() {
+        let n = r.mb_diagnostics.len() as f64;
+        let mean = |g: &dyn Fn(&ssw::ope::RolloutDiagnostics) -> f64| {
+            r.mb_diagnostics.iter().map(g).sum::<f64>() / n
+        };
+        let bonuses: usize = r
+            .mb_diagnostics
+            .iter()
+            .map(|d| d.bonus_without_termination)
+            .sum();
+        println!(
+            "\nmodel rollouts ({} reward model, mean over members): {:.1} steps, {:.0}% end at the \
+             horizon rather than a goal, {:.1}% of rewards clamped, {bonuses} bonus rewards \
+             without termination",
+            r.config.mbe.reward_model,
+            mean(&|d| d.mean_length),
+            100.0 * mean(&|d| d.horizon_share),
+            100.0 * mean(&|d| d.clamped_share),
+        );
     }
     if let Some(why) = &r.skipped {
         println!("\nmodel-based estimates skipped: {why}");

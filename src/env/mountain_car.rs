@@ -82,8 +82,8 @@ impl Task for MountainCar {
         Some(2)
     }
 
-    fn is_terminal(&self, s: &[Scalar]) -> bool {
-        Self::at_goal(s[0], s[1]) || s[2] >= self.horizon() as Scalar
+    fn is_goal(&self, s: &[Scalar]) -> bool {
+        Self::at_goal(s[0], s[1])
     }
 }
 

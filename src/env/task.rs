@@ -26,9 +26,17 @@ pub trait Task: Send + Sync + std::fmt::Debug {
     /// Index of the time-step feature, if the state has one: it advances by exactly 1 per
     /// step and is not learned.
     fn time_feature(&self) -> Option<usize>;
-    /// Whether a state is terminal: the goal, or the horizon reached. Works on any state,
-    /// including a model's predictions.
-    fn is_terminal(&self, state: &[Scalar]) -> bool;
+    /// Whether a state is a goal: reaching it ends the episode before the horizon. Works
+    /// on any state, including a model's predictions.
+    fn is_goal(&self, state: &[Scalar]) -> bool;
+
+    /// Whether a state is terminal: a goal, or the horizon reached by the time feature.
+    fn is_terminal(&self, state: &[Scalar]) -> bool {
+        self.is_goal(state)
+            || self
+                .time_feature()
+                .is_some_and(|t| state[t] >= self.horizon() as Scalar)
+    }
 
     /// The fixed map of every feature from its declared bounds onto `[-1, 1]`
     /// (`docs/method.md` §1). Errors when the bounds are not finite with `lower < upper`

@@ -108,8 +108,8 @@ impl Task for TwoDWorld {
         Some(4)
     }
 
-    fn is_terminal(&self, s: &[Scalar]) -> bool {
-        Self::in_goal(s[0], s[1]) || s[4] >= self.horizon() as Scalar
+    fn is_goal(&self, s: &[Scalar]) -> bool {
+        Self::in_goal(s[0], s[1])
     }
 }
 

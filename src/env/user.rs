@@ -229,11 +229,7 @@ impl Task for UserTask {
     fn time_feature(&self) -> Option<usize> {
         self.spec.time_feature
     }
-    fn is_terminal(&self, state: &[Scalar]) -> bool {
-        let at_horizon = self
-            .spec
-            .time_feature
-            .is_some_and(|t| state[t] >= self.spec.horizon as Scalar);
-        at_horizon || self.spec.goal.as_ref().is_some_and(|g| g.contains(state))
+    fn is_goal(&self, state: &[Scalar]) -> bool {
+        self.spec.goal.as_ref().is_some_and(|g| g.contains(state))
     }
 }

@@ -9,7 +9,7 @@ use serde::{Deserialize, Serialize};
 use super::rollout_index::RolloutIndex;
 use super::sets::{MethodSets, QuerySets};
 use crate::env::Task;
-use crate::ope::{MbeEnsemble, ModelPath, RolloutRequest};
+use crate::ope::{MbeEnsemble, ModelPath, RolloutDiagnostics, RolloutRequest};
 use crate::parallel;
 use crate::policy::Policy;
 use crate::predictions::Predictions;
@@ -24,8 +24,8 @@ use crate::{Result, Scalar};
 pub struct MbPredictionSet {
     /// `members x tuples`.
     pub tuples: Predictions,
-    /// Per member: share of clamped rewards on the tuples.
-    pub clamped_share: Vec<Scalar>,
+    /// Per member: its rollouts' diagnostics on the tuples.
+    pub diagnostics: Vec<RolloutDiagnostics>,
     /// `members x reference`.
     pub reference: Predictions,
     /// `members x value queries`.
@@ -146,7 +146,7 @@ pub fn mb_prediction_set(request: &ModelPredictionRequest<'_>) -> Result<MbPredi
     })?;
     Ok(MbPredictionSet {
         tuples: on_tuples.q,
-        clamped_share: on_tuples.clamped_share,
+        diagnostics: on_tuples.diagnostics,
         reference: on_ref.q,
         values: on_values.q,
         paths: on_tuples.paths,

@@ -6,10 +6,11 @@
 use serde::{Deserialize, Serialize};
 
 use super::metrics::mae;
-use super::pair::PairResult;
+use super::pair::{PairResult, RewardVariant};
 use crate::Scalar;
 use crate::combine::average;
 use crate::combine::stats::query_medians;
+use crate::predictions::Predictions;
 
 /// The estimates compared, in table order.
 pub const METHODS: [&str; 7] = ["FQE", "MB", "AVG", "SSW", "SSWPR", "ORACLE", "PICK"];
@@ -29,9 +30,21 @@ pub struct PairEstimates {
 
 /// Every method's estimates for one pair (ORACLE per tuple, PICK per pair).
 pub fn estimates(p: &PairResult) -> PairEstimates {
+    estimates_with(p, (&p.mb, &p.ssw, &p.sswpr))
+}
+
+/// Every method's estimates for one pair with another reward model's MB, SSW and SSWPR.
+pub fn variant_estimates(p: &PairResult, v: &RewardVariant) -> PairEstimates {
+    estimates_with(p, (&v.mb, &v.ssw, &v.sswpr))
+}
+
+fn estimates_with(
+    p: &PairResult,
+    (mb, ssw, sswpr): (&Predictions, &[Scalar], &[Scalar]),
+) -> PairEstimates {
     let n = p.truth.len();
     let fqe = query_medians(&p.fqe);
-    let mb = query_medians(&p.mb);
+    let mb = query_medians(mb);
     let avg = average(&fqe, &mb);
     let oracle: Vec<Scalar> = (0..n)
         .map(|i| {
@@ -47,7 +60,7 @@ pub fn estimates(p: &PairResult) -> PairEstimates {
     } else {
         mb.clone()
     };
-    let estimates = vec![fqe, mb, avg, p.ssw.clone(), p.sswpr.clone(), oracle, pick];
+    let estimates = vec![fqe, mb, avg, ssw.to_vec(), sswpr.to_vec(), oracle, pick];
     let mae = estimates.iter().map(|e| mae(e, &p.truth)).collect();
     PairEstimates {
         pair: format!("{}/{}", p.behavior, p.policy),
@@ -227,5 +240,49 @@ pub fn spearman(a: &[Scalar], b: &[Scalar]) -> Scalar {
         Scalar::NAN
     } else {
         cov / (va * vb).sqrt()
+    }
+}
+
+/// The paper's three claims about SSW and SSWPR, checked on one environment's summaries
+/// (docs/method.md §11).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Claims {
+    /// SSW and SSWPR have a lower mean MAE than AVG.
+    pub below_avg: bool,
+    /// Neither SSW nor SSWPR is the worst of FQE, MB, AVG, SSW, SSWPR on any pair.
+    pub never_worst: bool,
+    /// SSW and SSWPR each beat both FQE and MB in at least half the pairs.
+    pub beats_both_half: bool,
+    /// The numbers behind each verdict, in words.
+    pub evidence: [String; 3],
+}
+
+/// Checks the three claims on `summaries` (of [`summarize`]) over `pairs` pairs.
+pub fn claims(summaries: &[Summary], pairs: usize) -> Claims {
+    let by = |name: &str| summaries.iter().find(|s| s.method == name);
+    let (Some(avg), Some(ssw), Some(pr)) = (by("AVG"), by("SSW"), by("SSWPR")) else {
+        return Claims {
+            below_avg: false,
+            never_worst: false,
+            beats_both_half: false,
+            evidence: Default::default(),
+        };
+    };
+    let (bs, bp) = (ssw.beats_both.unwrap_or(0), pr.beats_both.unwrap_or(0));
+    Claims {
+        below_avg: ssw.mean_mae < avg.mean_mae && pr.mean_mae < avg.mean_mae,
+        never_worst: ssw.worst == 0 && pr.worst == 0,
+        beats_both_half: 2 * bs >= pairs && 2 * bp >= pairs,
+        evidence: [
+            format!(
+                "SSW {:.3}, SSWPR {:.3}, AVG {:.3}",
+                ssw.mean_mae, pr.mean_mae, avg.mean_mae
+            ),
+            format!(
+                "worst in {} (SSW) and {} (SSWPR) of {pairs} pairs",
+                ssw.worst, pr.worst
+            ),
+            format!("beat both in {bs} (SSW) and {bp} (SSWPR) of {pairs} pairs"),
+        ],
     }
 }

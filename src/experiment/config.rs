@@ -4,7 +4,7 @@
 use serde::{Deserialize, Serialize};
 
 use crate::env::EnvId;
-use crate::ope::{FqeConfig, MbeConfig};
+use crate::ope::{FqeConfig, MbeConfig, RewardModel};
 use crate::{Error, Result, Scalar};
 
 /// Which scale to run at.
@@ -54,6 +54,10 @@ pub struct ExperimentConfig {
     pub ablation_k: Vec<usize>,
     /// Also fit FQE without its stopping rule and recompute everything downstream.
     pub ablation_fqe_no_rule: bool,
+    /// Reward models reported beside the main one (`mbe.reward_model`), each with its own
+    /// model-based predictions and combinations on the same transition nets and FQE
+    /// members (docs/method.md §7).
+    pub ablation_reward_models: Vec<RewardModel>,
 }
 
 impl ExperimentConfig {
@@ -83,6 +87,7 @@ impl ExperimentConfig {
             ablation_c: vec![0.15, 0.25],
             ablation_k: vec![3, 7],
             ablation_fqe_no_rule: true,
+            ablation_reward_models: vec![RewardModel::StateAction],
         };
         match preset {
             Preset::Full => full,
@@ -125,6 +130,18 @@ impl ExperimentConfig {
                 ..full
             },
         }
+    }
+
+    /// Every reward model the run fits: the main one first, then the others reported
+    /// beside it (without repeats).
+    pub fn reward_models(&self) -> Vec<RewardModel> {
+        let mut models = vec![self.mbe.reward_model];
+        for &m in &self.ablation_reward_models {
+            if !models.contains(&m) {
+                models.push(m);
+            }
+        }
+        models
     }
 
     /// The longest SSWPR horizon any estimate needs: one set of partial rollouts of this

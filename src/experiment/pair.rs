@@ -14,7 +14,7 @@ use crate::estimate::{
     Combination, CombinationRequest, MbPredictionSet, PredictionSets, QuerySets, RolloutIndex,
     combination, fqe_prediction_sets,
 };
-use crate::ope::{FqeEnsemble, StopReason};
+use crate::ope::{FqeEnsemble, RewardModel, RolloutDiagnostics, StopReason};
 use crate::predictions::Predictions;
 use crate::states::{QuerySet, States};
 use crate::{Error, Result, Scalar};
@@ -65,6 +65,26 @@ pub struct Ablation {
     pub mae: PairErrors,
 }
 
+/// A pair's model-based estimates and combinations with another reward model
+/// (docs/method.md §7), on the same FQE members and transition nets.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct RewardVariant {
+    /// The reward model.
+    pub reward_model: RewardModel,
+    /// Model-based member predictions, `members x tuples`.
+    pub mb: Predictions,
+    /// SSW per tuple.
+    pub ssw: Vec<Scalar>,
+    /// SSWPR per tuple.
+    pub sswpr: Vec<Scalar>,
+    /// The model-based method's instability per tuple.
+    pub u_mb: Vec<Scalar>,
+    /// Mean absolute errors (FQE is the main run's).
+    pub mae: PairErrors,
+    /// Per model-based member: its rollouts' diagnostics on the tuples.
+    pub mb_diagnostics: Vec<RolloutDiagnostics>,
+}
+
 /// Everything computed for one (behavior data, evaluation policy) pair.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct PairResult {
@@ -78,6 +98,10 @@ pub struct PairResult {
     pub actions: Vec<usize>,
     /// Ground truth per tuple.
     pub truth: Vec<Scalar>,
+    /// Mean length of the tuples' true episodes (steps from the tuple on).
+    pub truth_mean_steps: Scalar,
+    /// The main run's reward model.
+    pub reward_model: RewardModel,
     /// FQE member predictions, `members x tuples`.
     pub fqe: Predictions,
     /// Model-based member predictions, `members x tuples`.
@@ -101,8 +125,10 @@ pub struct PairResult {
     pub values: PolicyValues,
     /// Per FQE member: why and when it stopped.
     pub fqe_stops: Vec<(StopReason, usize)>,
-    /// Per model-based member: share of predicted rewards clamped on the tuples.
-    pub mb_clamped_share: Vec<Scalar>,
+    /// Per model-based member: its rollouts' diagnostics on the tuples.
+    pub mb_diagnostics: Vec<RolloutDiagnostics>,
+    /// The same pair with the other reward models (`ablation_reward_models`).
+    pub reward_variants: Vec<RewardVariant>,
 }
 
 /// What one pair's estimates are computed from.
@@ -112,8 +138,8 @@ pub struct PairInputs<'a> {
     pub task: &'a dyn Task,
     /// FQE ensembles: with the configured stopping rule, then (ablation) without.
     pub fqe: &'a [FqeEnsemble],
-    /// The model-based predictions on every set.
-    pub mb: &'a MbPredictionSet,
+    /// The model-based predictions on every set, per reward model (the main one first).
+    pub mb: &'a [(RewardModel, &'a MbPredictionSet)],
     /// The evaluation tuples with ground truth.
     pub tuples: &'a TupleSet,
     /// The policy-value queries with ground truth.
@@ -126,9 +152,11 @@ pub struct PairInputs<'a> {
     pub names: (&'a str, &'a str),
 }
 
-/// A pair's predictions, shared by the main estimates and every ablation.
+/// A pair's predictions with one reward model, shared by its estimates and ablations.
 struct PairState<'a> {
     inputs: &'a PairInputs<'a>,
+    /// The model-based predictions.
+    mb: &'a MbPredictionSet,
     index: RolloutIndex,
     /// The model-based median per tuple (the same in every ablation).
     mb_med: Vec<Scalar>,
@@ -147,8 +175,8 @@ impl PairState<'_> {
     fn combine(&self, fqe: &PredictionSets, c: Scalar, ks: &[usize]) -> Result<Combination> {
         combination(&CombinationRequest {
             fqe: fqe.as_sets(),
-            mb: self.inputs.mb.as_sets(),
-            paths: &self.inputs.mb.paths,
+            mb: self.mb.as_sets(),
+            paths: &self.mb.paths,
             index: &self.index,
             c,
             ks,
@@ -212,7 +240,7 @@ impl PairState<'_> {
     fn policy_values(&self, fqe_main: &PredictionSets, main: &Combination) -> PolicyValues {
         let values = self.inputs.values;
         let v_fqe = query_medians(&fqe_main.values);
-        let v_mb = query_medians(&self.inputs.mb.values);
+        let v_mb = query_medians(&self.mb.values);
         PolicyValues {
             truth: values.value(&values.truth),
             fqe: values.value(&v_fqe),
@@ -223,18 +251,29 @@ impl PairState<'_> {
     }
 }
 
+impl<'a> PairState<'a> {
+    fn new(inputs: &'a PairInputs<'a>, mb: &'a MbPredictionSet) -> Self {
+        PairState {
+            inputs,
+            mb,
+            index: RolloutIndex::new(&mb.paths, inputs.task.state_dim()),
+            mb_med: query_medians(&mb.tuples),
+        }
+    }
+}
+
 /// Every estimate and ablation of one pair from its members' predictions.
 pub fn pair_result(inputs: &PairInputs<'_>) -> Result<PairResult> {
-    let (mb, config) = (inputs.mb, inputs.config);
+    let config = inputs.config;
     let fqe = inputs
         .fqe
         .first()
         .ok_or_else(|| Error::input("pair", "no FQE ensemble"))?;
-    let state = PairState {
-        inputs,
-        index: RolloutIndex::new(&mb.paths, inputs.task.state_dim()),
-        mb_med: query_medians(&mb.tuples),
-    };
+    let &(reward_model, mb) = inputs
+        .mb
+        .first()
+        .ok_or_else(|| Error::input("pair", "no model-based predictions"))?;
+    let state = PairState::new(inputs, mb);
     let fqe_main = fqe_prediction_sets(fqe, state.sets(), &state.index)?;
     // Main: the configured c and k, and the k ablations from the same rollouts.
     let mut ks = vec![config.sswpr_k];
@@ -243,6 +282,10 @@ pub fn pair_result(inputs: &PairInputs<'_>) -> Result<PairResult> {
     let ablations = state.ablations(&fqe_main, &main)?;
     let values = state.policy_values(&fqe_main, &main);
     let fqe_med = query_medians(&fqe_main.tuples);
+    let reward_variants = inputs.mb[1..]
+        .iter()
+        .map(|&(model, mb)| reward_variant(inputs, fqe, (model, mb), &fqe_med))
+        .collect::<Result<_>>()?;
     let sswpr = main.sswpr[0].clone();
     let tuples = inputs.tuples;
     Ok(PairResult {
@@ -251,6 +294,9 @@ pub fn pair_result(inputs: &PairInputs<'_>) -> Result<PairResult> {
         states: tuples.states.clone(),
         actions: tuples.actions.clone(),
         truth: tuples.truth.clone(),
+        truth_mean_steps: tuples.truth_steps.iter().sum::<Scalar>()
+            / tuples.truth_steps.len().max(1) as Scalar,
+        reward_model,
         mae: state.errors(&fqe_med, &main.ssw, &sswpr),
         fqe: fqe_main.tuples,
         mb: mb.tuples.clone(),
@@ -266,6 +312,31 @@ pub fn pair_result(inputs: &PairInputs<'_>) -> Result<PairResult> {
             .iter()
             .map(|m| (m.reason, m.stopped_at))
             .collect(),
-        mb_clamped_share: mb.clamped_share.clone(),
+        mb_diagnostics: mb.diagnostics.clone(),
+        reward_variants,
+    })
+}
+
+/// The pair's estimates with another reward model's predictions `mb` (FQE at that
+/// model's rollout states; FQE's medians on the tuples are `fqe_med`).
+fn reward_variant(
+    inputs: &PairInputs<'_>,
+    fqe: &FqeEnsemble,
+    (reward_model, mb): (RewardModel, &MbPredictionSet),
+    fqe_med: &[Scalar],
+) -> Result<RewardVariant> {
+    let config = inputs.config;
+    let state = PairState::new(inputs, mb);
+    let f = fqe_prediction_sets(fqe, state.sets(), &state.index)?;
+    let c = state.combine(&f, config.c, &[config.sswpr_k])?;
+    let sswpr = c.sswpr.into_iter().next().unwrap_or_default();
+    Ok(RewardVariant {
+        reward_model,
+        mae: state.errors(fqe_med, &c.ssw, &sswpr),
+        mb: mb.tuples.clone(),
+        ssw: c.ssw,
+        sswpr,
+        u_mb: c.u_mb,
+        mb_diagnostics: mb.diagnostics.clone(),
     })
 }

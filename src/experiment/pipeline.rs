@@ -25,18 +25,21 @@ use super::queries::{TupleSet, ValueSet, tuple_set, value_set};
 use crate::data::{DataSummary, Dataset, collect};
 use crate::env::{EnvId, Environment};
 use crate::estimate::{MbPredictionSet, ModelPredictionRequest, QuerySets, mb_prediction_set};
+use crate::ope::mbe::{
+    ModelStreams, RewardNets, TransitionModel, fit_member_reward, fit_member_transition,
+};
 use crate::ope::{
-    FqeConfig, FqeData, FqeEnsemble, FqeMember, MbeEnsemble, MbeMember, StopRule, fqe_split,
-    mbe_split,
+    FqeConfig, FqeData, FqeEnsemble, FqeMember, MbeConfig, MbeEnsemble, MbeMember, RewardModel,
+    StopRule, fqe_split, mbe_split, member_identity,
 };
 use crate::parallel;
 use crate::policy::QPolicy;
 use crate::policy::fixtures::PolicyFixture;
 use crate::progress::Progress;
 use crate::scaling::FeatureScaler;
-use crate::seed::Streams;
+use crate::seed::{Streams, stream};
 use crate::states::QuerySet;
-use crate::{Result, Scalar};
+use crate::{Error, Result, Scalar};
 
 /// The five policies of an environment.
 pub const ROLES: [&str; 5] = ["b1", "b2", "e1", "e2", "e3"];
@@ -127,9 +130,11 @@ pub fn run_env(
     };
     let n_mem = config.members;
     let data = stages.run("logged data", 2, || run.logged_data())?;
-    let mbe = stages.run("model-based fits (members)", 2 * n_mem, || {
-        run.model_based_fits(&data)
-    })?;
+    let mbe = stages.run(
+        "model-based fits (transition and reward models of each member)",
+        2 * n_mem * (1 + run.reward_models.len()),
+        || run.model_based_fits(&data),
+    )?;
     // FQE's splits: fitting data for the members, and the source of SSW's reference sets.
     let fqe_splits: Vec<(Dataset, Dataset)> = data
         .iter()
@@ -143,8 +148,8 @@ pub fn run_env(
     let queries = stages.run("tuples and ground truth", ROLES.len(), || run.query_sets())?;
     let references = run.reference_sets(&fqe_splits);
     let mb_preds = stages.run(
-        "model rollouts (pair x member)",
-        run.pairs.len() * (n_mem + 1),
+        "model rollouts (reward model x pair x member)",
+        run.reward_models.len() * run.pairs.len() * (n_mem + 1),
         || run.model_predictions(&mbe, &queries, &references),
     )?;
     let results = stages.run("estimates (SSW, SSWPR, ablations)", run.pairs.len(), || {
@@ -178,8 +183,10 @@ struct EnvContext<'a> {
     pairs: Vec<(usize, &'static str)>,
     /// Keys of the two data sets (every later key builds on them).
     data_keys: Vec<String>,
-    /// Keys of the two model-based ensembles.
-    mbe_keys: Vec<String>,
+    /// Keys of the two data sets' transition models (shared by every reward model).
+    transition_keys: Vec<String>,
+    /// The reward models fitted, the main one first.
+    reward_models: Vec<RewardModel>,
     progress: &'a dyn Progress,
 }
 
@@ -209,7 +216,8 @@ impl<'a> EnvContext<'a> {
             policies,
             pairs,
             data_keys: Vec::new(),
-            mbe_keys: Vec::new(),
+            transition_keys: Vec::new(),
+            reward_models: config.reward_models(),
             progress,
         };
         // Logged data, keyed by the behavior policy itself: retrained fixtures recollect.
@@ -224,8 +232,11 @@ impl<'a> EnvContext<'a> {
                 ))
             })
             .collect::<Result<_>>()?;
-        run.mbe_keys = (0..BEHAVIORS.len())
-            .map(|k| key_of(&(&run.data_keys[k], &config.mbe, "mbe")))
+        // The transition models do not depend on the reward model: their key holds the
+        // configuration with the reward model fixed.
+        let transition_config = run.mbe_config(RewardModel::TerminationAware);
+        run.transition_keys = (0..BEHAVIORS.len())
+            .map(|k| key_of(&(&run.data_keys[k], &transition_config, "mbe-transition")))
             .collect::<Result<_>>()?;
         Ok(run)
     }
@@ -258,29 +269,102 @@ impl<'a> EnvContext<'a> {
             .collect()
     }
 
-    /// The model-based ensemble of each data set, member by member.
-    fn model_based_fits(&self, data: &[Dataset]) -> Result<Vec<MbeEnsemble>> {
+    /// The model-based configuration with reward model `model`.
+    fn mbe_config(&self, model: RewardModel) -> MbeConfig {
+        MbeConfig {
+            reward_model: model,
+            ..self.config.mbe.clone()
+        }
+    }
+
+    /// The key of data set `k`'s reward models of kind `model`.
+    fn reward_key(&self, k: usize, model: RewardModel) -> Result<String> {
+        key_of(&(&self.data_keys[k], &self.mbe_config(model), "mbe-reward"))
+    }
+
+    /// Per reward model (in [`reward_models`](Self::reward_models) order), the
+    /// model-based ensemble of each data set: transition models fitted once per member and
+    /// shared, one reward model per member and kind.
+    fn model_based_fits(&self, data: &[Dataset]) -> Result<Vec<Vec<MbeEnsemble>>> {
         let (config, n_mem) = (self.config, self.config.members);
         let splits: Vec<(Dataset, Dataset)> = data
             .iter()
             .map(|d| mbe_split(d, config.mbe.val_fraction, self.seed))
             .collect::<Result<_>>()?;
-        let members: Vec<MbeMember> = parallel::try_map_range(2 * n_mem, |t| {
+        let per_set = BEHAVIORS.len() * n_mem;
+        // Unit u < per_set: transition of (k, m); after: reward model (u - per_set) / per_set.
+        let units = per_set * (1 + self.reward_models.len());
+        let parts: Vec<MemberPart> = parallel::try_map_range(units, |u| {
+            let (v, t) = (u / per_set, u % per_set);
             let (k, m) = (t / n_mem, t % n_mem);
-            let b = BEHAVIORS[k];
-            let identity = format!("mbe/{}/{b}", self.name);
-            let key = key_of(&(&self.mbe_keys[k], m))?;
-            let member = self.store.get_or(&format!("mbe-{b}-m{m}"), &key, || {
-                let (train, val) = &splits[k];
-                MbeEnsemble::fit_member(train, val, self.env, &config.mbe, self.seed, &identity, m)
-            })?;
+            let part = self.member_part(&splits[k], (k, m), v.checked_sub(1))?;
             self.progress.advance();
-            Ok(member)
+            Ok(part)
         })?;
-        let mut it = members.into_iter();
-        (0..BEHAVIORS.len())
-            .map(|_| MbeEnsemble::from_members(it.by_ref().take(n_mem).collect()))
+        let (transitions, rewards) = parts.split_at(per_set);
+        (0..self.reward_models.len())
+            .map(|v| {
+                (0..BEHAVIORS.len())
+                    .map(|k| {
+                        let members = (0..n_mem)
+                            .map(|m| {
+                                let t = k * n_mem + m;
+                                match (&transitions[t], &rewards[v * per_set + t]) {
+                                    (MemberPart::Transition(tr), MemberPart::Reward(r)) => {
+                                        Ok(MbeMember::new(
+                                            tr.clone(),
+                                            r.clone(),
+                                            &splits[k].0,
+                                            self.env,
+                                        ))
+                                    }
+                                    _ => {
+                                        Err(Error::input("model-based fits", "parts out of order"))
+                                    }
+                                }
+                            })
+                            .collect::<Result<Vec<_>>>()?;
+                        MbeEnsemble::from_members(members)
+                    })
+                    .collect()
+            })
             .collect()
+    }
+
+    /// Member `m` of data set `k`: its transition model (`variant` `None`) or its reward
+    /// model of kind `reward_models[variant]`, loaded or fitted.
+    fn member_part(
+        &self,
+        split: &(Dataset, Dataset),
+        (k, m): (usize, usize),
+        variant: Option<usize>,
+    ) -> Result<MemberPart> {
+        let b = BEHAVIORS[k];
+        let identity = member_identity(&format!("mbe/{}/{b}", self.name), m);
+        let streams = ModelStreams::draw(&mut stream(self.seed, &identity));
+        let data = (&split.0, &split.1);
+        match variant {
+            None => {
+                let key = key_of(&(&self.transition_keys[k], m))?;
+                let config = self.mbe_config(self.reward_models[0]);
+                let t = self
+                    .store
+                    .get_or(&format!("mbe-transition-{b}-m{m}"), &key, || {
+                        fit_member_transition(data, self.env, &config, streams, &identity)
+                    })?;
+                Ok(MemberPart::Transition(t))
+            }
+            Some(v) => {
+                let model = self.reward_models[v];
+                let key = key_of(&(self.reward_key(k, model)?, m))?;
+                let config = self.mbe_config(model);
+                let name = format!("mbe-reward-{model}-{b}-m{m}");
+                let r = self.store.get_or(&name, &key, || {
+                    fit_member_reward(data, self.env, &config, (model, streams), &identity)
+                })?;
+                Ok(MemberPart::Reward(r))
+            }
+        }
     }
 
     /// The stopping rules FQE members are fitted with: the configured one, and `none`
@@ -407,71 +491,107 @@ impl<'a> EnvContext<'a> {
             .collect()
     }
 
-    /// Model-based predictions per pair: tuples (recording partial rollouts), reference,
-    /// value queries, then every member's Q_MB at every rollout state.
+    /// Model-based predictions per reward model and pair: tuples (recording partial
+    /// rollouts), reference, value queries, then every member's Q_MB at every rollout
+    /// state. Indexed `[reward model][pair]`.
     fn model_predictions(
         &self,
-        mbe: &[MbeEnsemble],
+        mbe: &[Vec<MbeEnsemble>],
         queries: &[(TupleSet, ValueSet)],
         references: &[QuerySet],
-    ) -> Result<Vec<MbPredictionSet>> {
-        let config = self.config;
-        let n_mem = config.members;
-        let k_max = config.k_max();
-        parallel::try_map(&self.pairs, |&(k, p)| {
-            let b = BEHAVIORS[k];
-            let key = key_of(&(
-                (&self.mbe_keys[k], n_mem, config.gamma, k_max),
-                (config.reference, config.fqe_val_episodes),
-                self.query_key(p)?,
-                self.policy(p),
-            ))?;
-            let computed = AtomicBool::new(false);
-            let set = self
-                .store
-                .get_or(&format!("mb-predictions-{b}-{p}"), &key, || {
-                    computed.store(true, Ordering::Relaxed);
-                    let (tuples, values) = &queries[role_index(p)];
-                    let label = format!("mb/{}/{b}/{p}", self.name);
-                    mb_prediction_set(&ModelPredictionRequest {
-                        task: self.env,
-                        ensemble: &mbe[k],
-                        policy: self.policy(p),
-                        sets: QuerySets {
-                            tuples: tuples.queries(),
-                            reference: references[k].queries(),
-                            values: values.queries(),
-                        },
-                        gamma: config.gamma,
-                        k_max,
-                        streams: Streams::new(self.seed, &label),
-                        progress: self.progress,
-                    })
-                })?;
-            // A reused set counts as the whole pair's units at once.
-            if !computed.load(Ordering::Relaxed) {
-                (0..n_mem).for_each(|_| self.progress.advance());
+    ) -> Result<Vec<Vec<MbPredictionSet>>> {
+        // The main reward model's sets, then the others' (a reward model whose ensembles
+        // predict exactly like the main one's shares its sets instead of rolling out).
+        let main: Vec<MbPredictionSet> = parallel::try_map_range(self.pairs.len(), |pi| {
+            self.model_prediction_set(&mbe[0], (0, pi), queries, references)
+        })?;
+        let units: Vec<(usize, usize)> = (1..self.reward_models.len())
+            .flat_map(|v| (0..self.pairs.len()).map(move |pi| (v, pi)))
+            .collect();
+        let others = parallel::try_map(&units, |&(v, pi)| {
+            let k = self.pairs[pi].0;
+            if mbe[v][k].predicts_like(&mbe[0][k]) {
+                (0..=self.config.members).for_each(|_| self.progress.advance());
+                return Ok(main[pi].clone());
             }
-            self.progress.advance();
-            Ok(set)
-        })
+            self.model_prediction_set(&mbe[v], (v, pi), queries, references)
+        })?;
+        let mut it = others.into_iter();
+        let mut out = vec![main];
+        out.extend(
+            (1..self.reward_models.len()).map(|_| it.by_ref().take(self.pairs.len()).collect()),
+        );
+        Ok(out)
+    }
+
+    /// Pair `pi`'s model-based predictions with reward model `reward_models[v]`.
+    fn model_prediction_set(
+        &self,
+        mbe: &[MbeEnsemble],
+        (v, pi): (usize, usize),
+        queries: &[(TupleSet, ValueSet)],
+        references: &[QuerySet],
+    ) -> Result<MbPredictionSet> {
+        let (config, n_mem, k_max) = (self.config, self.config.members, self.config.k_max());
+        let (k, p) = self.pairs[pi];
+        let (b, model) = (BEHAVIORS[k], self.reward_models[v]);
+        let key = key_of(&(
+            (&self.transition_keys[k], self.reward_key(k, model)?),
+            (n_mem, config.gamma, k_max),
+            (config.reference, config.fqe_val_episodes),
+            self.query_key(p)?,
+            self.policy(p),
+        ))?;
+        let computed = AtomicBool::new(false);
+        let name = format!("mb-predictions-{model}-{b}-{p}");
+        let set = self.store.get_or(&name, &key, || {
+            computed.store(true, Ordering::Relaxed);
+            let (tuples, values) = &queries[role_index(p)];
+            let label = format!("mb/{}/{b}/{p}", self.name);
+            mb_prediction_set(&ModelPredictionRequest {
+                task: self.env,
+                ensemble: &mbe[k],
+                policy: self.policy(p),
+                sets: QuerySets {
+                    tuples: tuples.queries(),
+                    reference: references[k].queries(),
+                    values: values.queries(),
+                },
+                gamma: config.gamma,
+                k_max,
+                streams: Streams::new(self.seed, &label),
+                progress: self.progress,
+            })
+        })?;
+        // A reused set counts as the whole pair's units at once.
+        if !computed.load(Ordering::Relaxed) {
+            (0..n_mem).for_each(|_| self.progress.advance());
+        }
+        self.progress.advance();
+        Ok(set)
     }
 
     /// FQE predictions and every combination, per pair.
     fn pair_results(
         &self,
         fqe: &[Vec<FqeEnsemble>],
-        mb_preds: &[MbPredictionSet],
+        mb_preds: &[Vec<MbPredictionSet>],
         queries: &[(TupleSet, ValueSet)],
         references: &[QuerySet],
     ) -> Result<Vec<PairResult>> {
         let indexed: Vec<(usize, (usize, &str))> = self.pairs.iter().copied().enumerate().collect();
         parallel::try_map(&indexed, |&(pi, (k, p))| {
             let (tuples, values) = &queries[role_index(p)];
+            let mb: Vec<(RewardModel, &MbPredictionSet)> = self
+                .reward_models
+                .iter()
+                .zip(mb_preds)
+                .map(|(&model, sets)| (model, &sets[pi]))
+                .collect();
             let r = pair_result(&PairInputs {
                 task: self.env,
                 fqe: &fqe[pi],
-                mb: &mb_preds[pi],
+                mb: &mb,
                 tuples,
                 values,
                 reference: &references[k],
@@ -482,6 +602,12 @@ impl<'a> EnvContext<'a> {
             Ok(r)
         })
     }
+}
+
+/// One fitted part of a model-based member.
+enum MemberPart {
+    Transition(TransitionModel),
+    Reward(RewardNets),
 }
 
 /// Index of `role` in [`ROLES`].

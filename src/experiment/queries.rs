@@ -8,7 +8,7 @@ use serde::{Deserialize, Serialize};
 use super::config::ExperimentConfig;
 use crate::data::collect;
 use crate::env::Environment;
-use crate::policy::rollout::ground_truth;
+use crate::policy::rollout::{ground_truth, ground_truth_episodes};
 use crate::policy::{Policy, PolicyScratch};
 use crate::seed::{Streams, stream};
 use crate::states::{Queries, States};
@@ -23,6 +23,8 @@ pub struct TupleSet {
     pub actions: Vec<usize>,
     /// Ground truth per tuple.
     pub truth: Vec<Scalar>,
+    /// Length of each tuple's true episode from the tuple on (mean over repeats).
+    pub truth_steps: Vec<Scalar>,
 }
 
 /// The (reset state, action) queries of a policy value: each reset state with the
@@ -73,7 +75,7 @@ pub fn tuple_set(
 ) -> Result<TupleSet> {
     let d = collect(env, policy, config.tuple_episodes, seed, label)?;
     let drawn = d.draw(config.tuples, seed, &format!("{label}/draw"));
-    let truth = ground_truth(
+    let truth = ground_truth_episodes(
         env,
         policy,
         drawn.queries(),
@@ -84,7 +86,8 @@ pub fn tuple_set(
     Ok(TupleSet {
         states: drawn.states,
         actions: drawn.actions,
-        truth,
+        truth: truth.q,
+        truth_steps: truth.steps,
     })
 }
 

@@ -7,13 +7,14 @@
 use std::fmt::Write as _;
 
 use super::analysis::{
-    COMPETING, METHODS, PairEstimates, agreement, estimates, partitions, spearman, summarize,
+    COMPETING, METHODS, PairEstimates, agreement, claims, estimates, partitions, spearman,
+    summarize, variant_estimates,
 };
 use super::pair::{PairErrors, PairResult, PolicyValues};
 use super::pipeline::EnvRun;
 use crate::Scalar;
 use crate::env::EnvId;
-use crate::ope::StopReason;
+use crate::ope::{RewardModel, RolloutDiagnostics, StopReason};
 
 fn f(v: Scalar) -> String {
     if v.is_nan() {
@@ -152,6 +153,9 @@ pub fn tables(run: &EnvRun) -> Vec<Table> {
         partition_table(run, &est),
         agreement_table(run, &est),
         ablation_table(run),
+        reward_model_table(run),
+        reward_model_summary_table(run),
+        claims_table(run),
         sswpr_weight_table(run),
         value_table(run),
         rank_correlation_table(run),
@@ -319,6 +323,136 @@ fn rank_correlation_table(run: &EnvRun) -> Table {
     t
 }
 
+/// Each reward model's per-pair MAE of MB, AVG, SSW and SSWPR with its rollouts'
+/// diagnostics (means over members; bonuses summed).
+fn reward_model_table(run: &EnvRun) -> Table {
+    let mut t = Table::new(
+        "reward_models",
+        "Reward models (docs/method.md §7): MAE and model rollouts per pair; horizon share = rollouts ending at the horizon, not a goal; bonuses = rewards above the data's largest non-goal reward on non-terminal steps",
+        &[
+            "pair",
+            "reward model",
+            "MB",
+            "AVG",
+            "SSW",
+            "SSWPR",
+            "MB horizon share",
+            "MB bonuses",
+            "MB mean length",
+            "true mean length",
+        ],
+    );
+    for p in &run.pairs {
+        let main = (p.reward_model, &p.mae, &p.mb_diagnostics);
+        let variants = p
+            .reward_variants
+            .iter()
+            .map(|v| (v.reward_model, &v.mae, &v.mb_diagnostics));
+        for (model, mae, diag) in std::iter::once(main).chain(variants) {
+            let (horizon, bonuses, length) = rollout_means(diag);
+            t.rows.push(vec![
+                pair_name(p),
+                model.to_string(),
+                f(mae.mb),
+                f(mae.avg),
+                f(mae.ssw),
+                f(mae.sswpr),
+                f(horizon),
+                bonuses.to_string(),
+                format!("{length:.1}"),
+                format!("{:.1}", p.truth_mean_steps),
+            ]);
+        }
+    }
+    t
+}
+
+/// Means over members of the horizon share and rollout length, and the bonuses summed.
+fn rollout_means(diag: &[RolloutDiagnostics]) -> (Scalar, usize, Scalar) {
+    let n = diag.len().max(1) as Scalar;
+    (
+        diag.iter().map(|d| d.horizon_share).sum::<Scalar>() / n,
+        diag.iter().map(|d| d.bonus_without_termination).sum(),
+        diag.iter().map(|d| d.mean_length).sum::<Scalar>() / n,
+    )
+}
+
+/// The pairs' estimates with each reward model: the main one's, then the others'.
+fn estimates_per_reward_model(run: &EnvRun) -> Vec<(RewardModel, Vec<PairEstimates>)> {
+    let Some(first) = run.pairs.first() else {
+        return Vec::new();
+    };
+    let mut out = vec![(
+        first.reward_model,
+        run.pairs.iter().map(estimates).collect::<Vec<_>>(),
+    )];
+    for (v, variant) in first.reward_variants.iter().enumerate() {
+        let est = run
+            .pairs
+            .iter()
+            .filter_map(|p| p.reward_variants.get(v).map(|x| variant_estimates(p, x)))
+            .collect();
+        out.push((variant.reward_model, est));
+    }
+    out
+}
+
+/// Tables 2, 3 for each reward model.
+fn reward_model_summary_table(run: &EnvRun) -> Table {
+    let mut t = Table::new(
+        "reward_model_summary",
+        "Summary per reward model: mean MAE over pairs; best / worst among FQE, MB, AVG, SSW, SSWPR",
+        &[
+            "reward model",
+            "method",
+            "mean MAE",
+            "# best",
+            "# worst",
+            "# beats both",
+        ],
+    );
+    for (model, est) in estimates_per_reward_model(run) {
+        for s in summarize(&est).into_iter().take(COMPETING) {
+            t.rows.push(vec![
+                model.to_string(),
+                s.method.clone(),
+                f(s.mean_mae),
+                s.best.to_string(),
+                s.worst.to_string(),
+                s.beats_both.map_or("-".into(), |b| b.to_string()),
+            ]);
+        }
+    }
+    t
+}
+
+/// The paper's three claims, checked with each reward model.
+fn claims_table(run: &EnvRun) -> Table {
+    let mut t = Table::new(
+        "claims",
+        "The paper's claims (docs/method.md §11), per reward model",
+        &["reward model", "claim", "verdict", "evidence"],
+    );
+    for (model, est) in estimates_per_reward_model(run) {
+        let c = claims(&summarize(&est), est.len());
+        let names = [
+            "SSW and SSWPR below AVG on mean MAE",
+            "SSW and SSWPR never the worst",
+            "SSW and SSWPR beat both FQE and MB in at least half the pairs",
+        ];
+        let verdicts = [c.below_avg, c.never_worst, c.beats_both_half];
+        for ((name, holds), evidence) in names.iter().zip(verdicts).zip(&c.evidence) {
+            t.rows.push(vec![
+                model.to_string(),
+                name.to_string(),
+                if holds { "holds" } else { "does not hold" }.to_string(),
+                evidence.clone(),
+            ]);
+        }
+    }
+    t
+}
+
 /// FQE members by stopping reason and the model-based clamped-reward share, per pair.
 fn diagnostics_table(run: &EnvRun) -> Table {
     let mut t = Table::new(
@@ -340,8 +474,12 @@ fn diagnostics_table(run: &EnvRun) -> Table {
                 .count()
                 .to_string()
         };
-        let clamped =
-            p.mb_clamped_share.iter().sum::<Scalar>() / p.mb_clamped_share.len().max(1) as Scalar;
+        let clamped = p
+            .mb_diagnostics
+            .iter()
+            .map(|d| d.clamped_share)
+            .sum::<Scalar>()
+            / p.mb_diagnostics.len().max(1) as Scalar;
         t.rows.push(vec![
             pair_name(p),
             c(StopReason::Converged),

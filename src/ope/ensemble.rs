@@ -5,7 +5,7 @@
 use serde::{Deserialize, Serialize};
 
 use super::fqe::{self, FqeConfig, FqeData, FqeMember};
-use super::mbe::{self, MbeConfig, MbeMember, ModelPath, RolloutRequest};
+use super::mbe::{self, MbeConfig, MbeMember, ModelPath, RolloutDiagnostics, RolloutRequest};
 use super::stopping::StopRule;
 use crate::data::Dataset;
 use crate::env::Task;
@@ -15,7 +15,7 @@ use crate::predictions::Predictions;
 use crate::scaling::FeatureScaler;
 use crate::seed::{Rng, Streams, stream};
 use crate::states::Queries;
-use crate::{Error, Result, Scalar};
+use crate::{Error, Result};
 
 /// An FQE ensemble for one (behavior data, evaluation policy) pair.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -157,13 +157,14 @@ pub struct MbeEnsemble {
     pub members: Vec<MbeMember>,
 }
 
-/// Member predictions of a model-based ensemble with its clamping diagnostics.
+/// Member predictions of a model-based ensemble with its rollout diagnostics.
 #[derive(Clone, Debug, PartialEq)]
 pub struct MbePredictions {
     /// `members x queries` rollout returns.
     pub q: Predictions,
-    /// Per member, the share of its predicted rewards that were clamped.
-    pub clamped_share: Vec<Scalar>,
+    /// Per member: clamped-reward share, horizon endings, bonuses without termination,
+    /// rollout length.
+    pub diagnostics: Vec<RolloutDiagnostics>,
     /// Per member, per query: the recorded first rollout steps (empty unless asked for).
     pub paths: Vec<Vec<ModelPath>>,
 }
@@ -207,6 +208,18 @@ impl MbeEnsemble {
         Ok(MbeEnsemble { members })
     }
 
+    /// Whether every member predicts exactly as `other`'s member of the same index: the
+    /// same transition model and the same constant reward (as both reward models are on a
+    /// task whose every reward is -1). Such ensembles give the same predictions.
+    pub fn predicts_like(&self, other: &MbeEnsemble) -> bool {
+        self.members.len() == other.members.len()
+            && self.members.iter().zip(&other.members).all(|(a, b)| {
+                a.transition == b.transition
+                    && a.reward.constant().is_some()
+                    && a.reward.constant() == b.reward.constant()
+            })
+    }
+
     /// Every member's `Q_MB(s_i, a_i)` for the request (members in parallel; member `k`
     /// draws from the streams `"<label>/member<k>"`), recording `request.record` steps of
     /// each rollout ([`MbePredictions::paths`]).
@@ -219,18 +232,18 @@ impl MbeEnsemble {
             })
         })?;
         let mut q = Predictions::zeros(self.members.len(), request.queries.len());
-        let mut clamped_share = Vec::with_capacity(self.members.len());
+        let mut diagnostics = Vec::with_capacity(self.members.len());
         let mut paths = Vec::with_capacity(if request.record > 0 { per.len() } else { 0 });
         for (k, r) in per.into_iter().enumerate() {
             q.set_member(k, &r.q);
-            clamped_share.push(r.clamped_rewards as Scalar / r.predicted_rewards.max(1) as Scalar);
+            diagnostics.push(r.diagnostics());
             if request.record > 0 {
                 paths.push(r.paths);
             }
         }
         Ok(MbePredictions {
             q,
-            clamped_share,
+            diagnostics,
             paths,
         })
     }

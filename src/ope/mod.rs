@@ -9,5 +9,8 @@ pub mod stopping;
 
 pub use ensemble::{FqeEnsemble, MbeEnsemble, MbePredictions, fqe_split, member_identity};
 pub use fqe::{FqeConfig, FqeData, FqeMember};
-pub use mbe::{MbeConfig, MbeMember, ModelPath, ModelRollouts, RolloutRequest, mbe_split};
+pub use mbe::{
+    MbeConfig, MbeMember, ModelPath, ModelRollouts, RewardModel, RolloutDiagnostics,
+    RolloutRequest, mbe_split,
+};
 pub use stopping::{Decision, StopReason, StopRule, StoppingRule};

@@ -224,6 +224,16 @@ pub fn mc_value(
     Ok(out.iter().map(|o| o.discounted_return).sum::<Scalar>() / episodes as Scalar)
 }
 
+/// Ground truth of `(s, a)` queries: `Q(s, a)` and the episode's length.
+#[derive(Clone, Debug, PartialEq)]
+pub struct GroundTruth {
+    /// The discounted return of taking `a` at `s`, then following the policy (mean over
+    /// repeats).
+    pub q: Vec<Scalar>,
+    /// Steps until the episode ended (mean over repeats).
+    pub steps: Vec<Scalar>,
+}
+
 /// Ground truth `Q(s, a)` (docs/method.md §11): the discounted return of taking `a` at
 /// `s`, then following `policy`, averaged over `repeats` rollouts (1 suffices when the
 /// environment and the policy are deterministic). Repeat `k` draws from the streams
@@ -236,12 +246,25 @@ pub fn ground_truth(
     repeats: usize,
     streams: Streams<'_>,
 ) -> Result<Vec<Scalar>> {
+    Ok(ground_truth_episodes(env, policy, queries, gamma, repeats, streams)?.q)
+}
+
+/// [`ground_truth`] with the true episodes' lengths.
+pub fn ground_truth_episodes(
+    env: &dyn Environment,
+    policy: &dyn Policy,
+    queries: Queries<'_>,
+    gamma: Scalar,
+    repeats: usize,
+    streams: Streams<'_>,
+) -> Result<GroundTruth> {
     let repeats = if policy.is_deterministic() {
         1
     } else {
         repeats.max(1)
     };
-    let mut total = vec![0.0; queries.len()];
+    let mut q = vec![0.0; queries.len()];
+    let mut steps = vec![0.0; queries.len()];
     for k in 0..repeats {
         let out = run_episodes(
             env,
@@ -252,9 +275,14 @@ pub fn ground_truth(
             &streams.sub_label(&format!("repeat{k}")),
             false,
         )?;
-        for (t, o) in total.iter_mut().zip(&out) {
+        for ((t, s), o) in q.iter_mut().zip(&mut steps).zip(&out) {
             *t += o.discounted_return;
+            *s += o.steps as Scalar;
         }
     }
-    Ok(total.into_iter().map(|t| t / repeats as Scalar).collect())
+    let n = repeats as Scalar;
+    Ok(GroundTruth {
+        q: q.into_iter().map(|t| t / n).collect(),
+        steps: steps.into_iter().map(|s| s / n).collect(),
+    })
 }

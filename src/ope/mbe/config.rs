@@ -1,0 +1,122 @@
+//! The model-based method's hyperparameters and its training / validation split.
+
+use rand::seq::SliceRandom;
+use serde::{Deserialize, Serialize};
+
+use crate::data::Dataset;
+use crate::nn::AdamConfig;
+use crate::seed::stream;
+use crate::{Error, Result, Scalar};
+
+/// Model-based hyperparameters (docs/method.md §7).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct MbeConfig {
+    /// Step budget per net.
+    pub max_steps: usize,
+    /// Minibatch size.
+    pub batch: usize,
+    /// Adam learning rate.
+    pub lr: Scalar,
+    /// Steps between validation checks.
+    pub check_every: usize,
+    /// Checks without improvement before stopping.
+    pub patience: usize,
+    /// Share of episodes held out for validation.
+    pub val_fraction: Scalar,
+    /// How rewards are modelled (docs/method.md §7).
+    pub reward_model: RewardModel,
+}
+
+/// How a model-based member predicts rewards.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum RewardModel {
+    /// Rewards tied to the task's known termination rule: one net for steps into the goal,
+    /// one for every other step; a rollout is paid the goal net's reward only on a step
+    /// whose predicted next state is a goal (the default).
+    #[default]
+    TerminationAware,
+    /// The paper's literal model: one net of `(s, a)` for every step.
+    StateAction,
+}
+
+impl RewardModel {
+    /// Both models, the default first.
+    pub const ALL: [RewardModel; 2] = [RewardModel::TerminationAware, RewardModel::StateAction];
+
+    /// The name used in configurations, file names and reports.
+    pub fn name(self) -> &'static str {
+        match self {
+            RewardModel::TerminationAware => "termination_aware",
+            RewardModel::StateAction => "state_action",
+        }
+    }
+}
+
+impl std::fmt::Display for RewardModel {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+impl Default for MbeConfig {
+    fn default() -> Self {
+        MbeConfig {
+            max_steps: 50_000,
+            batch: 32,
+            lr: 5e-4,
+            check_every: 1000,
+            patience: 7,
+            val_fraction: 0.1,
+            reward_model: RewardModel::TerminationAware,
+        }
+    }
+}
+
+impl MbeConfig {
+    /// Validates every field.
+    pub fn check(&self) -> Result<()> {
+        for (name, v) in [
+            ("mbe.max_steps", self.max_steps),
+            ("mbe.batch", self.batch),
+            ("mbe.check_every", self.check_every),
+            ("mbe.patience", self.patience),
+        ] {
+            if v == 0 {
+                return Err(Error::config(name, "must be at least 1"));
+            }
+        }
+        if !(self.val_fraction > 0.0 && self.val_fraction < 1.0) {
+            return Err(Error::config("mbe.val_fraction", "must lie in (0, 1)"));
+        }
+        AdamConfig::with_lr(self.lr).check()
+    }
+}
+
+/// Splits logged data for model training (docs/method.md §5): a `fraction` of the episodes,
+/// chosen by `seed`, is the validation set.
+pub fn mbe_split(data: &Dataset, fraction: Scalar, seed: u64) -> Result<(Dataset, Dataset)> {
+    let mut ids: Vec<usize> = data.episode.clone();
+    ids.dedup();
+    ids.sort_unstable();
+    ids.dedup();
+    let n_val = ((ids.len() as Scalar) * fraction).round() as usize;
+    if n_val == 0 || n_val >= ids.len() {
+        return Err(Error::config(
+            "mbe.val_fraction",
+            format!(
+                "{fraction} of {} episodes leaves no training or no validation episode",
+                ids.len()
+            ),
+        ));
+    }
+    let mut rng = stream(seed, "mbe/split");
+    ids.shuffle(&mut rng);
+    let mut val: Vec<usize> = ids[..n_val].to_vec();
+    val.sort_unstable();
+    let is_val = |e: usize| val.binary_search(&e).is_ok();
+    Ok((
+        data.episodes_where(|e| !is_val(e)),
+        data.episodes_where(is_val),
+    ))
+}

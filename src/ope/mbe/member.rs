@@ -1,0 +1,147 @@
+//! A model-based member: a transition model and a reward model, fitted from their own
+//! random streams so that members of the two reward models share their transition nets.
+
+use rand::RngExt;
+use serde::{Deserialize, Serialize};
+
+use super::config::{MbeConfig, RewardModel};
+use super::reward::{RewardNets, fit_reward, reward_split};
+use super::transition::{TransitionModel, fit_transition};
+use crate::data::Dataset;
+use crate::env::Task;
+use crate::seed::{Rng, stream};
+use crate::{Error, Result, Scalar};
+
+/// A fitted model-based member.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct MbeMember {
+    /// Predicts the next state.
+    pub transition: TransitionModel,
+    /// Predicts rewards.
+    pub reward: RewardNets,
+    /// The largest reward of a training transition that does not enter the goal: a
+    /// larger predicted reward on a step that does not end the rollout is a bonus
+    /// without termination (a diagnostic of reward extrapolation).
+    pub step_reward_max: Scalar,
+}
+
+/// A member's random streams: one seed drawn from the member's own stream, then one
+/// stream per model, `"transition"` and `"reward/<model>"` under it. The transition
+/// stream does not depend on the reward model, so both reward models' members share
+/// their transition nets.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct ModelStreams {
+    seed: u64,
+}
+
+impl ModelStreams {
+    /// The streams of the member whose own stream is `rng` (one draw).
+    pub fn draw(rng: &mut Rng) -> Self {
+        ModelStreams { seed: rng.random() }
+    }
+
+    /// The transition net's stream.
+    pub fn transition(&self) -> Rng {
+        stream(self.seed, "transition")
+    }
+
+    /// The reward model's stream.
+    pub fn reward(&self, model: RewardModel) -> Rng {
+        stream(self.seed, &format!("reward/{model}"))
+    }
+}
+
+/// Errors unless `train` and `val` can fit a member of `task`.
+fn check_data(train: &Dataset, val: &Dataset, task: &dyn Task, name: &str) -> Result<()> {
+    if train.is_empty() || val.is_empty() {
+        return Err(Error::input(
+            name,
+            "needs training and validation transitions",
+        ));
+    }
+    if train.state_dim() != task.state_dim() {
+        return Err(Error::shape(
+            format!("{name}: data states"),
+            task.state_dim(),
+            train.state_dim(),
+        ));
+    }
+    Ok(())
+}
+
+/// Fits one member's transition model (see [`ModelStreams`]).
+pub fn fit_member_transition(
+    (train, val): (&Dataset, &Dataset),
+    task: &dyn Task,
+    config: &MbeConfig,
+    streams: ModelStreams,
+    name: &str,
+) -> Result<TransitionModel> {
+    config.check()?;
+    check_data(train, val, task, name)?;
+    fit_transition(train, val, task, config, &mut streams.transition(), name)
+}
+
+/// Fits one member's reward model `model` (see [`ModelStreams`]).
+pub fn fit_member_reward(
+    (train, val): (&Dataset, &Dataset),
+    task: &dyn Task,
+    config: &MbeConfig,
+    (model, streams): (RewardModel, ModelStreams),
+    name: &str,
+) -> Result<RewardNets> {
+    config.check()?;
+    check_data(train, val, task, name)?;
+    fit_reward(
+        (train, val),
+        task,
+        config,
+        model,
+        &mut streams.reward(model),
+        name,
+    )
+}
+
+impl MbeMember {
+    /// A member from its two fitted models and the data they were fitted on.
+    pub fn new(
+        transition: TransitionModel,
+        reward: RewardNets,
+        train: &Dataset,
+        task: &dyn Task,
+    ) -> Self {
+        let (steps, _) = reward_split(train, task);
+        let step_reward_max = steps
+            .rewards
+            .iter()
+            .copied()
+            .fold(Scalar::NEG_INFINITY, Scalar::max);
+        MbeMember {
+            transition,
+            reward,
+            step_reward_max,
+        }
+    }
+}
+
+/// Fits one member on `train`, validating on `val`, from its stream `rng`, with
+/// `config.reward_model`.
+pub fn fit(
+    train: &Dataset,
+    val: &Dataset,
+    task: &dyn Task,
+    config: &MbeConfig,
+    rng: &mut Rng,
+    name: &str,
+) -> Result<MbeMember> {
+    let streams = ModelStreams::draw(rng);
+    let transition = fit_member_transition((train, val), task, config, streams, name)?;
+    let reward = fit_member_reward(
+        (train, val),
+        task,
+        config,
+        (config.reward_model, streams),
+        name,
+    )?;
+    Ok(MbeMember::new(transition, reward, train, task))
+}

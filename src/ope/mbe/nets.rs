@@ -1,0 +1,167 @@
+//! What both of a member's models train with: the `(scaled state, one-hot action)`
+//! inputs and targets of a data set, and one net's fit with early stopping.
+
+use faer::Mat;
+use rand::RngExt;
+use serde::{Deserialize, Serialize};
+
+use super::config::MbeConfig;
+use crate::data::Dataset;
+use crate::nn::{AdamConfig, NetSpec, Network, Predictor, Trainer};
+use crate::scaling::FeatureScaler;
+use crate::seed::Rng;
+use crate::{Error, Result, Scalar};
+
+/// Model inputs and targets of a data set.
+pub(super) struct ModelData {
+    /// `(scaled state, one-hot action)` per transition.
+    pub(super) x: Mat<Scalar>,
+    /// The reward per transition.
+    pub(super) reward: Mat<Scalar>,
+    /// The change of each physical feature, in scaled units.
+    pub(super) delta: Mat<Scalar>,
+}
+
+/// Per-feature standard deviation of the scaled changes (floored so constant features
+/// do not divide by zero).
+pub(super) fn delta_scales(delta: &Mat<Scalar>) -> Vec<Scalar> {
+    let n = delta.nrows().max(2) as Scalar;
+    (0..delta.ncols())
+        .map(|j| {
+            let mean = (0..delta.nrows()).map(|i| delta[(i, j)]).sum::<Scalar>() / n;
+            let var = (0..delta.nrows())
+                .map(|i| (delta[(i, j)] - mean).powi(2))
+                .sum::<Scalar>()
+                / (n - 1.0);
+            var.sqrt().max(1e-6)
+        })
+        .collect()
+}
+
+pub(super) fn standardize(delta: &mut Mat<Scalar>, scales: &[Scalar]) {
+    for j in 0..delta.ncols() {
+        for i in 0..delta.nrows() {
+            delta[(i, j)] /= scales[j];
+        }
+    }
+}
+
+/// Number of learned (physical) features: all but the time step, if there is one.
+pub(super) fn learned(d: usize, time: Option<usize>) -> usize {
+    d - usize::from(time.is_some())
+}
+
+pub(super) fn model_data(
+    data: &Dataset,
+    scaler: &FeatureScaler,
+    n_actions: usize,
+    time: Option<usize>,
+) -> ModelData {
+    let (n, d) = (data.len(), data.state_dim());
+    let mut z = vec![0.0; d];
+    let mut z2 = vec![0.0; d];
+    let mut x = Mat::zeros(n, d + n_actions);
+    let mut delta = Mat::zeros(n, learned(d, time));
+    for i in 0..n {
+        scaler.scale_into(data.state(i), &mut z);
+        scaler.scale_into(data.next_state(i), &mut z2);
+        for j in 0..d {
+            x[(i, j)] = z[j];
+        }
+        x[(i, d + data.actions[i])] = 1.0;
+        for (k, j) in (0..d).filter(|&j| Some(j) != time).enumerate() {
+            delta[(i, k)] = z2[j] - z[j];
+        }
+    }
+    ModelData {
+        x,
+        reward: Mat::from_fn(n, 1, |i, _| data.rewards[i]),
+        delta,
+    }
+}
+
+/// One fitted net's training record.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct NetRecord {
+    /// Validation MSE at every check.
+    pub val_curve: Vec<Scalar>,
+    /// Steps trained.
+    pub steps: usize,
+    /// The best validation MSE (that of the kept weights).
+    pub best_val: Scalar,
+}
+
+/// Fits one net on `(inputs, targets)` pairs with early stopping on the validation pair
+/// (docs/method.md §7): Adam, uniform minibatches, a validation check every
+/// `check_every` steps, `patience` checks without improvement, the best weights kept.
+pub(super) fn fit_net(
+    spec: NetSpec,
+    (train_x, train_y): (&Mat<Scalar>, &Mat<Scalar>),
+    (val_x, val_y): (&Mat<Scalar>, &Mat<Scalar>),
+    config: &MbeConfig,
+    rng: &mut Rng,
+    name: &str,
+) -> Result<(Network, NetRecord)> {
+    let mut net = Network::init(spec, rng)?;
+    let mut trainer = Trainer::new(&net, AdamConfig::with_lr(config.lr))?;
+    let mut pred = Predictor::new();
+    let (b, n) = (config.batch, train_x.nrows());
+    let (mut x, mut y) = (
+        Mat::zeros(b, train_x.ncols()),
+        Mat::zeros(b, train_y.ncols()),
+    );
+    let mut best = net.clone();
+    let mut best_val = Scalar::INFINITY;
+    let mut since_best = 0;
+    let mut curve = Vec::new();
+    let mut step = 0;
+    while step < config.max_steps {
+        for k in 0..b {
+            let i = rng.random_range(0..n);
+            for j in 0..x.ncols() {
+                x[(k, j)] = train_x[(i, j)];
+            }
+            for j in 0..y.ncols() {
+                y[(k, j)] = train_y[(i, j)];
+            }
+        }
+        trainer
+            .regression_step(&mut net, x.as_ref(), y.as_ref())
+            .map_err(|e| Error::NonFinite {
+                context: format!("{name}, step {}: {e}", step + 1),
+            })?;
+        step += 1;
+        if step % config.check_every == 0 {
+            let p = pred.predict(&net, val_x.as_ref())?;
+            let mut se = 0.0;
+            for i in 0..val_y.nrows() {
+                for j in 0..val_y.ncols() {
+                    se += (p[(i, j)] - val_y[(i, j)]).powi(2);
+                }
+            }
+            let mse = se / (val_y.nrows() * val_y.ncols()).max(1) as Scalar;
+            curve.push(mse);
+            if mse < best_val {
+                best_val = mse;
+                best.params_mut().copy_from(net.params());
+                since_best = 0;
+            } else {
+                since_best += 1;
+                if since_best >= config.patience {
+                    break;
+                }
+            }
+        }
+    }
+    if curve.is_empty() {
+        best = net;
+    }
+    Ok((
+        best,
+        NetRecord {
+            val_curve: curve,
+            steps: step,
+            best_val,
+        },
+    ))
+}
