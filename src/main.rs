@@ -18,8 +18,11 @@ struct Args {
 
 #[derive(Debug, Subcommand)]
 enum Command {
-    /// Run the paper's experiment end to end: tables, ablations, figures (resumable).
+    /// Run the paper's experiment end to end: tables, ablations, figures (resumable);
+    /// with --seeds, over several master seeds (and --shard K/N for a cluster job array).
     Reproduce(cli::reproduce::ReproduceArgs),
+    /// Merge the seeds' units that shards finished into reports and the aggregate.
+    Report(cli::report::ReportArgs),
     /// Evaluate a policy on your own logged data: FQE, MB, AVG, SSW and SSWPR estimates.
     Evaluate(cli::evaluate::EvaluateArgs),
     /// Combine ensemble predictions of two or more methods by soft stability weighting.
@@ -36,6 +39,7 @@ fn main() -> ExitCode {
     let args = Args::parse();
     let result = match args.command {
         Command::Reproduce(a) => cli::reproduce::run(a),
+        Command::Report(a) => cli::report::run(a),
         Command::Combine(a) => cli::combine::run(a),
         Command::Evaluate(a) => cli::evaluate::run(a),
         Command::TrainPolicies(a) => cli::train_policies::run(a),

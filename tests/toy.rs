@@ -170,7 +170,11 @@ fn both_estimators_recover_closed_form_q() {
     // step too many.)
     assert!(worst_fqe < 0.4, "FQE {worst_fqe}");
     assert!(worst_mb < 1e-9, "MB {worst_mb}");
-    assert!(mbe.members.iter().all(|m| m.reward.constant() == Some(-1.0)));
+    assert!(
+        mbe.members
+            .iter()
+            .all(|m| m.reward.constant() == Some(-1.0))
+    );
     assert!(q_mb.diagnostics.iter().all(|d| d.clamped_share == 0.0));
 
     // Save and load: bit-exact, and the loaded ensembles predict the same.

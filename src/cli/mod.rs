@@ -6,7 +6,9 @@ pub mod combine;
 pub mod evaluate;
 pub mod fit_estimators;
 pub mod progress;
+pub mod report;
 pub mod reproduce;
+pub mod seeds;
 pub mod train_policies;
 
 /// Sizes the global thread pool to `threads` when given (at least 1).

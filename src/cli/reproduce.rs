@@ -4,7 +4,9 @@
 //! evaluation tuples, ground truth, FQE / MB / AVG / SSW / SSWPR, the ORACLE and PICK
 //! skylines and the ablations) and writes to the output directory `report.md`,
 //! `results.json`, one CSV per table and the SVG figures under `figures/`, beside the
-//! keyed artifacts a rerun reuses (`<env>/`).
+//! keyed artifacts a rerun reuses (`<env>/`). With `--seeds`, each master seed is its own
+//! run under `seed-<n>/` (and `--shard K/N` runs a share of the (seed, environment) units);
+//! [`super::seeds`] writes each seed's report and the aggregate over seeds.
 
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -37,14 +39,39 @@ pub struct ReproduceArgs {
     #[arg(long, default_value = "results")]
     out: PathBuf,
     /// Master seed every random stream derives from.
-    #[arg(long, default_value_t = 0)]
+    #[arg(long, default_value_t = 0, conflicts_with = "seeds")]
     seed: u64,
+    /// Several master seeds, each its own run under OUT/seed-<n>/, then an aggregate
+    /// report over them in OUT: a range A..B (A up to B - 1) or a list 0,3,7.
+    #[arg(long)]
+    seeds: Option<String>,
+    /// Run only shard K of N (K from 0) of the (seed, environment) units, for a cluster's
+    /// job array; shards may share OUT. Merge with `ssw report --out OUT` afterwards.
+    #[arg(long, requires = "seeds", value_parser = parse_shard)]
+    shard: Option<(usize, usize)>,
     /// Worker threads (default: all cores).
     #[arg(long)]
     threads: Option<usize>,
     /// Directory of the policy fixtures.
     #[arg(long, default_value = "fixtures/policies")]
     policies: PathBuf,
+}
+
+/// `K/N` with `0 <= K < N`.
+fn parse_shard(s: &str) -> Result<(usize, usize), String> {
+    let (k, n) = s
+        .split_once('/')
+        .ok_or_else(|| format!("{s:?}: expected K/N, e.g. 0/4"))?;
+    let num = |t: &str| {
+        t.trim()
+            .parse::<usize>()
+            .map_err(|_| format!("{s:?}: {t:?} is not a number"))
+    };
+    let (k, n) = (num(k)?, num(n)?);
+    if n == 0 || k >= n {
+        return Err(format!("{s:?}: need 0 <= K < N (K counts from 0)"));
+    }
+    Ok((k, n))
 }
 
 /// Configuration presets (docs/method.md §12).
@@ -98,6 +125,18 @@ pub fn run(args: ReproduceArgs) -> Result<ExitCode, Error> {
         EnvChoice::Mountaincar => vec![EnvId::MountainCar],
         EnvChoice::All => EnvId::ALL.to_vec(),
     };
+    if let Some(seeds) = &args.seeds {
+        let seeds = ssw::experiment::seeds::parse_seeds(seeds)?;
+        let plan = super::seeds::Plan {
+            preset,
+            envs,
+            seeds,
+            shard: args.shard,
+            out: args.out.clone(),
+            policies: args.policies.clone(),
+        };
+        return super::seeds::run(&plan);
+    }
     let progress = Progress::new();
     let start = Instant::now();
     let runs = run_side_by_side(&args, preset, &envs, &progress)?;
@@ -160,20 +199,29 @@ fn run_side_by_side(
 }
 
 /// What [`write_report`] wrote.
-struct Written {
+pub struct Written {
     /// CSV file names.
-    csv: Vec<String>,
+    pub csv: Vec<String>,
     /// Number of figures.
-    figures: usize,
+    pub figures: usize,
 }
 
 /// Figures (simulating the policies' trajectories), `report.md` and one CSV per table.
 fn write_report(args: &ReproduceArgs, runs: &[EnvRun]) -> Result<Written, Error> {
+    write_report_to(&args.out, &args.policies, runs)
+}
+
+/// [`write_report`] into `out`, with the policies in `policies`.
+pub fn write_report_to(
+    out: &std::path::Path,
+    policies: &std::path::Path,
+    runs: &[EnvRun],
+) -> Result<Written, Error> {
     let mut figure_files = Vec::new();
-    let fig_dir = args.out.join("figures");
+    let fig_dir = out.join("figures");
     for run in runs {
         let mut names = Vec::new();
-        let trajectories = policy_trajectories(run.env, &args.policies, run.seed)?;
+        let trajectories = policy_trajectories(run.env, policies, run.seed)?;
         for (file, svg) in figure_set(run, &trajectories) {
             ssw::artifact::write_atomic(&fig_dir.join(&file), svg.as_bytes())?;
             names.push(format!("figures/{file}"));
@@ -181,12 +229,12 @@ fn write_report(args: &ReproduceArgs, runs: &[EnvRun]) -> Result<Written, Error>
         figure_files.push((run.env, names));
     }
     ssw::artifact::write_atomic(
-        &args.out.join("report.md"),
+        &out.join("report.md"),
         markdown(runs, &figure_files).as_bytes(),
     )?;
     let mut csv = Vec::new();
     for (name, text) in csv_tables(runs) {
-        ssw::artifact::write_atomic(&args.out.join(format!("{name}.csv")), text.as_bytes())?;
+        ssw::artifact::write_atomic(&out.join(format!("{name}.csv")), text.as_bytes())?;
         csv.push(format!("{name}.csv"));
     }
     Ok(Written {
@@ -196,7 +244,7 @@ fn write_report(args: &ReproduceArgs, runs: &[EnvRun]) -> Result<Written, Error>
 }
 
 /// One environment's summary table and stage times on standard output.
-fn print_summary(run: &EnvRun) {
+pub fn print_summary(run: &EnvRun) {
     let est: Vec<_> = run.pairs.iter().map(estimates).collect();
     println!("\n{} : mean MAE over {} pairs", run.env, est.len());
     println!("method   mean MAE  #best  #worst  #beats both");

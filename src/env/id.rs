@@ -8,7 +8,7 @@ use super::two_d_world::{self, TwoDWorld};
 use crate::{Error, Result};
 
 /// The environments of the paper.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
 pub enum EnvId {
     /// The 2DWorld navigation task (docs/method.md §2.1).
     #[serde(rename = "2dworld")]

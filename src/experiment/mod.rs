@@ -13,6 +13,7 @@ pub mod pair;
 pub mod pipeline;
 pub mod queries;
 pub mod report;
+pub mod seeds;
 mod svg;
 pub mod trajectories;
 

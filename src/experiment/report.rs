@@ -38,7 +38,8 @@ pub struct Table {
 }
 
 impl Table {
-    fn new(name: &'static str, title: &str, header: &[&str]) -> Self {
+    /// An empty table.
+    pub fn new(name: &'static str, title: &str, header: &[&str]) -> Self {
         Table {
             name,
             title: title.to_string(),
@@ -60,8 +61,18 @@ impl Table {
         out
     }
 
+    /// The CSV header line: `prefix` column names, then the table's.
+    pub fn csv_header(&self, prefix: &[&str]) -> String {
+        let header: Vec<String> = prefix
+            .iter()
+            .map(|p| p.to_string())
+            .chain(self.header.iter().map(|h| csv_cell(h)))
+            .collect();
+        format!("{}\n", header.join(","))
+    }
+
     /// The table's rows in CSV under the header, each prefixed by `prefix` cells.
-    fn csv_rows(&self, prefix: &[&str], out: &mut String) {
+    pub fn csv_rows(&self, prefix: &[&str], out: &mut String) {
         for r in &self.rows {
             let cells: Vec<String> = prefix
                 .iter()
@@ -564,10 +575,7 @@ pub fn csv_tables(runs: &[EnvRun]) -> Vec<(String, String)> {
             let i = match files.iter().position(|(n, _)| n == t.name) {
                 Some(i) => i,
                 None => {
-                    let header: Vec<String> = std::iter::once("env".to_string())
-                        .chain(t.header.iter().map(|h| csv_cell(h)))
-                        .collect();
-                    files.push((t.name.to_string(), format!("{}\n", header.join(","))));
+                    files.push((t.name.to_string(), t.csv_header(&["env"])));
                     files.len() - 1
                 }
             };

@@ -80,16 +80,43 @@ impl Panel {
             self.x, self.y, self.w, self.h
         );
         for t in ticks(self.xr.0, self.xr.1) {
-            let x = self.px(t);
-            let _ = writeln!(
-                out,
-                r##"<line x1="{x:.1}" y1="{:.1}" x2="{x:.1}" y2="{:.1}" stroke="#333"/><text x="{x:.1}" y="{:.1}" font-size="11" text-anchor="middle">{}</text>"##,
-                self.y + self.h,
-                self.y + self.h + 4.0,
-                self.y + self.h + 16.0,
-                tick_label(t)
-            );
+            self.x_tick(out, t, &tick_label(t));
         }
+        self.y_axis_and_labels(out, title, xlabel, ylabel);
+    }
+
+    /// Frame, one labelled tick per category at `x = 0, 1, ...`, the y axis and the title.
+    pub(super) fn category_axes(
+        &self,
+        out: &mut String,
+        title: &str,
+        labels: &[&str],
+        ylabel: &str,
+    ) {
+        let _ = writeln!(
+            out,
+            r##"<rect x="{:.1}" y="{:.1}" width="{:.1}" height="{:.1}" fill="none" stroke="#333"/>"##,
+            self.x, self.y, self.w, self.h
+        );
+        for (i, label) in labels.iter().enumerate() {
+            self.x_tick(out, i as Scalar, &esc(label));
+        }
+        self.y_axis_and_labels(out, title, "", ylabel);
+    }
+
+    fn x_tick(&self, out: &mut String, t: Scalar, label: &str) {
+        let x = self.px(t);
+        let _ = writeln!(
+            out,
+            r##"<line x1="{x:.1}" y1="{:.1}" x2="{x:.1}" y2="{:.1}" stroke="#333"/><text x="{x:.1}" y="{:.1}" font-size="11" text-anchor="middle">{label}</text>"##,
+            self.y + self.h,
+            self.y + self.h + 4.0,
+            self.y + self.h + 16.0,
+        );
+    }
+
+    /// Y ticks, both axis labels and the title.
+    fn y_axis_and_labels(&self, out: &mut String, title: &str, xlabel: &str, ylabel: &str) {
         for t in ticks(self.yr.0, self.yr.1) {
             let y = self.py(t);
             let _ = writeln!(

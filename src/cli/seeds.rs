@@ -1,0 +1,338 @@
+//! Several master seeds: each (seed, environment) unit runs as its own resumable run under
+//! `OUT/seed-<n>/<env>/` and records its result in `run.json` there (atomically, so
+//! shards sharing `OUT` never see a partial file); merging reads whichever units are
+//! complete, writes each seed's report into `OUT/seed-<n>/` and the aggregate over seeds
+//! into `OUT` (`aggregate.md`, `seeds_*.csv`, `figures/seeds-<env>.svg`).
+
+use std::collections::BTreeMap;
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+use std::time::Instant;
+
+use serde::{Deserialize, Serialize};
+use ssw::Error;
+use ssw::env::EnvId;
+use ssw::experiment::seeds::{
+    SeedRuns, Unit, aggregate_tables, per_seed_csv, shard, strip_figure, units,
+};
+use ssw::experiment::{EnvRun, ExperimentConfig, Preset, run_env};
+
+use super::fit_estimators::Bars;
+use super::progress::Progress;
+use super::reproduce::write_report_to;
+
+/// What a multi-seed `reproduce` runs.
+#[derive(Debug)]
+pub struct Plan {
+    /// The preset.
+    pub preset: Preset,
+    /// The environments.
+    pub envs: Vec<EnvId>,
+    /// The master seeds.
+    pub seeds: Vec<u64>,
+    /// `(K, N)`: run only shard K of N.
+    pub shard: Option<(usize, usize)>,
+    /// Output directory.
+    pub out: PathBuf,
+    /// Policy fixtures.
+    pub policies: PathBuf,
+}
+
+/// One finished unit, as stored in `seed-<n>/<env>/run.json`.
+#[derive(Serialize, Deserialize)]
+struct UnitFile {
+    crate_version: String,
+    seed: u64,
+    env: EnvId,
+    /// Wall time of the unit, seconds.
+    wall_seconds: f64,
+    run: EnvRun,
+}
+
+fn seed_dir(out: &Path, seed: u64) -> PathBuf {
+    out.join(format!("seed-{seed}"))
+}
+
+fn unit_file(out: &Path, unit: Unit) -> PathBuf {
+    seed_dir(out, unit.seed)
+        .join(unit.env.name())
+        .join("run.json")
+}
+
+/// Runs the plan's units (this shard's), then, without a shard, merges.
+pub fn run(plan: &Plan) -> Result<ExitCode, Error> {
+    let all = units(&plan.seeds, &plan.envs);
+    let mine = match plan.shard {
+        Some((k, n)) => shard(&all, k, n)?,
+        None => all.clone(),
+    };
+    let progress = Progress::new();
+    let names: Vec<String> = mine
+        .iter()
+        .map(|u| format!("seed {} {}", u.seed, u.env))
+        .collect();
+    progress.stage(&format!(
+        "== {} units ({:?} preset){}: {}",
+        mine.len(),
+        plan.preset,
+        plan.shard
+            .map_or(String::new(), |(k, n)| format!(", shard {k}/{n}")),
+        names.join(", ")
+    ));
+    ssw::parallel::try_map(&mine, |&unit| run_unit(plan, unit, &progress))?;
+    match plan.shard {
+        Some((k, n)) => {
+            println!(
+                "shard {k}/{n}: {} unit(s) done; when every shard is, merge with `ssw report --out {}`",
+                mine.len(),
+                plan.out.display()
+            );
+            Ok(ExitCode::SUCCESS)
+        }
+        None => merge(&plan.out, &plan.policies),
+    }
+}
+
+/// One unit: the environment's run with that seed, its artifacts under `seed-<n>/`.
+fn run_unit(plan: &Plan, unit: Unit, progress: &Progress) -> Result<(), Error> {
+    let start = Instant::now();
+    let config = ExperimentConfig::new(plan.preset, unit.env);
+    let bars = Bars::labelled(progress, &format!("seed {} {}: ", unit.seed, unit.env));
+    let dir = seed_dir(&plan.out, unit.seed);
+    let run = run_env(
+        unit.env,
+        &config,
+        &plan.policies,
+        Some(&dir),
+        unit.seed,
+        &bars,
+    );
+    bars.finish();
+    let file = UnitFile {
+        crate_version: env!("CARGO_PKG_VERSION").to_string(),
+        seed: unit.seed,
+        env: unit.env,
+        wall_seconds: start.elapsed().as_secs_f64(),
+        run: run?,
+    };
+    ssw::artifact::save_json(&unit_file(&plan.out, unit), &file)
+}
+
+/// What an output directory holds of a multi-seed run.
+struct Finished {
+    /// Every finished unit, by (seed, environment), with its file.
+    units: BTreeMap<Unit, (PathBuf, UnitFile)>,
+    /// Every seed with a directory (finished or not), in order.
+    seeds: Vec<u64>,
+}
+
+/// Every finished unit under `out` and every seed with a directory there.
+fn finished_units(out: &Path) -> Result<Finished, Error> {
+    let mut units = BTreeMap::new();
+    let mut seeds = Vec::new();
+    let entries = std::fs::read_dir(out).map_err(|source| Error::Io {
+        path: out.to_path_buf(),
+        source,
+    })?;
+    for entry in entries.flatten() {
+        let name = entry.file_name().to_string_lossy().into_owned();
+        let Some(seed) = name
+            .strip_prefix("seed-")
+            .and_then(|s| s.parse::<u64>().ok())
+        else {
+            continue;
+        };
+        seeds.push(seed);
+        for env in EnvId::ALL {
+            let unit = Unit { seed, env };
+            let path = unit_file(out, unit);
+            if path.exists() {
+                let file: UnitFile = ssw::artifact::load_json(&path)?;
+                units.insert(unit, (path, file));
+            }
+        }
+    }
+    seeds.sort_unstable();
+    Ok(Finished { units, seeds })
+}
+
+/// Errors unless every unit has the same crate version and, per environment, the same
+/// configuration.
+fn check_consistent(units: &BTreeMap<Unit, (PathBuf, UnitFile)>) -> Result<(), Error> {
+    let mut first_version: Option<(&Path, &str)> = None;
+    let mut configs: BTreeMap<&str, (&Path, &ExperimentConfig)> = BTreeMap::new();
+    for (path, f) in units.values() {
+        match first_version {
+            Some((p, v)) if v != f.crate_version => {
+                return Err(Error::input(
+                    path.display().to_string(),
+                    format!(
+                        "written by ssw {}, but {} by ssw {v}: merge runs of one version",
+                        f.crate_version,
+                        p.display()
+                    ),
+                ));
+            }
+            None => first_version = Some((path, &f.crate_version)),
+            _ => {}
+        }
+        match configs.get(f.env.name()) {
+            Some((p, c)) if **c != f.run.config => {
+                return Err(Error::input(
+                    path.display().to_string(),
+                    format!(
+                        "its {} configuration differs from {}'s: merge runs of one configuration",
+                        f.env,
+                        p.display()
+                    ),
+                ));
+            }
+            None => {
+                configs.insert(f.env.name(), (path, &f.run.config));
+            }
+            _ => {}
+        }
+    }
+    Ok(())
+}
+
+/// Merges the finished units under `out`: each seed's report, then the aggregate over
+/// the seeds each environment has finished, naming the units still missing.
+pub fn merge(out: &Path, policies: &Path) -> Result<ExitCode, Error> {
+    let Finished {
+        units: found,
+        seeds,
+    } = finished_units(out)?;
+    if found.is_empty() {
+        return Err(Error::input(
+            out.display().to_string(),
+            "no finished unit (seed-<n>/<env>/run.json) to merge",
+        ));
+    }
+    check_consistent(&found)?;
+    let envs: Vec<EnvId> = EnvId::ALL
+        .into_iter()
+        .filter(|e| found.keys().any(|u| u.env == *e))
+        .collect();
+    let missing: Vec<Unit> = units(&seeds, &envs)
+        .into_iter()
+        .filter(|u| !found.contains_key(u))
+        .collect();
+    for &seed in &seeds {
+        let runs: Vec<EnvRun> = envs
+            .iter()
+            .filter_map(|&env| found.get(&Unit { seed, env }).map(|(_, f)| f.run.clone()))
+            .collect();
+        if !runs.is_empty() {
+            write_seed(out, policies, seed, &runs)?;
+        }
+    }
+    let per_env: Vec<SeedRuns> = envs
+        .iter()
+        .map(|&env| SeedRuns {
+            env,
+            runs: seeds
+                .iter()
+                .filter_map(|&seed| found.get(&Unit { seed, env }).map(|(_, f)| f.run.clone()))
+                .collect(),
+        })
+        .collect();
+    let version = found
+        .values()
+        .next()
+        .map_or("", |(_, f)| f.crate_version.as_str());
+    write_aggregate(out, &per_env, &missing, version)?;
+    for r in &per_env {
+        let seeds: Vec<String> = r.runs.iter().map(|x| x.seed.to_string()).collect();
+        println!("{}: {} seeds ({})", r.env, r.runs.len(), seeds.join(", "));
+    }
+    if !missing.is_empty() {
+        let names: Vec<String> = missing
+            .iter()
+            .map(|u| format!("seed {} {}", u.seed, u.env))
+            .collect();
+        println!("missing (not yet finished): {}", names.join(", "));
+    }
+    println!(
+        "wrote {}/aggregate.md and the seeds_*.csv tables",
+        out.display()
+    );
+    Ok(ExitCode::SUCCESS)
+}
+
+/// One seed's report, CSV tables, figures and results in `seed-<n>/`.
+fn write_seed(out: &Path, policies: &Path, seed: u64, runs: &[EnvRun]) -> Result<(), Error> {
+    #[derive(Serialize)]
+    struct SeedResults<'a> {
+        crate_version: &'static str,
+        seed: u64,
+        runs: &'a [EnvRun],
+    }
+    let dir = seed_dir(out, seed);
+    write_report_to(&dir, policies, runs)?;
+    ssw::artifact::save_json(
+        &dir.join("results.json"),
+        &SeedResults {
+            crate_version: env!("CARGO_PKG_VERSION"),
+            seed,
+            runs,
+        },
+    )?;
+    Ok(())
+}
+
+/// `aggregate.md`, the `seeds_*.csv` tables (first column the environment) and one strip
+/// figure per environment.
+fn write_aggregate(
+    out: &Path,
+    per_env: &[SeedRuns],
+    missing: &[Unit],
+    version: &str,
+) -> Result<(), Error> {
+    let mut md = String::new();
+    let _ = writeln!(md, "# SSW reproduction over seeds\n");
+    let _ = writeln!(
+        md,
+        "Each seed is a full run of its own (its report is in `seed-<n>/report.md`); the \
+         intervals are two-sided 95% Student-t intervals over seeds (n - 1 degrees of \
+         freedom). ssw {version}.\n"
+    );
+    if !missing.is_empty() {
+        let names: Vec<String> = missing
+            .iter()
+            .map(|u| format!("seed {} {}", u.seed, u.env))
+            .collect();
+        let _ = writeln!(md, "Not yet finished (left out): {}.\n", names.join(", "));
+    }
+    let mut csv: BTreeMap<&'static str, String> = BTreeMap::new();
+    for r in per_env {
+        let seeds: Vec<String> = r.runs.iter().map(|x| x.seed.to_string()).collect();
+        let preset = r.runs.first().map(|x| x.config.preset);
+        let _ = writeln!(
+            md,
+            "## {} ({} seeds: {}; preset {:?})\n",
+            r.env,
+            r.runs.len(),
+            seeds.join(", "),
+            preset.unwrap_or(Preset::Full)
+        );
+        for t in aggregate_tables(r) {
+            let _ = writeln!(md, "### {}\n\n{}", t.title, t.markdown());
+            let text = csv.entry(t.name).or_insert_with(|| t.csv_header(&["env"]));
+            t.csv_rows(&[r.env.name()], text);
+        }
+        let figure = format!("figures/seeds-{}.svg", r.env);
+        ssw::artifact::write_atomic(&out.join(&figure), strip_figure(r).as_bytes())?;
+        let _ = writeln!(md, "- [{figure}]({figure})\n");
+    }
+    ssw::artifact::write_atomic(&out.join("aggregate.md"), md.as_bytes())?;
+    for (name, text) in csv {
+        ssw::artifact::write_atomic(&out.join(format!("{name}.csv")), text.as_bytes())?;
+    }
+    let mut long = String::from("env,seed,pair,method,mae\n");
+    for r in per_env {
+        long.push_str(&per_seed_csv(r));
+    }
+    ssw::artifact::write_atomic(&out.join("seeds_per_seed_mae.csv"), long.as_bytes())
+}
