@@ -1,7 +1,8 @@
 //! `ssw reproduce --seeds` and `ssw report` on the tiny preset: two seeds of Mountain Car
 //! run in one process and as two shards at once into one directory give byte-identical
 //! aggregates; a merge names the units still missing and refuses units of another
-//! configuration or crate version.
+//! configuration or crate version; an init and a bootstrap run in one directory are
+//! compared without touching each other's files.
 #![cfg(feature = "cli")]
 
 use std::path::{Path, PathBuf};
@@ -61,7 +62,10 @@ const AGGREGATE: [&str; 5] = [
 fn sharded_and_unsharded_runs_aggregate_identically() {
     let (whole, sharded) = (temp("whole"), temp("sharded"));
     let stdout = ok(seeds(&whole, None).output().unwrap());
-    assert!(stdout.contains("mountaincar: 2 seeds (0, 1)"), "{stdout}");
+    assert!(
+        stdout.contains("mountaincar (init): 2 seeds (0, 1)"),
+        "{stdout}"
+    );
     // Two shards at once into one directory, then the merge.
     let spawn = |shard| {
         seeds(&sharded, Some(shard))
@@ -115,7 +119,10 @@ fn sharded_and_unsharded_runs_aggregate_identically() {
         stdout.contains("missing (not yet finished): seed 1 mountaincar"),
         "{stdout}"
     );
-    assert!(stdout.contains("mountaincar: 1 seeds (0)"), "{stdout}");
+    assert!(
+        stdout.contains("mountaincar (init): 1 seeds (0)"),
+        "{stdout}"
+    );
     assert!(
         read(&sharded.join("aggregate.md"))
             .contains("Not yet finished (left out): seed 1 mountaincar")
@@ -171,4 +178,57 @@ fn bad_seed_and_shard_arguments_are_errors() {
     let o = ssw(&["report"], &out).output().unwrap();
     assert!(!o.status.success());
     assert!(!out.join("aggregate.md").exists());
+}
+
+#[test]
+fn init_and_bootstrap_runs_in_one_directory_are_compared() {
+    let out = temp("compare");
+    ok(seeds(&out, None).output().unwrap());
+    let init_aggregate = read(&out.join("aggregate.md"));
+    assert!(
+        !out.join("comparison.md").exists(),
+        "one run has nothing to compare"
+    );
+    let stdout = ok(seeds(&out, None)
+        .args(["--perturbation", "bootstrap"])
+        .output()
+        .unwrap());
+    assert!(
+        stdout.contains("mountaincar (bootstrap): 2 seeds (0, 1)"),
+        "{stdout}"
+    );
+    assert!(
+        stdout.contains("comparison.md (init vs bootstrap)"),
+        "{stdout}"
+    );
+    // The bootstrap run has its own tree and leaves the init run's files as they were.
+    assert!(out.join("bootstrap/seed-1/mountaincar/run.json").exists());
+    assert_eq!(read(&out.join("aggregate.md")), init_aggregate);
+    assert_ne!(read(&out.join("bootstrap/aggregate.md")), init_aggregate);
+    let md = read(&out.join("comparison.md"));
+    for n in [
+        "## mountaincar (init: 2 seeds, bootstrap: 2 seeds)",
+        "agreement bootstrap",
+        "FQE u=1 bootstrap",
+        "SSW / AVG",
+        "mean over pairs",
+    ] {
+        assert!(md.contains(n), "comparison lacks {n}:\n{md}");
+    }
+    let lines = |f: &str| read(&out.join(f)).lines().count();
+    assert_eq!(
+        lines("comparison_agreement.csv"),
+        1 + 8,
+        "header and 8 pairs"
+    );
+    assert_eq!(
+        lines("comparison_mae.csv"),
+        1 + 9 * 5,
+        "(8 pairs + mean) x 5 methods"
+    );
+    assert_eq!(lines("comparison_ratio.csv"), 2);
+    // `ssw report` rewrites the same comparison.
+    ok(ssw(&["report"], &out).output().unwrap());
+    assert_eq!(read(&out.join("comparison.md")), md);
+    std::fs::remove_dir_all(&out).unwrap();
 }

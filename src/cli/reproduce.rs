@@ -21,6 +21,7 @@ use ssw::experiment::figures::figure_set;
 use ssw::experiment::report::{csv_tables, markdown};
 use ssw::experiment::trajectories::policy_trajectories;
 use ssw::experiment::{EnvRun, ExperimentConfig, Preset, run_env};
+use ssw::ope::Perturbation;
 
 use super::fit_estimators::Bars;
 use super::progress::Progress;
@@ -55,6 +56,19 @@ pub struct ReproduceArgs {
     /// Directory of the policy fixtures.
     #[arg(long, default_value = "fixtures/policies")]
     policies: PathBuf,
+    /// What makes ensemble members differ: their random initialization alone (the
+    /// paper's), or also an episode-level bootstrap resample of the training data. A
+    /// bootstrap run writes under OUT/bootstrap/; with --seeds, `ssw report` compares it
+    /// with the init run in OUT.
+    #[arg(long, value_enum, default_value_t = PerturbationArg::Init)]
+    perturbation: PerturbationArg,
+}
+
+/// Ensemble perturbations (docs/method.md §8).
+#[derive(Clone, Copy, Debug, ValueEnum)]
+enum PerturbationArg {
+    Init,
+    Bootstrap,
 }
 
 /// `K/N` with `0 <= K < N`.
@@ -125,10 +139,15 @@ pub fn run(args: ReproduceArgs) -> Result<ExitCode, Error> {
         EnvChoice::Mountaincar => vec![EnvId::MountainCar],
         EnvChoice::All => EnvId::ALL.to_vec(),
     };
+    let perturbation = match args.perturbation {
+        PerturbationArg::Init => Perturbation::Init,
+        PerturbationArg::Bootstrap => Perturbation::Bootstrap,
+    };
     if let Some(seeds) = &args.seeds {
         let seeds = ssw::experiment::seeds::parse_seeds(seeds)?;
         let plan = super::seeds::Plan {
             preset,
+            perturbation,
             envs,
             seeds,
             shard: args.shard,
@@ -137,12 +156,13 @@ pub fn run(args: ReproduceArgs) -> Result<ExitCode, Error> {
         };
         return super::seeds::run(&plan);
     }
+    let out = super::seeds::tree(&args.out, perturbation);
     let progress = Progress::new();
     let start = Instant::now();
-    let runs = run_side_by_side(&args, preset, &envs, &progress)?;
+    let runs = run_side_by_side(&args, (preset, perturbation), &envs, &progress)?;
     let t = Instant::now();
     progress.stage("== figures and reports");
-    let written = write_report(&args, &runs)?;
+    let written = write_report_to(&out, &args.policies, &runs)?;
     let report_seconds = t.elapsed().as_secs_f64();
     let wall = start.elapsed().as_secs_f64();
     let peak = peak_memory_mib();
@@ -155,14 +175,14 @@ pub fn run(args: ReproduceArgs) -> Result<ExitCode, Error> {
         report_seconds,
         runs: &runs,
     };
-    ssw::artifact::save_json(&args.out.join("results.json"), &results)?;
+    ssw::artifact::save_json(&out.join("results.json"), &results)?;
     for run in &runs {
         print_summary(run);
     }
     let memory = peak.map_or(String::new(), |m| format!(", peak memory {m:.0} MiB"));
     println!(
         "\nwrote {dir}/report.md, results.json, {csv} and {figures} figures in {dir}/figures ({wall:.0} s{memory}).",
-        dir = args.out.display(),
+        dir = out.display(),
         csv = written.csv.join(", "),
         figures = written.figures,
     );
@@ -173,32 +193,29 @@ pub fn run(args: ReproduceArgs) -> Result<ExitCode, Error> {
 /// collection) leave the cores to the other's work.
 fn run_side_by_side(
     args: &ReproduceArgs,
-    preset: Preset,
+    (preset, perturbation): (Preset, Perturbation),
     envs: &[EnvId],
     progress: &Progress,
 ) -> Result<Vec<EnvRun>, Error> {
+    let out = super::seeds::tree(&args.out, perturbation);
     let names: Vec<&str> = envs.iter().map(|e| e.name()).collect();
     progress.stage(&format!(
         "== {} ({preset:?} preset), side by side",
         names.join(" and ")
     ));
     ssw::parallel::try_map(envs, |&env| {
-        let config = ExperimentConfig::new(preset, env);
+        let config = ExperimentConfig {
+            perturbation,
+            ..ExperimentConfig::new(preset, env)
+        };
         let bars = Bars::labelled(progress, &format!("{env}: "));
-        let run = run_env(
-            env,
-            &config,
-            &args.policies,
-            Some(&args.out),
-            args.seed,
-            &bars,
-        );
+        let run = run_env(env, &config, &args.policies, Some(&out), args.seed, &bars);
         bars.finish();
         run
     })
 }
 
-/// What [`write_report`] wrote.
+/// What [`write_report_to`] wrote.
 pub struct Written {
     /// CSV file names.
     pub csv: Vec<String>,
@@ -206,12 +223,8 @@ pub struct Written {
     pub figures: usize,
 }
 
-/// Figures (simulating the policies' trajectories), `report.md` and one CSV per table.
-fn write_report(args: &ReproduceArgs, runs: &[EnvRun]) -> Result<Written, Error> {
-    write_report_to(&args.out, &args.policies, runs)
-}
-
-/// [`write_report`] into `out`, with the policies in `policies`.
+/// Figures (simulating the policies' trajectories), `report.md` and one CSV per table,
+/// into `out`, with the policies in `policies`.
 pub fn write_report_to(
     out: &std::path::Path,
     policies: &std::path::Path,

@@ -14,9 +14,10 @@ use serde::{Deserialize, Serialize};
 use ssw::Error;
 use ssw::env::EnvId;
 use ssw::experiment::seeds::{
-    SeedRuns, Unit, aggregate_tables, per_seed_csv, shard, strip_figure, units,
+    SeedRuns, Unit, aggregate_tables, comparison_tables, per_seed_csv, shard, strip_figure, units,
 };
 use ssw::experiment::{EnvRun, ExperimentConfig, Preset, run_env};
+use ssw::ope::Perturbation;
 
 use super::fit_estimators::Bars;
 use super::progress::Progress;
@@ -27,6 +28,8 @@ use super::reproduce::write_report_to;
 pub struct Plan {
     /// The preset.
     pub preset: Preset,
+    /// What makes ensemble members differ.
+    pub perturbation: Perturbation,
     /// The environments.
     pub envs: Vec<EnvId>,
     /// The master seeds.
@@ -48,6 +51,15 @@ struct UnitFile {
     /// Wall time of the unit, seconds.
     wall_seconds: f64,
     run: EnvRun,
+}
+
+/// Where runs with `perturbation` live under `out`: `out` itself for the paper's, else
+/// `out/<perturbation>/`.
+pub fn tree(out: &Path, perturbation: Perturbation) -> PathBuf {
+    match perturbation {
+        Perturbation::Init => out.to_path_buf(),
+        p => out.join(p.name()),
+    }
 }
 
 fn seed_dir(out: &Path, seed: u64) -> PathBuf {
@@ -97,9 +109,13 @@ pub fn run(plan: &Plan) -> Result<ExitCode, Error> {
 /// One unit: the environment's run with that seed, its artifacts under `seed-<n>/`.
 fn run_unit(plan: &Plan, unit: Unit, progress: &Progress) -> Result<(), Error> {
     let start = Instant::now();
-    let config = ExperimentConfig::new(plan.preset, unit.env);
+    let config = ExperimentConfig {
+        perturbation: plan.perturbation,
+        ..ExperimentConfig::new(plan.preset, unit.env)
+    };
     let bars = Bars::labelled(progress, &format!("seed {} {}: ", unit.seed, unit.env));
-    let dir = seed_dir(&plan.out, unit.seed);
+    let root = tree(&plan.out, plan.perturbation);
+    let dir = seed_dir(&root, unit.seed);
     let run = run_env(
         unit.env,
         &config,
@@ -116,7 +132,7 @@ fn run_unit(plan: &Plan, unit: Unit, progress: &Progress) -> Result<(), Error> {
         wall_seconds: start.elapsed().as_secs_f64(),
         run: run?,
     };
-    ssw::artifact::save_json(&unit_file(&plan.out, unit), &file)
+    ssw::artifact::save_json(&unit_file(&root, unit), &file)
 }
 
 /// What an output directory holds of a multi-seed run.
@@ -197,18 +213,46 @@ fn check_consistent(units: &BTreeMap<Unit, (PathBuf, UnitFile)>) -> Result<(), E
     Ok(())
 }
 
-/// Merges the finished units under `out`: each seed's report, then the aggregate over
-/// the seeds each environment has finished, naming the units still missing.
+/// Merges the finished units under `out` (the paper's perturbation) and under
+/// `out/bootstrap/`: each tree's seed reports and aggregate, and where both have runs, the
+/// comparison of the two (`comparison.md`, `comparison_*.csv`).
 pub fn merge(out: &Path, policies: &Path) -> Result<ExitCode, Error> {
+    let mut merged: Vec<(Perturbation, Vec<SeedRuns>)> = Vec::new();
+    for perturbation in [Perturbation::Init, Perturbation::Bootstrap] {
+        let root = tree(out, perturbation);
+        if !root.is_dir() {
+            continue;
+        }
+        if let Some(per_env) = merge_tree(&root, policies, perturbation)? {
+            merged.push((perturbation, per_env));
+        }
+    }
+    match merged.as_slice() {
+        [] => Err(Error::input(
+            out.display().to_string(),
+            "no finished unit (seed-<n>/<env>/run.json, or bootstrap/seed-<n>/...) to merge",
+        )),
+        [(_, init), (_, boot)] => {
+            write_comparison(out, init, boot)?;
+            println!("wrote {}/comparison.md (init vs bootstrap)", out.display());
+            Ok(ExitCode::SUCCESS)
+        }
+        _ => Ok(ExitCode::SUCCESS),
+    }
+}
+
+/// One tree's merge (see [`merge`]); `None` when it holds no finished unit.
+fn merge_tree(
+    out: &Path,
+    policies: &Path,
+    perturbation: Perturbation,
+) -> Result<Option<Vec<SeedRuns>>, Error> {
     let Finished {
         units: found,
         seeds,
     } = finished_units(out)?;
     if found.is_empty() {
-        return Err(Error::input(
-            out.display().to_string(),
-            "no finished unit (seed-<n>/<env>/run.json) to merge",
-        ));
+        return Ok(None);
     }
     check_consistent(&found)?;
     let envs: Vec<EnvId> = EnvId::ALL
@@ -245,7 +289,12 @@ pub fn merge(out: &Path, policies: &Path) -> Result<ExitCode, Error> {
     write_aggregate(out, &per_env, &missing, version)?;
     for r in &per_env {
         let seeds: Vec<String> = r.runs.iter().map(|x| x.seed.to_string()).collect();
-        println!("{}: {} seeds ({})", r.env, r.runs.len(), seeds.join(", "));
+        println!(
+            "{} ({perturbation}): {} seeds ({})",
+            r.env,
+            r.runs.len(),
+            seeds.join(", ")
+        );
     }
     if !missing.is_empty() {
         let names: Vec<String> = missing
@@ -258,7 +307,65 @@ pub fn merge(out: &Path, policies: &Path) -> Result<ExitCode, Error> {
         "wrote {}/aggregate.md and the seeds_*.csv tables",
         out.display()
     );
-    Ok(ExitCode::SUCCESS)
+    Ok(Some(per_env))
+}
+
+/// `comparison.md` and `comparison_*.csv`: init vs bootstrap per environment both have.
+fn write_comparison(out: &Path, init: &[SeedRuns], boot: &[SeedRuns]) -> Result<(), Error> {
+    let mut md = String::from(
+        "# Ensemble perturbations over seeds: initialization (the paper's) vs bootstrap\n\n\
+         Each cell is a mean over seeds with its two-sided 95% Student-t interval; the \
+         seeds of the two runs need not be the same.\n\n",
+    );
+    let mut csv: BTreeMap<&'static str, String> = BTreeMap::new();
+    for i in init {
+        let Some(b) = boot.iter().find(|b| b.env == i.env) else {
+            continue;
+        };
+        // Comparable only if the runs differ in nothing but the perturbation.
+        let (Some(ri), Some(rb)) = (i.runs.first(), b.runs.first()) else {
+            continue;
+        };
+        let (ci, cb) = (&ri.config, &rb.config);
+        let same = ExperimentConfig {
+            perturbation: ci.perturbation,
+            ..cb.clone()
+        } == *ci;
+        if !same {
+            let _ = writeln!(
+                md,
+                "## {}\n\nNot compared: the init and bootstrap runs differ in more than \
+                 their perturbation (preset or configuration).\n",
+                i.env
+            );
+            continue;
+        }
+        let _ = writeln!(
+            md,
+            "## {} (init: {} seeds, bootstrap: {} seeds)
+",
+            i.env,
+            i.runs.len(),
+            b.runs.len()
+        );
+        for t in comparison_tables(i, b) {
+            let _ = writeln!(
+                md,
+                "### {}
+
+{}",
+                t.title,
+                t.markdown()
+            );
+            let text = csv.entry(t.name).or_insert_with(|| t.csv_header(&["env"]));
+            t.csv_rows(&[i.env.name()], text);
+        }
+    }
+    ssw::artifact::write_atomic(&out.join("comparison.md"), md.as_bytes())?;
+    for (name, text) in csv {
+        ssw::artifact::write_atomic(&out.join(format!("{name}.csv")), text.as_bytes())?;
+    }
+    Ok(())
 }
 
 /// One seed's report, CSV tables, figures and results in `seed-<n>/`.

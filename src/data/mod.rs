@@ -19,6 +19,7 @@ use std::collections::BTreeMap;
 use std::fmt::Write as _;
 use std::path::Path;
 
+use rand::RngExt;
 use rand::seq::SliceRandom;
 
 use crate::artifact::write_atomic;
@@ -168,6 +169,29 @@ impl Dataset {
             states: self.states.select(&idx),
             actions: idx.iter().map(|&i| self.actions[i]).collect(),
         }
+    }
+
+    /// An episode-level bootstrap resample: as many episodes as the data hold, each drawn
+    /// uniformly with replacement from `rng` and copied whole, renumbered `0, 1, ...` in
+    /// draw order (a copy drawn twice is two episodes). The data's episodes must be
+    /// contiguous, as collected and split data are.
+    pub fn resample_episodes(&self, rng: &mut crate::seed::Rng) -> Dataset {
+        let mut starts: Vec<usize> = (0..self.len())
+            .filter(|&r| r == 0 || self.episode[r] != self.episode[r - 1])
+            .collect();
+        let n = starts.len();
+        starts.push(self.len());
+        let mut out = Dataset::new(self.state_dim());
+        for e in 0..n {
+            let pick = rng.random_range(0..n);
+            for r in starts[pick]..starts[pick + 1] {
+                out.push(Transition {
+                    episode: e,
+                    ..self.transition(r)
+                });
+            }
+        }
+        out
     }
 
     /// Number of distinct episodes.

@@ -4,7 +4,7 @@
 use serde::{Deserialize, Serialize};
 
 use crate::env::EnvId;
-use crate::ope::{FqeConfig, MbeConfig, RewardModel};
+use crate::ope::{FqeConfig, MbeConfig, Perturbation, RewardModel};
 use crate::{Error, Result, Scalar};
 
 /// Which scale to run at.
@@ -58,6 +58,10 @@ pub struct ExperimentConfig {
     /// model-based predictions and combinations on the same transition nets and FQE
     /// members (docs/method.md §7).
     pub ablation_reward_models: Vec<RewardModel>,
+    /// What makes ensemble members differ (docs/method.md §8): the paper's random
+    /// initialization alone, or also a bootstrap resample of the training episodes.
+    #[serde(default, skip_serializing_if = "Perturbation::is_init")]
+    pub perturbation: Perturbation,
 }
 
 impl ExperimentConfig {
@@ -88,6 +92,7 @@ impl ExperimentConfig {
             ablation_k: vec![3, 7],
             ablation_fqe_no_rule: true,
             ablation_reward_models: vec![RewardModel::StateAction],
+            perturbation: Perturbation::Init,
         };
         match preset {
             Preset::Full => full,

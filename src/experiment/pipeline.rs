@@ -29,8 +29,8 @@ use crate::ope::mbe::{
     ModelStreams, RewardNets, TransitionModel, fit_member_reward, fit_member_transition,
 };
 use crate::ope::{
-    FqeConfig, FqeData, FqeEnsemble, FqeMember, MbeConfig, MbeEnsemble, MbeMember, RewardModel,
-    StopRule, fqe_split, mbe_split, member_identity,
+    FqeConfig, FqeData, FqeEnsemble, FqeMember, MbeConfig, MbeEnsemble, MbeMember, Perturbation,
+    RewardModel, StopRule, fqe_split, mbe_split, member_identity,
 };
 use crate::parallel;
 use crate::policy::QPolicy;
@@ -236,9 +236,24 @@ impl<'a> EnvContext<'a> {
         // configuration with the reward model fixed.
         let transition_config = run.mbe_config(RewardModel::TerminationAware);
         run.transition_keys = (0..BEHAVIORS.len())
-            .map(|k| key_of(&(&run.data_keys[k], &transition_config, "mbe-transition")))
+            .map(|k| {
+                run.tagged(key_of(&(
+                    &run.data_keys[k],
+                    &transition_config,
+                    "mbe-transition",
+                ))?)
+            })
             .collect::<Result<_>>()?;
         Ok(run)
+    }
+
+    /// A member artifact's key with the ensembles' perturbation in it (unchanged for the
+    /// paper's, so its artifacts keep their keys).
+    fn tagged(&self, key: String) -> Result<String> {
+        match self.config.perturbation {
+            Perturbation::Init => Ok(key),
+            p => key_of(&(key, p)),
+        }
     }
 
     /// The policy of `role`.
@@ -279,7 +294,11 @@ impl<'a> EnvContext<'a> {
 
     /// The key of data set `k`'s reward models of kind `model`.
     fn reward_key(&self, k: usize, model: RewardModel) -> Result<String> {
-        key_of(&(&self.data_keys[k], &self.mbe_config(model), "mbe-reward"))
+        self.tagged(key_of(&(
+            &self.data_keys[k],
+            &self.mbe_config(model),
+            "mbe-reward",
+        ))?)
     }
 
     /// Per reward model (in [`reward_models`](Self::reward_models) order), the
@@ -340,9 +359,14 @@ impl<'a> EnvContext<'a> {
         variant: Option<usize>,
     ) -> Result<MemberPart> {
         let b = BEHAVIORS[k];
-        let identity = member_identity(&format!("mbe/{}/{b}", self.name), m);
+        let ensemble = format!("mbe/{}/{b}", self.name);
+        let identity = member_identity(&ensemble, m);
         let streams = ModelStreams::draw(&mut stream(self.seed, &identity));
-        let data = (&split.0, &split.1);
+        let train = self
+            .config
+            .perturbation
+            .member_data(&split.0, (self.seed, &ensemble, m));
+        let data = (train.as_ref(), &split.1);
         match variant {
             None => {
                 let key = key_of(&(&self.transition_keys[k], m))?;
@@ -393,11 +417,11 @@ impl<'a> EnvContext<'a> {
             rule: StopRule::Paper,
             ..self.config.fqe.clone()
         };
-        key_of(&(
+        self.tagged(key_of(&(
             (&self.data_keys[k], self.config.fqe_val_episodes, rules),
             &cfg,
             self.policy(p),
-        ))
+        ))?)
     }
 
     /// One pair's FQE members, loaded or fitted, as one ensemble per rule.
@@ -432,14 +456,18 @@ impl<'a> EnvContext<'a> {
             let fits = self
                 .store
                 .get_or(&format!("fqe-{b}-{p}-m{m}"), &member_key, || {
+                    let member = (self.seed, identity.as_str(), m);
                     let d = get_data()?;
-                    FqeEnsemble::fit_member_rules(
-                        &d.0,
-                        &d.1,
-                        &self.config.fqe,
-                        rules,
-                        (self.seed, &identity, m),
-                    )
+                    let resampled;
+                    let train = match self.config.perturbation {
+                        Perturbation::Init => &d.0,
+                        pert => {
+                            let data = pert.member_data(&split.0, member);
+                            resampled = FqeData::new(&data, scaler, self.policy(p))?;
+                            &resampled
+                        }
+                    };
+                    FqeEnsemble::fit_member_rules(train, &d.1, &self.config.fqe, rules, member)
                 })?;
             self.progress.advance();
             Ok(fits)

@@ -10,7 +10,9 @@
 
 use std::fmt::Write as _;
 
-use super::analysis::{COMPETING, METHODS, PairEstimates, estimates, summarize};
+use super::analysis::{
+    Agreement, COMPETING, METHODS, PairEstimates, agreement, estimates, summarize,
+};
 use super::pipeline::EnvRun;
 use super::report::Table;
 use super::svg::{Panel, document, legend};
@@ -192,9 +194,11 @@ pub fn interval(values: &[Scalar]) -> Interval {
 }
 
 impl Interval {
-    /// `mean [lo, hi]` to three decimals (`mean` alone for one seed).
+    /// `mean [lo, hi]` to three decimals (`mean` alone for one seed, `-` for none).
     pub fn cell(&self) -> String {
-        if self.lo.is_nan() {
+        if self.n == 0 {
+            "-".to_string()
+        } else if self.lo.is_nan() {
             format!("{:.3}", self.mean)
         } else {
             format!("{:.3} [{:.3}, {:.3}]", self.mean, self.lo, self.hi)
@@ -475,6 +479,111 @@ pub fn strip_figure(runs: &SeedRuns) -> String {
         &format!("{}: mean MAE per seed and method", runs.env),
         &body,
     )
+}
+
+/// Init vs bootstrap for one environment (docs/method.md §8): per pair the
+/// stability-error agreement and the saturation of `u` at 1, and per pair and method the
+/// MAE, each as a mean over seeds with its interval; then SSW / AVG of the mean MAE.
+///
+/// Empty when either side has no run.
+pub fn comparison_tables(init: &SeedRuns, boot: &SeedRuns) -> Vec<Table> {
+    if init.runs.is_empty() || boot.runs.is_empty() {
+        return Vec::new();
+    }
+    let (ia, ba) = (agreements(init), agreements(boot));
+    let mut t = Table::new(
+        "comparison_agreement",
+        "Stability-error agreement (Table 7) and u saturated at 1, init vs bootstrap",
+        &[
+            "pair",
+            "agreement init",
+            "agreement bootstrap",
+            "FQE u=1 init",
+            "FQE u=1 bootstrap",
+            "MB u=1 init",
+            "MB u=1 bootstrap",
+        ],
+    );
+    let pairs = ia.first().map_or(0, Vec::len);
+    for i in 0..pairs {
+        let col = |a: &[Vec<Agreement>], g: &dyn Fn(&Agreement) -> Scalar| {
+            let v: Vec<Scalar> = a
+                .iter()
+                .map(|s| g(&s[i]))
+                .filter(|x| x.is_finite())
+                .collect();
+            interval(&v).cell()
+        };
+        let agreement = |a: &Agreement| a.agreement;
+        let (fqe1, mb1) = (
+            |a: &Agreement| a.saturated[0][1],
+            |a: &Agreement| a.saturated[1][1],
+        );
+        t.rows.push(vec![
+            ia[0][i].pair.clone(),
+            col(&ia, &agreement),
+            col(&ba, &agreement),
+            col(&ia, &fqe1),
+            col(&ba, &fqe1),
+            col(&ia, &mb1),
+            col(&ba, &mb1),
+        ]);
+    }
+    let (is, bs) = (per_seed(init), per_seed(boot));
+    let mut m = Table::new(
+        "comparison_mae",
+        "MAE per pair and method, init vs bootstrap",
+        &["pair", "method", "init", "bootstrap"],
+    );
+    let rows = is.first().map_or(0, Vec::len);
+    for i in 0..=rows {
+        for (k, name) in METHODS[..COMPETING].iter().enumerate() {
+            let of = |seeds: &[Vec<PairEstimates>]| -> Interval {
+                let v: Vec<Scalar> = seeds
+                    .iter()
+                    .map(|s| match s.get(i) {
+                        Some(p) => p.mae[k],
+                        None => pair_mean(s, |p| p.mae[k]),
+                    })
+                    .collect();
+                interval(&v)
+            };
+            let pair = is[0]
+                .get(i)
+                .map_or("mean over pairs".to_string(), |p| p.pair.clone());
+            m.rows
+                .push(vec![pair, name.to_string(), of(&is).cell(), of(&bs).cell()]);
+        }
+    }
+    let ratio = |seeds: &[Vec<PairEstimates>]| {
+        let v: Vec<Scalar> = seeds
+            .iter()
+            .map(|s| {
+                pair_mean(s, |p| p.mae[method("SSW")]) / pair_mean(s, |p| p.mae[method("AVG")])
+            })
+            .collect();
+        interval(&v).cell()
+    };
+    let mut r = Table::new(
+        "comparison_ratio",
+        "SSW / AVG of the mean MAE over pairs, per seed",
+        &["init", "bootstrap"],
+    );
+    r.rows.push(vec![ratio(&is), ratio(&bs)]);
+    vec![t, m, r]
+}
+
+/// Per run (seed), every pair's stability-error agreement.
+fn agreements(runs: &SeedRuns) -> Vec<Vec<Agreement>> {
+    runs.runs
+        .iter()
+        .map(|r| {
+            r.pairs
+                .iter()
+                .map(|p| agreement(p, &estimates(p)))
+                .collect()
+        })
+        .collect()
 }
 
 #[cfg(test)]

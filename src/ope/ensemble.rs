@@ -51,6 +51,55 @@ pub fn fqe_split(data: &Dataset, val_episodes: usize) -> Result<(Dataset, Datase
     ))
 }
 
+/// What makes an ensemble's members differ (docs/method.md §8).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Perturbation {
+    /// Only the random stream (initialization and batch order), as in the paper.
+    #[default]
+    Init,
+    /// The random stream and an episode-level bootstrap resample of the training split,
+    /// drawn from the member's own stream `"<member identity>/bootstrap"`.
+    Bootstrap,
+}
+
+impl Perturbation {
+    /// The name used in configurations, directories and reports.
+    pub fn name(self) -> &'static str {
+        match self {
+            Perturbation::Init => "init",
+            Perturbation::Bootstrap => "bootstrap",
+        }
+    }
+
+    /// Whether this is the paper's perturbation (the default).
+    pub fn is_init(&self) -> bool {
+        *self == Perturbation::Init
+    }
+
+    /// Member `k`'s training data: `train` itself, or its bootstrap resample drawn from
+    /// the stream `(master, "<member identity>/bootstrap")`.
+    pub fn member_data<'a>(
+        self,
+        train: &'a Dataset,
+        (master, identity, k): (u64, &str, usize),
+    ) -> std::borrow::Cow<'a, Dataset> {
+        match self {
+            Perturbation::Init => std::borrow::Cow::Borrowed(train),
+            Perturbation::Bootstrap => {
+                let id = format!("{}/bootstrap", member_identity(identity, k));
+                std::borrow::Cow::Owned(train.resample_episodes(&mut stream(master, &id)))
+            }
+        }
+    }
+}
+
+impl std::fmt::Display for Perturbation {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
 /// The identity of member `k` of the ensemble `identity`: its seed stream is
 /// `(master, member_identity(identity, k))`. Fitting members one at a time with this
 /// identity gives exactly the members of a whole-ensemble fit.

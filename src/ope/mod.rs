@@ -7,7 +7,9 @@ pub mod fqe;
 pub mod mbe;
 pub mod stopping;
 
-pub use ensemble::{FqeEnsemble, MbeEnsemble, MbePredictions, fqe_split, member_identity};
+pub use ensemble::{
+    FqeEnsemble, MbeEnsemble, MbePredictions, Perturbation, fqe_split, member_identity,
+};
 pub use fqe::{FqeConfig, FqeData, FqeMember};
 pub use mbe::{
     MbeConfig, MbeMember, ModelPath, ModelRollouts, RewardModel, RolloutDiagnostics,
