@@ -33,8 +33,8 @@ fn fits(c: &mut Criterion) {
     let scaler = env.scaler().unwrap();
     let (train, val) = fqe_split(&data, 20).unwrap();
     let (ftrain, fval) = (
-        FqeData::new(&train, &scaler, &e1.policy).unwrap(),
-        FqeData::new(&val, &scaler, &e1.policy).unwrap(),
+        FqeData::<f64>::new(&train, &scaler, &e1.policy).unwrap(),
+        FqeData::<f64>::new(&val, &scaler, &e1.policy).unwrap(),
     );
     let (mtrain, mval) = mbe_split(&data, 0.1, 0).unwrap();
     let mut g = c.benchmark_group("fits");
@@ -56,7 +56,7 @@ fn fits(c: &mut Criterion) {
             k += 1;
             let mut rng = stream(k, "bench/mbe");
             black_box(
-                mbe::fit(
+                mbe::fit::<f64>(
                     &mtrain,
                     &mval,
                     env,
@@ -77,7 +77,7 @@ fn fits(c: &mut Criterion) {
         max_steps: 10_000,
         ..MbeConfig::default()
     };
-    let ens = MbeEnsemble::fit(&mtrain, &mval, env, &setup, 5, 0, "bench/mbe5").unwrap();
+    let ens = MbeEnsemble::<f64>::fit(&mtrain, &mval, env, &setup, 5, 0, "bench/mbe5").unwrap();
     let rows: Vec<usize> = (0..1500).map(|i| (i * 97) % data.len()).collect();
     let states = data.states.select(&rows);
     let actions: Vec<usize> = rows.iter().map(|&i| data.actions[i]).collect();

@@ -23,6 +23,7 @@ use crate::estimate::{
     CombinationRequest, ModelPredictionRequest, PredictionSets, QuerySets, RolloutIndex,
     combination, mb_prediction_set,
 };
+use crate::nn::{Float, Precision};
 use crate::ope::{
     FqeConfig, FqeData, FqeEnsemble, MbeConfig, MbeEnsemble, RolloutDiagnostics, StopReason,
     fqe_split, mbe_split,
@@ -54,6 +55,10 @@ pub struct EvaluateConfig {
     pub c: Scalar,
     /// SSWPR's horizon.
     pub k: usize,
+    /// The precision the estimators' networks train and predict in (recorded when not
+    /// the default `f64`).
+    #[serde(default, skip_serializing_if = "Precision::is_default")]
+    pub precision: Precision,
 }
 
 impl Default for EvaluateConfig {
@@ -67,6 +72,7 @@ impl Default for EvaluateConfig {
             reference: 1000,
             c: 0.2,
             k: 5,
+            precision: Precision::F64,
         }
     }
 }
@@ -296,7 +302,12 @@ impl PreparedLog {
 
     /// FQE's view of `part` under `policy`: a network's action probabilities at the next
     /// states, or a table's action there.
-    fn fqe_data(&self, part: &Dataset, task: &UserTask, policy: &EvalPolicy) -> Result<FqeData> {
+    fn fqe_data<T: Float>(
+        &self,
+        part: &Dataset,
+        task: &UserTask,
+        policy: &EvalPolicy,
+    ) -> Result<FqeData<T>> {
         let scaler = task.scaler()?;
         let n_act = task.n_actions();
         match policy {
@@ -320,13 +331,13 @@ impl PreparedLog {
 }
 
 /// Fits the FQE members on the log's training split, checking TD on its validation split.
-fn fit_fqe(
+fn fit_fqe<T: Float>(
     task: &UserTask,
     log: &PreparedLog,
     policy: &EvalPolicy,
     config: &EvaluateConfig,
     progress: &dyn Progress,
-) -> Result<FqeEnsemble> {
+) -> Result<FqeEnsemble<T>> {
     let fqe_config = FqeConfig {
         gamma: task.spec().gamma,
         ..config.fqe.clone()
@@ -345,7 +356,7 @@ fn fit_fqe(
 }
 
 /// What the model-based side of an evaluation starts from.
-struct ModelBasedInputs<'a> {
+struct ModelBasedInputs<'a, T: Float> {
     task: &'a UserTask,
     log: &'a PreparedLog,
     policy: &'a QPolicy,
@@ -354,14 +365,14 @@ struct ModelBasedInputs<'a> {
     /// SSW's reference set.
     reference: &'a QuerySet,
     /// The fitted FQE members and their predictions on `queries`.
-    fqe: (&'a FqeEnsemble, &'a Predictions),
+    fqe: (&'a FqeEnsemble<T>, &'a Predictions),
     config: &'a EvaluateConfig,
     progress: &'a dyn Progress,
 }
 
 /// The model-based side of an evaluation: fit the members, roll them out (recording
 /// SSWPR's partial rollouts) and combine with FQE's predictions on the queries.
-fn model_based(inputs: &ModelBasedInputs<'_>) -> Result<ModelBased> {
+fn model_based<T: Float>(inputs: &ModelBasedInputs<'_, T>) -> Result<ModelBased> {
     let (task, config, progress) = (inputs.task, inputs.config, inputs.progress);
     let gamma = task.spec().gamma;
     let (mtrain, mval) = mbe_split(&inputs.log.data, config.mbe.val_fraction, config.seed)?;
@@ -379,7 +390,7 @@ fn model_based(inputs: &ModelBasedInputs<'_>) -> Result<ModelBased> {
         progress.advance();
         f
     })?;
-    let mbe = MbeEnsemble::from_members(members)?;
+    let mbe = MbeEnsemble::<T>::from_members(members)?;
     progress.stage("model rollouts (members)", config.members);
     let no_values = QuerySet::new(task.state_dim());
     let set = mb_prediction_set(&ModelPredictionRequest {
@@ -442,35 +453,11 @@ pub fn evaluate(
     all.states.extend_from(&queries.states);
     all.actions.extend_from_slice(&queries.actions);
 
-    let fqe = fit_fqe(task, &log, policy, config, progress)?;
-    let reference = log
-        .train
-        .draw(config.reference, config.seed, "evaluate/reference");
-    let q_fqe = fqe.predict(all.queries())?;
-    let (mb, skipped) = match policy {
-        EvalPolicy::Table(_) => (
-            None,
-            Some(
-                "the policy is an action table: model-based rollouts visit states outside the \
-                 log, where only a network policy can act; MB, AVG, SSW and SSWPR need a \
-                 network policy"
-                    .to_string(),
-            ),
-        ),
-        EvalPolicy::Network(p) => (
-            Some(model_based(&ModelBasedInputs {
-                task,
-                log: &log,
-                policy: p,
-                queries: &all,
-                reference: &reference,
-                fqe: (&fqe, &q_fqe),
-                config,
-                progress,
-            })?),
-            None,
-        ),
+    let est = match config.precision {
+        Precision::F64 => estimates::<f64>(task, &log, policy, &all, config, progress)?,
+        Precision::F32 => estimates::<f32>(task, &log, policy, &all, config, progress)?,
     };
+    let (q_fqe, mb, skipped) = (est.q_fqe, est.mb, est.skipped);
     let results = query_results(&all, &q_fqe, mb.as_ref());
     let (initial, user) = results.split_at(n_init);
     let (value, value_spread) = policy_value(initial, &init_w, log.episodes());
@@ -491,14 +478,73 @@ pub fn evaluate(
         initial: initial.to_vec(),
         query_weights: weight_distribution(user),
         queries: user.to_vec(),
-        fqe_stops: fqe
-            .members
-            .iter()
-            .map(|m| (m.reason, m.stopped_at))
-            .collect(),
+        fqe_stops: est.fqe_stops,
         mb_diagnostics: mb.map_or_else(Vec::new, |m| m.diagnostics),
         skipped,
         warnings,
+    })
+}
+
+/// What the estimators give an evaluation, whatever their precision.
+struct EstimatorOutputs {
+    /// FQE's member predictions on every query.
+    q_fqe: Predictions,
+    /// Each FQE member's stop: why and when.
+    fqe_stops: Vec<(StopReason, usize)>,
+    /// The model-based side, if the policy allows it.
+    mb: Option<ModelBased>,
+    /// Why the model-based side was skipped, if it was.
+    skipped: Option<String>,
+}
+
+/// Fits both ensembles with networks in precision `T` and predicts at every query.
+fn estimates<T: Float>(
+    task: &UserTask,
+    log: &PreparedLog,
+    policy: &EvalPolicy,
+    all: &QuerySet,
+    config: &EvaluateConfig,
+    progress: &dyn Progress,
+) -> Result<EstimatorOutputs> {
+    let fqe = fit_fqe::<T>(task, log, policy, config, progress)?;
+    let reference = log
+        .train
+        .draw(config.reference, config.seed, "evaluate/reference");
+    let q_fqe = fqe.predict(all.queries())?;
+    let (mb, skipped) = match policy {
+        EvalPolicy::Table(_) => (
+            None,
+            Some(
+                "the policy is an action table: model-based rollouts visit states outside the \
+                 log, where only a network policy can act; MB, AVG, SSW and SSWPR need a \
+                 network policy"
+                    .to_string(),
+            ),
+        ),
+        EvalPolicy::Network(p) => (
+            Some(model_based(&ModelBasedInputs {
+                task,
+                log,
+                policy: p,
+                queries: all,
+                reference: &reference,
+                fqe: (&fqe, &q_fqe),
+                config,
+                progress,
+            })?),
+            None,
+        ),
+    };
+    let fqe_stops = fqe
+        .members
+        .iter()
+        .map(|m| (m.reason, m.stopped_at))
+        .collect();
+    Ok(EstimatorOutputs {
+        q_fqe,
+        fqe_stops,
+        mb,
+        skipped,
     })
 }
 

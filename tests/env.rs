@@ -246,6 +246,6 @@ fn bad_task_bounds_are_errors() {
         check_every: 5,
         ..MbeConfig::default()
     };
-    let fit = ssw::ope::MbeEnsemble::fit(&train, &val, &Flat, &cfg, 2, 0, "flat");
+    let fit = ssw::ope::MbeEnsemble::<f64>::fit(&train, &val, &Flat, &cfg, 2, 0, "flat");
     assert!(fit.unwrap_err().to_string().contains("bounds[1]"));
 }

@@ -32,7 +32,7 @@ fn digest(values: &[Scalar]) -> u64 {
 
 /// A 2DWorld greedy policy from a freshly initialized DQN network (no fixture needed).
 fn policy(env: &dyn Task, seed: u64) -> QPolicy {
-    let net = ssw::nn::Network::init(
+    let net = ssw::nn::Network::<f64>::init(
         ssw::nn::NetSpec::dqn(env.state_dim(), env.n_actions()),
         &mut stream(seed, "lean/policy"),
     )
@@ -54,17 +54,17 @@ fn a_small_run_through_every_layer_is_pinned() {
         ..FqeConfig::default()
     };
     let (ftrain, fval) = (
-        FqeData::new(&train, &scaler, &target).unwrap(),
-        FqeData::new(&val, &scaler, &target).unwrap(),
+        FqeData::<f64>::new(&train, &scaler, &target).unwrap(),
+        FqeData::<f64>::new(&val, &scaler, &target).unwrap(),
     );
-    let fqe = FqeEnsemble::fit(&ftrain, &fval, &scaler, &fqe_cfg, 2, 4, "lean/fqe").unwrap();
+    let fqe = FqeEnsemble::<f64>::fit(&ftrain, &fval, &scaler, &fqe_cfg, 2, 4, "lean/fqe").unwrap();
     let (mtrain, mval) = mbe_split(&data, 0.25, 4).unwrap();
     let mbe_cfg = MbeConfig {
         max_steps: 200,
         check_every: 100,
         ..MbeConfig::default()
     };
-    let mbe = MbeEnsemble::fit(&mtrain, &mval, env, &mbe_cfg, 2, 4, "lean/mbe").unwrap();
+    let mbe = MbeEnsemble::<f64>::fit(&mtrain, &mval, env, &mbe_cfg, 2, 4, "lean/mbe").unwrap();
     let tuples = data.draw(10, 5, "lean/tuples");
     let reference = train.draw(20, 5, "lean/reference");
     let values = QuerySet::new(env.state_dim());

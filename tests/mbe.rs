@@ -66,7 +66,7 @@ fn one_step_predictions_beat_trivial_baselines_on_held_out_data() {
         reward_model: RewardModel::StateAction,
         ..small()
     };
-    let ens = MbeEnsemble::fit(&train, &val, env, &literal, 2, 1, "mbe-test").unwrap();
+    let ens = MbeEnsemble::<f64>::fit(&train, &val, env, &literal, 2, 1, "mbe-test").unwrap();
     let scaler = env.scaler().unwrap();
     let mut baseline_t = 0.0;
     for i in 0..val.len() {
@@ -105,7 +105,7 @@ fn one_step_predictions_beat_trivial_baselines_on_held_out_data() {
     // The termination-aware model on the same data: the same transition nets (the
     // reward model has its own stream), a step net clamped to the non-goal rewards, and
     // for the goal entries, which all pay +10, that value (no net).
-    let aware = MbeEnsemble::fit(&train, &val, env, &small(), 2, 1, "mbe-test").unwrap();
+    let aware = MbeEnsemble::<f64>::fit(&train, &val, env, &small(), 2, 1, "mbe-test").unwrap();
     for (a, l) in aware.members.iter().zip(&ens.members) {
         assert_eq!(a.transition, l.transition, "transition nets are shared");
         let RewardNets::TerminationAware {
@@ -135,7 +135,7 @@ fn rollouts_follow_the_known_structure() {
         check_every: 500,
         ..MbeConfig::default()
     };
-    let ens = MbeEnsemble::fit(&train, &val, env, &cfg, 2, 3, "mbe-mc").unwrap();
+    let ens = MbeEnsemble::<f64>::fit(&train, &val, env, &cfg, 2, 3, "mbe-mc").unwrap();
     // From t = 299 exactly one step remains; rewards are clamped to [-1, -1].
     let states = States::from_rows(
         3,
@@ -189,7 +189,7 @@ fn mbe_ensembles_are_identical_for_any_thread_count() {
         .select(&(0..40).map(|i| i * 7).collect::<Vec<_>>());
     let actions: Vec<usize> = (0..40).map(|i| i % 9).collect();
     let run = || {
-        let ens = MbeEnsemble::fit(&train, &val, env, &cfg, 3, 5, "mbe-threads").unwrap();
+        let ens = MbeEnsemble::<f64>::fit(&train, &val, env, &cfg, 3, 5, "mbe-threads").unwrap();
         let p = predict(&ens, env, &b1.policy, &states, &actions, (0.99, 1, "p"), 0).unwrap();
         let g = predict(&ens, env, &e1.policy, &states, &actions, (0.99, 1, "g"), 3).unwrap();
         (ens, p, g)
@@ -222,7 +222,7 @@ fn recorded_partial_rollouts_agree_with_fresh_rollouts() {
         check_every: 500,
         ..MbeConfig::default()
     };
-    let ens = MbeEnsemble::fit(&train, &val, env, &cfg, 2, 6, "mbe-rec").unwrap();
+    let ens = MbeEnsemble::<f64>::fit(&train, &val, env, &cfg, 2, 6, "mbe-rec").unwrap();
     let (gamma, k): (Scalar, usize) = (0.99, 7);
     // Ordinary starts, one three steps before the horizon, and a terminal one.
     let mut states = data

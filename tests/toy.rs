@@ -132,15 +132,15 @@ fn both_estimators_recover_closed_form_q() {
     let scaler = Walk.scaler().unwrap();
     let (train, val) = fqe_split(&data, 20).unwrap();
     let (train, val) = (
-        FqeData::new(&train, &scaler, &Push).unwrap(),
-        FqeData::new(&val, &scaler, &Push).unwrap(),
+        FqeData::<f64>::new(&train, &scaler, &Push).unwrap(),
+        FqeData::<f64>::new(&val, &scaler, &Push).unwrap(),
     );
     let cfg = FqeConfig {
         max_steps: 30_000,
         rule: StopRule::None,
         ..FqeConfig::default()
     };
-    let fqe = FqeEnsemble::fit(&train, &val, &scaler, &cfg, 2, 1, "toy/fqe").unwrap();
+    let fqe = FqeEnsemble::<f64>::fit(&train, &val, &scaler, &cfg, 2, 1, "toy/fqe").unwrap();
     let q_fqe = fqe.predict(qs.queries()).unwrap();
 
     // Model-based.
@@ -150,7 +150,7 @@ fn both_estimators_recover_closed_form_q() {
         check_every: 500,
         ..MbeConfig::default()
     };
-    let mbe = MbeEnsemble::fit(&mtrain, &mval, &Walk, &mcfg, 2, 1, "toy/mbe").unwrap();
+    let mbe = MbeEnsemble::<f64>::fit(&mtrain, &mval, &Walk, &mcfg, 2, 1, "toy/mbe").unwrap();
     let q_mb = mbe.predict(&request).unwrap();
 
     let (mut worst_fqe, mut worst_mb): (Scalar, Scalar) = (0.0, 0.0);
@@ -180,14 +180,14 @@ fn both_estimators_recover_closed_form_q() {
     // Save and load: bit-exact, and the loaded ensembles predict the same.
     fqe.save(&dir.join("fqe.json")).unwrap();
     mbe.save(&dir.join("mbe.json")).unwrap();
-    let fqe2 = FqeEnsemble::load(&dir.join("fqe.json")).unwrap();
-    let mbe2 = MbeEnsemble::load(&dir.join("mbe.json")).unwrap();
+    let fqe2 = FqeEnsemble::<f64>::load(&dir.join("fqe.json")).unwrap();
+    let mbe2 = MbeEnsemble::<f64>::load(&dir.join("mbe.json")).unwrap();
     assert_eq!(fqe2, fqe);
     assert_eq!(mbe2, mbe);
     assert_eq!(fqe2.predict(qs.queries()).unwrap(), q_fqe);
     assert_eq!(mbe2.predict(&request).unwrap(), q_mb);
     std::fs::write(dir.join("bad.json"), "{\"scaler\": 3").unwrap();
-    let e = FqeEnsemble::load(&dir.join("bad.json"))
+    let e = FqeEnsemble::<f64>::load(&dir.join("bad.json"))
         .unwrap_err()
         .to_string();
     assert!(e.contains("bad.json"), "{e}");

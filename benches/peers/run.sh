@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # The crate's core benches, then PyTorch and JAX on the same workloads, one after the other
 # in one sitting, each on one core (taskset -c 0). Prints one JSON line per figure:
-#   benches/peers/run.sh                 # f64 and f32 peers, the crate in f64
+#   benches/peers/run.sh                 # f64 and f32, the crate and its peers
 #   PYTHON=/path/to/venv/bin/python benches/peers/run.sh
 # Set-up: python3 -m venv /tmp/peers && /tmp/peers/bin/pip install -r benches/peers/requirements.txt
 set -euo pipefail
@@ -21,10 +21,11 @@ names = {
     "mbe_forward_1": "mbe_forward_1_14_4",
 }
 for bench, workload in names.items():
-    est = pathlib.Path("target/criterion") / bench / "new" / "estimates.json"
-    median_ns = json.loads(est.read_text())["median"]["point_estimate"]
-    print(json.dumps({"peer": "ssw", "dtype": "f64", "workload": workload,
-                      "us_per_step": round(median_ns / 1000, 2)}))
+    for dtype, suffix in (("f64", ""), ("f32", "_f32")):
+        est = pathlib.Path("target/criterion") / (bench + suffix) / "new" / "estimates.json"
+        median_ns = json.loads(est.read_text())["median"]["point_estimate"]
+        print(json.dumps({"peer": "ssw", "dtype": dtype, "workload": workload,
+                          "us_per_step": round(median_ns / 1000, 2)}))
 PYEOF
 cd benches/peers
 for dtype in f64 f32; do

@@ -15,6 +15,7 @@ use ssw::evaluate::{EvaluateConfig, Evaluation, evaluate, load_policy, load_quer
 use ssw::ope::{FqeConfig, MbeConfig, RewardModel};
 use ssw::states::QuerySet;
 
+use super::PrecisionArg;
 use super::fit_estimators::Bars;
 use super::progress::Progress;
 
@@ -73,6 +74,10 @@ pub struct EvaluateArgs {
     /// Worker threads (default: all cores).
     #[arg(long)]
     threads: Option<usize>,
+    /// The precision of the estimators' networks (training and model rollouts); the
+    /// log, the policy and the combinations stay f64.
+    #[arg(long, value_enum, default_value_t = PrecisionArg::F64)]
+    precision: PrecisionArg,
 }
 
 /// The reward models (`ssw::ope::RewardModel`).
@@ -123,6 +128,7 @@ pub fn run(args: EvaluateArgs) -> Result<ExitCode, Error> {
             ..MbeConfig::default()
         },
         k: args.k,
+        precision: args.precision.precision(),
         ..EvaluateConfig::default()
     };
     config.check()?;

@@ -12,6 +12,7 @@ use ssw::env::EnvId;
 use ssw::experiment::{ExperimentConfig, Preset, run_env};
 use ssw::progress::Progress as StageProgress;
 
+use super::PrecisionArg;
 use super::progress::Progress;
 
 /// Arguments of `ssw fit-estimators`.
@@ -36,6 +37,9 @@ pub struct FitEstimatorsArgs {
     /// Members per ensemble (default: the preset's).
     #[arg(long)]
     members: Option<usize>,
+    /// The precision of the estimators' networks; f32 writes under OUT/f32/.
+    #[arg(long, value_enum, default_value_t = PrecisionArg::F64)]
+    precision: PrecisionArg,
 }
 
 #[derive(Clone, Copy, Debug, ValueEnum)]
@@ -93,13 +97,17 @@ impl StageProgress for Bars<'_> {
 }
 
 /// Fits, evaluates, prints, writes.
-pub fn run(args: FitEstimatorsArgs) -> Result<ExitCode, Error> {
+pub fn run(mut args: FitEstimatorsArgs) -> Result<ExitCode, Error> {
+    args.out = args.precision.tree(&args.out);
     let preset = match args.preset {
         PresetArg::Full => Preset::Full,
         PresetArg::Quick => Preset::Quick,
         PresetArg::Tiny => Preset::Tiny,
     };
-    let mut config = ExperimentConfig::new(preset, args.env);
+    let mut config = ExperimentConfig {
+        precision: args.precision.precision(),
+        ..ExperimentConfig::new(preset, args.env)
+    };
     if let Some(m) = args.members {
         config.members = m;
     }

@@ -11,6 +11,37 @@ pub mod reproduce;
 pub mod seeds;
 pub mod train_policies;
 
+/// `--precision`: the precision of the estimators' networks (docs/method.md §3).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, clap::ValueEnum)]
+pub enum PrecisionArg {
+    /// Single precision.
+    F32,
+    /// Double precision.
+    #[default]
+    F64,
+}
+
+impl PrecisionArg {
+    /// The library's precision.
+    pub fn precision(self) -> ssw::nn::Precision {
+        match self {
+            PrecisionArg::F32 => ssw::nn::Precision::F32,
+            PrecisionArg::F64 => ssw::nn::Precision::F64,
+        }
+    }
+
+    /// Where a run in this precision writes under `out`: `out` itself for the default,
+    /// else `out/<precision>/` (so runs in the two precisions never share artifacts).
+    pub fn tree(self, out: &std::path::Path) -> std::path::PathBuf {
+        let p = self.precision();
+        if p.is_default() {
+            out.to_path_buf()
+        } else {
+            out.join(p.name())
+        }
+    }
+}
+
 /// Sizes the global thread pool to `threads` when given (at least 1).
 pub fn install_threads(threads: Option<usize>) -> Result<(), ssw::Error> {
     if let Some(n) = threads {

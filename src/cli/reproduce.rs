@@ -23,6 +23,7 @@ use ssw::experiment::trajectories::policy_trajectories;
 use ssw::experiment::{EnvRun, ExperimentConfig, Preset, run_env};
 use ssw::ope::Perturbation;
 
+use super::PrecisionArg;
 use super::fit_estimators::Bars;
 use super::progress::Progress;
 
@@ -62,6 +63,11 @@ pub struct ReproduceArgs {
     /// with the init run in OUT.
     #[arg(long, value_enum, default_value_t = PerturbationArg::Init)]
     perturbation: PerturbationArg,
+    /// The precision of the estimators' networks (training and model rollouts); data,
+    /// policies, ground truth and the combinations stay f64. A run in f32 writes under
+    /// OUT/f32/ (merge its seeds with `ssw report --out OUT/f32`).
+    #[arg(long, value_enum, default_value_t = PrecisionArg::F64)]
+    precision: PrecisionArg,
 }
 
 /// Ensemble perturbations (docs/method.md §8).
@@ -127,8 +133,10 @@ fn peak_memory_mib() -> Option<f64> {
 }
 
 /// Runs the selected environments and writes the report.
-pub fn run(args: ReproduceArgs) -> Result<ExitCode, Error> {
+pub fn run(mut args: ReproduceArgs) -> Result<ExitCode, Error> {
     super::install_threads(args.threads)?;
+    args.out = args.precision.tree(&args.out);
+    let precision = args.precision.precision();
     let preset = match args.preset {
         PresetArg::Full => Preset::Full,
         PresetArg::Quick => Preset::Quick,
@@ -148,6 +156,7 @@ pub fn run(args: ReproduceArgs) -> Result<ExitCode, Error> {
         let plan = super::seeds::Plan {
             preset,
             perturbation,
+            precision,
             envs,
             seeds,
             shard: args.shard,
@@ -206,6 +215,7 @@ fn run_side_by_side(
     ssw::parallel::try_map(envs, |&env| {
         let config = ExperimentConfig {
             perturbation,
+            precision: args.precision.precision(),
             ..ExperimentConfig::new(preset, env)
         };
         let bars = Bars::labelled(progress, &format!("{env}: "));

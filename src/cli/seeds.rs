@@ -30,6 +30,8 @@ pub struct Plan {
     pub preset: Preset,
     /// What makes ensemble members differ.
     pub perturbation: Perturbation,
+    /// The estimators' precision.
+    pub precision: ssw::nn::Precision,
     /// The environments.
     pub envs: Vec<EnvId>,
     /// The master seeds.
@@ -111,6 +113,7 @@ fn run_unit(plan: &Plan, unit: Unit, progress: &Progress) -> Result<(), Error> {
     let start = Instant::now();
     let config = ExperimentConfig {
         perturbation: plan.perturbation,
+        precision: plan.precision,
         ..ExperimentConfig::new(plan.preset, unit.env)
     };
     let bars = Bars::labelled(progress, &format!("seed {} {}: ", unit.seed, unit.env));

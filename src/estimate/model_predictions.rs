@@ -9,6 +9,7 @@ use serde::{Deserialize, Serialize};
 use super::rollout_index::RolloutIndex;
 use super::sets::{MethodSets, QuerySets};
 use crate::env::Task;
+use crate::nn::Float;
 use crate::ope::{MbeEnsemble, ModelPath, RolloutDiagnostics, RolloutRequest};
 use crate::parallel;
 use crate::policy::Policy;
@@ -51,11 +52,11 @@ impl MbPredictionSet {
 
 /// What [`mb_prediction_set`] computes from.
 #[derive(Clone, Copy)]
-pub struct ModelPredictionRequest<'a> {
+pub struct ModelPredictionRequest<'a, T: Float = f64> {
     /// What is known of the task.
     pub task: &'a dyn Task,
     /// The fitted model-based members.
-    pub ensemble: &'a MbeEnsemble,
+    pub ensemble: &'a MbeEnsemble<T>,
     /// The evaluation policy the rollouts follow.
     pub policy: &'a dyn Policy,
     /// Where predictions are wanted.
@@ -70,7 +71,7 @@ pub struct ModelPredictionRequest<'a> {
     pub progress: &'a dyn Progress,
 }
 
-impl<'a> ModelPredictionRequest<'a> {
+impl<'a, T: Float> ModelPredictionRequest<'a, T> {
     /// Rollouts of this request's members from `queries`, on the streams `label`.
     fn rollouts<'b>(
         &self,
@@ -92,7 +93,7 @@ impl<'a> ModelPredictionRequest<'a> {
     }
 }
 
-impl std::fmt::Debug for ModelPredictionRequest<'_> {
+impl<T: Float> std::fmt::Debug for ModelPredictionRequest<'_, T> {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.debug_struct("ModelPredictionRequest")
             .field("task", &self.task)
@@ -110,7 +111,9 @@ impl std::fmt::Debug for ModelPredictionRequest<'_> {
 /// rollouts draw from the streams `"<label>/member<k>/<i>"`, the reference set's from
 /// `"<label>/reference/..."`, the value queries' from `"<label>/values/..."` and member
 /// `j`'s rollouts from other members' rollout states from `"<label>/sswpr/member<j>/..."`.
-pub fn mb_prediction_set(request: &ModelPredictionRequest<'_>) -> Result<MbPredictionSet> {
+pub fn mb_prediction_set<T: Float>(
+    request: &ModelPredictionRequest<'_, T>,
+) -> Result<MbPredictionSet> {
     let label = request.streams.label;
     let mbe = request.ensemble;
     let sets = request.sets;

@@ -2,6 +2,7 @@
 
 use super::rollout_index::RolloutIndex;
 use crate::Result;
+use crate::nn::Float;
 use crate::ope::FqeEnsemble;
 use crate::predictions::Predictions;
 use crate::states::Queries;
@@ -57,8 +58,8 @@ impl PredictionSets {
 }
 
 /// The FQE members' predictions on every query set and at every partial-rollout state.
-pub fn fqe_prediction_sets(
-    fqe: &FqeEnsemble,
+pub fn fqe_prediction_sets<T: Float>(
+    fqe: &FqeEnsemble<T>,
     sets: QuerySets<'_>,
     index: &RolloutIndex,
 ) -> Result<PredictionSets> {

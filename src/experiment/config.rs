@@ -4,6 +4,7 @@
 use serde::{Deserialize, Serialize};
 
 use crate::env::EnvId;
+use crate::nn::Precision;
 use crate::ope::{FqeConfig, MbeConfig, Perturbation, RewardModel};
 use crate::{Error, Result, Scalar};
 
@@ -62,6 +63,11 @@ pub struct ExperimentConfig {
     /// initialization alone, or also a bootstrap resample of the training episodes.
     #[serde(default, skip_serializing_if = "Perturbation::is_init")]
     pub perturbation: Perturbation,
+    /// The precision the estimators' networks train and predict in (docs/method.md §3);
+    /// recorded in the configuration (and so in `results.json`) when it is not the
+    /// default.
+    #[serde(default, skip_serializing_if = "Precision::is_default")]
+    pub precision: Precision,
 }
 
 impl ExperimentConfig {
@@ -93,6 +99,7 @@ impl ExperimentConfig {
             ablation_fqe_no_rule: true,
             ablation_reward_models: vec![RewardModel::StateAction],
             perturbation: Perturbation::Init,
+            precision: Precision::F64,
         };
         match preset {
             Preset::Full => full,

@@ -14,6 +14,7 @@ use crate::estimate::{
     Combination, CombinationRequest, MbPredictionSet, PredictionSets, QuerySets, RolloutIndex,
     combination, fqe_prediction_sets,
 };
+use crate::nn::Float;
 use crate::ope::{FqeEnsemble, RewardModel, RolloutDiagnostics, StopReason};
 use crate::predictions::Predictions;
 use crate::states::{QuerySet, States};
@@ -133,11 +134,11 @@ pub struct PairResult {
 
 /// What one pair's estimates are computed from.
 #[derive(Clone, Copy, Debug)]
-pub struct PairInputs<'a> {
+pub struct PairInputs<'a, T: Float = f64> {
     /// The task.
     pub task: &'a dyn Task,
     /// FQE ensembles: with the configured stopping rule, then (ablation) without.
-    pub fqe: &'a [FqeEnsemble],
+    pub fqe: &'a [FqeEnsemble<T>],
     /// The model-based predictions on every set, per reward model (the main one first).
     pub mb: &'a [(RewardModel, &'a MbPredictionSet)],
     /// The evaluation tuples with ground truth.
@@ -153,8 +154,8 @@ pub struct PairInputs<'a> {
 }
 
 /// A pair's predictions with one reward model, shared by its estimates and ablations.
-struct PairState<'a> {
-    inputs: &'a PairInputs<'a>,
+struct PairState<'a, T: Float> {
+    inputs: &'a PairInputs<'a, T>,
     /// The model-based predictions.
     mb: &'a MbPredictionSet,
     index: RolloutIndex,
@@ -162,7 +163,7 @@ struct PairState<'a> {
     mb_med: Vec<Scalar>,
 }
 
-impl PairState<'_> {
+impl<T: Float> PairState<'_, T> {
     fn sets(&self) -> QuerySets<'_> {
         QuerySets {
             tuples: self.inputs.tuples.queries(),
@@ -251,8 +252,8 @@ impl PairState<'_> {
     }
 }
 
-impl<'a> PairState<'a> {
-    fn new(inputs: &'a PairInputs<'a>, mb: &'a MbPredictionSet) -> Self {
+impl<'a, T: Float> PairState<'a, T> {
+    fn new(inputs: &'a PairInputs<'a, T>, mb: &'a MbPredictionSet) -> Self {
         PairState {
             inputs,
             mb,
@@ -263,7 +264,7 @@ impl<'a> PairState<'a> {
 }
 
 /// Every estimate and ablation of one pair from its members' predictions.
-pub fn pair_result(inputs: &PairInputs<'_>) -> Result<PairResult> {
+pub fn pair_result<T: Float>(inputs: &PairInputs<'_, T>) -> Result<PairResult> {
     let config = inputs.config;
     let fqe = inputs
         .fqe
@@ -319,9 +320,9 @@ pub fn pair_result(inputs: &PairInputs<'_>) -> Result<PairResult> {
 
 /// The pair's estimates with another reward model's predictions `mb` (FQE at that
 /// model's rollout states; FQE's medians on the tuples are `fqe_med`).
-fn reward_variant(
-    inputs: &PairInputs<'_>,
-    fqe: &FqeEnsemble,
+fn reward_variant<T: Float>(
+    inputs: &PairInputs<'_, T>,
+    fqe: &FqeEnsemble<T>,
     (reward_model, mb): (RewardModel, &MbPredictionSet),
     fqe_med: &[Scalar],
 ) -> Result<RewardVariant> {

@@ -25,6 +25,7 @@ use super::queries::{TupleSet, ValueSet, tuple_set, value_set};
 use crate::data::{DataSummary, Dataset, collect};
 use crate::env::{EnvId, Environment};
 use crate::estimate::{MbPredictionSet, ModelPredictionRequest, QuerySets, mb_prediction_set};
+use crate::nn::{Float, Precision};
 use crate::ope::mbe::{
     ModelStreams, RewardNets, TransitionModel, fit_member_reward, fit_member_transition,
 };
@@ -114,6 +115,9 @@ impl Stages<'_> {
 
 /// Runs the protocol for one environment. Policies are read from
 /// `fixtures/<env>/<role>.json`; artifacts go to `out/<env>/` when `out` is given.
+///
+/// The estimators' networks train and predict in `config.precision`; data, policies,
+/// ground truth and every combination stay in `f64`.
 pub fn run_env(
     env_id: EnvId,
     config: &ExperimentConfig,
@@ -124,6 +128,15 @@ pub fn run_env(
 ) -> Result<EnvRun> {
     config.check()?;
     let run = EnvContext::new(env_id, config, fixtures, out, seed, progress)?;
+    match config.precision {
+        Precision::F64 => run_stages::<f64>(&run),
+        Precision::F32 => run_stages::<f32>(&run),
+    }
+}
+
+/// The stages of [`run_env`] with the estimators in precision `T`.
+fn run_stages<T: Float>(run: &EnvContext<'_>) -> Result<EnvRun> {
+    let (config, progress, env_id, seed) = (run.config, run.progress, run.env_id, run.seed);
     let mut stages = Stages {
         progress,
         timings: Vec::new(),
@@ -133,7 +146,7 @@ pub fn run_env(
     let mbe = stages.run(
         "model-based fits (transition and reward models of each member)",
         2 * n_mem * (1 + run.reward_models.len()),
-        || run.model_based_fits(&data),
+        || run.model_based_fits::<T>(&data),
     )?;
     // FQE's splits: fitting data for the members, and the source of SSW's reference sets.
     let fqe_splits: Vec<(Dataset, Dataset)> = data
@@ -143,7 +156,7 @@ pub fn run_env(
     let fqe = stages.run(
         "FQE fits (members; each also without the stopping rule)",
         run.pairs.len() * n_mem,
-        || run.fqe_fits(&fqe_splits),
+        || run.fqe_fits::<T>(&fqe_splits),
     )?;
     let queries = stages.run("tuples and ground truth", ROLES.len(), || run.query_sets())?;
     let references = run.reference_sets(&fqe_splits);
@@ -173,6 +186,7 @@ pub fn run_env(
 
 /// What every stage of one environment's run shares.
 struct EnvContext<'a> {
+    env_id: EnvId,
     env: &'static dyn Environment,
     name: &'static str,
     config: &'a ExperimentConfig,
@@ -208,6 +222,7 @@ impl<'a> EnvContext<'a> {
             .flat_map(|k| [BEHAVIORS[k], "e1", "e2", "e3"].map(|p| (k, p)))
             .collect();
         let mut run = EnvContext {
+            env_id,
             env: env_id.env(),
             name,
             config,
@@ -247,11 +262,16 @@ impl<'a> EnvContext<'a> {
         Ok(run)
     }
 
-    /// A member artifact's key with the ensembles' perturbation in it (unchanged for the
-    /// paper's, so its artifacts keep their keys).
+    /// A member artifact's key with the ensembles' perturbation and precision in it
+    /// (unchanged for the paper's perturbation in the default precision, so those
+    /// artifacts keep their keys).
     fn tagged(&self, key: String) -> Result<String> {
-        match self.config.perturbation {
-            Perturbation::Init => Ok(key),
+        let key = match self.config.perturbation {
+            Perturbation::Init => key,
+            p => key_of(&(key, p))?,
+        };
+        match self.config.precision {
+            p if p == Precision::default() => Ok(key),
             p => key_of(&(key, p)),
         }
     }
@@ -304,7 +324,7 @@ impl<'a> EnvContext<'a> {
     /// Per reward model (in [`reward_models`](Self::reward_models) order), the
     /// model-based ensemble of each data set: transition models fitted once per member and
     /// shared, one reward model per member and kind.
-    fn model_based_fits(&self, data: &[Dataset]) -> Result<Vec<Vec<MbeEnsemble>>> {
+    fn model_based_fits<T: Float>(&self, data: &[Dataset]) -> Result<Vec<Vec<MbeEnsemble<T>>>> {
         let (config, n_mem) = (self.config, self.config.members);
         let splits: Vec<(Dataset, Dataset)> = data
             .iter()
@@ -313,7 +333,7 @@ impl<'a> EnvContext<'a> {
         let per_set = BEHAVIORS.len() * n_mem;
         // Unit u < per_set: transition of (k, m); after: reward model (u - per_set) / per_set.
         let units = per_set * (1 + self.reward_models.len());
-        let parts: Vec<MemberPart> = parallel::try_map_range(units, |u| {
+        let parts: Vec<MemberPart<T>> = parallel::try_map_range(units, |u| {
             let (v, t) = (u / per_set, u % per_set);
             let (k, m) = (t / n_mem, t % n_mem);
             let part = self.member_part(&splits[k], (k, m), v.checked_sub(1))?;
@@ -352,12 +372,12 @@ impl<'a> EnvContext<'a> {
 
     /// Member `m` of data set `k`: its transition model (`variant` `None`) or its reward
     /// model of kind `reward_models[variant]`, loaded or fitted.
-    fn member_part(
+    fn member_part<T: Float>(
         &self,
         split: &(Dataset, Dataset),
         (k, m): (usize, usize),
         variant: Option<usize>,
-    ) -> Result<MemberPart> {
+    ) -> Result<MemberPart<T>> {
         let b = BEHAVIORS[k];
         let ensemble = format!("mbe/{}/{b}", self.name);
         let identity = member_identity(&ensemble, m);
@@ -403,7 +423,10 @@ impl<'a> EnvContext<'a> {
     }
 
     /// Per pair, one FQE ensemble per stopping rule ([`fqe_rules`](Self::fqe_rules)).
-    fn fqe_fits(&self, splits: &[(Dataset, Dataset)]) -> Result<Vec<Vec<FqeEnsemble>>> {
+    fn fqe_fits<T: Float>(
+        &self,
+        splits: &[(Dataset, Dataset)],
+    ) -> Result<Vec<Vec<FqeEnsemble<T>>>> {
         let rules = self.fqe_rules();
         let scaler = self.scaler()?;
         parallel::try_map(&self.pairs, |&(k, p)| {
@@ -425,20 +448,20 @@ impl<'a> EnvContext<'a> {
     }
 
     /// One pair's FQE members, loaded or fitted, as one ensemble per rule.
-    fn fqe_pair(
+    fn fqe_pair<T: Float>(
         &self,
         split: &(Dataset, Dataset),
         (k, p): (usize, &str),
         key: &str,
         rules: &[StopRule],
         scaler: &FeatureScaler,
-    ) -> Result<Vec<FqeEnsemble>> {
+    ) -> Result<Vec<FqeEnsemble<T>>> {
         let b = BEHAVIORS[k];
         let identity = format!("fqe/{}/{b}/{p}", self.name);
         // Fitting data (next-action probabilities under pi_e), built by the first member
         // that has to be fitted and shared by the rest.
-        let fit_data: Mutex<Option<Arc<(FqeData, FqeData)>>> = Mutex::new(None);
-        let get_data = || -> Result<Arc<(FqeData, FqeData)>> {
+        let fit_data: Mutex<Option<Arc<FqeSplit<T>>>> = Mutex::new(None);
+        let get_data = || -> Result<Arc<FqeSplit<T>>> {
             let mut guard = fit_data.lock().unwrap_or_else(|e| e.into_inner());
             if let Some(d) = guard.as_ref() {
                 return Ok(Arc::clone(d));
@@ -451,27 +474,28 @@ impl<'a> EnvContext<'a> {
             *guard = Some(Arc::clone(&d));
             Ok(d)
         };
-        let per_member: Vec<Vec<FqeMember>> = parallel::try_map_range(self.config.members, |m| {
-            let member_key = key_of(&(key, m))?;
-            let fits = self
-                .store
-                .get_or(&format!("fqe-{b}-{p}-m{m}"), &member_key, || {
-                    let member = (self.seed, identity.as_str(), m);
-                    let d = get_data()?;
-                    let resampled;
-                    let train = match self.config.perturbation {
-                        Perturbation::Init => &d.0,
-                        pert => {
-                            let data = pert.member_data(&split.0, member);
-                            resampled = FqeData::new(&data, scaler, self.policy(p))?;
-                            &resampled
-                        }
-                    };
-                    FqeEnsemble::fit_member_rules(train, &d.1, &self.config.fqe, rules, member)
-                })?;
-            self.progress.advance();
-            Ok(fits)
-        })?;
+        let per_member: Vec<Vec<FqeMember<T>>> =
+            parallel::try_map_range(self.config.members, |m| {
+                let member_key = key_of(&(key, m))?;
+                let fits = self
+                    .store
+                    .get_or(&format!("fqe-{b}-{p}-m{m}"), &member_key, || {
+                        let member = (self.seed, identity.as_str(), m);
+                        let d = get_data()?;
+                        let resampled;
+                        let train = match self.config.perturbation {
+                            Perturbation::Init => &d.0,
+                            pert => {
+                                let data = pert.member_data(&split.0, member);
+                                resampled = FqeData::new(&data, scaler, self.policy(p))?;
+                                &resampled
+                            }
+                        };
+                        FqeEnsemble::fit_member_rules(train, &d.1, &self.config.fqe, rules, member)
+                    })?;
+                self.progress.advance();
+                Ok(fits)
+            })?;
         (0..rules.len())
             .map(|r| {
                 let members = per_member.iter().map(|f| f[r].clone()).collect();
@@ -522,9 +546,9 @@ impl<'a> EnvContext<'a> {
     /// Model-based predictions per reward model and pair: tuples (recording partial
     /// rollouts), reference, value queries, then every member's Q_MB at every rollout
     /// state. Indexed `[reward model][pair]`.
-    fn model_predictions(
+    fn model_predictions<T: Float>(
         &self,
-        mbe: &[Vec<MbeEnsemble>],
+        mbe: &[Vec<MbeEnsemble<T>>],
         queries: &[(TupleSet, ValueSet)],
         references: &[QuerySet],
     ) -> Result<Vec<Vec<MbPredictionSet>>> {
@@ -553,9 +577,9 @@ impl<'a> EnvContext<'a> {
     }
 
     /// Pair `pi`'s model-based predictions with reward model `reward_models[v]`.
-    fn model_prediction_set(
+    fn model_prediction_set<T: Float>(
         &self,
-        mbe: &[MbeEnsemble],
+        mbe: &[MbeEnsemble<T>],
         (v, pi): (usize, usize),
         queries: &[(TupleSet, ValueSet)],
         references: &[QuerySet],
@@ -600,9 +624,9 @@ impl<'a> EnvContext<'a> {
     }
 
     /// FQE predictions and every combination, per pair.
-    fn pair_results(
+    fn pair_results<T: Float>(
         &self,
-        fqe: &[Vec<FqeEnsemble>],
+        fqe: &[Vec<FqeEnsemble<T>>],
         mb_preds: &[Vec<MbPredictionSet>],
         queries: &[(TupleSet, ValueSet)],
         references: &[QuerySet],
@@ -632,10 +656,13 @@ impl<'a> EnvContext<'a> {
     }
 }
 
+/// FQE's (training, validation) data of one pair.
+type FqeSplit<T> = (FqeData<T>, FqeData<T>);
+
 /// One fitted part of a model-based member.
-enum MemberPart {
-    Transition(TransitionModel),
-    Reward(RewardNets),
+enum MemberPart<T: Float> {
+    Transition(TransitionModel<T>),
+    Reward(RewardNets<T>),
 }
 
 /// Index of `role` in [`ROLES`].

@@ -6,6 +6,7 @@
 
 use serde::{Deserialize, Serialize};
 
+use super::float::Float;
 use super::params::Params;
 use crate::{Error, Result, Scalar};
 
@@ -59,7 +60,8 @@ impl AdamConfig {
     }
 }
 
-/// Moments below this magnitude are stored as zero.
+/// Moments below this magnitude are stored as zero (in either precision: `1e-30` is a
+/// normal `f32`).
 ///
 /// Moments of parameters whose gradients stop flowing decay geometrically into the
 /// subnormal range, where x86 arithmetic is about 100x slower: measured on the MBE net,
@@ -68,28 +70,28 @@ impl AdamConfig {
 pub const MOMENT_FLUSH: Scalar = 1e-30;
 
 #[inline(always)]
-fn flush(x: Scalar) -> Scalar {
-    if x.abs() < MOMENT_FLUSH { 0.0 } else { x }
+fn flush<T: Float>(x: T, below: T) -> T {
+    if x.abs() < below { T::ZERO } else { x }
 }
 
 /// Adam's state for one set of parameters.
 #[derive(Clone, Debug)]
-pub struct Adam {
+pub struct Adam<T: Float = f64> {
     config: AdamConfig,
-    m: Vec<Scalar>,
-    v: Vec<Scalar>,
+    m: Vec<T>,
+    v: Vec<T>,
     t: u64,
 }
 
-impl Adam {
+impl<T: Float> Adam<T> {
     /// A fresh optimizer for parameters of `params`' size.
-    pub fn new(config: AdamConfig, params: &Params) -> Result<Self> {
+    pub fn new(config: AdamConfig, params: &Params<T>) -> Result<Self> {
         config.check()?;
         let n = params.as_slice().len();
         Ok(Adam {
             config,
-            m: vec![0.0; n],
-            v: vec![0.0; n],
+            m: vec![T::ZERO; n],
+            v: vec![T::ZERO; n],
             t: 0,
         })
     }
@@ -108,28 +110,32 @@ impl Adam {
     ///
     /// # Panics
     /// If `params` or `grads` is not the size this optimizer was made for.
-    pub fn step(&mut self, params: &mut Params, grads: &Params) {
+    pub fn step(&mut self, params: &mut Params<T>, grads: &Params<T>) {
         let p = params.as_mut_slice();
         let g = grads.as_slice();
         assert_eq!(p.len(), self.m.len(), "Adam::step: parameter count changed");
         assert_eq!(g.len(), self.m.len(), "Adam::step: gradient count differs");
         self.t += 1;
-        let AdamConfig {
-            lr,
-            beta1,
-            beta2,
-            eps,
-        } = self.config;
+        // The hyperparameters in the parameters' precision (the identity for f64).
+        let c = self.config;
+        let (lr, beta1, beta2, eps) = (
+            T::from_f64(c.lr),
+            T::from_f64(c.beta1),
+            T::from_f64(c.beta2),
+            T::from_f64(c.eps),
+        );
+        let below = T::from_f64(MOMENT_FLUSH);
+        let one = T::ONE;
         let t = i32::try_from(self.t).unwrap_or(i32::MAX);
-        let c1 = 1.0 / (1.0 - beta1.powi(t));
-        let c2 = 1.0 / (1.0 - beta2.powi(t));
+        let c1 = one / (one - beta1.powi(t));
+        let c2 = one / (one - beta2.powi(t));
         let n = p.len();
         let (g, m, v) = (&g[..n], &mut self.m[..n], &mut self.v[..n]);
         // An indexed loop over equal-length slices, which the compiler vectorizes.
         for i in 0..n {
             let gi = g[i];
-            let mi = flush(beta1 * m[i] + (1.0 - beta1) * gi);
-            let vi = flush(beta2 * v[i] + (1.0 - beta2) * gi * gi);
+            let mi = flush(beta1 * m[i] + (one - beta1) * gi, below);
+            let vi = flush(beta2 * v[i] + (one - beta2) * gi * gi, below);
             m[i] = mi;
             v[i] = vi;
             p[i] -= lr * (mi * c1) / ((vi * c2).sqrt() + eps);

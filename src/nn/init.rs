@@ -7,6 +7,7 @@
 
 use rand_distr::{Distribution, StandardNormal};
 
+use super::float::Float;
 use crate::Scalar;
 
 /// Standard deviation of a standard normal truncated to `[-2, 2]`.
@@ -30,9 +31,11 @@ pub fn weight<R: rand::Rng + ?Sized>(rng: &mut R, fan_in: usize) -> Scalar {
     standard_truncated(rng) * (1.0 / fan_in.max(1) as Scalar).sqrt() / TRUNCATED_STD
 }
 
-/// Fills `out` with weights for a layer with `fan_in` inputs.
-pub fn fill_weights<R: rand::Rng + ?Sized>(rng: &mut R, fan_in: usize, out: &mut [Scalar]) {
+/// Fills `out` with weights for a layer with `fan_in` inputs. Weights are drawn in
+/// `f64` and rounded to `T`, so a network's `f32` initialization is its `f64` one,
+/// rounded, from the same random stream.
+pub fn fill_weights<R: rand::Rng + ?Sized, T: Float>(rng: &mut R, fan_in: usize, out: &mut [T]) {
     for w in out {
-        *w = weight(rng, fan_in);
+        *w = T::from_f64(weight(rng, fan_in));
     }
 }

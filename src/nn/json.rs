@@ -1,9 +1,11 @@
-//! JSON form of networks (feature `json`): exact round trips of every `f64`.
+//! JSON form of networks (feature `json`): exact round trips of every value, in
+//! either precision.
 
+use super::float::Float;
 use super::mlp::Network;
 use crate::{Error, Result};
 
-impl Network {
+impl<T: Float> Network<T> {
     /// The network as a JSON document; [`Network::from_json`] restores it bit-exactly.
     pub fn to_json(&self) -> Result<String> {
         serde_json::to_string(self).map_err(|e| Error::input("network", e.to_string()))

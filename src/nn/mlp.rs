@@ -8,10 +8,11 @@
 use faer::MatRef;
 use serde::{Deserialize, Serialize};
 
+use super::float::Float;
 use super::init;
 use super::params::{ParamId, ParamLayout, Params};
 use super::tape::{Recorder, Tape, Var};
-use crate::{Error, Result, Scalar};
+use crate::{Error, Result};
 
 /// One layer of a [`NetSpec`].
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
@@ -187,27 +188,32 @@ impl NetSpec {
 
 /// A network: its architecture and parameters.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(try_from = "NetworkRepr", into = "NetworkRepr")]
-pub struct Network {
+#[serde(
+    try_from = "NetworkRepr<T>",
+    into = "NetworkRepr<T>",
+    bound = "T: Float"
+)]
+pub struct Network<T: Float = f64> {
     spec: NetSpec,
-    params: Params,
+    params: Params<T>,
 }
 
 #[derive(Serialize, Deserialize)]
-struct NetworkRepr {
+#[serde(bound = "T: Float")]
+struct NetworkRepr<T: Float> {
     spec: NetSpec,
-    params: Params,
+    params: Params<T>,
 }
 
-impl TryFrom<NetworkRepr> for Network {
+impl<T: Float> TryFrom<NetworkRepr<T>> for Network<T> {
     type Error = Error;
-    fn try_from(r: NetworkRepr) -> Result<Self> {
+    fn try_from(r: NetworkRepr<T>) -> Result<Self> {
         Network::from_parts(r.spec, r.params)
     }
 }
 
-impl From<Network> for NetworkRepr {
-    fn from(n: Network) -> Self {
+impl<T: Float> From<Network<T>> for NetworkRepr<T> {
+    fn from(n: Network<T>) -> Self {
         NetworkRepr {
             spec: n.spec,
             params: n.params,
@@ -215,7 +221,7 @@ impl From<Network> for NetworkRepr {
     }
 }
 
-impl Network {
+impl<T: Float> Network<T> {
     /// A freshly initialized network (docs/method.md §3: truncated-normal weights, zero biases).
     pub fn init<R: rand::Rng + ?Sized>(spec: NetSpec, rng: &mut R) -> Result<Self> {
         spec.check()?;
@@ -230,7 +236,7 @@ impl Network {
     }
 
     /// A network from a spec and matching parameters (e.g. loaded from disk).
-    pub fn from_parts(spec: NetSpec, params: Params) -> Result<Self> {
+    pub fn from_parts(spec: NetSpec, params: Params<T>) -> Result<Self> {
         spec.check()?;
         let (layout, _) = spec.layout();
         if &layout != params.layout() {
@@ -249,12 +255,12 @@ impl Network {
     }
 
     /// The parameters.
-    pub fn params(&self) -> &Params {
+    pub fn params(&self) -> &Params<T> {
         &self.params
     }
 
     /// The parameters, mutably (for optimizers).
-    pub fn params_mut(&mut self) -> &mut Params {
+    pub fn params_mut(&mut self) -> &mut Params<T> {
         &mut self.params
     }
 
@@ -270,17 +276,13 @@ impl Network {
 
     /// Records the forward pass of the batch `x` on `rec` (which must read this
     /// network's parameters) and returns the output node.
-    pub fn forward(&self, rec: &mut Recorder<'_>, x: Var) -> Var {
+    pub fn forward(&self, rec: &mut Recorder<'_, T>, x: Var) -> Var {
         forward_spec(&self.spec, rec, x)
     }
 
     /// Forward pass of the batch `x` (`rows x inputs`) without gradients; the result
     /// (`rows x outputs`) lives in `tape` until its next recording.
-    pub fn predict<'t>(
-        &self,
-        tape: &'t mut Tape,
-        x: MatRef<'_, Scalar>,
-    ) -> Result<MatRef<'t, Scalar>> {
+    pub fn predict<'t>(&self, tape: &'t mut Tape<T>, x: MatRef<'_, T>) -> Result<MatRef<'t, T>> {
         if x.ncols() != self.inputs() {
             return Err(Error::shape(
                 "network input",
@@ -298,7 +300,7 @@ impl Network {
 }
 
 /// Rows per block in [`Predictor`]: small enough that a block's activations (256 x 200
-/// doubles, 400 KB) stay in cache, large enough to keep matrix products efficient.
+/// doubles, 400 KB; half that in `f32`) stay in cache, large enough to keep matrix products efficient.
 /// Measured on the 2500-row MBE forward: 7.9 ms unblocked, 6.4 ms in 256-row blocks.
 pub const PREDICT_BLOCK_ROWS: usize = 256;
 
@@ -307,12 +309,12 @@ pub const PREDICT_BLOCK_ROWS: usize = 256;
 /// blocking never changes a prediction's meaning; the block size is fixed, so results
 /// are identical from run to run.
 #[derive(Debug, Default)]
-pub struct Predictor {
-    tape: Tape,
-    out: Vec<Scalar>,
+pub struct Predictor<T: Float = f64> {
+    tape: Tape<T>,
+    out: Vec<T>,
 }
 
-impl Predictor {
+impl<T: Float> Predictor<T> {
     /// An empty workspace.
     pub fn new() -> Self {
         Self::default()
@@ -320,9 +322,9 @@ impl Predictor {
 
     /// `net`'s outputs for every row of `x` (`rows x net.outputs()`), valid until the
     /// next call.
-    pub fn predict(&mut self, net: &Network, x: MatRef<'_, Scalar>) -> Result<MatRef<'_, Scalar>> {
+    pub fn predict(&mut self, net: &Network<T>, x: MatRef<'_, T>) -> Result<MatRef<'_, T>> {
         let (rows, outs) = (x.nrows(), net.outputs());
-        self.out.resize(rows * outs, 0.0);
+        self.out.resize(rows * outs, T::ZERO);
         let mut start = 0;
         while start < rows {
             let len = PREDICT_BLOCK_ROWS.min(rows - start);
@@ -347,7 +349,7 @@ impl Predictor {
 }
 
 /// The forward pass of `spec`, reading parameters in layout order.
-fn forward_spec(spec: &NetSpec, rec: &mut Recorder<'_>, x: Var) -> Var {
+fn forward_spec<T: Float>(spec: &NetSpec, rec: &mut Recorder<'_, T>, x: Var) -> Var {
     let mut next = 0usize;
     let mut take = || {
         next += 1;

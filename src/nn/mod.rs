@@ -4,9 +4,11 @@
 //! policies or estimators. [`Tape`] records operations and differentiates them;
 //! [`Network`] is an MLP of [`NetSpec`] layers whose [`Params`] live in one flat buffer;
 //! [`Trainer`] runs allocation-free Adam steps; [`GradCheck`] compares a recording's
-//! gradients with central differences.
+//! gradients with central differences. All of it is generic over the [`Float`]
+//! precision (`f32` or `f64`, default `f64`); gradient checks run in `f64`.
 
 pub mod adam;
+pub mod float;
 pub mod gradcheck;
 pub mod init;
 #[cfg(feature = "json")]
@@ -17,6 +19,7 @@ pub mod tape;
 pub mod train;
 
 pub use adam::{Adam, AdamConfig};
+pub use float::{Float, Precision};
 pub use gradcheck::{GradCheck, GradEntry, GradReport};
 pub use mlp::{Layer, NetSpec, Network, PREDICT_BLOCK_ROWS, Predictor};
 pub use params::{ParamId, ParamLayout, Params};

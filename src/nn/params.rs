@@ -8,7 +8,8 @@
 use faer::{MatMut, MatRef};
 use serde::{Deserialize, Serialize};
 
-use crate::{Error, Result, Scalar};
+use super::float::Float;
+use crate::{Error, Result};
 
 /// Index of one tensor in a [`ParamLayout`].
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
@@ -66,20 +67,21 @@ impl ParamLayout {
 
 /// Values of every tensor of a layout, in one flat column-major buffer.
 #[derive(Clone, Debug, PartialEq)]
-pub struct Params {
+pub struct Params<T: Float = f64> {
     layout: ParamLayout,
     offsets: Vec<usize>,
-    data: Vec<Scalar>,
+    data: Vec<T>,
 }
 
 /// On-disk form of [`Params`]: the layout and the flat values.
 #[derive(Serialize, Deserialize)]
-struct ParamsRepr {
+#[serde(bound = "T: Float")]
+struct ParamsRepr<T: Float> {
     layout: ParamLayout,
-    data: Vec<Scalar>,
+    data: Vec<T>,
 }
 
-impl Serialize for Params {
+impl<T: Float> Serialize for Params<T> {
     fn serialize<S: serde::Serializer>(&self, s: S) -> std::result::Result<S::Ok, S::Error> {
         ParamsRepr {
             layout: self.layout.clone(),
@@ -89,18 +91,18 @@ impl Serialize for Params {
     }
 }
 
-impl<'de> Deserialize<'de> for Params {
+impl<'de, T: Float> Deserialize<'de> for Params<T> {
     fn deserialize<D: serde::Deserializer<'de>>(d: D) -> std::result::Result<Self, D::Error> {
-        let repr = ParamsRepr::deserialize(d)?;
+        let repr = ParamsRepr::<T>::deserialize(d)?;
         Params::from_data(repr.layout, repr.data).map_err(serde::de::Error::custom)
     }
 }
 
-impl Params {
+impl<T: Float> Params<T> {
     /// All-zero values for `layout`.
     pub fn zeros(layout: ParamLayout) -> Self {
         let offsets = layout.offsets();
-        let data = vec![0.0; layout.total()];
+        let data = vec![T::ZERO; layout.total()];
         Params {
             layout,
             offsets,
@@ -110,7 +112,7 @@ impl Params {
 
     /// Values for `layout` from a flat buffer; errors if the length does not match or a
     /// value is not finite.
-    pub fn from_data(layout: ParamLayout, data: Vec<Scalar>) -> Result<Self> {
+    pub fn from_data(layout: ParamLayout, data: Vec<T>) -> Result<Self> {
         if data.len() != layout.total() {
             return Err(Error::shape(
                 "parameter values",
@@ -142,47 +144,47 @@ impl Params {
     }
 
     /// All values, flat.
-    pub fn as_slice(&self) -> &[Scalar] {
+    pub fn as_slice(&self) -> &[T] {
         &self.data
     }
 
     /// All values, flat and mutable.
-    pub fn as_mut_slice(&mut self) -> &mut [Scalar] {
+    pub fn as_mut_slice(&mut self) -> &mut [T] {
         &mut self.data
     }
 
     /// Tensor `id`, flat (column-major).
-    pub fn slice(&self, id: ParamId) -> &[Scalar] {
+    pub fn slice(&self, id: ParamId) -> &[T] {
         &self.data[self.offsets[id.0]..self.offsets[id.0 + 1]]
     }
 
     /// Tensor `id`, flat and mutable.
-    pub fn slice_mut(&mut self, id: ParamId) -> &mut [Scalar] {
+    pub fn slice_mut(&mut self, id: ParamId) -> &mut [T] {
         &mut self.data[self.offsets[id.0]..self.offsets[id.0 + 1]]
     }
 
     /// Tensor `id` as a faer matrix view.
-    pub fn view(&self, id: ParamId) -> MatRef<'_, Scalar> {
+    pub fn view(&self, id: ParamId) -> MatRef<'_, T> {
         let (r, c) = self.layout.shape(id);
         MatRef::from_column_major_slice(self.slice(id), r, c)
     }
 
     /// Tensor `id` as a mutable faer matrix view.
-    pub fn view_mut(&mut self, id: ParamId) -> MatMut<'_, Scalar> {
+    pub fn view_mut(&mut self, id: ParamId) -> MatMut<'_, T> {
         let (r, c) = self.layout.shape(id);
         MatMut::from_column_major_slice_mut(self.slice_mut(id), r, c)
     }
 
     /// Sets every value to zero (keeps the allocation).
     pub fn fill_zero(&mut self) {
-        self.data.fill(0.0);
+        self.data.fill(T::ZERO);
     }
 
     /// Copies every value from `other`, which must have the same layout.
     ///
     /// # Panics
     /// If the layouts differ (a programming error: target networks are clones).
-    pub fn copy_from(&mut self, other: &Params) {
+    pub fn copy_from(&mut self, other: &Params<T>) {
         assert_eq!(self.layout, other.layout, "copy_from: layouts differ");
         self.data.copy_from_slice(&other.data);
     }

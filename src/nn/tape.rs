@@ -39,15 +39,15 @@
 use faer::linalg::matmul::matmul;
 use faer::{Accum, Mat, MatMut, MatRef, Par};
 
+use super::float::Float;
 use super::params::{ParamId, Params};
-use crate::Scalar;
 
 /// A node of a recording: the result of one operation.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct Var(usize);
 
 #[derive(Clone, Copy, Debug)]
-enum Op {
+enum Op<T> {
     /// Data copied onto the tape; no gradient.
     Input,
     /// A parameter tensor, read from the borrowed [`Params`].
@@ -71,40 +71,36 @@ enum Op {
     /// `mean((pred - target)^2)` over all entries: `1 x 1`.
     Mse { pred: Var, target: Var },
     /// Mean Huber loss of `pred - target` with threshold `delta`: `1 x 1`.
-    Huber {
-        pred: Var,
-        target: Var,
-        delta: Scalar,
-    },
+    Huber { pred: Var, target: Var, delta: T },
     /// Sum of all entries: `1 x 1`.
     Sum { x: Var },
     /// Mean of all entries: `1 x 1`.
     Mean { x: Var },
     /// `c * x`.
-    Scale { x: Var, c: Scalar },
+    Scale { x: Var, c: T },
 }
 
 /// A reusable buffer holding one matrix, column-major, without padding.
 #[derive(Clone, Debug, Default)]
-struct Buf {
-    data: Vec<Scalar>,
+struct Buf<T> {
+    data: Vec<T>,
     rows: usize,
     cols: usize,
 }
 
-impl Buf {
+impl<T: Float> Buf<T> {
     /// Sets the shape; keeps the allocation when it is large enough.
     fn reshape(&mut self, rows: usize, cols: usize) {
         self.rows = rows;
         self.cols = cols;
-        self.data.resize(rows * cols, 0.0);
+        self.data.resize(rows * cols, T::ZERO);
     }
 
-    fn view(&self) -> MatRef<'_, Scalar> {
+    fn view(&self) -> MatRef<'_, T> {
         MatRef::from_column_major_slice(&self.data, self.rows, self.cols)
     }
 
-    fn view_mut(&mut self) -> MatMut<'_, Scalar> {
+    fn view_mut(&mut self) -> MatMut<'_, T> {
         MatMut::from_column_major_slice_mut(&mut self.data, self.rows, self.cols)
     }
 }
@@ -112,10 +108,10 @@ impl Buf {
 /// An arena of recorded operations whose buffers are reused from one recording to the
 /// next. See the [module documentation](self).
 #[derive(Debug, Default)]
-pub struct Tape {
-    ops: Vec<Op>,
-    values: Vec<Buf>,
-    grads: Vec<Buf>,
+pub struct Tape<T: Float = f64> {
+    ops: Vec<Op<T>>,
+    values: Vec<Buf<T>>,
+    grads: Vec<Buf<T>>,
     needs_grad: Vec<bool>,
     indices: Vec<Vec<usize>>,
     fresh: Vec<bool>,
@@ -123,7 +119,7 @@ pub struct Tape {
     len: usize,
 }
 
-impl Tape {
+impl<T: Float> Tape<T> {
     /// An empty tape.
     pub fn new() -> Self {
         Self::default()
@@ -131,7 +127,7 @@ impl Tape {
 
     /// Starts a recording that can be differentiated, reading parameters from `params`.
     /// Everything recorded before is discarded (its buffers are kept for reuse).
-    pub fn record<'a>(&'a mut self, params: &'a Params) -> Recorder<'a> {
+    pub fn record<'a>(&'a mut self, params: &'a Params<T>) -> Recorder<'a, T> {
         self.len = 0;
         Recorder {
             tape: self,
@@ -142,7 +138,7 @@ impl Tape {
 
     /// Starts a forward-only recording: no gradient buffers are sized and
     /// [`Recorder::backward`] must not be called.
-    pub fn record_inference<'a>(&'a mut self, params: &'a Params) -> Recorder<'a> {
+    pub fn record_inference<'a>(&'a mut self, params: &'a Params<T>) -> Recorder<'a, T> {
         self.len = 0;
         Recorder {
             tape: self,
@@ -166,7 +162,7 @@ impl Tape {
     /// # Panics
     /// If `v` is a parameter node (its value lives in the [`Params`]) or is not part of
     /// the last recording.
-    pub fn value(&self, v: Var) -> MatRef<'_, Scalar> {
+    pub fn value(&self, v: Var) -> MatRef<'_, T> {
         assert!(v.0 < self.len, "Tape::value: node not in this recording");
         assert!(
             !matches!(self.ops[v.0], Op::Param(_)),
@@ -178,14 +174,14 @@ impl Tape {
 
 /// A borrowed, contiguous column-major matrix.
 #[derive(Clone, Copy)]
-struct View<'b> {
-    data: &'b [Scalar],
+struct View<'b, T> {
+    data: &'b [T],
     rows: usize,
     cols: usize,
 }
 
-impl<'b> View<'b> {
-    fn mat(self) -> MatRef<'b, Scalar> {
+impl<'b, T: Float> View<'b, T> {
+    fn mat(self) -> MatRef<'b, T> {
         MatRef::from_column_major_slice(self.data, self.rows, self.cols)
     }
 }
@@ -193,14 +189,14 @@ impl<'b> View<'b> {
 /// A gradient buffer to accumulate into. `fresh` means nothing has been written to it
 /// in this backward pass yet (its contents are stale): the first contribution
 /// overwrites instead of adding, which saves zeroing every buffer up front.
-struct ViewMut<'b> {
-    data: &'b mut [Scalar],
+struct ViewMut<'b, T> {
+    data: &'b mut [T],
     rows: usize,
     cols: usize,
     fresh: bool,
 }
 
-impl<'b> ViewMut<'b> {
+impl<'b, T: Float> ViewMut<'b, T> {
     /// How a matrix product contributes: overwrite a fresh buffer, else add.
     fn accum(&self) -> Accum {
         if self.fresh {
@@ -210,21 +206,26 @@ impl<'b> ViewMut<'b> {
         }
     }
 
-    fn mat(self) -> MatMut<'b, Scalar> {
+    fn mat(self) -> MatMut<'b, T> {
         MatMut::from_column_major_slice_mut(self.data, self.rows, self.cols)
     }
 
     /// The buffer ready for `+=` accumulation (zeroed first if fresh).
-    fn zeroed(self) -> &'b mut [Scalar] {
+    fn zeroed(self) -> &'b mut [T] {
         if self.fresh {
-            self.data.fill(0.0);
+            self.data.fill(T::ZERO);
         }
         self.data
     }
 }
 
 /// Resolves the value of node `v`: from the tape, or from the parameters.
-fn resolve<'b>(ops: &[Op], values: &'b [Buf], params: &'b Params, v: Var) -> View<'b> {
+fn resolve<'b, T: Float>(
+    ops: &[Op<T>],
+    values: &'b [Buf<T>],
+    params: &'b Params<T>,
+    v: Var,
+) -> View<'b, T> {
     match ops[v.0] {
         Op::Param(id) => {
             let (rows, cols) = params.layout().shape(id);
@@ -246,24 +247,24 @@ fn resolve<'b>(ops: &[Op], values: &'b [Buf], params: &'b Params, v: Var) -> Vie
 }
 
 /// `dst (+)= lhs rhs`: overwrites a fresh gradient buffer, adds to a written one.
-fn acc_matmul(dst: ViewMut<'_>, lhs: MatRef<'_, Scalar>, rhs: MatRef<'_, Scalar>) {
+fn acc_matmul<T: Float>(dst: ViewMut<'_, T>, lhs: MatRef<'_, T>, rhs: MatRef<'_, T>) {
     let beta = dst.accum();
-    matmul(dst.mat(), beta, lhs, rhs, 1.0, Par::Seq);
+    matmul(dst.mat(), beta, lhs, rhs, T::ONE, Par::Seq);
 }
 
 /// Where gradients accumulate during a backward pass, with their freshness flags.
-struct GradSinks<'b> {
-    ops: &'b [Op],
+struct GradSinks<'b, T: Float> {
+    ops: &'b [Op<T>],
     needs_grad: &'b [bool],
     node_fresh: &'b mut [bool],
     param_fresh: &'b mut [bool],
-    param_grads: &'b mut Params,
+    param_grads: &'b mut Params<T>,
 }
 
-impl GradSinks<'_> {
+impl<T: Float> GradSinks<'_, T> {
     /// The buffer for node `v`'s gradient (among `node_grads`, the nodes below the one
     /// being differentiated), if it needs one; marks it written.
-    fn target<'c>(&'c mut self, node_grads: &'c mut [Buf], v: Var) -> Option<ViewMut<'c>> {
+    fn target<'c>(&'c mut self, node_grads: &'c mut [Buf<T>], v: Var) -> Option<ViewMut<'c, T>> {
         match self.ops[v.0] {
             Op::Param(id) => {
                 let fresh = std::mem::replace(&mut self.param_fresh[id.0], false);
@@ -290,20 +291,24 @@ impl GradSinks<'_> {
     }
 }
 
+/// A node's view of the arena while its value is computed: every op, the values of the
+/// nodes before it, the parameters, and its own output buffer.
+type Split<'r, T> = (&'r [Op<T>], &'r [Buf<T>], &'r Params<T>, &'r mut [T]);
+
 /// A recording in progress on a [`Tape`], reading parameters from a borrowed [`Params`].
 ///
 /// Shape mismatches between operands are programming errors in the network wiring and
 /// panic with a message naming the op; data entering the tape is validated by callers.
 #[derive(Debug)]
-pub struct Recorder<'a> {
-    tape: &'a mut Tape,
-    params: &'a Params,
+pub struct Recorder<'a, T: Float = f64> {
+    tape: &'a mut Tape<T>,
+    params: &'a Params<T>,
     grad_enabled: bool,
 }
 
-impl<'a> Recorder<'a> {
+impl<'a, T: Float> Recorder<'a, T> {
     /// Appends a node with the given op and output shape, reusing old buffers.
-    fn push(&mut self, op: Op, rows: usize, cols: usize, needs_grad: bool) -> usize {
+    fn push(&mut self, op: Op<T>, rows: usize, cols: usize, needs_grad: bool) -> usize {
         let t = &mut *self.tape;
         let i = t.len;
         if i == t.ops.len() {
@@ -339,19 +344,19 @@ impl<'a> Recorder<'a> {
     }
 
     /// Splits the arena into (earlier values, parameters, this node's output buffer).
-    fn split(&mut self, i: usize) -> (&[Op], &[Buf], &Params, &mut [Scalar]) {
+    fn split(&mut self, i: usize) -> Split<'_, T> {
         let (before, rest) = self.tape.values.split_at_mut(i);
         (&self.tape.ops, before, self.params, &mut rest[0].data)
     }
 
     /// The value of any node of this recording (parameters included).
-    pub fn value(&self, v: Var) -> MatRef<'_, Scalar> {
+    pub fn value(&self, v: Var) -> MatRef<'_, T> {
         resolve(&self.tape.ops, &self.tape.values, self.params, v).mat()
     }
 
     /// The gradient of a non-parameter node after [`backward`](Self::backward), or `None`
     /// if no gradient flows to it.
-    pub fn grad(&self, v: Var) -> Option<MatRef<'_, Scalar>> {
+    pub fn grad(&self, v: Var) -> Option<MatRef<'_, T>> {
         match self.tape.ops[v.0] {
             Op::Param(_) => None,
             _ if self.tape.needs_grad[v.0] => Some(self.tape.grads[v.0].view()),
@@ -360,7 +365,7 @@ impl<'a> Recorder<'a> {
     }
 
     /// Copies `m` onto the tape as data (no gradient flows to it).
-    pub fn input(&mut self, m: MatRef<'_, Scalar>) -> Var {
+    pub fn input(&mut self, m: MatRef<'_, T>) -> Var {
         self.input_with(m.nrows(), m.ncols(), |mut dst| dst.copy_from(m))
     }
 
@@ -370,7 +375,7 @@ impl<'a> Recorder<'a> {
         &mut self,
         rows: usize,
         cols: usize,
-        fill: impl FnOnce(MatMut<'_, Scalar>),
+        fill: impl FnOnce(MatMut<'_, T>),
     ) -> Var {
         let i = self.push(Op::Input, rows, cols, false);
         fill(self.tape.values[i].view_mut());
@@ -408,7 +413,7 @@ impl<'a> Recorder<'a> {
         let av = if ta { av.transpose() } else { av };
         let bv = if tb { bv.transpose() } else { bv };
         let dst = MatMut::from_column_major_slice_mut(out, m, n);
-        matmul(dst, Accum::Replace, av, bv, 1.0, Par::Seq);
+        matmul(dst, Accum::Replace, av, bv, T::ONE, Par::Seq);
         Var(i)
     }
 
@@ -501,10 +506,10 @@ impl<'a> Recorder<'a> {
         let xv = resolve(ops, values, params, x).mat();
         let wv = resolve(ops, values, params, w).mat();
         let dst = MatMut::from_column_major_slice_mut(out, m, n);
-        matmul(dst, Accum::Add, xv, wv, 1.0, Par::Seq);
+        matmul(dst, Accum::Add, xv, wv, T::ONE, Par::Seq);
         if relu {
             for o in out.iter_mut() {
-                *o = o.max(0.0);
+                *o = o.max(T::ZERO);
             }
         }
         Var(i)
@@ -536,7 +541,7 @@ impl<'a> Recorder<'a> {
         let (ops, values, params, out) = self.split(i);
         let xv = resolve(ops, values, params, x).data;
         for (o, &v) in out.iter_mut().zip(xv) {
-            *o = v.max(0.0);
+            *o = v.max(T::ZERO);
         }
         Var(i)
     }
@@ -574,8 +579,8 @@ impl<'a> Recorder<'a> {
         let (ops, values, params, out) = self.split(i);
         let p = resolve(ops, values, params, pred).data;
         let t = resolve(ops, values, params, target).data;
-        let s: Scalar = p.iter().zip(t).map(|(a, b)| (a - b) * (a - b)).sum();
-        out[0] = s / p.len().max(1) as Scalar;
+        let s: T = p.iter().zip(t).map(|(&a, &b)| (a - b) * (a - b)).sum();
+        out[0] = s / T::from_usize(p.len().max(1));
         Var(i)
     }
 
@@ -584,9 +589,9 @@ impl<'a> Recorder<'a> {
     ///
     /// # Panics
     /// If the shapes differ or `delta <= 0`.
-    pub fn huber(&mut self, pred: Var, target: Var, delta: Scalar) -> Var {
+    pub fn huber(&mut self, pred: Var, target: Var, delta: T) -> Var {
         assert_eq!(self.shape(pred), self.shape(target), "huber: shapes differ");
-        assert!(delta > 0.0, "huber: delta must be positive");
+        assert!(delta > T::ZERO, "huber: delta must be positive");
         let ng = self.grad_flows(pred) || self.grad_flows(target);
         let i = self.push(
             Op::Huber {
@@ -601,19 +606,20 @@ impl<'a> Recorder<'a> {
         let (ops, values, params, out) = self.split(i);
         let p = resolve(ops, values, params, pred).data;
         let t = resolve(ops, values, params, target).data;
-        let s: Scalar = p
+        let half = T::from_f64(0.5);
+        let s: T = p
             .iter()
             .zip(t)
-            .map(|(a, b)| {
+            .map(|(&a, &b)| {
                 let e = (a - b).abs();
                 if e <= delta {
-                    0.5 * e * e
+                    half * e * e
                 } else {
-                    delta * (e - 0.5 * delta)
+                    delta * (e - half * delta)
                 }
             })
             .sum();
-        out[0] = s / p.len().max(1) as Scalar;
+        out[0] = s / T::from_usize(p.len().max(1));
         Var(i)
     }
 
@@ -632,12 +638,12 @@ impl<'a> Recorder<'a> {
         let i = self.push(Op::Mean { x }, 1, 1, ng);
         let (ops, values, params, out) = self.split(i);
         let v = resolve(ops, values, params, x).data;
-        out[0] = v.iter().sum::<Scalar>() / v.len().max(1) as Scalar;
+        out[0] = v.iter().sum::<T>() / T::from_usize(v.len().max(1));
         Var(i)
     }
 
     /// `c * x`.
-    pub fn scale(&mut self, x: Var, c: Scalar) -> Var {
+    pub fn scale(&mut self, x: Var, c: T) -> Var {
         let (m, n) = self.shape(x);
         let ng = self.grad_flows(x);
         let i = self.push(Op::Scale { x, c }, m, n, ng);
@@ -653,10 +659,10 @@ impl<'a> Recorder<'a> {
     /// the recording is from a kink, for finite-difference checks. Fused ReLUs
     /// ([`affine_relu`](Self::affine_relu), [`residual_relu`](Self::residual_relu)) keep
     /// only their outputs, so their inputs `skip + x w + b` are recomputed here.
-    pub fn relu_margin(&self) -> Scalar {
+    pub fn relu_margin(&self) -> T {
         let t = &*self.tape;
         let val = |v: Var| resolve(&t.ops, &t.values, self.params, v);
-        let mut margin = Scalar::INFINITY;
+        let mut margin = T::INFINITY;
         for op in &t.ops[..t.len] {
             match *op {
                 Op::Relu { x } => {
@@ -666,15 +672,15 @@ impl<'a> Recorder<'a> {
                 }
                 Op::AffineRelu { x, w, b } | Op::ResidualRelu { x, w, b, .. } => {
                     let (xv, wv, bv) = (val(x).mat(), val(w).mat(), val(b).data);
-                    let mut z = Mat::<Scalar>::zeros(xv.nrows(), wv.ncols());
-                    matmul(z.as_mut(), Accum::Replace, xv, wv, 1.0, Par::Seq);
+                    let mut z = Mat::<T>::zeros(xv.nrows(), wv.ncols());
+                    matmul(z.as_mut(), Accum::Replace, xv, wv, T::ONE, Par::Seq);
                     let skip = match *op {
                         Op::ResidualRelu { skip, .. } => Some(val(skip).mat()),
                         _ => None,
                     };
                     for j in 0..z.ncols() {
                         for i in 0..z.nrows() {
-                            let pre = z[(i, j)] + bv[j] + skip.map_or(0.0, |s| s[(i, j)]);
+                            let pre = z[(i, j)] + bv[j] + skip.map_or(T::ZERO, |s| s[(i, j)]);
                             margin = margin.min(pre.abs());
                         }
                     }
@@ -692,7 +698,7 @@ impl<'a> Recorder<'a> {
     /// # Panics
     /// If `loss` is not `1 x 1`, the recording is forward-only, or `param_grads` has
     /// another layout.
-    pub fn backward(&mut self, loss: Var, param_grads: &mut Params) {
+    pub fn backward(&mut self, loss: Var, param_grads: &mut Params<T>) {
         assert!(self.grad_enabled, "backward on a forward-only recording");
         assert_eq!(self.shape(loss), (1, 1), "backward: loss must be 1x1");
         assert_eq!(
@@ -719,7 +725,7 @@ impl<'a> Recorder<'a> {
             param_grads,
         };
         if sinks.needs_grad[loss.0] {
-            t.grads[loss.0].data[0] = 1.0;
+            t.grads[loss.0].data[0] = T::ONE;
             sinks.node_fresh[loss.0] = false;
         }
         let val = |v: Var| resolve(ops, values, params, v);
@@ -731,7 +737,7 @@ impl<'a> Recorder<'a> {
             let g = &mut upper[0];
             if sinks.node_fresh[i] {
                 // Nothing flowed into this node (it is not on a path to the loss).
-                g.data.fill(0.0);
+                g.data.fill(T::ZERO);
                 sinks.node_fresh[i] = false;
                 continue;
             }
@@ -770,7 +776,7 @@ impl<'a> Recorder<'a> {
                         // A select rather than a branch, so the loop vectorizes (same
                         // values: zero where the output is <= 0, else kept).
                         for (d, &o) in g.data.iter_mut().zip(&values[i].data) {
-                            *d = if o <= 0.0 { 0.0 } else { *d };
+                            *d = if o <= T::ZERO { T::ZERO } else { *d };
                         }
                     }
                     let gv = g.view();
@@ -779,7 +785,7 @@ impl<'a> Recorder<'a> {
                         && let Some(gs) = sinks.target(lower, skip)
                     {
                         for (d, s) in gs.zeroed().iter_mut().zip(&g.data) {
-                            *d += s;
+                            *d += *s;
                         }
                     }
                     if let Some(gw) = sinks.target(lower, w) {
@@ -788,7 +794,7 @@ impl<'a> Recorder<'a> {
                     }
                     if let Some(gb) = sinks.target(lower, b) {
                         for (j, d) in gb.zeroed().iter_mut().enumerate() {
-                            *d += g.data[j * m..(j + 1) * m].iter().sum::<Scalar>();
+                            *d += g.data[j * m..(j + 1) * m].iter().sum::<T>();
                         }
                     }
                     if let Some(gx) = sinks.target(lower, x) {
@@ -801,12 +807,12 @@ impl<'a> Recorder<'a> {
                     let m = g.rows;
                     if let Some(gx) = sinks.target(lower, x) {
                         for (d, s) in gx.zeroed().iter_mut().zip(gs) {
-                            *d += s;
+                            *d += *s;
                         }
                     }
                     if let Some(gb) = sinks.target(lower, b) {
                         for (j, d) in gb.zeroed().iter_mut().enumerate() {
-                            *d += gs[j * m..(j + 1) * m].iter().sum::<Scalar>();
+                            *d += gs[j * m..(j + 1) * m].iter().sum::<T>();
                         }
                     }
                 }
@@ -814,7 +820,7 @@ impl<'a> Recorder<'a> {
                     for v in [a, b] {
                         if let Some(gv) = sinks.target(lower, v) {
                             for (d, s) in gv.zeroed().iter_mut().zip(&g.data) {
-                                *d += s;
+                                *d += *s;
                             }
                         }
                     }
@@ -823,8 +829,8 @@ impl<'a> Recorder<'a> {
                     let out = &values[i].data;
                     if let Some(gx) = sinks.target(lower, x) {
                         for ((d, s), &o) in gx.zeroed().iter_mut().zip(&g.data).zip(out) {
-                            if o > 0.0 {
-                                *d += s;
+                            if o > T::ZERO {
+                                *d += *s;
                             }
                         }
                     }
@@ -835,22 +841,22 @@ impl<'a> Recorder<'a> {
                     if let Some(gx) = sinks.target(lower, x) {
                         let d = gx.zeroed();
                         for (r, (&k, s)) in idx.iter().zip(&g.data).enumerate() {
-                            d[r + k * m] += s;
+                            d[r + k * m] += *s;
                         }
                     }
                 }
                 Op::Mse { pred, target } => {
                     let p = val(pred).data;
                     let tv = val(target).data;
-                    let c = 2.0 * g.data[0] / p.len().max(1) as Scalar;
+                    let c = T::from_f64(2.0) * g.data[0] / T::from_usize(p.len().max(1));
                     if let Some(gp) = sinks.target(lower, pred) {
                         for ((d, a), b) in gp.zeroed().iter_mut().zip(p).zip(tv) {
-                            *d += c * (a - b);
+                            *d += c * (*a - *b);
                         }
                     }
                     if let Some(gt) = sinks.target(lower, target) {
                         for ((d, a), b) in gt.zeroed().iter_mut().zip(p).zip(tv) {
-                            *d -= c * (a - b);
+                            *d -= c * (*a - *b);
                         }
                     }
                 }
@@ -861,15 +867,15 @@ impl<'a> Recorder<'a> {
                 } => {
                     let p = val(pred).data;
                     let tv = val(target).data;
-                    let c = g.data[0] / p.len().max(1) as Scalar;
+                    let c = g.data[0] / T::from_usize(p.len().max(1));
                     if let Some(gp) = sinks.target(lower, pred) {
                         for ((d, a), b) in gp.zeroed().iter_mut().zip(p).zip(tv) {
-                            *d += c * (a - b).clamp(-delta, delta);
+                            *d += c * (*a - *b).clamp(-delta, delta);
                         }
                     }
                     if let Some(gt) = sinks.target(lower, target) {
                         for ((d, a), b) in gt.zeroed().iter_mut().zip(p).zip(tv) {
-                            *d -= c * (a - b).clamp(-delta, delta);
+                            *d -= c * (*a - *b).clamp(-delta, delta);
                         }
                     }
                 }
@@ -882,14 +888,14 @@ impl<'a> Recorder<'a> {
                 Op::Mean { x } => {
                     if let Some(gx) = sinks.target(lower, x) {
                         let d = gx.zeroed();
-                        let s = g.data[0] / d.len().max(1) as Scalar;
+                        let s = g.data[0] / T::from_usize(d.len().max(1));
                         d.iter_mut().for_each(|v| *v += s);
                     }
                 }
                 Op::Scale { x, c } => {
                     if let Some(gx) = sinks.target(lower, x) {
                         for (d, s) in gx.zeroed().iter_mut().zip(&g.data) {
-                            *d += c * s;
+                            *d += c * *s;
                         }
                     }
                 }
@@ -899,7 +905,7 @@ impl<'a> Recorder<'a> {
         // have gradient zero.
         for (k, fresh) in sinks.param_fresh.iter().enumerate() {
             if *fresh {
-                sinks.param_grads.slice_mut(ParamId(k)).fill(0.0);
+                sinks.param_grads.slice_mut(ParamId(k)).fill(T::ZERO);
             }
         }
     }

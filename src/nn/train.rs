@@ -11,6 +11,7 @@ use faer::MatRef;
 use serde::{Deserialize, Serialize};
 
 use super::adam::{Adam, AdamConfig};
+use super::float::Float;
 use super::mlp::Network;
 use super::params::Params;
 use super::tape::Tape;
@@ -31,15 +32,15 @@ pub enum Loss {
 
 /// The reusable state for training one network: tape, gradients, Adam.
 #[derive(Debug)]
-pub struct Trainer {
-    tape: Tape,
-    grads: Params,
-    adam: Adam,
+pub struct Trainer<T: Float = f64> {
+    tape: Tape<T>,
+    grads: Params<T>,
+    adam: Adam<T>,
 }
 
-impl Trainer {
+impl<T: Float> Trainer<T> {
     /// A trainer for `net` with the given Adam configuration.
-    pub fn new(net: &Network, adam: AdamConfig) -> Result<Self> {
+    pub fn new(net: &Network<T>, adam: AdamConfig) -> Result<Self> {
         Ok(Trainer {
             tape: Tape::new(),
             grads: net.params().zeros_like(),
@@ -56,10 +57,10 @@ impl Trainer {
     /// Returns the loss before the update.
     pub fn regression_step(
         &mut self,
-        net: &mut Network,
-        x: MatRef<'_, Scalar>,
-        y: MatRef<'_, Scalar>,
-    ) -> Result<Scalar> {
+        net: &mut Network<T>,
+        x: MatRef<'_, T>,
+        y: MatRef<'_, T>,
+    ) -> Result<T> {
         check_batch(net, x, y.nrows())?;
         if y.ncols() != net.outputs() {
             return Err(Error::shape(
@@ -89,12 +90,12 @@ impl Trainer {
     /// before the update.
     pub fn q_step(
         &mut self,
-        net: &mut Network,
-        x: MatRef<'_, Scalar>,
+        net: &mut Network<T>,
+        x: MatRef<'_, T>,
         actions: &[usize],
-        y: &[Scalar],
+        y: &[T],
         loss: Loss,
-    ) -> Result<Scalar> {
+    ) -> Result<T> {
         check_batch(net, x, y.len())?;
         if actions.len() != x.nrows() {
             return Err(Error::shape("actions", x.nrows(), actions.len()));
@@ -117,7 +118,7 @@ impl Trainer {
             let qa = rec.gather(q, actions);
             let l = match loss {
                 Loss::Mse => rec.mse(qa, yv),
-                Loss::Huber { delta } => rec.huber(qa, yv, delta),
+                Loss::Huber { delta } => rec.huber(qa, yv, T::from_f64(delta)),
             };
             let value = rec.value(l)[(0, 0)];
             if !value.is_finite() {
@@ -131,7 +132,7 @@ impl Trainer {
     }
 }
 
-fn check_batch(net: &Network, x: MatRef<'_, Scalar>, targets: usize) -> Result<()> {
+fn check_batch<T: Float>(net: &Network<T>, x: MatRef<'_, T>, targets: usize) -> Result<()> {
     if x.ncols() != net.inputs() {
         return Err(Error::shape(
             "batch inputs",
@@ -145,7 +146,7 @@ fn check_batch(net: &Network, x: MatRef<'_, Scalar>, targets: usize) -> Result<(
     Ok(())
 }
 
-fn non_finite(step: u64, value: Scalar) -> Error {
+fn non_finite<T: Float>(step: u64, value: T) -> Error {
     Error::NonFinite {
         context: format!("training loss {value} at step {}", step + 1),
     }

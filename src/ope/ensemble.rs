@@ -9,7 +9,7 @@ use super::mbe::{self, MbeConfig, MbeMember, ModelPath, RolloutDiagnostics, Roll
 use super::stopping::StopRule;
 use crate::data::Dataset;
 use crate::env::Task;
-use crate::nn::Predictor;
+use crate::nn::{Float, Predictor};
 use crate::parallel;
 use crate::predictions::Predictions;
 use crate::scaling::FeatureScaler;
@@ -19,11 +19,12 @@ use crate::{Error, Result};
 
 /// An FQE ensemble for one (behavior data, evaluation policy) pair.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-pub struct FqeEnsemble {
+#[serde(bound = "T: Float")]
+pub struct FqeEnsemble<T: Float = f64> {
     /// Input scaling of the environment.
     pub scaler: FeatureScaler,
     /// The fitted members, in member order.
-    pub members: Vec<FqeMember>,
+    pub members: Vec<FqeMember<T>>,
 }
 
 /// Splits logged data for FQE (docs/method.md §5): the last `val_episodes` episode ids are the
@@ -133,12 +134,12 @@ fn fit_members<M: Send>(
     fitted.into_iter().collect()
 }
 
-impl FqeEnsemble {
+impl<T: Float> FqeEnsemble<T> {
     /// Fits `members` members in parallel; member `k` uses the stream
     /// `(master, "<identity>/member<k>")`.
     pub fn fit(
-        train: &FqeData,
-        val: &FqeData,
+        train: &FqeData<T>,
+        val: &FqeData<T>,
         scaler: &FeatureScaler,
         config: &FqeConfig,
         members: usize,
@@ -156,13 +157,13 @@ impl FqeEnsemble {
     /// Fits member `k` alone, exactly as [`fit`](Self::fit) would (so a run can save
     /// and resume member by member).
     pub fn fit_member(
-        train: &FqeData,
-        val: &FqeData,
+        train: &FqeData<T>,
+        val: &FqeData<T>,
         config: &FqeConfig,
         master: u64,
         identity: &str,
         k: usize,
-    ) -> Result<FqeMember> {
+    ) -> Result<FqeMember<T>> {
         let id = member_identity(identity, k);
         fqe::fit(train, val, config, &mut stream(master, &id), &id)
     }
@@ -171,25 +172,25 @@ impl FqeEnsemble {
     /// ([`fqe::fit_rules`]): entry `r` is exactly what [`fit_member`](Self::fit_member)
     /// gives with `rules[r]`.
     pub fn fit_member_rules(
-        train: &FqeData,
-        val: &FqeData,
+        train: &FqeData<T>,
+        val: &FqeData<T>,
         config: &FqeConfig,
         rules: &[StopRule],
         (master, identity, k): (u64, &str, usize),
-    ) -> Result<Vec<FqeMember>> {
+    ) -> Result<Vec<FqeMember<T>>> {
         let id = member_identity(identity, k);
         fqe::fit_rules(train, val, config, rules, &mut stream(master, &id), &id)
     }
 
     /// An ensemble of members fitted separately (at least two).
-    pub fn from_members(scaler: FeatureScaler, members: Vec<FqeMember>) -> Result<Self> {
+    pub fn from_members(scaler: FeatureScaler, members: Vec<FqeMember<T>>) -> Result<Self> {
         check_members(members.len())?;
         Ok(FqeEnsemble { scaler, members })
     }
 
     /// Every member's `Q(s_i, a_i)`: a `members x queries` matrix.
     pub fn predict(&self, queries: Queries<'_>) -> Result<Predictions> {
-        let mut pred = Predictor::new();
+        let mut pred = Predictor::<T>::new();
         let mut out = Predictions::zeros(self.members.len(), queries.len());
         for (k, m) in self.members.iter().enumerate() {
             let q = m.q(&self.scaler, queries, &mut pred)?;
@@ -201,9 +202,10 @@ impl FqeEnsemble {
 
 /// A model-based ensemble for one behavior data set, shared by its evaluation policies.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-pub struct MbeEnsemble {
+#[serde(bound = "T: Float")]
+pub struct MbeEnsemble<T: Float = f64> {
     /// The fitted members, in member order.
-    pub members: Vec<MbeMember>,
+    pub members: Vec<MbeMember<T>>,
 }
 
 /// Member predictions of a model-based ensemble with its rollout diagnostics.
@@ -218,7 +220,7 @@ pub struct MbePredictions {
     pub paths: Vec<Vec<ModelPath>>,
 }
 
-impl MbeEnsemble {
+impl<T: Float> MbeEnsemble<T> {
     /// Fits `members` members in parallel on `train` (validating on `val`); member `k`
     /// uses the stream `(master, "<identity>/member<k>")`.
     pub fn fit(
@@ -246,13 +248,13 @@ impl MbeEnsemble {
         master: u64,
         identity: &str,
         k: usize,
-    ) -> Result<MbeMember> {
+    ) -> Result<MbeMember<T>> {
         let id = member_identity(identity, k);
         mbe::fit(train, val, env, config, &mut stream(master, &id), &id)
     }
 
     /// An ensemble of members fitted separately (at least two).
-    pub fn from_members(members: Vec<MbeMember>) -> Result<Self> {
+    pub fn from_members(members: Vec<MbeMember<T>>) -> Result<Self> {
         check_members(members.len())?;
         Ok(MbeEnsemble { members })
     }
@@ -260,7 +262,7 @@ impl MbeEnsemble {
     /// Whether every member predicts exactly as `other`'s member of the same index: the
     /// same transition model and the same constant reward (as both reward models are on a
     /// task whose every reward is -1). Such ensembles give the same predictions.
-    pub fn predicts_like(&self, other: &MbeEnsemble) -> bool {
+    pub fn predicts_like(&self, other: &MbeEnsemble<T>) -> bool {
         self.members.len() == other.members.len()
             && self.members.iter().zip(&other.members).all(|(a, b)| {
                 a.transition == b.transition
@@ -299,7 +301,7 @@ impl MbeEnsemble {
 }
 
 #[cfg(feature = "json")]
-impl FqeEnsemble {
+impl<T: Float> FqeEnsemble<T> {
     /// Writes the fitted ensemble to `path` (JSON, atomically), so a long run can resume
     /// without refitting; [`load`](Self::load) restores it bit-exactly.
     pub fn save(&self, path: &std::path::Path) -> Result<()> {
@@ -313,7 +315,7 @@ impl FqeEnsemble {
 }
 
 #[cfg(feature = "json")]
-impl MbeEnsemble {
+impl<T: Float> MbeEnsemble<T> {
     /// Writes the fitted ensemble to `path` (JSON, atomically); see [`FqeEnsemble::save`].
     pub fn save(&self, path: &std::path::Path) -> Result<()> {
         crate::artifact::save_json(path, self)

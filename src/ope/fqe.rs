@@ -13,7 +13,7 @@ use serde::{Deserialize, Serialize};
 
 use super::stopping::{Decision, StopReason, StopRule, StoppingRule};
 use crate::data::Dataset;
-use crate::nn::{AdamConfig, Loss, NetSpec, Network, Predictor, Trainer};
+use crate::nn::{AdamConfig, Float, Loss, NetSpec, Network, Predictor, Trainer};
 use crate::policy::{Policy, PolicyScratch};
 use crate::scaling::FeatureScaler;
 use crate::seed::Rng;
@@ -95,25 +95,25 @@ impl FqeConfig {
     }
 }
 
-/// Transitions prepared for FQE: scaled inputs and the policy's next-action
-/// probabilities, computed once.
+/// Transitions prepared for FQE: scaled inputs (in the networks' precision `T`) and the
+/// policy's next-action probabilities, computed once.
 #[derive(Clone, Debug)]
-pub struct FqeData {
+pub struct FqeData<T: Float = f64> {
     d: usize,
     n_actions: usize,
     /// Scaled states, row-major.
-    x: Vec<Scalar>,
+    x: Vec<T>,
     actions: Vec<usize>,
     rewards: Vec<Scalar>,
     /// `1 - done`.
     live: Vec<Scalar>,
     /// Scaled next states, row-major.
-    next_x: Vec<Scalar>,
+    next_x: Vec<T>,
     /// `pi(a | s')`, row-major `len x n_actions`.
     next_probs: Vec<Scalar>,
 }
 
-impl FqeData {
+impl<T: Float> FqeData<T> {
     /// Prepares `data` for evaluating `policy`, scaling states with `scaler`.
     pub fn new(data: &Dataset, scaler: &FeatureScaler, policy: &dyn Policy) -> Result<Self> {
         let (d, n) = (data.state_dim(), data.len());
@@ -165,11 +165,14 @@ impl FqeData {
                 ),
             ));
         }
-        let mut x = vec![0.0; n * d];
-        let mut next_x = vec![0.0; n * d];
+        let mut x = vec![T::ZERO; n * d];
+        let mut next_x = vec![T::ZERO; n * d];
+        let mut row = vec![0.0; d];
         for i in 0..n {
-            scaler.scale_into(data.state(i), &mut x[i * d..(i + 1) * d]);
-            scaler.scale_into(data.next_state(i), &mut next_x[i * d..(i + 1) * d]);
+            scaler.scale_into(data.state(i), &mut row);
+            to_precision(&row, &mut x[i * d..(i + 1) * d]);
+            scaler.scale_into(data.next_state(i), &mut row);
+            to_precision(&row, &mut next_x[i * d..(i + 1) * d]);
         }
         Ok(FqeData {
             d,
@@ -197,7 +200,7 @@ impl FqeData {
         self.actions.is_empty()
     }
 
-    fn rows(&self, src: &[Scalar], idx: &[usize], out: &mut Mat<Scalar>) {
+    fn rows(&self, src: &[T], idx: &[usize], out: &mut Mat<T>) {
         for (k, &i) in idx.iter().enumerate() {
             for j in 0..self.d {
                 out[(k, j)] = src[i * self.d + j];
@@ -206,17 +209,28 @@ impl FqeData {
     }
 
     /// `sum_a pi(a | s'_i) q[(row, a)]`.
-    fn expected(&self, i: usize, q: MatRef<'_, Scalar>, row: usize) -> Scalar {
+    fn expected(&self, i: usize, q: MatRef<'_, T>, row: usize) -> Scalar {
         let p = &self.next_probs[i * self.n_actions..(i + 1) * self.n_actions];
-        p.iter().enumerate().map(|(a, &pa)| pa * q[(row, a)]).sum()
+        p.iter()
+            .enumerate()
+            .map(|(a, &pa)| pa * q[(row, a)].to_f64())
+            .sum()
+    }
+}
+
+/// Copies `src` into `dst`, rounded to `T` (a plain copy for `f64`).
+fn to_precision<T: Float>(src: &[Scalar], dst: &mut [T]) {
+    for (d, &s) in dst.iter_mut().zip(src) {
+        *d = T::from_f64(s);
     }
 }
 
 /// A fitted FQE member with its training record.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-pub struct FqeMember {
+#[serde(bound = "T: Float")]
+pub struct FqeMember<T: Float = f64> {
     /// The kept Q-network (the one at the lowest validation TD).
-    pub net: Network,
+    pub net: Network<T>,
     /// Validation TD error at every check.
     pub td_curve: Vec<Scalar>,
     /// Steps trained when it stopped.
@@ -228,12 +242,12 @@ pub struct FqeMember {
 }
 
 /// Mean `|Q(s, a) - r - gamma (1 - done) E_pi Q(s', .)|` over `data` (online net on
-/// both sides).
-pub fn td_error(
-    net: &Network,
-    data: &FqeData,
+/// both sides), computed in `f64` from the network's outputs.
+pub fn td_error<T: Float>(
+    net: &Network<T>,
+    data: &FqeData<T>,
     gamma: Scalar,
-    pred: &mut Predictor,
+    pred: &mut Predictor<T>,
 ) -> Result<Scalar> {
     let n = data.len();
     if n == 0 {
@@ -242,7 +256,7 @@ pub fn td_error(
     let x = MatRef::from_row_major_slice(&data.x, n, data.d);
     let q: Vec<Scalar> = {
         let q = pred.predict(net, x)?;
-        (0..n).map(|i| q[(i, data.actions[i])]).collect()
+        (0..n).map(|i| q[(i, data.actions[i])].to_f64()).collect()
     };
     let x2 = MatRef::from_row_major_slice(&data.next_x, n, data.d);
     let q2 = pred.predict(net, x2)?;
@@ -254,30 +268,30 @@ pub fn td_error(
 
 /// Fits one FQE member on `train`, checking TD on `val`, from the random stream `rng`
 /// (initialization and batch order). `name` labels errors.
-pub fn fit(
-    train: &FqeData,
-    val: &FqeData,
+pub fn fit<T: Float>(
+    train: &FqeData<T>,
+    val: &FqeData<T>,
     config: &FqeConfig,
     rng: &mut Rng,
     name: &str,
-) -> Result<FqeMember> {
+) -> Result<FqeMember<T>> {
     let mut members = fit_rules(train, val, config, &[config.rule], rng, name)?;
     // One rule in, one member out.
     Ok(members.remove(0))
 }
 
 /// One member's training state under one stopping rule.
-struct RuleTrack {
+struct RuleTrack<T: Float> {
     rule: StoppingRule,
-    best: Option<Network>,
+    best: Option<Network<T>>,
     kept_step: usize,
     stopped: Option<(StopReason, usize)>,
 }
 
-impl RuleTrack {
+impl<T: Float> RuleTrack<T> {
     /// The TD check at `step` of the network `net`: keeps `net` when it is this rule's
     /// best so far, and stops when the rule says so.
-    fn observe(&mut self, td: Scalar, net: &Network, step: usize) {
+    fn observe(&mut self, td: Scalar, net: &Network<T>, step: usize) {
         let decision = self.rule.observe(td);
         if self.rule.best_check() == Some(self.rule.history().len() - 1) {
             match &mut self.best {
@@ -292,7 +306,7 @@ impl RuleTrack {
     }
 
     /// The member this rule keeps after training stopped at `step` with `net`.
-    fn member(self, net: &Network, step: usize) -> FqeMember {
+    fn member(self, net: &Network<T>, step: usize) -> FqeMember<T> {
         let (reason, stopped_at) = self.stopped.unwrap_or((StopReason::Capped, step));
         // No check kept a network (budget below one check interval): keep the final one.
         let (best, kept_step) = match self.best {
@@ -316,14 +330,14 @@ impl RuleTrack {
 /// stopped, gives for each rule exactly the member that [`fit`] would give with it (the
 /// ablation "FQE without its stopping rule" costs only the steps past the rule's stop).
 /// `config.rule` is ignored.
-pub fn fit_rules(
-    train: &FqeData,
-    val: &FqeData,
+pub fn fit_rules<T: Float>(
+    train: &FqeData<T>,
+    val: &FqeData<T>,
     config: &FqeConfig,
     rules: &[StopRule],
     rng: &mut Rng,
     name: &str,
-) -> Result<Vec<FqeMember>> {
+) -> Result<Vec<FqeMember<T>>> {
     config.check()?;
     if train.is_empty() {
         return Err(Error::input(name, "no training transitions"));
@@ -339,7 +353,7 @@ pub fn fit_rules(
     let mut target = net.clone();
     let mut trainer = Trainer::new(&net, AdamConfig::with_lr(config.lr))?;
     let mut pred = Predictor::new();
-    let mut tracks: Vec<RuleTrack> = rules
+    let mut tracks: Vec<RuleTrack<T>> = rules
         .iter()
         .map(|&r| RuleTrack {
             rule: StoppingRule::new(r, config.tol, config.diverge_factor, config.diverge_floor),
@@ -351,7 +365,7 @@ pub fn fit_rules(
     let (mut x, mut x2) = (Mat::zeros(b, d), Mat::zeros(b, d));
     let mut idx = vec![0usize; b];
     let mut acts = vec![0usize; b];
-    let mut y = vec![0.0; b];
+    let mut y = vec![T::ZERO; b];
     let mut step = 0;
     while step < config.max_steps && tracks.iter().any(|t| t.stopped.is_none()) {
         for (k, i) in idx.iter_mut().enumerate() {
@@ -362,7 +376,10 @@ pub fn fit_rules(
         train.rows(&train.next_x, &idx, &mut x2);
         let q2 = pred.predict(&target, x2.as_ref())?;
         for (k, &i) in idx.iter().enumerate() {
-            y[k] = train.rewards[i] + config.gamma * train.live[i] * train.expected(i, q2, k);
+            // The target in f64 from the target net's outputs, then in the net's precision.
+            y[k] = T::from_f64(
+                train.rewards[i] + config.gamma * train.live[i] * train.expected(i, q2, k),
+            );
         }
         trainer
             .q_step(&mut net, x.as_ref(), &acts, &y, Loss::Mse)
@@ -383,25 +400,25 @@ pub fn fit_rules(
     Ok(tracks.into_iter().map(|t| t.member(&net, step)).collect())
 }
 
-impl FqeMember {
+impl<T: Float> FqeMember<T> {
     /// `Q(s_i, a_i)` for raw states and actions.
     pub fn q(
         &self,
         scaler: &FeatureScaler,
         queries: Queries<'_>,
-        pred: &mut Predictor,
+        pred: &mut Predictor<T>,
     ) -> Result<Vec<Scalar>> {
         queries.check("FQE queries", scaler.dim(), self.net.outputs())?;
         let states = queries.states;
         let x = Mat::from_fn(queries.len(), scaler.dim(), |i, j| {
-            scaler.scale(j, states.row(i)[j])
+            T::from_f64(scaler.scale(j, states.row(i)[j]))
         });
         let q = pred.predict(&self.net, x.as_ref())?;
         Ok(queries
             .actions
             .iter()
             .enumerate()
-            .map(|(i, &a)| q[(i, a)])
+            .map(|(i, &a)| q[(i, a)].to_f64())
             .collect())
     }
 }

@@ -9,16 +9,18 @@ use super::reward::{RewardNets, fit_reward, reward_split};
 use super::transition::{TransitionModel, fit_transition};
 use crate::data::Dataset;
 use crate::env::Task;
+use crate::nn::Float;
 use crate::seed::{Rng, stream};
 use crate::{Error, Result, Scalar};
 
 /// A fitted model-based member.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-pub struct MbeMember {
+#[serde(bound = "T: Float")]
+pub struct MbeMember<T: Float = f64> {
     /// Predicts the next state.
-    pub transition: TransitionModel,
+    pub transition: TransitionModel<T>,
     /// Predicts rewards.
-    pub reward: RewardNets,
+    pub reward: RewardNets<T>,
     /// The largest reward of a training transition that does not enter the goal: a
     /// larger predicted reward on a step that does not end the rollout is a bonus
     /// without termination (a diagnostic of reward extrapolation).
@@ -70,26 +72,26 @@ fn check_data(train: &Dataset, val: &Dataset, task: &dyn Task, name: &str) -> Re
 }
 
 /// Fits one member's transition model (see [`ModelStreams`]).
-pub fn fit_member_transition(
+pub fn fit_member_transition<T: Float>(
     (train, val): (&Dataset, &Dataset),
     task: &dyn Task,
     config: &MbeConfig,
     streams: ModelStreams,
     name: &str,
-) -> Result<TransitionModel> {
+) -> Result<TransitionModel<T>> {
     config.check()?;
     check_data(train, val, task, name)?;
     fit_transition(train, val, task, config, &mut streams.transition(), name)
 }
 
 /// Fits one member's reward model `model` (see [`ModelStreams`]).
-pub fn fit_member_reward(
+pub fn fit_member_reward<T: Float>(
     (train, val): (&Dataset, &Dataset),
     task: &dyn Task,
     config: &MbeConfig,
     (model, streams): (RewardModel, ModelStreams),
     name: &str,
-) -> Result<RewardNets> {
+) -> Result<RewardNets<T>> {
     config.check()?;
     check_data(train, val, task, name)?;
     fit_reward(
@@ -102,11 +104,11 @@ pub fn fit_member_reward(
     )
 }
 
-impl MbeMember {
+impl<T: Float> MbeMember<T> {
     /// A member from its two fitted models and the data they were fitted on.
     pub fn new(
-        transition: TransitionModel,
-        reward: RewardNets,
+        transition: TransitionModel<T>,
+        reward: RewardNets<T>,
         train: &Dataset,
         task: &dyn Task,
     ) -> Self {
@@ -126,14 +128,14 @@ impl MbeMember {
 
 /// Fits one member on `train`, validating on `val`, from its stream `rng`, with
 /// `config.reward_model`.
-pub fn fit(
+pub fn fit<T: Float>(
     train: &Dataset,
     val: &Dataset,
     task: &dyn Task,
     config: &MbeConfig,
     rng: &mut Rng,
     name: &str,
-) -> Result<MbeMember> {
+) -> Result<MbeMember<T>> {
     let streams = ModelStreams::draw(rng);
     let transition = fit_member_transition((train, val), task, config, streams, name)?;
     let reward = fit_member_reward(

@@ -7,7 +7,7 @@ use serde::{Deserialize, Serialize};
 
 use super::config::MbeConfig;
 use crate::data::Dataset;
-use crate::nn::{AdamConfig, NetSpec, Network, Predictor, Trainer};
+use crate::nn::{AdamConfig, Float, NetSpec, Network, Predictor, Trainer};
 use crate::scaling::FeatureScaler;
 use crate::seed::Rng;
 use crate::{Error, Result, Scalar};
@@ -80,6 +80,11 @@ pub(super) fn model_data(
     }
 }
 
+/// `m` rounded to `T` (a copy for `f64`).
+pub(super) fn in_precision<T: Float>(m: &Mat<Scalar>) -> Mat<T> {
+    Mat::from_fn(m.nrows(), m.ncols(), |i, j| T::from_f64(m[(i, j)]))
+}
+
 /// One fitted net's training record.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct NetRecord {
@@ -94,15 +99,22 @@ pub struct NetRecord {
 /// Fits one net on `(inputs, targets)` pairs with early stopping on the validation pair
 /// (docs/method.md §7): Adam, uniform minibatches, a validation check every
 /// `check_every` steps, `patience` checks without improvement, the best weights kept.
-pub(super) fn fit_net(
+/// The net trains in precision `T` on the data rounded to it; validation errors are
+/// computed in `f64`.
+pub(super) fn fit_net<T: Float>(
     spec: NetSpec,
     (train_x, train_y): (&Mat<Scalar>, &Mat<Scalar>),
     (val_x, val_y): (&Mat<Scalar>, &Mat<Scalar>),
     config: &MbeConfig,
     rng: &mut Rng,
     name: &str,
-) -> Result<(Network, NetRecord)> {
-    let mut net = Network::init(spec, rng)?;
+) -> Result<(Network<T>, NetRecord)> {
+    let (train_x, train_y, val_x) = (
+        in_precision(train_x),
+        in_precision(train_y),
+        in_precision(val_x),
+    );
+    let mut net = Network::<T>::init(spec, rng)?;
     let mut trainer = Trainer::new(&net, AdamConfig::with_lr(config.lr))?;
     let mut pred = Predictor::new();
     let (b, n) = (config.batch, train_x.nrows());
@@ -136,7 +148,7 @@ pub(super) fn fit_net(
             let mut se = 0.0;
             for i in 0..val_y.nrows() {
                 for j in 0..val_y.ncols() {
-                    se += (p[(i, j)] - val_y[(i, j)]).powi(2);
+                    se += (p[(i, j)].to_f64() - val_y[(i, j)]).powi(2);
                 }
             }
             let mse = se / (val_y.nrows() * val_y.ncols()).max(1) as Scalar;

@@ -21,16 +21,17 @@ use super::config::{MbeConfig, RewardModel};
 use super::nets::{NetRecord, fit_net, model_data};
 use crate::data::Dataset;
 use crate::env::Task;
-use crate::nn::{NetSpec, Network, Predictor};
+use crate::nn::{Float, NetSpec, Network, Predictor};
 use crate::seed::Rng;
 use crate::states::States;
 use crate::{Error, Result, Scalar};
 
 /// One fitted reward net with the range its predictions are clamped to.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-pub struct RewardNet {
+#[serde(bound = "T: Float")]
+pub struct RewardNet<T: Float = f64> {
     /// Predicts the reward of `(s, a)`.
-    pub net: Network,
+    pub net: Network<T>,
     /// Smallest reward of the transitions it learned.
     pub min: Scalar,
     /// Largest reward of the transitions it learned.
@@ -41,10 +42,10 @@ pub struct RewardNet {
 
 /// The reward model of one kind of step: a net, or a fixed value.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum RewardFit {
+#[serde(rename_all = "snake_case", bound = "T: Float")]
+pub enum RewardFit<T: Float = f64> {
     /// A net trained on the transitions, clamped to their reward range.
-    Net(RewardNet),
+    Net(RewardNet<T>),
     /// The mean reward of the transitions: exact when they all pay the same (a net
     /// clamped to that one-point range could return nothing else), a stand-in when there
     /// are too few to train and validate a net.
@@ -58,24 +59,33 @@ pub enum RewardFit {
 
 /// A member's fitted reward model.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum RewardNets {
+#[serde(rename_all = "snake_case", bound = "T: Float")]
+pub enum RewardNets<T: Float = f64> {
     /// One model of `(s, a)` for every step.
-    StateAction(RewardFit),
+    StateAction(RewardFit<T>),
     /// A step model, and a goal model when the data hold goal entries.
     TerminationAware {
         /// Pays every step that does not enter the goal.
-        step: RewardFit,
+        step: RewardFit<T>,
         /// Pays steps into the goal (`None`: the data hold none; the step model pays).
-        goal: Option<RewardFit>,
+        goal: Option<RewardFit<T>>,
     },
 }
 
 /// Reusable buffers for the goal rows of a rollout step.
-#[derive(Debug, Default)]
-pub(super) struct RewardScratch {
+#[derive(Debug)]
+pub(super) struct RewardScratch<T> {
     goal_rows: Vec<usize>,
-    goal_x: Vec<Scalar>,
+    goal_x: Vec<T>,
+}
+
+impl<T> Default for RewardScratch<T> {
+    fn default() -> Self {
+        RewardScratch {
+            goal_rows: Vec::new(),
+            goal_x: Vec::new(),
+        }
+    }
 }
 
 /// Splits transitions into (every other step, goal entries): a goal entry is terminal
@@ -106,13 +116,13 @@ fn reward_range(data: &Dataset) -> (Scalar, Scalar) {
 /// Fits the reward model of `train`'s transitions, validating on `val`'s: the fixed
 /// mean when every reward is the same or there are too few transitions to train (a
 /// minibatch) and validate (one) a net, else a net.
-fn fit_reward_fit(
+fn fit_reward_fit<T: Float>(
     (train, val): (&Dataset, &Dataset),
     task: &dyn Task,
     config: &MbeConfig,
     rng: &mut Rng,
     name: &str,
-) -> Result<RewardFit> {
+) -> Result<RewardFit<T>> {
     let (min, max) = reward_range(train);
     if min == max || train.len() < config.batch || val.is_empty() {
         return Ok(RewardFit::Fixed {
@@ -141,14 +151,14 @@ fn fit_reward_fit(
 }
 
 /// Fits the reward model `model` on `train`, validating on `val`, from the stream `rng`.
-pub fn fit_reward(
+pub fn fit_reward<T: Float>(
     (train, val): (&Dataset, &Dataset),
     task: &dyn Task,
     config: &MbeConfig,
     model: RewardModel,
     rng: &mut Rng,
     name: &str,
-) -> Result<RewardNets> {
+) -> Result<RewardNets<T>> {
     match model {
         RewardModel::StateAction => Ok(RewardNets::StateAction(fit_reward_fit(
             (train, val),
@@ -190,14 +200,14 @@ pub fn fit_reward(
     }
 }
 
-impl RewardFit {
+impl<T: Float> RewardFit<T> {
     /// The rewards of the rows of `x` into `out` (a net's clamped to its range); returns
     /// how many were clamped among the rows not in `skip` (sorted; rows another model
     /// pays).
     fn rewards(
         &self,
-        x: MatRef<'_, Scalar>,
-        pred: &mut Predictor,
+        x: MatRef<'_, T>,
+        pred: &mut Predictor<T>,
         out: &mut [Scalar],
         skip: &[usize],
     ) -> Result<usize> {
@@ -211,7 +221,7 @@ impl RewardFit {
         let r = pred.predict(&net.net, x)?;
         let (mut n, mut next_skip) = (0, skip.iter().peekable());
         for (i, o) in out.iter_mut().enumerate().take(x.nrows()) {
-            let raw = r[(i, 0)];
+            let raw = r[(i, 0)].to_f64();
             *o = raw.clamp(net.min, net.max);
             if next_skip.next_if(|&&k| k == i).is_none() {
                 n += usize::from(*o != raw);
@@ -229,7 +239,7 @@ impl RewardFit {
     }
 }
 
-impl RewardNets {
+impl<T: Float> RewardNets<T> {
     /// The one reward every step is paid, if the model is that simple (all its parts are
     /// the same fixed value): two members with the same transition model and the same
     /// such value predict the same.
@@ -251,9 +261,9 @@ impl RewardNets {
     pub(super) fn step_rewards(
         &self,
         task: &dyn Task,
-        (x, next): (MatRef<'_, Scalar>, &States),
-        pred: &mut Predictor,
-        scratch: &mut RewardScratch,
+        (x, next): (MatRef<'_, T>, &States),
+        pred: &mut Predictor<T>,
+        scratch: &mut RewardScratch<T>,
         out: &mut [Scalar],
     ) -> Result<usize> {
         let (step, goal) = match self {
@@ -287,15 +297,15 @@ impl RewardNets {
 
 /// The goal net's rewards for the goal rows of `scratch`, into `out`; returns how many
 /// were clamped.
-fn goal_rewards(
-    net: &RewardNet,
-    x: MatRef<'_, Scalar>,
-    scratch: &mut RewardScratch,
-    pred: &mut Predictor,
+fn goal_rewards<T: Float>(
+    net: &RewardNet<T>,
+    x: MatRef<'_, T>,
+    scratch: &mut RewardScratch<T>,
+    pred: &mut Predictor<T>,
     out: &mut [Scalar],
 ) -> Result<usize> {
     let (g, w) = (scratch.goal_rows.len(), x.ncols());
-    scratch.goal_x.resize(g * w, 0.0);
+    scratch.goal_x.resize(g * w, T::ZERO);
     for (r, &i) in scratch.goal_rows.iter().enumerate() {
         for j in 0..w {
             scratch.goal_x[j * g + r] = x[(i, j)];
@@ -305,7 +315,7 @@ fn goal_rewards(
     let rewards = pred.predict(&net.net, gx)?;
     let mut n = 0;
     for (r, &i) in scratch.goal_rows.iter().enumerate() {
-        let raw = rewards[(r, 0)];
+        let raw = rewards[(r, 0)].to_f64();
         out[i] = raw.clamp(net.min, net.max);
         n += usize::from(out[i] != raw);
     }

@@ -8,7 +8,7 @@ use serde::{Deserialize, Serialize};
 use super::member::MbeMember;
 use super::reward::RewardScratch;
 use crate::env::Task;
-use crate::nn::Predictor;
+use crate::nn::{Float, Predictor};
 use crate::policy::rollout::retain_by;
 use crate::policy::{Policy, PolicyScratch};
 use crate::scaling::FeatureScaler;
@@ -99,7 +99,7 @@ pub struct ModelPath {
 
 /// The live rows of one member's lockstep rollouts and every buffer a step needs, sized
 /// when the batch starts: a step allocates nothing.
-struct RolloutBatch {
+struct RolloutBatch<T> {
     /// The query of each live row.
     ids: Vec<usize>,
     /// Current states of the live rows.
@@ -114,13 +114,14 @@ struct RolloutBatch {
     rewards: Vec<Scalar>,
     /// Which rows go on after the last step.
     keep: Vec<bool>,
-    /// Model inputs `(scaled state, one-hot action)`, column-major.
-    inputs: Vec<Scalar>,
+    /// Model inputs `(scaled state, one-hot action)`, column-major, in the models'
+    /// precision.
+    inputs: Vec<T>,
     /// The reward model's buffers.
-    reward: RewardScratch,
+    reward: RewardScratch<T>,
 }
 
-impl RolloutBatch {
+impl<T: Float> RolloutBatch<T> {
     /// The queries whose own state is not terminal, with their first actions.
     fn start(request: &RolloutRequest<'_>) -> Self {
         let (task, q) = (request.task, request.queries);
@@ -208,7 +209,7 @@ impl PathRecorder {
     }
 
     /// The live rows' states and actions after `step` steps.
-    fn states(&mut self, step: usize, batch: &RolloutBatch) {
+    fn states<T: Float>(&mut self, step: usize, batch: &RolloutBatch<T>) {
         if self.record == 0 || step > self.record {
             return;
         }
@@ -239,7 +240,7 @@ impl PathRecorder {
     }
 }
 
-impl MbeMember {
+impl<T: Float> MbeMember<T> {
     /// One model step for the batch's live rows: predicted next states into `batch.next`
     /// and their (clamped) rewards into `batch.rewards`. Returns how many rewards were
     /// clamped and how many were bonuses without termination.
@@ -247,19 +248,19 @@ impl MbeMember {
         &self,
         task: &dyn Task,
         scaler: &FeatureScaler,
-        batch: &mut RolloutBatch,
-        pred: &mut Predictor,
+        batch: &mut RolloutBatch<T>,
+        pred: &mut Predictor<T>,
     ) -> Result<(usize, usize)> {
         let (d, n_act) = (task.state_dim(), task.n_actions());
         let m = batch.ids.len();
         let w = d + n_act;
         batch.inputs.clear();
-        batch.inputs.resize(m * w, 0.0);
+        batch.inputs.resize(m * w, T::ZERO);
         for i in 0..m {
             for (j, &v) in batch.cur.row(i).iter().enumerate() {
-                batch.inputs[j * m + i] = scaler.scale(j, v);
+                batch.inputs[j * m + i] = T::from_f64(scaler.scale(j, v));
             }
-            batch.inputs[(d + batch.actions[i]) * m + i] = 1.0;
+            batch.inputs[(d + batch.actions[i]) * m + i] = T::ONE;
         }
         let x = MatRef::from_column_major_slice(&batch.inputs, m, w);
         self.transition
@@ -289,7 +290,7 @@ impl MbeMember {
             .queries
             .check("model queries", task.state_dim(), task.n_actions())?;
         let scaler = task.scaler()?;
-        let mut pred = Predictor::new();
+        let mut pred = Predictor::<T>::new();
         let mut scratch = PolicyScratch::default();
         let mut out = ModelRollouts {
             q: vec![0.0; request.queries.len()],

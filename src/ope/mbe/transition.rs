@@ -9,7 +9,7 @@ use super::config::MbeConfig;
 use super::nets::{NetRecord, delta_scales, fit_net, learned, model_data, standardize};
 use crate::data::Dataset;
 use crate::env::Task;
-use crate::nn::{NetSpec, Network, Predictor};
+use crate::nn::{Float, NetSpec, Network, Predictor};
 use crate::scaling::FeatureScaler;
 use crate::seed::Rng;
 use crate::states::States;
@@ -17,10 +17,11 @@ use crate::{Result, Scalar};
 
 /// A fitted transition model.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-pub struct TransitionModel {
+#[serde(bound = "T: Float")]
+pub struct TransitionModel<T: Float = f64> {
     /// Predicts the change of the physical features, in scaled units divided by
     /// `delta_scale`.
-    pub net: Network,
+    pub net: Network<T>,
     /// Standard deviation of each scaled change over the training data.
     pub delta_scale: Vec<Scalar>,
     /// Training record of the net.
@@ -28,14 +29,14 @@ pub struct TransitionModel {
 }
 
 /// Fits the transition model on `train`, validating on `val`, from the stream `rng`.
-pub fn fit_transition(
+pub fn fit_transition<T: Float>(
     train: &Dataset,
     val: &Dataset,
     task: &dyn Task,
     config: &MbeConfig,
     rng: &mut Rng,
     name: &str,
-) -> Result<TransitionModel> {
+) -> Result<TransitionModel<T>> {
     let (d, n_act, time) = (task.state_dim(), task.n_actions(), task.time_feature());
     let scaler = task.scaler()?;
     let mut tr = model_data(train, &scaler, n_act, time);
@@ -58,7 +59,7 @@ pub fn fit_transition(
     })
 }
 
-impl TransitionModel {
+impl<T: Float> TransitionModel<T> {
     /// The predicted next state of every row of `cur` (the first `x.nrows()`), from the
     /// model inputs `x` of those rows, into `next`: physical features clamped to the
     /// task's bounds, the time feature advanced by 1.
@@ -66,8 +67,8 @@ impl TransitionModel {
         &self,
         task: &dyn Task,
         scaler: &FeatureScaler,
-        (x, cur): (MatRef<'_, Scalar>, &States),
-        pred: &mut Predictor,
+        (x, cur): (MatRef<'_, T>, &States),
+        pred: &mut Predictor<T>,
         next: &mut States,
     ) -> Result<()> {
         let (d, time) = (task.state_dim(), task.time_feature());
@@ -79,7 +80,7 @@ impl TransitionModel {
                 let v = if Some(j) == time {
                     cur.row(i)[j] + 1.0
                 } else {
-                    let z = x[(i, j)] + delta[(i, k)] * self.delta_scale[k];
+                    let z = x[(i, j)].to_f64() + delta[(i, k)].to_f64() * self.delta_scale[k];
                     k += 1;
                     scaler.unscale(j, z).clamp(lo[j], hi[j])
                 };
