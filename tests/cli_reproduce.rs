@@ -163,3 +163,32 @@ fn a_killed_run_resumes_to_the_same_numbers() {
     std::fs::remove_dir_all(&killed).unwrap();
     std::fs::remove_dir_all(&clean).unwrap();
 }
+
+#[test]
+fn an_f32_run_writes_its_own_tree_and_records_its_precision() {
+    let out = temp("repro-f32");
+    let run = reproduce(&out)
+        .args(["--precision", "f32"])
+        .output()
+        .expect("ssw runs");
+    assert!(
+        run.status.success(),
+        "{}",
+        String::from_utf8_lossy(&run.stderr)
+    );
+    assert!(
+        !out.join("results.json").exists(),
+        "an f32 run must not write the f64 tree"
+    );
+    let text = std::fs::read_to_string(out.join("f32").join("results.json")).unwrap();
+    let results: serde_json::Value = serde_json::from_str(&text).unwrap();
+    assert_eq!(results["runs"][0]["config"]["precision"], "f32");
+    let bad = reproduce(&out)
+        .args(["--precision", "f16"])
+        .output()
+        .expect("ssw runs");
+    assert!(!bad.status.success());
+    let err = String::from_utf8_lossy(&bad.stderr);
+    assert!(err.contains("f16") && err.contains("f32"), "{err}");
+    let _ = std::fs::remove_dir_all(&out);
+}
