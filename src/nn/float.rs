@@ -139,6 +139,19 @@ macro_rules! impl_float {
 impl_float!(f32, Precision::F32);
 impl_float!(f64, Precision::F64);
 
+/// Copies `src` into `dst` (same length), each value rounded to `T`: a plain copy for
+/// `f64`. How `f64` data enter a network of precision `T`.
+pub fn cast_into<T: Float>(src: &[f64], dst: &mut [T]) {
+    for (d, &s) in dst.iter_mut().zip(src) {
+        *d = T::from_f64(s);
+    }
+}
+
+/// `m` with every value rounded to `T` (a copy for `f64`).
+pub fn cast_mat<T: Float>(m: faer::MatRef<'_, f64>) -> faer::Mat<T> {
+    faer::Mat::from_fn(m.nrows(), m.ncols(), |i, j| T::from_f64(m[(i, j)]))
+}
+
 /// The precision of the networks and estimators of a run, chosen at run time.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]

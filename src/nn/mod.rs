@@ -19,7 +19,7 @@ pub mod tape;
 pub mod train;
 
 pub use adam::{Adam, AdamConfig};
-pub use float::{Float, Precision};
+pub use float::{Float, Precision, cast_into, cast_mat};
 pub use gradcheck::{GradCheck, GradEntry, GradReport};
 pub use mlp::{Layer, NetSpec, Network, PREDICT_BLOCK_ROWS, Predictor};
 pub use params::{ParamId, ParamLayout, Params};

@@ -13,7 +13,7 @@ use serde::{Deserialize, Serialize};
 
 use super::stopping::{Decision, StopReason, StopRule, StoppingRule};
 use crate::data::Dataset;
-use crate::nn::{AdamConfig, Float, Loss, NetSpec, Network, Predictor, Trainer};
+use crate::nn::{AdamConfig, Float, Loss, NetSpec, Network, Predictor, Trainer, cast_into};
 use crate::policy::{Policy, PolicyScratch};
 use crate::scaling::FeatureScaler;
 use crate::seed::Rng;
@@ -170,9 +170,9 @@ impl<T: Float> FqeData<T> {
         let mut row = vec![0.0; d];
         for i in 0..n {
             scaler.scale_into(data.state(i), &mut row);
-            to_precision(&row, &mut x[i * d..(i + 1) * d]);
+            cast_into(&row, &mut x[i * d..(i + 1) * d]);
             scaler.scale_into(data.next_state(i), &mut row);
-            to_precision(&row, &mut next_x[i * d..(i + 1) * d]);
+            cast_into(&row, &mut next_x[i * d..(i + 1) * d]);
         }
         Ok(FqeData {
             d,
@@ -215,13 +215,6 @@ impl<T: Float> FqeData<T> {
             .enumerate()
             .map(|(a, &pa)| pa * q[(row, a)].to_f64())
             .sum()
-    }
-}
-
-/// Copies `src` into `dst`, rounded to `T` (a plain copy for `f64`).
-fn to_precision<T: Float>(src: &[Scalar], dst: &mut [T]) {
-    for (d, &s) in dst.iter_mut().zip(src) {
-        *d = T::from_f64(s);
     }
 }
 

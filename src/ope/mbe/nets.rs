@@ -7,7 +7,7 @@ use serde::{Deserialize, Serialize};
 
 use super::config::MbeConfig;
 use crate::data::Dataset;
-use crate::nn::{AdamConfig, Float, NetSpec, Network, Predictor, Trainer};
+use crate::nn::{AdamConfig, Float, NetSpec, Network, Predictor, Trainer, cast_mat};
 use crate::scaling::FeatureScaler;
 use crate::seed::Rng;
 use crate::{Error, Result, Scalar};
@@ -80,11 +80,6 @@ pub(super) fn model_data(
     }
 }
 
-/// `m` rounded to `T` (a copy for `f64`).
-pub(super) fn in_precision<T: Float>(m: &Mat<Scalar>) -> Mat<T> {
-    Mat::from_fn(m.nrows(), m.ncols(), |i, j| T::from_f64(m[(i, j)]))
-}
-
 /// One fitted net's training record.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct NetRecord {
@@ -110,9 +105,9 @@ pub(super) fn fit_net<T: Float>(
     name: &str,
 ) -> Result<(Network<T>, NetRecord)> {
     let (train_x, train_y, val_x) = (
-        in_precision(train_x),
-        in_precision(train_y),
-        in_precision(val_x),
+        cast_mat(train_x.as_ref()),
+        cast_mat(train_y.as_ref()),
+        cast_mat(val_x.as_ref()),
     );
     let mut net = Network::<T>::init(spec, rng)?;
     let mut trainer = Trainer::new(&net, AdamConfig::with_lr(config.lr))?;
