@@ -229,9 +229,7 @@ impl Log {
 
     /// Row indices of each episode's first transition (its initial state).
     pub fn initial_rows(&self) -> Vec<usize> {
-        (0..self.data.len())
-            .filter(|&r| r == 0 || self.data.episode[r - 1] != self.data.episode[r])
-            .collect()
+        self.data.episode_starts().collect()
     }
 }
 

@@ -176,9 +176,7 @@ impl Dataset {
     /// draw order (a copy drawn twice is two episodes). The data's episodes must be
     /// contiguous, as collected and split data are.
     pub fn resample_episodes(&self, rng: &mut crate::seed::Rng) -> Dataset {
-        let mut starts: Vec<usize> = (0..self.len())
-            .filter(|&r| r == 0 || self.episode[r] != self.episode[r - 1])
-            .collect();
+        let mut starts: Vec<usize> = self.episode_starts().collect();
         let n = starts.len();
         starts.push(self.len());
         let mut out = Dataset::new(self.state_dim());
@@ -194,15 +192,15 @@ impl Dataset {
         out
     }
 
+    /// Row index of each episode's first transition, in order (episodes' rows are
+    /// contiguous).
+    pub fn episode_starts(&self) -> impl Iterator<Item = usize> + '_ {
+        (0..self.len()).filter(|&r| r == 0 || self.episode[r] != self.episode[r - 1])
+    }
+
     /// Number of distinct episodes.
     pub fn episode_count(&self) -> usize {
-        let mut n = 0;
-        for i in 0..self.len() {
-            if i == 0 || self.episode[i] != self.episode[i - 1] {
-                n += 1;
-            }
-        }
-        n
+        self.episode_starts().count()
     }
 
     /// The Table 4 statistics.
