@@ -8,6 +8,7 @@ use serde::{Deserialize, Serialize};
 
 use super::float::Float;
 use super::params::Params;
+use super::simd::widest;
 use crate::{Error, Result, Scalar};
 
 /// Adam's hyperparameters. Defaults: lr 1e-3, betas 0.9 / 0.999, eps 1e-8 (docs/method.md §3).
@@ -129,16 +130,55 @@ impl<T: Float> Adam<T> {
         let t = i32::try_from(self.t).unwrap_or(i32::MAX);
         let c1 = one / (one - beta1.powi(t));
         let c2 = one / (one - beta2.powi(t));
-        let n = p.len();
-        let (g, m, v) = (&g[..n], &mut self.m[..n], &mut self.v[..n]);
-        // An indexed loop over equal-length slices, which the compiler vectorizes.
-        for i in 0..n {
-            let gi = g[i];
-            let mi = flush(beta1 * m[i] + (one - beta1) * gi, below);
-            let vi = flush(beta2 * v[i] + (one - beta2) * gi * gi, below);
-            m[i] = mi;
-            v[i] = vi;
-            p[i] -= lr * (mi * c1) / ((vi * c2).sqrt() + eps);
-        }
+        let coeffs = Coeffs {
+            lr,
+            beta1,
+            beta2,
+            eps,
+            below,
+            c1,
+            c2,
+        };
+        update(coeffs, p, g, &mut self.m, &mut self.v);
+    }
+}
+
+/// The per-step constants of one Adam update, in the parameters' precision.
+#[derive(Clone, Copy)]
+struct Coeffs<T> {
+    lr: T,
+    beta1: T,
+    beta2: T,
+    eps: T,
+    below: T,
+    /// `1 / (1 - beta1^t)`.
+    c1: T,
+    /// `1 / (1 - beta2^t)`.
+    c2: T,
+}
+
+/// The update of every parameter, in the widest vector registers that pay off (see
+/// [`widest`]): the square root and division dominate, and run at the lane count.
+fn update<T: Float>(c: Coeffs<T>, p: &mut [T], g: &[T], m: &mut [T], v: &mut [T]) {
+    widest::<T, _>(
+        #[inline(always)]
+        || update_loop(c, p, g, m, v),
+    );
+}
+
+/// Adam's update, written once; inlined into the version [`widest`] picks.
+#[inline(always)]
+fn update_loop<T: Float>(c: Coeffs<T>, p: &mut [T], g: &[T], m: &mut [T], v: &mut [T]) {
+    let one = T::ONE;
+    let n = p.len();
+    let (g, m, v) = (&g[..n], &mut m[..n], &mut v[..n]);
+    // An indexed loop over equal-length slices, which the compiler vectorizes.
+    for i in 0..n {
+        let gi = g[i];
+        let mi = flush(c.beta1 * m[i] + (one - c.beta1) * gi, c.below);
+        let vi = flush(c.beta2 * v[i] + (one - c.beta2) * gi * gi, c.below);
+        m[i] = mi;
+        v[i] = vi;
+        p[i] -= c.lr * (mi * c.c1) / ((vi * c.c2).sqrt() + c.eps);
     }
 }

@@ -15,6 +15,7 @@ pub mod init;
 mod json;
 pub mod mlp;
 pub mod params;
+mod simd;
 pub mod tape;
 pub mod train;
 

@@ -41,6 +41,7 @@ use faer::{Accum, Mat, MatMut, MatRef, Par};
 
 use super::float::Float;
 use super::params::{ParamId, Params};
+use super::simd::widest;
 
 /// A node of a recording: the result of one operation.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -464,6 +465,15 @@ impl<'a, T: Float> Recorder<'a, T> {
     }
 
     fn fused_affine(&mut self, skip: Option<Var>, x: Var, w: Var, b: Var, relu: bool) -> Var {
+        // The bias and ReLU passes in wide vectors (the same bits; see `simd`).
+        widest::<T, _>(
+            #[inline(always)]
+            || self.fused_affine_loops(skip, x, w, b, relu),
+        )
+    }
+
+    #[inline(always)]
+    fn fused_affine_loops(&mut self, skip: Option<Var>, x: Var, w: Var, b: Var, relu: bool) -> Var {
         let (m, k) = self.shape(x);
         let (k2, n) = self.shape(w);
         assert_eq!(k, k2, "affine: input width {k} but weight is {k2}x{n}");
@@ -699,6 +709,15 @@ impl<'a, T: Float> Recorder<'a, T> {
     /// If `loss` is not `1 x 1`, the recording is forward-only, or `param_grads` has
     /// another layout.
     pub fn backward(&mut self, loss: Var, param_grads: &mut Params<T>) {
+        // The elementwise rules in wide vectors (the same bits; see `simd`).
+        widest::<T, _>(
+            #[inline(always)]
+            || self.backward_rules(loss, param_grads),
+        );
+    }
+
+    #[inline(always)]
+    fn backward_rules(&mut self, loss: Var, param_grads: &mut Params<T>) {
         assert!(self.grad_enabled, "backward on a forward-only recording");
         assert_eq!(self.shape(loss), (1, 1), "backward: loss must be 1x1");
         assert_eq!(
