@@ -280,3 +280,74 @@ fn recorded_partial_rollouts_agree_with_fresh_rollouts() {
         assert_eq!(paths[13].discounted_rewards, vec![0.0; k]);
     }
 }
+
+/// Both reward models' ensembles share their transition nets, so `predict_shared` and
+/// `mb_prediction_sets` roll each member out once for both: every result must be bit for
+/// bit what each ensemble gives alone (here under b1, whose epsilon-greedy actions draw
+/// from the rollout streams). Ensembles with other transition nets cannot share
+/// (`predict_shared` refuses) and `mb_prediction_sets` then rolls each out alone.
+#[test]
+fn shared_rollouts_give_each_reward_models_own_predictions() {
+    use ssw::estimate::{ModelPredictionRequest, QuerySets, mb_prediction_set, mb_prediction_sets};
+    use ssw::progress::Silent;
+    let env = EnvId::TwoDWorld.env();
+    let b2 = fixture(EnvId::TwoDWorld, "b2");
+    let b1 = fixture(EnvId::TwoDWorld, "b1");
+    let data = collect(env, &b2.policy, 30, 8, "test/mbe-shared").unwrap();
+    let (train, val) = mbe_split(&data, 0.2, 8).unwrap();
+    let aware_cfg = MbeConfig {
+        max_steps: 1000,
+        check_every: 500,
+        ..MbeConfig::default()
+    };
+    let literal_cfg = MbeConfig {
+        reward_model: RewardModel::StateAction,
+        ..aware_cfg.clone()
+    };
+    let aware = MbeEnsemble::<f64>::fit(&train, &val, env, &aware_cfg, 2, 9, "mbe-sh").unwrap();
+    let literal = MbeEnsemble::<f64>::fit(&train, &val, env, &literal_cfg, 2, 9, "mbe-sh").unwrap();
+    let other = MbeEnsemble::<f64>::fit(&train, &val, env, &literal_cfg, 2, 10, "mbe-sh").unwrap();
+    assert!(aware.shares_transitions(&[&literal]));
+    assert!(!aware.shares_transitions(&[&other]));
+    let tuples = data.draw(15, 8, "test/mbe-shared/tuples");
+    let reference = train.draw(10, 8, "test/mbe-shared/reference");
+    let values = data.draw(4, 8, "test/mbe-shared/values");
+    let request = RolloutRequest {
+        task: env,
+        policy: &b1.policy,
+        queries: tuples.queries(),
+        gamma: 0.99,
+        streams: Streams::new(3, "shared"),
+        record: 4,
+    };
+    let both = aware.predict_shared(&[&literal], &request).unwrap();
+    assert_eq!(both.len(), 2);
+    assert_eq!(both[0], aware.predict(&request).unwrap());
+    assert_eq!(both[1], literal.predict(&request).unwrap());
+    assert_ne!(
+        both[0].q, both[1].q,
+        "the reward models differ on these rollouts"
+    );
+    assert!(aware.predict_shared(&[&other], &request).is_err());
+
+    let model_request = |ensemble| ModelPredictionRequest {
+        task: env,
+        ensemble,
+        policy: &b1.policy,
+        sets: QuerySets {
+            tuples: tuples.queries(),
+            reference: reference.queries(),
+            values: values.queries(),
+        },
+        gamma: 0.99,
+        k_max: 3,
+        streams: Streams::new(4, "shared/sets"),
+        progress: &Silent,
+    };
+    for variant in [&literal, &other] {
+        let sets = mb_prediction_sets(&model_request(&aware), &[variant]).unwrap();
+        assert_eq!(sets.len(), 2);
+        assert_eq!(sets[0], mb_prediction_set(&model_request(&aware)).unwrap());
+        assert_eq!(sets[1], mb_prediction_set(&model_request(variant)).unwrap());
+    }
+}

@@ -23,7 +23,9 @@ pub mod rollout_index;
 pub mod sets;
 
 pub use combination::{Combination, CombinationRequest, combination, ssw_of};
-pub use model_predictions::{MbPredictionSet, ModelPredictionRequest, mb_prediction_set};
+pub use model_predictions::{
+    MbPredictionSet, ModelPredictionRequest, mb_prediction_set, mb_prediction_sets,
+};
 pub use partial_rollouts::{RolloutSpan, SswprRequest, SswprSet, sswpr_set};
 pub use rollout_index::RolloutIndex;
 pub use sets::{MethodSets, PredictionSets, QuerySets, fqe_prediction_sets};

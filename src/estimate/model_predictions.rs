@@ -10,7 +10,8 @@ use super::rollout_index::RolloutIndex;
 use super::sets::{MethodSets, QuerySets};
 use crate::env::Task;
 use crate::nn::Float;
-use crate::ope::{MbeEnsemble, ModelPath, RolloutDiagnostics, RolloutRequest};
+use crate::ope::mbe::shared_rollouts;
+use crate::ope::{MbeEnsemble, MbeMember, ModelPath, RolloutDiagnostics, RolloutRequest};
 use crate::parallel;
 use crate::policy::Policy;
 use crate::predictions::Predictions;
@@ -114,17 +115,50 @@ impl<T: Float> std::fmt::Debug for ModelPredictionRequest<'_, T> {
 pub fn mb_prediction_set<T: Float>(
     request: &ModelPredictionRequest<'_, T>,
 ) -> Result<MbPredictionSet> {
-    let label = request.streams.label;
+    let mut one = mb_prediction_sets(request, &[])?;
+    // Invariant: mb_prediction_sets returns one set per ensemble, and it got one.
+    Ok(one.pop().expect("one ensemble in, one prediction set out"))
+}
+
+/// [`mb_prediction_set`] for `request.ensemble` and each of `variants` (the same members
+/// under other reward models), in that order. When every variant shares the request
+/// ensemble's transition models ([`MbeEnsemble::shares_transitions`]), each rollout runs
+/// once for all of them (their paths are the same; only the rewards differ); otherwise
+/// each ensemble rolls out on its own. Either way each set is bit for bit the one
+/// [`mb_prediction_set`] gives that ensemble.
+pub fn mb_prediction_sets<T: Float>(
+    request: &ModelPredictionRequest<'_, T>,
+    variants: &[&MbeEnsemble<T>],
+) -> Result<Vec<MbPredictionSet>> {
     let mbe = request.ensemble;
+    if !mbe.shares_transitions(variants) {
+        let mut sets = mb_prediction_sets(request, &[])?;
+        for &ensemble in variants {
+            let one = ModelPredictionRequest {
+                ensemble,
+                ..*request
+            };
+            sets.extend(mb_prediction_sets(&one, &[])?);
+        }
+        return Ok(sets);
+    }
+    let label = request.streams.label;
     let sets = request.sets;
     let (ref_label, values_label) = (format!("{label}/reference"), format!("{label}/values"));
-    let on_tuples = mbe.predict(&request.rollouts(sets.tuples, label, request.k_max))?;
-    let on_ref = mbe.predict(&request.rollouts(sets.reference, &ref_label, 0))?;
-    let on_values = mbe.predict(&request.rollouts(sets.values, &values_label, 0))?;
-    let index = RolloutIndex::new(&on_tuples.paths, request.task.state_dim());
+    let shared = |queries, label, record| {
+        mbe.predict_shared(variants, &request.rollouts(queries, label, record))
+    };
+    let on_tuples = shared(sets.tuples, label, request.k_max)?;
+    let on_ref = shared(sets.reference, &ref_label, 0)?;
+    let on_values = shared(sets.values, &values_label, 0)?;
+    // The rollout states are the same for every ensemble (shared paths).
+    let index = RolloutIndex::new(&on_tuples[0].paths, request.task.state_dim());
+    let ensembles: Vec<&MbeEnsemble<T>> = std::iter::once(mbe)
+        .chain(variants.iter().copied())
+        .collect();
     // Member j's Q_MB at every other member's rollout states (its own are the tails of
-    // the rollouts just run).
-    let rows = parallel::try_map_range(mbe.members.len(), |j| {
+    // the rollouts just run), for every ensemble: `per_member[j][e]`.
+    let per_member = parallel::try_map_range(mbe.members.len(), |j| {
         let others: Vec<usize> = (0..index.len()).filter(|&f| index.member[f] != j).collect();
         let states = index.set.states.select(&others);
         let actions: Vec<usize> = others.iter().map(|&f| index.set.actions[f]).collect();
@@ -133,26 +167,41 @@ pub fn mb_prediction_set<T: Float>(
             states: &states,
             actions: &actions,
         };
-        let q = mbe.members[j]
-            .rollouts(&request.rollouts(queries, &member_label, 0))?
-            .q;
-        let mut row = vec![0.0; index.len()];
-        for (&f, v) in others.iter().zip(q) {
-            row[f] = v;
-        }
-        for (q, p) in on_tuples.paths[j].iter().enumerate() {
-            let off = index.offsets[j][q];
-            row[off..off + p.tails.len()].copy_from_slice(&p.tails);
-        }
-        request.progress.advance();
-        Ok(row)
+        let members: Vec<&MbeMember<T>> = ensembles.iter().map(|e| &e.members[j]).collect();
+        let runs = shared_rollouts(&members, &request.rollouts(queries, &member_label, 0))?;
+        let rows = runs
+            .into_iter()
+            .zip(&on_tuples)
+            .map(|(run, tuples)| {
+                let mut row = vec![0.0; index.len()];
+                for (&f, v) in others.iter().zip(run.q) {
+                    row[f] = v;
+                }
+                for (q, p) in tuples.paths[j].iter().enumerate() {
+                    let off = index.offsets[j][q];
+                    row[off..off + p.tails.len()].copy_from_slice(&p.tails);
+                }
+                request.progress.advance();
+                row
+            })
+            .collect::<Vec<_>>();
+        Ok(rows)
     })?;
-    Ok(MbPredictionSet {
-        tuples: on_tuples.q,
-        diagnostics: on_tuples.diagnostics,
-        reference: on_ref.q,
-        values: on_values.q,
-        paths: on_tuples.paths,
-        rollout: Predictions::from_member_rows(&rows)?,
-    })
+    on_tuples
+        .into_iter()
+        .zip(on_ref)
+        .zip(on_values)
+        .enumerate()
+        .map(|(e, ((tuples, reference), values))| {
+            let rows: Vec<Vec<Scalar>> = per_member.iter().map(|r| r[e].clone()).collect();
+            Ok(MbPredictionSet {
+                tuples: tuples.q,
+                diagnostics: tuples.diagnostics,
+                reference: reference.q,
+                values: values.q,
+                paths: tuples.paths,
+                rollout: Predictions::from_member_rows(&rows)?,
+            })
+        })
+        .collect()
 }

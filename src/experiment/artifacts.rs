@@ -65,24 +65,39 @@ impl Store {
         T: Serialize + DeserializeOwned,
         F: FnOnce() -> Result<T>,
     {
-        let path = self.path(name);
-        if let Some(p) = &path
-            && p.exists()
-            && let Ok(k) = load_json::<Keyed<T>>(p)
+        if let Some(value) = self.load(name, key) {
+            return Ok(value);
+        }
+        let value = make()?;
+        self.save(name, key, value)
+    }
+
+    /// Artifact `name`, if it exists with this `key` (counted as reused); `None` for a
+    /// missing, unreadable or stale file, as in [`get_or`](Self::get_or).
+    pub fn load<T: DeserializeOwned>(&self, name: &str, key: &str) -> Option<T> {
+        let p = self.path(name)?;
+        if p.exists()
+            && let Ok(k) = load_json::<Keyed<T>>(&p)
             && k.key == key
         {
             self.reused.fetch_add(1, Ordering::Relaxed);
-            return Ok(k.value);
+            return Some(k.value);
         }
-        let value = make()?;
+        None
+    }
+
+    /// Saves a computed artifact `name` under `key` (atomically; counted as computed) and
+    /// returns it: for artifacts computed together, after [`load`](Self::load) found them
+    /// missing.
+    pub fn save<T: Serialize>(&self, name: &str, key: &str, value: T) -> Result<T> {
         self.computed.fetch_add(1, Ordering::Relaxed);
-        match &path {
+        match self.path(name) {
             Some(p) => {
                 let keyed = Keyed {
                     key: key.to_string(),
                     value,
                 };
-                save_json(p, &keyed)?;
+                save_json(&p, &keyed)?;
                 Ok(keyed.value)
             }
             None => Ok(value),

@@ -12,7 +12,6 @@
 //! are recomputed: they take well under a second.)
 
 use std::path::Path;
-use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::Instant;
 
@@ -24,7 +23,7 @@ use super::pair::{PairInputs, PairResult, pair_result};
 use super::queries::{TupleSet, ValueSet, tuple_set, value_set};
 use crate::data::{DataSummary, Dataset, collect};
 use crate::env::{EnvId, Environment};
-use crate::estimate::{MbPredictionSet, ModelPredictionRequest, QuerySets, mb_prediction_set};
+use crate::estimate::{MbPredictionSet, ModelPredictionRequest, QuerySets, mb_prediction_sets};
 use crate::nn::{Float, Precision};
 use crate::ope::mbe::{
     ModelStreams, RewardNets, TransitionModel, fit_member_reward, fit_member_transition,
@@ -552,75 +551,107 @@ impl<'a> EnvContext<'a> {
         queries: &[(TupleSet, ValueSet)],
         references: &[QuerySet],
     ) -> Result<Vec<Vec<MbPredictionSet>>> {
-        // The main reward model's sets, then the others' (a reward model whose ensembles
-        // predict exactly like the main one's shares its sets instead of rolling out).
-        let main: Vec<MbPredictionSet> = parallel::try_map_range(self.pairs.len(), |pi| {
-            self.model_prediction_set(&mbe[0], (0, pi), queries, references)
-        })?;
-        let units: Vec<(usize, usize)> = (1..self.reward_models.len())
-            .flat_map(|v| (0..self.pairs.len()).map(move |pi| (v, pi)))
-            .collect();
-        let others = parallel::try_map(&units, |&(v, pi)| {
-            let k = self.pairs[pi].0;
-            if mbe[v][k].predicts_like(&mbe[0][k]) {
-                (0..=self.config.members).for_each(|_| self.progress.advance());
-                return Ok(main[pi].clone());
+        let per_pair: Vec<Vec<MbPredictionSet>> =
+            parallel::try_map_range(self.pairs.len(), |pi| {
+                self.pair_model_predictions(mbe, pi, queries, references)
+            })?;
+        let mut out: Vec<Vec<MbPredictionSet>> =
+            self.reward_models.iter().map(|_| Vec::new()).collect();
+        for sets in per_pair {
+            for (v, set) in sets.into_iter().enumerate() {
+                out[v].push(set);
             }
-            self.model_prediction_set(&mbe[v], (v, pi), queries, references)
-        })?;
-        let mut it = others.into_iter();
-        let mut out = vec![main];
-        out.extend(
-            (1..self.reward_models.len()).map(|_| it.by_ref().take(self.pairs.len()).collect()),
-        );
+        }
         Ok(out)
     }
 
-    /// Pair `pi`'s model-based predictions with reward model `reward_models[v]`.
-    fn model_prediction_set<T: Float>(
+    /// Pair `pi`'s model-based predictions, one per reward model (in
+    /// [`reward_models`](Self::reward_models) order). A reward model whose ensemble
+    /// predicts exactly like the main one's shares its set; the others' missing sets are
+    /// computed together, their members sharing each rollout (they share transition
+    /// models, see [`mb_prediction_sets`]), and saved one artifact each.
+    fn pair_model_predictions<T: Float>(
         &self,
-        mbe: &[MbeEnsemble<T>],
-        (v, pi): (usize, usize),
+        mbe: &[Vec<MbeEnsemble<T>>],
+        pi: usize,
         queries: &[(TupleSet, ValueSet)],
         references: &[QuerySet],
-    ) -> Result<MbPredictionSet> {
+    ) -> Result<Vec<MbPredictionSet>> {
         let (config, n_mem, k_max) = (self.config, self.config.members, self.config.k_max());
         let (k, p) = self.pairs[pi];
-        let (b, model) = (BEHAVIORS[k], self.reward_models[v]);
-        let key = key_of(&(
-            (&self.transition_keys[k], self.reward_key(k, model)?),
-            (n_mem, config.gamma, k_max),
-            (config.reference, config.fqe_val_episodes),
-            self.query_key(p)?,
-            self.policy(p),
-        ))?;
-        let computed = AtomicBool::new(false);
-        let name = format!("mb-predictions-{model}-{b}-{p}");
-        let set = self.store.get_or(&name, &key, || {
-            computed.store(true, Ordering::Relaxed);
+        let b = BEHAVIORS[k];
+        let n_models = self.reward_models.len();
+        let like_main: Vec<bool> = (0..n_models)
+            .map(|v| v > 0 && mbe[v][k].predicts_like(&mbe[0][k]))
+            .collect();
+        let mut names = Vec::with_capacity(n_models);
+        let mut keys = Vec::with_capacity(n_models);
+        for &model in &self.reward_models {
+            names.push(format!("mb-predictions-{model}-{b}-{p}"));
+            keys.push(key_of(&(
+                (&self.transition_keys[k], self.reward_key(k, model)?),
+                (n_mem, config.gamma, k_max),
+                (config.reference, config.fqe_val_episodes),
+                self.query_key(p)?,
+                self.policy(p),
+            ))?);
+        }
+        let mut sets: Vec<Option<MbPredictionSet>> = (0..n_models)
+            .map(|v| {
+                let loaded = (!like_main[v])
+                    .then(|| self.store.load(&names[v], &keys[v]))
+                    .flatten();
+                // A reused set counts as the whole pair's units at once.
+                if loaded.is_some() {
+                    (0..n_mem).for_each(|_| self.progress.advance());
+                }
+                loaded
+            })
+            .collect();
+        let missing: Vec<usize> = (0..n_models)
+            .filter(|&v| !like_main[v] && sets[v].is_none())
+            .collect();
+        if let Some((&first, rest)) = missing.split_first() {
             let (tuples, values) = &queries[role_index(p)];
             let label = format!("mb/{}/{b}/{p}", self.name);
-            mb_prediction_set(&ModelPredictionRequest {
-                task: self.env,
-                ensemble: &mbe[k],
-                policy: self.policy(p),
-                sets: QuerySets {
-                    tuples: tuples.queries(),
-                    reference: references[k].queries(),
-                    values: values.queries(),
+            let variants: Vec<&MbeEnsemble<T>> = rest.iter().map(|&v| &mbe[v][k]).collect();
+            let computed = mb_prediction_sets(
+                &ModelPredictionRequest {
+                    task: self.env,
+                    ensemble: &mbe[first][k],
+                    policy: self.policy(p),
+                    sets: QuerySets {
+                        tuples: tuples.queries(),
+                        reference: references[k].queries(),
+                        values: values.queries(),
+                    },
+                    gamma: config.gamma,
+                    k_max,
+                    streams: Streams::new(self.seed, &label),
+                    progress: self.progress,
                 },
-                gamma: config.gamma,
-                k_max,
-                streams: Streams::new(self.seed, &label),
-                progress: self.progress,
-            })
-        })?;
-        // A reused set counts as the whole pair's units at once.
-        if !computed.load(Ordering::Relaxed) {
-            (0..n_mem).for_each(|_| self.progress.advance());
+                &variants,
+            )?;
+            for (&v, set) in missing.iter().zip(computed) {
+                sets[v] = Some(self.store.save(&names[v], &keys[v], set)?);
+            }
         }
-        self.progress.advance();
-        Ok(set)
+        let mut out: Vec<MbPredictionSet> = Vec::with_capacity(n_models);
+        for v in 0..n_models {
+            let set = if like_main[v] {
+                (0..n_mem).for_each(|_| self.progress.advance());
+                // v > 0 here (the main one is never "like" itself), so out[0] exists.
+                out[0].clone()
+            } else {
+                // Invariant: every set not like the main one was loaded or computed above.
+                sets[v]
+                    .take()
+                    .expect("every reward model's set was loaded or computed")
+            };
+            self.progress.advance();
+            out.push(set);
+        }
+        Ok(out)
     }
 
     /// FQE predictions and every combination, per pair.

@@ -5,7 +5,9 @@
 use serde::{Deserialize, Serialize};
 
 use super::fqe::{self, FqeConfig, FqeData, FqeMember};
-use super::mbe::{self, MbeConfig, MbeMember, ModelPath, RolloutDiagnostics, RolloutRequest};
+use super::mbe::{
+    self, MbeConfig, MbeMember, ModelPath, RolloutDiagnostics, RolloutRequest, shared_rollouts,
+};
 use super::stopping::StopRule;
 use crate::data::Dataset;
 use crate::env::Task;
@@ -271,32 +273,79 @@ impl<T: Float> MbeEnsemble<T> {
             })
     }
 
+    /// Whether member `k` of every ensemble in `variants` has the same transition model
+    /// as this ensemble's member `k` (the ensembles differ at most in their reward
+    /// models), so that they can roll out together ([`predict_shared`](Self::predict_shared)).
+    pub fn shares_transitions(&self, variants: &[&MbeEnsemble<T>]) -> bool {
+        variants.iter().all(|v| {
+            v.members.len() == self.members.len()
+                && v.members
+                    .iter()
+                    .zip(&self.members)
+                    .all(|(a, b)| a.transition == b.transition)
+        })
+    }
+
     /// Every member's `Q_MB(s_i, a_i)` for the request (members in parallel; member `k`
     /// draws from the streams `"<label>/member<k>"`), recording `request.record` steps of
     /// each rollout ([`MbePredictions::paths`]).
     pub fn predict(&self, request: &RolloutRequest<'_>) -> Result<MbePredictions> {
+        let mut one = self.predict_shared(&[], request)?;
+        // Invariant: predict_shared returns one result per ensemble, and it got one.
+        Ok(one.pop().expect("one ensemble in, one prediction set out"))
+    }
+
+    /// [`predict`](Self::predict) for this ensemble and each of `variants` (the same
+    /// members under other reward models; see [`shares_transitions`](Self::shares_transitions)),
+    /// in that order, rolling each member position out once for all of them
+    /// ([`shared_rollouts`](crate::ope::mbe::shared_rollouts)). Each result is bit for bit
+    /// that ensemble's own [`predict`](Self::predict).
+    ///
+    /// # Errors
+    /// If a variant's transition models differ from this ensemble's, or a model fails.
+    pub fn predict_shared(
+        &self,
+        variants: &[&MbeEnsemble<T>],
+        request: &RolloutRequest<'_>,
+    ) -> Result<Vec<MbePredictions>> {
+        if !self.shares_transitions(variants) {
+            return Err(Error::input(
+                "shared model predictions",
+                "every ensemble needs the same transition models, member by member",
+            ));
+        }
+        let ensembles: Vec<&MbeEnsemble<T>> = std::iter::once(self)
+            .chain(variants.iter().copied())
+            .collect();
         let per = parallel::try_map_range(self.members.len(), |k| {
             let label = request.streams.sub_label(&format!("member{k}"));
-            self.members[k].rollouts(&RolloutRequest {
-                streams: Streams::new(request.streams.seed, &label),
-                ..*request
-            })
+            let members: Vec<&MbeMember<T>> = ensembles.iter().map(|e| &e.members[k]).collect();
+            shared_rollouts(
+                &members,
+                &RolloutRequest {
+                    streams: Streams::new(request.streams.seed, &label),
+                    ..*request
+                },
+            )
         })?;
-        let mut q = Predictions::zeros(self.members.len(), request.queries.len());
-        let mut diagnostics = Vec::with_capacity(self.members.len());
-        let mut paths = Vec::with_capacity(if request.record > 0 { per.len() } else { 0 });
-        for (k, r) in per.into_iter().enumerate() {
-            q.set_member(k, &r.q);
-            diagnostics.push(r.diagnostics());
-            if request.record > 0 {
-                paths.push(r.paths);
+        let mut out: Vec<MbePredictions> = ensembles
+            .iter()
+            .map(|_| MbePredictions {
+                q: Predictions::zeros(self.members.len(), request.queries.len()),
+                diagnostics: Vec::with_capacity(self.members.len()),
+                paths: Vec::with_capacity(if request.record > 0 { per.len() } else { 0 }),
+            })
+            .collect();
+        for (k, member) in per.into_iter().enumerate() {
+            for (set, r) in out.iter_mut().zip(member) {
+                set.q.set_member(k, &r.q);
+                set.diagnostics.push(r.diagnostics());
+                if request.record > 0 {
+                    set.paths.push(r.paths);
+                }
             }
         }
-        Ok(MbePredictions {
-            q,
-            diagnostics,
-            paths,
-        })
+        Ok(out)
     }
 }
 

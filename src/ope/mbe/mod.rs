@@ -29,5 +29,5 @@ pub use config::{MbeConfig, RewardModel, mbe_split};
 pub use member::{MbeMember, ModelStreams, fit, fit_member_reward, fit_member_transition};
 pub use nets::NetRecord;
 pub use reward::{RewardFit, RewardNet, RewardNets, reward_split};
-pub use rollout::{ModelPath, ModelRollouts, RolloutDiagnostics, RolloutRequest};
+pub use rollout::{ModelPath, ModelRollouts, RolloutDiagnostics, RolloutRequest, shared_rollouts};
 pub use transition::TransitionModel;

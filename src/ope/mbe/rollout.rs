@@ -1,12 +1,14 @@
 //! Model rollouts (docs/method.md §7, §10): every query of a batch rolled out in lockstep
 //! under the evaluation policy, one batched forward pass per model per step, recording
-//! the first steps of each rollout for SSWPR when asked.
+//! the first steps of each rollout for SSWPR when asked. Members that differ only in
+//! their reward model roll out together ([`shared_rollouts`]).
 
 use faer::MatRef;
 use serde::{Deserialize, Serialize};
 
 use super::member::MbeMember;
 use super::reward::RewardScratch;
+use super::transition::TransitionModel;
 use crate::env::Task;
 use crate::nn::{Float, Predictor};
 use crate::policy::rollout::retain_by;
@@ -14,7 +16,7 @@ use crate::policy::{Policy, PolicyScratch};
 use crate::scaling::FeatureScaler;
 use crate::seed::{Rng, Streams};
 use crate::states::{Queries, States};
-use crate::{Result, Scalar};
+use crate::{Error, Result, Scalar};
 
 /// A batch of model rollouts: from which queries, under which policy, how far to record.
 #[derive(Clone, Copy, Debug)]
@@ -110,8 +112,8 @@ struct RolloutBatch<T> {
     actions: Vec<usize>,
     /// Each live query's policy stream.
     rngs: Vec<Rng>,
-    /// Predicted (clamped) rewards of the last step.
-    rewards: Vec<Scalar>,
+    /// Predicted (clamped) rewards of the last step, one vector per reward model.
+    rewards: Vec<Vec<Scalar>>,
     /// Which rows go on after the last step.
     keep: Vec<bool>,
     /// Model inputs `(scaled state, one-hot action)`, column-major, in the models'
@@ -123,7 +125,7 @@ struct RolloutBatch<T> {
 
 impl<T: Float> RolloutBatch<T> {
     /// The queries whose own state is not terminal, with their first actions.
-    fn start(request: &RolloutRequest<'_>) -> Self {
+    fn start(request: &RolloutRequest<'_>, reward_models: usize) -> Self {
         let (task, q) = (request.task, request.queries);
         let ids: Vec<usize> = (0..q.len())
             .filter(|&i| !task.is_terminal(q.states.row(i)))
@@ -135,7 +137,7 @@ impl<T: Float> RolloutBatch<T> {
             next: States::zeros(d, m),
             actions: ids.iter().map(|&i| q.actions[i]).collect(),
             rngs: ids.iter().map(|&i| request.streams.item(i)).collect(),
-            rewards: vec![0.0; m],
+            rewards: vec![vec![0.0; m]; reward_models],
             keep: Vec::with_capacity(m),
             inputs: Vec::with_capacity(m * (d + task.n_actions())),
             reward: RewardScratch::default(),
@@ -241,104 +243,159 @@ impl PathRecorder {
 }
 
 impl<T: Float> MbeMember<T> {
-    /// One model step for the batch's live rows: predicted next states into `batch.next`
-    /// and their (clamped) rewards into `batch.rewards`. Returns how many rewards were
-    /// clamped and how many were bonuses without termination.
-    fn step_batch(
-        &self,
-        task: &dyn Task,
-        scaler: &FeatureScaler,
-        batch: &mut RolloutBatch<T>,
-        pred: &mut Predictor<T>,
-    ) -> Result<(usize, usize)> {
-        let (d, n_act) = (task.state_dim(), task.n_actions());
-        let m = batch.ids.len();
-        let w = d + n_act;
-        batch.inputs.clear();
-        batch.inputs.resize(m * w, T::ZERO);
-        for i in 0..m {
-            for (j, &v) in batch.cur.row(i).iter().enumerate() {
-                batch.inputs[j * m + i] = T::from_f64(scaler.scale(j, v));
-            }
-            batch.inputs[(d + batch.actions[i]) * m + i] = T::ONE;
-        }
-        let x = MatRef::from_column_major_slice(&batch.inputs, m, w);
-        self.transition
-            .next_states(task, scaler, (x, &batch.cur), pred, &mut batch.next)?;
-        let clamped = self.reward.step_rewards(
-            task,
-            (x, &batch.next),
-            pred,
-            &mut batch.reward,
-            &mut batch.rewards[..m],
-        )?;
-        let bonus = (0..m)
-            .filter(|&i| {
-                batch.rewards[i] > self.step_reward_max && !task.is_terminal(batch.next.row(i))
-            })
-            .count();
-        Ok((clamped, bonus))
-    }
-
     /// Rolls the model out from every query of `request` under its policy
     /// (docs/method.md §7), all queries in lockstep, recording `request.record` steps per
     /// query in [`ModelRollouts::paths`] (SSWPR's partial rollouts are the first steps of
     /// the same rollouts that give `Q_MB`).
     pub fn rollouts(&self, request: &RolloutRequest<'_>) -> Result<ModelRollouts> {
-        let task = request.task;
-        request
-            .queries
-            .check("model queries", task.state_dim(), task.n_actions())?;
-        let scaler = task.scaler()?;
-        let mut pred = Predictor::<T>::new();
-        let mut scratch = PolicyScratch::default();
-        let mut out = ModelRollouts {
-            q: vec![0.0; request.queries.len()],
+        let mut one = shared_rollouts(&[self], request)?;
+        // Invariant: shared_rollouts returns one result per member, and it got one.
+        Ok(one.pop().expect("one member in, one rollout set out"))
+    }
+}
+
+/// Predicted next states of the batch's live rows into `batch.next`, with `transition`;
+/// leaves the rows' model inputs in `batch.inputs`.
+fn transition_step<T: Float>(
+    transition: &TransitionModel<T>,
+    task: &dyn Task,
+    scaler: &FeatureScaler,
+    batch: &mut RolloutBatch<T>,
+    pred: &mut Predictor<T>,
+) -> Result<()> {
+    let (d, n_act) = (task.state_dim(), task.n_actions());
+    let m = batch.ids.len();
+    let w = d + n_act;
+    batch.inputs.clear();
+    batch.inputs.resize(m * w, T::ZERO);
+    for i in 0..m {
+        for (j, &v) in batch.cur.row(i).iter().enumerate() {
+            batch.inputs[j * m + i] = T::from_f64(scaler.scale(j, v));
+        }
+        batch.inputs[(d + batch.actions[i]) * m + i] = T::ONE;
+    }
+    let x = MatRef::from_column_major_slice(&batch.inputs, m, w);
+    transition.next_states(task, scaler, (x, &batch.cur), pred, &mut batch.next)
+}
+
+/// Member `r`'s (clamped) rewards for the step [`transition_step`] just predicted, into
+/// `batch.rewards[r]`. Returns how many were clamped and how many were bonuses without
+/// termination.
+fn reward_step<T: Float>(
+    member: &MbeMember<T>,
+    r: usize,
+    task: &dyn Task,
+    batch: &mut RolloutBatch<T>,
+    pred: &mut Predictor<T>,
+) -> Result<(usize, usize)> {
+    let m = batch.ids.len();
+    let w = task.state_dim() + task.n_actions();
+    let x = MatRef::from_column_major_slice(&batch.inputs, m, w);
+    let rewards = &mut batch.rewards[r][..m];
+    let clamped =
+        member
+            .reward
+            .step_rewards(task, (x, &batch.next), pred, &mut batch.reward, rewards)?;
+    let bonus = (0..m)
+        .filter(|&i| rewards[i] > member.step_reward_max && !task.is_terminal(batch.next.row(i)))
+        .count();
+    Ok((clamped, bonus))
+}
+
+/// The rollouts of several members that share one transition model (the members of one
+/// ensemble position under different reward models), as [`MbeMember::rollouts`] gives
+/// each of them, in one pass: one result per member, in order.
+///
+/// Termination is the task's rule on the predicted states, and the policy's streams are
+/// the request's, so every member's rollouts visit the same states with the same actions;
+/// the transition net and the policy run once per step and each reward model pays along
+/// the shared paths. Each member's result is bit for bit its own [`MbeMember::rollouts`].
+///
+/// # Errors
+/// If `members` is empty, the members' transition models differ, or a model fails.
+pub fn shared_rollouts<T: Float>(
+    members: &[&MbeMember<T>],
+    request: &RolloutRequest<'_>,
+) -> Result<Vec<ModelRollouts>> {
+    let Some(first) = members.first() else {
+        return Err(Error::input("shared rollouts", "needs at least one member"));
+    };
+    if members.iter().any(|m| m.transition != first.transition) {
+        return Err(Error::input(
+            "shared rollouts",
+            "the members' transition models differ",
+        ));
+    }
+    let task = request.task;
+    request
+        .queries
+        .check("model queries", task.state_dim(), task.n_actions())?;
+    let scaler = task.scaler()?;
+    let mut pred = Predictor::<T>::new();
+    let mut scratch = PolicyScratch::default();
+    let n = request.queries.len();
+    let mut outs: Vec<ModelRollouts> = members
+        .iter()
+        .map(|_| ModelRollouts {
+            q: vec![0.0; n],
             clamped_rewards: 0,
             predicted_rewards: 0,
             bonus_without_termination: 0,
             horizon_ends: 0,
-            steps: vec![0; request.queries.len()],
+            steps: vec![0; n],
             paths: Vec::new(),
-        };
-        let mut recorder = PathRecorder::new(request);
-        let mut batch = RolloutBatch::start(request);
-        let (mut discount, mut step) = (1.0, 0);
-        while !batch.ids.is_empty() {
-            let (clamped, bonus) = self.step_batch(task, &scaler, &mut batch, &mut pred)?;
+        })
+        .collect();
+    let mut recorders: Vec<PathRecorder> =
+        members.iter().map(|_| PathRecorder::new(request)).collect();
+    let mut batch = RolloutBatch::start(request, members.len());
+    let (mut discount, mut step) = (1.0, 0);
+    while !batch.ids.is_empty() {
+        transition_step(&first.transition, task, &scaler, &mut batch, &mut pred)?;
+        for (r, (member, out)) in members.iter().zip(&mut outs).enumerate() {
+            let (clamped, bonus) = reward_step(member, r, task, &mut batch, &mut pred)?;
             out.clamped_rewards += clamped;
             out.bonus_without_termination += bonus;
             out.predicted_rewards += batch.ids.len();
-            step += 1;
-            batch.keep.clear();
-            for r in 0..batch.ids.len() {
-                let i = batch.ids[r];
-                out.q[i] += discount * batch.rewards[r];
-                // A task without a time feature relies on the step cap to end.
-                let next = batch.next.row(r);
-                let done = task.is_terminal(next) || step >= task.horizon();
+        }
+        step += 1;
+        batch.keep.clear();
+        for row in 0..batch.ids.len() {
+            let i = batch.ids[row];
+            // A task without a time feature relies on the step cap to end.
+            let next = batch.next.row(row);
+            let done = task.is_terminal(next) || step >= task.horizon();
+            let horizon_end = usize::from(done && !task.is_goal(next));
+            for ((out, recorder), rewards) in
+                outs.iter_mut().zip(&mut recorders).zip(&batch.rewards)
+            {
+                out.q[i] += discount * rewards[row];
                 if done {
                     out.steps[i] = step;
-                    out.horizon_ends += usize::from(!task.is_goal(next));
+                    out.horizon_ends += horizon_end;
                 }
-                recorder.reward(i, step, out.q[i], batch.rewards[r], done);
-                batch.keep.push(!done);
+                recorder.reward(i, step, out.q[i], rewards[row], done);
             }
-            discount *= request.gamma;
-            batch.advance();
-            if batch.ids.is_empty() {
-                break;
-            }
-            batch.actions.truncate(batch.ids.len());
-            request.policy.act(
-                batch.cur.view(),
-                &mut batch.rngs,
-                &mut scratch,
-                &mut batch.actions,
-            );
+            batch.keep.push(!done);
+        }
+        discount *= request.gamma;
+        batch.advance();
+        if batch.ids.is_empty() {
+            break;
+        }
+        batch.actions.truncate(batch.ids.len());
+        request.policy.act(
+            batch.cur.view(),
+            &mut batch.rngs,
+            &mut scratch,
+            &mut batch.actions,
+        );
+        for recorder in &mut recorders {
             recorder.states(step, &batch);
         }
-        out.paths = recorder.finish(request.gamma);
-        Ok(out)
     }
+    for (out, recorder) in outs.iter_mut().zip(recorders) {
+        out.paths = recorder.finish(request.gamma);
+    }
+    Ok(outs)
 }
