@@ -187,13 +187,22 @@ pub fn mb_prediction_sets<T: Float>(
             .collect::<Vec<_>>();
         Ok(rows)
     })?;
+    // Regrouped per ensemble: `rows_of[e][j]`.
+    let mut rows_of: Vec<Vec<Vec<Scalar>>> = ensembles
+        .iter()
+        .map(|_| Vec::with_capacity(per_member.len()))
+        .collect();
+    for rows in per_member {
+        for (of, row) in rows_of.iter_mut().zip(rows) {
+            of.push(row);
+        }
+    }
     on_tuples
         .into_iter()
         .zip(on_ref)
         .zip(on_values)
-        .enumerate()
-        .map(|(e, ((tuples, reference), values))| {
-            let rows: Vec<Vec<Scalar>> = per_member.iter().map(|r| r[e].clone()).collect();
+        .zip(rows_of)
+        .map(|(((tuples, reference), values), rows)| {
             Ok(MbPredictionSet {
                 tuples: tuples.q,
                 diagnostics: tuples.diagnostics,
