@@ -298,7 +298,7 @@ impl<T: Float> MbeEnsemble<T> {
     /// [`predict`](Self::predict) for this ensemble and each of `variants` (the same
     /// members under other reward models; see [`shares_transitions`](Self::shares_transitions)),
     /// in that order, rolling each member position out once for all of them
-    /// ([`shared_rollouts`](crate::ope::mbe::shared_rollouts)). Each result is bit for bit
+    /// ([`shared_rollouts`]). Each result is bit for bit
     /// that ensemble's own [`predict`](Self::predict).
     ///
     /// # Errors
