@@ -19,7 +19,8 @@ use super::float::{Float, Precision};
 ///
 /// `f` must be a closure marked `#[inline(always)]` whose loops are inlined into it, so
 /// that they are compiled inside the wide function. For `f64` AVX2 is the ceiling:
-/// measured on Adam's update (divider-bound), AVX-512 was 2% slower than AVX2.
+/// with Adam's update (divider-bound) in AVX-512 the f64 MBE training step took 422 us
+/// against 406 us in AVX2, and AVX-512 for the tape's loops gave no measurable gain.
 #[inline(always)]
 pub(crate) fn widest<T: Float, R>(f: impl FnOnce() -> R) -> R {
     #[cfg(target_arch = "x86_64")]
