@@ -46,7 +46,7 @@ fn q_step_bench<T: Float>(
     let mut rng = Rng::seed_from_u64(1);
     let d = spec.inputs();
     let n_act = spec.outputs();
-    let mut net = Network::<T>::init(spec, &mut rng).unwrap();
+    let mut net = Network::<T>::init_in(spec, &mut rng).unwrap();
     let target = net.clone();
     let mut trainer = Trainer::new(&net, AdamConfig::default()).unwrap();
     let mut target_tape = Tape::new();
@@ -90,7 +90,7 @@ fn q_step_bench<T: Float>(
 fn regression_bench<T: Float>(c: &mut Criterion, name: &str, spec: NetSpec) {
     let mut rng = Rng::seed_from_u64(2);
     let (d, o) = (spec.inputs(), spec.outputs());
-    let mut net = Network::<T>::init(spec, &mut rng).unwrap();
+    let mut net = Network::<T>::init_in(spec, &mut rng).unwrap();
     let mut trainer = Trainer::new(&net, AdamConfig::with_lr(5e-4)).unwrap();
     let xs = batches::<T>(d, &mut rng);
     let ys = batches::<T>(o, &mut rng);
@@ -111,7 +111,7 @@ fn regression_bench<T: Float>(c: &mut Criterion, name: &str, spec: NetSpec) {
 fn forward_bench<T: Float>(c: &mut Criterion, name: &str, spec: NetSpec, rows: usize) {
     let mut rng = Rng::seed_from_u64(3);
     let d = spec.inputs();
-    let net = Network::<T>::init(spec, &mut rng).unwrap();
+    let net = Network::<T>::init_in(spec, &mut rng).unwrap();
     let x = Mat::from_fn(rows, d, |_, _| T::from_f64(rng.random_range(-1.0..1.0)));
     let mut pred = Predictor::new();
     c.bench_function(&named::<T>(name), |b| {

@@ -11,7 +11,8 @@ use criterion::{Criterion, criterion_group, criterion_main};
 use ssw::data::collect;
 use ssw::env::EnvId;
 use ssw::ope::{
-    FqeConfig, FqeData, MbeConfig, MbeEnsemble, RolloutRequest, fqe, fqe_split, mbe, mbe_split,
+    FqeConfig, FqeData, MbeConfig, MbeEnsemble, MbeFit, MemberFit, ModelStreams, RolloutRequest,
+    fqe, fqe_split, mbe, mbe_split,
 };
 use ssw::policy::fixtures::PolicyFixture;
 use ssw::seed::{Streams, stream};
@@ -33,19 +34,23 @@ fn fits(c: &mut Criterion) {
     let scaler = env.scaler().unwrap();
     let (train, val) = fqe_split(&data, 20).unwrap();
     let (ftrain, fval) = (
-        FqeData::<f64>::new(&train, &scaler, &e1.policy).unwrap(),
-        FqeData::<f64>::new(&val, &scaler, &e1.policy).unwrap(),
+        FqeData::new(&train, &scaler, &e1.policy).unwrap(),
+        FqeData::new(&val, &scaler, &e1.policy).unwrap(),
     );
     let (mtrain, mval) = mbe_split(&data, 0.1, 0).unwrap();
     let mut g = c.benchmark_group("fits");
     g.sample_size(10);
+    let (fqe_config, mbe_config) = (
+        FqeConfig::default().check().unwrap(),
+        MbeConfig::default().check().unwrap(),
+    );
     let mut k = 0u64;
     g.bench_function("fqe_full_fit_2dworld_100ep", |b| {
         b.iter(|| {
             k += 1;
             let mut rng = stream(k, "bench/fqe");
             black_box(
-                fqe::fit(&ftrain, &fval, &FqeConfig::default(), &mut rng, "bench")
+                fqe::fit((&ftrain, &fval), &fqe_config, &mut rng, "bench")
                     .unwrap()
                     .stopped_at,
             )
@@ -56,14 +61,14 @@ fn fits(c: &mut Criterion) {
             k += 1;
             let mut rng = stream(k, "bench/mbe");
             black_box(
-                mbe::fit::<f64>(
-                    &mtrain,
-                    &mval,
-                    env,
-                    &MbeConfig::default(),
-                    &mut rng,
-                    "bench",
-                )
+                mbe::fit::<f64>(&MemberFit {
+                    train: &mtrain,
+                    val: &mval,
+                    task: env,
+                    config: &mbe_config,
+                    streams: ModelStreams::draw(&mut rng),
+                    name: "bench",
+                })
                 .unwrap()
                 .transition
                 .record
@@ -77,7 +82,18 @@ fn fits(c: &mut Criterion) {
         max_steps: 10_000,
         ..MbeConfig::default()
     };
-    let ens = MbeEnsemble::<f64>::fit(&mtrain, &mval, env, &setup, 5, 0, "bench/mbe5").unwrap();
+    let ens = MbeEnsemble::fit(
+        &MbeFit {
+            train: &mtrain,
+            val: &mval,
+            task: env,
+            config: &setup.check().unwrap(),
+            seed: 0,
+            identity: "bench/mbe5",
+        },
+        5,
+    )
+    .unwrap();
     let rows: Vec<usize> = (0..1500).map(|i| (i * 97) % data.len()).collect();
     let states = data.states.select(&rows);
     let actions: Vec<usize> = rows.iter().map(|&i| data.actions[i]).collect();

@@ -23,10 +23,10 @@ use crate::estimate::{
     CombinationRequest, ModelPredictionRequest, PredictionSets, QuerySets, RolloutIndex,
     combination, mb_prediction_set,
 };
-use crate::nn::{Float, Precision};
+use crate::nn::Precision;
 use crate::ope::{
-    FqeConfig, FqeData, FqeEnsemble, MbeConfig, MbeEnsemble, RolloutDiagnostics, StopReason,
-    fqe_split, mbe_split,
+    FittedFqe, FittedMbe, FittedMbeMember, FqeConfig, FqeFitIn, MbeConfig, MbeFit, PreparedFqeData,
+    RolloutDiagnostics, StopReason, fqe_split, mbe_split,
 };
 use crate::parallel;
 use crate::policy::{Policy, PolicyScratch, QPolicy};
@@ -302,16 +302,16 @@ impl PreparedLog {
 
     /// FQE's view of `part` under `policy`: a network's action probabilities at the next
     /// states, or a table's action there.
-    fn fqe_data<T: Float>(
+    fn fqe_data(
         &self,
         part: &Dataset,
         task: &UserTask,
-        policy: &EvalPolicy,
-    ) -> Result<FqeData<T>> {
+        (policy, precision): (&EvalPolicy, Precision),
+    ) -> Result<PreparedFqeData> {
         let scaler = task.scaler()?;
         let n_act = task.n_actions();
         match policy {
-            EvalPolicy::Network(p) => FqeData::new(part, &scaler, p),
+            EvalPolicy::Network(p) => PreparedFqeData::new(precision, part, &scaler, p),
             EvalPolicy::Table(t) => {
                 let mut probs = vec![0.0; part.len() * n_act];
                 for r in 0..part.len() {
@@ -324,39 +324,47 @@ impl PreparedLog {
                         probs[r * n_act + a] = 1.0;
                     }
                 }
-                FqeData::with_next_probabilities(part, &scaler, n_act, probs)
+                PreparedFqeData::with_next_probabilities(precision, part, &scaler, (n_act, probs))
             }
         }
     }
 }
 
 /// Fits the FQE members on the log's training split, checking TD on its validation split.
-fn fit_fqe<T: Float>(
+fn fit_fqe(
     task: &UserTask,
     log: &PreparedLog,
     policy: &EvalPolicy,
     config: &EvaluateConfig,
     progress: &dyn Progress,
-) -> Result<FqeEnsemble<T>> {
+) -> Result<FittedFqe> {
     let fqe_config = FqeConfig {
         gamma: task.spec().gamma,
         ..config.fqe.clone()
-    };
+    }
+    .check()?;
     let (train, val) = (
-        log.fqe_data(&log.train, task, policy)?,
-        log.fqe_data(&log.val, task, policy)?,
+        log.fqe_data(&log.train, task, (policy, config.precision))?,
+        log.fqe_data(&log.val, task, (policy, config.precision))?,
     );
+    let fit = FqeFitIn {
+        train: &train,
+        val: &val,
+        config: &fqe_config,
+        seed: config.seed,
+        identity: "evaluate/fqe",
+    };
     progress.stage("FQE fits (members)", config.members);
     let members = parallel::try_map_range(config.members, |m| {
-        let f = FqeEnsemble::fit_member(&train, &val, &fqe_config, config.seed, "evaluate/fqe", m);
+        let f = fit.member(m);
         progress.advance();
         f
     })?;
-    FqeEnsemble::from_members(task.scaler()?, members)
+    FittedFqe::from_members(task.scaler()?, members)
 }
 
 /// What the model-based side of an evaluation starts from.
-struct ModelBasedInputs<'a, T: Float> {
+struct ModelBasedInputs<'a> {
     task: &'a UserTask,
     log: &'a PreparedLog,
     policy: &'a QPolicy,
@@ -365,32 +373,33 @@ struct ModelBasedInputs<'a, T: Float> {
     /// SSW's reference set.
     reference: &'a QuerySet,
     /// The fitted FQE members and their predictions on `queries`.
-    fqe: (&'a FqeEnsemble<T>, &'a Predictions),
+    fqe: (&'a FittedFqe, &'a Predictions),
     config: &'a EvaluateConfig,
     progress: &'a dyn Progress,
 }
 
 /// The model-based side of an evaluation: fit the members, roll them out (recording
 /// SSWPR's partial rollouts) and combine with FQE's predictions on the queries.
-fn model_based<T: Float>(inputs: &ModelBasedInputs<'_, T>) -> Result<ModelBased> {
+fn model_based(inputs: &ModelBasedInputs<'_>) -> Result<ModelBased> {
     let (task, config, progress) = (inputs.task, inputs.config, inputs.progress);
     let gamma = task.spec().gamma;
     let (mtrain, mval) = mbe_split(&inputs.log.data, config.mbe.val_fraction, config.seed)?;
+    let mbe_config = config.mbe.check()?;
+    let fit = MbeFit {
+        train: &mtrain,
+        val: &mval,
+        task,
+        config: &mbe_config,
+        seed: config.seed,
+        identity: "evaluate/mbe",
+    };
     progress.stage("model-based fits (members)", config.members);
     let members = parallel::try_map_range(config.members, |m| {
-        let f = MbeEnsemble::fit_member(
-            &mtrain,
-            &mval,
-            task,
-            &config.mbe,
-            config.seed,
-            "evaluate/mbe",
-            m,
-        );
+        let f = FittedMbeMember::fit(config.precision, &fit, m);
         progress.advance();
         f
     })?;
-    let mbe = MbeEnsemble::<T>::from_members(members)?;
+    let mbe = FittedMbe::from_members(members)?;
     progress.stage("model rollouts (members)", config.members);
     let no_values = QuerySet::new(task.state_dim());
     let set = mb_prediction_set(&ModelPredictionRequest {
@@ -453,10 +462,7 @@ pub fn evaluate(
     all.states.extend_from(&queries.states);
     all.actions.extend_from_slice(&queries.actions);
 
-    let est = match config.precision {
-        Precision::F64 => estimates::<f64>(task, &log, policy, &all, config, progress)?,
-        Precision::F32 => estimates::<f32>(task, &log, policy, &all, config, progress)?,
-    };
+    let est = estimates(task, &log, policy, &all, config, progress)?;
     let (q_fqe, mb, skipped) = (est.q_fqe, est.mb, est.skipped);
     let results = query_results(&all, &q_fqe, mb.as_ref());
     let (initial, user) = results.split_at(n_init);
@@ -497,8 +503,8 @@ struct EstimatorOutputs {
     skipped: Option<String>,
 }
 
-/// Fits both ensembles with networks in precision `T` and predicts at every query.
-fn estimates<T: Float>(
+/// Fits both ensembles (networks in `config.precision`) and predicts at every query.
+fn estimates(
     task: &UserTask,
     log: &PreparedLog,
     policy: &EvalPolicy,
@@ -506,7 +512,7 @@ fn estimates<T: Float>(
     config: &EvaluateConfig,
     progress: &dyn Progress,
 ) -> Result<EstimatorOutputs> {
-    let fqe = fit_fqe::<T>(task, log, policy, config, progress)?;
+    let fqe = fit_fqe(task, log, policy, config, progress)?;
     let reference = log
         .train
         .draw(config.reference, config.seed, "evaluate/reference");
@@ -535,11 +541,7 @@ fn estimates<T: Float>(
             None,
         ),
     };
-    let fqe_stops = fqe
-        .members
-        .iter()
-        .map(|m| (m.reason, m.stopped_at))
-        .collect();
+    let fqe_stops = fqe.stops();
     Ok(EstimatorOutputs {
         q_fqe,
         fqe_stops,

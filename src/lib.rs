@@ -10,9 +10,9 @@
 //!
 //! Layers, lowest first (a layer never imports a higher one):
 //! - [`states`], [`predictions`], [`scaling`], [`seed`], [`parallel`], [`progress`],
-//!   [`artifact`], [`error`]: the shared vocabulary (state batches, `members x queries`
-//!   prediction matrices, the bounds-to-`[-1, 1]` map, seed streams, parallel maps,
-//!   progress hooks, atomic files, errors).
+//!   [`artifact`], [`checked`], [`error`]: the shared vocabulary (state batches, `members x
+//!   queries` prediction matrices, the bounds-to-`[-1, 1]` map, seed streams, parallel
+//!   maps, progress hooks, atomic files, checked configurations, errors).
 //! - [`nn`]: reverse-mode autodiff on faer matrices, MLPs, initialization, Adam, gradient
 //!   checks.
 //! - [`env`](mod@env): 2DWorld and Mountain Car (§2), and users' own tasks from a JSON spec.
@@ -91,6 +91,7 @@
 #![deny(missing_docs)]
 
 pub mod artifact;
+pub mod checked;
 pub mod combine;
 pub mod data;
 pub mod env;
@@ -112,8 +113,12 @@ pub mod states;
 
 pub use error::{Error, Result};
 
-/// The floating-point type of every numeric computation in the crate.
+/// The floating-point type of everything outside the estimators' networks: data,
+/// policies, environments, ground truth, TD and validation errors, every prediction an
+/// estimator hands out, the combinations and the reports.
 ///
-/// Kept in one place so that gradient checks (which need `f64`) and the training code
-/// always agree.
+/// The networks of FQE and of the model-based method train and predict in the run's
+/// [`nn::Precision`] (`f32` or `f64`, through [`nn::Float`]); above [`ope`] their
+/// ensembles are precision-free ([`nn::InPrecision`]) and answer in `Scalar`. Gradient
+/// checks always run in `f64`.
 pub type Scalar = f64;

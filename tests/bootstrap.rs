@@ -107,7 +107,7 @@ fn bootstrap_runs_are_thread_independent_and_init_is_the_default() {
     );
     let init = run(&config);
     assert_ne!(
-        init.pairs[0].fqe, a.pairs[0].fqe,
+        init.pairs[0].estimates.fqe, a.pairs[0].estimates.fqe,
         "the resample changes the members"
     );
     // `init` chosen explicitly: the same artifacts (same keys) and the same results; the

@@ -42,7 +42,7 @@ fn truncated_normal_support_and_variance() {
 #[test]
 fn network_init_uses_fan_in_and_zero_biases() {
     let mut rng = Rng::seed_from_u64(2);
-    let net = Network::<f64>::init(NetSpec::mbe(14, 4), &mut rng).unwrap();
+    let net = Network::init(NetSpec::mbe(14, 4), &mut rng).unwrap();
     let p = net.params();
     // Tensor 2 is the 200x200 weight of the second layer, tensor 3 its bias.
     let w = p.slice(ssw::nn::ParamId(2));
@@ -59,9 +59,9 @@ fn network_init_uses_fan_in_and_zero_biases() {
 fn adam_steps_match_closed_form() {
     let mut layout = ParamLayout::new();
     layout.push(1, 3);
-    let mut p = Params::<f64>::from_data(layout.clone(), vec![1.0, -2.0, 0.5]).unwrap();
-    let g = Params::<f64>::from_data(layout.clone(), vec![0.3, -4.0, 1e-9]).unwrap();
-    let h = Params::<f64>::from_data(layout, vec![-0.2, 1.0, 2.0]).unwrap();
+    let mut p = Params::from_data(layout.clone(), vec![1.0, -2.0, 0.5]).unwrap();
+    let g = Params::from_data(layout.clone(), vec![0.3, -4.0, 1e-9]).unwrap();
+    let h = Params::from_data(layout, vec![-0.2, 1.0, 2.0]).unwrap();
     let cfg = AdamConfig::with_lr(0.01);
     let mut adam = Adam::new(cfg, &p).unwrap();
     let p0 = p.as_slice().to_vec();
@@ -117,7 +117,7 @@ fn smooth(x: &[Scalar], a: usize) -> Scalar {
 #[test]
 fn fqe_net_fits_a_smooth_function() {
     let mut rng = Rng::seed_from_u64(21);
-    let mut net = Network::<f64>::init(NetSpec::fqe(5, 9), &mut rng).unwrap();
+    let mut net = Network::init(NetSpec::fqe(5, 9), &mut rng).unwrap();
     let mut trainer = Trainer::new(&net, AdamConfig::default()).unwrap();
     let sample = |rng: &mut Rng, n: usize| {
         let x = Mat::from_fn(n, 5, |_, _| rng.random_range(-1.0..1.0));
@@ -156,7 +156,7 @@ fn fqe_net_fits_a_smooth_function() {
 fn network_json_round_trip_is_bit_exact() {
     let mut rng = Rng::seed_from_u64(8);
     for spec in [NetSpec::dqn(5, 9), NetSpec::fqe(3, 3), NetSpec::mbe(14, 4)] {
-        let mut net = Network::<f64>::init(spec, &mut rng).unwrap();
+        let mut net = Network::init(spec, &mut rng).unwrap();
         // Awkward values: subnormal, tiny, huge, negative zero.
         let p = net.params_mut().as_mut_slice();
         p[0] = 5e-324;
@@ -164,7 +164,7 @@ fn network_json_round_trip_is_bit_exact() {
         p[2] = 1.0 / 3.0;
         p[3] = 1.234_567_890_123_456_7e300;
         let text = net.to_json().unwrap();
-        let back = Network::<f64>::from_json(&text).unwrap();
+        let back = Network::from_json(&text).unwrap();
         let a: Vec<u64> = net
             .params()
             .as_slice()
@@ -185,16 +185,14 @@ fn network_json_round_trip_is_bit_exact() {
 #[test]
 fn loading_a_mismatched_network_is_an_error() {
     let mut rng = Rng::seed_from_u64(8);
-    let net = Network::<f64>::init(NetSpec::dqn(5, 9), &mut rng).unwrap();
+    let net = Network::init(NetSpec::dqn(5, 9), &mut rng).unwrap();
     let text = net.to_json().unwrap();
     // Claim a different architecture for the same parameters.
     let tampered = text.replacen("\"inputs\":5", "\"inputs\":6", 1);
-    let err = Network::<f64>::from_json(&tampered)
-        .unwrap_err()
-        .to_string();
+    let err = Network::from_json(&tampered).unwrap_err().to_string();
     assert!(err.contains("network parameters"), "{err}");
-    assert!(Network::<f64>::from_json("{").is_err());
-    assert!(Network::<f64>::from_json("").is_err());
+    assert!(Network::from_json("{").is_err());
+    assert!(Network::from_json("").is_err());
     let bad_spec = NetSpec::new(vec![
         Layer::Affine {
             inputs: 3,
@@ -211,7 +209,7 @@ fn loading_a_mismatched_network_is_an_error() {
 #[test]
 fn predict_rejects_the_wrong_width() {
     let mut rng = Rng::seed_from_u64(8);
-    let net = Network::<f64>::init(NetSpec::dqn(5, 9), &mut rng).unwrap();
+    let net = Network::init(NetSpec::dqn(5, 9), &mut rng).unwrap();
     let mut tape = Tape::new();
     let x = Mat::<Scalar>::zeros(3, 4);
     let err = net.predict(&mut tape, x.as_ref()).unwrap_err().to_string();
@@ -221,7 +219,7 @@ fn predict_rejects_the_wrong_width() {
 #[test]
 fn non_finite_loss_is_an_error_and_leaves_parameters() {
     let mut rng = Rng::seed_from_u64(8);
-    let mut net = Network::<f64>::init(NetSpec::dqn(2, 3), &mut rng).unwrap();
+    let mut net = Network::init(NetSpec::dqn(2, 3), &mut rng).unwrap();
     let before = net.clone();
     let mut trainer = Trainer::new(&net, AdamConfig::default()).unwrap();
     let x = Mat::from_fn(4, 2, |_, _| 0.5);

@@ -6,6 +6,7 @@ use rand::SeedableRng;
 use ssw::Scalar;
 use ssw::env::two_d_world::{GOAL, PENALTY};
 use ssw::env::{EnvId, Environment, MountainCar, TwoDWorld};
+use ssw::ope::MbeFit;
 use ssw::seed::Rng;
 
 /// Every step of 12 episodes recorded from Gymnasium 1.4's `MountainCar-v0` (float64
@@ -246,6 +247,16 @@ fn bad_task_bounds_are_errors() {
         check_every: 5,
         ..MbeConfig::default()
     };
-    let fit = ssw::ope::MbeEnsemble::<f64>::fit(&train, &val, &Flat, &cfg, 2, 0, "flat");
+    let fit = ssw::ope::MbeEnsemble::fit(
+        &MbeFit {
+            train: &train,
+            val: &val,
+            task: &Flat,
+            config: &cfg.check().unwrap(),
+            seed: 0,
+            identity: "flat",
+        },
+        2,
+    );
     assert!(fit.unwrap_err().to_string().contains("bounds[1]"));
 }

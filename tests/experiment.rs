@@ -38,50 +38,69 @@ fn tiny_run_resumes_and_never_reuses_stale_artifacts() {
         ]
     );
     for p in &first.pairs {
-        assert_eq!(p.truth.len(), config.tuples);
+        assert_eq!(p.truth.q.len(), config.tuples);
         assert_eq!(
-            (p.fqe.members(), p.mb.members()),
+            (p.estimates.fqe.members(), p.estimates.mb.members()),
             (config.members, config.members)
         );
-        assert_eq!(p.sswpr.len(), config.tuples);
-        for v in [p.mae.fqe, p.mae.mb, p.mae.avg, p.mae.ssw, p.mae.sswpr] {
+        assert_eq!(p.estimates.sswpr.len(), config.tuples);
+        for v in [
+            p.estimates.mae.fqe,
+            p.estimates.mae.mb,
+            p.estimates.mae.avg,
+            p.estimates.mae.ssw,
+            p.estimates.mae.sswpr,
+        ] {
             assert!(v.is_finite() && v >= 0.0);
         }
         // SSW lies between the two medians, so its error is at most the worse one's.
-        assert!(p.mae.ssw <= p.mae.fqe.max(p.mae.mb) + 1e-9);
+        assert!(p.estimates.mae.ssw <= p.estimates.mae.fqe.max(p.estimates.mae.mb) + 1e-9);
         // SSWPR's step weights: k of them, a distribution.
-        assert_eq!(p.sswpr_weights.len(), config.sswpr_k);
-        assert!((p.sswpr_weights.iter().sum::<f64>() - 1.0).abs() < 1e-9);
+        assert_eq!(p.estimates.sswpr_weights.len(), config.sswpr_k);
+        assert!((p.estimates.sswpr_weights.iter().sum::<f64>() - 1.0).abs() < 1e-9);
         // Ablations: two c, two k, FQE without its rule; the k ablations keep SSW, the
         // rule ablation changes FQE (its members run the whole budget).
-        let names: Vec<&str> = p.ablations.iter().map(|a| a.name.as_str()).collect();
+        let names: Vec<&str> = p
+            .estimates
+            .ablations
+            .iter()
+            .map(|a| a.name.as_str())
+            .collect();
         assert_eq!(
             names,
             ["c = 0.15", "c = 0.25", "k = 3", "k = 7", "FQE rule none"]
         );
-        for a in &p.ablations[2..4] {
-            assert_eq!(a.ssw, p.ssw);
-            assert_eq!(a.mae.fqe, p.mae.fqe);
+        for a in &p.estimates.ablations[2..4] {
+            assert_eq!(a.ssw, p.estimates.ssw);
+            assert_eq!(a.mae.fqe, p.estimates.mae.fqe);
         }
         // Without the rule a member keeps its best-TD network of the whole budget, which
         // can be the one the rule kept: nothing to assert beyond finite errors here
         // (tests/fqe.rs checks the two-rule fit against separate fits).
-        assert!(p.ablations[4].mae.fqe.is_finite() && p.ablations[4].mae.sswpr.is_finite());
+        assert!(
+            p.estimates.ablations[4].mae.fqe.is_finite()
+                && p.estimates.ablations[4].mae.sswpr.is_finite()
+        );
         // Values over reset states: finite; the true value of a 2DWorld policy lies between
         // "never reach the goal" (-95.1) and the goal's best case.
-        let v = &p.values;
+        let v = &p.estimates.values;
         assert!([v.fqe, v.mb, v.avg, v.ssw].iter().all(|x| x.is_finite()));
         assert!(v.truth >= -95.2 && v.truth < 10.0, "{}", v.truth);
         // The literal reward model beside the main one, with its own MB, SSW, SSWPR.
-        assert_eq!(p.reward_model, RewardModel::TerminationAware);
+        assert_eq!(p.estimates.reward_model, RewardModel::TerminationAware);
         let literal = &p.reward_variants[0];
         assert_eq!(literal.reward_model, RewardModel::StateAction);
-        assert_eq!(literal.mae.fqe, p.mae.fqe, "FQE is shared");
+        assert_eq!(literal.mae.fqe, p.estimates.mae.fqe, "FQE is shared");
         assert_eq!(literal.ssw.len(), config.tuples);
-        for d in p.mb_diagnostics.iter().chain(&literal.mb_diagnostics) {
+        for d in p
+            .diagnostics
+            .mb_diagnostics
+            .iter()
+            .chain(&literal.mb_diagnostics)
+        {
             assert!((0.0..=1.0).contains(&d.horizon_share) && d.mean_length >= 1.0);
         }
-        assert!(p.truth_mean_steps >= 1.0);
+        assert!(p.truth.mean_steps >= 1.0);
     }
     // Rerun: every artifact comes from disk; results identical.
     let second = run_env(EnvId::TwoDWorld, &config, fixtures, Some(&out), 1, &Silent).unwrap();
@@ -151,7 +170,7 @@ fn tiny_run_resumes_and_never_reuses_stale_artifacts() {
     assert_eq!((fresh.computed, added.computed), (TINY_ARTIFACTS - 12, 12));
     for (a, f) in added.pairs.iter().zip(&fresh.pairs) {
         assert_eq!(
-            a.mae, f.mae,
+            a.estimates.mae, f.estimates.mae,
             "the main estimates do not depend on the variant"
         );
         assert_eq!(a.reward_variants.len(), 1);

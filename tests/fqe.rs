@@ -5,6 +5,7 @@ use rand::SeedableRng;
 use ssw::Scalar;
 use ssw::data::{Dataset, Transition, collect};
 use ssw::env::EnvId;
+use ssw::ope::FqeFit;
 use ssw::ope::{
     Decision, FqeConfig, FqeData, FqeEnsemble, StopReason, StopRule, StoppingRule, fqe_split,
 };
@@ -95,15 +96,26 @@ fn fqe_recovers_closed_form_q_on_a_chain() {
     let data = chain(40);
     let (train, val) = fqe_split(&data, 5).unwrap();
     let (train, val) = (
-        FqeData::<f64>::new(&train, &scaler, &policy).unwrap(),
-        FqeData::<f64>::new(&val, &scaler, &policy).unwrap(),
+        FqeData::new(&train, &scaler, &policy).unwrap(),
+        FqeData::new(&val, &scaler, &policy).unwrap(),
     );
     let cfg = FqeConfig {
         max_steps: 8000,
         rule: StopRule::None,
         ..FqeConfig::default()
     };
-    let ens = FqeEnsemble::<f64>::fit(&train, &val, &scaler, &cfg, 2, 1, "chain").unwrap();
+    let ens = FqeEnsemble::fit(
+        &FqeFit {
+            train: &train,
+            val: &val,
+            config: &cfg.check().unwrap(),
+            seed: 1,
+            identity: "chain",
+        },
+        &scaler,
+        2,
+    )
+    .unwrap();
     let states = States::from_flat(1, (0..20).map(|i| (i / 2) as Scalar).collect()).unwrap();
     let actions: Vec<usize> = (0..20).map(|i| i % 2).collect();
     let q = ens
@@ -151,15 +163,26 @@ fn fqe_recovers_a_behavior_policy_value_on_its_own_data() {
     let (train, val) = fqe_split(&data, 20).unwrap();
     let scaler = env.scaler().unwrap();
     let (train, val) = (
-        FqeData::<f64>::new(&train, &scaler, &b1.policy).unwrap(),
-        FqeData::<f64>::new(&val, &scaler, &b1.policy).unwrap(),
+        FqeData::new(&train, &scaler, &b1.policy).unwrap(),
+        FqeData::new(&val, &scaler, &b1.policy).unwrap(),
     );
     let cfg = FqeConfig {
         max_steps: 40_000,
         rule: StopRule::None,
         ..FqeConfig::default()
     };
-    let ens = FqeEnsemble::<f64>::fit(&train, &val, &scaler, &cfg, 2, 3, "b1-own").unwrap();
+    let ens = FqeEnsemble::fit(
+        &FqeFit {
+            train: &train,
+            val: &val,
+            config: &cfg.check().unwrap(),
+            seed: 3,
+            identity: "b1-own",
+        },
+        &scaler,
+        2,
+    )
+    .unwrap();
     let mut rng = Rng::seed_from_u64(5);
     let n = 300;
     let mut starts = States::new(3);
@@ -197,15 +220,28 @@ fn fqe_ensembles_are_identical_for_any_thread_count() {
     let policy = UniformRandom { n_actions: 2 };
     let (train, val) = fqe_split(&chain(12), 3).unwrap();
     let (train, val) = (
-        FqeData::<f64>::new(&train, &scaler, &policy).unwrap(),
-        FqeData::<f64>::new(&val, &scaler, &policy).unwrap(),
+        FqeData::new(&train, &scaler, &policy).unwrap(),
+        FqeData::new(&val, &scaler, &policy).unwrap(),
     );
     let cfg = FqeConfig {
         max_steps: 1500,
         check_every: 100,
         ..FqeConfig::default()
     };
-    let fit = || FqeEnsemble::<f64>::fit(&train, &val, &scaler, &cfg, 3, 2, "threads").unwrap();
+    let fit = || {
+        FqeEnsemble::fit(
+            &FqeFit {
+                train: &train,
+                val: &val,
+                config: &cfg.check().unwrap(),
+                seed: 2,
+                identity: "threads",
+            },
+            &scaler,
+            3,
+        )
+        .unwrap()
+    };
     let pool = |n| {
         rayon::ThreadPoolBuilder::new()
             .num_threads(n)
@@ -220,7 +256,20 @@ fn fqe_ensembles_are_identical_for_any_thread_count() {
     let (pa, pb) = (a.predict(queries).unwrap(), b.predict(queries).unwrap());
     assert_eq!(pa, pb);
     assert_ne!(a.members[0], a.members[1], "members must differ by seed");
-    assert!(FqeEnsemble::<f64>::fit(&train, &val, &scaler, &cfg, 1, 2, "one").is_err());
+    assert!(
+        FqeEnsemble::fit(
+            &FqeFit {
+                train: &train,
+                val: &val,
+                config: &cfg.check().unwrap(),
+                seed: 2,
+                identity: "one"
+            },
+            &scaler,
+            1
+        )
+        .is_err()
+    );
     assert!(fqe_split(&chain(3), 3).is_err());
 }
 
@@ -233,8 +282,8 @@ fn one_run_with_two_rules_equals_two_separate_fits() {
     let policy = UniformRandom { n_actions: 2 };
     let (train, val) = fqe_split(&chain(12), 3).unwrap();
     let (train, val) = (
-        FqeData::<f64>::new(&train, &scaler, &policy).unwrap(),
-        FqeData::<f64>::new(&val, &scaler, &policy).unwrap(),
+        FqeData::new(&train, &scaler, &policy).unwrap(),
+        FqeData::new(&val, &scaler, &policy).unwrap(),
     );
     let cfg = FqeConfig {
         max_steps: 4000,
@@ -246,15 +295,41 @@ fn one_run_with_two_rules_equals_two_separate_fits() {
         rule: StopRule::None,
         ..cfg.clone()
     };
-    let ens = FqeEnsemble::<f64>::fit(&train, &val, &scaler, &cfg, 2, 9, "rules").unwrap();
-    let ens_none = FqeEnsemble::<f64>::fit(&train, &val, &scaler, &none, 2, 9, "rules").unwrap();
+    let ens = FqeEnsemble::fit(
+        &FqeFit {
+            train: &train,
+            val: &val,
+            config: &cfg.check().unwrap(),
+            seed: 9,
+            identity: "rules",
+        },
+        &scaler,
+        2,
+    )
+    .unwrap();
+    let ens_none = FqeEnsemble::fit(
+        &FqeFit {
+            train: &train,
+            val: &val,
+            config: &none.check().unwrap(),
+            seed: 9,
+            identity: "rules",
+        },
+        &scaler,
+        2,
+    )
+    .unwrap();
     for k in 0..2 {
         let both = FqeEnsemble::fit_member_rules(
-            &train,
-            &val,
-            &cfg,
+            &FqeFit {
+                train: &train,
+                val: &val,
+                config: &cfg.check().unwrap(),
+                seed: 9,
+                identity: "rules",
+            },
             &[StopRule::Paper, StopRule::None],
-            (9, "rules", k),
+            k,
         )
         .unwrap();
         assert_eq!(both[0], ens.members[k]);

@@ -44,7 +44,7 @@ where
 fn normal_params(shapes: &[(usize, usize)], rng: &mut Rng) -> (Params, Vec<ParamId>) {
     let mut layout = ParamLayout::new();
     let ids: Vec<ParamId> = shapes.iter().map(|&(r, c)| layout.push(r, c)).collect();
-    let mut p = Params::<f64>::zeros(layout);
+    let mut p = Params::zeros(layout);
     for v in p.as_mut_slice() {
         *v = StandardNormal.sample(rng);
     }
@@ -337,7 +337,7 @@ fn reused_buffers_do_not_leak_stale_gradients() {
 #[test]
 fn predictor_blocks_match_a_single_pass() {
     let mut rng = Rng::seed_from_u64(19);
-    let net = Network::<f64>::init(NetSpec::mbe(14, 4), &mut rng).unwrap();
+    let net = Network::init(NetSpec::mbe(14, 4), &mut rng).unwrap();
     let rows = 2 * ssw::nn::PREDICT_BLOCK_ROWS + 37;
     let x = Mat::from_fn(rows, 14, |_, _| rng.random_range(-1.0..1.0));
     let mut tape = Tape::new();
@@ -367,7 +367,7 @@ where
 {
     for seed in 0..200u64 {
         let mut rng = Rng::seed_from_u64(seed);
-        let net = Network::<f64>::init(spec.clone(), &mut rng).unwrap();
+        let net = Network::init(spec.clone(), &mut rng).unwrap();
         // Non-zero biases, so their gradients are exercised at a generic point.
         let mut net = net;
         let layout = net.params().layout().clone();
@@ -532,7 +532,7 @@ fn kink_guard_sees_fused_relus() {
         layout.push(1, 1),
         layout.push(1, 1),
     );
-    let mut p = Params::<f64>::zeros(layout);
+    let mut p = Params::zeros(layout);
     p.slice_mut(x).copy_from_slice(&[1.0, 2.0]);
     p.slice_mut(w).copy_from_slice(&[1.0, -0.5]);
     p.slice_mut(skip).copy_from_slice(&[0.25]);

@@ -12,6 +12,7 @@ use ssw::estimate::{
     fqe_prediction_sets, mb_prediction_set,
 };
 use ssw::ope::{FqeConfig, FqeData, FqeEnsemble, MbeConfig, MbeEnsemble, fqe_split, mbe_split};
+use ssw::ope::{FqeFit, MbeFit};
 use ssw::policy::QPolicy;
 use ssw::policy::rollout::ground_truth;
 use ssw::progress::Silent;
@@ -32,7 +33,7 @@ fn digest(values: &[Scalar]) -> u64 {
 
 /// A 2DWorld greedy policy from a freshly initialized DQN network (no fixture needed).
 fn policy(env: &dyn Task, seed: u64) -> QPolicy {
-    let net = ssw::nn::Network::<f64>::init(
+    let net = ssw::nn::Network::init(
         ssw::nn::NetSpec::dqn(env.state_dim(), env.n_actions()),
         &mut stream(seed, "lean/policy"),
     )
@@ -54,17 +55,39 @@ fn a_small_run_through_every_layer_is_pinned() {
         ..FqeConfig::default()
     };
     let (ftrain, fval) = (
-        FqeData::<f64>::new(&train, &scaler, &target).unwrap(),
-        FqeData::<f64>::new(&val, &scaler, &target).unwrap(),
+        FqeData::new(&train, &scaler, &target).unwrap(),
+        FqeData::new(&val, &scaler, &target).unwrap(),
     );
-    let fqe = FqeEnsemble::<f64>::fit(&ftrain, &fval, &scaler, &fqe_cfg, 2, 4, "lean/fqe").unwrap();
+    let fqe = FqeEnsemble::fit(
+        &FqeFit {
+            train: &ftrain,
+            val: &fval,
+            config: &fqe_cfg.check().unwrap(),
+            seed: 4,
+            identity: "lean/fqe",
+        },
+        &scaler,
+        2,
+    )
+    .unwrap();
     let (mtrain, mval) = mbe_split(&data, 0.25, 4).unwrap();
     let mbe_cfg = MbeConfig {
         max_steps: 200,
         check_every: 100,
         ..MbeConfig::default()
     };
-    let mbe = MbeEnsemble::<f64>::fit(&mtrain, &mval, env, &mbe_cfg, 2, 4, "lean/mbe").unwrap();
+    let mbe = MbeEnsemble::fit(
+        &MbeFit {
+            train: &mtrain,
+            val: &mval,
+            task: env,
+            config: &mbe_cfg.check().unwrap(),
+            seed: 4,
+            identity: "lean/mbe",
+        },
+        2,
+    )
+    .unwrap();
     let tuples = data.draw(10, 5, "lean/tuples");
     let reference = train.draw(20, 5, "lean/reference");
     let values = QuerySet::new(env.state_dim());
@@ -75,7 +98,7 @@ fn a_small_run_through_every_layer_is_pinned() {
     };
     let mb = mb_prediction_set(&ModelPredictionRequest {
         task: env,
-        ensemble: &mbe,
+        ensemble: &ssw::ope::FittedMbe::F64(mbe),
         policy: &target,
         sets,
         gamma: 0.99,
@@ -85,6 +108,7 @@ fn a_small_run_through_every_layer_is_pinned() {
     })
     .unwrap();
     let index = RolloutIndex::new(&mb.paths, env.state_dim());
+    let fqe = ssw::ope::FittedFqe::F64(fqe);
     let fqe_sets = fqe_prediction_sets(&fqe, sets, &index).unwrap();
     let comb = combination(&CombinationRequest {
         fqe: fqe_sets.as_sets(),

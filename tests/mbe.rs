@@ -5,6 +5,7 @@ use ssw::Scalar;
 use ssw::data::collect;
 use ssw::env::{EnvId, Task};
 use ssw::ope::mbe::{RewardFit, RewardNets};
+use ssw::ope::{FittedMbe, MbeFit};
 use ssw::ope::{MbeConfig, MbeEnsemble, MbePredictions, RewardModel, RolloutRequest, mbe_split};
 use ssw::policy::Policy;
 use ssw::policy::fixtures::PolicyFixture;
@@ -66,7 +67,18 @@ fn one_step_predictions_beat_trivial_baselines_on_held_out_data() {
         reward_model: RewardModel::StateAction,
         ..small()
     };
-    let ens = MbeEnsemble::<f64>::fit(&train, &val, env, &literal, 2, 1, "mbe-test").unwrap();
+    let ens = MbeEnsemble::fit(
+        &MbeFit {
+            train: &train,
+            val: &val,
+            task: env,
+            config: &literal.check().unwrap(),
+            seed: 1,
+            identity: "mbe-test",
+        },
+        2,
+    )
+    .unwrap();
     let scaler = env.scaler().unwrap();
     let mut baseline_t = 0.0;
     for i in 0..val.len() {
@@ -105,7 +117,18 @@ fn one_step_predictions_beat_trivial_baselines_on_held_out_data() {
     // The termination-aware model on the same data: the same transition nets (the
     // reward model has its own stream), a step net clamped to the non-goal rewards, and
     // for the goal entries, which all pay +10, that value (no net).
-    let aware = MbeEnsemble::<f64>::fit(&train, &val, env, &small(), 2, 1, "mbe-test").unwrap();
+    let aware = MbeEnsemble::fit(
+        &MbeFit {
+            train: &train,
+            val: &val,
+            task: env,
+            config: &small().check().unwrap(),
+            seed: 1,
+            identity: "mbe-test",
+        },
+        2,
+    )
+    .unwrap();
     for (a, l) in aware.members.iter().zip(&ens.members) {
         assert_eq!(a.transition, l.transition, "transition nets are shared");
         let RewardNets::TerminationAware {
@@ -135,7 +158,18 @@ fn rollouts_follow_the_known_structure() {
         check_every: 500,
         ..MbeConfig::default()
     };
-    let ens = MbeEnsemble::<f64>::fit(&train, &val, env, &cfg, 2, 3, "mbe-mc").unwrap();
+    let ens = MbeEnsemble::fit(
+        &MbeFit {
+            train: &train,
+            val: &val,
+            task: env,
+            config: &cfg.check().unwrap(),
+            seed: 3,
+            identity: "mbe-mc",
+        },
+        2,
+    )
+    .unwrap();
     // From t = 299 exactly one step remains; rewards are clamped to [-1, -1].
     let states = States::from_rows(
         3,
@@ -189,7 +223,18 @@ fn mbe_ensembles_are_identical_for_any_thread_count() {
         .select(&(0..40).map(|i| i * 7).collect::<Vec<_>>());
     let actions: Vec<usize> = (0..40).map(|i| i % 9).collect();
     let run = || {
-        let ens = MbeEnsemble::<f64>::fit(&train, &val, env, &cfg, 3, 5, "mbe-threads").unwrap();
+        let ens = MbeEnsemble::fit(
+            &MbeFit {
+                train: &train,
+                val: &val,
+                task: env,
+                config: &cfg.check().unwrap(),
+                seed: 5,
+                identity: "mbe-threads",
+            },
+            3,
+        )
+        .unwrap();
         let p = predict(&ens, env, &b1.policy, &states, &actions, (0.99, 1, "p"), 0).unwrap();
         let g = predict(&ens, env, &e1.policy, &states, &actions, (0.99, 1, "g"), 3).unwrap();
         (ens, p, g)
@@ -222,7 +267,18 @@ fn recorded_partial_rollouts_agree_with_fresh_rollouts() {
         check_every: 500,
         ..MbeConfig::default()
     };
-    let ens = MbeEnsemble::<f64>::fit(&train, &val, env, &cfg, 2, 6, "mbe-rec").unwrap();
+    let ens = MbeEnsemble::fit(
+        &MbeFit {
+            train: &train,
+            val: &val,
+            task: env,
+            config: &cfg.check().unwrap(),
+            seed: 6,
+            identity: "mbe-rec",
+        },
+        2,
+    )
+    .unwrap();
     let (gamma, k): (Scalar, usize) = (0.99, 7);
     // Ordinary starts, one three steps before the horizon, and a terminal one.
     let mut states = data
@@ -304,9 +360,42 @@ fn shared_rollouts_give_each_reward_models_own_predictions() {
         reward_model: RewardModel::StateAction,
         ..aware_cfg.clone()
     };
-    let aware = MbeEnsemble::<f64>::fit(&train, &val, env, &aware_cfg, 2, 9, "mbe-sh").unwrap();
-    let literal = MbeEnsemble::<f64>::fit(&train, &val, env, &literal_cfg, 2, 9, "mbe-sh").unwrap();
-    let other = MbeEnsemble::<f64>::fit(&train, &val, env, &literal_cfg, 2, 10, "mbe-sh").unwrap();
+    let aware = MbeEnsemble::fit(
+        &MbeFit {
+            train: &train,
+            val: &val,
+            task: env,
+            config: &aware_cfg.check().unwrap(),
+            seed: 9,
+            identity: "mbe-sh",
+        },
+        2,
+    )
+    .unwrap();
+    let literal = MbeEnsemble::fit(
+        &MbeFit {
+            train: &train,
+            val: &val,
+            task: env,
+            config: &literal_cfg.check().unwrap(),
+            seed: 9,
+            identity: "mbe-sh",
+        },
+        2,
+    )
+    .unwrap();
+    let other = MbeEnsemble::fit(
+        &MbeFit {
+            train: &train,
+            val: &val,
+            task: env,
+            config: &literal_cfg.check().unwrap(),
+            seed: 10,
+            identity: "mbe-sh",
+        },
+        2,
+    )
+    .unwrap();
     assert!(aware.shares_transitions(&[&literal]));
     assert!(!aware.shares_transitions(&[&other]));
     let tuples = data.draw(15, 8, "test/mbe-shared/tuples");
@@ -330,6 +419,11 @@ fn shared_rollouts_give_each_reward_models_own_predictions() {
     );
     assert!(aware.predict_shared(&[&other], &request).is_err());
 
+    let (aware, literal, other) = (
+        FittedMbe::F64(aware),
+        FittedMbe::F64(literal),
+        FittedMbe::F64(other),
+    );
     let model_request = |ensemble| ModelPredictionRequest {
         task: env,
         ensemble,

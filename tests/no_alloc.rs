@@ -51,7 +51,7 @@ fn batch(rows: usize, cols: usize, rng: &mut Rng) -> Mat<Scalar> {
 fn q_steps_allocate_nothing_after_the_first() {
     for spec in [NetSpec::fqe(5, 9), NetSpec::dqn(5, 9)] {
         let mut rng = Rng::seed_from_u64(3);
-        let mut net = Network::<f64>::init(spec, &mut rng).unwrap();
+        let mut net = Network::init(spec, &mut rng).unwrap();
         let mut target_net = net.clone();
         let mut target_tape = Tape::new();
         let mut trainer = Trainer::new(&net, AdamConfig::default()).unwrap();
@@ -89,7 +89,7 @@ fn q_steps_allocate_nothing_after_the_first() {
 #[test]
 fn regression_steps_allocate_nothing_after_the_first() {
     let mut rng = Rng::seed_from_u64(4);
-    let mut net = Network::<f64>::init(NetSpec::mbe(14, 4), &mut rng).unwrap();
+    let mut net = Network::init(NetSpec::mbe(14, 4), &mut rng).unwrap();
     let mut trainer = Trainer::new(&net, AdamConfig::with_lr(5e-4)).unwrap();
     let xs: Vec<Mat<Scalar>> = (0..6).map(|_| batch(32, 14, &mut rng)).collect();
     let ys: Vec<Mat<Scalar>> = (0..6).map(|_| batch(32, 4, &mut rng)).collect();
@@ -163,9 +163,16 @@ fn model_rollout_steps_allocate_nothing() {
         check_every: 50,
         ..MbeConfig::default()
     };
-    let member: ssw::ope::MbeMember =
-        mbe::fit(&train, &val, &short, &config, &mut rng, "alloc").unwrap();
-    let net = Network::<f64>::init(NetSpec::dqn(2, 3), &mut rng).unwrap();
+    let member: ssw::ope::MbeMember = mbe::fit(&mbe::MemberFit {
+        train: &train,
+        val: &val,
+        task: &short,
+        config: &config.check().unwrap(),
+        streams: mbe::ModelStreams::draw(&mut rng),
+        name: "alloc",
+    })
+    .unwrap();
+    let net = Network::init(NetSpec::dqn(2, 3), &mut rng).unwrap();
     let policy = QPolicy::new(net, short.scaler().unwrap(), 0.0).unwrap();
     let mut queries = QuerySet::new(2);
     for i in 0..16 {

@@ -10,7 +10,7 @@ use ssw::seed::Rng;
 /// net, batch 32, in precision `T`; the data are drawn in f64 and rounded.
 fn curve<T: Float>() -> (Vec<f64>, Network<T>) {
     let mut rng = Rng::seed_from_u64(7);
-    let mut net = Network::<T>::init(NetSpec::plain(3, &[32, 32], 1), &mut rng).unwrap();
+    let mut net = Network::<T>::init_in(NetSpec::plain(3, &[32, 32], 1), &mut rng).unwrap();
     let mut trainer = Trainer::new(&net, AdamConfig::with_lr(3e-3)).unwrap();
     let mut losses = Vec::new();
     for _ in 0..400 {
@@ -67,13 +67,13 @@ fn f32_training_follows_the_f64_curve() {
 #[test]
 fn f32_networks_round_trip_through_json_exactly() {
     let mut rng = Rng::seed_from_u64(3);
-    let net = Network::<f32>::init(NetSpec::fqe(4, 3), &mut rng).unwrap();
+    let net = Network::<f32>::init_in(NetSpec::fqe(4, 3), &mut rng).unwrap();
     let text = net.to_json().unwrap();
-    let back = Network::<f32>::from_json(&text).unwrap();
+    let back = Network::<f32>::from_json_in(&text).unwrap();
     assert_eq!(back, net);
     // An f32 net is its f64 initialization rounded: the same stream, the same weights.
     let mut rng = Rng::seed_from_u64(3);
-    let wide = Network::<f64>::init(NetSpec::fqe(4, 3), &mut rng).unwrap();
+    let wide = Network::init(NetSpec::fqe(4, 3), &mut rng).unwrap();
     for (w, n) in wide.params().as_slice().iter().zip(net.params().as_slice()) {
         assert_eq!(*w as f32, *n);
     }
@@ -126,8 +126,11 @@ fn f32_runs_are_thread_independent_and_keyed_apart_from_f64() {
     // Same data, same streams: the f32 estimates are the f64 ones up to rounding
     // carried through training, not another experiment.
     for (p64, p32) in first.pairs.iter().zip(&other.pairs) {
-        assert_ne!(p64.fqe, p32.fqe, "the precision changes the members");
-        let (x, y) = (p64.mae.avg, p32.mae.avg);
+        assert_ne!(
+            p64.estimates.fqe, p32.estimates.fqe,
+            "the precision changes the members"
+        );
+        let (x, y) = (p64.estimates.mae.avg, p32.estimates.mae.avg);
         assert!(
             (x - y).abs() <= 0.25 * x.abs().max(1.0),
             "{}/{}: AVG MAE {x} (f64) vs {y} (f32)",

@@ -41,10 +41,10 @@ fn corridor() -> UserTask {
 /// network whose output is `bias` for every input.
 fn constant(inputs: usize, bias: &[Scalar]) -> Network {
     let spec = NetSpec::plain(inputs, &[], bias.len());
-    let probe = Network::<f64>::init(spec.clone(), &mut ssw::seed::stream(0, "const")).unwrap();
-    let mut params = Params::<f64>::zeros(probe.params().layout().clone());
+    let probe = Network::init(spec.clone(), &mut ssw::seed::stream(0, "const")).unwrap();
+    let mut params = Params::zeros(probe.params().layout().clone());
     params.slice_mut(ParamId(1)).copy_from_slice(bias);
-    Network::<f64>::from_parts(spec, params).unwrap()
+    Network::from_parts(spec, params).unwrap()
 }
 
 fn record() -> NetRecord {

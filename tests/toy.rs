@@ -17,6 +17,7 @@ use ssw::ope::{
     FqeConfig, FqeData, FqeEnsemble, MbeConfig, MbeEnsemble, RolloutRequest, StopRule, fqe_split,
     mbe_split,
 };
+use ssw::ope::{FqeFit, MbeFit};
 use ssw::policy::{Policy, PolicyScratch, UniformRandom};
 use ssw::seed::{Rng, Streams};
 use ssw::states::QuerySet;
@@ -132,15 +133,26 @@ fn both_estimators_recover_closed_form_q() {
     let scaler = Walk.scaler().unwrap();
     let (train, val) = fqe_split(&data, 20).unwrap();
     let (train, val) = (
-        FqeData::<f64>::new(&train, &scaler, &Push).unwrap(),
-        FqeData::<f64>::new(&val, &scaler, &Push).unwrap(),
+        FqeData::new(&train, &scaler, &Push).unwrap(),
+        FqeData::new(&val, &scaler, &Push).unwrap(),
     );
     let cfg = FqeConfig {
         max_steps: 30_000,
         rule: StopRule::None,
         ..FqeConfig::default()
     };
-    let fqe = FqeEnsemble::<f64>::fit(&train, &val, &scaler, &cfg, 2, 1, "toy/fqe").unwrap();
+    let fqe = FqeEnsemble::fit(
+        &FqeFit {
+            train: &train,
+            val: &val,
+            config: &cfg.check().unwrap(),
+            seed: 1,
+            identity: "toy/fqe",
+        },
+        &scaler,
+        2,
+    )
+    .unwrap();
     let q_fqe = fqe.predict(qs.queries()).unwrap();
 
     // Model-based.
@@ -150,7 +162,18 @@ fn both_estimators_recover_closed_form_q() {
         check_every: 500,
         ..MbeConfig::default()
     };
-    let mbe = MbeEnsemble::<f64>::fit(&mtrain, &mval, &Walk, &mcfg, 2, 1, "toy/mbe").unwrap();
+    let mbe = MbeEnsemble::fit(
+        &MbeFit {
+            train: &mtrain,
+            val: &mval,
+            task: &Walk,
+            config: &mcfg.check().unwrap(),
+            seed: 1,
+            identity: "toy/mbe",
+        },
+        2,
+    )
+    .unwrap();
     let q_mb = mbe.predict(&request).unwrap();
 
     let (mut worst_fqe, mut worst_mb): (Scalar, Scalar) = (0.0, 0.0);

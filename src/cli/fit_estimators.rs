@@ -133,16 +133,22 @@ pub fn run(mut args: FitEstimatorsArgs) -> Result<ExitCode, Error> {
         "pair      MAE: FQE      MB     AVG     SSW   SSWPR   FQE stops (converged/diverged/capped)"
     );
     for p in &run.pairs {
-        let count = |r| p.fqe_stops.iter().filter(|(s, _)| *s == r).count();
+        let count = |r| {
+            p.diagnostics
+                .fqe_stops
+                .iter()
+                .filter(|(s, _)| *s == r)
+                .count()
+        };
         println!(
             "{}/{}  {:>10.3} {:>7.3} {:>7.3} {:>7.3} {:>7.3}   {}/{}/{}",
             p.behavior,
             p.policy,
-            p.mae.fqe,
-            p.mae.mb,
-            p.mae.avg,
-            p.mae.ssw,
-            p.mae.sswpr,
+            p.estimates.mae.fqe,
+            p.estimates.mae.mb,
+            p.estimates.mae.avg,
+            p.estimates.mae.ssw,
+            p.estimates.mae.sswpr,
             count(ssw::ope::StopReason::Converged),
             count(ssw::ope::StopReason::Diverged),
             count(ssw::ope::StopReason::Capped)

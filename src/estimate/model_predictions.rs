@@ -9,9 +9,7 @@ use serde::{Deserialize, Serialize};
 use super::rollout_index::RolloutIndex;
 use super::sets::{MethodSets, QuerySets};
 use crate::env::Task;
-use crate::nn::Float;
-use crate::ope::mbe::shared_rollouts;
-use crate::ope::{MbeEnsemble, MbeMember, ModelPath, RolloutDiagnostics, RolloutRequest};
+use crate::ope::{FittedMbe, ModelPath, RolloutDiagnostics, RolloutRequest};
 use crate::parallel;
 use crate::policy::Policy;
 use crate::predictions::Predictions;
@@ -53,11 +51,11 @@ impl MbPredictionSet {
 
 /// What [`mb_prediction_set`] computes from.
 #[derive(Clone, Copy)]
-pub struct ModelPredictionRequest<'a, T: Float = f64> {
+pub struct ModelPredictionRequest<'a> {
     /// What is known of the task.
     pub task: &'a dyn Task,
     /// The fitted model-based members.
-    pub ensemble: &'a MbeEnsemble<T>,
+    pub ensemble: &'a FittedMbe,
     /// The evaluation policy the rollouts follow.
     pub policy: &'a dyn Policy,
     /// Where predictions are wanted.
@@ -72,7 +70,7 @@ pub struct ModelPredictionRequest<'a, T: Float = f64> {
     pub progress: &'a dyn Progress,
 }
 
-impl<'a, T: Float> ModelPredictionRequest<'a, T> {
+impl<'a> ModelPredictionRequest<'a> {
     /// Rollouts of this request's members from `queries`, on the streams `label`.
     fn rollouts<'b>(
         &self,
@@ -94,11 +92,11 @@ impl<'a, T: Float> ModelPredictionRequest<'a, T> {
     }
 }
 
-impl<T: Float> std::fmt::Debug for ModelPredictionRequest<'_, T> {
+impl std::fmt::Debug for ModelPredictionRequest<'_> {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.debug_struct("ModelPredictionRequest")
             .field("task", &self.task)
-            .field("members", &self.ensemble.members.len())
+            .field("members", &self.ensemble.len())
             .field("policy", &self.policy)
             .field("sets", &self.sets)
             .field("gamma", &self.gamma)
@@ -112,9 +110,10 @@ impl<T: Float> std::fmt::Debug for ModelPredictionRequest<'_, T> {
 /// rollouts draw from the streams `"<label>/member<k>/<i>"`, the reference set's from
 /// `"<label>/reference/..."`, the value queries' from `"<label>/values/..."` and member
 /// `j`'s rollouts from other members' rollout states from `"<label>/sswpr/member<j>/..."`.
-pub fn mb_prediction_set<T: Float>(
-    request: &ModelPredictionRequest<'_, T>,
-) -> Result<MbPredictionSet> {
+///
+/// # Errors
+/// If a model fails or a query set does not fit the task.
+pub fn mb_prediction_set(request: &ModelPredictionRequest<'_>) -> Result<MbPredictionSet> {
     let mut one = mb_prediction_sets(request, &[])?;
     // Invariant: mb_prediction_sets returns one set per ensemble, and it got one.
     Ok(one.pop().expect("one ensemble in, one prediction set out"))
@@ -122,13 +121,17 @@ pub fn mb_prediction_set<T: Float>(
 
 /// [`mb_prediction_set`] for `request.ensemble` and each of `variants` (the same members
 /// under other reward models), in that order. When every variant shares the request
-/// ensemble's transition models ([`MbeEnsemble::shares_transitions`]), each rollout runs
+/// ensemble's transition models ([`FittedMbe::shares_transitions`]), each rollout runs
 /// once for all of them (their paths are the same; only the rewards differ); otherwise
 /// each ensemble rolls out on its own. Either way each set is bit for bit the one
 /// [`mb_prediction_set`] gives that ensemble.
-pub fn mb_prediction_sets<T: Float>(
-    request: &ModelPredictionRequest<'_, T>,
-    variants: &[&MbeEnsemble<T>],
+///
+/// # Errors
+/// If a model fails, a query set does not fit the task, or a variant is in another
+/// precision.
+pub fn mb_prediction_sets(
+    request: &ModelPredictionRequest<'_>,
+    variants: &[&FittedMbe],
 ) -> Result<Vec<MbPredictionSet>> {
     let mbe = request.ensemble;
     if !mbe.shares_transitions(variants) {
@@ -153,12 +156,9 @@ pub fn mb_prediction_sets<T: Float>(
     let on_values = shared(sets.values, &values_label, 0)?;
     // The rollout states are the same for every ensemble (shared paths).
     let index = RolloutIndex::new(&on_tuples[0].paths, request.task.state_dim());
-    let ensembles: Vec<&MbeEnsemble<T>> = std::iter::once(mbe)
-        .chain(variants.iter().copied())
-        .collect();
     // Member j's Q_MB at every other member's rollout states (its own are the tails of
     // the rollouts just run), for every ensemble: `per_member[j][e]`.
-    let per_member = parallel::try_map_range(mbe.members.len(), |j| {
+    let per_member = parallel::try_map_range(mbe.len(), |j| {
         let others: Vec<usize> = (0..index.len()).filter(|&f| index.member[f] != j).collect();
         let states = index.set.states.select(&others);
         let actions: Vec<usize> = others.iter().map(|&f| index.set.actions[f]).collect();
@@ -167,8 +167,8 @@ pub fn mb_prediction_sets<T: Float>(
             states: &states,
             actions: &actions,
         };
-        let members: Vec<&MbeMember<T>> = ensembles.iter().map(|e| &e.members[j]).collect();
-        let runs = shared_rollouts(&members, &request.rollouts(queries, &member_label, 0))?;
+        let runs =
+            mbe.member_rollouts_shared(variants, j, &request.rollouts(queries, &member_label, 0))?;
         let rows = runs
             .into_iter()
             .zip(&on_tuples)
@@ -188,8 +188,7 @@ pub fn mb_prediction_sets<T: Float>(
         Ok(rows)
     })?;
     // Regrouped per ensemble: `rows_of[e][j]`.
-    let mut rows_of: Vec<Vec<Vec<Scalar>>> = ensembles
-        .iter()
+    let mut rows_of: Vec<Vec<Vec<Scalar>>> = (0..=variants.len())
         .map(|_| Vec::with_capacity(per_member.len()))
         .collect();
     for rows in per_member {

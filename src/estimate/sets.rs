@@ -2,8 +2,7 @@
 
 use super::rollout_index::RolloutIndex;
 use crate::Result;
-use crate::nn::Float;
-use crate::ope::FqeEnsemble;
+use crate::ope::FittedFqe;
 use crate::predictions::Predictions;
 use crate::states::Queries;
 
@@ -58,8 +57,11 @@ impl PredictionSets {
 }
 
 /// The FQE members' predictions on every query set and at every partial-rollout state.
-pub fn fqe_prediction_sets<T: Float>(
-    fqe: &FqeEnsemble<T>,
+///
+/// # Errors
+/// If a query set does not fit the members' networks.
+pub fn fqe_prediction_sets(
+    fqe: &FittedFqe,
     sets: QuerySets<'_>,
     index: &RolloutIndex,
 ) -> Result<PredictionSets> {

@@ -30,7 +30,7 @@ pub struct PairEstimates {
 
 /// Every method's estimates for one pair (ORACLE per tuple, PICK per pair).
 pub fn estimates(p: &PairResult) -> PairEstimates {
-    estimates_with(p, (&p.mb, &p.ssw, &p.sswpr))
+    estimates_with(p, (&p.estimates.mb, &p.estimates.ssw, &p.estimates.sswpr))
 }
 
 /// Every method's estimates for one pair with another reward model's MB, SSW and SSWPR.
@@ -42,26 +42,26 @@ fn estimates_with(
     p: &PairResult,
     (mb, ssw, sswpr): (&Predictions, &[Scalar], &[Scalar]),
 ) -> PairEstimates {
-    let n = p.truth.len();
-    let fqe = query_medians(&p.fqe);
+    let n = p.truth.q.len();
+    let fqe = query_medians(&p.estimates.fqe);
     let mb = query_medians(mb);
     let avg = average(&fqe, &mb);
     let oracle: Vec<Scalar> = (0..n)
         .map(|i| {
-            if (fqe[i] - p.truth[i]).abs() <= (mb[i] - p.truth[i]).abs() {
+            if (fqe[i] - p.truth.q[i]).abs() <= (mb[i] - p.truth.q[i]).abs() {
                 fqe[i]
             } else {
                 mb[i]
             }
         })
         .collect();
-    let pick = if mae(&fqe, &p.truth) <= mae(&mb, &p.truth) {
+    let pick = if mae(&fqe, &p.truth.q) <= mae(&mb, &p.truth.q) {
         fqe.clone()
     } else {
         mb.clone()
     };
     let estimates = vec![fqe, mb, avg, ssw.to_vec(), sswpr.to_vec(), oracle, pick];
-    let mae = estimates.iter().map(|e| mae(e, &p.truth)).collect();
+    let mae = estimates.iter().map(|e| mae(e, &p.truth.q)).collect();
     PairEstimates {
         pair: format!("{}/{}", p.behavior, p.policy),
         estimates,
@@ -137,16 +137,18 @@ pub struct Partitions {
 
 /// Partition errors of one pair.
 pub fn partitions(p: &PairResult, e: &PairEstimates) -> Partitions {
-    let n = p.truth.len();
+    let n = p.truth.q.len();
     let in_a: Vec<bool> = (0..n)
-        .map(|i| (e.estimates[0][i] - p.truth[i]).abs() <= (e.estimates[1][i] - p.truth[i]).abs())
+        .map(|i| {
+            (e.estimates[0][i] - p.truth.q[i]).abs() <= (e.estimates[1][i] - p.truth.q[i]).abs()
+        })
         .collect();
     let part = |want: bool| -> Vec<Scalar> {
         (0..COMPETING)
             .map(|m| {
                 let errs: Vec<Scalar> = (0..n)
                     .filter(|&i| in_a[i] == want)
-                    .map(|i| (e.estimates[m][i] - p.truth[i]).abs())
+                    .map(|i| (e.estimates[m][i] - p.truth.q[i]).abs())
                     .collect();
                 if errs.is_empty() {
                     Scalar::NAN
@@ -180,16 +182,16 @@ pub struct Agreement {
 
 /// Stability-error agreement of one pair.
 pub fn agreement(p: &PairResult, e: &PairEstimates) -> Agreement {
-    let n = p.truth.len();
+    let n = p.truth.q.len();
     let (mut agree, mut untied) = (0usize, 0usize);
     for i in 0..n {
-        if p.u_fqe[i] == p.u_mb[i] {
+        if p.estimates.u_fqe[i] == p.estimates.u_mb[i] {
             continue;
         }
         untied += 1;
-        let fqe_err = (e.estimates[0][i] - p.truth[i]).abs();
-        let mb_err = (e.estimates[1][i] - p.truth[i]).abs();
-        if (p.u_fqe[i] > p.u_mb[i]) == (fqe_err > mb_err) {
+        let fqe_err = (e.estimates[0][i] - p.truth.q[i]).abs();
+        let mb_err = (e.estimates[1][i] - p.truth.q[i]).abs();
+        if (p.estimates.u_fqe[i] > p.estimates.u_mb[i]) == (fqe_err > mb_err) {
             agree += 1;
         }
     }
@@ -205,8 +207,11 @@ pub fn agreement(p: &PairResult, e: &PairEstimates) -> Agreement {
         },
         tied: (n - untied) as Scalar / n.max(1) as Scalar,
         saturated: [
-            [share(&p.u_fqe, 0.0), share(&p.u_fqe, 1.0)],
-            [share(&p.u_mb, 0.0), share(&p.u_mb, 1.0)],
+            [
+                share(&p.estimates.u_fqe, 0.0),
+                share(&p.estimates.u_fqe, 1.0),
+            ],
+            [share(&p.estimates.u_mb, 0.0), share(&p.estimates.u_mb, 1.0)],
         ],
     }
 }

@@ -12,6 +12,7 @@ use serde::de::DeserializeOwned;
 use serde::{Deserialize, Serialize};
 
 use crate::artifact::{load_json, save_json};
+use crate::nn::{Family, InPrecision, Precision};
 use crate::{Error, Result};
 
 /// A saved artifact with the key of what produced it.
@@ -66,6 +67,36 @@ impl Store {
         F: FnOnce() -> Result<T>,
     {
         if let Some(value) = self.load(name, key) {
+            return Ok(value);
+        }
+        let value = make()?;
+        self.save(name, key, value)
+    }
+
+    /// [`get_or`](Self::get_or) for a value in either precision: its file holds the inner
+    /// value (as the generic type writes it), read back in `precision`, which the `key`
+    /// must encode (so a key never finds a value of the other precision).
+    ///
+    /// # Errors
+    /// As `make`, or if the artifact cannot be written.
+    pub fn get_or_in<F, M>(
+        &self,
+        name: &str,
+        key: &str,
+        precision: Precision,
+        make: M,
+    ) -> Result<InPrecision<F>>
+    where
+        F: Family,
+        F::Of<f64>: Serialize + DeserializeOwned,
+        F::Of<f32>: Serialize + DeserializeOwned,
+        M: FnOnce() -> Result<InPrecision<F>>,
+    {
+        let loaded = match precision {
+            Precision::F64 => self.load(name, key).map(InPrecision::F64),
+            Precision::F32 => self.load(name, key).map(InPrecision::F32),
+        };
+        if let Some(value) = loaded {
             return Ok(value);
         }
         let value = make()?;

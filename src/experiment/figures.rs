@@ -44,7 +44,7 @@ pub fn predicted_vs_true(env: EnvId, p: &PairResult) -> String {
     let all = e.estimates[..PRED_METHODS]
         .iter()
         .flatten()
-        .chain(&p.truth)
+        .chain(&p.truth.q)
         .copied();
     let r = range(all);
     let mut body = String::new();
@@ -66,6 +66,7 @@ pub fn predicted_vs_true(env: EnvId, p: &PairResult) -> String {
         panel.polyline(&mut body, &[(r.0, r.0), (r.1, r.1)], "#777", true);
         let pts: Vec<(Scalar, Scalar)> = p
             .truth
+            .q
             .iter()
             .copied()
             .zip(e.estimates[m].iter().copied())
@@ -88,7 +89,7 @@ pub fn predicted_vs_true(env: EnvId, p: &PairResult) -> String {
             "{env} {}/{}: predicted vs true Q per method ({} tuples)",
             p.behavior,
             p.policy,
-            p.truth.len()
+            p.truth.q.len()
         ),
         &body,
     )
@@ -101,7 +102,7 @@ pub fn error_histograms(env: EnvId, p: &PairResult) -> String {
         .iter()
         .map(|est| {
             est.iter()
-                .zip(&p.truth)
+                .zip(&p.truth.q)
                 .map(|(a, t)| (a - t).abs())
                 .collect()
         })
@@ -205,12 +206,12 @@ pub fn better_method_map(p: &PairResult) -> String {
     let mut body = String::new();
     two_d_world_background(&panel, &mut body);
     let (mut fqe, mut mb) = (Vec::new(), Vec::new());
-    for (i, s) in p.states.rows().enumerate() {
-        let fe = (e.estimates[0][i] - p.truth[i]).abs();
-        let me = (e.estimates[1][i] - p.truth[i]).abs();
+    for (i, s) in p.truth.states.rows().enumerate() {
+        let fe = (e.estimates[0][i] - p.truth.q[i]).abs();
+        let me = (e.estimates[1][i] - p.truth.q[i]).abs();
         if fe <= me { &mut fqe } else { &mut mb }.push((s[0], s[1]));
     }
-    let share = fqe.len() as Scalar / p.states.len().max(1) as Scalar;
+    let share = fqe.len() as Scalar / p.truth.states.len().max(1) as Scalar;
     panel.points(&mut body, &fqe, COLORS[0]);
     panel.points(&mut body, &mb, COLORS[1]);
     panel.axes(
@@ -248,10 +249,11 @@ pub fn ssw_vs_sswpr(run: &EnvRun) -> String {
         .pairs
         .iter()
         .map(|p| {
-            p.ssw
+            p.estimates
+                .ssw
                 .iter()
-                .zip(&p.sswpr)
-                .zip(&p.truth)
+                .zip(&p.estimates.sswpr)
+                .zip(&p.truth.q)
                 .map(|((a, b), t)| ((a - t).abs(), (b - t).abs()))
                 .collect()
         })
@@ -281,7 +283,7 @@ pub fn ssw_vs_sswpr(run: &EnvRun) -> String {
         entries.push((
             format!(
                 "{}/{} (MAE {:.2} vs {:.2})",
-                p.behavior, p.policy, p.mae.ssw, p.mae.sswpr
+                p.behavior, p.policy, p.estimates.mae.ssw, p.estimates.mae.sswpr
             ),
             color,
             false,

@@ -18,5 +18,7 @@ mod svg;
 pub mod trajectories;
 
 pub use config::{ExperimentConfig, Preset};
-pub use pair::{Ablation, PairErrors, PairResult, PolicyValues};
+pub use pair::{
+    Ablation, PairDiagnostics, PairErrors, PairEstimates, PairResult, PolicyValues, TupleTruth,
+};
 pub use pipeline::{EnvRun, ROLES, run_env};

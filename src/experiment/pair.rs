@@ -14,8 +14,7 @@ use crate::estimate::{
     Combination, CombinationRequest, MbPredictionSet, PredictionSets, QuerySets, RolloutIndex,
     combination, fqe_prediction_sets,
 };
-use crate::nn::Float;
-use crate::ope::{FqeEnsemble, RewardModel, RolloutDiagnostics, StopReason};
+use crate::ope::{FittedFqe, RewardModel, RolloutDiagnostics, StopReason};
 use crate::predictions::Predictions;
 use crate::states::{QuerySet, States};
 use crate::{Error, Result, Scalar};
@@ -86,21 +85,45 @@ pub struct RewardVariant {
     pub mb_diagnostics: Vec<RolloutDiagnostics>,
 }
 
-/// Everything computed for one (behavior data, evaluation policy) pair.
+/// Everything computed for one (behavior data, evaluation policy) pair. Serialized
+/// flat: each group's fields sit beside the roles in the pair's JSON object.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct PairResult {
     /// Behavior role (`b1`, `b2`).
     pub behavior: String,
     /// Evaluation role.
     pub policy: String,
+    /// The evaluation tuples and their ground truth.
+    #[serde(flatten)]
+    pub truth: TupleTruth,
+    /// Every method's estimates, errors and ablations (the main reward model's).
+    #[serde(flatten)]
+    pub estimates: PairEstimates,
+    /// How the members fitted and rolled out.
+    #[serde(flatten)]
+    pub diagnostics: PairDiagnostics,
+    /// The same pair with the other reward models (`ablation_reward_models`).
+    pub reward_variants: Vec<RewardVariant>,
+}
+
+/// A pair's evaluation tuples with their ground truth.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct TupleTruth {
     /// Evaluation tuples' states.
     pub states: States,
     /// Evaluation tuples' actions.
     pub actions: Vec<usize>,
     /// Ground truth per tuple.
-    pub truth: Vec<Scalar>,
+    #[serde(rename = "truth")]
+    pub q: Vec<Scalar>,
     /// Mean length of the tuples' true episodes (steps from the tuple on).
-    pub truth_mean_steps: Scalar,
+    #[serde(rename = "truth_mean_steps")]
+    pub mean_steps: Scalar,
+}
+
+/// A pair's estimates with the main reward model.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct PairEstimates {
     /// The main run's reward model.
     pub reward_model: RewardModel,
     /// FQE member predictions, `members x tuples`.
@@ -124,21 +147,24 @@ pub struct PairResult {
     pub ablations: Vec<Ablation>,
     /// Policy value `v(pi_e)` over the reset states (beyond the paper).
     pub values: PolicyValues,
+}
+
+/// How a pair's members fitted and rolled out.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct PairDiagnostics {
     /// Per FQE member: why and when it stopped.
     pub fqe_stops: Vec<(StopReason, usize)>,
     /// Per model-based member: its rollouts' diagnostics on the tuples.
     pub mb_diagnostics: Vec<RolloutDiagnostics>,
-    /// The same pair with the other reward models (`ablation_reward_models`).
-    pub reward_variants: Vec<RewardVariant>,
 }
 
 /// What one pair's estimates are computed from.
 #[derive(Clone, Copy, Debug)]
-pub struct PairInputs<'a, T: Float = f64> {
+pub struct PairInputs<'a> {
     /// The task.
     pub task: &'a dyn Task,
     /// FQE ensembles: with the configured stopping rule, then (ablation) without.
-    pub fqe: &'a [FqeEnsemble<T>],
+    pub fqe: &'a [FittedFqe],
     /// The model-based predictions on every set, per reward model (the main one first).
     pub mb: &'a [(RewardModel, &'a MbPredictionSet)],
     /// The evaluation tuples with ground truth.
@@ -154,8 +180,8 @@ pub struct PairInputs<'a, T: Float = f64> {
 }
 
 /// A pair's predictions with one reward model, shared by its estimates and ablations.
-struct PairState<'a, T: Float> {
-    inputs: &'a PairInputs<'a, T>,
+struct PairState<'a> {
+    inputs: &'a PairInputs<'a>,
     /// The model-based predictions.
     mb: &'a MbPredictionSet,
     index: RolloutIndex,
@@ -163,7 +189,7 @@ struct PairState<'a, T: Float> {
     mb_med: Vec<Scalar>,
 }
 
-impl<T: Float> PairState<'_, T> {
+impl PairState<'_> {
     fn sets(&self) -> QuerySets<'_> {
         QuerySets {
             tuples: self.inputs.tuples.queries(),
@@ -252,8 +278,8 @@ impl<T: Float> PairState<'_, T> {
     }
 }
 
-impl<'a, T: Float> PairState<'a, T> {
-    fn new(inputs: &'a PairInputs<'a, T>, mb: &'a MbPredictionSet) -> Self {
+impl<'a> PairState<'a> {
+    fn new(inputs: &'a PairInputs<'a>, mb: &'a MbPredictionSet) -> Self {
         PairState {
             inputs,
             mb,
@@ -264,7 +290,11 @@ impl<'a, T: Float> PairState<'a, T> {
 }
 
 /// Every estimate and ablation of one pair from its members' predictions.
-pub fn pair_result<T: Float>(inputs: &PairInputs<'_, T>) -> Result<PairResult> {
+///
+/// # Errors
+/// If there is no FQE ensemble or no model-based set, or the predictions do not fit the
+/// tuples.
+pub fn pair_result(inputs: &PairInputs<'_>) -> Result<PairResult> {
     let config = inputs.config;
     let fqe = inputs
         .fqe
@@ -292,37 +322,39 @@ pub fn pair_result<T: Float>(inputs: &PairInputs<'_, T>) -> Result<PairResult> {
     Ok(PairResult {
         behavior: inputs.names.0.to_string(),
         policy: inputs.names.1.to_string(),
-        states: tuples.states.clone(),
-        actions: tuples.actions.clone(),
-        truth: tuples.truth.clone(),
-        truth_mean_steps: tuples.truth_steps.iter().sum::<Scalar>()
-            / tuples.truth_steps.len().max(1) as Scalar,
-        reward_model,
-        mae: state.errors(&fqe_med, &main.ssw, &sswpr),
-        fqe: fqe_main.tuples,
-        mb: mb.tuples.clone(),
-        sswpr,
-        sswpr_weights: main.sswpr_weights[0].clone(),
-        ssw: main.ssw,
-        u_fqe: main.u_fqe,
-        u_mb: main.u_mb,
-        ablations,
-        values,
-        fqe_stops: fqe
-            .members
-            .iter()
-            .map(|m| (m.reason, m.stopped_at))
-            .collect(),
-        mb_diagnostics: mb.diagnostics.clone(),
+        truth: TupleTruth {
+            states: tuples.states.clone(),
+            actions: tuples.actions.clone(),
+            q: tuples.truth.clone(),
+            mean_steps: tuples.truth_steps.iter().sum::<Scalar>()
+                / tuples.truth_steps.len().max(1) as Scalar,
+        },
+        estimates: PairEstimates {
+            reward_model,
+            mae: state.errors(&fqe_med, &main.ssw, &sswpr),
+            fqe: fqe_main.tuples,
+            mb: mb.tuples.clone(),
+            sswpr,
+            sswpr_weights: main.sswpr_weights[0].clone(),
+            ssw: main.ssw,
+            u_fqe: main.u_fqe,
+            u_mb: main.u_mb,
+            ablations,
+            values,
+        },
+        diagnostics: PairDiagnostics {
+            fqe_stops: fqe.stops(),
+            mb_diagnostics: mb.diagnostics.clone(),
+        },
         reward_variants,
     })
 }
 
 /// The pair's estimates with another reward model's predictions `mb` (FQE at that
 /// model's rollout states; FQE's medians on the tuples are `fqe_med`).
-fn reward_variant<T: Float>(
-    inputs: &PairInputs<'_, T>,
-    fqe: &FqeEnsemble<T>,
+fn reward_variant(
+    inputs: &PairInputs<'_>,
+    fqe: &FittedFqe,
     (reward_model, mb): (RewardModel, &MbPredictionSet),
     fqe_med: &[Scalar],
 ) -> Result<RewardVariant> {

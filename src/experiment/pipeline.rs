@@ -21,15 +21,14 @@ use super::artifacts::{Store, key_of};
 use super::config::ExperimentConfig;
 use super::pair::{PairInputs, PairResult, pair_result};
 use super::queries::{TupleSet, ValueSet, tuple_set, value_set};
+use crate::checked::Checked;
 use crate::data::{DataSummary, Dataset, collect};
 use crate::env::{EnvId, Environment};
 use crate::estimate::{MbPredictionSet, ModelPredictionRequest, QuerySets, mb_prediction_sets};
-use crate::nn::{Float, Precision};
-use crate::ope::mbe::{
-    ModelStreams, RewardNets, TransitionModel, fit_member_reward, fit_member_transition,
-};
+use crate::nn::Precision;
 use crate::ope::{
-    FqeConfig, FqeData, FqeEnsemble, FqeMember, MbeConfig, MbeEnsemble, MbeMember, Perturbation,
+    FittedFqe, FittedFqeRules, FittedMbe, FittedMbeMember, FittedReward, FittedTransition,
+    FqeConfig, FqeFitIn, MbeConfig, MemberFit, ModelStreams, Perturbation, PreparedFqeData,
     RewardModel, StopRule, fqe_split, mbe_split, member_identity,
 };
 use crate::parallel;
@@ -127,14 +126,11 @@ pub fn run_env(
 ) -> Result<EnvRun> {
     config.check()?;
     let run = EnvContext::new(env_id, config, fixtures, out, seed, progress)?;
-    match config.precision {
-        Precision::F64 => run_stages::<f64>(&run),
-        Precision::F32 => run_stages::<f32>(&run),
-    }
+    run_stages(&run)
 }
 
-/// The stages of [`run_env`] with the estimators in precision `T`.
-fn run_stages<T: Float>(run: &EnvContext<'_>) -> Result<EnvRun> {
+/// The stages of [`run_env`].
+fn run_stages(run: &EnvContext<'_>) -> Result<EnvRun> {
     let (config, progress, env_id, seed) = (run.config, run.progress, run.env_id, run.seed);
     let mut stages = Stages {
         progress,
@@ -145,7 +141,7 @@ fn run_stages<T: Float>(run: &EnvContext<'_>) -> Result<EnvRun> {
     let mbe = stages.run(
         "model-based fits (transition and reward models of each member)",
         2 * n_mem * (1 + run.reward_models.len()),
-        || run.model_based_fits::<T>(&data),
+        || run.model_based_fits(&data),
     )?;
     // FQE's splits: fitting data for the members, and the source of SSW's reference sets.
     let fqe_splits: Vec<(Dataset, Dataset)> = data
@@ -155,7 +151,7 @@ fn run_stages<T: Float>(run: &EnvContext<'_>) -> Result<EnvRun> {
     let fqe = stages.run(
         "FQE fits (members; each also without the stopping rule)",
         run.pairs.len() * n_mem,
-        || run.fqe_fits::<T>(&fqe_splits),
+        || run.fqe_fits(&fqe_splits),
     )?;
     let queries = stages.run("tuples and ground truth", ROLES.len(), || run.query_sets())?;
     let references = run.reference_sets(&fqe_splits);
@@ -200,6 +196,10 @@ struct EnvContext<'a> {
     transition_keys: Vec<String>,
     /// The reward models fitted, the main one first.
     reward_models: Vec<RewardModel>,
+    /// The checked model-based configuration of each reward model, in that order.
+    mbe_configs: Vec<Checked<MbeConfig>>,
+    /// The checked FQE configuration.
+    fqe_config: Checked<FqeConfig>,
     progress: &'a dyn Progress,
 }
 
@@ -232,8 +232,15 @@ impl<'a> EnvContext<'a> {
             data_keys: Vec::new(),
             transition_keys: Vec::new(),
             reward_models: config.reward_models(),
+            mbe_configs: Vec::new(),
+            fqe_config: config.fqe.check()?,
             progress,
         };
+        run.mbe_configs = run
+            .reward_models
+            .iter()
+            .map(|&m| run.mbe_config(m).check())
+            .collect::<Result<_>>()?;
         // Logged data, keyed by the behavior policy itself: retrained fixtures recollect.
         run.data_keys = BEHAVIORS
             .iter()
@@ -323,7 +330,7 @@ impl<'a> EnvContext<'a> {
     /// Per reward model (in [`reward_models`](Self::reward_models) order), the
     /// model-based ensemble of each data set: transition models fitted once per member and
     /// shared, one reward model per member and kind.
-    fn model_based_fits<T: Float>(&self, data: &[Dataset]) -> Result<Vec<Vec<MbeEnsemble<T>>>> {
+    fn model_based_fits(&self, data: &[Dataset]) -> Result<Vec<Vec<FittedMbe>>> {
         let (config, n_mem) = (self.config, self.config.members);
         let splits: Vec<(Dataset, Dataset)> = data
             .iter()
@@ -332,14 +339,15 @@ impl<'a> EnvContext<'a> {
         let per_set = BEHAVIORS.len() * n_mem;
         // Unit u < per_set: transition of (k, m); after: reward model (u - per_set) / per_set.
         let units = per_set * (1 + self.reward_models.len());
-        let parts: Vec<MemberPart<T>> = parallel::try_map_range(units, |u| {
+        let mut parts: Vec<MemberPart> = parallel::try_map_range(units, |u| {
             let (v, t) = (u / per_set, u % per_set);
             let (k, m) = (t / n_mem, t % n_mem);
             let part = self.member_part(&splits[k], (k, m), v.checked_sub(1))?;
             self.progress.advance();
             Ok(part)
         })?;
-        let (transitions, rewards) = parts.split_at(per_set);
+        let rewards = parts.split_off(per_set);
+        let transitions = parts;
         (0..self.reward_models.len())
             .map(|v| {
                 (0..BEHAVIORS.len())
@@ -347,22 +355,11 @@ impl<'a> EnvContext<'a> {
                         let members = (0..n_mem)
                             .map(|m| {
                                 let t = k * n_mem + m;
-                                match (&transitions[t], &rewards[v * per_set + t]) {
-                                    (MemberPart::Transition(tr), MemberPart::Reward(r)) => {
-                                        Ok(MbeMember::new(
-                                            tr.clone(),
-                                            r.clone(),
-                                            &splits[k].0,
-                                            self.env,
-                                        ))
-                                    }
-                                    _ => {
-                                        Err(Error::input("model-based fits", "parts out of order"))
-                                    }
-                                }
+                                let (tr, r) = (&transitions[t], &rewards[v * per_set + t]);
+                                MemberPart::member(tr, r, &splits[k].0, self.env)
                             })
                             .collect::<Result<Vec<_>>>()?;
-                        MbeEnsemble::from_members(members)
+                        FittedMbe::from_members(members)
                     })
                     .collect()
             })
@@ -371,39 +368,43 @@ impl<'a> EnvContext<'a> {
 
     /// Member `m` of data set `k`: its transition model (`variant` `None`) or its reward
     /// model of kind `reward_models[variant]`, loaded or fitted.
-    fn member_part<T: Float>(
+    fn member_part(
         &self,
         split: &(Dataset, Dataset),
         (k, m): (usize, usize),
         variant: Option<usize>,
-    ) -> Result<MemberPart<T>> {
+    ) -> Result<MemberPart> {
         let b = BEHAVIORS[k];
         let ensemble = format!("mbe/{}/{b}", self.name);
         let identity = member_identity(&ensemble, m);
-        let streams = ModelStreams::draw(&mut stream(self.seed, &identity));
         let train = self
             .config
             .perturbation
             .member_data(&split.0, (self.seed, &ensemble, m));
-        let data = (train.as_ref(), &split.1);
+        let fit = MemberFit {
+            train: train.as_ref(),
+            val: &split.1,
+            task: self.env,
+            config: &self.mbe_configs[variant.unwrap_or(0)],
+            streams: ModelStreams::draw(&mut stream(self.seed, &identity)),
+            name: &identity,
+        };
+        let precision = self.config.precision;
         match variant {
             None => {
                 let key = key_of(&(&self.transition_keys[k], m))?;
-                let config = self.mbe_config(self.reward_models[0]);
-                let t = self
-                    .store
-                    .get_or(&format!("mbe-transition-{b}-m{m}"), &key, || {
-                        fit_member_transition(data, self.env, &config, streams, &identity)
-                    })?;
+                let name = format!("mbe-transition-{b}-m{m}");
+                let t = self.store.get_or_in(&name, &key, precision, || {
+                    FittedTransition::fit(precision, &fit)
+                })?;
                 Ok(MemberPart::Transition(t))
             }
             Some(v) => {
                 let model = self.reward_models[v];
                 let key = key_of(&(self.reward_key(k, model)?, m))?;
-                let config = self.mbe_config(model);
                 let name = format!("mbe-reward-{model}-{b}-m{m}");
-                let r = self.store.get_or(&name, &key, || {
-                    fit_member_reward(data, self.env, &config, (model, streams), &identity)
+                let r = self.store.get_or_in(&name, &key, precision, || {
+                    FittedReward::fit(precision, &fit, model)
                 })?;
                 Ok(MemberPart::Reward(r))
             }
@@ -422,10 +423,7 @@ impl<'a> EnvContext<'a> {
     }
 
     /// Per pair, one FQE ensemble per stopping rule ([`fqe_rules`](Self::fqe_rules)).
-    fn fqe_fits<T: Float>(
-        &self,
-        splits: &[(Dataset, Dataset)],
-    ) -> Result<Vec<Vec<FqeEnsemble<T>>>> {
+    fn fqe_fits(&self, splits: &[(Dataset, Dataset)]) -> Result<Vec<Vec<FittedFqe>>> {
         let rules = self.fqe_rules();
         let scaler = self.scaler()?;
         parallel::try_map(&self.pairs, |&(k, p)| {
@@ -447,58 +445,64 @@ impl<'a> EnvContext<'a> {
     }
 
     /// One pair's FQE members, loaded or fitted, as one ensemble per rule.
-    fn fqe_pair<T: Float>(
+    fn fqe_pair(
         &self,
         split: &(Dataset, Dataset),
         (k, p): (usize, &str),
         key: &str,
         rules: &[StopRule],
         scaler: &FeatureScaler,
-    ) -> Result<Vec<FqeEnsemble<T>>> {
+    ) -> Result<Vec<FittedFqe>> {
         let b = BEHAVIORS[k];
         let identity = format!("fqe/{}/{b}/{p}", self.name);
+        let precision = self.config.precision;
+        let prepare =
+            |data: &Dataset| PreparedFqeData::new(precision, data, scaler, self.policy(p));
         // Fitting data (next-action probabilities under pi_e), built by the first member
         // that has to be fitted and shared by the rest.
-        let fit_data: Mutex<Option<Arc<FqeSplit<T>>>> = Mutex::new(None);
-        let get_data = || -> Result<Arc<FqeSplit<T>>> {
+        let fit_data: Mutex<Option<Arc<(PreparedFqeData, PreparedFqeData)>>> = Mutex::new(None);
+        let get_data = || -> Result<Arc<(PreparedFqeData, PreparedFqeData)>> {
             let mut guard = fit_data.lock().unwrap_or_else(|e| e.into_inner());
             if let Some(d) = guard.as_ref() {
                 return Ok(Arc::clone(d));
             }
-            let pe = self.policy(p);
-            let d = Arc::new((
-                FqeData::new(&split.0, scaler, pe)?,
-                FqeData::new(&split.1, scaler, pe)?,
-            ));
+            let d = Arc::new((prepare(&split.0)?, prepare(&split.1)?));
             *guard = Some(Arc::clone(&d));
             Ok(d)
         };
-        let per_member: Vec<Vec<FqeMember<T>>> =
-            parallel::try_map_range(self.config.members, |m| {
-                let member_key = key_of(&(key, m))?;
-                let fits = self
-                    .store
-                    .get_or(&format!("fqe-{b}-{p}-m{m}"), &member_key, || {
-                        let member = (self.seed, identity.as_str(), m);
-                        let d = get_data()?;
-                        let resampled;
-                        let train = match self.config.perturbation {
-                            Perturbation::Init => &d.0,
-                            pert => {
-                                let data = pert.member_data(&split.0, member);
-                                resampled = FqeData::new(&data, scaler, self.policy(p))?;
-                                &resampled
-                            }
-                        };
-                        FqeEnsemble::fit_member_rules(train, &d.1, &self.config.fqe, rules, member)
-                    })?;
-                self.progress.advance();
-                Ok(fits)
+        let per_member: Vec<FittedFqeRules> = parallel::try_map_range(self.config.members, |m| {
+            let member_key = key_of(&(key, m))?;
+            let name = format!("fqe-{b}-{p}-m{m}");
+            let fits = self.store.get_or_in(&name, &member_key, precision, || {
+                let d = get_data()?;
+                let resampled;
+                let train = match self.config.perturbation {
+                    Perturbation::Init => &d.0,
+                    pert => {
+                        resampled =
+                            prepare(&pert.member_data(&split.0, (self.seed, &identity, m)))?;
+                        &resampled
+                    }
+                };
+                let fit = FqeFitIn {
+                    train,
+                    val: &d.1,
+                    config: &self.fqe_config,
+                    seed: self.seed,
+                    identity: &identity,
+                };
+                fit.member_rules(rules, m)
             })?;
+            self.progress.advance();
+            Ok(fits)
+        })?;
         (0..rules.len())
             .map(|r| {
-                let members = per_member.iter().map(|f| f[r].clone()).collect();
-                FqeEnsemble::from_members(scaler.clone(), members)
+                let members = per_member
+                    .iter()
+                    .map(|f| f.rule(r))
+                    .collect::<Result<_>>()?;
+                FittedFqe::from_members(scaler.clone(), members)
             })
             .collect()
     }
@@ -545,9 +549,9 @@ impl<'a> EnvContext<'a> {
     /// Model-based predictions per reward model and pair: tuples (recording partial
     /// rollouts), reference, value queries, then every member's Q_MB at every rollout
     /// state. Indexed `[reward model][pair]`.
-    fn model_predictions<T: Float>(
+    fn model_predictions(
         &self,
-        mbe: &[Vec<MbeEnsemble<T>>],
+        mbe: &[Vec<FittedMbe>],
         queries: &[(TupleSet, ValueSet)],
         references: &[QuerySet],
     ) -> Result<Vec<Vec<MbPredictionSet>>> {
@@ -565,56 +569,65 @@ impl<'a> EnvContext<'a> {
         Ok(out)
     }
 
+    /// Pair `pi`'s model-based prediction artifact of each reward model (in
+    /// [`reward_models`](Self::reward_models) order), loaded where saved.
+    fn pair_prediction_slots(
+        &self,
+        mbe: &[Vec<FittedMbe>],
+        pi: usize,
+    ) -> Result<Vec<PredictionSlot>> {
+        let (config, n_mem) = (self.config, self.config.members);
+        let (k, p) = self.pairs[pi];
+        let b = BEHAVIORS[k];
+        self.reward_models
+            .iter()
+            .enumerate()
+            .map(|(v, &model)| {
+                let name = format!("mb-predictions-{model}-{b}-{p}");
+                let key = key_of(&(
+                    (&self.transition_keys[k], self.reward_key(k, model)?),
+                    (n_mem, config.gamma, config.k_max()),
+                    (config.reference, config.fqe_val_episodes),
+                    self.query_key(p)?,
+                    self.policy(p),
+                ))?;
+                let like_main = v > 0 && mbe[v][k].predicts_like(&mbe[0][k]);
+                let set = (!like_main).then(|| self.store.load(&name, &key)).flatten();
+                // A reused set counts as the whole pair's units at once.
+                if set.is_some() {
+                    (0..n_mem).for_each(|_| self.progress.advance());
+                }
+                Ok(PredictionSlot {
+                    name,
+                    key,
+                    like_main,
+                    set,
+                })
+            })
+            .collect()
+    }
+
     /// Pair `pi`'s model-based predictions, one per reward model (in
     /// [`reward_models`](Self::reward_models) order). A reward model whose ensemble
     /// predicts exactly like the main one's shares its set; the others' missing sets are
     /// computed together, their members sharing each rollout (they share transition
     /// models, see [`mb_prediction_sets`]), and saved one artifact each.
-    fn pair_model_predictions<T: Float>(
+    fn pair_model_predictions(
         &self,
-        mbe: &[Vec<MbeEnsemble<T>>],
+        mbe: &[Vec<FittedMbe>],
         pi: usize,
         queries: &[(TupleSet, ValueSet)],
         references: &[QuerySet],
     ) -> Result<Vec<MbPredictionSet>> {
-        let (config, n_mem, k_max) = (self.config, self.config.members, self.config.k_max());
         let (k, p) = self.pairs[pi];
-        let b = BEHAVIORS[k];
-        let n_models = self.reward_models.len();
-        let like_main: Vec<bool> = (0..n_models)
-            .map(|v| v > 0 && mbe[v][k].predicts_like(&mbe[0][k]))
-            .collect();
-        let mut names = Vec::with_capacity(n_models);
-        let mut keys = Vec::with_capacity(n_models);
-        for &model in &self.reward_models {
-            names.push(format!("mb-predictions-{model}-{b}-{p}"));
-            keys.push(key_of(&(
-                (&self.transition_keys[k], self.reward_key(k, model)?),
-                (n_mem, config.gamma, k_max),
-                (config.reference, config.fqe_val_episodes),
-                self.query_key(p)?,
-                self.policy(p),
-            ))?);
-        }
-        let mut sets: Vec<Option<MbPredictionSet>> = (0..n_models)
-            .map(|v| {
-                let loaded = (!like_main[v])
-                    .then(|| self.store.load(&names[v], &keys[v]))
-                    .flatten();
-                // A reused set counts as the whole pair's units at once.
-                if loaded.is_some() {
-                    (0..n_mem).for_each(|_| self.progress.advance());
-                }
-                loaded
-            })
-            .collect();
-        let missing: Vec<usize> = (0..n_models)
-            .filter(|&v| !like_main[v] && sets[v].is_none())
+        let mut slots = self.pair_prediction_slots(mbe, pi)?;
+        let missing: Vec<usize> = (0..slots.len())
+            .filter(|&v| !slots[v].like_main && slots[v].set.is_none())
             .collect();
         if let Some((&first, rest)) = missing.split_first() {
             let (tuples, values) = &queries[role_index(p)];
-            let label = format!("mb/{}/{b}/{p}", self.name);
-            let variants: Vec<&MbeEnsemble<T>> = rest.iter().map(|&v| &mbe[v][k]).collect();
+            let label = format!("mb/{}/{}/{p}", self.name, BEHAVIORS[k]);
+            let variants: Vec<&FittedMbe> = rest.iter().map(|&v| &mbe[v][k]).collect();
             let computed = mb_prediction_sets(
                 &ModelPredictionRequest {
                     task: self.env,
@@ -625,27 +638,27 @@ impl<'a> EnvContext<'a> {
                         reference: references[k].queries(),
                         values: values.queries(),
                     },
-                    gamma: config.gamma,
-                    k_max,
+                    gamma: self.config.gamma,
+                    k_max: self.config.k_max(),
                     streams: Streams::new(self.seed, &label),
                     progress: self.progress,
                 },
                 &variants,
             )?;
             for (&v, set) in missing.iter().zip(computed) {
-                sets[v] = Some(self.store.save(&names[v], &keys[v], set)?);
+                let slot = &mut slots[v];
+                slot.set = Some(self.store.save(&slot.name, &slot.key, set)?);
             }
         }
-        let mut out: Vec<MbPredictionSet> = Vec::with_capacity(n_models);
-        for v in 0..n_models {
-            let set = if like_main[v] {
-                (0..n_mem).for_each(|_| self.progress.advance());
-                // v > 0 here (the main one is never "like" itself), so out[0] exists.
+        let mut out: Vec<MbPredictionSet> = Vec::with_capacity(slots.len());
+        for slot in slots {
+            let set = if slot.like_main {
+                (0..self.config.members).for_each(|_| self.progress.advance());
+                // Only a later reward model is "like" the main one, so out[0] exists.
                 out[0].clone()
             } else {
                 // Invariant: every set not like the main one was loaded or computed above.
-                sets[v]
-                    .take()
+                slot.set
                     .expect("every reward model's set was loaded or computed")
             };
             self.progress.advance();
@@ -655,9 +668,9 @@ impl<'a> EnvContext<'a> {
     }
 
     /// FQE predictions and every combination, per pair.
-    fn pair_results<T: Float>(
+    fn pair_results(
         &self,
-        fqe: &[Vec<FqeEnsemble<T>>],
+        fqe: &[Vec<FittedFqe>],
         mb_preds: &[Vec<MbPredictionSet>],
         queries: &[(TupleSet, ValueSet)],
         references: &[QuerySet],
@@ -687,13 +700,37 @@ impl<'a> EnvContext<'a> {
     }
 }
 
-/// FQE's (training, validation) data of one pair.
-type FqeSplit<T> = (FqeData<T>, FqeData<T>);
+/// One reward model's prediction artifact of a pair: where it is saved and, once loaded
+/// or computed, the set (none while missing, and none for a model whose ensemble
+/// predicts exactly like the main one's: it takes the main set).
+struct PredictionSlot {
+    name: String,
+    key: String,
+    like_main: bool,
+    set: Option<MbPredictionSet>,
+}
 
 /// One fitted part of a model-based member.
-enum MemberPart<T: Float> {
-    Transition(TransitionModel<T>),
-    Reward(RewardNets<T>),
+enum MemberPart {
+    Transition(FittedTransition),
+    Reward(FittedReward),
+}
+
+impl MemberPart {
+    /// The member made of a transition part and a reward part.
+    fn member(
+        transition: &MemberPart,
+        reward: &MemberPart,
+        train: &Dataset,
+        task: &dyn Environment,
+    ) -> Result<FittedMbeMember> {
+        match (transition, reward) {
+            (MemberPart::Transition(t), MemberPart::Reward(r)) => {
+                FittedMbeMember::new(t.clone(), r.clone(), train, task)
+            }
+            _ => Err(Error::input("model-based fits", "parts out of order")),
+        }
+    }
 }
 
 /// Index of `role` in [`ROLES`].

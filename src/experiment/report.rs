@@ -114,17 +114,17 @@ fn ablation_table(run: &EnvRun) -> Table {
     let main: Vec<(String, &PairErrors)> = run
         .pairs
         .iter()
-        .map(|p| ("main".to_string(), &p.mae))
+        .map(|p| ("main".to_string(), &p.estimates.mae))
         .collect();
     let mut variants: Vec<(String, Vec<&PairErrors>)> =
         vec![(main_label(run), main.iter().map(|(_, e)| *e).collect())];
     if let Some(first) = run.pairs.first() {
-        for (v, a) in first.ablations.iter().enumerate() {
+        for (v, a) in first.estimates.ablations.iter().enumerate() {
             variants.push((
                 a.name.clone(),
                 run.pairs
                     .iter()
-                    .filter_map(|p| p.ablations.get(v).map(|a| &a.mae))
+                    .filter_map(|p| p.estimates.ablations.get(v).map(|a| &a.mae))
                     .collect(),
             ));
         }
@@ -267,7 +267,10 @@ fn agreement_table(run: &EnvRun, est: &[PairEstimates]) -> Table {
 
 /// SSWPR's step weights, mean over each pair's tuples.
 fn sswpr_weight_table(run: &EnvRun) -> Table {
-    let k = run.pairs.first().map_or(0, |p| p.sswpr_weights.len());
+    let k = run
+        .pairs
+        .first()
+        .map_or(0, |p| p.estimates.sswpr_weights.len());
     let header: Vec<String> = std::iter::once("pair".to_string())
         .chain((1..=k).map(|t| format!("w_{t}")))
         .collect();
@@ -279,7 +282,7 @@ fn sswpr_weight_table(run: &EnvRun) -> Table {
     );
     for p in &run.pairs {
         let mut row = vec![pair_name(p)];
-        row.extend(p.sswpr_weights.iter().map(|&w| f(w)));
+        row.extend(p.estimates.sswpr_weights.iter().map(|&w| f(w)));
         t.rows.push(row);
     }
     t
@@ -293,7 +296,7 @@ fn value_table(run: &EnvRun) -> Table {
         &["pair", "true", "FQE", "MB", "AVG", "SSW"],
     );
     for p in &run.pairs {
-        let v = &p.values;
+        let v = &p.estimates.values;
         t.rows.push(vec![
             pair_name(p),
             f(v.truth),
@@ -316,10 +319,12 @@ fn rank_correlation_table(run: &EnvRun) -> Table {
     );
     for b in ["b1", "b2"] {
         let ps: Vec<_> = run.pairs.iter().filter(|p| p.behavior == b).collect();
-        let truth: Vec<Scalar> = ps.iter().map(|p| p.values.truth).collect();
+        let truth: Vec<Scalar> = ps.iter().map(|p| p.estimates.values.truth).collect();
         let col = |g: &dyn Fn(&PolicyValues) -> Scalar| {
             f(spearman(
-                &ps.iter().map(|p| g(&p.values)).collect::<Vec<_>>(),
+                &ps.iter()
+                    .map(|p| g(&p.estimates.values))
+                    .collect::<Vec<_>>(),
                 &truth,
             ))
         };
@@ -354,7 +359,11 @@ fn reward_model_table(run: &EnvRun) -> Table {
         ],
     );
     for p in &run.pairs {
-        let main = (p.reward_model, &p.mae, &p.mb_diagnostics);
+        let main = (
+            p.estimates.reward_model,
+            &p.estimates.mae,
+            &p.diagnostics.mb_diagnostics,
+        );
         let variants = p
             .reward_variants
             .iter()
@@ -371,7 +380,7 @@ fn reward_model_table(run: &EnvRun) -> Table {
                 f(horizon),
                 bonuses.to_string(),
                 format!("{length:.1}"),
-                format!("{:.1}", p.truth_mean_steps),
+                format!("{:.1}", p.truth.mean_steps),
             ]);
         }
     }
@@ -394,7 +403,7 @@ fn estimates_per_reward_model(run: &EnvRun) -> Vec<(RewardModel, Vec<PairEstimat
         return Vec::new();
     };
     let mut out = vec![(
-        first.reward_model,
+        first.estimates.reward_model,
         run.pairs.iter().map(estimates).collect::<Vec<_>>(),
     )];
     for (v, variant) in first.reward_variants.iter().enumerate() {
@@ -479,18 +488,20 @@ fn diagnostics_table(run: &EnvRun) -> Table {
     );
     for p in &run.pairs {
         let c = |r| {
-            p.fqe_stops
+            p.diagnostics
+                .fqe_stops
                 .iter()
                 .filter(|(s, _)| *s == r)
                 .count()
                 .to_string()
         };
         let clamped = p
+            .diagnostics
             .mb_diagnostics
             .iter()
             .map(|d| d.clamped_share)
             .sum::<Scalar>()
-            / p.mb_diagnostics.len().max(1) as Scalar;
+            / p.diagnostics.mb_diagnostics.len().max(1) as Scalar;
         t.rows.push(vec![
             pair_name(p),
             c(StopReason::Converged),

@@ -208,7 +208,7 @@ struct NetworkRepr<T: Float> {
 impl<T: Float> TryFrom<NetworkRepr<T>> for Network<T> {
     type Error = Error;
     fn try_from(r: NetworkRepr<T>) -> Result<Self> {
-        Network::from_parts(r.spec, r.params)
+        Network::from_parts_in(r.spec, r.params)
     }
 }
 
@@ -221,12 +221,36 @@ impl<T: Float> From<Network<T>> for NetworkRepr<T> {
     }
 }
 
-impl<T: Float> Network<T> {
-    /// A freshly initialized network (docs/method.md §3: truncated-normal weights, zero biases).
+impl Network<f64> {
+    /// A freshly initialized `f64` network ([`init_in`](Network::init_in) for another
+    /// precision).
+    ///
+    /// # Errors
+    /// If the spec is invalid.
     pub fn init<R: rand::Rng + ?Sized>(spec: NetSpec, rng: &mut R) -> Result<Self> {
+        Self::init_in(spec, rng)
+    }
+
+    /// An `f64` network from a spec and matching parameters
+    /// ([`from_parts_in`](Network::from_parts_in) for another precision).
+    ///
+    /// # Errors
+    /// As [`from_parts_in`](Network::from_parts_in).
+    pub fn from_parts(spec: NetSpec, params: Params<f64>) -> Result<Self> {
+        Self::from_parts_in(spec, params)
+    }
+}
+
+impl<T: Float> Network<T> {
+    /// A freshly initialized network in precision `T` (docs/method.md §3: truncated-normal
+    /// weights, zero biases; the weights are drawn in `f64` and rounded to `T`).
+    ///
+    /// # Errors
+    /// If the spec is invalid.
+    pub fn init_in<R: rand::Rng + ?Sized>(spec: NetSpec, rng: &mut R) -> Result<Self> {
         spec.check()?;
         let (layout, fan_in) = spec.layout();
-        let mut params = Params::zeros(layout);
+        let mut params = Params::zeros_in(layout);
         for (i, &f) in fan_in.iter().enumerate() {
             if f > 0 {
                 init::fill_weights(rng, f, params.slice_mut(ParamId(i)));
@@ -236,7 +260,10 @@ impl<T: Float> Network<T> {
     }
 
     /// A network from a spec and matching parameters (e.g. loaded from disk).
-    pub fn from_parts(spec: NetSpec, params: Params<T>) -> Result<Self> {
+    ///
+    /// # Errors
+    /// If the spec is invalid or the parameters have another layout.
+    pub fn from_parts_in(spec: NetSpec, params: Params<T>) -> Result<Self> {
         spec.check()?;
         let (layout, _) = spec.layout();
         if &layout != params.layout() {

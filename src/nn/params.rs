@@ -94,13 +94,30 @@ impl<T: Float> Serialize for Params<T> {
 impl<'de, T: Float> Deserialize<'de> for Params<T> {
     fn deserialize<D: serde::Deserializer<'de>>(d: D) -> std::result::Result<Self, D::Error> {
         let repr = ParamsRepr::<T>::deserialize(d)?;
-        Params::from_data(repr.layout, repr.data).map_err(serde::de::Error::custom)
+        Params::from_data_in(repr.layout, repr.data).map_err(serde::de::Error::custom)
+    }
+}
+
+impl Params<f64> {
+    /// All-zero `f64` values for `layout` ([`zeros_in`](Params::zeros_in) for another
+    /// precision).
+    pub fn zeros(layout: ParamLayout) -> Self {
+        Self::zeros_in(layout)
+    }
+
+    /// `f64` values for `layout` from a flat buffer
+    /// ([`from_data_in`](Params::from_data_in) for another precision).
+    ///
+    /// # Errors
+    /// As [`from_data_in`](Params::from_data_in).
+    pub fn from_data(layout: ParamLayout, data: Vec<f64>) -> Result<Self> {
+        Self::from_data_in(layout, data)
     }
 }
 
 impl<T: Float> Params<T> {
-    /// All-zero values for `layout`.
-    pub fn zeros(layout: ParamLayout) -> Self {
+    /// All-zero values for `layout`, in precision `T`.
+    pub fn zeros_in(layout: ParamLayout) -> Self {
         let offsets = layout.offsets();
         let data = vec![T::ZERO; layout.total()];
         Params {
@@ -110,9 +127,11 @@ impl<T: Float> Params<T> {
         }
     }
 
-    /// Values for `layout` from a flat buffer; errors if the length does not match or a
-    /// value is not finite.
-    pub fn from_data(layout: ParamLayout, data: Vec<T>) -> Result<Self> {
+    /// Values for `layout` from a flat buffer.
+    ///
+    /// # Errors
+    /// If the length does not match the layout or a value is not finite.
+    pub fn from_data_in(layout: ParamLayout, data: Vec<T>) -> Result<Self> {
         if data.len() != layout.total() {
             return Err(Error::shape(
                 "parameter values",
@@ -135,7 +154,7 @@ impl<T: Float> Params<T> {
 
     /// Zeros with the same layout as `self`.
     pub fn zeros_like(&self) -> Self {
-        Params::zeros(self.layout.clone())
+        Params::zeros_in(self.layout.clone())
     }
 
     /// The layout.

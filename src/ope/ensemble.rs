@@ -6,9 +6,11 @@ use serde::{Deserialize, Serialize};
 
 use super::fqe::{self, FqeConfig, FqeData, FqeMember};
 use super::mbe::{
-    self, MbeConfig, MbeMember, ModelPath, RolloutDiagnostics, RolloutRequest, shared_rollouts,
+    self, MbeConfig, MbeMember, MemberFit, ModelPath, ModelStreams, RolloutDiagnostics,
+    RolloutRequest, shared_rollouts,
 };
 use super::stopping::StopRule;
+use crate::checked::Checked;
 use crate::data::Dataset;
 use crate::env::Task;
 use crate::nn::{Float, Predictor};
@@ -31,6 +33,9 @@ pub struct FqeEnsemble<T: Float = f64> {
 
 /// Splits logged data for FQE (docs/method.md §5): the last `val_episodes` episode ids are the
 /// validation set, the rest the training set.
+///
+/// # Errors
+/// If the data are empty or `val_episodes` leaves no training or no validation episode.
 pub fn fqe_split(data: &Dataset, val_episodes: usize) -> Result<(Dataset, Dataset)> {
     let max = data
         .episode
@@ -136,61 +141,86 @@ fn fit_members<M: Send>(
     fitted.into_iter().collect()
 }
 
+/// What every member of one FQE fit shares: the data in the networks' precision `T`, the
+/// checked configuration, and the ensemble's seed and identity (member `k`'s stream is
+/// `(seed, "<identity>/member<k>")`, which also names it in errors).
+#[derive(Clone, Copy, Debug)]
+pub struct FqeFit<'a, T: Float = f64> {
+    /// Training transitions.
+    pub train: &'a FqeData<T>,
+    /// Validation transitions (the TD checks).
+    pub val: &'a FqeData<T>,
+    /// The checked configuration.
+    pub config: &'a Checked<FqeConfig>,
+    /// The master seed.
+    pub seed: u64,
+    /// The ensemble's identity.
+    pub identity: &'a str,
+}
+
 impl<T: Float> FqeEnsemble<T> {
-    /// Fits `members` members in parallel; member `k` uses the stream
-    /// `(master, "<identity>/member<k>")`.
-    pub fn fit(
-        train: &FqeData<T>,
-        val: &FqeData<T>,
-        scaler: &FeatureScaler,
-        config: &FqeConfig,
-        members: usize,
-        master: u64,
-        identity: &str,
-    ) -> Result<Self> {
+    /// Fits `members` members in parallel, scaling queries with `scaler` when predicting.
+    ///
+    /// # Errors
+    /// If `members < 2` or a member's fit fails (see [`fqe::fit_rules`]).
+    pub fn fit(fit: &FqeFit<'_, T>, scaler: &FeatureScaler, members: usize) -> Result<Self> {
         Ok(FqeEnsemble {
             scaler: scaler.clone(),
-            members: fit_members(members, master, identity, |rng, id| {
-                fqe::fit(train, val, config, rng, id)
+            members: fit_members(members, fit.seed, fit.identity, |rng, id| {
+                fqe::fit((fit.train, fit.val), fit.config, rng, id)
             })?,
         })
     }
 
     /// Fits member `k` alone, exactly as [`fit`](Self::fit) would (so a run can save
     /// and resume member by member).
-    pub fn fit_member(
-        train: &FqeData<T>,
-        val: &FqeData<T>,
-        config: &FqeConfig,
-        master: u64,
-        identity: &str,
-        k: usize,
-    ) -> Result<FqeMember<T>> {
-        let id = member_identity(identity, k);
-        fqe::fit(train, val, config, &mut stream(master, &id), &id)
+    ///
+    /// # Errors
+    /// As [`fqe::fit_rules`].
+    pub fn fit_member(fit: &FqeFit<'_, T>, k: usize) -> Result<FqeMember<T>> {
+        let id = member_identity(fit.identity, k);
+        fqe::fit(
+            (fit.train, fit.val),
+            fit.config,
+            &mut stream(fit.seed, &id),
+            &id,
+        )
     }
 
     /// Fits member `k` once per stopping rule along one training run
     /// ([`fqe::fit_rules`]): entry `r` is exactly what [`fit_member`](Self::fit_member)
     /// gives with `rules[r]`.
+    ///
+    /// # Errors
+    /// As [`fqe::fit_rules`].
     pub fn fit_member_rules(
-        train: &FqeData<T>,
-        val: &FqeData<T>,
-        config: &FqeConfig,
+        fit: &FqeFit<'_, T>,
         rules: &[StopRule],
-        (master, identity, k): (u64, &str, usize),
+        k: usize,
     ) -> Result<Vec<FqeMember<T>>> {
-        let id = member_identity(identity, k);
-        fqe::fit_rules(train, val, config, rules, &mut stream(master, &id), &id)
+        let id = member_identity(fit.identity, k);
+        fqe::fit_rules(
+            (fit.train, fit.val),
+            fit.config,
+            rules,
+            &mut stream(fit.seed, &id),
+            &id,
+        )
     }
 
-    /// An ensemble of members fitted separately (at least two).
+    /// An ensemble of members fitted separately.
+    ///
+    /// # Errors
+    /// If there are fewer than two members.
     pub fn from_members(scaler: FeatureScaler, members: Vec<FqeMember<T>>) -> Result<Self> {
         check_members(members.len())?;
         Ok(FqeEnsemble { scaler, members })
     }
 
     /// Every member's `Q(s_i, a_i)`: a `members x queries` matrix.
+    ///
+    /// # Errors
+    /// If the queries do not fit the members' networks.
     pub fn predict(&self, queries: Queries<'_>) -> Result<Predictions> {
         let mut pred = Predictor::<T>::new();
         let mut out = Predictions::zeros(self.members.len(), queries.len());
@@ -222,40 +252,95 @@ pub struct MbePredictions {
     pub paths: Vec<Vec<ModelPath>>,
 }
 
+/// What every member of one model-based fit shares: the data, the task, the checked
+/// configuration, and the ensemble's seed and identity (member `k`'s stream is
+/// `(seed, "<identity>/member<k>")`, which also names it in errors).
+#[derive(Clone, Copy)]
+pub struct MbeFit<'a> {
+    /// Training transitions.
+    pub train: &'a Dataset,
+    /// Validation transitions (early stopping).
+    pub val: &'a Dataset,
+    /// What is known of the task.
+    pub task: &'a dyn Task,
+    /// The checked configuration (its reward model is the one fitted).
+    pub config: &'a Checked<MbeConfig>,
+    /// The master seed.
+    pub seed: u64,
+    /// The ensemble's identity.
+    pub identity: &'a str,
+}
+
+impl std::fmt::Debug for MbeFit<'_> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("MbeFit")
+            .field("train", &self.train.len())
+            .field("val", &self.val.len())
+            .field("config", self.config)
+            .field("seed", &self.seed)
+            .field("identity", &self.identity)
+            .finish_non_exhaustive()
+    }
+}
+
+impl MbeFit<'_> {
+    /// Member `k`'s fit: its streams drawn from its own stream, its identity as its name.
+    fn member<T: Float>(&self, rng: &mut Rng, id: &str) -> Result<MbeMember<T>> {
+        mbe::fit(&MemberFit {
+            train: self.train,
+            val: self.val,
+            task: self.task,
+            config: self.config,
+            streams: ModelStreams::draw(rng),
+            name: id,
+        })
+    }
+}
+
+impl MbeEnsemble<f64> {
+    /// An `f64` ensemble's [`fit_in`](MbeEnsemble::fit_in).
+    ///
+    /// # Errors
+    /// As [`fit_in`](MbeEnsemble::fit_in).
+    pub fn fit(fit: &MbeFit<'_>, members: usize) -> Result<Self> {
+        Self::fit_in(fit, members)
+    }
+
+    /// An `f64` ensemble's [`fit_member_in`](MbeEnsemble::fit_member_in).
+    ///
+    /// # Errors
+    /// As [`fit_member_in`](MbeEnsemble::fit_member_in).
+    pub fn fit_member(fit: &MbeFit<'_>, k: usize) -> Result<MbeMember<f64>> {
+        Self::fit_member_in(fit, k)
+    }
+}
+
 impl<T: Float> MbeEnsemble<T> {
-    /// Fits `members` members in parallel on `train` (validating on `val`); member `k`
-    /// uses the stream `(master, "<identity>/member<k>")`.
-    pub fn fit(
-        train: &Dataset,
-        val: &Dataset,
-        env: &dyn Task,
-        config: &MbeConfig,
-        members: usize,
-        master: u64,
-        identity: &str,
-    ) -> Result<Self> {
+    /// Fits `members` members in parallel, their networks in precision `T`.
+    ///
+    /// # Errors
+    /// If `members < 2` or a member's fit fails.
+    pub fn fit_in(fit: &MbeFit<'_>, members: usize) -> Result<Self> {
         Ok(MbeEnsemble {
-            members: fit_members(members, master, identity, |rng, id| {
-                mbe::fit(train, val, env, config, rng, id)
+            members: fit_members(members, fit.seed, fit.identity, |rng, id| {
+                fit.member(rng, id)
             })?,
         })
     }
 
-    /// Fits member `k` alone, exactly as [`fit`](Self::fit) would.
-    pub fn fit_member(
-        train: &Dataset,
-        val: &Dataset,
-        env: &dyn Task,
-        config: &MbeConfig,
-        master: u64,
-        identity: &str,
-        k: usize,
-    ) -> Result<MbeMember<T>> {
-        let id = member_identity(identity, k);
-        mbe::fit(train, val, env, config, &mut stream(master, &id), &id)
+    /// Fits member `k` alone, exactly as [`fit_in`](Self::fit_in) would.
+    ///
+    /// # Errors
+    /// If the member's fit fails.
+    pub fn fit_member_in(fit: &MbeFit<'_>, k: usize) -> Result<MbeMember<T>> {
+        let id = member_identity(fit.identity, k);
+        fit.member(&mut stream(fit.seed, &id), &id)
     }
 
-    /// An ensemble of members fitted separately (at least two).
+    /// An ensemble of members fitted separately.
+    ///
+    /// # Errors
+    /// If there are fewer than two members.
     pub fn from_members(members: Vec<MbeMember<T>>) -> Result<Self> {
         check_members(members.len())?;
         Ok(MbeEnsemble { members })
@@ -353,11 +438,17 @@ impl<T: Float> MbeEnsemble<T> {
 impl<T: Float> FqeEnsemble<T> {
     /// Writes the fitted ensemble to `path` (JSON, atomically), so a long run can resume
     /// without refitting; [`load`](Self::load) restores it bit-exactly.
+    ///
+    /// # Errors
+    /// If the file cannot be written.
     pub fn save(&self, path: &std::path::Path) -> Result<()> {
         crate::artifact::save_json(path, self)
     }
 
     /// Reads an ensemble written by [`save`](Self::save).
+    ///
+    /// # Errors
+    /// If the file cannot be read or parsed.
     pub fn load(path: &std::path::Path) -> Result<Self> {
         crate::artifact::load_json(path)
     }
@@ -366,11 +457,17 @@ impl<T: Float> FqeEnsemble<T> {
 #[cfg(feature = "json")]
 impl<T: Float> MbeEnsemble<T> {
     /// Writes the fitted ensemble to `path` (JSON, atomically); see [`FqeEnsemble::save`].
+    ///
+    /// # Errors
+    /// If the file cannot be written.
     pub fn save(&self, path: &std::path::Path) -> Result<()> {
         crate::artifact::save_json(path, self)
     }
 
     /// Reads an ensemble written by [`save`](Self::save).
+    ///
+    /// # Errors
+    /// If the file cannot be read or parsed.
     pub fn load(path: &std::path::Path) -> Result<Self> {
         crate::artifact::load_json(path)
     }

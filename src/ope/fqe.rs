@@ -12,6 +12,7 @@ use rand::RngExt;
 use serde::{Deserialize, Serialize};
 
 use super::stopping::{Decision, StopReason, StopRule, StoppingRule};
+use crate::checked::Checked;
 use crate::data::Dataset;
 use crate::nn::{AdamConfig, Float, Loss, NetSpec, Network, Predictor, Trainer, cast_into};
 use crate::policy::{Policy, PolicyScratch};
@@ -64,8 +65,11 @@ impl Default for FqeConfig {
 }
 
 impl FqeConfig {
-    /// Validates every field.
-    pub fn check(&self) -> Result<()> {
+    /// Validates every field; fits take the result.
+    ///
+    /// # Errors
+    /// [`Error::InvalidConfig`] naming the first field out of range.
+    pub fn check(&self) -> Result<Checked<FqeConfig>> {
         for (name, v) in [
             ("fqe.max_steps", self.max_steps),
             ("fqe.batch", self.batch),
@@ -91,7 +95,8 @@ impl FqeConfig {
         if self.diverge_factor.is_nan() || self.diverge_factor <= 1.0 {
             return Err(Error::config("fqe.diverge_factor", "must exceed 1"));
         }
-        AdamConfig::with_lr(self.lr).check()
+        AdamConfig::with_lr(self.lr).check()?;
+        Ok(Checked::after_check(self.clone()))
     }
 }
 
@@ -113,9 +118,38 @@ pub struct FqeData<T: Float = f64> {
     next_probs: Vec<Scalar>,
 }
 
-impl<T: Float> FqeData<T> {
-    /// Prepares `data` for evaluating `policy`, scaling states with `scaler`.
+impl FqeData<f64> {
+    /// Prepares `data` for evaluating `policy`, scaling states with `scaler`, for networks
+    /// in `f64` ([`new_in`](Self::new_in) for another precision).
+    ///
+    /// # Errors
+    /// If the scaler's width is not the data's.
     pub fn new(data: &Dataset, scaler: &FeatureScaler, policy: &dyn Policy) -> Result<Self> {
+        Self::new_in(data, scaler, policy)
+    }
+
+    /// [`with_next_probabilities_in`](FqeData::with_next_probabilities_in) for networks
+    /// in `f64`.
+    ///
+    /// # Errors
+    /// As [`with_next_probabilities_in`](FqeData::with_next_probabilities_in).
+    pub fn with_next_probabilities(
+        data: &Dataset,
+        scaler: &FeatureScaler,
+        n_actions: usize,
+        next_probs: Vec<Scalar>,
+    ) -> Result<Self> {
+        Self::with_next_probabilities_in(data, scaler, n_actions, next_probs)
+    }
+}
+
+impl<T: Float> FqeData<T> {
+    /// Prepares `data` for evaluating `policy`, scaling states with `scaler`, for networks
+    /// in precision `T`.
+    ///
+    /// # Errors
+    /// If the scaler's width is not the data's.
+    pub fn new_in(data: &Dataset, scaler: &FeatureScaler, policy: &dyn Policy) -> Result<Self> {
         let (d, n) = (data.state_dim(), data.len());
         if scaler.dim() != d {
             return Err(Error::shape("FQE data states", scaler.dim(), d));
@@ -133,13 +167,17 @@ impl<T: Float> FqeData<T> {
                 &mut next_probs[start * n_actions..(start + len) * n_actions],
             );
         }
-        Self::with_next_probabilities(data, scaler, n_actions, next_probs)
+        Self::with_next_probabilities_in(data, scaler, n_actions, next_probs)
     }
 
     /// Prepares `data` for evaluating a policy known only through its action
     /// probabilities at each transition's next state: `next_probs` is row-major
     /// `len x n_actions` (a policy given as a table of actions has one-hot rows).
-    pub fn with_next_probabilities(
+    ///
+    /// # Errors
+    /// If the scaler's width is not the data's, `next_probs` has another length, or an
+    /// action is out of range.
+    pub fn with_next_probabilities_in(
         data: &Dataset,
         scaler: &FeatureScaler,
         n_actions: usize,
@@ -236,6 +274,9 @@ pub struct FqeMember<T: Float = f64> {
 
 /// Mean `|Q(s, a) - r - gamma (1 - done) E_pi Q(s', .)|` over `data` (online net on
 /// both sides), computed in `f64` from the network's outputs.
+///
+/// # Errors
+/// If `data` is empty or the network does not fit its shapes.
 pub fn td_error<T: Float>(
     net: &Network<T>,
     data: &FqeData<T>,
@@ -261,14 +302,16 @@ pub fn td_error<T: Float>(
 
 /// Fits one FQE member on `train`, checking TD on `val`, from the random stream `rng`
 /// (initialization and batch order). `name` labels errors.
+///
+/// # Errors
+/// As [`fit_rules`].
 pub fn fit<T: Float>(
-    train: &FqeData<T>,
-    val: &FqeData<T>,
-    config: &FqeConfig,
+    (train, val): (&FqeData<T>, &FqeData<T>),
+    config: &Checked<FqeConfig>,
     rng: &mut Rng,
     name: &str,
 ) -> Result<FqeMember<T>> {
-    let mut members = fit_rules(train, val, config, &[config.rule], rng, name)?;
+    let mut members = fit_rules((train, val), config, &[config.rule], rng, name)?;
     // One rule in, one member out.
     Ok(members.remove(0))
 }
@@ -323,15 +366,17 @@ impl<T: Float> RuleTrack<T> {
 /// stopped, gives for each rule exactly the member that [`fit`] would give with it (the
 /// ablation "FQE without its stopping rule" costs only the steps past the rule's stop).
 /// `config.rule` is ignored.
+///
+/// # Errors
+/// If `train` is empty, `rules` is empty, or the training loss becomes non-finite
+/// ([`Error::NonFinite`] naming `name` and the step).
 pub fn fit_rules<T: Float>(
-    train: &FqeData<T>,
-    val: &FqeData<T>,
-    config: &FqeConfig,
+    (train, val): (&FqeData<T>, &FqeData<T>),
+    config: &Checked<FqeConfig>,
     rules: &[StopRule],
     rng: &mut Rng,
     name: &str,
 ) -> Result<Vec<FqeMember<T>>> {
-    config.check()?;
     if train.is_empty() {
         return Err(Error::input(name, "no training transitions"));
     }
@@ -342,7 +387,7 @@ pub fn fit_rules<T: Float>(
         ));
     }
     let (d, n_act, b) = (train.d, train.n_actions, config.batch);
-    let mut net = Network::init(NetSpec::fqe(d, n_act), rng)?;
+    let mut net = Network::init_in(NetSpec::fqe(d, n_act), rng)?;
     let mut target = net.clone();
     let mut trainer = Trainer::new(&net, AdamConfig::with_lr(config.lr))?;
     let mut pred = Predictor::new();
@@ -395,6 +440,9 @@ pub fn fit_rules<T: Float>(
 
 impl<T: Float> FqeMember<T> {
     /// `Q(s_i, a_i)` for raw states and actions.
+    ///
+    /// # Errors
+    /// If the queries do not fit the scaler's width or the network's actions.
     pub fn q(
         &self,
         scaler: &FeatureScaler,

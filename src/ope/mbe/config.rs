@@ -3,6 +3,7 @@
 use rand::seq::SliceRandom;
 use serde::{Deserialize, Serialize};
 
+use crate::checked::Checked;
 use crate::data::Dataset;
 use crate::nn::AdamConfig;
 use crate::seed::stream;
@@ -74,8 +75,11 @@ impl Default for MbeConfig {
 }
 
 impl MbeConfig {
-    /// Validates every field.
-    pub fn check(&self) -> Result<()> {
+    /// Validates every field; fits take the result.
+    ///
+    /// # Errors
+    /// [`Error::InvalidConfig`] naming the first field out of range.
+    pub fn check(&self) -> Result<Checked<MbeConfig>> {
         for (name, v) in [
             ("mbe.max_steps", self.max_steps),
             ("mbe.batch", self.batch),
@@ -89,12 +93,16 @@ impl MbeConfig {
         if !(self.val_fraction > 0.0 && self.val_fraction < 1.0) {
             return Err(Error::config("mbe.val_fraction", "must lie in (0, 1)"));
         }
-        AdamConfig::with_lr(self.lr).check()
+        AdamConfig::with_lr(self.lr).check()?;
+        Ok(Checked::after_check(self.clone()))
     }
 }
 
 /// Splits logged data for model training (docs/method.md §5): a `fraction` of the episodes,
 /// chosen by `seed`, is the validation set.
+///
+/// # Errors
+/// If the fraction leaves no training or no validation episode.
 pub fn mbe_split(data: &Dataset, fraction: Scalar, seed: u64) -> Result<(Dataset, Dataset)> {
     let mut ids: Vec<usize> = data.episode.clone();
     ids.dedup();

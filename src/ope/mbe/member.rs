@@ -7,6 +7,7 @@ use serde::{Deserialize, Serialize};
 use super::config::{MbeConfig, RewardModel};
 use super::reward::{RewardNets, fit_reward, reward_split};
 use super::transition::{TransitionModel, fit_transition};
+use crate::checked::Checked;
 use crate::data::Dataset;
 use crate::env::Task;
 use crate::nn::Float;
@@ -71,36 +72,66 @@ fn check_data(train: &Dataset, val: &Dataset, task: &dyn Task, name: &str) -> Re
     Ok(())
 }
 
+/// What one model-based member's models are fitted from.
+#[derive(Clone, Copy)]
+pub struct MemberFit<'a> {
+    /// Training transitions.
+    pub train: &'a Dataset,
+    /// Validation transitions (early stopping).
+    pub val: &'a Dataset,
+    /// What is known of the task (bounds, time feature, termination rule).
+    pub task: &'a dyn Task,
+    /// The checked model-based configuration.
+    pub config: &'a Checked<MbeConfig>,
+    /// The member's streams.
+    pub streams: ModelStreams,
+    /// The member's identity, for errors.
+    pub name: &'a str,
+}
+
+impl std::fmt::Debug for MemberFit<'_> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("MemberFit")
+            .field("train", &self.train.len())
+            .field("val", &self.val.len())
+            .field("config", self.config)
+            .field("streams", &self.streams)
+            .field("name", &self.name)
+            .finish_non_exhaustive()
+    }
+}
+
 /// Fits one member's transition model (see [`ModelStreams`]).
-pub fn fit_member_transition<T: Float>(
-    (train, val): (&Dataset, &Dataset),
-    task: &dyn Task,
-    config: &MbeConfig,
-    streams: ModelStreams,
-    name: &str,
-) -> Result<TransitionModel<T>> {
-    config.check()?;
-    check_data(train, val, task, name)?;
-    fit_transition(train, val, task, config, &mut streams.transition(), name)
+///
+/// # Errors
+/// If the data cannot fit a member of the task, or training fails.
+pub fn fit_member_transition<T: Float>(fit: &MemberFit<'_>) -> Result<TransitionModel<T>> {
+    check_data(fit.train, fit.val, fit.task, fit.name)?;
+    fit_transition(
+        (fit.train, fit.val),
+        fit.task,
+        fit.config,
+        &mut fit.streams.transition(),
+        fit.name,
+    )
 }
 
 /// Fits one member's reward model `model` (see [`ModelStreams`]).
+///
+/// # Errors
+/// If the data cannot fit a member of the task, or training fails.
 pub fn fit_member_reward<T: Float>(
-    (train, val): (&Dataset, &Dataset),
-    task: &dyn Task,
-    config: &MbeConfig,
-    (model, streams): (RewardModel, ModelStreams),
-    name: &str,
+    fit: &MemberFit<'_>,
+    model: RewardModel,
 ) -> Result<RewardNets<T>> {
-    config.check()?;
-    check_data(train, val, task, name)?;
+    check_data(fit.train, fit.val, fit.task, fit.name)?;
     fit_reward(
-        (train, val),
-        task,
-        config,
+        (fit.train, fit.val),
+        fit.task,
+        fit.config,
         model,
-        &mut streams.reward(model),
-        name,
+        &mut fit.streams.reward(model),
+        fit.name,
     )
 }
 
@@ -126,24 +157,12 @@ impl<T: Float> MbeMember<T> {
     }
 }
 
-/// Fits one member on `train`, validating on `val`, from its stream `rng`, with
-/// `config.reward_model`.
-pub fn fit<T: Float>(
-    train: &Dataset,
-    val: &Dataset,
-    task: &dyn Task,
-    config: &MbeConfig,
-    rng: &mut Rng,
-    name: &str,
-) -> Result<MbeMember<T>> {
-    let streams = ModelStreams::draw(rng);
-    let transition = fit_member_transition((train, val), task, config, streams, name)?;
-    let reward = fit_member_reward(
-        (train, val),
-        task,
-        config,
-        (config.reward_model, streams),
-        name,
-    )?;
-    Ok(MbeMember::new(transition, reward, train, task))
+/// Fits one member (its transition model, then its `config.reward_model`).
+///
+/// # Errors
+/// As [`fit_member_transition`] and [`fit_member_reward`].
+pub fn fit<T: Float>(fit: &MemberFit<'_>) -> Result<MbeMember<T>> {
+    let transition = fit_member_transition(fit)?;
+    let reward = fit_member_reward(fit, fit.config.reward_model)?;
+    Ok(MbeMember::new(transition, reward, fit.train, fit.task))
 }

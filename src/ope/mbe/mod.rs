@@ -26,7 +26,9 @@ pub mod rollout;
 pub mod transition;
 
 pub use config::{MbeConfig, RewardModel, mbe_split};
-pub use member::{MbeMember, ModelStreams, fit, fit_member_reward, fit_member_transition};
+pub use member::{
+    MbeMember, MemberFit, ModelStreams, fit, fit_member_reward, fit_member_transition,
+};
 pub use nets::NetRecord;
 pub use reward::{RewardFit, RewardNet, RewardNets, reward_split};
 pub use rollout::{ModelPath, ModelRollouts, RolloutDiagnostics, RolloutRequest, shared_rollouts};

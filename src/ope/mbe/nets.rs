@@ -109,7 +109,7 @@ pub(super) fn fit_net<T: Float>(
         cast_mat(train_y.as_ref()),
         cast_mat(val_x.as_ref()),
     );
-    let mut net = Network::<T>::init(spec, rng)?;
+    let mut net = Network::<T>::init_in(spec, rng)?;
     let mut trainer = Trainer::new(&net, AdamConfig::with_lr(config.lr))?;
     let mut pred = Predictor::new();
     let (b, n) = (config.batch, train_x.nrows());

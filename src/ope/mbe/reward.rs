@@ -151,6 +151,10 @@ fn fit_reward_fit<T: Float>(
 }
 
 /// Fits the reward model `model` on `train`, validating on `val`, from the stream `rng`.
+///
+/// # Errors
+/// If the termination-aware model has no step transitions to learn from, or training
+/// fails.
 pub fn fit_reward<T: Float>(
     (train, val): (&Dataset, &Dataset),
     task: &dyn Task,

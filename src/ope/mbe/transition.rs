@@ -29,9 +29,11 @@ pub struct TransitionModel<T: Float = f64> {
 }
 
 /// Fits the transition model on `train`, validating on `val`, from the stream `rng`.
+///
+/// # Errors
+/// If the task's bounds are invalid or training fails.
 pub fn fit_transition<T: Float>(
-    train: &Dataset,
-    val: &Dataset,
+    (train, val): (&Dataset, &Dataset),
     task: &dyn Task,
     config: &MbeConfig,
     rng: &mut Rng,
