@@ -16,8 +16,7 @@ use ssw::ope::{FqeConfig, MbeConfig, RewardModel};
 use ssw::states::QuerySet;
 
 use super::PrecisionArg;
-use super::fit_estimators::Bars;
-use super::progress::Progress;
+use super::progress::{Bars, Progress};
 
 /// Arguments of `ssw evaluate`.
 #[derive(Debug, Args)]

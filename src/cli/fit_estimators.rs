@@ -6,14 +6,12 @@ use std::process::ExitCode;
 use std::time::Instant;
 
 use clap::{Args, ValueEnum};
-use indicatif::ProgressBar;
 use ssw::Error;
 use ssw::env::EnvId;
 use ssw::experiment::{ExperimentConfig, Preset, run_env};
-use ssw::progress::Progress as StageProgress;
 
 use super::PrecisionArg;
-use super::progress::Progress;
+use super::progress::{Bars, Progress};
 
 /// Arguments of `ssw fit-estimators`.
 #[derive(Debug, Args)]
@@ -47,53 +45,6 @@ enum PresetArg {
     Full,
     Quick,
     Tiny,
-}
-
-/// Stage lines plus a bar per stage.
-pub struct Bars<'a> {
-    progress: &'a Progress,
-    bar: std::sync::Mutex<Option<ProgressBar>>,
-    label: String,
-}
-
-impl<'a> Bars<'a> {
-    /// Bars drawn through `progress`.
-    pub fn new(progress: &'a Progress) -> Self {
-        Self::labelled(progress, "")
-    }
-
-    /// Bars whose stage lines and messages start with `label` (runs side by side).
-    pub fn labelled(progress: &'a Progress, label: &str) -> Self {
-        Bars {
-            progress,
-            bar: std::sync::Mutex::new(None),
-            label: label.to_string(),
-        }
-    }
-
-    /// Finishes the current stage's bar.
-    pub fn finish(&self) {
-        if let Some(b) = self.bar.lock().unwrap_or_else(|e| e.into_inner()).take() {
-            b.finish();
-        }
-    }
-}
-
-impl StageProgress for Bars<'_> {
-    fn stage(&self, name: &str, total: usize) {
-        let mut bar = self.bar.lock().unwrap_or_else(|e| e.into_inner());
-        if let Some(b) = bar.take() {
-            b.finish();
-        }
-        let name = format!("{}{name}", self.label);
-        self.progress.stage(&format!("stage: {name} ({total})"));
-        *bar = Some(self.progress.bar(total as u64, &name));
-    }
-    fn advance(&self) {
-        if let Some(b) = self.bar.lock().unwrap_or_else(|e| e.into_inner()).as_ref() {
-            b.inc(1);
-        }
-    }
 }
 
 /// Fits, evaluates, prints, writes.

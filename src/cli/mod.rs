@@ -7,6 +7,7 @@ pub mod evaluate;
 pub mod fit_estimators;
 pub mod progress;
 pub mod report;
+pub mod report_files;
 pub mod reproduce;
 pub mod seeds;
 pub mod train_policies;

@@ -1,8 +1,10 @@
-//! Progress display: bars on a terminal, plain stage lines otherwise.
+//! Progress display: bars on a terminal, plain stage lines otherwise; [`Bars`] shows the
+//! library's stages ([`ssw::progress::Progress`]) through them.
 
 use std::io::IsTerminal;
 
 use indicatif::{MultiProgress, ProgressBar, ProgressDrawTarget, ProgressStyle};
+use ssw::progress::Progress as StageProgress;
 
 /// A set of progress bars that stays quiet (no bars, just stage lines on stderr) when
 /// standard error is not a terminal.
@@ -47,5 +49,52 @@ impl Progress {
         );
         bar.set_message(message.to_string());
         bar
+    }
+}
+
+/// Stage lines plus a bar per stage.
+pub struct Bars<'a> {
+    progress: &'a Progress,
+    bar: std::sync::Mutex<Option<ProgressBar>>,
+    label: String,
+}
+
+impl<'a> Bars<'a> {
+    /// Bars drawn through `progress`.
+    pub fn new(progress: &'a Progress) -> Self {
+        Self::labelled(progress, "")
+    }
+
+    /// Bars whose stage lines and messages start with `label` (runs side by side).
+    pub fn labelled(progress: &'a Progress, label: &str) -> Self {
+        Bars {
+            progress,
+            bar: std::sync::Mutex::new(None),
+            label: label.to_string(),
+        }
+    }
+
+    /// Finishes the current stage's bar.
+    pub fn finish(&self) {
+        if let Some(b) = self.bar.lock().unwrap_or_else(|e| e.into_inner()).take() {
+            b.finish();
+        }
+    }
+}
+
+impl StageProgress for Bars<'_> {
+    fn stage(&self, name: &str, total: usize) {
+        let mut bar = self.bar.lock().unwrap_or_else(|e| e.into_inner());
+        if let Some(b) = bar.take() {
+            b.finish();
+        }
+        let name = format!("{}{name}", self.label);
+        self.progress.stage(&format!("stage: {name} ({total})"));
+        *bar = Some(self.progress.bar(total as u64, &name));
+    }
+    fn advance(&self) {
+        if let Some(b) = self.bar.lock().unwrap_or_else(|e| e.into_inner()).as_ref() {
+            b.inc(1);
+        }
     }
 }

@@ -19,9 +19,8 @@ use ssw::experiment::seeds::{
 use ssw::experiment::{EnvRun, ExperimentConfig, Preset, run_env};
 use ssw::ope::Perturbation;
 
-use super::fit_estimators::Bars;
-use super::progress::Progress;
-use super::reproduce::write_report_to;
+use super::progress::{Bars, Progress};
+use super::report_files::write_report_to;
 
 /// What a multi-seed `reproduce` runs.
 #[derive(Debug)]

@@ -9,7 +9,7 @@ use serde::{Deserialize, Serialize};
 use super::rollout_index::RolloutIndex;
 use super::sets::{MethodSets, QuerySets};
 use crate::env::Task;
-use crate::ope::{FittedMbe, ModelPath, RolloutDiagnostics, RolloutRequest};
+use crate::ope::{FittedMbe, MbePredictions, ModelPath, RolloutDiagnostics, RolloutRequest};
 use crate::parallel;
 use crate::policy::Policy;
 use crate::predictions::Predictions;
@@ -159,33 +159,7 @@ pub fn mb_prediction_sets(
     // Member j's Q_MB at every other member's rollout states (its own are the tails of
     // the rollouts just run), for every ensemble: `per_member[j][e]`.
     let per_member = parallel::try_map_range(mbe.len(), |j| {
-        let others: Vec<usize> = (0..index.len()).filter(|&f| index.member[f] != j).collect();
-        let states = index.set.states.select(&others);
-        let actions: Vec<usize> = others.iter().map(|&f| index.set.actions[f]).collect();
-        let member_label = format!("{label}/sswpr/member{j}");
-        let queries = Queries {
-            states: &states,
-            actions: &actions,
-        };
-        let runs =
-            mbe.member_rollouts_shared(variants, j, &request.rollouts(queries, &member_label, 0))?;
-        let rows = runs
-            .into_iter()
-            .zip(&on_tuples)
-            .map(|(run, tuples)| {
-                let mut row = vec![0.0; index.len()];
-                for (&f, v) in others.iter().zip(run.q) {
-                    row[f] = v;
-                }
-                for (q, p) in tuples.paths[j].iter().enumerate() {
-                    let off = index.offsets[j][q];
-                    row[off..off + p.tails.len()].copy_from_slice(&p.tails);
-                }
-                request.progress.advance();
-                row
-            })
-            .collect::<Vec<_>>();
-        Ok(rows)
+        rollout_state_rows(request, variants, (j, &index), &on_tuples)
     })?;
     // Regrouped per ensemble: `rows_of[e][j]`.
     let mut rows_of: Vec<Vec<Vec<Scalar>>> = (0..=variants.len())
@@ -212,4 +186,45 @@ pub fn mb_prediction_sets(
             })
         })
         .collect()
+}
+
+/// Member `j`'s `Q_MB` at every rollout state of `index`, one row per ensemble (the
+/// request's, then each variant): the other members' states rolled out once for all
+/// ensembles, its own states' values the tails of its tuple rollouts `on_tuples`.
+fn rollout_state_rows(
+    request: &ModelPredictionRequest<'_>,
+    variants: &[&FittedMbe],
+    (j, index): (usize, &RolloutIndex),
+    on_tuples: &[MbePredictions],
+) -> Result<Vec<Vec<Scalar>>> {
+    let others: Vec<usize> = (0..index.len()).filter(|&f| index.member[f] != j).collect();
+    let states = index.set.states.select(&others);
+    let actions: Vec<usize> = others.iter().map(|&f| index.set.actions[f]).collect();
+    let member_label = format!("{}/sswpr/member{j}", request.streams.label);
+    let queries = Queries {
+        states: &states,
+        actions: &actions,
+    };
+    let runs = request.ensemble.member_rollouts_shared(
+        variants,
+        j,
+        &request.rollouts(queries, &member_label, 0),
+    )?;
+    let rows = runs
+        .into_iter()
+        .zip(on_tuples)
+        .map(|(run, tuples)| {
+            let mut row = vec![0.0; index.len()];
+            for (&f, v) in others.iter().zip(run.q) {
+                row[f] = v;
+            }
+            for (q, p) in tuples.paths[j].iter().enumerate() {
+                let off = index.offsets[j][q];
+                row[off..off + p.tails.len()].copy_from_slice(&p.tails);
+            }
+            request.progress.advance();
+            row
+        })
+        .collect();
+    Ok(rows)
 }

@@ -19,6 +19,6 @@ pub mod trajectories;
 
 pub use config::{ExperimentConfig, Preset};
 pub use pair::{
-    Ablation, PairDiagnostics, PairErrors, PairEstimates, PairResult, PolicyValues, TupleTruth,
+    Ablation, MethodEstimates, PairDiagnostics, PairErrors, PairResult, PolicyValues, TupleTruth,
 };
 pub use pipeline::{EnvRun, ROLES, run_env};

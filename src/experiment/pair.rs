@@ -98,7 +98,7 @@ pub struct PairResult {
     pub truth: TupleTruth,
     /// Every method's estimates, errors and ablations (the main reward model's).
     #[serde(flatten)]
-    pub estimates: PairEstimates,
+    pub estimates: MethodEstimates,
     /// How the members fitted and rolled out.
     #[serde(flatten)]
     pub diagnostics: PairDiagnostics,
@@ -123,7 +123,7 @@ pub struct TupleTruth {
 
 /// A pair's estimates with the main reward model.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-pub struct PairEstimates {
+pub struct MethodEstimates {
     /// The main run's reward model.
     pub reward_model: RewardModel,
     /// FQE member predictions, `members x tuples`.
@@ -329,7 +329,7 @@ pub fn pair_result(inputs: &PairInputs<'_>) -> Result<PairResult> {
             mean_steps: tuples.truth_steps.iter().sum::<Scalar>()
                 / tuples.truth_steps.len().max(1) as Scalar,
         },
-        estimates: PairEstimates {
+        estimates: MethodEstimates {
             reward_model,
             mae: state.errors(&fqe_med, &main.ssw, &sswpr),
             fqe: fqe_main.tuples,

@@ -490,6 +490,16 @@ pub fn comparison_tables(init: &SeedRuns, boot: &SeedRuns) -> Vec<Table> {
     if init.runs.is_empty() || boot.runs.is_empty() {
         return Vec::new();
     }
+    let (is, bs) = (per_seed(init), per_seed(boot));
+    vec![
+        agreement_comparison(init, boot),
+        mae_comparison(&is, &bs),
+        ratio_comparison(&is, &bs),
+    ]
+}
+
+/// Per pair: stability-error agreement and `u` saturated at 1, init vs bootstrap.
+fn agreement_comparison(init: &SeedRuns, boot: &SeedRuns) -> Table {
     let (ia, ba) = (agreements(init), agreements(boot));
     let mut t = Table::new(
         "comparison_agreement",
@@ -529,7 +539,11 @@ pub fn comparison_tables(init: &SeedRuns, boot: &SeedRuns) -> Vec<Table> {
             col(&ba, &mb1),
         ]);
     }
-    let (is, bs) = (per_seed(init), per_seed(boot));
+    t
+}
+
+/// Per pair and method (and the mean over pairs): the MAE, init vs bootstrap.
+fn mae_comparison(is: &[Vec<PairEstimates>], bs: &[Vec<PairEstimates>]) -> Table {
     let mut m = Table::new(
         "comparison_mae",
         "MAE per pair and method, init vs bootstrap",
@@ -552,9 +566,14 @@ pub fn comparison_tables(init: &SeedRuns, boot: &SeedRuns) -> Vec<Table> {
                 .get(i)
                 .map_or("mean over pairs".to_string(), |p| p.pair.clone());
             m.rows
-                .push(vec![pair, name.to_string(), of(&is).cell(), of(&bs).cell()]);
+                .push(vec![pair, name.to_string(), of(is).cell(), of(bs).cell()]);
         }
     }
+    m
+}
+
+/// SSW / AVG of the mean MAE over pairs, init vs bootstrap.
+fn ratio_comparison(is: &[Vec<PairEstimates>], bs: &[Vec<PairEstimates>]) -> Table {
     let ratio = |seeds: &[Vec<PairEstimates>]| {
         let v: Vec<Scalar> = seeds
             .iter()
@@ -569,8 +588,8 @@ pub fn comparison_tables(init: &SeedRuns, boot: &SeedRuns) -> Vec<Table> {
         "SSW / AVG of the mean MAE over pairs, per seed",
         &["init", "bootstrap"],
     );
-    r.rows.push(vec![ratio(&is), ratio(&bs)]);
-    vec![t, m, r]
+    r.rows.push(vec![ratio(is), ratio(bs)]);
+    r
 }
 
 /// Per run (seed), every pair's stability-error agreement.

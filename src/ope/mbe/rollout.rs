@@ -69,6 +69,19 @@ pub struct RolloutDiagnostics {
 }
 
 impl ModelRollouts {
+    /// No rewards yet, for `n` queries.
+    fn empty(n: usize) -> Self {
+        ModelRollouts {
+            q: vec![0.0; n],
+            clamped_rewards: 0,
+            predicted_rewards: 0,
+            bonus_without_termination: 0,
+            horizon_ends: 0,
+            steps: vec![0; n],
+            paths: Vec::new(),
+        }
+    }
+
     /// The rollouts' diagnostics.
     pub fn diagnostics(&self) -> RolloutDiagnostics {
         let live = self.steps.iter().filter(|&&s| s > 0).count().max(1) as Scalar;
@@ -302,6 +315,35 @@ fn reward_step<T: Float>(
     Ok((clamped, bonus))
 }
 
+/// Pays every live row the rewards of step `step` (discounted by `discount`) in each
+/// reward model's results, ends the rows whose predicted state is terminal or at the
+/// horizon, and marks which rows go on (`batch.keep`).
+fn settle_step<T: Float>(
+    task: &dyn Task,
+    batch: &mut RolloutBatch<T>,
+    (step, discount): (usize, Scalar),
+    outs: &mut [ModelRollouts],
+    recorders: &mut [PathRecorder],
+) {
+    batch.keep.clear();
+    for row in 0..batch.ids.len() {
+        let i = batch.ids[row];
+        // A task without a time feature relies on the step cap to end.
+        let next = batch.next.row(row);
+        let done = task.is_terminal(next) || step >= task.horizon();
+        let horizon_end = usize::from(done && !task.is_goal(next));
+        for ((out, recorder), rewards) in outs.iter_mut().zip(&mut *recorders).zip(&batch.rewards) {
+            out.q[i] += discount * rewards[row];
+            if done {
+                out.steps[i] = step;
+                out.horizon_ends += horizon_end;
+            }
+            recorder.reward(i, step, out.q[i], rewards[row], done);
+        }
+        batch.keep.push(!done);
+    }
+}
+
 /// The rollouts of several members that share one transition model (the members of one
 /// ensemble position under different reward models), as [`MbeMember::rollouts`] gives
 /// each of them, in one pass: one result per member, in order.
@@ -334,18 +376,7 @@ pub fn shared_rollouts<T: Float>(
     let mut pred = Predictor::<T>::new();
     let mut scratch = PolicyScratch::default();
     let n = request.queries.len();
-    let mut outs: Vec<ModelRollouts> = members
-        .iter()
-        .map(|_| ModelRollouts {
-            q: vec![0.0; n],
-            clamped_rewards: 0,
-            predicted_rewards: 0,
-            bonus_without_termination: 0,
-            horizon_ends: 0,
-            steps: vec![0; n],
-            paths: Vec::new(),
-        })
-        .collect();
+    let mut outs: Vec<ModelRollouts> = members.iter().map(|_| ModelRollouts::empty(n)).collect();
     let mut recorders: Vec<PathRecorder> =
         members.iter().map(|_| PathRecorder::new(request)).collect();
     let mut batch = RolloutBatch::start(request, members.len());
@@ -359,25 +390,13 @@ pub fn shared_rollouts<T: Float>(
             out.predicted_rewards += batch.ids.len();
         }
         step += 1;
-        batch.keep.clear();
-        for row in 0..batch.ids.len() {
-            let i = batch.ids[row];
-            // A task without a time feature relies on the step cap to end.
-            let next = batch.next.row(row);
-            let done = task.is_terminal(next) || step >= task.horizon();
-            let horizon_end = usize::from(done && !task.is_goal(next));
-            for ((out, recorder), rewards) in
-                outs.iter_mut().zip(&mut recorders).zip(&batch.rewards)
-            {
-                out.q[i] += discount * rewards[row];
-                if done {
-                    out.steps[i] = step;
-                    out.horizon_ends += horizon_end;
-                }
-                recorder.reward(i, step, out.q[i], rewards[row], done);
-            }
-            batch.keep.push(!done);
-        }
+        settle_step(
+            task,
+            &mut batch,
+            (step, discount),
+            &mut outs,
+            &mut recorders,
+        );
         discount *= request.gamma;
         batch.advance();
         if batch.ids.is_empty() {
