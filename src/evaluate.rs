@@ -11,6 +11,7 @@
 
 use serde::{Deserialize, Serialize};
 
+use crate::checked::Checked;
 use crate::combine::average;
 use crate::combine::stats::{median_sorted, quantile_sorted, query_summaries, sort};
 use crate::data::Dataset;
@@ -78,8 +79,11 @@ impl Default for EvaluateConfig {
 }
 
 impl EvaluateConfig {
-    /// Validates every field.
-    pub fn check(&self) -> Result<()> {
+    /// Validates every field; [`evaluate`] takes the result.
+    ///
+    /// # Errors
+    /// [`Error::InvalidConfig`] naming the first field out of range.
+    pub fn check(&self) -> Result<Checked<EvaluateConfig>> {
         self.fqe.check()?;
         self.mbe.check()?;
         if self.members < 2 {
@@ -100,7 +104,7 @@ impl EvaluateConfig {
         if self.k == 0 {
             return Err(Error::config("k", "must be at least 1"));
         }
-        Ok(())
+        Ok(Checked::after_check(self.clone()))
     }
 }
 
@@ -384,7 +388,8 @@ fn model_based(inputs: &ModelBasedInputs<'_>) -> Result<ModelBased> {
     let (task, config, progress) = (inputs.task, inputs.config, inputs.progress);
     let gamma = task.spec().gamma;
     let (mtrain, mval) = mbe_split(&inputs.log.data, config.mbe.val_fraction, config.seed)?;
-    let mbe_config = config.mbe.check()?;
+    // EvaluateConfig::check checked it (evaluate takes only a checked configuration).
+    let mbe_config = Checked::after_check(config.mbe.clone());
     let fit = MbeFit {
         train: &mtrain,
         val: &mval,
@@ -444,18 +449,40 @@ fn model_based(inputs: &ModelBasedInputs<'_>) -> Result<ModelBased> {
     })
 }
 
-/// Evaluates `policy` on `log` (already [checked](Log::check) against `task`) at the
-/// log's initial states and at `queries`. `warnings` are carried into the result.
+/// What [`evaluate`] evaluates.
+#[derive(Debug)]
+pub struct EvaluateInputs<'a> {
+    /// The user's task.
+    pub task: &'a UserTask,
+    /// The log, already [checked](Log::check) against `task`.
+    pub log: Log,
+    /// The policy to evaluate.
+    pub policy: &'a EvalPolicy,
+    /// The (state, action) queries to estimate besides the policy's value (may be empty).
+    pub queries: &'a QuerySet,
+    /// Warnings from reading the inputs, carried into the result.
+    pub warnings: Vec<String>,
+}
+
+/// Evaluates the policy of `inputs` on its log at the log's initial states and at its
+/// queries.
+///
+/// # Errors
+/// If the log is too small to split, the policy does not fit the task, or a fit fails
+/// (e.g. a non-finite training loss, naming the member and the step).
 pub fn evaluate(
-    task: &UserTask,
-    log: Log,
-    policy: &EvalPolicy,
-    queries: &QuerySet,
-    config: &EvaluateConfig,
-    warnings: Vec<String>,
+    inputs: EvaluateInputs<'_>,
+    config: &Checked<EvaluateConfig>,
     progress: &dyn Progress,
 ) -> Result<Evaluation> {
-    config.check()?;
+    let EvaluateInputs {
+        task,
+        log,
+        policy,
+        queries,
+        warnings,
+    } = inputs;
+    let config: &EvaluateConfig = config;
     let log = PreparedLog::new(log, config)?;
     let (mut all, init_w) = log.initial_queries(task, policy)?;
     let n_init = all.len();

@@ -67,6 +67,7 @@ impl FeatureScaler {
     ///
     /// # Panics
     /// If `x` or `out` does not have [`dim`](Self::dim) entries.
+    #[track_caller]
     pub fn scale_into(&self, x: &[Scalar], out: &mut [Scalar]) {
         assert_eq!(x.len(), self.dim(), "scale_into: wrong state width");
         assert_eq!(out.len(), self.dim(), "scale_into: wrong output width");

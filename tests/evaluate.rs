@@ -13,7 +13,7 @@ use quickcheck::TestResult;
 use ssw::data::log::Log;
 use ssw::env::{Task, TaskSpec, UserTask};
 use ssw::evaluate::{
-    ActionTable, EvalPolicy, EvaluateConfig, evaluate, parse_policy, parse_queries,
+    ActionTable, EvalPolicy, EvaluateConfig, EvaluateInputs, evaluate, parse_policy, parse_queries,
 };
 use ssw::ope::{FqeConfig, MbeConfig};
 use ssw::progress::Silent;
@@ -328,12 +328,14 @@ fn action_tables_and_queries_report_rows_and_fields() {
         ..EvaluateConfig::default()
     };
     let msg = err(evaluate(
-        &task,
-        log,
-        &EvalPolicy::Table(table),
-        &QuerySet::new(3),
-        &cfg,
-        Vec::new(),
+        EvaluateInputs {
+            task: &task,
+            log,
+            policy: &EvalPolicy::Table(table),
+            queries: &QuerySet::new(3),
+            warnings: Vec::new(),
+        },
+        &cfg.check().unwrap(),
         &Silent,
     ));
     assert_names(&msg, &["table.csv", "episode 0, t = 2", "no row"]);
@@ -387,12 +389,14 @@ fn a_non_finite_training_loss_names_the_member_and_the_step() {
         ..EvaluateConfig::default()
     };
     let msg = err(evaluate(
-        &task,
-        log,
-        &policy,
-        &QuerySet::new(3),
-        &cfg,
-        Vec::new(),
+        EvaluateInputs {
+            task: &task,
+            log,
+            policy: &policy,
+            queries: &QuerySet::new(3),
+            warnings: Vec::new(),
+        },
+        &cfg.check().unwrap(),
         &Silent,
     ));
     assert_names(&msg, &["non-finite", "evaluate/fqe/member", "step "]);

@@ -9,7 +9,7 @@ use ssw::env::EnvId;
 use ssw::policy::dqn::{DqnConfig, train};
 use ssw::policy::fixtures::PolicyFixture;
 use ssw::policy::roles::{Candidate, pick_roles};
-use ssw::policy::rollout::{Starts, ground_truth, mc_value, run_episodes};
+use ssw::policy::rollout::{EpisodeRequest, Starts, ground_truth, mc_value, run_episodes};
 use ssw::policy::{Policy, QPolicy, UniformRandom};
 use ssw::seed::Streams;
 use ssw::states::{Queries, States};
@@ -141,15 +141,14 @@ fn stochastic_ground_truth_averages_repeats() {
     let q = ground_truth(env, &policy, queries, 0.99, 100, Streams::new(2, "test/gt")).unwrap();
     // Five steps in the hazard region, rewards in [-4, -1].
     assert!(q[0] < -4.0 && q[0] > -20.0, "{}", q[0]);
-    let policy_err = run_episodes(
+    let policy_err = run_episodes(&EpisodeRequest {
         env,
-        &UniformRandom { n_actions: 3 },
-        Starts::Reset(1),
-        0.99,
-        0,
-        "x",
-        false,
-    );
+        policy: &UniformRandom { n_actions: 3 },
+        starts: Starts::Reset(1),
+        gamma: 0.99,
+        streams: Streams::new(0, "x"),
+        record: false,
+    });
     assert!(policy_err.is_err());
 }
 

@@ -11,7 +11,9 @@ use clap::{Args, ValueEnum};
 use ssw::Error;
 use ssw::data::log::Log;
 use ssw::env::{Task, TaskSpec, UserTask};
-use ssw::evaluate::{EvaluateConfig, Evaluation, evaluate, load_policy, load_queries};
+use ssw::evaluate::{
+    EvaluateConfig, EvaluateInputs, Evaluation, evaluate, load_policy, load_queries,
+};
 use ssw::ope::{FqeConfig, MbeConfig, RewardModel};
 use ssw::states::QuerySet;
 
@@ -130,7 +132,7 @@ pub fn run(args: EvaluateArgs) -> Result<ExitCode, Error> {
         precision: args.precision.precision(),
         ..EvaluateConfig::default()
     };
-    config.check()?;
+    let config = config.check()?;
     let progress = Progress::new();
     progress.stage(&format!(
         "evaluating {} on {} ({} transitions)",
@@ -139,15 +141,14 @@ pub fn run(args: EvaluateArgs) -> Result<ExitCode, Error> {
         log.data.len()
     ));
     let bars = Bars::new(&progress);
-    let result = evaluate(
-        &task,
+    let inputs = EvaluateInputs {
+        task: &task,
         log,
-        &policy,
-        &queries,
-        &config,
-        report.warnings,
-        &bars,
-    )?;
+        policy: &policy,
+        queries: &queries,
+        warnings: report.warnings,
+    };
+    let result = evaluate(inputs, &config, &bars)?;
     bars.finish();
     ssw::artifact::save_json(&out_file, &result)?;
     print_summary(&result);

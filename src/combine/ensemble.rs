@@ -13,6 +13,10 @@ pub struct Ensemble {
 impl Ensemble {
     /// From rows, one per tuple, each holding every member's prediction. `what` names the
     /// set in errors (e.g. `method "fqe" reference`).
+    ///
+    /// # Errors
+    /// If rows are ragged, there are fewer than two members, or a value is not finite
+    /// (the error names `what`, the row and the member).
     pub fn from_rows<R: AsRef<[Scalar]>>(what: &str, rows: &[R]) -> Result<Self> {
         let members = rows.first().map_or(0, |r| r.as_ref().len());
         let mut values = Vec::with_capacity(rows.len() * members);
@@ -33,6 +37,9 @@ impl Ensemble {
     }
 
     /// From a `members x tuples` prediction matrix.
+    ///
+    /// # Errors
+    /// If there are fewer than two members or a value is not finite.
     pub fn from_predictions(what: &str, predictions: Predictions) -> Result<Self> {
         let members = predictions.members();
         if predictions.queries() > 0 && members < 2 {
@@ -51,6 +58,10 @@ impl Ensemble {
     }
 
     /// From tuple-major values with `members` values per tuple.
+    ///
+    /// # Errors
+    /// If `values` is not a whole number of tuples, there are fewer than two members, or
+    /// a value is not finite.
     pub fn from_flat(what: &str, members: usize, values: Vec<Scalar>) -> Result<Self> {
         if !values.is_empty() && members < 2 {
             return Err(Error::input(

@@ -29,6 +29,9 @@ impl Default for SswConfig {
 
 impl SswConfig {
     /// Validates `c`.
+    ///
+    /// # Errors
+    /// If `c` lies outside `(0, 0.5)`.
     pub fn check(&self) -> Result<()> {
         if !(self.c > 0.0 && self.c < 0.5) {
             return Err(Error::config(
@@ -54,6 +57,9 @@ pub struct MethodPredictions {
 impl MethodPredictions {
     /// Validates and bundles one method's predictions given as rows (one per tuple, one
     /// column per member).
+    ///
+    /// # Errors
+    /// As [`Ensemble::from_rows`] for either set, or if the two sets' member counts differ.
     pub fn from_rows<R: AsRef<[Scalar]>>(name: &str, reference: &[R], query: &[R]) -> Result<Self> {
         let reference = Ensemble::from_rows(&format!("method \"{name}\" reference"), reference)?;
         let query = Ensemble::from_rows(&format!("method \"{name}\" query"), query)?;
@@ -79,6 +85,7 @@ impl SpreadQuantiles {
     ///
     /// # Panics
     /// If `reference` has no tuples (callers check) or `c` is outside `[0, 1]`.
+    #[track_caller]
     pub fn of(reference: &Ensemble, c: Scalar) -> Self {
         let mut buf = vec![0.0; reference.members()];
         let mut spreads: Vec<Scalar> = (0..reference.tuples())
@@ -120,6 +127,7 @@ pub fn two_method_alpha(u1: Scalar, u2: Scalar) -> Scalar {
 ///
 /// # Panics
 /// If `u` and `out` differ in length or are empty.
+#[track_caller]
 pub fn softmax_weights(u: &[Scalar], out: &mut [Scalar]) {
     assert_eq!(u.len(), out.len(), "softmax_weights: length mismatch");
     assert!(!u.is_empty(), "softmax_weights: no methods");
@@ -174,7 +182,8 @@ pub struct Combined {
 /// softmax form ([`softmax_weights`]); the two agree for two methods. The estimate is
 /// clamped to the range of the medians, which only ever removes rounding.
 ///
-/// Errors: fewer than two methods, an invalid `c`, an empty reference set, or query
+/// # Errors
+/// fewer than two methods, an invalid `c`, an empty reference set, or query
 /// counts that differ between methods. (Member counts, ragged rows and non-finite values
 /// are checked when each [`Ensemble`] is built.)
 ///

@@ -56,7 +56,8 @@ pub struct SswprEstimate {
 /// SSWPR with horizon `k` for one query from its rollouts (one per dynamics model), each
 /// with `pairs` FQE/model predictions per step.
 ///
-/// Errors: no rollouts, `k` of 0 or beyond a rollout's length, fewer than two values per
+/// # Errors
+/// no rollouts, `k` of 0 or beyond a rollout's length, fewer than two values per
 /// step (a spread needs two), inconsistent lengths, `alpha` outside `[0, 1]`, `gamma`
 /// outside `(0, 1]`, or a non-finite value that the estimate would read (the error names
 /// the rollout, the step and the pair).

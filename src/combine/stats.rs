@@ -13,6 +13,7 @@ use crate::predictions::Predictions;
 ///
 /// # Panics
 /// If `sorted` is empty.
+#[track_caller]
 pub fn median_sorted(sorted: &[Scalar]) -> Scalar {
     let n = sorted.len();
     assert!(n > 0, "median of no values");
@@ -27,6 +28,7 @@ pub fn median_sorted(sorted: &[Scalar]) -> Scalar {
 ///
 /// # Panics
 /// If fewer than two values are given.
+#[track_caller]
 pub fn std_sorted(sorted: &[Scalar]) -> Scalar {
     let n = sorted.len();
     assert!(n >= 2, "a sample standard deviation needs two values");
@@ -46,6 +48,7 @@ pub fn std_sorted(sorted: &[Scalar]) -> Scalar {
 ///
 /// # Panics
 /// If `sorted` is empty or `p` is outside `[0, 1]`.
+#[track_caller]
 pub fn quantile_sorted(sorted: &[Scalar], p: Scalar) -> Scalar {
     let n = sorted.len();
     assert!(n > 0, "quantile of no values");
@@ -70,6 +73,7 @@ pub fn sort(values: &mut [Scalar]) {
 ///
 /// # Panics
 /// If `buf` and `members` differ in length, or there are fewer than two members.
+#[track_caller]
 pub fn summarize(members: &[Scalar], buf: &mut [Scalar]) -> (Scalar, Scalar) {
     buf.copy_from_slice(members);
     sort(buf);
@@ -80,6 +84,7 @@ pub fn summarize(members: &[Scalar], buf: &mut [Scalar]) -> (Scalar, Scalar) {
 ///
 /// # Panics
 /// If `p` has queries but no members.
+#[track_caller]
 pub fn query_medians(p: &Predictions) -> Vec<Scalar> {
     let mut buf = vec![0.0; p.members()];
     (0..p.queries())
@@ -95,6 +100,7 @@ pub fn query_medians(p: &Predictions) -> Vec<Scalar> {
 ///
 /// # Panics
 /// If `p` has queries and fewer than two members.
+#[track_caller]
 pub fn query_summaries(p: &Predictions) -> (Vec<Scalar>, Vec<Scalar>) {
     let mut buf = vec![0.0; p.members()];
     (0..p.queries())

@@ -25,8 +25,8 @@ use rand::seq::SliceRandom;
 use crate::artifact::write_atomic;
 use crate::env::Environment;
 use crate::policy::Policy;
-use crate::policy::rollout::{EpisodeOutcome, Starts, run_episodes};
-use crate::seed::stream;
+use crate::policy::rollout::{EpisodeOutcome, EpisodeRequest, Starts, run_episodes};
+use crate::seed::{Streams, stream};
 use crate::states::{QuerySet, States};
 use crate::{Error, Result, Scalar};
 
@@ -496,13 +496,12 @@ fn recorded_episodes(
     seed: u64,
     label: &str,
 ) -> Result<Vec<EpisodeOutcome>> {
-    run_episodes(
+    run_episodes(&EpisodeRequest {
         env,
         policy,
-        Starts::Reset(episodes),
-        0.99,
-        seed,
-        label,
-        true,
-    )
+        starts: Starts::Reset(episodes),
+        gamma: 0.99,
+        streams: Streams::new(seed, label),
+        record: true,
+    })
 }

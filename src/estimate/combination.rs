@@ -52,6 +52,9 @@ pub struct CombinationRequest<'a> {
 
 /// SSW of named methods, each given as `(name, reference predictions, query
 /// predictions)` (`members x queries` each).
+///
+/// # Errors
+/// As [`crate::combine::combine`].
 pub fn ssw_of(methods: &[(&str, &Predictions, &Predictions)], c: Scalar) -> Result<Combined> {
     let methods = methods
         .iter()
@@ -71,6 +74,10 @@ pub fn ssw_of(methods: &[(&str, &Predictions, &Predictions)], c: Scalar) -> Resu
 
 /// SSW and SSWPR of one evaluation (see [`CombinationRequest`]). FQE member `j` pairs
 /// with model `j` in SSWPR.
+///
+/// # Errors
+/// If the two methods' member counts differ, or as [`crate::combine::combine`] and
+/// [`sswpr_set`](super::sswpr_set).
 pub fn combination(request: &CombinationRequest<'_>) -> Result<Combination> {
     let (fqe, mb) = (request.fqe, request.mb);
     let members = fqe.tuples.members();

@@ -50,6 +50,10 @@ pub struct SswprSet {
 
 impl SswprRequest<'_> {
     /// The partial rollouts of query `q`, each holding every recorded step.
+    ///
+    /// # Errors
+    /// If a recorded step's predictions do not fit the members, or SSWPR's inputs are
+    /// invalid (see [`crate::combine::sswpr`]).
     pub fn rollouts(&self, q: usize) -> Result<Vec<PartialRollout>> {
         let pairs = self.first.members();
         self.spans[q]
@@ -91,6 +95,10 @@ impl SswprRequest<'_> {
 
 /// SSWPR of every query of `request` for each horizon in `ks` (each at most the recorded
 /// rollout length).
+///
+/// # Errors
+/// If the two methods' member counts differ, a horizon exceeds the recorded rollouts,
+/// or a rollout is invalid (see [`crate::combine::sswpr`]).
 pub fn sswpr_set(request: &SswprRequest<'_>, ks: &[usize]) -> Result<SswprSet> {
     let pairs = request.first.members();
     if request.second.members() != pairs {

@@ -233,14 +233,16 @@ impl<'a> EnvContext<'a> {
             transition_keys: Vec::new(),
             reward_models: config.reward_models(),
             mbe_configs: Vec::new(),
-            fqe_config: config.fqe.check()?,
+            // run_env checked the whole configuration (ExperimentConfig::check checks
+            // both), and the reward model is a free choice: no field to check again.
+            fqe_config: Checked::after_check(config.fqe.clone()),
             progress,
         };
         run.mbe_configs = run
             .reward_models
             .iter()
-            .map(|&m| run.mbe_config(m).check())
-            .collect::<Result<_>>()?;
+            .map(|&m| Checked::after_check(run.mbe_config(m)))
+            .collect();
         // Logged data, keyed by the behavior policy itself: retrained fixtures recollect.
         run.data_keys = BEHAVIORS
             .iter()

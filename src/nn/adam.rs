@@ -45,6 +45,10 @@ impl AdamConfig {
     }
 
     /// Validates every field.
+    ///
+    /// # Errors
+    /// [`Error::InvalidConfig`](crate::Error::InvalidConfig) naming the first field out of
+    /// range.
     pub fn check(&self) -> Result<()> {
         if !(self.lr.is_finite() && self.lr > 0.0) {
             return Err(Error::config("adam.lr", "must be finite and > 0"));
@@ -86,6 +90,9 @@ pub struct Adam<T: Float = f64> {
 
 impl<T: Float> Adam<T> {
     /// A fresh optimizer for parameters of `params`' size.
+    ///
+    /// # Errors
+    /// If the configuration is invalid.
     pub fn new(config: AdamConfig, params: &Params<T>) -> Result<Self> {
         config.check()?;
         let n = params.as_slice().len();
@@ -111,6 +118,7 @@ impl<T: Float> Adam<T> {
     ///
     /// # Panics
     /// If `params` or `grads` is not the size this optimizer was made for.
+    #[track_caller]
     pub fn step(&mut self, params: &mut Params<T>, grads: &Params<T>) {
         let p = params.as_mut_slice();
         let g = grads.as_slice();

@@ -42,6 +42,9 @@ pub struct NetSpec {
 
 impl NetSpec {
     /// A network from explicit layers; checks that widths chain.
+    ///
+    /// # Errors
+    /// As [`check`](Self::check).
     pub fn new(layers: Vec<Layer>) -> Result<Self> {
         let spec = NetSpec { layers };
         spec.check()?;
@@ -131,6 +134,10 @@ impl NetSpec {
     }
 
     /// Checks that the spec is non-empty, widths are positive and consecutive layers agree.
+    ///
+    /// # Errors
+    /// [`Error::InvalidConfig`](crate::Error::InvalidConfig) naming the first layer that
+    /// breaks a rule.
     pub fn check(&self) -> Result<()> {
         let mut width: Option<usize> = None;
         let mut has_affine = false;
@@ -309,6 +316,9 @@ impl<T: Float> Network<T> {
 
     /// Forward pass of the batch `x` (`rows x inputs`) without gradients; the result
     /// (`rows x outputs`) lives in `tape` until its next recording.
+    ///
+    /// # Errors
+    /// If `x` does not have the network's input width.
     pub fn predict<'t>(&self, tape: &'t mut Tape<T>, x: MatRef<'_, T>) -> Result<MatRef<'t, T>> {
         if x.ncols() != self.inputs() {
             return Err(Error::shape(
@@ -349,6 +359,9 @@ impl<T: Float> Predictor<T> {
 
     /// `net`'s outputs for every row of `x` (`rows x net.outputs()`), valid until the
     /// next call.
+    ///
+    /// # Errors
+    /// If `x` does not have the network's input width.
     pub fn predict(&mut self, net: &Network<T>, x: MatRef<'_, T>) -> Result<MatRef<'_, T>> {
         let (rows, outs) = (x.nrows(), net.outputs());
         self.out.resize(rows * outs, T::ZERO);

@@ -203,6 +203,7 @@ impl<T: Float> Params<T> {
     ///
     /// # Panics
     /// If the layouts differ (a programming error: target networks are clones).
+    #[track_caller]
     pub fn copy_from(&mut self, other: &Params<T>) {
         assert_eq!(self.layout, other.layout, "copy_from: layouts differ");
         self.data.copy_from_slice(&other.data);

@@ -40,6 +40,9 @@ pub struct Trainer<T: Float = f64> {
 
 impl<T: Float> Trainer<T> {
     /// A trainer for `net` with the given Adam configuration.
+    ///
+    /// # Errors
+    /// If the Adam configuration is invalid.
     pub fn new(net: &Network<T>, adam: AdamConfig) -> Result<Self> {
         Ok(Trainer {
             tape: Tape::new(),
@@ -55,6 +58,10 @@ impl<T: Float> Trainer<T> {
 
     /// One step regressing every output of `net` on `x` onto `y` (mean squared error).
     /// Returns the loss before the update.
+    ///
+    /// # Errors
+    /// If the shapes of `x` and `y` do not fit `net`, or the loss or a gradient is not
+    /// finite ([`Error::NonFinite`](crate::Error::NonFinite)).
     pub fn regression_step(
         &mut self,
         net: &mut Network<T>,
@@ -88,6 +95,10 @@ impl<T: Float> Trainer<T> {
 
     /// One step regressing output `actions[i]` of row `i` onto `y[i]`. Returns the loss
     /// before the update.
+    ///
+    /// # Errors
+    /// If the shapes do not fit `net`, an action is out of range, or the loss or a
+    /// gradient is not finite ([`Error::NonFinite`](crate::Error::NonFinite)).
     pub fn q_step(
         &mut self,
         net: &mut Network<T>,

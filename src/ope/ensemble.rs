@@ -374,6 +374,9 @@ impl<T: Float> MbeEnsemble<T> {
     /// Every member's `Q_MB(s_i, a_i)` for the request (members in parallel; member `k`
     /// draws from the streams `"<label>/member<k>"`), recording `request.record` steps of
     /// each rollout ([`MbePredictions::paths`]).
+    ///
+    /// # Errors
+    /// If a model fails or the queries do not fit the task.
     pub fn predict(&self, request: &RolloutRequest<'_>) -> Result<MbePredictions> {
         let mut one = self.predict_shared(&[], request)?;
         // Invariant: predict_shared returns one result per ensemble, and it got one.

@@ -11,10 +11,10 @@ use serde::{Deserialize, Serialize};
 use super::QPolicy;
 use super::dqn::{self, DqnConfig, Snapshot, TrainProgress};
 use super::roles::{Candidate, RolePick, pick_roles};
-use super::rollout::{Starts, run_episodes};
+use super::rollout::{EpisodeRequest, Starts, run_episodes};
 use crate::env::{EnvId, Environment};
 use crate::parallel;
-use crate::seed::derive_seed;
+use crate::seed::{Streams, derive_seed};
 use crate::{Error, Result, Scalar};
 
 /// How the five policies are produced.
@@ -200,15 +200,14 @@ fn evaluate_snapshot(
     let mut hazard = [0.0; 2];
     for (j, eps) in [0.0, config.behavior_epsilon].into_iter().enumerate() {
         let policy = dqn::snapshot_policy(env, snap, eps)?;
-        let eps_out = run_episodes(
+        let eps_out = run_episodes(&EpisodeRequest {
             env,
-            &policy,
-            Starts::Reset(config.eval_episodes),
+            policy: &policy,
+            starts: Starts::Reset(config.eval_episodes),
             gamma,
-            master,
-            &label,
-            true,
-        )?;
+            streams: Streams::new(master, &label),
+            record: true,
+        })?;
         out[j] =
             eps_out.iter().map(|o| o.discounted_return).sum::<Scalar>() / eps_out.len() as Scalar;
         let steps: usize = eps_out.iter().map(|o| o.steps).sum();

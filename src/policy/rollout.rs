@@ -74,17 +74,48 @@ impl Starts<'_> {
     }
 }
 
-/// Runs episodes of `policy` on `env` with discount `gamma`; episode `i` uses the stream
-/// `(seed, "<label>/<i>")`. With `record`, every step is kept.
-pub fn run_episodes(
-    env: &dyn Environment,
-    policy: &dyn Policy,
-    starts: Starts<'_>,
-    gamma: Scalar,
-    seed: u64,
-    label: &str,
-    record: bool,
-) -> Result<Vec<EpisodeOutcome>> {
+/// What [`run_episodes`] runs.
+#[derive(Clone, Copy)]
+pub struct EpisodeRequest<'a> {
+    /// The environment.
+    pub env: &'a dyn Environment,
+    /// Who acts.
+    pub policy: &'a dyn Policy,
+    /// How the episodes start (and so how many there are).
+    pub starts: Starts<'a>,
+    /// Discount of the returns.
+    pub gamma: Scalar,
+    /// Episode `i` uses the stream `(streams.seed, "<streams.label>/<i>")`.
+    pub streams: Streams<'a>,
+    /// Whether every step is kept ([`EpisodeOutcome::trajectory`]).
+    pub record: bool,
+}
+
+impl std::fmt::Debug for EpisodeRequest<'_> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("EpisodeRequest")
+            .field("starts", &self.starts)
+            .field("gamma", &self.gamma)
+            .field("streams", &self.streams)
+            .field("record", &self.record)
+            .finish_non_exhaustive()
+    }
+}
+
+/// Runs the episodes of `request`, in lockstep batches.
+///
+/// # Errors
+/// If the policy's actions or the start states do not fit the environment.
+pub fn run_episodes(request: &EpisodeRequest<'_>) -> Result<Vec<EpisodeOutcome>> {
+    let EpisodeRequest {
+        env,
+        policy,
+        starts,
+        gamma,
+        streams,
+        record,
+    } = *request;
+    let (seed, label) = (streams.seed, streams.label);
     if policy.n_actions() != env.n_actions() {
         return Err(Error::shape(
             "policy actions",
@@ -212,15 +243,14 @@ pub fn mc_value(
     if episodes == 0 {
         return Err(Error::config("episodes", "must be at least 1"));
     }
-    let out = run_episodes(
+    let out = run_episodes(&EpisodeRequest {
         env,
         policy,
-        Starts::Reset(episodes),
+        starts: Starts::Reset(episodes),
         gamma,
-        seed,
-        label,
-        false,
-    )?;
+        streams: Streams::new(seed, label),
+        record: false,
+    })?;
     Ok(out.iter().map(|o| o.discounted_return).sum::<Scalar>() / episodes as Scalar)
 }
 
@@ -266,15 +296,15 @@ pub fn ground_truth_episodes(
     let mut q = vec![0.0; queries.len()];
     let mut steps = vec![0.0; queries.len()];
     for k in 0..repeats {
-        let out = run_episodes(
+        let label = streams.sub_label(&format!("repeat{k}"));
+        let out = run_episodes(&EpisodeRequest {
             env,
             policy,
-            Starts::StateActions(queries),
+            starts: Starts::StateActions(queries),
             gamma,
-            streams.seed,
-            &streams.sub_label(&format!("repeat{k}")),
-            false,
-        )?;
+            streams: Streams::new(streams.seed, &label),
+            record: false,
+        })?;
         for ((t, s), o) in q.iter_mut().zip(&mut steps).zip(&out) {
             *t += o.discounted_return;
             *s += o.steps as Scalar;

@@ -212,6 +212,7 @@ impl<T: Float> Tape<T> {
     /// # Panics
     /// If `v` is a parameter node (its value lives in the [`Params`]) or is not part of
     /// the last recording.
+    #[track_caller]
     pub fn value(&self, v: Var) -> MatRef<'_, T> {
         assert!(v.0 < self.len, "Tape::value: node not in this recording");
         assert!(
@@ -486,7 +487,15 @@ impl<'a, T: Float> Recorder<'a, T> {
     /// # Panics
     /// If `loss` is not `1 x 1`, the recording is forward-only, or `param_grads` has
     /// another layout.
+    #[track_caller]
     pub fn backward(&mut self, loss: Var, param_grads: &mut Params<T>) {
+        assert!(self.grad_enabled, "backward on a forward-only recording");
+        assert_eq!(self.shape(loss), (1, 1), "backward: loss must be 1x1");
+        assert_eq!(
+            param_grads.layout(),
+            self.params.layout(),
+            "backward: gradient layout differs from the parameters'"
+        );
         // The elementwise rules in wide vectors (the same bits; see `simd`).
         widest::<T, _>(
             #[inline(always)]
@@ -496,13 +505,6 @@ impl<'a, T: Float> Recorder<'a, T> {
 
     #[inline(always)]
     fn backward_rules(&mut self, loss: Var, param_grads: &mut Params<T>) {
-        assert!(self.grad_enabled, "backward on a forward-only recording");
-        assert_eq!(self.shape(loss), (1, 1), "backward: loss must be 1x1");
-        assert_eq!(
-            param_grads.layout(),
-            self.params.layout(),
-            "backward: gradient layout differs from the parameters'"
-        );
         let t = &mut *self.tape;
         let len = t.len;
         for i in 0..len {

@@ -260,6 +260,9 @@ impl<T: Float> MbeMember<T> {
     /// (docs/method.md §7), all queries in lockstep, recording `request.record` steps per
     /// query in [`ModelRollouts::paths`] (SSWPR's partial rollouts are the first steps of
     /// the same rollouts that give `Q_MB`).
+    ///
+    /// # Errors
+    /// If the queries do not fit the task or a model fails.
     pub fn rollouts(&self, request: &RolloutRequest<'_>) -> Result<ModelRollouts> {
         let mut one = shared_rollouts(&[self], request)?;
         // Invariant: shared_rollouts returns one result per member, and it got one.
