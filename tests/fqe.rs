@@ -7,7 +7,8 @@ use ssw::data::{Dataset, Transition, collect};
 use ssw::env::EnvId;
 use ssw::ope::FqeFit;
 use ssw::ope::{
-    Decision, FqeConfig, FqeData, FqeEnsemble, StopReason, StopRule, StoppingRule, fqe_split,
+    Decision, FqeConfig, FqeData, FqeEnsemble, FqeRule, KeepRule, StopReason, StopRule,
+    StoppingRule, fqe_split,
 };
 use ssw::policy::fixtures::PolicyFixture;
 use ssw::policy::rollout::mc_value;
@@ -71,9 +72,14 @@ fn stopping_rule_on_constructed_sequences() {
 /// A 10-step chain: state t in [0, 10], every action moves to t + 1 with reward -1, the
 /// step into t = 10 is terminal. Q(t, a) = -(1 - gamma^(10 - t)) / (1 - gamma).
 fn chain(episodes: usize) -> Dataset {
+    chain_of(10, episodes)
+}
+
+/// [`chain`] with `len` steps to the end: Q(t, a) = -(1 - gamma^(len - t)) / (1 - gamma).
+fn chain_of(len: usize, episodes: usize) -> Dataset {
     let mut d = Dataset::new(1);
     for e in 0..episodes {
-        for t in 0..10 {
+        for t in 0..len {
             let a = (e + t) % 2;
             d.push(Transition {
                 episode: e,
@@ -82,7 +88,7 @@ fn chain(episodes: usize) -> Dataset {
                 action: a,
                 reward: -1.0,
                 next_state: &[(t + 1) as Scalar],
-                done: t == 9,
+                done: t == len - 1,
             });
         }
     }
@@ -289,6 +295,7 @@ fn one_run_with_two_rules_equals_two_separate_fits() {
         max_steps: 4000,
         check_every: 100,
         tol: 0.01,
+        keep: KeepRule::RelativeTd,
         ..FqeConfig::default()
     };
     let none = FqeConfig {
@@ -319,6 +326,24 @@ fn one_run_with_two_rules_equals_two_separate_fits() {
         2,
     )
     .unwrap();
+    let lowest = FqeConfig {
+        keep: KeepRule::LowestTd,
+        ..cfg.clone()
+    };
+
+    let ens_lowest = FqeEnsemble::fit(
+        &FqeFit {
+            train: &train,
+            val: &val,
+            config: &lowest.check().unwrap(),
+            seed: 9,
+            identity: "rules",
+        },
+        &scaler,
+        2,
+    )
+    .unwrap();
+    let rule = |stop, keep| FqeRule { stop, keep };
     for k in 0..2 {
         let both = FqeEnsemble::fit_member_rules(
             &FqeFit {
@@ -328,12 +353,17 @@ fn one_run_with_two_rules_equals_two_separate_fits() {
                 seed: 9,
                 identity: "rules",
             },
-            &[StopRule::Paper, StopRule::None],
+            &[
+                rule(StopRule::Paper, cfg.keep),
+                rule(StopRule::None, cfg.keep),
+                rule(StopRule::Paper, KeepRule::LowestTd),
+            ],
             k,
         )
         .unwrap();
         assert_eq!(both[0], ens.members[k]);
         assert_eq!(both[1], ens_none.members[k]);
+        assert_eq!(both[2], ens_lowest.members[k]);
         assert_eq!(both[1].stopped_at, 4000);
         assert_eq!(both[1].reason, StopReason::Capped);
     }
@@ -347,4 +377,71 @@ fn one_run_with_two_rules_equals_two_separate_fits() {
             .map(|m| (m.reason, m.stopped_at))
             .collect::<Vec<_>>()
     );
+}
+
+/// A member whose TD diverges keeps its lowest-TD network from before the divergence,
+/// whatever its keep rule: with a divergence factor of 1.5 and no floor, a near-perfect
+/// fit's noise (a TD 50% above the lowest so far) counts as divergence.
+#[test]
+fn a_diverged_member_keeps_its_lowest_td_network_whatever_the_keep_rule() {
+    let scaler = FeatureScaler::new(vec![0.0], vec![10.0]).unwrap();
+    let policy = UniformRandom { n_actions: 2 };
+    let (train, val) = fqe_split(&chain(20), 3).unwrap();
+    let (train, val) = (
+        FqeData::new(&train, &scaler, &policy).unwrap(),
+        FqeData::new(&val, &scaler, &policy).unwrap(),
+    );
+    let cfg = FqeConfig {
+        max_steps: 20_000,
+        check_every: 100,
+        rule: StopRule::None,
+        diverge_factor: 1.5,
+        diverge_floor: 0.0,
+        ..FqeConfig::default()
+    };
+    let fit = FqeFit {
+        train: &train,
+        val: &val,
+        config: &cfg.check().unwrap(),
+        seed: 5,
+        identity: "diverge",
+    };
+    let keeps = [
+        KeepRule::LowestTd,
+        KeepRule::Last,
+        KeepRule::RelativeTd,
+        KeepRule::Within { factor: 1.5 },
+    ];
+    let rules: Vec<FqeRule> = keeps
+        .iter()
+        .map(|&keep| FqeRule {
+            stop: cfg.rule,
+            keep,
+        })
+        .collect();
+    let members = FqeEnsemble::fit_member_rules(&fit, &rules, 0).unwrap();
+    assert_eq!(
+        members[0].reason,
+        StopReason::Diverged,
+        "{:?}",
+        members[0].td_curve
+    );
+    let curve = &members[0].td_curve;
+    let lowest = curve[..curve.len() - 1]
+        .iter()
+        .enumerate()
+        .min_by(|a, b| a.1.total_cmp(b.1))
+        .map(|(i, _)| (i + 1) * cfg.check_every)
+        .unwrap();
+    // The last check before the divergence is not the lowest, so `last` alone would
+    // have kept another network.
+    assert!(
+        lowest < (curve.len() - 1) * cfg.check_every,
+        "lowest at {lowest} of {curve:?}"
+    );
+    for m in &members {
+        assert_eq!(m.reason, StopReason::Diverged);
+        assert_eq!(m.kept_step, lowest, "kept step of a diverged member");
+        assert_eq!(m.net, members[0].net);
+    }
 }

@@ -14,7 +14,7 @@ use ssw::env::{Task, TaskSpec, UserTask};
 use ssw::evaluate::{
     EvaluateConfig, EvaluateInputs, Evaluation, evaluate, load_policy, load_queries,
 };
-use ssw::ope::{FqeConfig, MbeConfig, RewardModel};
+use ssw::ope::{FqeConfig, KeepRule, MbeConfig, RewardModel};
 use ssw::states::QuerySet;
 
 use super::PrecisionArg;
@@ -61,6 +61,15 @@ pub struct EvaluateArgs {
     /// FQE stopping tolerance on the moving mean of the held-out TD error.
     #[arg(long, default_value_t = 0.001)]
     fqe_tol: f64,
+    /// Which checked network each FQE member keeps: lowest_td (the lowest held-out TD;
+    /// the default, but it can favour early networks that have not yet propagated
+    /// long-horizon values), relative_td (the lowest held-out TD relative to the mean |Q|
+    /// the network predicts there), last (the network at the stop), or within:<factor>
+    /// (the latest check with a TD at most factor times the lowest so far). A member whose
+    /// TD diverged keeps its lowest-TD network from before the divergence, whatever the
+    /// rule.
+    #[arg(long, default_value = "lowest_td", value_parser = parse_keep)]
+    fqe_keep: KeepRule,
     /// Model-based step budget per net (the paper's: 50000).
     #[arg(long, default_value_t = 50_000)]
     mbe_steps: usize,
@@ -118,6 +127,7 @@ pub fn run(args: EvaluateArgs) -> Result<ExitCode, Error> {
         fqe: FqeConfig {
             max_steps: args.fqe_steps,
             tol: args.fqe_tol,
+            keep: args.fqe_keep,
             ..FqeConfig::default()
         },
         mbe: MbeConfig {
@@ -230,4 +240,9 @@ fn print_summary(r: &Evaluation) {
     if let Some(why) = &r.skipped {
         println!("\nmodel-based estimates skipped: {why}");
     }
+}
+
+/// A keep rule from its command-line name.
+pub fn parse_keep(s: &str) -> Result<KeepRule, String> {
+    s.parse().map_err(|e: Error| e.to_string())
 }

@@ -18,7 +18,7 @@ use ssw::Error;
 use ssw::env::EnvId;
 use ssw::experiment::analysis::{estimates, summarize};
 use ssw::experiment::{EnvRun, ExperimentConfig, Preset, run_env};
-use ssw::ope::Perturbation;
+use ssw::ope::{KeepRule, Perturbation};
 
 use super::PrecisionArg;
 use super::progress::{Bars, Progress};
@@ -65,6 +65,11 @@ pub struct ReproduceArgs {
     /// OUT/f32/ (merge its seeds with `ssw report --out OUT/f32`).
     #[arg(long, value_enum, default_value_t = PrecisionArg::F64)]
     precision: PrecisionArg,
+    /// Which checked network each FQE member keeps (docs/method.md §6): lowest_td (the
+    /// default), relative_td, last or within:<factor>; see `ssw evaluate --help`. With any
+    /// rule but lowest_td, the report's ablations add FQE keeping its lowest-TD network.
+    #[arg(long, default_value = "lowest_td", value_parser = super::evaluate::parse_keep)]
+    fqe_keep: KeepRule,
 }
 
 /// Ensemble perturbations (docs/method.md §8).
@@ -154,6 +159,7 @@ pub fn run(mut args: ReproduceArgs) -> Result<ExitCode, Error> {
             preset,
             perturbation,
             precision,
+            fqe_keep: args.fqe_keep,
             envs,
             seeds,
             shard: args.shard,
@@ -210,11 +216,9 @@ fn run_side_by_side(
         names.join(" and ")
     ));
     ssw::parallel::try_map(envs, |&env| {
-        let config = ExperimentConfig {
-            perturbation,
-            precision: args.precision.precision(),
-            ..ExperimentConfig::new(preset, env)
-        };
+        let config = ExperimentConfig::new(preset, env)
+            .with_fqe_keep(args.fqe_keep)
+            .with_ensembles(perturbation, args.precision.precision());
         let bars = Bars::labelled(progress, &format!("{env}: "));
         let run = run_env(env, &config, &args.policies, Some(&out), args.seed, &bars);
         bars.finish();

@@ -31,6 +31,8 @@ pub struct Plan {
     pub perturbation: Perturbation,
     /// The estimators' precision.
     pub precision: ssw::nn::Precision,
+    /// FQE's keep rule.
+    pub fqe_keep: ssw::ope::KeepRule,
     /// The environments.
     pub envs: Vec<EnvId>,
     /// The master seeds.
@@ -110,11 +112,9 @@ pub fn run(plan: &Plan) -> Result<ExitCode, Error> {
 /// One unit: the environment's run with that seed, its artifacts under `seed-<n>/`.
 fn run_unit(plan: &Plan, unit: Unit, progress: &Progress) -> Result<(), Error> {
     let start = Instant::now();
-    let config = ExperimentConfig {
-        perturbation: plan.perturbation,
-        precision: plan.precision,
-        ..ExperimentConfig::new(plan.preset, unit.env)
-    };
+    let config = ExperimentConfig::new(plan.preset, unit.env)
+        .with_fqe_keep(plan.fqe_keep)
+        .with_ensembles(plan.perturbation, plan.precision);
     let bars = Bars::labelled(progress, &format!("seed {} {}: ", unit.seed, unit.env));
     let root = tree(&plan.out, plan.perturbation);
     let dir = seed_dir(&root, unit.seed);

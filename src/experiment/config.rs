@@ -5,7 +5,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::env::EnvId;
 use crate::nn::Precision;
-use crate::ope::{FqeConfig, MbeConfig, Perturbation, RewardModel};
+use crate::ope::{FqeConfig, KeepRule, MbeConfig, Perturbation, RewardModel};
 use crate::{Error, Result, Scalar};
 
 /// Which scale to run at.
@@ -71,6 +71,21 @@ pub struct ExperimentConfig {
 }
 
 impl ExperimentConfig {
+    /// This configuration with FQE members keeping `keep`'s network (with any rule but
+    /// the default, the report adds FQE keeping its lowest-TD network as an ablation).
+    pub fn with_fqe_keep(mut self, keep: KeepRule) -> Self {
+        self.fqe.keep = keep;
+        self
+    }
+
+    /// This configuration with ensembles perturbed by `perturbation`, their networks in
+    /// `precision`.
+    pub fn with_ensembles(mut self, perturbation: Perturbation, precision: Precision) -> Self {
+        self.perturbation = perturbation;
+        self.precision = precision;
+        self
+    }
+
     /// The configuration of `preset` for `env` (FQE's tolerance is per environment).
     pub fn new(preset: Preset, env: EnvId) -> Self {
         let tol = match env {

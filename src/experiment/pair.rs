@@ -143,7 +143,7 @@ pub struct MethodEstimates {
     /// Mean absolute errors.
     pub mae: PairErrors,
     /// The ablations of docs/method.md §11, in configuration order: each `c`, each `k`,
-    /// then FQE without its stopping rule.
+    /// then each FQE ablation (without its stopping rule, keeping its lowest-TD network).
     pub ablations: Vec<Ablation>,
     /// Policy value `v(pi_e)` over the reset states (beyond the paper).
     pub values: PolicyValues,
@@ -163,8 +163,11 @@ pub struct PairDiagnostics {
 pub struct PairInputs<'a> {
     /// The task.
     pub task: &'a dyn Task,
-    /// FQE ensembles: with the configured stopping rule, then (ablation) without.
-    pub fqe: &'a [FittedFqe],
+    /// The FQE ensemble with the configured stopping and keep rules.
+    pub fqe: &'a FittedFqe,
+    /// FQE ensembles under other rules, each with its ablation's name (`FQE rule none`,
+    /// `FQE keep lowest_td`), in the order they are reported.
+    pub fqe_ablations: &'a [(&'a str, &'a FittedFqe)],
     /// The model-based predictions on every set, per reward model (the main one first).
     pub mb: &'a [(RewardModel, &'a MbPredictionSet)],
     /// The evaluation tuples with ground truth.
@@ -223,8 +226,8 @@ impl PairState<'_> {
         }
     }
 
-    /// The `c` and `k` ablations (from the main combination and FQE ensemble), then FQE
-    /// without its stopping rule (everything downstream recomputed).
+    /// The `c` and `k` ablations (from the main combination and FQE ensemble), then each
+    /// FQE ablation (everything downstream recomputed).
     fn ablations(&self, fqe_main: &PredictionSets, main: &Combination) -> Result<Vec<Ablation>> {
         let config = self.inputs.config;
         let fqe_med = query_medians(&fqe_main.tuples);
@@ -243,10 +246,10 @@ impl PairState<'_> {
                 sswpr,
             });
         }
-        if let Some(norule) = self.inputs.fqe.get(1) {
-            let f = fqe_prediction_sets(norule, self.sets(), &self.index)?;
+        for &(name, ensemble) in self.inputs.fqe_ablations {
+            let f = fqe_prediction_sets(ensemble, self.sets(), &self.index)?;
             let a = self.combine(&f, config.c, &[config.sswpr_k])?;
-            out.push(self.ablation("FQE rule none".into(), query_medians(&f.tuples), a));
+            out.push(self.ablation(name.into(), query_medians(&f.tuples), a));
         }
         Ok(out)
     }
@@ -292,14 +295,10 @@ impl<'a> PairState<'a> {
 /// Every estimate and ablation of one pair from its members' predictions.
 ///
 /// # Errors
-/// If there is no FQE ensemble or no model-based set, or the predictions do not fit the
-/// tuples.
+/// If there is no model-based set, or the predictions do not fit the tuples.
 pub fn pair_result(inputs: &PairInputs<'_>) -> Result<PairResult> {
     let config = inputs.config;
-    let fqe = inputs
-        .fqe
-        .first()
-        .ok_or_else(|| Error::input("pair", "no FQE ensemble"))?;
+    let fqe = inputs.fqe;
     let &(reward_model, mb) = inputs
         .mb
         .first()

@@ -28,8 +28,8 @@ use crate::estimate::{MbPredictionSet, ModelPredictionRequest, QuerySets, mb_pre
 use crate::nn::Precision;
 use crate::ope::{
     FittedFqe, FittedFqeRules, FittedMbe, FittedMbeMember, FittedReward, FittedTransition,
-    FqeConfig, FqeFitIn, MbeConfig, MemberFit, ModelStreams, Perturbation, PreparedFqeData,
-    RewardModel, StopRule, fqe_split, mbe_split, member_identity,
+    FqeConfig, FqeFitIn, FqeRule, KeepRule, MbeConfig, MemberFit, ModelStreams, Perturbation,
+    PreparedFqeData, RewardModel, StopRule, fqe_split, mbe_split, member_identity,
 };
 use crate::parallel;
 use crate::policy::QPolicy;
@@ -413,20 +413,38 @@ impl<'a> EnvContext<'a> {
         }
     }
 
-    /// The stopping rules FQE members are fitted with: the configured one, and `none`
-    /// for the ablation. One training run per member serves both (the rules only choose
-    /// when to stop).
-    fn fqe_rules(&self) -> Vec<StopRule> {
-        let mut rules = vec![self.config.fqe.rule];
-        if self.config.ablation_fqe_no_rule && self.config.fqe.rule != StopRule::None {
-            rules.push(StopRule::None);
+    /// The rules FQE members are fitted with, with the names of their ablations: the
+    /// configured one first (unnamed), then without the stopping rule (as configured)
+    /// and, when the configured keep rule is another, keeping the lowest-TD network. One
+    /// training run per member serves them all (the rules only choose when to stop and
+    /// what to keep).
+    fn fqe_rules(&self) -> Vec<(FqeRule, Option<&'static str>)> {
+        let fqe = &self.config.fqe;
+        let main = FqeRule {
+            stop: fqe.rule,
+            keep: fqe.keep,
+        };
+        let mut rules = vec![(main, None)];
+        if self.config.ablation_fqe_no_rule && fqe.rule != StopRule::None {
+            let rule = FqeRule {
+                stop: StopRule::None,
+                ..main
+            };
+            rules.push((rule, Some("FQE rule none")));
+        }
+        if fqe.keep != KeepRule::LowestTd {
+            let rule = FqeRule {
+                keep: KeepRule::LowestTd,
+                ..main
+            };
+            rules.push((rule, Some("FQE keep lowest_td")));
         }
         rules
     }
 
-    /// Per pair, one FQE ensemble per stopping rule ([`fqe_rules`](Self::fqe_rules)).
+    /// Per pair, one FQE ensemble per rule ([`fqe_rules`](Self::fqe_rules)).
     fn fqe_fits(&self, splits: &[(Dataset, Dataset)]) -> Result<Vec<Vec<FittedFqe>>> {
-        let rules = self.fqe_rules();
+        let rules: Vec<FqeRule> = self.fqe_rules().into_iter().map(|(r, _)| r).collect();
         let scaler = self.scaler()?;
         parallel::try_map(&self.pairs, |&(k, p)| {
             let key = self.fqe_key(k, p, &rules)?;
@@ -434,16 +452,22 @@ impl<'a> EnvContext<'a> {
         })
     }
 
-    fn fqe_key(&self, k: usize, p: &str, rules: &[StopRule]) -> Result<String> {
+    fn fqe_key(&self, k: usize, p: &str, rules: &[FqeRule]) -> Result<String> {
         let cfg = FqeConfig {
             rule: StopRule::Paper,
+            keep: KeepRule::default(),
             ..self.config.fqe.clone()
         };
-        self.tagged(key_of(&(
-            (&self.data_keys[k], self.config.fqe_val_episodes, rules),
-            &cfg,
-            self.policy(p),
-        ))?)
+        // The stopping rules alone while every member keeps its lowest-TD network (the
+        // keys from before the keep rule existed), else each rule whole.
+        let stops: Vec<StopRule> = rules.iter().map(|r| r.stop).collect();
+        let data = (&self.data_keys[k], self.config.fqe_val_episodes);
+        let key = if rules.iter().all(|r| r.keep.is_lowest_td()) {
+            key_of(&((data.0, data.1, &stops), &cfg, self.policy(p)))?
+        } else {
+            key_of(&((data.0, data.1, rules), &cfg, self.policy(p)))?
+        };
+        self.tagged(key)
     }
 
     /// One pair's FQE members, loaded or fitted, as one ensemble per rule.
@@ -452,7 +476,7 @@ impl<'a> EnvContext<'a> {
         split: &(Dataset, Dataset),
         (k, p): (usize, &str),
         key: &str,
-        rules: &[StopRule],
+        rules: &[FqeRule],
         scaler: &FeatureScaler,
     ) -> Result<Vec<FittedFqe>> {
         let b = BEHAVIORS[k];
@@ -678,8 +702,14 @@ impl<'a> EnvContext<'a> {
         references: &[QuerySet],
     ) -> Result<Vec<PairResult>> {
         let indexed: Vec<(usize, (usize, &str))> = self.pairs.iter().copied().enumerate().collect();
+        let names: Vec<Option<&str>> = self.fqe_rules().into_iter().map(|(_, n)| n).collect();
         parallel::try_map(&indexed, |&(pi, (k, p))| {
             let (tuples, values) = &queries[role_index(p)];
+            let fqe_ablations: Vec<(&str, &FittedFqe)> = names
+                .iter()
+                .zip(&fqe[pi])
+                .filter_map(|(n, e)| n.map(|n| (n, e)))
+                .collect();
             let mb: Vec<(RewardModel, &MbPredictionSet)> = self
                 .reward_models
                 .iter()
@@ -688,7 +718,8 @@ impl<'a> EnvContext<'a> {
                 .collect();
             let r = pair_result(&PairInputs {
                 task: self.env,
-                fqe: &fqe[pi],
+                fqe: &fqe[pi][0],
+                fqe_ablations: &fqe_ablations,
                 mb: &mb,
                 tuples,
                 values,

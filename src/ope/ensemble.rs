@@ -4,12 +4,12 @@
 
 use serde::{Deserialize, Serialize};
 
+use super::fqe::FqeRule;
 use super::fqe::{self, FqeConfig, FqeData, FqeMember};
 use super::mbe::{
     self, MbeConfig, MbeMember, MemberFit, ModelPath, ModelStreams, RolloutDiagnostics,
     RolloutRequest, shared_rollouts,
 };
-use super::stopping::StopRule;
 use crate::checked::Checked;
 use crate::data::Dataset;
 use crate::env::Task;
@@ -195,7 +195,7 @@ impl<T: Float> FqeEnsemble<T> {
     /// As [`fqe::fit_rules`].
     pub fn fit_member_rules(
         fit: &FqeFit<'_, T>,
-        rules: &[StopRule],
+        rules: &[FqeRule],
         k: usize,
     ) -> Result<Vec<FqeMember<T>>> {
         let id = member_identity(fit.identity, k);

@@ -10,12 +10,13 @@
 //! together) must share a precision; otherwise the call is an [`Error::InvalidInput`].
 
 use super::ensemble::{FqeEnsemble, FqeFit, MbeEnsemble, MbeFit, MbePredictions};
+use super::fqe::FqeRule;
 use super::fqe::{FqeConfig, FqeData, FqeMember};
 use super::mbe::{
     MbeMember, MemberFit, ModelRollouts, RewardModel, RewardNets, RolloutRequest, TransitionModel,
     fit_member_reward, fit_member_transition, shared_rollouts,
 };
-use super::stopping::{StopReason, StopRule};
+use super::stopping::StopReason;
 use crate::checked::Checked;
 use crate::data::Dataset;
 use crate::env::Task;
@@ -202,7 +203,7 @@ impl FqeFitIn<'_> {
     ///
     /// # Errors
     /// If the two data sets differ in precision, or as [`FqeEnsemble::fit_member_rules`].
-    pub fn member_rules(&self, rules: &[StopRule], k: usize) -> Result<FittedFqeRules> {
+    pub fn member_rules(&self, rules: &[FqeRule], k: usize) -> Result<FittedFqeRules> {
         Ok(match self.train.precision() {
             Precision::F64 => {
                 InPrecision::F64(FqeEnsemble::fit_member_rules(&self.typed()?, rules, k)?)

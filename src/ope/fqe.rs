@@ -40,6 +40,11 @@ pub struct FqeConfig {
     pub tol: Scalar,
     /// Which stopping rule applies.
     pub rule: StopRule,
+    /// Which checked network a member keeps (recorded when it is not the default,
+    /// `lowest_td`, so configurations and artifact keys from before the option are
+    /// unchanged).
+    #[serde(default, skip_serializing_if = "KeepRule::is_lowest_td")]
+    pub keep: KeepRule,
     /// A TD above this multiple of the lowest TD so far counts as divergence.
     pub diverge_factor: Scalar,
     /// The lowest TD used in that test (reward units): noise around a near-perfect fit
@@ -58,6 +63,7 @@ impl Default for FqeConfig {
             check_every: 500,
             tol: 0.001,
             rule: StopRule::Paper,
+            keep: KeepRule::default(),
             diverge_factor: 100.0,
             diverge_floor: 0.01,
         }
@@ -95,9 +101,101 @@ impl FqeConfig {
         if self.diverge_factor.is_nan() || self.diverge_factor <= 1.0 {
             return Err(Error::config("fqe.diverge_factor", "must exceed 1"));
         }
+        if let KeepRule::Within { factor } = self.keep
+            && !(factor.is_finite() && factor >= 1.0)
+        {
+            return Err(Error::config(
+                "fqe.keep",
+                "a within factor must be at least 1",
+            ));
+        }
         AdamConfig::with_lr(self.lr).check()?;
         Ok(Checked::after_check(self.clone()))
     }
+}
+
+/// Which of its checked networks an FQE member keeps (docs/method.md §6, §14). Whatever the
+/// rule, a member whose TD diverged keeps its lowest-TD network from before the
+/// divergence.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum KeepRule {
+    /// The network at the check with the lowest held-out TD (the default).
+    #[default]
+    LowestTd,
+    /// The network at the last check before training stopped.
+    Last,
+    /// The latest check whose TD is at most `factor` times the lowest TD so far.
+    Within {
+        /// How far above the lowest TD a later network may be.
+        factor: Scalar,
+    },
+    /// The lowest held-out TD relative to the mean `|Q(s, a)|` the network predicts on
+    /// the same validation transitions.
+    RelativeTd,
+}
+
+impl KeepRule {
+    /// Whether this is [`KeepRule::LowestTd`] (the default).
+    pub fn is_lowest_td(&self) -> bool {
+        *self == KeepRule::LowestTd
+    }
+
+    /// The name used on the command line and in reports: `lowest_td`, `last`,
+    /// `within:<factor>`, `relative_td`.
+    pub fn name(self) -> String {
+        match self {
+            KeepRule::LowestTd => "lowest_td".into(),
+            KeepRule::Last => "last".into(),
+            KeepRule::Within { factor } => format!("within:{factor}"),
+            KeepRule::RelativeTd => "relative_td".into(),
+        }
+    }
+}
+
+impl std::fmt::Display for KeepRule {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(&self.name())
+    }
+}
+
+impl std::str::FromStr for KeepRule {
+    type Err = Error;
+    fn from_str(s: &str) -> Result<Self> {
+        let bad = || {
+            Error::config(
+                "fqe.keep",
+                format!(
+                    "`{s}` is not a keep rule (expected lowest_td, last, relative_td or \
+                     within:<factor> with a factor of at least 1)"
+                ),
+            )
+        };
+        match s {
+            "lowest_td" => Ok(KeepRule::LowestTd),
+            "last" => Ok(KeepRule::Last),
+            "relative_td" => Ok(KeepRule::RelativeTd),
+            _ => {
+                let factor: Scalar = s
+                    .strip_prefix("within:")
+                    .and_then(|f| f.parse().ok())
+                    .ok_or_else(bad)?;
+                if !(factor.is_finite() && factor >= 1.0) {
+                    return Err(bad());
+                }
+                Ok(KeepRule::Within { factor })
+            }
+        }
+    }
+}
+
+/// A stopping rule and a keep rule: when a member stops, and which network it keeps.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct FqeRule {
+    /// When to stop.
+    pub stop: StopRule,
+    /// Which checked network to keep.
+    pub keep: KeepRule,
 }
 
 /// Transitions prepared for FQE: scaled inputs (in the networks' precision `T`) and the
@@ -260,7 +358,7 @@ impl<T: Float> FqeData<T> {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(bound = "T: Float")]
 pub struct FqeMember<T: Float = f64> {
-    /// The kept Q-network (the one at the lowest validation TD).
+    /// The kept Q-network (chosen by the keep rule among the checked ones).
     pub net: Network<T>,
     /// Validation TD error at every check.
     pub td_curve: Vec<Scalar>,
@@ -283,6 +381,25 @@ pub fn td_error<T: Float>(
     gamma: Scalar,
     pred: &mut Predictor<T>,
 ) -> Result<Scalar> {
+    Ok(td_check(net, data, gamma, pred)?.td)
+}
+
+/// One held-out check of a network: its TD error and the scale of its values there.
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct TdCheck {
+    /// [`td_error`].
+    td: Scalar,
+    /// Mean `|Q(s, a)|` over the same transitions.
+    scale: Scalar,
+}
+
+/// [`td_error`] and the mean `|Q(s, a)|` over `data`.
+fn td_check<T: Float>(
+    net: &Network<T>,
+    data: &FqeData<T>,
+    gamma: Scalar,
+    pred: &mut Predictor<T>,
+) -> Result<TdCheck> {
     let n = data.len();
     if n == 0 {
         return Err(Error::input("FQE validation set", "is empty"));
@@ -297,7 +414,11 @@ pub fn td_error<T: Float>(
     let total: Scalar = (0..n)
         .map(|i| (q[i] - data.rewards[i] - gamma * data.live[i] * data.expected(i, q2, i)).abs())
         .sum();
-    Ok(total / n as Scalar)
+    let scale = q.iter().map(|v| v.abs()).sum::<Scalar>() / n as Scalar;
+    Ok(TdCheck {
+        td: total / n as Scalar,
+        scale,
+    })
 }
 
 /// Fits one FQE member on `train`, checking TD on `val`, from the random stream `rng`
@@ -311,30 +432,82 @@ pub fn fit<T: Float>(
     rng: &mut Rng,
     name: &str,
 ) -> Result<FqeMember<T>> {
-    let mut members = fit_rules((train, val), config, &[config.rule], rng, name)?;
+    let rule = FqeRule {
+        stop: config.rule,
+        keep: config.keep,
+    };
+    let mut members = fit_rules((train, val), config, &[rule], rng, name)?;
     // One rule in, one member out.
     Ok(members.remove(0))
 }
 
-/// One member's training state under one stopping rule.
+/// One member's training state under one stopping rule and keep rule.
 struct RuleTrack<T: Float> {
     rule: StoppingRule,
-    best: Option<Network<T>>,
-    kept_step: usize,
+    keep: KeepRule,
+    /// The network at the lowest TD so far, and its step (the fallback on divergence).
+    lowest: Option<(Network<T>, usize)>,
+    /// The keep rule's network, and its step.
+    kept: Option<(Network<T>, usize)>,
+    /// The lowest relative TD so far ([`KeepRule::RelativeTd`]).
+    best_relative: Scalar,
     stopped: Option<(StopReason, usize)>,
 }
 
+/// `slot` becomes a copy of `net` at `step` (reusing its buffer).
+fn keep_copy<T: Float>(slot: &mut Option<(Network<T>, usize)>, net: &Network<T>, step: usize) {
+    match slot {
+        Some((b, s)) => {
+            b.params_mut().copy_from(net.params());
+            *s = step;
+        }
+        None => *slot = Some((net.clone(), step)),
+    }
+}
+
 impl<T: Float> RuleTrack<T> {
-    /// The TD check at `step` of the network `net`: keeps `net` when it is this rule's
-    /// best so far, and stops when the rule says so.
-    fn observe(&mut self, td: Scalar, net: &Network<T>, step: usize) {
-        let decision = self.rule.observe(td);
-        if self.rule.best_check() == Some(self.rule.history().len() - 1) {
-            match &mut self.best {
-                Some(b) => b.params_mut().copy_from(net.params()),
-                None => self.best = Some(net.clone()),
+    fn new(rule: FqeRule, config: &FqeConfig) -> Self {
+        RuleTrack {
+            rule: StoppingRule::new(
+                rule.stop,
+                config.tol,
+                config.diverge_factor,
+                config.diverge_floor,
+            ),
+            keep: rule.keep,
+            lowest: None,
+            kept: None,
+            best_relative: Scalar::INFINITY,
+            stopped: None,
+        }
+    }
+
+    /// The TD check at `step` of the network `net`: keeps `net` when it is the lowest
+    /// so far or this keep rule's choice, and stops when the stopping rule says so (a
+    /// diverged check's network is never kept).
+    fn observe(&mut self, check: TdCheck, net: &Network<T>, step: usize) {
+        let decision = self.rule.observe(check.td);
+        if decision != Decision::Stop(StopReason::Diverged) {
+            let is_lowest = self.rule.best_check() == Some(self.rule.history().len() - 1);
+            if is_lowest {
+                keep_copy(&mut self.lowest, net, step);
             }
-            self.kept_step = step;
+            let keep = match self.keep {
+                KeepRule::LowestTd => is_lowest,
+                KeepRule::Last => true,
+                KeepRule::Within { factor } => check.td <= factor * self.rule.best_td(),
+                KeepRule::RelativeTd => {
+                    let relative = check.td / check.scale.max(Scalar::MIN_POSITIVE);
+                    let better = relative < self.best_relative;
+                    if better {
+                        self.best_relative = relative;
+                    }
+                    better
+                }
+            };
+            if keep {
+                keep_copy(&mut self.kept, net, step);
+            }
         }
         if let Decision::Stop(r) = decision {
             self.stopped = Some((r, step));
@@ -344,9 +517,13 @@ impl<T: Float> RuleTrack<T> {
     /// The member this rule keeps after training stopped at `step` with `net`.
     fn member(self, net: &Network<T>, step: usize) -> FqeMember<T> {
         let (reason, stopped_at) = self.stopped.unwrap_or((StopReason::Capped, step));
+        let chosen = match reason {
+            StopReason::Diverged => self.lowest,
+            _ => self.kept.or(self.lowest),
+        };
         // No check kept a network (budget below one check interval): keep the final one.
-        let (best, kept_step) = match self.best {
-            Some(b) if !self.rule.history().is_empty() => (b, self.kept_step),
+        let (best, kept_step) = match chosen {
+            Some(b) if !self.rule.history().is_empty() => b,
             _ => (net.clone(), stopped_at),
         };
         FqeMember {
@@ -359,13 +536,13 @@ impl<T: Float> RuleTrack<T> {
     }
 }
 
-/// Fits one member per stopping rule in `rules` along a single training trajectory.
+/// Fits one member per rule in `rules` along a single training trajectory.
 ///
 /// The rules only decide when to stop and which checked network to keep; they never
 /// change the updates or the batches drawn. So training once, until every rule has
 /// stopped, gives for each rule exactly the member that [`fit`] would give with it (the
-/// ablation "FQE without its stopping rule" costs only the steps past the rule's stop).
-/// `config.rule` is ignored.
+/// ablations "FQE without its stopping rule" and "FQE keeping its lowest-TD network" cost
+/// only the steps past the rule's stop). `config.rule` and `config.keep` are ignored.
 ///
 /// # Errors
 /// If `train` is empty, `rules` is empty, or the training loss becomes non-finite
@@ -373,7 +550,7 @@ impl<T: Float> RuleTrack<T> {
 pub fn fit_rules<T: Float>(
     (train, val): (&FqeData<T>, &FqeData<T>),
     config: &Checked<FqeConfig>,
-    rules: &[StopRule],
+    rules: &[FqeRule],
     rng: &mut Rng,
     name: &str,
 ) -> Result<Vec<FqeMember<T>>> {
@@ -391,15 +568,7 @@ pub fn fit_rules<T: Float>(
     let mut target = net.clone();
     let mut trainer = Trainer::new(&net, AdamConfig::with_lr(config.lr))?;
     let mut pred = Predictor::new();
-    let mut tracks: Vec<RuleTrack<T>> = rules
-        .iter()
-        .map(|&r| RuleTrack {
-            rule: StoppingRule::new(r, config.tol, config.diverge_factor, config.diverge_floor),
-            best: None,
-            kept_step: 0,
-            stopped: None,
-        })
-        .collect();
+    let mut tracks: Vec<RuleTrack<T>> = rules.iter().map(|&r| RuleTrack::new(r, config)).collect();
     let (mut x, mut x2) = (Mat::zeros(b, d), Mat::zeros(b, d));
     let mut idx = vec![0usize; b];
     let mut acts = vec![0usize; b];
@@ -429,9 +598,9 @@ pub fn fit_rules<T: Float>(
             target.params_mut().copy_from(net.params());
         }
         if step % config.check_every == 0 {
-            let td = td_error(&net, val, config.gamma, &mut pred)?;
+            let check = td_check(&net, val, config.gamma, &mut pred)?;
             for t in tracks.iter_mut().filter(|t| t.stopped.is_none()) {
-                t.observe(td, &net, step);
+                t.observe(check, &net, step);
             }
         }
     }

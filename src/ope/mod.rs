@@ -18,7 +18,7 @@ pub use fitted::{
     FittedFqe, FittedFqeMember, FittedFqeRules, FittedMbe, FittedMbeMember, FittedReward,
     FittedTransition, FqeFitIn, PreparedFqeData,
 };
-pub use fqe::{FqeConfig, FqeData, FqeMember};
+pub use fqe::{FqeConfig, FqeData, FqeMember, FqeRule, KeepRule};
 pub use mbe::{
     MbeConfig, MbeMember, MemberFit, ModelPath, ModelRollouts, ModelStreams, RewardModel,
     RolloutDiagnostics, RolloutRequest, mbe_split,

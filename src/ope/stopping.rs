@@ -5,8 +5,8 @@
 //! Independently, a member diverges at once when its TD is non-finite or exceeds
 //! `diverge_factor` times the lowest TD so far, floored at `diverge_floor` (a deviation,
 //! docs/method.md §14: without a floor, a near-perfect fit whose TD reached 1e-4 is
-//! flagged as diverged by ordinary noise of 0.01). The net kept is the one at the check
-//! with the lowest TD.
+//! flagged as diverged by ordinary noise of 0.01). Which checked net a member keeps is
+//! its keep rule's choice (`ssw::ope::fqe::KeepRule`).
 
 use serde::{Deserialize, Serialize};
 
@@ -105,5 +105,10 @@ impl StoppingRule {
     /// Index (0-based) of the check with the lowest TD so far, if any.
     pub fn best_check(&self) -> Option<usize> {
         self.best_check
+    }
+
+    /// The lowest TD so far (`inf` before the first check).
+    pub fn best_td(&self) -> Scalar {
+        self.best
     }
 }
