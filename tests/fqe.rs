@@ -1,7 +1,7 @@
 //! FQE (docs/method.md §6): the stopping rule on constructed TD sequences, closed-form Q on a toy
 //! chain, a behavior policy's value on its own data, and thread-count invariance.
 
-use rand::SeedableRng;
+use rand::{RngExt, SeedableRng};
 use ssw::Scalar;
 use ssw::data::{Dataset, Transition, collect};
 use ssw::env::EnvId;
@@ -444,4 +444,134 @@ fn a_diverged_member_keeps_its_lowest_td_network_whatever_the_keep_rule() {
         assert_eq!(m.kept_step, lowest, "kept step of a diverged member");
         assert_eq!(m.net, members[0].net);
     }
+}
+
+/// Keep rules by name on the command line: every rule round-trips, and a bad name or a
+/// factor below 1 is an error naming the field.
+#[test]
+fn keep_rules_parse_by_name_and_reject_bad_ones() {
+    for rule in [
+        KeepRule::LowestTd,
+        KeepRule::Last,
+        KeepRule::RelativeTd,
+        KeepRule::Within { factor: 1.5 },
+        KeepRule::RelativeWithin { factor: 2.0 },
+    ] {
+        assert_eq!(rule.name().parse::<KeepRule>().unwrap(), rule);
+    }
+    for bad in [
+        "best",
+        "within:",
+        "within:0.5",
+        "relative_within:x",
+        "within:inf",
+    ] {
+        let err = bad.parse::<KeepRule>().unwrap_err().to_string();
+        assert!(
+            err.contains("fqe.keep") && err.contains(bad),
+            "{bad}: {err}"
+        );
+    }
+    let cfg = FqeConfig {
+        keep: KeepRule::Within { factor: 0.9 },
+        ..FqeConfig::default()
+    };
+    assert!(cfg.check().is_err());
+    // The default keep rule is not written, so configurations from before it read back
+    // and serialize as they did.
+    let text = serde_json::to_string(&FqeConfig::default()).unwrap();
+    assert!(!text.contains("keep"), "{text}");
+    let back: FqeConfig = serde_json::from_str(&text).unwrap();
+    assert_eq!(back, FqeConfig::default());
+}
+
+/// A 100-step chain (reward -1 per step) observed with noise: `t + N(0, 2^2)`, states and
+/// next states drawn apart, 100 episodes. The noise makes a network's held-out TD grow
+/// with the values it has propagated, so the lowest TD is an early, under-propagated
+/// network's: FQE keeping it is off by more than half at the chain's start, while keeping
+/// the network at the stop, or the latest within 1.5x of the lowest relative TD, recovers
+/// the start's value within 5% from the same training run. (The default keep rule is
+/// still `lowest_td`: see docs/method.md §14.)
+#[test]
+fn on_a_noisy_long_chain_the_lowest_td_network_is_under_propagated() {
+    let len = 100;
+    let mut rng = ssw::seed::stream(7, "noisy-chain");
+    let mut noise = || -> Scalar {
+        let (u, v): (Scalar, Scalar) = (rng.random(), rng.random());
+        2.0 * (-2.0 * (1.0 - u).ln()).sqrt() * (2.0 * std::f64::consts::PI * v).cos()
+    };
+    let mut data = Dataset::new(1);
+    for e in 0..100 {
+        let mut obs = noise();
+        for t in 0..len {
+            let next = (t + 1) as Scalar + noise();
+            data.push(Transition {
+                episode: e,
+                t,
+                state: &[obs.clamp(-30.0, 130.0)],
+                action: (e + t) % 2,
+                reward: -1.0,
+                next_state: &[next.clamp(-30.0, 130.0)],
+                done: t == len - 1,
+            });
+            obs = next;
+        }
+    }
+    let scaler = FeatureScaler::new(vec![-30.0], vec![130.0]).unwrap();
+    let policy = UniformRandom { n_actions: 2 };
+    let (train, val) = fqe_split(&data, 5).unwrap();
+    let (train, val) = (
+        FqeData::new(&train, &scaler, &policy).unwrap(),
+        FqeData::new(&val, &scaler, &policy).unwrap(),
+    );
+    let cfg = FqeConfig {
+        max_steps: 40_000,
+        ..FqeConfig::default()
+    };
+    let fit = FqeFit {
+        train: &train,
+        val: &val,
+        config: &cfg.check().unwrap(),
+        seed: 3,
+        identity: "long-chain",
+    };
+    let keeps = [
+        KeepRule::LowestTd,
+        KeepRule::Last,
+        KeepRule::RelativeWithin { factor: 1.5 },
+    ];
+    let rules: Vec<FqeRule> = keeps
+        .iter()
+        .map(|&keep| FqeRule {
+            stop: cfg.rule,
+            keep,
+        })
+        .collect();
+    let members: Vec<Vec<_>> = (0..2)
+        .map(|k| FqeEnsemble::fit_member_rules(&fit, &rules, k).unwrap())
+        .collect();
+    let states = States::from_flat(1, vec![0.0, 0.0]).unwrap();
+    let start = Queries::new(&states, &[0, 1]).unwrap();
+    let truth = -(1.0 - (0.99 as Scalar).powi(len as i32)) / 0.01;
+    let error = |r: usize| {
+        let ens = FqeEnsemble::from_members(
+            scaler.clone(),
+            members.iter().map(|m| m[r].clone()).collect(),
+        )
+        .unwrap();
+        let q = ens.predict(start).unwrap();
+        let mean = (0..2)
+            .flat_map(|k| (0..2).map(move |i| (k, i)))
+            .map(|(k, i)| q.get(k, i))
+            .sum::<Scalar>()
+            / 4.0;
+        ((mean - truth) / truth).abs()
+    };
+    let errors: Vec<Scalar> = (0..keeps.len()).map(error).collect();
+    assert!(errors[0] > 0.5, "lowest TD: relative errors {errors:?}");
+    assert!(errors[1] < 0.05, "last: relative errors {errors:?}");
+    assert!(
+        errors[2] < 0.05,
+        "relative_within:1.5: relative errors {errors:?}"
+    );
 }

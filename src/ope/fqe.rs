@@ -101,7 +101,7 @@ impl FqeConfig {
         if self.diverge_factor.is_nan() || self.diverge_factor <= 1.0 {
             return Err(Error::config("fqe.diverge_factor", "must exceed 1"));
         }
-        if let KeepRule::Within { factor } = self.keep
+        if let KeepRule::Within { factor } | KeepRule::RelativeWithin { factor } = self.keep
             && !(factor.is_finite() && factor >= 1.0)
         {
             return Err(Error::config(
@@ -133,6 +133,12 @@ pub enum KeepRule {
     /// The lowest held-out TD relative to the mean `|Q(s, a)|` the network predicts on
     /// the same validation transitions.
     RelativeTd,
+    /// The latest check whose relative TD (as for [`KeepRule::RelativeTd`]) is at most
+    /// `factor` times the lowest relative TD so far.
+    RelativeWithin {
+        /// How far above the lowest relative TD a later network may be.
+        factor: Scalar,
+    },
 }
 
 impl KeepRule {
@@ -149,6 +155,7 @@ impl KeepRule {
             KeepRule::Last => "last".into(),
             KeepRule::Within { factor } => format!("within:{factor}"),
             KeepRule::RelativeTd => "relative_td".into(),
+            KeepRule::RelativeWithin { factor } => format!("relative_within:{factor}"),
         }
     }
 }
@@ -166,8 +173,8 @@ impl std::str::FromStr for KeepRule {
             Error::config(
                 "fqe.keep",
                 format!(
-                    "`{s}` is not a keep rule (expected lowest_td, last, relative_td or \
-                     within:<factor> with a factor of at least 1)"
+                    "`{s}` is not a keep rule (expected lowest_td, last, relative_td, \
+                     within:<factor> or relative_within:<factor>, a factor at least 1)"
                 ),
             )
         };
@@ -176,14 +183,19 @@ impl std::str::FromStr for KeepRule {
             "last" => Ok(KeepRule::Last),
             "relative_td" => Ok(KeepRule::RelativeTd),
             _ => {
-                let factor: Scalar = s
-                    .strip_prefix("within:")
-                    .and_then(|f| f.parse().ok())
-                    .ok_or_else(bad)?;
+                let (relative, factor) = match s.strip_prefix("relative_within:") {
+                    Some(f) => (true, f),
+                    None => (false, s.strip_prefix("within:").ok_or_else(bad)?),
+                };
+                let factor: Scalar = factor.parse().map_err(|_| bad())?;
                 if !(factor.is_finite() && factor >= 1.0) {
                     return Err(bad());
                 }
-                Ok(KeepRule::Within { factor })
+                Ok(if relative {
+                    KeepRule::RelativeWithin { factor }
+                } else {
+                    KeepRule::Within { factor }
+                })
             }
         }
     }
@@ -503,6 +515,11 @@ impl<T: Float> RuleTrack<T> {
                         self.best_relative = relative;
                     }
                     better
+                }
+                KeepRule::RelativeWithin { factor } => {
+                    let relative = check.td / check.scale.max(Scalar::MIN_POSITIVE);
+                    self.best_relative = self.best_relative.min(relative);
+                    relative <= factor * self.best_relative
                 }
             };
             if keep {
