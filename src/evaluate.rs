@@ -342,8 +342,10 @@ fn fit_fqe(
     config: &EvaluateConfig,
     progress: &dyn Progress,
 ) -> Result<FittedFqe> {
+    // The stopping tolerance is per unit of the log's rewards (docs/method.md §14 item 5).
     let fqe_config = FqeConfig {
         gamma: task.spec().gamma,
+        tol: config.fqe.tol * reward_scale(&log.data),
         ..config.fqe.clone()
     }
     .check()?;
@@ -365,6 +367,18 @@ fn fit_fqe(
         f
     })?;
     FittedFqe::from_members(task.scaler()?, members)
+}
+
+/// The scale FQE's stopping tolerance is measured in: the mean `|reward|` of the log (1
+/// for a log without a nonzero reward).
+fn reward_scale(data: &Dataset) -> Scalar {
+    let n = data.rewards.len().max(1) as Scalar;
+    let scale = data.rewards.iter().map(|r| r.abs()).sum::<Scalar>() / n;
+    if scale.is_finite() && scale > 0.0 {
+        scale
+    } else {
+        1.0
+    }
 }
 
 /// What the model-based side of an evaluation starts from.

@@ -58,6 +58,7 @@ fn tiny_reproduce_writes_the_report_and_resumes() {
         "Stability-error agreement",
         "Ablations (Table 8)",
         "FQE rule none",
+        "FQE keep lowest_td",
         "c = 0.15",
         "k = 7",
         "SSWPR step weights",

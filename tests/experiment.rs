@@ -58,8 +58,9 @@ fn tiny_run_resumes_and_never_reuses_stale_artifacts() {
         // SSWPR's step weights: k of them, a distribution.
         assert_eq!(p.estimates.sswpr_weights.len(), config.sswpr_k);
         assert!((p.estimates.sswpr_weights.iter().sum::<f64>() - 1.0).abs() < 1e-9);
-        // Ablations: two c, two k, FQE without its rule; the k ablations keep SSW, the
-        // rule ablation changes FQE (its members run the whole budget).
+        // Ablations: two c, two k, FQE without its rule, FQE keeping its lowest-TD
+        // network; the k ablations keep SSW, the rule ablation changes FQE (its members run
+        // the whole budget).
         let names: Vec<&str> = p
             .estimates
             .ablations
@@ -68,7 +69,14 @@ fn tiny_run_resumes_and_never_reuses_stale_artifacts() {
             .collect();
         assert_eq!(
             names,
-            ["c = 0.15", "c = 0.25", "k = 3", "k = 7", "FQE rule none"]
+            [
+                "c = 0.15",
+                "c = 0.25",
+                "k = 3",
+                "k = 7",
+                "FQE rule none",
+                "FQE keep lowest_td"
+            ]
         );
         for a in &p.estimates.ablations[2..4] {
             assert_eq!(a.ssw, p.estimates.ssw);

@@ -477,23 +477,31 @@ fn keep_rules_parse_by_name_and_reject_bad_ones() {
         ..FqeConfig::default()
     };
     assert!(cfg.check().is_err());
-    // The default keep rule is not written, so configurations from before it read back
-    // and serialize as they did.
-    let text = serde_json::to_string(&FqeConfig::default()).unwrap();
+    // lowest_td is not written and an absent rule reads as lowest_td, so configurations
+    // from before the option read back, and serialize, as they did; others round-trip.
+    let old = FqeConfig {
+        keep: KeepRule::LowestTd,
+        ..FqeConfig::default()
+    };
+    let text = serde_json::to_string(&old).unwrap();
     assert!(!text.contains("keep"), "{text}");
-    let back: FqeConfig = serde_json::from_str(&text).unwrap();
-    assert_eq!(back, FqeConfig::default());
+    assert_eq!(serde_json::from_str::<FqeConfig>(&text).unwrap(), old);
+    let text = serde_json::to_string(&FqeConfig::default()).unwrap();
+    assert!(text.contains("relative_within"), "{text}");
+    assert_eq!(
+        serde_json::from_str::<FqeConfig>(&text).unwrap(),
+        FqeConfig::default()
+    );
 }
 
 /// A 100-step chain (reward -1 per step) observed with noise: `t + N(0, 2^2)`, states and
 /// next states drawn apart, 100 episodes. The noise makes a network's held-out TD grow
 /// with the values it has propagated, so the lowest TD is an early, under-propagated
-/// network's: FQE keeping it is off by more than half at the chain's start, while keeping
-/// the network at the stop, or the latest within 1.5x of the lowest relative TD, recovers
-/// the start's value within 5% from the same training run. (The default keep rule is
-/// still `lowest_td`: see docs/method.md §14.)
+/// network's: FQE keeping it is off by more than half at the chain's start, while the
+/// default keep rule (the latest check within 1.15x of the lowest relative TD) and the
+/// network at the stop recover the start's value within 5%, from the same training run.
 #[test]
-fn on_a_noisy_long_chain_the_lowest_td_network_is_under_propagated() {
+fn the_default_keep_rule_recovers_a_noisy_long_chain_that_lowest_td_does_not() {
     let len = 100;
     let mut rng = ssw::seed::stream(7, "noisy-chain");
     let mut noise = || -> Scalar {
@@ -535,11 +543,7 @@ fn on_a_noisy_long_chain_the_lowest_td_network_is_under_propagated() {
         seed: 3,
         identity: "long-chain",
     };
-    let keeps = [
-        KeepRule::LowestTd,
-        KeepRule::Last,
-        KeepRule::RelativeWithin { factor: 1.5 },
-    ];
+    let keeps = [KeepRule::LowestTd, KeepRule::Last, KeepRule::default()];
     let rules: Vec<FqeRule> = keeps
         .iter()
         .map(|&keep| FqeRule {
@@ -570,8 +574,5 @@ fn on_a_noisy_long_chain_the_lowest_td_network_is_under_propagated() {
     let errors: Vec<Scalar> = (0..keeps.len()).map(error).collect();
     assert!(errors[0] > 0.5, "lowest TD: relative errors {errors:?}");
     assert!(errors[1] < 0.05, "last: relative errors {errors:?}");
-    assert!(
-        errors[2] < 0.05,
-        "relative_within:1.5: relative errors {errors:?}"
-    );
+    assert!(errors[2] < 0.05, "default: relative errors {errors:?}");
 }

@@ -11,7 +11,9 @@ use ssw::estimate::{
     CombinationRequest, ModelPredictionRequest, QuerySets, RolloutIndex, combination,
     fqe_prediction_sets, mb_prediction_set,
 };
-use ssw::ope::{FqeConfig, FqeData, FqeEnsemble, MbeConfig, MbeEnsemble, fqe_split, mbe_split};
+use ssw::ope::{
+    FqeConfig, FqeData, FqeEnsemble, KeepRule, MbeConfig, MbeEnsemble, fqe_split, mbe_split,
+};
 use ssw::ope::{FqeFit, MbeFit};
 use ssw::policy::QPolicy;
 use ssw::policy::rollout::ground_truth;
@@ -49,9 +51,11 @@ fn a_small_run_through_every_layer_is_pinned() {
     let data = collect(env, &behavior, 12, 3, "lean/data").unwrap();
     let scaler = env.scaler().unwrap();
     let (train, val) = fqe_split(&data, 3).unwrap();
+    // The keep rule of the run the digest was pinned with.
     let fqe_cfg = FqeConfig {
         max_steps: 300,
         check_every: 50,
+        keep: KeepRule::LowestTd,
         ..FqeConfig::default()
     };
     let (ftrain, fval) = (

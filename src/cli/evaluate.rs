@@ -58,17 +58,19 @@ pub struct EvaluateArgs {
     /// FQE step budget per member (the paper's: 75000).
     #[arg(long, default_value_t = 75_000)]
     fqe_steps: usize,
-    /// FQE stopping tolerance on the moving mean of the held-out TD error.
+    /// FQE stopping tolerance on the moving mean of the held-out TD error, per unit of the
+    /// log's mean |reward| (so a log whose rewards are 100 times larger stops alike).
     #[arg(long, default_value_t = 0.001)]
     fqe_tol: f64,
-    /// Which checked network each FQE member keeps: lowest_td (the lowest held-out TD;
-    /// the default, but it can favour early networks that have not yet propagated
-    /// long-horizon values), relative_td (the lowest held-out TD relative to the mean |Q|
-    /// the network predicts there), last (the network at the stop), or within:<factor>
-    /// (the latest check with a TD at most factor times the lowest so far). A member whose
-    /// TD diverged keeps its lowest-TD network from before the divergence, whatever the
-    /// rule.
-    #[arg(long, default_value = "lowest_td", value_parser = parse_keep)]
+    /// Which checked network each FQE member keeps. relative_within:<f> (the default,
+    /// f = 1.15): the latest check whose TD, relative to the mean |Q| the network predicts
+    /// on the same transitions, is at most f times the lowest relative TD so far.
+    /// lowest_td: the lowest held-out TD (the rule before this option; it favours early
+    /// networks that have not yet propagated long-horizon values). relative_td: the lowest
+    /// relative TD. last: the network at the stop. within:<f>: the latest check with a TD
+    /// at most f times the lowest so far. A member whose TD diverged keeps its lowest-TD
+    /// network from before the divergence, whatever the rule (docs/method.md §6, §14).
+    #[arg(long, default_value = "relative_within:1.15", value_parser = parse_keep)]
     fqe_keep: KeepRule,
     /// Model-based step budget per net (the paper's: 50000).
     #[arg(long, default_value_t = 50_000)]

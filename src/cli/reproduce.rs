@@ -65,10 +65,11 @@ pub struct ReproduceArgs {
     /// OUT/f32/ (merge its seeds with `ssw report --out OUT/f32`).
     #[arg(long, value_enum, default_value_t = PrecisionArg::F64)]
     precision: PrecisionArg,
-    /// Which checked network each FQE member keeps (docs/method.md §6): lowest_td (the
-    /// default), relative_td, last or within:<factor>; see `ssw evaluate --help`. With any
-    /// rule but lowest_td, the report's ablations add FQE keeping its lowest-TD network.
-    #[arg(long, default_value = "lowest_td", value_parser = super::evaluate::parse_keep)]
+    /// Which checked network each FQE member keeps (docs/method.md §6): relative_within:1.15
+    /// (the default), lowest_td (the rule before this option), relative_td, last,
+    /// within:<f> or relative_within:<f>; see `ssw evaluate --help`. With any rule but
+    /// lowest_td, the report's ablations add FQE keeping its lowest-TD network.
+    #[arg(long, default_value = "relative_within:1.15", value_parser = super::evaluate::parse_keep)]
     fqe_keep: KeepRule,
 }
 

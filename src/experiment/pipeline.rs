@@ -455,7 +455,7 @@ impl<'a> EnvContext<'a> {
     fn fqe_key(&self, k: usize, p: &str, rules: &[FqeRule]) -> Result<String> {
         let cfg = FqeConfig {
             rule: StopRule::Paper,
-            keep: KeepRule::default(),
+            keep: KeepRule::LowestTd,
             ..self.config.fqe.clone()
         };
         // The stopping rules alone while every member keeps its lowest-TD network (the

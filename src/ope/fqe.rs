@@ -40,10 +40,13 @@ pub struct FqeConfig {
     pub tol: Scalar,
     /// Which stopping rule applies.
     pub rule: StopRule,
-    /// Which checked network a member keeps (recorded when it is not the default,
-    /// `lowest_td`, so configurations and artifact keys from before the option are
-    /// unchanged).
-    #[serde(default, skip_serializing_if = "KeepRule::is_lowest_td")]
+    /// Which checked network a member keeps. Written unless it is `lowest_td`, and read
+    /// as `lowest_td` when absent: the rule of every configuration written before the
+    /// option existed, whose keys and outputs it still reproduces.
+    #[serde(
+        default = "KeepRule::lowest_td",
+        skip_serializing_if = "KeepRule::is_lowest_td"
+    )]
     pub keep: KeepRule,
     /// A TD above this multiple of the lowest TD so far counts as divergence.
     pub diverge_factor: Scalar,
@@ -116,12 +119,12 @@ impl FqeConfig {
 
 /// Which of its checked networks an FQE member keeps (docs/method.md §6, §14). Whatever the
 /// rule, a member whose TD diverged keeps its lowest-TD network from before the
-/// divergence.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+/// divergence. The default is `relative_within:1.15`.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum KeepRule {
-    /// The network at the check with the lowest held-out TD (the default).
-    #[default]
+    /// The network at the check with the lowest held-out TD (the rule before the option
+    /// existed).
     LowestTd,
     /// The network at the last check before training stopped.
     Last,
@@ -141,8 +144,20 @@ pub enum KeepRule {
     },
 }
 
+impl Default for KeepRule {
+    /// `relative_within:1.15` (docs/method.md §14 item 5).
+    fn default() -> Self {
+        KeepRule::RelativeWithin { factor: 1.15 }
+    }
+}
+
 impl KeepRule {
-    /// Whether this is [`KeepRule::LowestTd`] (the default).
+    /// [`KeepRule::LowestTd`] (what a configuration without the field means).
+    pub fn lowest_td() -> Self {
+        KeepRule::LowestTd
+    }
+
+    /// Whether this is [`KeepRule::LowestTd`].
     pub fn is_lowest_td(&self) -> bool {
         *self == KeepRule::LowestTd
     }
