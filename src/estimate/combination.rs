@@ -77,7 +77,7 @@ pub fn ssw_of(methods: &[(&str, &Predictions, &Predictions)], c: Scalar) -> Resu
 ///
 /// # Errors
 /// If the two methods' member counts differ, or as [`crate::combine::combine`] and
-/// [`sswpr_set`](super::sswpr_set).
+/// [`super::sswpr_set`].
 pub fn combination(request: &CombinationRequest<'_>) -> Result<Combination> {
     let (fqe, mb) = (request.fqe, request.mb);
     let members = fqe.tuples.members();

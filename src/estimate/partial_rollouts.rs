@@ -53,7 +53,7 @@ impl SswprRequest<'_> {
     ///
     /// # Errors
     /// If a recorded step's predictions do not fit the members, or SSWPR's inputs are
-    /// invalid (see [`crate::combine::sswpr`]).
+    /// invalid (see [`crate::combine::sswpr()`]).
     pub fn rollouts(&self, q: usize) -> Result<Vec<PartialRollout>> {
         let pairs = self.first.members();
         self.spans[q]
@@ -98,7 +98,7 @@ impl SswprRequest<'_> {
 ///
 /// # Errors
 /// If the two methods' member counts differ, a horizon exceeds the recorded rollouts,
-/// or a rollout is invalid (see [`crate::combine::sswpr`]).
+/// or a rollout is invalid (see [`crate::combine::sswpr()`]).
 pub fn sswpr_set(request: &SswprRequest<'_>, ks: &[usize]) -> Result<SswprSet> {
     let pairs = request.first.members();
     if request.second.members() != pairs {

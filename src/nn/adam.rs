@@ -47,7 +47,7 @@ impl AdamConfig {
     /// Validates every field.
     ///
     /// # Errors
-    /// [`Error::InvalidConfig`](crate::Error::InvalidConfig) naming the first field out of
+    /// [`Error::InvalidConfig`] naming the first field out of
     /// range.
     pub fn check(&self) -> Result<()> {
         if !(self.lr.is_finite() && self.lr > 0.0) {

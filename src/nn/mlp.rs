@@ -136,7 +136,7 @@ impl NetSpec {
     /// Checks that the spec is non-empty, widths are positive and consecutive layers agree.
     ///
     /// # Errors
-    /// [`Error::InvalidConfig`](crate::Error::InvalidConfig) naming the first layer that
+    /// [`Error::InvalidConfig`] naming the first layer that
     /// breaks a rule.
     pub fn check(&self) -> Result<()> {
         let mut width: Option<usize> = None;

@@ -61,7 +61,7 @@ impl<T: Float> Trainer<T> {
     ///
     /// # Errors
     /// If the shapes of `x` and `y` do not fit `net`, or the loss or a gradient is not
-    /// finite ([`Error::NonFinite`](crate::Error::NonFinite)).
+    /// finite ([`Error::NonFinite`]).
     pub fn regression_step(
         &mut self,
         net: &mut Network<T>,
@@ -98,7 +98,7 @@ impl<T: Float> Trainer<T> {
     ///
     /// # Errors
     /// If the shapes do not fit `net`, an action is out of range, or the loss or a
-    /// gradient is not finite ([`Error::NonFinite`](crate::Error::NonFinite)).
+    /// gradient is not finite ([`Error::NonFinite`]).
     pub fn q_step(
         &mut self,
         net: &mut Network<T>,

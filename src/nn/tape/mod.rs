@@ -8,7 +8,7 @@
 //! each op reads only the values it needs (ReLU reads its output, matmul its two operands).
 //!
 //! Each op lives in one submodule with both of its rules: the recorder method that
-//! computes its value (the forward rule) and its [`Rule::backward`] beside it. Adding an
+//! computes its value (the forward rule) and its `Rule::backward` beside it. Adding an
 //! op means writing that submodule and naming the op once in the `ops!` list below.
 //!
 //! Parameters are never copied onto the tape: a [`Recorder`] borrows the [`Params`] and
