@@ -21,7 +21,7 @@ Nothing here is random beyond the seeds given: the same command writes the same 
 """
 
 import json
-import math
+import os
 import sys
 
 import gymnasium as gym
@@ -35,8 +35,8 @@ def acrobot():
     # Gymnasium clips the velocities to 4 pi and 9 pi in float32, a hair above the f64 values.
     hi = [1.0, 1.0, 1.0, 1.0, 12.6, 28.3]
     # Torque against the first joint's velocity and with the second's (behavior, with 30%
-    # random actions: ~120 steps), and with the second joint's velocity alone (the
-    # evaluation policy: ~86 steps).
+    # random actions: 120.2 steps on average), and with the second joint's velocity alone
+    # (the evaluation policy: 92.0 steps from the logged initial states).
     w = np.array([[0, 0, 0, 0, 1.0, -1.0], [0, 0, 0, 0, 0, 0], [0, 0, 0, 0, -1.0, 1.0]])
     b = np.zeros(3)
     w_e = np.array([[0, 0, 0, 0, 0, -1.0], [0, 0, 0, 0, 0, 0], [0, 0, 0, 0, 0, 1.0]])
@@ -48,7 +48,7 @@ def acrobot():
         upper=hi,
         behavior=(w, b, 0.3),
         evaluation=(w_e, b),
-        set_state=lambda env, obs0, state: setattr(env.unwrapped, "state", state.copy()),
+        set_state=lambda env, state: setattr(env.unwrapped, "state", state.copy()),
         inner_state=lambda env: np.array(env.unwrapped.state, dtype=float),
     )
 
@@ -57,8 +57,8 @@ def cartpole():
     """CartPole-v1: reward +1 per step; ends when the cart or the pole leaves a region."""
     hi = [4.8, 10.0, 0.42, 10.0]
     # Push towards the side the pole leans and moves to, with a little of the cart's
-    # velocity (behavior, with 40% random actions: ~95 steps), and on the pole's angle
-    # alone (the evaluation policy: ~38 steps).
+    # velocity (behavior, with 40% random actions: 108.5 steps on average), and on the
+    # pole's angle alone (the evaluation policy: 42.0 steps from the logged initial states).
     w = np.array([[0.0, -0.1, -1.0, -0.1], [0.0, 0.1, 1.0, 0.1]])
     b = np.zeros(2)
     w_e = np.array([[0.0, 0.0, -1.0, 0.0], [0.0, 0.0, 1.0, 0.0]])
@@ -70,7 +70,7 @@ def cartpole():
         upper=hi,
         behavior=(w, b, 0.4),
         evaluation=(w_e, b),
-        set_state=lambda env, obs0, state: setattr(env.unwrapped, "state", state.copy()),
+        set_state=lambda env, state: setattr(env.unwrapped, "state", state.copy()),
         inner_state=lambda env: np.array(env.unwrapped.state, dtype=float),
     )
 
@@ -105,7 +105,7 @@ def true_value(task, starts):
     values, lengths = [], []
     for state in starts:
         env.reset(seed=0)
-        task["set_state"](env, None, state)
+        task["set_state"](env, state)
         s = env.unwrapped._get_ob() if hasattr(env.unwrapped, "_get_ob") else np.array(state)
         ret, disc, n = 0.0, 1.0, 0
         while True:
@@ -143,8 +143,6 @@ def network_policy(task):
 def main():
     name, out = sys.argv[1], sys.argv[2]
     task = {"acrobot": acrobot, "cartpole": cartpole}[name]()
-    import os
-
     os.makedirs(out, exist_ok=True)
     rows, starts = log_episodes(task, seed=1)
     d = len(task["lower"])
