@@ -72,11 +72,7 @@ fn stopping_rule_on_constructed_sequences() {
 /// A 10-step chain: state t in [0, 10], every action moves to t + 1 with reward -1, the
 /// step into t = 10 is terminal. Q(t, a) = -(1 - gamma^(10 - t)) / (1 - gamma).
 fn chain(episodes: usize) -> Dataset {
-    chain_of(10, episodes)
-}
-
-/// [`chain`] with `len` steps to the end: Q(t, a) = -(1 - gamma^(len - t)) / (1 - gamma).
-fn chain_of(len: usize, episodes: usize) -> Dataset {
+    let len = 10;
     let mut d = Dataset::new(1);
     for e in 0..episodes {
         for t in 0..len {

@@ -519,23 +519,15 @@ impl<T: Float> RuleTrack<T> {
             if is_lowest {
                 keep_copy(&mut self.lowest, net, step);
             }
+            let relative = check.td / check.scale.max(Scalar::MIN_POSITIVE);
+            let lowest_relative = relative < self.best_relative;
+            self.best_relative = self.best_relative.min(relative);
             let keep = match self.keep {
                 KeepRule::LowestTd => is_lowest,
                 KeepRule::Last => true,
                 KeepRule::Within { factor } => check.td <= factor * self.rule.best_td(),
-                KeepRule::RelativeTd => {
-                    let relative = check.td / check.scale.max(Scalar::MIN_POSITIVE);
-                    let better = relative < self.best_relative;
-                    if better {
-                        self.best_relative = relative;
-                    }
-                    better
-                }
-                KeepRule::RelativeWithin { factor } => {
-                    let relative = check.td / check.scale.max(Scalar::MIN_POSITIVE);
-                    self.best_relative = self.best_relative.min(relative);
-                    relative <= factor * self.best_relative
-                }
+                KeepRule::RelativeTd => lowest_relative,
+                KeepRule::RelativeWithin { factor } => relative <= factor * self.best_relative,
             };
             if keep {
                 keep_copy(&mut self.kept, net, step);
