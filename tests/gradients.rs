@@ -97,7 +97,7 @@ fn op_property(seed: u64, r: u8, c: u8, which: u8) -> TestResult {
     let target_col = normal_mat(rows, 1, &mut rng);
     let idx: Vec<usize> = (0..rows).map(|_| rng.random_range(0..cols)).collect();
     let scale_c: Scalar = StandardNormal.sample(&mut rng);
-    let op = which % 12;
+    let op = which % 13;
     // Huber: keep |pred - target| away from delta, where the second derivative jumps.
     let delta = 0.7;
     if op == 6 {
@@ -163,6 +163,8 @@ fn op_property(seed: u64, r: u8, c: u8, which: u8) -> TestResult {
                 let o = rec.affine_relu(x, w, b);
                 mse_against(rec, o, &target)
             }
+            // Binary cross-entropy of logits, in the logits and the targets.
+            12 => rec.bce_logits(x, y),
             _ => {
                 let w = rec.matmul_t(x, true, x, false);
                 let w = rec.scale(w, 1.0 / rows as Scalar);
@@ -590,4 +592,54 @@ fn grad_check_reports_the_worst_entry() {
     let all = GradCheck::default().run(&p, None, build);
     assert_eq!(all.checked, p.as_slice().len());
     assert!(all.worst_error < TOL, "{all:?}");
+}
+
+/// The binary cross-entropy of logits matches its definition, stays finite for large
+/// logits and has the gradient `(sigmoid(z) - y) / n` checked by finite differences.
+#[test]
+fn bce_logits_value_and_gradient() {
+    let mut rng = Rng::seed_from_u64(7);
+    let (mut p, ids) = normal_params(&[(5, 1), (5, 1)], &mut rng);
+    p.slice_mut(ids[1])
+        .copy_from_slice(&[0.0, 1.0, 0.25, 1.0, 0.0]);
+    let logits = p.slice(ids[0]).to_vec();
+    let targets = p.slice(ids[1]).to_vec();
+    let want: Scalar = logits
+        .iter()
+        .zip(&targets)
+        .map(|(&z, &y)| {
+            let q = 1.0 / (1.0 + (-z).exp());
+            -(y * q.ln() + (1.0 - y) * (1.0 - q).ln())
+        })
+        .sum::<Scalar>()
+        / 5.0;
+    let mut tape = Tape::new();
+    let got = {
+        let mut rec = tape.record(&p);
+        let z = rec.param(ids[0]);
+        let y = rec.param(ids[1]);
+        let l = rec.bce_logits(z, y);
+        rec.value(l)[(0, 0)]
+    };
+    assert!((got - want).abs() < 1e-12, "{got} vs {want}");
+    let err = max_grad_error(
+        &p,
+        |rec| {
+            let z = rec.param(ids[0]);
+            let y = rec.param(ids[1]);
+            rec.bce_logits(z, y)
+        },
+        None,
+    )
+    .expect("no relu");
+    assert!(err < TOL, "bce gradient: {err}");
+    // Large logits: no overflow, loss ~ |z| on the wrong side, ~0 on the right one.
+    p.slice_mut(ids[0])
+        .copy_from_slice(&[800.0, -800.0, 0.0, 800.0, -800.0]);
+    let mut rec = tape.record(&p);
+    let z = rec.param(ids[0]);
+    let y = rec.param(ids[1]);
+    let l = rec.bce_logits(z, y);
+    let v = rec.value(l)[(0, 0)];
+    assert!(v.is_finite(), "{v}");
 }

@@ -136,6 +136,8 @@ fn model_rollout_steps_allocate_nothing() {
             upper: vec![1.0; 2],
             time_feature: None,
             goal: None,
+            terminate_outside: None,
+            terminate_inside: Vec::new(),
         };
         UserTask::new(spec, "alloc").unwrap()
     };

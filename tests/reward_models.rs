@@ -10,10 +10,10 @@ use ssw::Scalar;
 use ssw::data::{Dataset, Transition};
 use ssw::env::{Task, TaskSpec, UserTask};
 use ssw::nn::{NetSpec, Network, ParamId, Params};
-use ssw::ope::RolloutRequest;
 use ssw::ope::mbe::{
     MbeMember, NetRecord, RewardFit, RewardNet, RewardNets, TransitionModel, reward_split,
 };
+use ssw::ope::{RolloutRequest, Termination};
 use ssw::policy::UniformRandom;
 use ssw::seed::Streams;
 use ssw::states::QuerySet;
@@ -33,6 +33,8 @@ fn corridor() -> UserTask {
             lower: vec![Some(5.0), None],
             upper: vec![None, None],
         }),
+        terminate_outside: None,
+        terminate_inside: Vec::new(),
     };
     UserTask::new(spec, "corridor").unwrap()
 }
@@ -74,6 +76,7 @@ fn member(dx: Scalar, reward: RewardNets) -> MbeMember {
         },
         reward,
         step_reward_max: -1.0,
+        ends: Default::default(),
     }
 }
 
@@ -189,7 +192,7 @@ fn steps_cut_by_the_horizon_train_the_step_net() {
     push(0, 1, 4.5, 5.5, 10.0, true); // into the goal
     push(1, 29, 1.0, 2.0, -1.0, true); // cut by the horizon
     push(2, 0, 4.9, 5.0, 10.0, true); // onto the goal's edge (inclusive)
-    let (steps, goals) = reward_split(&d, &task);
+    let (steps, goals) = reward_split(&d, &task, Termination::Declared);
     assert_eq!(steps.rewards, vec![-1.0, -1.0]);
     assert_eq!(steps.t, vec![0, 29]);
     assert_eq!(goals.rewards, vec![10.0, 10.0]);

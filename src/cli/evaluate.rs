@@ -14,7 +14,7 @@ use ssw::env::{Task, TaskSpec, UserTask};
 use ssw::evaluate::{
     EvaluateConfig, EvaluateInputs, Evaluation, evaluate, load_policy, load_queries,
 };
-use ssw::ope::{FqeConfig, KeepRule, MbeConfig, RewardModel};
+use ssw::ope::{FqeConfig, KeepRule, MbeConfig, RewardModel, Termination};
 use ssw::states::QuerySet;
 
 use super::PrecisionArg;
@@ -25,7 +25,10 @@ use super::progress::{Bars, Progress};
 pub struct EvaluateArgs {
     /// Logged transitions: the CSV that `ssw collect` writes
     /// (episode,t,s0..,action,reward,next_s0..,done) or JSON lines with the same fields
-    /// (state and next_state as arrays).
+    /// (state and next_state as arrays). Instead of done, Gymnasium's terminated and
+    /// truncated columns (or fields): FQE bootstraps through a truncation and stops at a
+    /// termination. done alone means terminated, except done on the step reaching the
+    /// spec's horizon of a task without a time feature, read as the time limit's cut.
     #[arg(long)]
     data: PathBuf,
     /// The policy to evaluate: a network policy JSON (as in fixtures/policies/), or a CSV
@@ -33,7 +36,8 @@ pub struct EvaluateArgs {
     #[arg(long)]
     policy: PathBuf,
     /// Task spec JSON: gamma, horizon, n_actions, lower, upper, optional time_feature and
-    /// goal box (see the README).
+    /// the declared termination rule: a goal box, terminate_outside (the box an episode
+    /// ends on leaving), terminate_inside (boxes it ends on entering). See the README.
     #[arg(long)]
     spec: PathBuf,
     /// Optional (state, action) queries: CSV with header s0,...,s{d-1},action.
@@ -78,11 +82,19 @@ pub struct EvaluateArgs {
     /// SSWPR's partial-rollout horizon k.
     #[arg(long, default_value_t = 5)]
     k: usize,
-    /// How the model-based method predicts rewards: termination_aware ties the goal's
-    /// reward to predicted goal entries (one net for steps into the spec's goal box, one
-    /// for all other steps); state_action is the paper's single (s, a) net.
+    /// How the model-based method predicts rewards: termination_aware ties the reward of a
+    /// step that ends the episode to predicted ends (one net for steps into the goal or
+    /// termination regions, or logged terminations under a learned rule; one for all other
+    /// steps); state_action is the paper's single (s, a) net.
     #[arg(long, value_enum, default_value_t = RewardArg::TerminationAware)]
     reward_model: RewardArg,
+    /// How model rollouts end besides the horizon. declared: the spec's rule (goal,
+    /// terminate_outside, terminate_inside). learned: each model-based member fits a
+    /// classifier of "this step terminated" on its training split of the log (the spec's
+    /// rule ignored). none: only the horizon. Default: declared if the spec has a rule,
+    /// else learned if the log has terminations, else none.
+    #[arg(long, value_enum)]
+    termination: Option<TerminationArg>,
     /// Worker threads (default: all cores).
     #[arg(long)]
     threads: Option<usize>,
@@ -90,6 +102,24 @@ pub struct EvaluateArgs {
     /// log, the policy and the combinations stay f64.
     #[arg(long, value_enum, default_value_t = PrecisionArg::F64)]
     precision: PrecisionArg,
+}
+
+/// The termination rules (`ssw::ope::Termination`).
+#[derive(Clone, Copy, Debug, ValueEnum)]
+enum TerminationArg {
+    Declared,
+    Learned,
+    None,
+}
+
+impl TerminationArg {
+    fn rule(self) -> Termination {
+        match self {
+            TerminationArg::Declared => Termination::Declared,
+            TerminationArg::Learned => Termination::Learned,
+            TerminationArg::None => Termination::None,
+        }
+    }
 }
 
 /// The reward models (`ssw::ope::RewardModel`).
@@ -118,6 +148,14 @@ pub fn run(args: EvaluateArgs) -> Result<ExitCode, Error> {
     for w in &report.warnings {
         eprintln!("warning: {w}");
     }
+    let ends = &report.ends;
+    if ends.done_at_horizon_read_as_truncated > 0 {
+        eprintln!(
+            "note: {} episode(s) end with done at the horizon on a task without a time feature: \
+             read as the time limit's cut (truncated), not a termination",
+            ends.done_at_horizon_read_as_truncated
+        );
+    }
     let policy = load_policy(&args.policy, &task)?;
     let queries = match &args.queries {
         Some(path) => load_queries(path, &task)?,
@@ -142,6 +180,7 @@ pub fn run(args: EvaluateArgs) -> Result<ExitCode, Error> {
         },
         k: args.k,
         precision: args.precision.precision(),
+        termination: args.termination.map(TerminationArg::rule),
         ..EvaluateConfig::default()
     };
     let config = config.check()?;
@@ -231,7 +270,7 @@ fn print_summary(r: &Evaluation) {
             .sum();
         println!(
             "\nmodel rollouts ({} reward model, mean over members): {:.1} steps, {:.0}% end at the \
-             horizon rather than a goal, {:.1}% of rewards clamped, {bonuses} bonus rewards \
+             horizon rather than by termination, {:.1}% of rewards clamped, {bonuses} bonus rewards \
              without termination",
             r.config.mbe.reward_model,
             mean(&|d| d.mean_length),
@@ -241,6 +280,55 @@ fn print_summary(r: &Evaluation) {
     }
     if let Some(why) = &r.skipped {
         println!("\nmodel-based estimates skipped: {why}");
+    }
+    print_termination(r);
+    if !r.warnings.is_empty() {
+        println!(
+            "\nWARNINGS ({}): the result is likely wrong where they say so",
+            r.warnings.len()
+        );
+        for w in &r.warnings {
+            println!("- [{}] {}", kind_name(w.kind), w.message);
+            if !w.remedy.is_empty() {
+                println!("  what to do: {}", w.remedy);
+            }
+        }
+    }
+}
+
+/// The warning kind as written in evaluation.json.
+fn kind_name(kind: ssw::evaluate::WarningKind) -> String {
+    serde_json::to_value(kind)
+        .ok()
+        .and_then(|v| v.as_str().map(str::to_string))
+        .unwrap_or_default()
+}
+
+/// The log's episode ends and the rollouts' termination rule, with the learned
+/// classifiers' validation.
+fn print_termination(r: &Evaluation) {
+    println!(
+        "\nlogged episodes: {} terminated, {} truncated; rollout termination: {} ({})",
+        r.log_ends.terminated, r.log_ends.truncated, r.termination.rule, r.termination.reason
+    );
+    let records: Vec<_> = r.termination.members.iter().flatten().collect();
+    if records.is_empty() {
+        return;
+    }
+    let pct = |v: Option<f64>| v.map_or("-".to_string(), |v| format!("{:.0}%", 100.0 * v));
+    for (m, rec) in r.termination.members.iter().enumerate() {
+        if let Some(rec) = rec {
+            println!(
+                "  member {m}: validation log loss {:.4} (base rate {:.4}), precision {}, recall {} \
+                 ({} of {} validation steps terminated)",
+                rec.val_log_loss,
+                rec.base_log_loss,
+                pct(rec.precision),
+                pct(rec.recall),
+                rec.val.1,
+                rec.val.0
+            );
+        }
     }
 }
 

@@ -10,12 +10,31 @@
 //!  "next_state": [0.411, 0.121, 1], "done": false}
 //! ```
 //!
-//! (on one line). Checks: at least one transition; every episode's rows contiguous,
-//! starting at `t = 0` and without gaps in `t`; `done` only on an episode's last row;
+//! (on one line). Instead of `done`, a record (or a CSV header) may carry Gymnasium's
+//! (>= 0.26) and Minari's pair `"terminated"` and `"truncated"`:
+//!
+//! - `terminated`: the episode ended because its next state is terminal (a failure, a
+//!   goal): its value there is 0, and FQE's target is the reward alone.
+//! - `truncated`: the episode was cut (a time limit, the end of logging) in a state that
+//!   is not terminal: FQE bootstraps, `r + gamma V(s')`, and a learned termination model
+//!   counts the step as one that did not end. A row with both is terminated. An episode
+//!   whose last row has neither flag is read as truncated.
+//! - `done` alone means terminated, except on a task without a time feature where
+//!   `done` on the step that reaches the spec's horizon (`t + 1 = horizon`) is read as
+//!   the time limit's cut (truncated), as Gymnasium's `TimeLimit` wrapper set `done`
+//!   before 0.26. On a task with a time feature the state itself says the horizon is
+//!   reached, so `done` there is terminal in either reading.
+//!
+//! Checks: at least one transition; every episode's rows contiguous, starting at `t = 0`
+//! and without gaps in `t`; `done` (or `terminated`, `truncated`) only on an episode's
+//! last row;
 //! actions in `0..n_actions`; state widths equal to the task's; every state and next
 //! state within the declared bounds (or, when asked, clamped into them with a warning).
 
+use serde::{Deserialize, Serialize};
+
 use super::Dataset;
+pub use super::EndFlags;
 #[cfg(feature = "json")]
 use super::Transition;
 #[cfg(feature = "json")]
@@ -26,12 +45,30 @@ use crate::{Error, Result};
 /// A parsed log with the line number of each row (for messages).
 #[derive(Clone, Debug, PartialEq)]
 pub struct Log {
-    /// The transitions.
+    /// The transitions; `done` is "terminated" (see the [module documentation](self)).
     pub data: Dataset,
     /// Line of the file each row came from.
     pub lines: Vec<usize>,
     /// Name of the file (for messages).
     pub source: String,
+    /// How the file marks episode ends.
+    pub flags: EndFlags,
+    /// Each row's `truncated` flag (empty for a log with `done` alone).
+    pub truncated: Vec<bool>,
+    /// How the episodes end, once [checked](Self::check) (all zero before).
+    pub ends: EpisodeEnds,
+}
+
+/// How a checked log's episodes end.
+#[derive(Clone, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub struct EpisodeEnds {
+    /// Episodes whose last step terminated.
+    pub terminated: usize,
+    /// Episodes cut in a state that is not terminal (truncated, or without a flag).
+    pub truncated: usize,
+    /// Of those, episodes whose `done` at the spec's horizon was read as a cut (a log
+    /// with `done` alone, on a task without a time feature).
+    pub done_at_horizon_read_as_truncated: usize,
 }
 
 /// What checking a log against its task changed.
@@ -39,6 +76,8 @@ pub struct Log {
 pub struct LogReport {
     /// Values clamped into the declared bounds.
     pub clamped: usize,
+    /// How the episodes end.
+    pub ends: EpisodeEnds,
     /// Human-readable warnings (empty when nothing was changed).
     pub warnings: Vec<String>,
 }
@@ -73,11 +112,17 @@ impl Log {
     pub fn parse(bytes: &[u8], source: &str, n_actions: usize) -> Result<Self> {
         let text = utf8_text(bytes, source)?;
         let first = text.trim_start().as_bytes().first().copied();
-        let (data, lines) = match first {
+        let rows = match first {
             None => return Err(parse_err(source, 1, "empty file: expected transitions")),
             Some(b'{') => parse_jsonl(text, source, n_actions)?,
             Some(_) => Dataset::from_csv_lines(text, source, Some(n_actions))?,
         };
+        let super::CsvRows {
+            data,
+            lines,
+            flags,
+            truncated,
+        } = rows;
         if data.is_empty() {
             return Err(parse_err(
                 source,
@@ -89,6 +134,9 @@ impl Log {
             data,
             lines,
             source: source.to_string(),
+            flags,
+            truncated,
+            ends: EpisodeEnds::default(),
         })
     }
 
@@ -120,8 +168,12 @@ impl Log {
             ));
         }
         self.check_episodes()?;
+        self.ends = self.read_ends(task);
+        let mut report = LogReport {
+            ends: self.ends.clone(),
+            ..LogReport::default()
+        };
         let (lo, hi) = (task.lower(), task.upper());
-        let mut report = LogReport::default();
         let mut first_clamp: Option<(usize, String)> = None;
         let (source, lines, data) = (&self.source, &self.lines, &mut self.data);
         for (row, &line) in lines.iter().enumerate() {
@@ -170,7 +222,36 @@ impl Log {
         Ok(report)
     }
 
-    /// Episodes contiguous, from `t = 0`, without gaps, `done` only last.
+    /// Reads `done` at the horizon of a task without a time feature as a cut (a log with
+    /// `done` alone; see the [module documentation](self)) and counts how the episodes
+    /// end. Call after [`check_episodes`](Self::check_episodes).
+    fn read_ends(&mut self, task: &dyn Task) -> EpisodeEnds {
+        let mut ends = EpisodeEnds::default();
+        let n = self.data.len();
+        for row in 0..n {
+            let last = row + 1 == n || self.data.episode[row + 1] != self.data.episode[row];
+            if !last {
+                continue;
+            }
+            let at_horizon = self.data.t[row] + 1 == task.horizon();
+            if self.flags == EndFlags::Done
+                && task.time_feature().is_none()
+                && at_horizon
+                && self.data.done[row]
+            {
+                self.data.done[row] = false;
+                ends.done_at_horizon_read_as_truncated += 1;
+            }
+            if self.data.done[row] {
+                ends.terminated += 1;
+            } else {
+                ends.truncated += 1;
+            }
+        }
+        ends
+    }
+
+    /// Episodes contiguous, from `t = 0`, without gaps, end flags only last.
     fn check_episodes(&self) -> Result<()> {
         let data = &self.data;
         let mut seen = std::collections::HashSet::new();
@@ -178,11 +259,23 @@ impl Log {
             let (e, t) = (data.episode[row], data.t[row]);
             let continues = row > 0 && data.episode[row - 1] == e;
             if continues {
-                if data.done[row - 1] {
+                let flag = if data.done[row - 1] {
+                    Some(match self.flags {
+                        EndFlags::Done => "its terminal transition (done",
+                        EndFlags::TerminatedTruncated => "its terminal transition (terminated",
+                    })
+                } else {
+                    self.truncated
+                        .get(row - 1)
+                        .copied()
+                        .unwrap_or(false)
+                        .then_some("its cut (truncated")
+                };
+                if let Some(flag) = flag {
                     return Err(self.at(
                         row,
                         format!(
-                            "episode {e} continues after its terminal transition (done = true at line {})",
+                            "episode {e} continues after {flag} = true at line {})",
                             self.lines[row - 1]
                         ),
                     ));
@@ -244,13 +337,35 @@ struct Record {
     action: usize,
     reward: Scalar,
     next_state: Vec<Scalar>,
-    done: bool,
+    #[serde(default)]
+    done: Option<bool>,
+    #[serde(default)]
+    terminated: Option<bool>,
+    #[serde(default)]
+    truncated: Option<bool>,
 }
 
 #[cfg(feature = "json")]
-fn parse_jsonl(text: &str, source: &str, n_actions: usize) -> Result<(Dataset, Vec<usize>)> {
+impl Record {
+    /// The record's end flags: `(terminated, truncated)` and their form, or why they are
+    /// malformed.
+    fn flags(&self) -> std::result::Result<(bool, bool, EndFlags), &'static str> {
+        match (self.done, self.terminated, self.truncated) {
+            (Some(d), None, None) => Ok((d, false, EndFlags::Done)),
+            (None, Some(te), Some(tr)) => Ok((te, tr, EndFlags::TerminatedTruncated)),
+            (Some(_), _, _) => Err("give either `done` or `terminated` and `truncated`, not both"),
+            (None, None, None) => Err("missing field `done` (or `terminated` and `truncated`)"),
+            (None, _, _) => Err("`terminated` and `truncated` go together; one is missing"),
+        }
+    }
+}
+
+#[cfg(feature = "json")]
+fn parse_jsonl(text: &str, source: &str, n_actions: usize) -> Result<super::CsvRows> {
     let mut data: Option<Dataset> = None;
     let mut lines = Vec::new();
+    let mut form: Option<EndFlags> = None;
+    let mut truncated = Vec::new();
     for (ln, line) in text.lines().enumerate() {
         let line_no = ln + 1;
         if line.trim().is_empty() {
@@ -295,6 +410,18 @@ fn parse_jsonl(text: &str, source: &str, n_actions: usize) -> Result<(Dataset, V
                 format!("field action: {} is out of range 0..{n_actions}", r.action),
             ));
         }
+        let (terminated, cut, flags) = r.flags().map_err(|e| parse_err(source, line_no, e))?;
+        if *form.get_or_insert(flags) != flags {
+            return Err(parse_err(
+                source,
+                line_no,
+                "end flags change form: every record needs `done`, or every record \
+                 `terminated` and `truncated`",
+            ));
+        }
+        if flags == EndFlags::TerminatedTruncated {
+            truncated.push(cut);
+        }
         let data = data.get_or_insert_with(|| Dataset::new(d));
         data.push(Transition {
             episode: r.episode,
@@ -303,15 +430,20 @@ fn parse_jsonl(text: &str, source: &str, n_actions: usize) -> Result<(Dataset, V
             action: r.action,
             reward: r.reward,
             next_state: &r.next_state,
-            done: r.done,
+            done: terminated,
         });
         lines.push(line_no);
     }
-    Ok((data.unwrap_or_else(|| Dataset::new(0)), lines))
+    Ok(super::CsvRows {
+        data: data.unwrap_or_else(|| Dataset::new(0)),
+        lines,
+        flags: form.unwrap_or_default(),
+        truncated,
+    })
 }
 
 #[cfg(not(feature = "json"))]
-fn parse_jsonl(_: &str, source: &str, _: usize) -> Result<(Dataset, Vec<usize>)> {
+fn parse_jsonl(_: &str, source: &str, _: usize) -> Result<super::CsvRows> {
     Err(parse_err(
         source,
         1,

@@ -11,7 +11,8 @@
 //! ```
 //!
 //! `episode` and `t` are non-negative integers, `action` an integer in `0..n_actions`,
-//! `done` is `true` or `false`, everything else a finite decimal number. Numbers are
+//! `done` is `true` or `false`, everything else a finite decimal number. A user's log may
+//! end its rows with Gymnasium's `terminated,truncated` instead of `done` (see [`log`]). Numbers are
 //! written in Rust's shortest round-trip form, so a file loads back bit-exactly.
 //! Loading reports the line and field of the first malformed value.
 
@@ -257,15 +258,17 @@ impl Dataset {
     /// Parses CSV text; `source` names it in errors. The state width comes from the
     /// header; `n_actions`, when given, bounds the actions.
     pub fn from_csv(text: &str, source: &str, n_actions: Option<usize>) -> Result<Self> {
-        Ok(Self::from_csv_lines(text, source, n_actions)?.0)
+        Ok(Self::from_csv_lines(text, source, n_actions)?.data)
     }
 
-    /// [`from_csv`](Self::from_csv), also returning the line number of every row.
+    /// [`from_csv`](Self::from_csv), also returning the line number of every row and,
+    /// for a log with `terminated` and `truncated` columns, each row's `truncated` flag
+    /// (`done` is `terminated`).
     pub(crate) fn from_csv_lines(
         text: &str,
         source: &str,
         n_actions: Option<usize>,
-    ) -> Result<(Self, Vec<usize>)> {
+    ) -> Result<CsvRows> {
         let err = |line: usize, reason: String| Error::Parse {
             path: source.to_string(),
             location: format!("line {line}"),
@@ -276,10 +279,14 @@ impl Dataset {
             Some((_, h)) if !h.trim().is_empty() => h,
             _ => return Err(err(1, "empty file: expected a header line".into())),
         };
-        let expected = csv_header(header).map_err(|reason| err(1, reason))?;
-        let d = (expected.len() - 5) / 2;
-        let mut data = Dataset::new(d);
-        let mut line_numbers = Vec::new();
+        let (expected, flags) = csv_header(header).map_err(|reason| err(1, reason))?;
+        let d = (expected.len() - 4 - flags.columns()) / 2;
+        let mut rows = CsvRows {
+            data: Dataset::new(d),
+            lines: Vec::new(),
+            flags,
+            truncated: Vec::new(),
+        };
         let mut state = vec![0.0; d];
         let mut next = vec![0.0; d];
         for (ln, line) in lines {
@@ -298,9 +305,12 @@ impl Dataset {
                     format!("{} fields, expected {}", row.fields.len(), expected.len()),
                 ));
             }
-            let (episode, t, action, reward, done) =
-                row.transition(n_actions, &mut state, &mut next)?;
-            data.push(Transition {
+            let (episode, t, action, reward) = row.transition(n_actions, &mut state, &mut next)?;
+            let done = row.flag(4 + 2 * d)?;
+            if flags == EndFlags::TerminatedTruncated {
+                rows.truncated.push(row.flag(5 + 2 * d)?);
+            }
+            rows.data.push(Transition {
                 episode,
                 t,
                 state: &state,
@@ -309,9 +319,9 @@ impl Dataset {
                 next_state: &next,
                 done,
             });
-            line_numbers.push(row.number);
+            rows.lines.push(row.number);
         }
-        Ok((data, line_numbers))
+        Ok(rows)
     }
 
     /// Writes the CSV form to `path` atomically (a temporary file, then a rename).
@@ -329,23 +339,55 @@ impl Dataset {
     }
 }
 
-/// The field names a transition CSV header must have, given its field count (or why
-/// the header is wrong).
-fn csv_header(header: &str) -> std::result::Result<Vec<String>, String> {
+/// How a log marks the end of its episodes.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum EndFlags {
+    /// One `done` column: the next state is terminal (see [`log`] for how `done` at the
+    /// spec's horizon is read).
+    #[default]
+    Done,
+    /// Gymnasium's (>= 0.26) and Minari's `terminated` and `truncated` columns.
+    TerminatedTruncated,
+}
+
+impl EndFlags {
+    /// How many columns the flags take.
+    pub fn columns(self) -> usize {
+        match self {
+            EndFlags::Done => 1,
+            EndFlags::TerminatedTruncated => 2,
+        }
+    }
+}
+
+/// The field names a transition CSV header must have, given its field count and last
+/// field, with the end flags they declare (or why the header is wrong).
+fn csv_header(header: &str) -> std::result::Result<(Vec<String>, EndFlags), String> {
     let cols: Vec<&str> = header.split(',').map(str::trim).collect();
-    if cols.len() < 7 || !(cols.len() - 5).is_multiple_of(2) {
+    let flags = if cols.last() == Some(&"truncated") {
+        EndFlags::TerminatedTruncated
+    } else {
+        EndFlags::Done
+    };
+    let flag_names: &[&str] = match flags {
+        EndFlags::Done => &["done"],
+        EndFlags::TerminatedTruncated => &["terminated", "truncated"],
+    };
+    let fixed = 4 + flag_names.len();
+    if cols.len() < fixed + 2 || !(cols.len() - fixed).is_multiple_of(2) {
         return Err(format!(
-            "header has {} fields; expected episode,t,s0..,action,reward,next_s0..,done",
+            "header has {} fields; expected episode,t,s0..,action,reward,next_s0..,done \
+             (or ..,terminated,truncated)",
             cols.len()
         ));
     }
-    let d = (cols.len() - 5) / 2;
+    let d = (cols.len() - fixed) / 2;
     let mut expected = vec!["episode".to_string(), "t".to_string()];
     expected.extend((0..d).map(|j| format!("s{j}")));
     expected.push("action".into());
     expected.push("reward".into());
     expected.extend((0..d).map(|j| format!("next_s{j}")));
-    expected.push("done".into());
+    expected.extend(flag_names.iter().map(|f| f.to_string()));
     if let Some((j, (got, want))) = cols
         .iter()
         .zip(&expected)
@@ -357,7 +399,7 @@ fn csv_header(header: &str) -> std::result::Result<Vec<String>, String> {
             j + 1
         ));
     }
-    Ok(expected)
+    Ok((expected, flags))
 }
 
 /// One data line of a transition CSV, split into its fields.
@@ -396,14 +438,14 @@ impl CsvLine<'_> {
         }
     }
 
-    /// The line's `(episode, t, action, reward, done)`, its states written into `state`
-    /// and `next` (each of the header's width).
+    /// The line's `(episode, t, action, reward)`, its states written into `state` and
+    /// `next` (each of the header's width).
     fn transition(
         &self,
         n_actions: Option<usize>,
         state: &mut [Scalar],
         next: &mut [Scalar],
-    ) -> Result<(usize, usize, usize, Scalar, bool)> {
+    ) -> Result<(usize, usize, usize, Scalar)> {
         let d = state.len();
         let episode = self.int(0)?;
         let t = self.int(1)?;
@@ -420,13 +462,28 @@ impl CsvLine<'_> {
         for (k, s) in next.iter_mut().enumerate() {
             *s = self.num(4 + d + k)?;
         }
-        let done = match self.fields[4 + 2 * d] {
-            "true" => true,
-            "false" => false,
-            _ => return Err(self.err(4 + 2 * d, "expected true or false")),
-        };
-        Ok((episode, t, action, reward, done))
+        Ok((episode, t, action, reward))
     }
+
+    /// Field `j` as a flag: `true` or `false` (also `1`/`0` and Python's `True`/`False`,
+    /// as pandas and NumPy write them).
+    fn flag(&self, j: usize) -> Result<bool> {
+        match self.fields[j] {
+            "true" | "True" | "1" => Ok(true),
+            "false" | "False" | "0" => Ok(false),
+            _ => Err(self.err(j, "expected true or false")),
+        }
+    }
+}
+
+/// The rows of a transition CSV: the data, each row's line, and the end flags' form
+/// (with each row's `truncated` flag when the log has that column).
+#[derive(Clone, Debug, PartialEq)]
+pub(crate) struct CsvRows {
+    pub(crate) data: Dataset,
+    pub(crate) lines: Vec<usize>,
+    pub(crate) flags: EndFlags,
+    pub(crate) truncated: Vec<bool>,
 }
 
 pub mod action_table;

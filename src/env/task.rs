@@ -26,8 +26,9 @@ pub trait Task: Send + Sync + std::fmt::Debug {
     /// Index of the time-step feature, if the state has one: it advances by exactly 1 per
     /// step and is not learned.
     fn time_feature(&self) -> Option<usize>;
-    /// Whether a state is a goal: reaching it ends the episode before the horizon. Works
-    /// on any state, including a model's predictions.
+    /// Whether the task's declared rule ends an episode in this state before the horizon:
+    /// a goal (for a user's task also a termination region, see
+    /// [`TaskSpec`](super::TaskSpec)). Works on any state, including a model's predictions.
     fn is_goal(&self, state: &[Scalar]) -> bool;
 
     /// Whether a state is terminal: a goal, or the horizon reached by the time feature.

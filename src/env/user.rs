@@ -1,6 +1,7 @@
 //! A user's own task, declared in a small JSON spec: discount, horizon, number of
 //! actions, per-feature bounds, which feature is the time step (if any) and optionally a
-//! goal box for the termination rule. It carries no dynamics (a [`Task`], not an
+//! declared termination rule: a goal box, a box the episode ends on leaving, boxes it
+//! ends on entering. It carries no dynamics (a [`Task`], not an
 //! [`Environment`](super::Environment)): it is what model-based rollouts and FQE need to
 //! evaluate a policy on logged data.
 //!
@@ -21,13 +22,31 @@
 //! inclusive, `null` is unbounded), or when its time feature reaches the horizon. Model
 //! rollouts also stop after `horizon` steps, which ends them on tasks without a time
 //! feature.
+//!
+//! A task whose episodes end when the state leaves a region (a pole that falls, a cart
+//! off its track) declares the region it stays in, and a task that ends in any of several
+//! places declares them as a list:
+//!
+//! ```json
+//! {
+//!   "terminate_outside": { "lower": [-2.4, null, -0.2095, null], "upper": [2.4, null, 0.2095, null] },
+//!   "terminate_inside": [ { "lower": [0.9, null], "upper": [null, null] } ]
+//! }
+//! ```
+//!
+//! (beside the other fields). A state is then also terminal when some bounded coordinate
+//! of `terminate_outside` fails, or when it lies in one of the `terminate_inside` boxes.
+//! The goal, the regions and the time feature are the task's *declared* rule; without
+//! one, `ssw evaluate` learns when episodes end from the log's terminations
+//! (docs/method.md §7a).
 
 use serde::{Deserialize, Serialize};
 
 use super::task::Task;
 use crate::{Error, Result, Scalar};
 
-/// A goal region: per feature an optional inclusive lower and upper bound.
+/// A box of states (a goal, or a termination region): per feature an optional inclusive
+/// lower and upper bound.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct GoalBox {
@@ -83,6 +102,12 @@ pub struct TaskSpec {
     /// Goal region ending an episode, if any.
     #[serde(default)]
     pub goal: Option<GoalBox>,
+    /// The region an episode stays in: leaving it ends the episode.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub terminate_outside: Option<GoalBox>,
+    /// Regions whose entry ends an episode.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub terminate_inside: Vec<GoalBox>,
 }
 
 impl TaskSpec {
@@ -141,11 +166,27 @@ impl TaskSpec {
                 ));
             }
         }
-        if let Some(g) = &self.goal {
-            for (name, v) in [("goal.lower", &g.lower), ("goal.upper", &g.upper)] {
+        let boxes = self
+            .goal
+            .iter()
+            .map(|g| ("goal".to_string(), g))
+            .chain(
+                self.terminate_outside
+                    .iter()
+                    .map(|g| ("terminate_outside".to_string(), g)),
+            )
+            .chain(
+                self.terminate_inside
+                    .iter()
+                    .enumerate()
+                    .map(|(i, g)| (format!("terminate_inside[{i}]"), g)),
+            );
+        for (field, g) in boxes {
+            for (side, v) in [("lower", &g.lower), ("upper", &g.upper)] {
+                let name = format!("{field}.{side}");
                 if v.len() != d {
                     return Err(bad(
-                        name.into(),
+                        name,
                         format!("has {} entries, states have {d} features", v.len()),
                     ));
                 }
@@ -155,6 +196,22 @@ impl TaskSpec {
             }
         }
         Ok(())
+    }
+
+    /// Whether the spec declares a termination rule besides the horizon (a goal, or a
+    /// termination region).
+    pub fn declares_termination(&self) -> bool {
+        self.goal.is_some() || self.terminate_outside.is_some() || !self.terminate_inside.is_empty()
+    }
+
+    /// Whether the declared rule ends an episode in `state` (the horizon aside).
+    pub fn ends_in(&self, state: &[Scalar]) -> bool {
+        self.goal.as_ref().is_some_and(|g| g.contains(state))
+            || self
+                .terminate_outside
+                .as_ref()
+                .is_some_and(|g| !g.contains(state))
+            || self.terminate_inside.iter().any(|g| g.contains(state))
     }
 
     /// Parses and validates a spec from bytes; `source` names it in errors, which give
@@ -230,6 +287,6 @@ impl Task for UserTask {
         self.spec.time_feature
     }
     fn is_goal(&self, state: &[Scalar]) -> bool {
-        self.spec.goal.as_ref().is_some_and(|g| g.contains(state))
+        self.spec.ends_in(state)
     }
 }

@@ -35,6 +35,10 @@ pub struct MbPredictionSet {
     /// `members x rollout states` ([`RolloutIndex`] order): every member's `Q_MB` at
     /// every member's rollout states.
     pub rollout: Predictions,
+    /// `members x tuples`: the steps each member's rollout from each tuple took. Not
+    /// saved (the paper's run does not read it): empty in a set loaded from disk.
+    #[serde(skip)]
+    pub tuple_steps: Vec<Vec<usize>>,
 }
 
 impl MbPredictionSet {
@@ -182,6 +186,7 @@ pub fn mb_prediction_sets(
                 reference: reference.q,
                 values: values.q,
                 paths: tuples.paths,
+                tuple_steps: tuples.steps,
                 rollout: Predictions::from_member_rows(&rows)?,
             })
         })

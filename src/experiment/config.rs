@@ -59,6 +59,11 @@ pub struct ExperimentConfig {
     /// model-based predictions and combinations on the same transition nets and FQE
     /// members (docs/method.md §7).
     pub ablation_reward_models: Vec<RewardModel>,
+    /// Also learn each model-based member's termination from the logged data (instead of
+    /// the environment's known rule) and report the run with it as an ablation row
+    /// (docs/method.md §7a).
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub ablation_learned_termination: bool,
     /// What makes ensemble members differ (docs/method.md §8): the paper's random
     /// initialization alone, or also a bootstrap resample of the training episodes.
     #[serde(default, skip_serializing_if = "Perturbation::is_init")]
@@ -113,6 +118,7 @@ impl ExperimentConfig {
             ablation_k: vec![3, 7],
             ablation_fqe_no_rule: true,
             ablation_reward_models: vec![RewardModel::StateAction],
+            ablation_learned_termination: true,
             perturbation: Perturbation::Init,
             precision: Precision::F64,
         };

@@ -83,6 +83,10 @@ pub trait Float:
     fn clamp(self, lo: Self, hi: Self) -> Self;
     /// `self` to the integer power `n`.
     fn powi(self, n: i32) -> Self;
+    /// `e^self`.
+    fn exp(self) -> Self;
+    /// `ln(1 + self)`, accurate near 0.
+    fn ln_1p(self) -> Self;
     /// Neither infinite nor NaN.
     fn is_finite(self) -> bool;
     /// The value of `x` if it is in this precision.
@@ -135,6 +139,14 @@ macro_rules! impl_float {
             #[inline(always)]
             fn powi(self, n: i32) -> Self {
                 <$t>::powi(self, n)
+            }
+            #[inline(always)]
+            fn exp(self) -> Self {
+                <$t>::exp(self)
+            }
+            #[inline(always)]
+            fn ln_1p(self) -> Self {
+                <$t>::ln_1p(self)
             }
             #[inline(always)]
             fn is_finite(self) -> bool {

@@ -2,9 +2,10 @@
 //! first step.
 //!
 //! A [`Trainer`] owns the tape, the gradient buffer and the optimizer state of one
-//! network. Two losses cover the project: regression of every output (model-based nets)
-//! and regression of the output picked per row by an action index (Q-networks: FQE and
-//! DQN), with a mean squared or Huber loss. A non-finite loss is reported as an error and
+//! network. Three losses cover the project: regression of every output (model-based nets),
+//! regression of the output picked per row by an action index (Q-networks: FQE and DQN),
+//! with a mean squared or Huber loss, and the binary cross-entropy of one logit (learned
+//! termination). A non-finite loss is reported as an error and
 //! the parameters are left untouched.
 
 use faer::MatRef;
@@ -82,6 +83,44 @@ impl<T: Float> Trainer<T> {
             let yv = rec.input(y);
             let out = net.forward(&mut rec, xv);
             let loss = rec.mse(out, yv);
+            let value = rec.value(loss)[(0, 0)];
+            if !value.is_finite() {
+                return Err(non_finite(self.adam.steps(), value));
+            }
+            rec.backward(loss, &mut self.grads);
+            value
+        };
+        self.adam.step(net.params_mut(), &self.grads);
+        Ok(loss)
+    }
+
+    /// One step of the binary cross-entropy of `net`'s single output, read as a logit,
+    /// against the targets `y` (one column, each in `[0, 1]`). Returns the loss before the
+    /// update.
+    ///
+    /// # Errors
+    /// If the shapes do not fit `net` (which must have one output), or the loss or a
+    /// gradient is not finite ([`Error::NonFinite`]).
+    pub fn logistic_step(
+        &mut self,
+        net: &mut Network<T>,
+        x: MatRef<'_, T>,
+        y: MatRef<'_, T>,
+    ) -> Result<T> {
+        check_batch(net, x, y.nrows())?;
+        if y.ncols() != 1 || net.outputs() != 1 {
+            return Err(Error::shape(
+                "logistic targets and outputs",
+                "1 column each",
+                format!("{} and {}", y.ncols(), net.outputs()),
+            ));
+        }
+        let loss = {
+            let mut rec = self.tape.record(net.params());
+            let xv = rec.input(x);
+            let yv = rec.input(y);
+            let out = net.forward(&mut rec, xv);
+            let loss = rec.bce_logits(out, yv);
             let value = rec.value(loss)[(0, 0)];
             if !value.is_finite() {
                 return Err(non_finite(self.adam.steps(), value));

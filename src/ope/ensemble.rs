@@ -250,6 +250,8 @@ pub struct MbePredictions {
     pub diagnostics: Vec<RolloutDiagnostics>,
     /// Per member, per query: the recorded first rollout steps (empty unless asked for).
     pub paths: Vec<Vec<ModelPath>>,
+    /// Per member, per query: the steps its rollout took (0 for a terminal query state).
+    pub steps: Vec<Vec<usize>>,
 }
 
 /// What every member of one model-based fit shares: the data, the task, the checked
@@ -353,21 +355,22 @@ impl<T: Float> MbeEnsemble<T> {
         self.members.len() == other.members.len()
             && self.members.iter().zip(&other.members).all(|(a, b)| {
                 a.transition == b.transition
+                    && a.ends == b.ends
                     && a.reward.constant().is_some()
                     && a.reward.constant() == b.reward.constant()
             })
     }
 
     /// Whether member `k` of every ensemble in `variants` has the same transition model
-    /// as this ensemble's member `k` (the ensembles differ at most in their reward
-    /// models), so that they can roll out together ([`predict_shared`](Self::predict_shared)).
+    /// and termination rule as this ensemble's member `k` (the ensembles differ at most in
+    /// their reward models), so that they can roll out together ([`predict_shared`](Self::predict_shared)).
     pub fn shares_transitions(&self, variants: &[&MbeEnsemble<T>]) -> bool {
         variants.iter().all(|v| {
             v.members.len() == self.members.len()
                 && v.members
                     .iter()
                     .zip(&self.members)
-                    .all(|(a, b)| a.transition == b.transition)
+                    .all(|(a, b)| a.transition == b.transition && a.ends == b.ends)
         })
     }
 
@@ -422,12 +425,14 @@ impl<T: Float> MbeEnsemble<T> {
                 q: Predictions::zeros(self.members.len(), request.queries.len()),
                 diagnostics: Vec::with_capacity(self.members.len()),
                 paths: Vec::with_capacity(if request.record > 0 { per.len() } else { 0 }),
+                steps: Vec::with_capacity(per.len()),
             })
             .collect();
         for (k, member) in per.into_iter().enumerate() {
             for (set, r) in out.iter_mut().zip(member) {
                 set.q.set_member(k, &r.q);
                 set.diagnostics.push(r.diagnostics());
+                set.steps.push(r.steps.clone());
                 if request.record > 0 {
                     set.paths.push(r.paths);
                 }

@@ -13,8 +13,9 @@ use super::ensemble::{FqeEnsemble, FqeFit, MbeEnsemble, MbeFit, MbePredictions};
 use super::fqe::FqeRule;
 use super::fqe::{FqeConfig, FqeData, FqeMember};
 use super::mbe::{
-    MbeMember, MemberFit, ModelRollouts, RewardModel, RewardNets, RolloutRequest, TransitionModel,
-    fit_member_reward, fit_member_transition, shared_rollouts,
+    LearnedTermination, MbeMember, MemberFit, ModelRollouts, RewardModel, RewardNets, RolloutEnds,
+    RolloutRequest, TerminationRecord, TransitionModel, fit_member_reward, fit_member_termination,
+    fit_member_transition, shared_rollouts,
 };
 use super::stopping::StopReason;
 use crate::checked::Checked;
@@ -63,6 +64,10 @@ family!(
     RewardFamily => RewardNets<T>
 );
 family!(
+    /// A [`LearnedTermination`] in some precision.
+    TerminationFamily => LearnedTermination<T>
+);
+family!(
     /// An [`MbeMember`] in some precision.
     MbeMemberFamily => MbeMember<T>
 );
@@ -83,6 +88,8 @@ pub type FittedFqe = InPrecision<FqeEnsembleFamily>;
 pub type FittedTransition = InPrecision<TransitionFamily>;
 /// A member's fitted reward model in some precision.
 pub type FittedReward = InPrecision<RewardFamily>;
+/// A member's learned termination rule in some precision.
+pub type FittedTermination = InPrecision<TerminationFamily>;
 /// A fitted model-based member in some precision.
 pub type FittedMbeMember = InPrecision<MbeMemberFamily>;
 /// A fitted model-based ensemble in some precision.
@@ -307,7 +314,50 @@ impl FittedReward {
     }
 }
 
+impl FittedTermination {
+    /// [`fit_member_termination`] in `precision`.
+    ///
+    /// # Errors
+    /// As [`fit_member_termination`].
+    pub fn fit(precision: Precision, fit: &MemberFit<'_>) -> Result<Self> {
+        Ok(match precision {
+            Precision::F64 => InPrecision::F64(fit_member_termination(fit)?),
+            Precision::F32 => InPrecision::F32(fit_member_termination(fit)?),
+        })
+    }
+}
+
 impl FittedMbeMember {
+    /// [`MbeMember::with_ends`] with the learned rule `termination`: the member's
+    /// rollouts end by it instead of the task's declared rule.
+    ///
+    /// # Errors
+    /// If the member and the rule differ in precision.
+    pub fn with_learned_termination(
+        self,
+        termination: FittedTermination,
+        train: &Dataset,
+        task: &dyn Task,
+    ) -> Result<Self> {
+        match (self, termination) {
+            (InPrecision::F64(m), InPrecision::F64(t)) => Ok(InPrecision::F64(m.with_ends(
+                RolloutEnds::Learned(t),
+                train,
+                task,
+            ))),
+            (InPrecision::F32(m), InPrecision::F32(t)) => Ok(InPrecision::F32(m.with_ends(
+                RolloutEnds::Learned(t),
+                train,
+                task,
+            ))),
+            (m, t) => Err(mismatch(
+                "learned termination",
+                m.precision(),
+                t.precision(),
+            )),
+        }
+    }
+
     /// [`MbeMember::new`] from models in one precision.
     ///
     /// # Errors
@@ -383,6 +433,19 @@ impl FittedMbe {
     /// Whether the ensemble has no members (never, once built).
     pub fn is_empty(&self) -> bool {
         self.len() == 0
+    }
+
+    /// Per member, its learned termination classifier's record (`None` for a member
+    /// without a learned classifier).
+    pub fn termination_records(&self) -> Vec<Option<TerminationRecord>> {
+        each_precision!(self, e => e
+            .members
+            .iter()
+            .map(|m| match &m.ends {
+                RolloutEnds::Learned(l) => l.record().cloned(),
+                _ => None,
+            })
+            .collect())
     }
 
     /// [`MbeEnsemble::predicts_like`] (false across precisions).

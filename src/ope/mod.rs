@@ -16,11 +16,12 @@ pub use ensemble::{
 };
 pub use fitted::{
     FittedFqe, FittedFqeMember, FittedFqeRules, FittedMbe, FittedMbeMember, FittedReward,
-    FittedTransition, FqeFitIn, PreparedFqeData,
+    FittedTermination, FittedTransition, FqeFitIn, PreparedFqeData,
 };
 pub use fqe::{FqeConfig, FqeData, FqeMember, FqeRule, KeepRule};
 pub use mbe::{
-    MbeConfig, MbeMember, MemberFit, ModelPath, ModelRollouts, ModelStreams, RewardModel,
-    RolloutDiagnostics, RolloutRequest, mbe_split,
+    LearnedTermination, MbeConfig, MbeMember, MemberFit, ModelPath, ModelRollouts, ModelStreams,
+    RewardModel, RolloutDiagnostics, RolloutEnds, RolloutRequest, Termination, TerminationRecord,
+    logged_termination, mbe_split,
 };
 pub use stopping::{Decision, StopReason, StopRule, StoppingRule};

@@ -124,6 +124,8 @@ ops! {
     Mse(loss::Mse),
     /// Mean Huber loss.
     Huber(loss::Huber<T>),
+    /// Mean binary cross-entropy of logits.
+    Bce(loss::Bce),
     /// Sum of all entries.
     Sum(reduce::Sum),
     /// Mean of all entries.

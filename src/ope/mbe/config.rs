@@ -3,6 +3,7 @@
 use rand::seq::SliceRandom;
 use serde::{Deserialize, Serialize};
 
+use super::termination::Termination;
 use crate::checked::Checked;
 use crate::data::Dataset;
 use crate::nn::AdamConfig;
@@ -26,15 +27,19 @@ pub struct MbeConfig {
     pub val_fraction: Scalar,
     /// How rewards are modelled (docs/method.md §7).
     pub reward_model: RewardModel,
+    /// How rollouts end besides the horizon (docs/method.md §7a); left out of saved
+    /// configurations when it is the declared rule, the default.
+    #[serde(default, skip_serializing_if = "Termination::is_declared")]
+    pub termination: Termination,
 }
 
 /// How a model-based member predicts rewards.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum RewardModel {
-    /// Rewards tied to the task's known termination rule: one net for steps into the goal,
-    /// one for every other step; a rollout is paid the goal net's reward only on a step
-    /// whose predicted next state is a goal (the default).
+    /// Rewards tied to the termination rule: one net for steps that end the episode (into
+    /// the goal, or a logged termination for a learned rule), one for every other step; a
+    /// rollout is paid the first net's reward only on a step that ends it (the default).
     #[default]
     TerminationAware,
     /// The paper's literal model: one net of `(s, a)` for every step.
@@ -70,6 +75,7 @@ impl Default for MbeConfig {
             patience: 7,
             val_fraction: 0.1,
             reward_model: RewardModel::TerminationAware,
+            termination: Termination::Declared,
         }
     }
 }

@@ -6,6 +6,7 @@ use serde::{Deserialize, Serialize};
 
 use super::config::{MbeConfig, RewardModel};
 use super::reward::{RewardNets, fit_reward, reward_split};
+use super::termination::{LearnedTermination, RolloutEnds, Termination, fit_termination};
 use super::transition::{TransitionModel, fit_transition};
 use crate::checked::Checked;
 use crate::data::Dataset;
@@ -26,6 +27,10 @@ pub struct MbeMember<T: Float = f64> {
     /// larger predicted reward on a step that does not end the rollout is a bonus
     /// without termination (a diagnostic of reward extrapolation).
     pub step_reward_max: Scalar,
+    /// How its rollouts end besides the horizon (left out of saved members when it is the
+    /// task's declared rule).
+    #[serde(default, skip_serializing_if = "RolloutEnds::is_declared")]
+    pub ends: RolloutEnds<T>,
 }
 
 /// A member's random streams: one seed drawn from the member's own stream, then one
@@ -51,6 +56,11 @@ impl ModelStreams {
     /// The reward model's stream.
     pub fn reward(&self, model: RewardModel) -> Rng {
         stream(self.seed, &format!("reward/{model}"))
+    }
+
+    /// The learned termination classifier's stream.
+    pub fn termination(&self) -> Rng {
+        stream(self.seed, "termination")
     }
 }
 
@@ -135,34 +145,69 @@ pub fn fit_member_reward<T: Float>(
     )
 }
 
+/// Fits one member's termination classifier (see [`ModelStreams`]) for
+/// [`Termination::Learned`].
+///
+/// # Errors
+/// If the data cannot fit a member of the task, or training fails.
+pub fn fit_member_termination<T: Float>(fit: &MemberFit<'_>) -> Result<LearnedTermination<T>> {
+    check_data(fit.train, fit.val, fit.task, fit.name)?;
+    fit_termination(
+        (fit.train, fit.val),
+        fit.task,
+        fit.config,
+        &mut fit.streams.termination(),
+        fit.name,
+    )
+}
+
 impl<T: Float> MbeMember<T> {
-    /// A member from its two fitted models and the data they were fitted on.
+    /// A member ending its rollouts by the task's declared rule, from its two fitted
+    /// models and the data they were fitted on.
     pub fn new(
         transition: TransitionModel<T>,
         reward: RewardNets<T>,
         train: &Dataset,
         task: &dyn Task,
     ) -> Self {
-        let (steps, _) = reward_split(train, task);
-        let step_reward_max = steps
+        MbeMember {
+            transition,
+            reward,
+            step_reward_max: Scalar::NEG_INFINITY,
+            ends: RolloutEnds::Declared,
+        }
+        .with_ends(RolloutEnds::Declared, train, task)
+    }
+
+    /// The member with its rollouts ended by `ends` (the largest step reward recomputed
+    /// from `train`'s steps that do not end an episode under that rule).
+    pub fn with_ends(mut self, ends: RolloutEnds<T>, train: &Dataset, task: &dyn Task) -> Self {
+        let (steps, _) = reward_split(train, task, ends.kind());
+        self.step_reward_max = steps
             .rewards
             .iter()
             .copied()
             .fold(Scalar::NEG_INFINITY, Scalar::max);
-        MbeMember {
-            transition,
-            reward,
-            step_reward_max,
-        }
+        self.ends = ends;
+        self
     }
 }
 
-/// Fits one member (its transition model, then its `config.reward_model`).
+/// Fits one member: its transition model, its `config.reward_model` and, for a learned
+/// termination, its classifier.
 ///
 /// # Errors
-/// As [`fit_member_transition`] and [`fit_member_reward`].
+/// As [`fit_member_transition`], [`fit_member_reward`] and [`fit_member_termination`].
 pub fn fit<T: Float>(fit: &MemberFit<'_>) -> Result<MbeMember<T>> {
     let transition = fit_member_transition(fit)?;
     let reward = fit_member_reward(fit, fit.config.reward_model)?;
-    Ok(MbeMember::new(transition, reward, fit.train, fit.task))
+    let ends = match fit.config.termination {
+        Termination::Declared => RolloutEnds::Declared,
+        Termination::Learned => RolloutEnds::Learned(fit_member_termination(fit)?),
+        Termination::None => RolloutEnds::Horizon,
+    };
+    Ok(
+        MbeMember::new(transition, reward, fit.train, fit.task)
+            .with_ends(ends, fit.train, fit.task),
+    )
 }

@@ -19,11 +19,11 @@ use serde::{Deserialize, Serialize};
 
 use super::config::{MbeConfig, RewardModel};
 use super::nets::{NetRecord, fit_net, model_data};
+use super::termination::{Termination, ends_episode};
 use crate::data::Dataset;
 use crate::env::Task;
 use crate::nn::{Float, NetSpec, Network, Predictor};
 use crate::seed::Rng;
-use crate::states::States;
 use crate::{Error, Result, Scalar};
 
 /// One fitted reward net with the range its predictions are clamped to.
@@ -88,14 +88,16 @@ impl<T> Default for RewardScratch<T> {
     }
 }
 
-/// Splits transitions into (every other step, goal entries): a goal entry is terminal
-/// with a next state the task's rule calls a goal; steps cut by the horizon are not.
-pub fn reward_split(data: &Dataset, task: &dyn Task) -> (Dataset, Dataset) {
+/// Splits transitions into (every other step, episode ends) under the termination
+/// `rule` ([`ends_episode`]): for the declared rule an end is terminal with a next state
+/// the task's rule calls a goal, for a learned rule a logged termination; steps cut by
+/// the horizon are never ends.
+pub fn reward_split(data: &Dataset, task: &dyn Task, rule: Termination) -> (Dataset, Dataset) {
     let d = data.state_dim();
     let (mut steps, mut goals) = (Dataset::new(d), Dataset::new(d));
     for i in 0..data.len() {
         let tr = data.transition(i);
-        if tr.done && task.is_goal(tr.next_state) {
+        if ends_episode(&tr, task, rule) {
             goals.push(tr);
         } else {
             steps.push(tr);
@@ -172,8 +174,8 @@ pub fn fit_reward<T: Float>(
             &format!("{name}/reward"),
         )?)),
         RewardModel::TerminationAware => {
-            let (step_tr, goal_tr) = reward_split(train, task);
-            let (step_va, goal_va) = reward_split(val, task);
+            let (step_tr, goal_tr) = reward_split(train, task, config.termination);
+            let (step_va, goal_va) = reward_split(val, task, config.termination);
             if step_tr.is_empty() {
                 return Err(Error::input(
                     name,
@@ -260,12 +262,12 @@ impl<T: Float> RewardNets<T> {
         }
     }
 
-    /// The rewards of one model step for the rows of `x` (their model inputs), given the
-    /// predicted next states `next`, into `out`. Returns how many were clamped.
+    /// The rewards of one model step for the rows of `x` (their model inputs), given
+    /// which of them end their rollout by termination (`ends`), into `out`. Returns how
+    /// many were clamped.
     pub(super) fn step_rewards(
         &self,
-        task: &dyn Task,
-        (x, next): (MatRef<'_, T>, &States),
+        (x, ends): (MatRef<'_, T>, &[bool]),
         pred: &mut Predictor<T>,
         scratch: &mut RewardScratch<T>,
         out: &mut [Scalar],
@@ -277,9 +279,7 @@ impl<T: Float> RewardNets<T> {
         let m = x.nrows();
         scratch.goal_rows.clear();
         if goal.is_some() {
-            scratch
-                .goal_rows
-                .extend((0..m).filter(|&i| task.is_goal(next.row(i))));
+            scratch.goal_rows.extend((0..m).filter(|&i| ends[i]));
         }
         // The step model pays every row; goal rows are then overwritten (and their step
         // rewards not counted as clamped).

@@ -8,6 +8,7 @@ use serde::{Deserialize, Serialize};
 
 use super::member::MbeMember;
 use super::reward::RewardScratch;
+use super::termination::{LearnedTermination, RolloutEnds, TerminationScratch, time_limit_reached};
 use super::transition::TransitionModel;
 use crate::env::Task;
 use crate::nn::{Float, Predictor};
@@ -114,7 +115,7 @@ pub struct ModelPath {
 
 /// The live rows of one member's lockstep rollouts and every buffer a step needs, sized
 /// when the batch starts: a step allocates nothing.
-struct RolloutBatch<T> {
+struct RolloutBatch<T: Float> {
     /// The query of each live row.
     ids: Vec<usize>,
     /// Current states of the live rows.
@@ -134,15 +135,30 @@ struct RolloutBatch<T> {
     inputs: Vec<T>,
     /// The reward model's buffers.
     reward: RewardScratch<T>,
+    /// Which live rows the last step ended by termination (not the horizon).
+    ends: Vec<bool>,
+    /// Each live query's termination stream (a learned classifier's draws; else empty).
+    term_rngs: Vec<Rng>,
+    /// The termination classifier's buffers.
+    term: TerminationScratch<T>,
 }
 
 impl<T: Float> RolloutBatch<T> {
-    /// The queries whose own state is not terminal, with their first actions.
-    fn start(request: &RolloutRequest<'_>, reward_models: usize) -> Self {
+    /// The queries whose own state is not terminal under `rule`, with their first
+    /// actions.
+    fn start(request: &RolloutRequest<'_>, reward_models: usize, rule: &RolloutEnds<T>) -> Self {
         let (task, q) = (request.task, request.queries);
         let ids: Vec<usize> = (0..q.len())
-            .filter(|&i| !task.is_terminal(q.states.row(i)))
+            .filter(|&i| !rule.starts_terminal(task, q.states.row(i)))
             .collect();
+        let term_rngs = match rule {
+            RolloutEnds::Learned(LearnedTermination::Net(_)) => {
+                let label = request.streams.sub_label("termination");
+                let streams = Streams::new(request.streams.seed, &label);
+                ids.iter().map(|&i| streams.item(i)).collect()
+            }
+            _ => Vec::new(),
+        };
         let m = ids.len();
         let d = task.state_dim();
         RolloutBatch {
@@ -154,6 +170,9 @@ impl<T: Float> RolloutBatch<T> {
             keep: Vec::with_capacity(m),
             inputs: Vec::with_capacity(m * (d + task.n_actions())),
             reward: RewardScratch::default(),
+            ends: Vec::with_capacity(m),
+            term_rngs,
+            term: TerminationScratch::default(),
             ids,
         }
     }
@@ -163,6 +182,9 @@ impl<T: Float> RolloutBatch<T> {
         retain_by(&mut self.ids, &self.keep);
         self.next.retain_rows(&self.keep);
         retain_by(&mut self.rngs, &self.keep);
+        if !self.term_rngs.is_empty() {
+            retain_by(&mut self.term_rngs, &self.keep);
+        }
         std::mem::swap(&mut self.cur, &mut self.next);
         self.next.truncate(self.cur.len());
     }
@@ -180,7 +202,7 @@ struct PathRecorder {
 const REWARDS_RESERVED: usize = 512;
 
 impl PathRecorder {
-    fn new(request: &RolloutRequest<'_>) -> Self {
+    fn new<T: Float>(request: &RolloutRequest<'_>, rule: &RolloutEnds<T>) -> Self {
         let (task, q, record) = (request.task, request.queries, request.record);
         if record == 0 {
             return PathRecorder {
@@ -196,7 +218,7 @@ impl PathRecorder {
                 actions: Vec::with_capacity(record),
                 discounted_rewards: Vec::with_capacity(record),
                 // A terminal query takes no step: it "ends" at the first.
-                ended_at: task.is_terminal(q.states.row(i)).then_some(1),
+                ended_at: rule.starts_terminal(task, q.states.row(i)).then_some(1),
                 tails: Vec::new(),
             })
             .collect();
@@ -294,6 +316,25 @@ fn transition_step<T: Float>(
     transition.next_states(task, scaler, (x, &batch.cur), pred, &mut batch.next)
 }
 
+/// Which live rows the step [`transition_step`] just predicted ends by termination under
+/// `rule`, into `batch.ends`.
+fn termination_step<T: Float>(
+    rule: &RolloutEnds<T>,
+    task: &dyn Task,
+    scaler: &FeatureScaler,
+    batch: &mut RolloutBatch<T>,
+) -> Result<()> {
+    batch.ends.clear();
+    batch.ends.resize(batch.ids.len(), false);
+    rule.step_ends(
+        task,
+        scaler,
+        (&batch.next, &mut batch.term_rngs),
+        &mut batch.term,
+        &mut batch.ends,
+    )
+}
+
 /// Member `r`'s (clamped) rewards for the step [`transition_step`] just predicted, into
 /// `batch.rewards[r]`. Returns how many were clamped and how many were bonuses without
 /// termination.
@@ -308,19 +349,23 @@ fn reward_step<T: Float>(
     let w = task.state_dim() + task.n_actions();
     let x = MatRef::from_column_major_slice(&batch.inputs, m, w);
     let rewards = &mut batch.rewards[r][..m];
-    let clamped =
-        member
-            .reward
-            .step_rewards(task, (x, &batch.next), pred, &mut batch.reward, rewards)?;
+    let ends = &batch.ends[..m];
+    let clamped = member
+        .reward
+        .step_rewards((x, ends), pred, &mut batch.reward, rewards)?;
     let bonus = (0..m)
-        .filter(|&i| rewards[i] > member.step_reward_max && !task.is_terminal(batch.next.row(i)))
+        .filter(|&i| {
+            rewards[i] > member.step_reward_max
+                && !ends[i]
+                && !time_limit_reached(task, batch.next.row(i))
+        })
         .count();
     Ok((clamped, bonus))
 }
 
 /// Pays every live row the rewards of step `step` (discounted by `discount`) in each
-/// reward model's results, ends the rows whose predicted state is terminal or at the
-/// horizon, and marks which rows go on (`batch.keep`).
+/// reward model's results, ends the rows the step terminated (`batch.ends`) or brought to
+/// the horizon, and marks which rows go on (`batch.keep`).
 fn settle_step<T: Float>(
     task: &dyn Task,
     batch: &mut RolloutBatch<T>,
@@ -333,8 +378,9 @@ fn settle_step<T: Float>(
         let i = batch.ids[row];
         // A task without a time feature relies on the step cap to end.
         let next = batch.next.row(row);
-        let done = task.is_terminal(next) || step >= task.horizon();
-        let horizon_end = usize::from(done && !task.is_goal(next));
+        let terminated = batch.ends[row];
+        let done = terminated || time_limit_reached(task, next) || step >= task.horizon();
+        let horizon_end = usize::from(done && !terminated);
         for ((out, recorder), rewards) in outs.iter_mut().zip(&mut *recorders).zip(&batch.rewards) {
             out.q[i] += discount * rewards[row];
             if done {
@@ -351,8 +397,9 @@ fn settle_step<T: Float>(
 /// ensemble position under different reward models), as [`MbeMember::rollouts`] gives
 /// each of them, in one pass: one result per member, in order.
 ///
-/// Termination is the task's rule on the predicted states, and the policy's streams are
-/// the request's, so every member's rollouts visit the same states with the same actions;
+/// Termination is the members' common rule (the task's, or their shared learned one) on
+/// the predicted states, and the policy's streams are the request's, so every member's
+/// rollouts visit the same states with the same actions;
 /// the transition net and the policy run once per step and each reward model pays along
 /// the shared paths. Each member's result is bit for bit its own [`MbeMember::rollouts`].
 ///
@@ -365,10 +412,13 @@ pub fn shared_rollouts<T: Float>(
     let Some(first) = members.first() else {
         return Err(Error::input("shared rollouts", "needs at least one member"));
     };
-    if members.iter().any(|m| m.transition != first.transition) {
+    if members
+        .iter()
+        .any(|m| m.transition != first.transition || m.ends != first.ends)
+    {
         return Err(Error::input(
             "shared rollouts",
-            "the members' transition models differ",
+            "the members' transition models or termination rules differ",
         ));
     }
     let task = request.task;
@@ -380,12 +430,15 @@ pub fn shared_rollouts<T: Float>(
     let mut scratch = PolicyScratch::default();
     let n = request.queries.len();
     let mut outs: Vec<ModelRollouts> = members.iter().map(|_| ModelRollouts::empty(n)).collect();
-    let mut recorders: Vec<PathRecorder> =
-        members.iter().map(|_| PathRecorder::new(request)).collect();
-    let mut batch = RolloutBatch::start(request, members.len());
+    let mut recorders: Vec<PathRecorder> = members
+        .iter()
+        .map(|_| PathRecorder::new(request, &first.ends))
+        .collect();
+    let mut batch = RolloutBatch::start(request, members.len(), &first.ends);
     let (mut discount, mut step) = (1.0, 0);
     while !batch.ids.is_empty() {
         transition_step(&first.transition, task, &scaler, &mut batch, &mut pred)?;
+        termination_step(&first.ends, task, &scaler, &mut batch)?;
         for (r, (member, out)) in members.iter().zip(&mut outs).enumerate() {
             let (clamped, bonus) = reward_step(member, r, task, &mut batch, &mut pred)?;
             out.clamped_rewards += clamped;

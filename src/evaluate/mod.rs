@@ -9,14 +9,18 @@
 //! rollouts visit new states: with a table the model-based estimates (and so MB, AVG,
 //! SSW, SSWPR) are skipped and [`Evaluation::skipped`] says why.
 
+mod checks;
+
 use serde::{Deserialize, Serialize};
 
+use self::checks::CheckInputs;
+pub use self::checks::{Warning, WarningKind};
 use crate::checked::Checked;
 use crate::combine::average;
 use crate::combine::stats::{median_sorted, quantile_sorted, query_summaries, sort};
 use crate::data::Dataset;
 pub use crate::data::action_table::ActionTable;
-use crate::data::log::Log;
+use crate::data::log::{EpisodeEnds, Log};
 pub use crate::data::policy_file::{EvalPolicy, load_policy, parse_policy};
 pub use crate::data::query_file::{load_queries, parse_queries};
 use crate::env::{Task, TaskSpec, UserTask};
@@ -27,7 +31,8 @@ use crate::estimate::{
 use crate::nn::Precision;
 use crate::ope::{
     FittedFqe, FittedMbe, FittedMbeMember, FqeConfig, FqeFitIn, MbeConfig, MbeFit, PreparedFqeData,
-    RolloutDiagnostics, StopReason, fqe_split, mbe_split,
+    RolloutDiagnostics, StopReason, Termination, TerminationRecord, fqe_split, logged_termination,
+    mbe_split,
 };
 use crate::parallel;
 use crate::policy::{Policy, PolicyScratch, QPolicy};
@@ -60,6 +65,11 @@ pub struct EvaluateConfig {
     /// the default `f64`).
     #[serde(default, skip_serializing_if = "Precision::is_default")]
     pub precision: Precision,
+    /// How model rollouts end besides the horizon (docs/method.md §7a); `None` chooses:
+    /// the spec's declared rule if it has one, else a rule learned from the log's
+    /// terminations if it has any, else none. The evaluation records the choice.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub termination: Option<Termination>,
 }
 
 impl Default for EvaluateConfig {
@@ -74,6 +84,7 @@ impl Default for EvaluateConfig {
             c: 0.2,
             k: 5,
             precision: Precision::F64,
+            termination: None,
         }
     }
 }
@@ -207,14 +218,38 @@ pub struct Evaluation {
     pub mb_diagnostics: Vec<RolloutDiagnostics>,
     /// Why the model-based estimates are missing, if they are.
     pub skipped: Option<String>,
-    /// Warnings about the inputs (e.g. clamped states).
-    pub warnings: Vec<String>,
+    /// How the log's episodes end.
+    pub log_ends: EpisodeEnds,
+    /// How model rollouts ended, and why that rule.
+    pub termination: TerminationReport,
+    /// What makes the result likely wrong (and the inputs' warnings, e.g. clamped
+    /// states), each with its cause, numbers and remedy.
+    pub warnings: Vec<Warning>,
+}
+
+/// The termination rule of an evaluation's model rollouts.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct TerminationReport {
+    /// The rule.
+    pub rule: Termination,
+    /// Why it was chosen.
+    pub reason: String,
+    /// Per model-based member, its learned classifier's fit and validation (`None`
+    /// without a classifier).
+    pub members: Vec<Option<TerminationRecord>>,
+    /// Per model-based member, the mean steps of its rollouts from the initial-state
+    /// queries (empty when the model-based side was skipped).
+    pub rollout_mean_steps: Vec<Scalar>,
 }
 
 /// The model-based side of an evaluation, per query.
 struct ModelBased {
     median: Vec<Scalar>,
     diagnostics: Vec<RolloutDiagnostics>,
+    /// Per member, its learned termination classifier's record.
+    termination: Vec<Option<TerminationRecord>>,
+    /// Per member, per tuple: the steps of its rollout.
+    steps: Vec<Vec<usize>>,
     std: Vec<Scalar>,
     ssw: Vec<Scalar>,
     sswpr: Vec<Scalar>,
@@ -393,6 +428,8 @@ struct ModelBasedInputs<'a> {
     /// The fitted FQE members and their predictions on `queries`.
     fqe: (&'a FittedFqe, &'a Predictions),
     config: &'a EvaluateConfig,
+    /// How the rollouts end.
+    termination: Termination,
     progress: &'a dyn Progress,
 }
 
@@ -402,8 +439,12 @@ fn model_based(inputs: &ModelBasedInputs<'_>) -> Result<ModelBased> {
     let (task, config, progress) = (inputs.task, inputs.config, inputs.progress);
     let gamma = task.spec().gamma;
     let (mtrain, mval) = mbe_split(&inputs.log.data, config.mbe.val_fraction, config.seed)?;
-    // EvaluateConfig::check checked it (evaluate takes only a checked configuration).
-    let mbe_config = Checked::after_check(config.mbe.clone());
+    // EvaluateConfig::check checked it (evaluate takes only a checked configuration), and
+    // the termination rule is a free choice: no field to check again.
+    let mbe_config = Checked::after_check(MbeConfig {
+        termination: inputs.termination,
+        ..config.mbe.clone()
+    });
     let fit = MbeFit {
         train: &mtrain,
         val: &mval,
@@ -456,6 +497,8 @@ fn model_based(inputs: &ModelBasedInputs<'_>) -> Result<ModelBased> {
     Ok(ModelBased {
         median,
         std,
+        termination: mbe.termination_records(),
+        steps: set.tuple_steps,
         diagnostics: set.diagnostics,
         sswpr: comb.sswpr.into_iter().next().unwrap_or_default(),
         ssw: comb.ssw,
@@ -497,17 +540,29 @@ pub fn evaluate(
         warnings,
     } = inputs;
     let config: &EvaluateConfig = config;
+    let log_ends = log.ends.clone();
     let log = PreparedLog::new(log, config)?;
+    let (termination, reason) = choose_termination(config.termination, task, &log.data)?;
     let (mut all, init_w) = log.initial_queries(task, policy)?;
     let n_init = all.len();
     all.states.extend_from(&queries.states);
     all.actions.extend_from_slice(&queries.actions);
 
-    let est = estimates(task, &log, policy, &all, config, progress)?;
+    let est = estimates(task, &log, (policy, termination), &all, config, progress)?;
     let (q_fqe, mb, skipped) = (est.q_fqe, est.mb, est.skipped);
     let results = query_results(&all, &q_fqe, mb.as_ref());
     let (initial, user) = results.split_at(n_init);
     let (value, value_spread) = policy_value(initial, &init_w, log.episodes());
+    let termination = TerminationReport {
+        rule: termination,
+        reason,
+        members: mb.as_ref().map_or_else(Vec::new, |m| m.termination.clone()),
+        rollout_mean_steps: mb
+            .as_ref()
+            .map_or_else(Vec::new, |m| mean_steps(&m.steps, n_init)),
+    };
+    let mut warnings: Vec<Warning> = warnings.into_iter().map(Warning::input).collect();
+    warnings.extend(result_warnings(task, &log.data, &termination, initial));
     Ok(Evaluation {
         task: task.spec().clone(),
         config: EvaluateConfig {
@@ -515,6 +570,7 @@ pub fn evaluate(
                 gamma: task.spec().gamma,
                 ..config.fqe.clone()
             },
+            termination: Some(termination.rule),
             ..config.clone()
         },
         transitions: log.data.len(),
@@ -528,7 +584,107 @@ pub fn evaluate(
         fqe_stops: est.fqe_stops,
         mb_diagnostics: mb.map_or_else(Vec::new, |m| m.diagnostics),
         skipped,
+        log_ends,
+        termination,
         warnings,
+    })
+}
+
+/// The termination rule of the model rollouts: `asked`, or (for `None`) the spec's
+/// declared rule if it has one, else a learned one if the log has terminations, else
+/// none; with the reason.
+///
+/// # Errors
+/// If the declared rule is asked for a spec without one, or a learned one for a log
+/// without terminations.
+fn choose_termination(
+    asked: Option<Termination>,
+    task: &UserTask,
+    data: &Dataset,
+) -> Result<(Termination, String)> {
+    let declared = task.spec().declares_termination();
+    let terminated = (0..data.len())
+        .filter(|&i| logged_termination(&data.transition(i), task))
+        .count();
+    let episodes = data.episode_count();
+    match asked {
+        Some(Termination::Declared) if !declared => Err(Error::config(
+            "termination",
+            "declared: the spec declares no rule (goal, terminate_outside, terminate_inside)",
+        )),
+        Some(Termination::Learned) if terminated == 0 => Err(Error::config(
+            "termination",
+            format!(
+                "learned: none of the log's {episodes} episodes terminated (a `done` or \
+                 `terminated` before the horizon), so there is nothing to learn from"
+            ),
+        )),
+        Some(rule) => Ok((rule, format!("asked for with --termination {rule}"))),
+        None if declared => Ok((
+            Termination::Declared,
+            "the spec declares the rule (goal, terminate_outside or terminate_inside)".into(),
+        )),
+        None if terminated > 0 => Ok((
+            Termination::Learned,
+            format!(
+                "the spec declares no rule and {terminated} of the log's {episodes} episodes \
+                 terminated: each member learns when episodes end"
+            ),
+        )),
+        None => Ok((
+            Termination::None,
+            format!(
+                "the spec declares no rule and none of the log's {episodes} episodes \
+                 terminated: rollouts end at the horizon"
+            ),
+        )),
+    }
+}
+
+/// Per member, the mean of its rollouts' steps over the first `n` tuples.
+fn mean_steps(steps: &[Vec<usize>], n: usize) -> Vec<Scalar> {
+    steps
+        .iter()
+        .map(|s| {
+            let s = &s[..n.min(s.len())];
+            s.iter().sum::<usize>() as Scalar / s.len().max(1) as Scalar
+        })
+        .collect()
+}
+
+/// The warnings about the result (see [`checks`]).
+fn result_warnings(
+    task: &UserTask,
+    data: &Dataset,
+    termination: &TerminationReport,
+    initial: &[QueryResult],
+) -> Vec<Warning> {
+    let episodes = data.episode_count();
+    let terminated = (0..data.len())
+        .filter(|&i| logged_termination(&data.transition(i), task))
+        .count();
+    let mut spreads = vec![(
+        "FQE",
+        initial
+            .iter()
+            .map(|q| (q.estimates.fqe, q.fqe_std))
+            .collect(),
+    )];
+    let mb: Option<Vec<(Scalar, Scalar)>> = initial
+        .iter()
+        .map(|q| Some((q.estimates.mb?, q.mb_std?)))
+        .collect();
+    if let Some(mb) = mb {
+        spreads.push(("MB", mb));
+    }
+    checks::warnings(&CheckInputs {
+        episodes: (episodes, terminated),
+        logged_mean_steps: data.len() as Scalar / episodes.max(1) as Scalar,
+        termination: termination.rule,
+        termination_records: &termination.members,
+        rollout_mean_steps: &termination.rollout_mean_steps,
+        horizon: task.horizon(),
+        spreads: &spreads,
     })
 }
 
@@ -548,7 +704,7 @@ struct EstimatorOutputs {
 fn estimates(
     task: &UserTask,
     log: &PreparedLog,
-    policy: &EvalPolicy,
+    (policy, termination): (&EvalPolicy, Termination),
     all: &QuerySet,
     config: &EvaluateConfig,
     progress: &dyn Progress,
@@ -577,6 +733,7 @@ fn estimates(
                 reference: &reference,
                 fqe: (&fqe, &q_fqe),
                 config,
+                termination,
                 progress,
             })?),
             None,

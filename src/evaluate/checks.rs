@@ -1,0 +1,237 @@
+//! The warnings of an evaluation (docs/method.md §7a): what makes its answer likely
+//! wrong, each with its cause, its numbers and the option that addresses it. None fires
+//! on a log and task the estimators handle well (the README's example).
+
+use serde::{Deserialize, Serialize};
+
+use crate::Scalar;
+use crate::ope::{Termination, TerminationRecord};
+
+/// What a warning is about.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum WarningKind {
+    /// Reading the inputs changed them (e.g. clamped states).
+    Input,
+    /// The log's episodes terminate, but model rollouts cannot.
+    RolloutsCannotEnd,
+    /// An ensemble's members agree (nearly) exactly at most initial states, so SSW's
+    /// weight rests on a degenerate spread.
+    DegenerateSpread,
+    /// Model rollouts from the log's initial states last far longer or shorter than the
+    /// logged episodes.
+    RolloutLength,
+    /// A learned termination model is poor on its validation split.
+    PoorTerminationModel,
+}
+
+/// One warning.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Warning {
+    /// What it is about.
+    pub kind: WarningKind,
+    /// The cause and its numbers.
+    pub message: String,
+    /// What addresses it (an option, a spec field).
+    pub remedy: String,
+}
+
+impl Warning {
+    /// A warning about reading the inputs.
+    pub fn input(message: String) -> Self {
+        Warning {
+            kind: WarningKind::Input,
+            message,
+            remedy: "check the log against the spec (bounds, flags)".into(),
+        }
+    }
+}
+
+impl std::fmt::Display for Warning {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "{}", self.message)?;
+        if !self.remedy.is_empty() {
+            write!(f, " (what to do: {})", self.remedy)?;
+        }
+        Ok(())
+    }
+}
+
+/// Rollouts last "far" longer or shorter than the logged episodes beyond this factor.
+pub const LENGTH_FACTOR: Scalar = 3.0;
+/// A spread at most this, relative to `1 + |median|`, counts as (near) zero.
+pub const ZERO_SPREAD: Scalar = 1e-6;
+/// Share of initial states with a (near) zero spread above which the ensemble counts as
+/// degenerate.
+pub const DEGENERATE_SHARE: Scalar = 0.5;
+/// A learned termination model with precision or recall below this on a validation
+/// split with at least [`MIN_VAL_TERMINATIONS`] terminations is poor.
+pub const MIN_PRECISION_RECALL: Scalar = 0.5;
+/// Validation terminations needed to judge precision and recall.
+pub const MIN_VAL_TERMINATIONS: usize = 5;
+
+/// What the checks read.
+#[derive(Clone, Copy, Debug)]
+pub struct CheckInputs<'a> {
+    /// Logged episodes, and how many of them terminated (not cut by the horizon).
+    pub episodes: (usize, usize),
+    /// Mean logged episode length.
+    pub logged_mean_steps: Scalar,
+    /// The termination rule the model-based members used.
+    pub termination: Termination,
+    /// Per member, its learned termination classifier's record (`None`: no classifier).
+    pub termination_records: &'a [Option<TerminationRecord>],
+    /// Per member, the mean steps of its rollouts from the initial-state queries.
+    pub rollout_mean_steps: &'a [Scalar],
+    /// The task's horizon.
+    pub horizon: usize,
+    /// Per method (`FQE`, `MB`), per initial-state query: (member median, member std).
+    pub spreads: &'a [(&'a str, Vec<(Scalar, Scalar)>)],
+}
+
+/// Every warning the inputs call for, in a fixed order.
+pub fn warnings(c: &CheckInputs<'_>) -> Vec<Warning> {
+    let mut out = Vec::new();
+    out.extend(cannot_end(c));
+    out.extend(degenerate_spreads(c));
+    out.extend(rollout_length(c));
+    out.extend(poor_termination(c));
+    out
+}
+
+/// The log terminates but the rollouts cannot: no rule, or a learned rule every member
+/// found nothing to learn for.
+fn cannot_end(c: &CheckInputs<'_>) -> Option<Warning> {
+    let (episodes, terminated) = c.episodes;
+    if terminated == 0 {
+        return None;
+    }
+    let no_classifier = c.termination_records.iter().all(Option::is_none);
+    let why = match c.termination {
+        Termination::None => "with --termination none they end only at the horizon",
+        Termination::Learned if no_classifier => {
+            "no member's training split holds a termination, so no member learned a rule"
+        }
+        _ => return None,
+    };
+    Some(Warning {
+        kind: WarningKind::RolloutsCannotEnd,
+        message: format!(
+            "{terminated} of {episodes} logged episodes terminated, but model rollouts cannot \
+             end: {why}; every rollout runs to the horizon ({} steps), so MB, AVG, SSW and \
+             SSWPR are likely far off",
+            c.horizon
+        ),
+        remedy: "declare the rule in the spec (goal, terminate_outside, terminate_inside) \
+                 or let the members learn it (--termination learned, the default for a \
+                 spec without one)"
+            .into(),
+    })
+}
+
+/// An ensemble whose members agree (nearly) exactly at most initial states.
+fn degenerate_spreads(c: &CheckInputs<'_>) -> Vec<Warning> {
+    c.spreads
+        .iter()
+        .filter_map(|(method, per_query)| {
+            let n = per_query.len();
+            let zero = per_query
+                .iter()
+                .filter(|(median, std)| *std <= ZERO_SPREAD * (1.0 + median.abs()))
+                .count();
+            let share = zero as Scalar / n.max(1) as Scalar;
+            (n > 0 && share > DEGENERATE_SHARE).then(|| Warning {
+                kind: WarningKind::DegenerateSpread,
+                message: format!(
+                    "the {method} members agree (spread <= {ZERO_SPREAD:e} x (1 + |Q|)) at \
+                     {zero} of {n} initial-state queries ({:.0}%): SSW reads a zero spread as \
+                     perfect stability, so its weight is decided by a degenerate ensemble, \
+                     not by how stable {method} is",
+                    100.0 * share
+                ),
+                remedy: if *method == "MB" {
+                    "check that model rollouts can end (--termination, the spec's goal and \
+                     termination regions): rollouts that all run to the horizon agree exactly; \
+                     otherwise compare with --members 10"
+                        .into()
+                } else {
+                    "compare with --members 10 and another --seed".into()
+                },
+            })
+        })
+        .collect()
+}
+
+/// Rollouts from the initial states far longer or shorter than the logged episodes.
+fn rollout_length(c: &CheckInputs<'_>) -> Option<Warning> {
+    if c.rollout_mean_steps.is_empty() || c.logged_mean_steps <= 0.0 {
+        return None;
+    }
+    let model = c.rollout_mean_steps.iter().sum::<Scalar>() / c.rollout_mean_steps.len() as Scalar;
+    let ratio = model / c.logged_mean_steps;
+    if (1.0 / LENGTH_FACTOR..=LENGTH_FACTOR).contains(&ratio) {
+        return None;
+    }
+    let (longer, fix) = if ratio > 1.0 {
+        (
+            "longer",
+            "if the evaluated policy is not expected to last that much longer than the \
+             behavior policy, the model misses terminations: declare the rule in the spec or \
+             learn it (--termination learned)",
+        )
+    } else {
+        (
+            "shorter",
+            "if the evaluated policy is not expected to end that much sooner, the rule ends \
+             rollouts too early: check the spec's goal and termination regions, or compare \
+             --termination learned and --termination none",
+        )
+    };
+    Some(Warning {
+        kind: WarningKind::RolloutLength,
+        message: format!(
+            "model rollouts from the log's initial states last {model:.1} steps on average \
+             (mean over members), the logged episodes {:.1} ({ratio:.2}x, {longer} than \
+             {LENGTH_FACTOR}x allows) under the {} termination rule",
+            c.logged_mean_steps, c.termination
+        ),
+        remedy: fix.into(),
+    })
+}
+
+/// A learned termination model that is poor on its validation split.
+fn poor_termination(c: &CheckInputs<'_>) -> Option<Warning> {
+    let mut poor = Vec::new();
+    for (m, r) in c.termination_records.iter().enumerate() {
+        let Some(r) = r else { continue };
+        let pct = |v: Option<Scalar>| v.map_or("-".to_string(), |v| format!("{:.0}%", 100.0 * v));
+        let judged = r.val.1 >= MIN_VAL_TERMINATIONS;
+        let low = |v: Option<Scalar>| v.is_none_or(|v| v < MIN_PRECISION_RECALL);
+        let bad =
+            r.val_log_loss >= r.base_log_loss || (judged && (low(r.precision) || low(r.recall)));
+        if bad {
+            poor.push(format!(
+                "member {m}: log loss {:.4} (base rate's {:.4}), precision {}, recall {} on \
+                 {} validation terminations",
+                r.val_log_loss,
+                r.base_log_loss,
+                pct(r.precision),
+                pct(r.recall),
+                r.val.1
+            ));
+        }
+    }
+    (!poor.is_empty()).then(|| Warning {
+        kind: WarningKind::PoorTerminationModel,
+        message: format!(
+            "the learned termination model is poor on its validation split for {} of {} \
+             members ({}): model rollouts end at the wrong steps",
+            poor.len(),
+            c.termination_records.len(),
+            poor.join("; ")
+        ),
+        remedy: "declare the rule in the spec (goal, terminate_outside, terminate_inside), or \
+                 log more terminated episodes; compare --termination none"
+            .into(),
+    })
+}
