@@ -6,7 +6,7 @@ leaves a region, with its log, spec, evaluation policy and exact value.
 
 (standard library only) writes, in that directory:
 
-- balance-log.csv: 200 episodes of an epsilon-noisy behavior policy, with Gymnasium's
+- balance-log.csv: 500 episodes of an epsilon-noisy behavior policy, with Gymnasium's
   `terminated,truncated` columns (an episode is truncated at the horizon, 200 steps);
 - balance-spec.json: the task as a user declares it without knowing when episodes end
   (bounds, no goal, no time feature), so `ssw evaluate` learns the termination;
@@ -32,7 +32,7 @@ import sys
 GAMMA = 0.99
 HORIZON = 200
 DT = 0.1
-EPISODES = 200
+EPISODES = 500
 BOUND = 1.0
 # Declared bounds: x up to the overshoot of a terminating step, v beyond any reachable speed.
 LOWER, UPPER = [-1.5, -3.0], [1.5, 3.0]

@@ -6,9 +6,9 @@ linear evaluation policy (as an ssw network policy) and its true value.
     python3 scripts/gymnasium_tasks.py acrobot OUT_DIR      # Acrobot-v1 (double-pendulum swing-up)
     python3 scripts/gymnasium_tasks.py cartpole OUT_DIR     # CartPole-v1 (pole balancing)
 
-writes OUT_DIR/{log.csv, spec.json, policy.json, truth.json}. The log is ssw's CSV
-(`episode,t,s0..,action,reward,next_s0..,done`; `done` is Gymnasium's
-`terminated or truncated`), logged by an epsilon-noisy linear behavior policy from
+writes OUT_DIR/{log.csv, spec.json, policy.json, truth.json}. The log is ssw's CSV with
+Gymnasium's end flags (`episode,t,s0..,action,reward,next_s0..,terminated,truncated`),
+logged by an epsilon-noisy linear behavior policy from
 seeded resets. The evaluation policy is greedy and linear: `argmax_a W[a] . s + b[a]`,
 written as a one-layer ssw network whose input scaler maps the spec's bounds to
 [-1, 1] (the weights are folded through it, so the network computes exactly that
@@ -92,7 +92,7 @@ def log_episodes(task, seed):
         while True:
             a = int(rng.integers(w.shape[0])) if rng.random() < eps else act(w, b, s)
             s2, r, term, trunc, _ = env.step(a)
-            rows.append((e, t, s, a, r, s2, term or trunc))
+            rows.append((e, t, s, a, r, s2, term, trunc))
             s, t = s2, t + 1
             if term or trunc:
                 break
@@ -149,11 +149,12 @@ def main():
     with open(f"{out}/log.csv", "w") as f:
         cols = ",".join(f"s{i}" for i in range(d))
         ncols = ",".join(f"next_s{i}" for i in range(d))
-        f.write(f"episode,t,{cols},action,reward,{ncols},done\n")
-        for e, t, s, a, r, s2, done in rows:
+        f.write(f"episode,t,{cols},action,reward,{ncols},terminated,truncated\n")
+        flag = lambda b: "true" if b else "false"
+        for e, t, s, a, r, s2, term, trunc in rows:
             sv = ",".join(repr(float(x)) for x in s)
             nv = ",".join(repr(float(x)) for x in s2)
-            f.write(f"{e},{t},{sv},{a},{repr(float(r))},{nv},{'true' if done else 'false'}\n")
+            f.write(f"{e},{t},{sv},{a},{repr(float(r))},{nv},{flag(term)},{flag(trunc)}\n")
     spec = {
         "name": f"{name}-from-gymnasium",
         "gamma": GAMMA,

@@ -62,8 +62,10 @@ pub const LENGTH_FACTOR: Scalar = 3.0;
 /// A spread at most this, relative to `1 + |median|`, counts as (near) zero.
 pub const ZERO_SPREAD: Scalar = 1e-6;
 /// Share of initial states with a (near) zero spread above which the ensemble counts as
-/// degenerate.
-pub const DEGENERATE_SHARE: Scalar = 0.5;
+/// degenerate. Members that agree exactly at some states can be right (rollouts that
+/// survive to the horizon on a constant reward agree by construction); agreement at
+/// nearly every state is what the failure of rollouts that cannot end looks like.
+pub const DEGENERATE_SHARE: Scalar = 0.9;
 /// A learned termination model with precision or recall below this on a validation
 /// split with at least [`MIN_VAL_TERMINATIONS`] terminations is poor.
 pub const MIN_PRECISION_RECALL: Scalar = 0.5;

@@ -61,8 +61,13 @@ pub struct Ablation {
     pub ssw: Vec<Scalar>,
     /// SSWPR per tuple.
     pub sswpr: Vec<Scalar>,
-    /// Mean absolute errors (MB is the main run's).
+    /// Mean absolute errors (MB is the main run's, but for an ablation of the
+    /// model-based method itself).
     pub mae: PairErrors,
+    /// The model-based median per tuple, for an ablation of the model-based method (the
+    /// learned termination); absent where MB is the main run's.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub mb: Option<Vec<Scalar>>,
 }
 
 /// A pair's model-based estimates and combinations with another reward model
@@ -143,7 +148,8 @@ pub struct MethodEstimates {
     /// Mean absolute errors.
     pub mae: PairErrors,
     /// The ablations of docs/method.md §11, in configuration order: each `c`, each `k`,
-    /// then each FQE ablation (without its stopping rule, keeping its lowest-TD network).
+    /// then each FQE ablation (without its stopping rule, keeping its lowest-TD network),
+    /// then the model-based method with its termination learned (§7a).
     pub ablations: Vec<Ablation>,
     /// Policy value `v(pi_e)` over the reset states (beyond the paper).
     pub values: PolicyValues,
@@ -170,6 +176,9 @@ pub struct PairInputs<'a> {
     pub fqe_ablations: &'a [(&'a str, &'a FittedFqe)],
     /// The model-based predictions on every set, per reward model (the main one first).
     pub mb: &'a [(RewardModel, &'a MbPredictionSet)],
+    /// The main reward model's predictions with each member's termination learned from
+    /// the data (the `MB termination learned` ablation), if it was run.
+    pub mb_learned_termination: Option<&'a MbPredictionSet>,
     /// The evaluation tuples with ground truth.
     pub tuples: &'a TupleSet,
     /// The policy-value queries with ground truth.
@@ -244,12 +253,22 @@ impl PairState<'_> {
                 mae: self.errors(&fqe_med, &main.ssw, &sswpr),
                 ssw: main.ssw.clone(),
                 sswpr,
+                mb: None,
             });
         }
         for &(name, ensemble) in self.inputs.fqe_ablations {
             let f = fqe_prediction_sets(ensemble, self.sets(), &self.index)?;
             let a = self.combine(&f, config.c, &[config.sswpr_k])?;
             out.push(self.ablation(name.into(), query_medians(&f.tuples), a));
+        }
+        if let Some(learned) = self.inputs.mb_learned_termination {
+            // The main FQE members at the learned rule's rollout states.
+            let state = PairState::new(self.inputs, learned);
+            let f = fqe_prediction_sets(self.inputs.fqe, state.sets(), &state.index)?;
+            let a = state.combine(&f, config.c, &[config.sswpr_k])?;
+            let mut row = state.ablation("MB termination learned".into(), fqe_med.clone(), a);
+            row.mb = Some(state.mb_med.clone());
+            out.push(row);
         }
         Ok(out)
     }
@@ -263,6 +282,7 @@ impl PairState<'_> {
             fqe,
             ssw: a.ssw,
             sswpr,
+            mb: None,
         }
     }
 

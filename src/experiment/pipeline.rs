@@ -24,12 +24,14 @@ use super::queries::{TupleSet, ValueSet, tuple_set, value_set};
 use crate::checked::Checked;
 use crate::data::{DataSummary, Dataset, collect};
 use crate::env::{EnvId, Environment};
-use crate::estimate::{MbPredictionSet, ModelPredictionRequest, QuerySets, mb_prediction_sets};
+use crate::estimate::{
+    MbPredictionSet, ModelPredictionRequest, QuerySets, mb_prediction_set, mb_prediction_sets,
+};
 use crate::nn::Precision;
 use crate::ope::{
-    FittedFqe, FittedFqeRules, FittedMbe, FittedMbeMember, FittedReward, FittedTransition,
-    FqeConfig, FqeFitIn, FqeRule, KeepRule, MbeConfig, MemberFit, ModelStreams, Perturbation,
-    PreparedFqeData, RewardModel, StopRule, fqe_split, mbe_split, member_identity,
+    FittedFqe, FittedFqeRules, FittedMbe, FittedMbeMember, FittedReward, FittedTermination,
+    FittedTransition, FqeConfig, FqeFitIn, FqeRule, KeepRule, MbeConfig, MemberFit, ModelStreams,
+    Perturbation, PreparedFqeData, RewardModel, StopRule, fqe_split, mbe_split, member_identity,
 };
 use crate::parallel;
 use crate::policy::QPolicy;
@@ -160,8 +162,22 @@ fn run_stages(run: &EnvContext<'_>) -> Result<EnvRun> {
         run.reward_models.len() * run.pairs.len() * (n_mem + 1),
         || run.model_predictions(&mbe, &queries, &references),
     )?;
+    let learned = if config.ablation_learned_termination {
+        let ensembles = stages.run(
+            "termination models (learned-termination ablation, per member)",
+            BEHAVIORS.len() * n_mem,
+            || run.learned_termination_fits(&data, &mbe[0]),
+        )?;
+        Some(stages.run(
+            "model rollouts (learned-termination ablation, pair x member)",
+            run.pairs.len() * (n_mem + 1),
+            || run.learned_termination_predictions(&ensembles, &queries, &references),
+        )?)
+    } else {
+        None
+    };
     let results = stages.run("estimates (SSW, SSWPR, ablations)", run.pairs.len(), || {
-        run.pair_results(&fqe, &mb_preds, &queries, &references)
+        run.pair_results(&fqe, (&mb_preds, learned.as_deref()), &queries, &references)
     })?;
     Ok(EnvRun {
         env: env_id,
@@ -366,6 +382,128 @@ impl<'a> EnvContext<'a> {
                     .collect()
             })
             .collect()
+    }
+
+    /// Per data set, the main reward model's ensemble with each member's rollouts ended
+    /// by a termination classifier learned from its own training data (docs/method.md
+    /// §7a) instead of the environment's known rule; the transition and reward models are
+    /// the main run's.
+    fn learned_termination_fits(
+        &self,
+        data: &[Dataset],
+        main: &[FittedMbe],
+    ) -> Result<Vec<FittedMbe>> {
+        let (config, n_mem) = (self.config, self.config.members);
+        let splits: Vec<(Dataset, Dataset)> = data
+            .iter()
+            .map(|d| mbe_split(d, config.mbe.val_fraction, self.seed))
+            .collect::<Result<_>>()?;
+        let per_set = BEHAVIORS.len() * n_mem;
+        let mut terminations = parallel::try_map_range(per_set, |t| {
+            let (k, m) = (t / n_mem, t % n_mem);
+            let fitted = self.termination_part(&splits[k], (k, m))?;
+            self.progress.advance();
+            Ok(fitted)
+        })?
+        .into_iter();
+        (0..BEHAVIORS.len())
+            .map(|k| {
+                let ensemble = format!("mbe/{}/{}", self.name, BEHAVIORS[k]);
+                let members = main[k]
+                    .members()
+                    .into_iter()
+                    .enumerate()
+                    .map(|(m, member)| {
+                        let train = self
+                            .config
+                            .perturbation
+                            .member_data(&splits[k].0, (self.seed, &ensemble, m));
+                        let termination = terminations.next().ok_or_else(|| {
+                            Error::input("learned termination", "a member without a classifier")
+                        })?;
+                        member.with_learned_termination(termination, train.as_ref(), self.env)
+                    })
+                    .collect::<Result<Vec<_>>>()?;
+                FittedMbe::from_members(members)
+            })
+            .collect()
+    }
+
+    /// Member `m` of data set `k`'s termination classifier, loaded or fitted from the
+    /// member's own training data and stream.
+    fn termination_part(
+        &self,
+        split: &(Dataset, Dataset),
+        (k, m): (usize, usize),
+    ) -> Result<FittedTermination> {
+        let b = BEHAVIORS[k];
+        let ensemble = format!("mbe/{}/{b}", self.name);
+        let identity = member_identity(&ensemble, m);
+        let train = self
+            .config
+            .perturbation
+            .member_data(&split.0, (self.seed, &ensemble, m));
+        let fit = MemberFit {
+            train: train.as_ref(),
+            val: &split.1,
+            task: self.env,
+            config: &self.mbe_configs[0],
+            streams: ModelStreams::draw(&mut stream(self.seed, &identity)),
+            name: &identity,
+        };
+        let precision = self.config.precision;
+        let key = key_of(&(&self.transition_keys[k], m, "mbe-termination"))?;
+        self.store.get_or_in(
+            &format!("mbe-termination-{b}-m{m}"),
+            &key,
+            precision,
+            || FittedTermination::fit(precision, &fit),
+        )
+    }
+
+    /// Per pair, the learned-termination ensemble's predictions (as
+    /// [`pair_model_predictions`](Self::pair_model_predictions) gives the main one's),
+    /// loaded where saved.
+    fn learned_termination_predictions(
+        &self,
+        ensembles: &[FittedMbe],
+        queries: &[(TupleSet, ValueSet)],
+        references: &[QuerySet],
+    ) -> Result<Vec<MbPredictionSet>> {
+        let (config, n_mem) = (self.config, self.config.members);
+        parallel::try_map_range(self.pairs.len(), |pi| {
+            let (k, p) = self.pairs[pi];
+            let b = BEHAVIORS[k];
+            let model = config.mbe.reward_model;
+            let key = key_of(&(
+                (&self.transition_keys[k], self.reward_key(k, model)?),
+                ("learned termination", n_mem, config.gamma, config.k_max()),
+                (config.reference, config.fqe_val_episodes),
+                self.query_key(p)?,
+                self.policy(p),
+            ))?;
+            let name = format!("mb-predictions-learned-termination-{b}-{p}");
+            let set = self.store.get_or(&name, &key, || {
+                let (tuples, values) = &queries[role_index(p)];
+                let label = format!("mb/{}/{b}/{p}", self.name);
+                mb_prediction_set(&ModelPredictionRequest {
+                    task: self.env,
+                    ensemble: &ensembles[k],
+                    policy: self.policy(p),
+                    sets: QuerySets {
+                        tuples: tuples.queries(),
+                        reference: references[k].queries(),
+                        values: values.queries(),
+                    },
+                    gamma: config.gamma,
+                    k_max: config.k_max(),
+                    streams: Streams::new(self.seed, &label),
+                    progress: self.progress,
+                })
+            })?;
+            self.progress.advance();
+            Ok(set)
+        })
     }
 
     /// Member `m` of data set `k`: its transition model (`variant` `None`) or its reward
@@ -697,7 +835,7 @@ impl<'a> EnvContext<'a> {
     fn pair_results(
         &self,
         fqe: &[Vec<FittedFqe>],
-        mb_preds: &[Vec<MbPredictionSet>],
+        (mb_preds, learned): (&[Vec<MbPredictionSet>], Option<&[MbPredictionSet]>),
         queries: &[(TupleSet, ValueSet)],
         references: &[QuerySet],
     ) -> Result<Vec<PairResult>> {
@@ -721,6 +859,7 @@ impl<'a> EnvContext<'a> {
                 fqe: &fqe[pi][0],
                 fqe_ablations: &fqe_ablations,
                 mb: &mb,
+                mb_learned_termination: learned.map(|l| &l[pi]),
                 tuples,
                 values,
                 reference: &references[k],

@@ -435,6 +435,14 @@ impl FittedMbe {
         self.len() == 0
     }
 
+    /// The members, each on its own.
+    pub fn members(&self) -> Vec<FittedMbeMember> {
+        match self {
+            InPrecision::F64(e) => e.members.iter().cloned().map(InPrecision::F64).collect(),
+            InPrecision::F32(e) => e.members.iter().cloned().map(InPrecision::F32).collect(),
+        }
+    }
+
     /// Per member, its learned termination classifier's record (`None` for a member
     /// without a learned classifier).
     pub fn termination_records(&self) -> Vec<Option<TerminationRecord>> {
