@@ -258,26 +258,7 @@ fn print_summary(r: &Evaluation) {
             );
         }
     }
-    if !r.mb_diagnostics.is_empty() {
-        let n = r.mb_diagnostics.len() as f64;
-        let mean = |g: &dyn Fn(&ssw::ope::RolloutDiagnostics) -> f64| {
-            r.mb_diagnostics.iter().map(g).sum::<f64>() / n
-        };
-        let bonuses: usize = r
-            .mb_diagnostics
-            .iter()
-            .map(|d| d.bonus_without_termination)
-            .sum();
-        println!(
-            "\nmodel rollouts ({} reward model, mean over members): {:.1} steps, {:.0}% end at the \
-             horizon rather than by termination, {:.1}% of rewards clamped, {bonuses} bonus rewards \
-             without termination",
-            r.config.mbe.reward_model,
-            mean(&|d| d.mean_length),
-            100.0 * mean(&|d| d.horizon_share),
-            100.0 * mean(&|d| d.clamped_share),
-        );
-    }
+    print_rollouts(r);
     if let Some(why) = &r.skipped {
         println!("\nmodel-based estimates skipped: {why}");
     }
@@ -293,6 +274,30 @@ fn print_summary(r: &Evaluation) {
                 println!("  what to do: {}", w.remedy);
             }
         }
+    }
+}
+
+/// The model rollouts' diagnostics, averaged over the members.
+fn print_rollouts(r: &Evaluation) {
+    if !r.mb_diagnostics.is_empty() {
+        let n = r.mb_diagnostics.len() as f64;
+        let mean = |g: &dyn Fn(&ssw::ope::RolloutDiagnostics) -> f64| {
+            r.mb_diagnostics.iter().map(g).sum::<f64>() / n
+        };
+        let bonuses: usize = r
+            .mb_diagnostics
+            .iter()
+            .map(|d| d.bonus_without_termination)
+            .sum();
+        println!(
+            "\nmodel rollouts ({} reward model, mean over members): {:.1} steps, {:.0}% end at the \
+         horizon rather than by termination, {:.1}% of rewards clamped, {bonuses} bonus rewards \
+         without termination",
+            r.config.mbe.reward_model,
+            mean(&|d| d.mean_length),
+            100.0 * mean(&|d| d.horizon_share),
+            100.0 * mean(&|d| d.clamped_share),
+        );
     }
 }
 

@@ -166,6 +166,11 @@ impl TaskSpec {
                 ));
             }
         }
+        self.check_boxes(d, &bad)
+    }
+
+    /// The goal and termination boxes: one entry per feature, each finite or `null`.
+    fn check_boxes(&self, d: usize, bad: &dyn Fn(String, String) -> Error) -> Result<()> {
         let boxes = self
             .goal
             .iter()

@@ -336,6 +336,74 @@ fn validation(p: &[Scalar], labels: &[bool]) -> (Scalar, Option<Scalar>, Option<
     )
 }
 
+/// A training set split by class: the rows of `x` that terminated (`pos`) and the others.
+struct Classes<'a, T> {
+    x: &'a Mat<T>,
+    pos: &'a [usize],
+    neg: &'a [usize],
+}
+
+/// A validation check: the net's validation log loss (`None` without validation data).
+type Validate<'a, T> = dyn Fn(&Network<T>, &mut Predictor<T>) -> Result<Option<Scalar>> + 'a;
+
+/// Trains `net` on balanced minibatches of `classes` (half terminations) with early
+/// stopping on `validate`; returns the kept net, the steps taken and the validation curve.
+fn train_balanced<T: Float>(
+    mut net: Network<T>,
+    classes: &Classes<'_, T>,
+    config: &MbeConfig,
+    rng: &mut Rng,
+    (pred, validate): (&mut Predictor<T>, &Validate<'_, T>),
+) -> Result<(Network<T>, usize, Vec<Scalar>)> {
+    let (b, w) = (config.batch.max(2), classes.x.ncols());
+    let b_pos = b / 2;
+    let mut trainer = Trainer::new(&net, AdamConfig::with_lr(config.lr))?;
+    let (mut x, mut y) = (Mat::<T>::zeros(b, w), Mat::<T>::zeros(b, 1));
+    let mut best = net.clone();
+    let (mut best_val, mut since_best, mut curve, mut step) = (Scalar::INFINITY, 0, Vec::new(), 0);
+    while step < config.max_steps {
+        for k in 0..b {
+            let (from, label) = if k < b_pos {
+                (classes.pos, T::ONE)
+            } else {
+                (classes.neg, T::ZERO)
+            };
+            let i = from[rng.random_range(0..from.len())];
+            for j in 0..w {
+                x[(k, j)] = classes.x[(i, j)];
+            }
+            y[(k, 0)] = label;
+        }
+        trainer
+            .logistic_step(&mut net, x.as_ref(), y.as_ref())
+            .map_err(|e| Error::NonFinite {
+                context: format!("step {}: {e}", step + 1),
+            })?;
+        step += 1;
+        if step % config.check_every != 0 {
+            continue;
+        }
+        let Some(loss) = validate(&net, pred)? else {
+            continue;
+        };
+        curve.push(loss);
+        if loss < best_val {
+            best_val = loss;
+            best.params_mut().copy_from(net.params());
+            since_best = 0;
+        } else {
+            since_best += 1;
+            if since_best >= config.patience {
+                break;
+            }
+        }
+    }
+    if curve.is_empty() {
+        best = net;
+    }
+    Ok((best, step, curve))
+}
+
 /// Fits a member's termination classifier on `train`, validating on `val` (see the
 /// [module documentation](self)), from the stream `rng`: Adam at `config.lr` on balanced
 /// minibatches of `config.batch`, a validation check every `config.check_every` steps,
@@ -373,56 +441,32 @@ pub fn fit_termination<T: Float>(
     let rho = b_pos as Scalar / b as Scalar;
     let logit_offset = (pi / (1.0 - pi)).ln() - (rho / (1.0 - rho)).ln();
     let (txt, vxt) = (cast_mat::<T>(tx.as_ref()), cast_mat::<T>(vx.as_ref()));
-    let w = tx.ncols();
-    let mut net = Network::<T>::init_in(NetSpec::plain(w, &HIDDEN, 1), rng)?;
-    let mut trainer = Trainer::new(&net, AdamConfig::with_lr(config.lr))?;
+    let classes = Classes {
+        x: &txt,
+        pos: &pos,
+        neg: &neg,
+    };
+    let net = Network::<T>::init_in(NetSpec::plain(tx.ncols(), &HIDDEN, 1), rng)?;
     let mut pred = Predictor::new();
-    let (mut x, mut y) = (Mat::<T>::zeros(b, w), Mat::<T>::zeros(b, 1));
     let probabilities = |net: &Network<T>, pred: &mut Predictor<T>| -> Result<Vec<Scalar>> {
         let z = pred.predict(net, vxt.as_ref())?;
         Ok((0..z.nrows())
             .map(|i| sigmoid(z[(i, 0)].to_f64() + logit_offset))
             .collect())
     };
-    let mut best = net.clone();
-    let (mut best_val, mut since_best, mut curve, mut step) = (Scalar::INFINITY, 0, Vec::new(), 0);
-    while step < config.max_steps {
-        for k in 0..b {
-            let (from, label) = if k < b_pos {
-                (&pos, T::ONE)
-            } else {
-                (&neg, T::ZERO)
-            };
-            let i = from[rng.random_range(0..from.len())];
-            for j in 0..w {
-                x[(k, j)] = txt[(i, j)];
-            }
-            y[(k, 0)] = label;
+    let validate = |net: &Network<T>, pred: &mut Predictor<T>| -> Result<Option<Scalar>> {
+        if vy.is_empty() {
+            return Ok(None);
         }
-        trainer
-            .logistic_step(&mut net, x.as_ref(), y.as_ref())
-            .map_err(|e| Error::NonFinite {
-                context: format!("{name}/termination, step {}: {e}", step + 1),
-            })?;
-        step += 1;
-        if step % config.check_every == 0 && !vy.is_empty() {
-            let (loss, _, _) = validation(&probabilities(&net, &mut pred)?, &vy);
-            curve.push(loss);
-            if loss < best_val {
-                best_val = loss;
-                best.params_mut().copy_from(net.params());
-                since_best = 0;
-            } else {
-                since_best += 1;
-                if since_best >= config.patience {
-                    break;
-                }
-            }
-        }
-    }
-    if curve.is_empty() {
-        best = net;
-    }
+        Ok(Some(validation(&probabilities(net, pred)?, &vy).0))
+    };
+    let (best, step, curve) = train_balanced(net, &classes, config, rng, (&mut pred, &validate))
+        .map_err(|e| match e {
+            Error::NonFinite { context } => Error::NonFinite {
+                context: format!("{name}/termination, {context}"),
+            },
+            e => e,
+        })?;
     let (val_log_loss, precision, recall) = validation(&probabilities(&best, &mut pred)?, &vy);
     let base = vec![pi; vy.len()];
     let (base_log_loss, _, _) = validation(&base, &vy);
