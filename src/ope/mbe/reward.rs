@@ -2,14 +2,16 @@
 //!
 //! - [`RewardNets::StateAction`], the paper's literal model: one net of `(s, a)` for every
 //!   step, clamped to the training data's reward range.
-//! - [`RewardNets::TerminationAware`]: the task's known termination rule splits the logged
-//!   transitions into goal entries (`done` with a next state the rule calls a goal, not an
-//!   episode cut by the horizon) and every other step. A step net learns the others and
+//! - [`RewardNets::TerminationAware`]: the termination rule splits the logged transitions
+//!   into goal entries (`done` with a next state the task's known rule calls a goal, not
+//!   an episode cut by the horizon; under a learned rule the logged terminations, see
+//!   [`super::termination`]) and every other step. A step net learns the others and
 //!   is clamped to their reward range; the goal entries get a goal net (clamped to theirs)
 //!   when there are at least a minibatch of them for training and one for validation,
 //!   else their mean reward. Any part whose rewards are all equal is that value, with no
-//!   net (a net clamped to a one-point range could return nothing else). In a rollout the goal reward is paid only on a step whose
-//!   predicted next state is a goal, and the step net's everywhere else, so a goal bonus
+//!   net (a net clamped to a one-point range could return nothing else). In a rollout the
+//!   goal reward is paid only on a step the rule ends (a predicted goal, or a learned
+//!   rule's draw), and the step net's everywhere else, so a goal bonus
 //!   is earned once, on entering the goal, and never extrapolated to steps that do not
 //!   end there. Without goal entries in the data (a task without a goal) the step net
 //!   pays every step.
