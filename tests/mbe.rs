@@ -6,7 +6,9 @@ use ssw::data::collect;
 use ssw::env::{EnvId, Task};
 use ssw::ope::mbe::{RewardFit, RewardNets};
 use ssw::ope::{FittedMbe, MbeFit};
-use ssw::ope::{MbeConfig, MbeEnsemble, MbePredictions, RewardModel, RolloutRequest, mbe_split};
+use ssw::ope::{
+    MbeConfig, MbeEnsemble, MbePredictions, RewardModel, RolloutRequest, Termination, mbe_split,
+};
 use ssw::policy::Policy;
 use ssw::policy::fixtures::PolicyFixture;
 use ssw::seed::Streams;
@@ -213,20 +215,38 @@ fn mbe_ensembles_are_identical_for_any_thread_count() {
     let e1 = fixture(EnvId::TwoDWorld, "e1");
     let data = collect(env, &b1.policy, 20, 9, "test/mbe-threads").unwrap();
     let (train, val) = mbe_split(&data, 0.2, 9).unwrap();
-    let cfg = MbeConfig {
-        max_steps: 400,
-        check_every: 100,
-        ..MbeConfig::default()
-    };
     let states = data
         .states
         .select(&(0..40).map(|i| i * 7).collect::<Vec<_>>());
     let actions: Vec<usize> = (0..40).map(|i| i % 9).collect();
+    // The known goal, and a termination learned from the data (its rollouts draw from
+    // per-query streams, docs/method.md §7a).
+    for termination in [Termination::Declared, Termination::Learned] {
+        let cfg = MbeConfig {
+            max_steps: 400,
+            check_every: 100,
+            termination,
+            ..MbeConfig::default()
+        };
+        thread_invariance(&cfg, (&train, &val), (&states, &actions), (&b1, &e1));
+    }
+    assert!(mbe_split(&data, 0.0, 1).is_err());
+}
+
+/// Fits an ensemble and predicts with it (with and without recorded paths) on 1 and on 2
+/// threads: everything identical.
+fn thread_invariance(
+    cfg: &MbeConfig,
+    (train, val): (&ssw::data::Dataset, &ssw::data::Dataset),
+    (states, actions): (&States, &[usize]),
+    (b1, e1): (&PolicyFixture, &PolicyFixture),
+) {
+    let env = EnvId::TwoDWorld.env();
     let run = || {
         let ens = MbeEnsemble::fit(
             &MbeFit {
-                train: &train,
-                val: &val,
+                train,
+                val,
                 task: env,
                 config: &cfg.check().unwrap(),
                 seed: 5,
@@ -235,8 +255,8 @@ fn mbe_ensembles_are_identical_for_any_thread_count() {
             3,
         )
         .unwrap();
-        let p = predict(&ens, env, &b1.policy, &states, &actions, (0.99, 1, "p"), 0).unwrap();
-        let g = predict(&ens, env, &e1.policy, &states, &actions, (0.99, 1, "g"), 3).unwrap();
+        let p = predict(&ens, env, &b1.policy, states, actions, (0.99, 1, "p"), 0).unwrap();
+        let g = predict(&ens, env, &e1.policy, states, actions, (0.99, 1, "g"), 3).unwrap();
         (ens, p, g)
     };
     let pool = |n| {
@@ -248,7 +268,9 @@ fn mbe_ensembles_are_identical_for_any_thread_count() {
     let a = pool(1).install(run);
     let b = pool(2).install(run);
     assert_eq!(a, b);
-    assert!(mbe_split(&data, 0.0, 1).is_err());
+    for m in &a.0.members {
+        assert_eq!(m.ends.kind(), cfg.termination);
+    }
 }
 
 /// The recorded partial rollouts (docs/method.md §10) come from the same rollouts as `Q_MB`: the

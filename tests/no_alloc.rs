@@ -116,7 +116,8 @@ fn the_counter_sees_allocations() {
 
 /// Model rollouts allocate nothing per step: on a task whose rollouts end only at the
 /// horizon, 60 steps allocate exactly as often as 5 (the set-up, done once per call, is
-/// the same), with and without recording partial rollouts.
+/// the same), with and without recording partial rollouts, under the declared rule and
+/// under a learned one (its classifier and draws run every step).
 #[test]
 fn model_rollout_steps_allocate_nothing() {
     use ssw::data::{Dataset, Transition};
@@ -180,7 +181,34 @@ fn model_rollout_steps_allocate_nothing() {
     for i in 0..16 {
         queries.push(train.state(i * 3), i % 3);
     }
-    for record in [0, 3] {
+    // The same member under a learned rule that never fires (a constant logit of -50):
+    // its classifier and its draws run on every step.
+    let never = {
+        use ssw::nn::{ParamId, Params};
+        use ssw::ope::mbe::{LearnedTermination, RolloutEnds, TerminationNet, TerminationRecord};
+        let spec = NetSpec::plain(2, &[], 1);
+        let probe = Network::init(spec.clone(), &mut rng).unwrap();
+        let mut params = Params::zeros(probe.params().layout().clone());
+        params.slice_mut(ParamId(1)).copy_from_slice(&[-50.0]);
+        let net = TerminationNet {
+            net: Network::from_parts(spec, params).unwrap(),
+            logit_offset: 0.0,
+            record: TerminationRecord {
+                train: (0, 0),
+                val: (0, 0),
+                steps: 0,
+                val_curve: Vec::new(),
+                val_log_loss: 0.0,
+                base_log_loss: 0.0,
+                precision: None,
+                recall: None,
+            },
+        };
+        let mut m = member.clone();
+        m.ends = RolloutEnds::Learned(LearnedTermination::Net(Box::new(net)));
+        m
+    };
+    for (member, record) in [(&member, 0), (&member, 3), (&never, 0), (&never, 3)] {
         let count = |task: &UserTask| {
             let request = RolloutRequest {
                 task,

@@ -227,3 +227,42 @@ fn constant_reward_models_are_recognized() {
     assert!(a.predicts_like(&ens(aware(Some(fixed(-1.0))))));
     assert!(!a.predicts_like(&ens(aware(Some(fixed(10.0))))));
 }
+
+/// A learned rule replaces the declared one: a sharp classifier of "x >= 6.5" (a logit of
+/// `200 (z - 0.3)` on the scaled `z = x / 5 - 1`) ends the rollout from x = 2.5 on the
+/// step to 6.5 (4 steps), past the declared goal at 5 that no longer ends it, and the
+/// goal net pays on that step, once; the query's own state is judged only by the time
+/// limit.
+#[test]
+fn a_learned_rule_ends_rollouts_where_its_classifier_says() {
+    use ssw::ope::mbe::{LearnedTermination, RolloutEnds, TerminationNet, TerminationRecord};
+    let spec = NetSpec::plain(1, &[], 1);
+    let probe = Network::init(spec.clone(), &mut ssw::seed::stream(0, "const")).unwrap();
+    let mut params = Params::zeros(probe.params().layout().clone());
+    params.slice_mut(ParamId(0)).copy_from_slice(&[200.0]);
+    params.slice_mut(ParamId(1)).copy_from_slice(&[-60.0]);
+    let net = TerminationNet {
+        net: Network::from_parts(spec, params).unwrap(),
+        logit_offset: 0.0,
+        record: TerminationRecord {
+            train: (0, 0),
+            val: (0, 0),
+            steps: 0,
+            val_curve: Vec::new(),
+            val_log_loss: 0.0,
+            base_log_loss: 0.0,
+            precision: None,
+            recall: None,
+        },
+    };
+    let mut m = member(1.0, aware());
+    m.ends = RolloutEnds::Learned(LearnedTermination::Net(Box::new(net)));
+    let out = rollouts(&m, &[[2.5, 0.0], [5.5, 0.0]], 5);
+    let want = -1.0 - GAMMA - GAMMA.powi(2) + GAMMA.powi(3) * 10.0;
+    assert!(close(out.q[0], want), "{} vs {want}", out.q[0]);
+    assert_eq!(out.steps, vec![4, 1]);
+    assert_eq!(out.paths[0].ended_at, Some(4));
+    assert_eq!(out.horizon_ends, 0);
+    // From 5.5 (inside the declared goal, which no longer ends anything): one step.
+    assert!(close(out.q[1], 10.0), "{}", out.q[1]);
+}
