@@ -105,10 +105,12 @@ pub fn warnings(c: &CheckInputs<'_>) -> Vec<Warning> {
 /// found nothing to learn for.
 fn cannot_end(c: &CheckInputs<'_>) -> Option<Warning> {
     let (episodes, terminated) = c.episodes;
-    if terminated == 0 {
+    // No model rollouts ran (an action-table policy), or nothing to end.
+    if terminated == 0 || c.rollout_mean_steps.is_empty() {
         return None;
     }
-    let no_classifier = c.termination_records.iter().all(Option::is_none);
+    let no_classifier =
+        !c.termination_records.is_empty() && c.termination_records.iter().all(Option::is_none);
     let why = match c.termination {
         Termination::None => "with --termination none they end only at the horizon",
         Termination::Learned if no_classifier => {
@@ -236,4 +238,118 @@ fn poor_termination(c: &CheckInputs<'_>) -> Option<Warning> {
                  log more terminated episodes; compare --termination none"
             .into(),
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn record(
+        val: (usize, usize),
+        loss: (Scalar, Scalar),
+        pr: (Scalar, Scalar),
+    ) -> TerminationRecord {
+        TerminationRecord {
+            train: (1000, 50),
+            val,
+            steps: 1000,
+            val_curve: vec![loss.0],
+            val_log_loss: loss.0,
+            base_log_loss: loss.1,
+            precision: Some(pr.0),
+            recall: Some(pr.1),
+        }
+    }
+
+    fn inputs<'a>(
+        records: &'a [Option<TerminationRecord>],
+        lengths: &'a [Scalar],
+        spreads: &'a [(&'a str, Vec<(Scalar, Scalar)>)],
+    ) -> CheckInputs<'a> {
+        CheckInputs {
+            episodes: (100, 90),
+            logged_mean_steps: 50.0,
+            termination: Termination::Learned,
+            termination_records: records,
+            rollout_mean_steps: lengths,
+            horizon: 200,
+            spreads,
+        }
+    }
+
+    #[test]
+    fn a_good_learned_rule_raises_nothing() {
+        let records = [Some(record((500, 20), (0.01, 0.2), (0.95, 0.9)))];
+        let spreads = [("MB", vec![(10.0, 1.0); 10])];
+        assert!(warnings(&inputs(&records, &[60.0], &spreads)).is_empty());
+    }
+
+    #[test]
+    fn a_poor_classifier_is_named_with_its_numbers() {
+        // Recall 30% on 20 validation terminations; a loss above the base rate's.
+        for r in [
+            record((500, 20), (0.01, 0.2), (0.95, 0.3)),
+            record((500, 2), (0.3, 0.2), (1.0, 1.0)),
+        ] {
+            let records = [None, Some(r)];
+            let w = warnings(&inputs(&records, &[60.0], &[]));
+            assert_eq!(w.len(), 1, "{w:?}");
+            assert_eq!(w[0].kind, WarningKind::PoorTerminationModel);
+            assert!(w[0].message.contains("member 1") && w[0].message.contains("1 of 2"));
+        }
+        // Too few validation terminations to judge precision and recall.
+        let records = [Some(record((500, 2), (0.01, 0.2), (0.0, 0.0)))];
+        assert!(warnings(&inputs(&records, &[], &[])).is_empty());
+    }
+
+    #[test]
+    fn spreads_and_lengths_fire_at_their_thresholds() {
+        let mostly_zero: Vec<(Scalar, Scalar)> = (0..10)
+            .map(|i| (100.0, if i < 9 { 0.0 } else { 1.0 }))
+            .collect();
+        let all_zero = vec![(100.0, 1e-5); 10];
+        let at_90 = [("MB", mostly_zero)];
+        assert!(
+            warnings(&inputs(&[], &[], &at_90)).is_empty(),
+            "90% is not above 90%"
+        );
+        let w = warnings(&inputs(&[], &[], &[("FQE", all_zero)]));
+        assert_eq!(w.len(), 1);
+        assert_eq!(w[0].kind, WarningKind::DegenerateSpread);
+        for (lengths, fires) in [
+            (&[150.0][..], false),
+            (&[151.0], true),
+            (&[16.0], true),
+            (&[17.0], false),
+        ] {
+            let w = warnings(&inputs(&[], lengths, &[]));
+            assert_eq!(
+                w.iter().any(|w| w.kind == WarningKind::RolloutLength),
+                fires,
+                "{lengths:?}"
+            );
+        }
+    }
+
+    #[test]
+    fn rollouts_that_cannot_end_fire_only_when_the_log_terminates() {
+        let mut c = inputs(&[], &[60.0], &[]);
+        c.termination = Termination::None;
+        assert_eq!(warnings(&c)[0].kind, WarningKind::RolloutsCannotEnd);
+        // A learned rule no member could fit.
+        c.termination = Termination::Learned;
+        let none = [None, None];
+        c.termination_records = &none;
+        assert_eq!(warnings(&c)[0].kind, WarningKind::RolloutsCannotEnd);
+        c.episodes = (100, 0);
+        c.termination = Termination::None;
+        assert!(warnings(&c).is_empty());
+        c.episodes = (100, 90);
+        c.termination = Termination::Declared;
+        assert!(warnings(&c).is_empty());
+        // No model rollouts (an action-table policy): nothing to warn about.
+        c.termination = Termination::None;
+        c.rollout_mean_steps = &[];
+        assert!(warnings(&c).is_empty());
+    }
 }
