@@ -113,10 +113,11 @@ fn tiny_reproduce_writes_the_report_and_resumes() {
     assert!(String::from_utf8_lossy(&first.stderr).contains("stage: mountaincar: FQE fits"));
     let second = reproduce(&out).output().expect("ssw runs");
     assert!(second.status.success());
-    // 51 artifacts as on 2DWorld (tests/experiment.rs) but for the literal reward model's
+    // 63 artifacts as on 2DWorld (tests/experiment.rs) but for the literal reward model's
     // 8 prediction sets: every Mountain Car reward is -1, so both reward models are that
-    // constant and share the main model's predictions.
-    assert!(String::from_utf8_lossy(&second.stdout).contains("43 artifacts reused, 0 computed"));
+    // constant and share the main model's predictions. (63: 51, then the learned-termination
+    // ablation's 2 x 2 classifiers and 8 prediction sets.)
+    assert!(String::from_utf8_lossy(&second.stdout).contains("55 artifacts reused, 0 computed"));
     let csv2 = std::fs::read_to_string(out.join("mae.csv")).unwrap();
     assert_eq!(csv, csv2, "a resumed run reproduces the numbers");
     std::fs::remove_dir_all(&out).unwrap();

@@ -14,8 +14,9 @@ use ssw::progress::Silent;
 /// Artifacts of one tiny 2DWorld run: 2 data sets; 2 x 2 model-based members, each a
 /// transition model and two reward models (termination-aware, and the literal one
 /// reported beside it); 8 pairs x 2 FQE members (each with and without the stopping
-/// rule); 5 query sets; 8 model-based prediction sets per reward model.
-const TINY_ARTIFACTS: usize = 2 + 4 + 8 + 16 + 5 + 16;
+/// rule); 5 query sets; 8 model-based prediction sets per reward model; and the
+/// learned-termination ablation's 2 x 2 classifiers and 8 prediction sets.
+const TINY_ARTIFACTS: usize = 2 + 4 + 8 + 16 + 5 + 16 + 4 + 8;
 
 #[test]
 fn tiny_run_resumes_and_never_reuses_stale_artifacts() {
@@ -59,7 +60,7 @@ fn tiny_run_resumes_and_never_reuses_stale_artifacts() {
         assert_eq!(p.estimates.sswpr_weights.len(), config.sswpr_k);
         assert!((p.estimates.sswpr_weights.iter().sum::<f64>() - 1.0).abs() < 1e-9);
         // Ablations: two c, two k, FQE without its rule, FQE keeping its lowest-TD
-        // network; the k ablations keep SSW, the rule ablation changes FQE (its members run
+        // network, MB with its termination learned; the k ablations keep SSW, the rule ablation changes FQE (its members run
         // the whole budget).
         let names: Vec<&str> = p
             .estimates
@@ -75,7 +76,8 @@ fn tiny_run_resumes_and_never_reuses_stale_artifacts() {
                 "k = 3",
                 "k = 7",
                 "FQE rule none",
-                "FQE keep lowest_td"
+                "FQE keep lowest_td",
+                "MB termination learned"
             ]
         );
         for a in &p.estimates.ablations[2..4] {
@@ -89,6 +91,13 @@ fn tiny_run_resumes_and_never_reuses_stale_artifacts() {
             p.estimates.ablations[4].mae.fqe.is_finite()
                 && p.estimates.ablations[4].mae.sswpr.is_finite()
         );
+        // The learned termination changes MB (and so everything downstream), not FQE; its
+        // row carries its MB medians, the other rows none.
+        let learned = &p.estimates.ablations[6];
+        assert_eq!(learned.mae.fqe, p.estimates.mae.fqe);
+        assert_eq!(learned.mb.as_ref().map(Vec::len), Some(config.tuples));
+        assert!(learned.mae.mb.is_finite() && learned.mae.ssw.is_finite());
+        assert!(p.estimates.ablations[..6].iter().all(|a| a.mb.is_none()));
         // Values over reset states: finite; the true value of a 2DWorld policy lies between
         // "never reach the goal" (-95.1) and the goal's best case.
         let v = &p.estimates.values;
@@ -134,12 +143,13 @@ fn tiny_run_resumes_and_never_reuses_stale_artifacts() {
     changed.ablation_k = vec![3, 8];
     let fifth = run_env(EnvId::TwoDWorld, &changed, fixtures, Some(&out), 1, &Silent).unwrap();
     assert_eq!(
-        fifth.computed, 16,
-        "longer rollouts redo the model-based predictions (both reward models)"
+        fifth.computed, 24,
+        "longer rollouts redo the model-based predictions (both reward models and the \
+         learned termination's)"
     );
-    // Back to the configured horizon: those 16 are stale again.
+    // Back to the configured horizon: those 24 are stale again.
     let back = run_env(EnvId::TwoDWorld, &config, fixtures, Some(&out), 1, &Silent).unwrap();
-    assert_eq!(back.computed, 16);
+    assert_eq!(back.computed, 24);
     assert_eq!(back.pairs, first.pairs);
     let mut changed = config.clone();
     changed.fqe.lr = 2e-3;
