@@ -524,7 +524,8 @@ fn the_action_table_fixture_matches_its_network_policy() {
     let act = |s: &[f64]| {
         let m = faer::Mat::from_fn(1, 3, |_, j| s[j]);
         let mut p = vec![0.0; 3];
-        e1.probabilities(m.as_ref(), &mut PolicyScratch::default(), &mut p);
+        e1.probabilities(m.as_ref(), &mut PolicyScratch::default(), &mut p)
+            .unwrap();
         p.iter().position(|&x| x == 1.0).unwrap()
     };
     for r in 0..d.len() {

@@ -201,7 +201,8 @@ fn fqe_recovers_a_behavior_policy_value_on_its_own_data() {
         .unwrap();
     let mut probs = vec![0.0; 3 * n * 3];
     b1.policy
-        .probabilities(starts.view(), &mut PolicyScratch::default(), &mut probs);
+        .probabilities(starts.view(), &mut PolicyScratch::default(), &mut probs)
+        .unwrap();
     let mut v_hat = 0.0;
     for i in 0..n {
         for a in 0..3 {

@@ -81,17 +81,30 @@ impl Policy for Push {
     fn n_actions(&self) -> usize {
         2
     }
-    fn act(&self, s: MatRef<'_, Scalar>, _: &mut [Rng], _: &mut PolicyScratch, out: &mut [usize]) {
+    fn act(
+        &self,
+        s: MatRef<'_, Scalar>,
+        _: &mut [Rng],
+        _: &mut PolicyScratch,
+        out: &mut [usize],
+    ) -> ssw::Result<()> {
         out[..s.nrows()].fill(1);
+        Ok(())
     }
     fn is_deterministic(&self) -> bool {
         true
     }
-    fn probabilities(&self, s: MatRef<'_, Scalar>, _: &mut PolicyScratch, out: &mut [Scalar]) {
+    fn probabilities(
+        &self,
+        s: MatRef<'_, Scalar>,
+        _: &mut PolicyScratch,
+        out: &mut [Scalar],
+    ) -> ssw::Result<()> {
         for i in 0..s.nrows() {
             out[2 * i] = 0.0;
             out[2 * i + 1] = 1.0;
         }
+        Ok(())
     }
 }
 

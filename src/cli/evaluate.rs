@@ -12,9 +12,10 @@ use ssw::Error;
 use ssw::data::log::Log;
 use ssw::env::{Task, TaskSpec, UserTask};
 use ssw::evaluate::{
-    EvaluateConfig, EvaluateInputs, Evaluation, evaluate, load_policy, load_queries,
+    EvalPolicy, EvaluateConfig, EvaluateInputs, Evaluation, evaluate, load_policy, load_queries,
 };
 use ssw::ope::{FqeConfig, KeepRule, MbeConfig, RewardModel, Termination};
+use ssw::policy::process::ProcessPolicy;
 use ssw::states::QuerySet;
 
 use super::PrecisionArg;
@@ -33,8 +34,23 @@ pub struct EvaluateArgs {
     data: PathBuf,
     /// The policy to evaluate: a network policy JSON (as in fixtures/policies/), or a CSV
     /// table episode,t,action of its action at each logged state (FQE only).
-    #[arg(long)]
-    policy: PathBuf,
+    #[arg(
+        long,
+        required_unless_present = "policy_command",
+        conflicts_with = "policy_command"
+    )]
+    policy: Option<PathBuf>,
+    /// The policy to evaluate as any program (instead of --policy): "PROGRAM ARGS..."
+    /// (split on spaces), started once. Per batch of states ssw writes one JSON line
+    /// {"batch": N, "states": [[s0, s1, ..], ..]} to its standard input and reads one line
+    /// back: {"actions": [a, ..]} or {"probabilities": [[p0, p1, ..], ..]} (see the
+    /// README). A program that exits, answers wrongly or stays silent past
+    /// --policy-timeout stops the command with an error naming the batch.
+    #[arg(long, value_name = "COMMAND")]
+    policy_command: Option<String>,
+    /// Seconds to wait for each answer of --policy-command.
+    #[arg(long, default_value_t = 30.0)]
+    policy_timeout: f64,
     /// Task spec JSON: gamma, horizon, n_actions, lower, upper, optional time_feature and
     /// the declared termination rule: a goal box, terminate_outside (the box an episode
     /// ends on leaving), terminate_inside (boxes it ends on entering). See the README.
@@ -156,7 +172,7 @@ pub fn run(args: EvaluateArgs) -> Result<ExitCode, Error> {
             ends.done_at_horizon_read_as_truncated
         );
     }
-    let policy = load_policy(&args.policy, &task)?;
+    let (policy, policy_name) = policy_of(&args, &task)?;
     let queries = match &args.queries {
         Some(path) => load_queries(path, &task)?,
         None => QuerySet::new(task.state_dim()),
@@ -187,7 +203,7 @@ pub fn run(args: EvaluateArgs) -> Result<ExitCode, Error> {
     let progress = Progress::new();
     progress.stage(&format!(
         "evaluating {} on {} ({} transitions)",
-        args.policy.display(),
+        policy_name,
         args.data.display(),
         log.data.len()
     ));
@@ -205,6 +221,35 @@ pub fn run(args: EvaluateArgs) -> Result<ExitCode, Error> {
     print_summary(&result);
     println!("\nwrote {}", out_file.display());
     Ok(ExitCode::SUCCESS)
+}
+
+/// The policy to evaluate, from `--policy` or `--policy-command`, with its name for
+/// messages.
+fn policy_of(args: &EvaluateArgs, task: &UserTask) -> Result<(EvalPolicy, String), Error> {
+    match (&args.policy, &args.policy_command) {
+        (Some(path), _) => Ok((load_policy(path, task)?, path.display().to_string())),
+        (None, Some(command)) => {
+            if !(args.policy_timeout.is_finite() && args.policy_timeout > 0.0) {
+                return Err(Error::config(
+                    "policy-timeout",
+                    "must be a positive number of seconds",
+                ));
+            }
+            let program = ProcessPolicy::start(
+                command,
+                task.n_actions(),
+                std::time::Duration::from_secs_f64(args.policy_timeout),
+            )?;
+            Ok((
+                EvalPolicy::Program(std::sync::Arc::new(program)),
+                format!("`{command}`"),
+            ))
+        }
+        (None, None) => Err(Error::config(
+            "policy",
+            "give --policy FILE or --policy-command CMD",
+        )),
+    }
 }
 
 fn opt(v: Option<f64>) -> String {

@@ -5,8 +5,9 @@
 
 use super::action_table::ActionTable;
 use crate::env::Task;
-use crate::policy::QPolicy;
 use crate::policy::fixtures::PolicyFixture;
+use crate::policy::process::ProcessPolicy;
+use crate::policy::{Policy, QPolicy};
 use crate::{Error, Result};
 
 fn parse_err(source: &str, location: impl Into<String>, reason: impl Into<String>) -> Error {
@@ -29,8 +30,30 @@ fn read(path: &std::path::Path) -> Result<Vec<u8>> {
 pub enum EvalPolicy {
     /// A Q-network policy (greedy, or epsilon-greedy).
     Network(QPolicy),
+    /// Another program answering batches of states (`--policy-command`).
+    Program(std::sync::Arc<ProcessPolicy>),
     /// Actions at the logged states only.
     Table(ActionTable),
+}
+
+impl EvalPolicy {
+    /// The policy as one that acts in any state (`None` for an action table, which knows
+    /// only the logged states).
+    pub fn acting(&self) -> Option<&dyn Policy> {
+        match self {
+            EvalPolicy::Network(p) => Some(p),
+            EvalPolicy::Program(p) => Some(&**p),
+            EvalPolicy::Table(_) => None,
+        }
+    }
+
+    /// The action table, if the policy is one.
+    pub fn table(&self) -> Option<&ActionTable> {
+        match self {
+            EvalPolicy::Table(t) => Some(t),
+            _ => None,
+        }
+    }
 }
 
 /// Reads a policy file: JSON (a policy fixture as in `fixtures/policies/`, or a bare

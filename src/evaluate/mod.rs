@@ -35,7 +35,7 @@ use crate::ope::{
     mbe_split,
 };
 use crate::parallel;
-use crate::policy::{Policy, PolicyScratch, QPolicy};
+use crate::policy::{Policy, PolicyScratch};
 use crate::predictions::Predictions;
 use crate::progress::Progress;
 use crate::seed::Streams;
@@ -316,10 +316,10 @@ impl PreparedLog {
         let starts = self.data.states.select(&self.initial_rows);
         let mut queries = QuerySet::new(task.state_dim());
         let mut weights = Vec::new();
-        match policy {
-            EvalPolicy::Network(p) => {
+        match policy.acting() {
+            Some(p) => {
                 let mut probs = vec![0.0; starts.len() * n_act];
-                p.probabilities(starts.view(), &mut PolicyScratch::default(), &mut probs);
+                p.probabilities(starts.view(), &mut PolicyScratch::default(), &mut probs)?;
                 for (i, s) in starts.rows().enumerate() {
                     for a in 0..n_act {
                         if probs[i * n_act + a] > 0.0 {
@@ -329,7 +329,10 @@ impl PreparedLog {
                     }
                 }
             }
-            EvalPolicy::Table(t) => {
+            None => {
+                let t = policy
+                    .table()
+                    .ok_or_else(|| Error::input("policy", "neither acts nor is an action table"))?;
                 for (i, s) in starts.rows().enumerate() {
                     queries.push(s, t.require(self.original[i], 0, "an initial state")?);
                     weights.push(1.0);
@@ -351,6 +354,7 @@ impl PreparedLog {
         let n_act = task.n_actions();
         match policy {
             EvalPolicy::Network(p) => PreparedFqeData::new(precision, part, &scaler, p),
+            EvalPolicy::Program(p) => PreparedFqeData::new(precision, part, &scaler, &**p),
             EvalPolicy::Table(t) => {
                 let mut probs = vec![0.0; part.len() * n_act];
                 for r in 0..part.len() {
@@ -420,7 +424,7 @@ fn reward_scale(data: &Dataset) -> Scalar {
 struct ModelBasedInputs<'a> {
     task: &'a UserTask,
     log: &'a PreparedLog,
-    policy: &'a QPolicy,
+    policy: &'a dyn Policy,
     /// Every query: the initial-state ones, then the user's.
     queries: &'a QuerySet,
     /// SSW's reference set.
@@ -714,8 +718,8 @@ fn estimates(
         .train
         .draw(config.reference, config.seed, "evaluate/reference");
     let q_fqe = fqe.predict(all.queries())?;
-    let (mb, skipped) = match policy {
-        EvalPolicy::Table(_) => (
+    let (mb, skipped) = match policy.acting() {
+        None => (
             None,
             Some(
                 "the policy is an action table: model-based rollouts visit states outside the \
@@ -724,7 +728,7 @@ fn estimates(
                     .to_string(),
             ),
         ),
-        EvalPolicy::Network(p) => (
+        Some(p) => (
             Some(model_based(&ModelBasedInputs {
                 task,
                 log,

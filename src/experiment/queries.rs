@@ -117,7 +117,7 @@ pub fn value_set(
         &mut rngs,
         &mut PolicyScratch::default(),
         &mut actions,
-    );
+    )?;
     let truth = ground_truth(
         env,
         policy,

@@ -290,7 +290,7 @@ impl<T: Float> FqeData<T> {
                 states.as_ref(),
                 &mut scratch,
                 &mut next_probs[start * n_actions..(start + len) * n_actions],
-            );
+            )?;
         }
         Self::with_next_probabilities_in(data, scaler, n_actions, next_probs)
     }

@@ -17,6 +17,8 @@ use crate::{Error, Result, Scalar};
 
 pub mod dqn;
 pub mod fixtures;
+#[cfg(feature = "json")]
+pub mod process;
 pub mod roles;
 pub mod rollout;
 
@@ -35,25 +37,32 @@ pub trait Policy: Send + Sync + std::fmt::Debug {
 
     /// Writes an action for each row of `states` into `out`; stochastic choices for row
     /// `i` draw from `rngs[i]` (one stream per episode).
+    ///
+    /// # Errors
+    /// If the policy cannot answer (a policy served by another process that crashed,
+    /// answered wrongly or stayed silent); in-process networks never fail.
     fn act(
         &self,
         states: MatRef<'_, Scalar>,
         rngs: &mut [Rng],
         scratch: &mut PolicyScratch,
         out: &mut [usize],
-    );
+    ) -> Result<()>;
 
     /// Whether the policy never draws random numbers.
     fn is_deterministic(&self) -> bool;
 
     /// The probability of each action for each row of `states`, written row-major into
     /// `out` (`rows x n_actions`). FQE's targets take the expectation over these.
+    ///
+    /// # Errors
+    /// As [`act`](Self::act).
     fn probabilities(
         &self,
         states: MatRef<'_, Scalar>,
         scratch: &mut PolicyScratch,
         out: &mut [Scalar],
-    );
+    ) -> Result<()>;
 }
 
 /// The uniformly random policy.
@@ -73,17 +82,24 @@ impl Policy for UniformRandom {
         rngs: &mut [Rng],
         _: &mut PolicyScratch,
         out: &mut [usize],
-    ) {
+    ) -> Result<()> {
         for (o, rng) in out.iter_mut().zip(rngs.iter_mut()).take(states.nrows()) {
             *o = rng.random_range(0..self.n_actions);
         }
+        Ok(())
     }
     fn is_deterministic(&self) -> bool {
         false
     }
-    fn probabilities(&self, states: MatRef<'_, Scalar>, _: &mut PolicyScratch, out: &mut [Scalar]) {
+    fn probabilities(
+        &self,
+        states: MatRef<'_, Scalar>,
+        _: &mut PolicyScratch,
+        out: &mut [Scalar],
+    ) -> Result<()> {
         let p = 1.0 / self.n_actions as Scalar;
         out[..states.nrows() * self.n_actions].fill(p);
+        Ok(())
     }
 }
 
@@ -187,7 +203,7 @@ impl Policy for QPolicy {
         rngs: &mut [Rng],
         scratch: &mut PolicyScratch,
         out: &mut [usize],
-    ) {
+    ) -> Result<()> {
         self.greedy(states, scratch, out);
         if self.epsilon > 0.0 {
             let n = self.n_actions();
@@ -198,6 +214,7 @@ impl Policy for QPolicy {
                 }
             }
         }
+        Ok(())
     }
 
     fn is_deterministic(&self) -> bool {
@@ -209,7 +226,7 @@ impl Policy for QPolicy {
         states: MatRef<'_, Scalar>,
         scratch: &mut PolicyScratch,
         out: &mut [Scalar],
-    ) {
+    ) -> Result<()> {
         let (rows, n) = (states.nrows(), self.n_actions());
         let mut greedy = std::mem::take(&mut scratch.actions);
         greedy.resize(rows, 0);
@@ -221,5 +238,6 @@ impl Policy for QPolicy {
             row[g] += 1.0 - self.epsilon;
         }
         scratch.actions = greedy;
+        Ok(())
     }
 }

@@ -139,7 +139,7 @@ pub fn run_episodes(request: &EpisodeRequest<'_>) -> Result<Vec<EpisodeOutcome>>
         streams: Streams::new(seed, label),
         record,
     };
-    let results = parallel::map(&chunks, |&(lo, hi)| run.chunk(lo, hi));
+    let results = parallel::try_map(&chunks, |&(lo, hi)| run.chunk(lo, hi))?;
     Ok(results.into_iter().flatten().collect())
 }
 
@@ -155,7 +155,7 @@ struct ChunkRun<'a> {
 
 impl ChunkRun<'_> {
     /// Episodes `lo..hi` in lockstep: one batched policy call per step for the live ones.
-    fn chunk(&self, lo: usize, hi: usize) -> Vec<EpisodeOutcome> {
+    fn chunk(&self, lo: usize, hi: usize) -> Result<Vec<EpisodeOutcome>> {
         let env = self.env;
         let d = env.state_dim();
         let mut outcomes: Vec<EpisodeOutcome> = (lo..hi).map(|_| EpisodeOutcome::empty()).collect();
@@ -191,7 +191,7 @@ impl ChunkRun<'_> {
             let m = ids.len();
             if acting {
                 self.policy
-                    .act(live.view(), &mut rngs, &mut scratch, &mut actions[..m]);
+                    .act(live.view(), &mut rngs, &mut scratch, &mut actions[..m])?;
             }
             acting = true;
             keep.clear();
@@ -219,7 +219,7 @@ impl ChunkRun<'_> {
             live.retain_rows(&keep);
             retain_by(&mut rngs, &keep);
         }
-        outcomes
+        Ok(outcomes)
     }
 }
 

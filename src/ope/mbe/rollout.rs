@@ -464,7 +464,7 @@ pub fn shared_rollouts<T: Float>(
             &mut batch.rngs,
             &mut scratch,
             &mut batch.actions,
-        );
+        )?;
         for recorder in &mut recorders {
             recorder.states(step, &batch);
         }

@@ -1,0 +1,106 @@
+#!/usr/bin/env python3
+"""A policy served to `ssw evaluate --policy-command`, in plain Python (standard library
+only): reads an ssw network policy JSON (a fixture as in fixtures/policies/, or its bare
+`policy` object) and answers each batch of states with the network's greedy actions.
+
+    ssw evaluate --policy-command "python3 scripts/policy_server.py fixtures/policies/mountaincar/e1.json" ...
+
+The framing (one JSON line each way per batch) is the README's: ssw writes
+`{"batch": N, "states": [[...], ...]}` and this program answers `{"actions": [...]}`.
+It is also a template: replace `act` with a call into your own model (a PyTorch module,
+a JAX function) and keep the loop.
+
+Options for testing how ssw handles a misbehaving policy: --probabilities (answer one-hot
+probability rows instead of actions), --crash-after N (exit after N answers),
+--wrong-count, --bad-action, --hang (never answer), --garbage (answer a line that is not
+JSON).
+"""
+
+import json
+import sys
+import time
+
+
+def load(path):
+    with open(path) as f:
+        doc = json.load(f)
+    policy = doc.get("policy", doc)
+    net, scaler = policy["net"], policy["scaler"]
+    if policy.get("epsilon", 0.0) != 0.0:
+        sys.exit("policy_server.py serves greedy policies only (epsilon 0)")
+    shapes = net["params"]["layout"]["shapes"]
+    data = net["params"]["data"]
+    # Parameters are column-major matrices, one after the other, in layout order.
+    mats, at = [], 0
+    for rows, cols in shapes:
+        mats.append([[data[at + c * rows + r] for c in range(cols)] for r in range(rows)])
+        at += rows * cols
+    layers = []
+    k = 0
+    for layer in net["spec"]["layers"]:
+        if layer == "relu":
+            layers.append(("relu",))
+        elif "affine" in layer:
+            layers.append(("affine", mats[k], mats[k + 1][0]))
+            k += 2
+        else:
+            sys.exit(f"policy_server.py does not know the layer {layer}")
+    return layers, scaler["lo"], scaler["hi"]
+
+
+def forward(layers, x):
+    for layer in layers:
+        if layer[0] == "relu":
+            x = [max(v, 0.0) for v in x]
+        else:
+            _, w, b = layer  # w: inputs x outputs
+            x = [sum(x[i] * w[i][o] for i in range(len(x))) + b[o] for o in range(len(b))]
+    return x
+
+
+def act(model, state):
+    layers, lo, hi = model
+    z = [2.0 * (v - l) / (h - l) - 1.0 for v, l, h in zip(state, lo, hi)]
+    q = forward(layers, z)
+    best = 0
+    for a in range(1, len(q)):
+        if q[a] > q[best]:
+            best = a
+    return best, len(q)
+
+
+def main():
+    args = sys.argv[1:]
+    flags = {a for a in args if a.startswith("--")}
+    crash_after = None
+    if "--crash-after" in args:
+        crash_after = int(args[args.index("--crash-after") + 1])
+    paths = [a for a in args if not a.startswith("--") and not a.isdigit()]
+    model = load(paths[0])
+    answered = 0
+    for line in sys.stdin:
+        if crash_after is not None and answered >= crash_after:
+            sys.exit(3)
+        if "--hang" in flags:
+            time.sleep(3600)
+        request = json.loads(line)
+        actions, n = [], 0
+        for s in request["states"]:
+            a, n = act(model, s)
+            actions.append(a)
+        if "--wrong-count" in flags:
+            actions = actions[:-1] or [0, 0]
+        if "--bad-action" in flags:
+            actions[0] = n
+        if "--garbage" in flags:
+            print("not json", flush=True)
+        elif "--probabilities" in flags:
+            rows = [[1.0 if b == a else 0.0 for b in range(n)] for a in actions]
+            print(json.dumps({"probabilities": rows}), flush=True)
+        else:
+            print(json.dumps({"actions": actions}), flush=True)
+        answered += 1
+
+
+if __name__ == "__main__":
+    main()

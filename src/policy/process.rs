@@ -1,0 +1,387 @@
+//! A policy served by another program (`ssw evaluate --policy-command`): any code a user
+//! has (a PyTorch or JAX network, a controller, a tree) acts through its standard input
+//! and output.
+//!
+//! ## Framing: one JSON line per batch, each way
+//!
+//! ssw starts the program once and, for every batch of states it needs actions for (one
+//! per lockstep rollout step, and one per block of logged next states for FQE), writes one
+//! line to the program's standard input:
+//!
+//! ```text
+//! {"batch": 17, "states": [[-0.52, 0.001, 3], [-0.48, 0.0, 3]]}
+//! ```
+//!
+//! and reads one line from its standard output, either the action of each state
+//!
+//! ```text
+//! {"actions": [2, 0]}
+//! ```
+//!
+//! or each state's action probabilities (one row of `n_actions` per state, each finite,
+//! non-negative and summing to 1 within `1e-6`):
+//!
+//! ```text
+//! {"probabilities": [[0.1, 0.0, 0.9], [1.0, 0.0, 0.0]]}
+//! ```
+//!
+//! Where ssw needs one action and the program gave probabilities, the action is drawn
+//! from the state's own random stream, so rollouts stay deterministic given the seed
+//! (and identical for any thread count when the program's answers depend only on the
+//! states). Anything else the program prints to standard output is an error; its standard
+//! error is passed through. Requests from parallel rollouts take turns: one round trip at
+//! a time.
+//!
+//! A program that exits, answers with the wrong count, an action out of range or a bad
+//! probability, or stays silent past the timeout stops the evaluation with an error
+//! naming the batch and what was wrong. The program is killed when the policy is dropped.
+
+use std::io::{BufRead, BufReader, Write};
+use std::process::{Child, ChildStdin, Command, Stdio};
+use std::sync::Mutex;
+use std::sync::mpsc::{Receiver, RecvTimeoutError, channel};
+use std::time::Duration;
+
+use faer::MatRef;
+use rand::RngExt;
+
+use super::{Policy, PolicyScratch};
+use crate::seed::Rng;
+use crate::{Error, Result, Scalar};
+
+/// The program's end of the conversation: its input, its output lines (read by a thread
+/// so that a silent program can time out), and how many batches were sent.
+#[derive(Debug)]
+struct Channel {
+    child: Child,
+    stdin: Option<ChildStdin>,
+    lines: Receiver<std::io::Result<String>>,
+    batches: u64,
+    /// The first failure: every later request fails with it.
+    failed: Option<String>,
+}
+
+/// A policy answered by another program (see the [module documentation](self)).
+#[derive(Debug)]
+pub struct ProcessPolicy {
+    command: String,
+    n_actions: usize,
+    timeout: Duration,
+    channel: Mutex<Channel>,
+}
+
+/// One answer of the program.
+enum Answer {
+    Actions(Vec<usize>),
+    Probabilities(Vec<Scalar>),
+}
+
+impl ProcessPolicy {
+    /// Starts `command` (split on whitespace: the program, then its arguments; quote
+    /// nothing) as the policy over `n_actions` actions, each answer awaited at most
+    /// `timeout`.
+    ///
+    /// # Errors
+    /// If the command is empty or the program cannot be started.
+    pub fn start(command: &str, n_actions: usize, timeout: Duration) -> Result<Self> {
+        let mut words = command.split_whitespace();
+        let program = words
+            .next()
+            .ok_or_else(|| Error::config("policy-command", "is empty"))?;
+        let mut child = Command::new(program)
+            .args(words)
+            .stdin(Stdio::piped())
+            .stdout(Stdio::piped())
+            .stderr(Stdio::inherit())
+            .spawn()
+            .map_err(|e| {
+                Error::config("policy-command", format!("cannot start {program:?}: {e}"))
+            })?;
+        let stdin = child.stdin.take();
+        let stdout = child.stdout.take().ok_or_else(|| {
+            Error::config("policy-command", "the program's standard output is missing")
+        })?;
+        let (send, lines) = channel();
+        std::thread::spawn(move || {
+            for line in BufReader::new(stdout).lines() {
+                if send.send(line).is_err() {
+                    return;
+                }
+            }
+        });
+        Ok(ProcessPolicy {
+            command: command.to_string(),
+            n_actions,
+            timeout,
+            channel: Mutex::new(Channel {
+                child,
+                stdin,
+                lines,
+                batches: 0,
+                failed: None,
+            }),
+        })
+    }
+
+    /// The error of batch `batch`.
+    fn error(&self, batch: u64, what: impl std::fmt::Display) -> Error {
+        Error::input(
+            format!("policy command {:?}, batch {batch}", self.command),
+            what.to_string(),
+        )
+    }
+
+    /// One round trip: the states out, the answer checked and back.
+    fn ask(&self, states: MatRef<'_, Scalar>) -> Result<Answer> {
+        // A poisoned lock means another thread panicked mid-request; the conversation
+        // cannot be trusted then, so it is an error like any other failure.
+        let mut ch = self
+            .channel
+            .lock()
+            .map_err(|_| self.error(0, "an earlier request panicked"))?;
+        ch.batches += 1;
+        let batch = ch.batches;
+        if let Some(why) = &ch.failed {
+            return Err(self.error(batch, format!("the program failed earlier: {why}")));
+        }
+        let result = self.round_trip(&mut ch, batch, states);
+        if let Err(e) = &result {
+            ch.failed = Some(e.to_string());
+        }
+        result
+    }
+
+    fn round_trip(
+        &self,
+        ch: &mut Channel,
+        batch: u64,
+        states: MatRef<'_, Scalar>,
+    ) -> Result<Answer> {
+        let rows = states.nrows();
+        let mut line = format!("{{\"batch\": {batch}, \"states\": [");
+        for i in 0..rows {
+            line.push_str(if i == 0 { "[" } else { ", [" });
+            for j in 0..states.ncols() {
+                if j > 0 {
+                    line.push_str(", ");
+                }
+                line.push_str(&format!("{}", states[(i, j)]));
+            }
+            line.push(']');
+        }
+        line.push_str("]}\n");
+        let stdin = ch
+            .stdin
+            .as_mut()
+            .ok_or_else(|| self.error(batch, "the program's standard input is closed"))?;
+        if let Err(e) = stdin
+            .write_all(line.as_bytes())
+            .and_then(|()| stdin.flush())
+        {
+            let status = ch.child.try_wait().ok().flatten();
+            return Err(self.error(
+                batch,
+                format!(
+                    "cannot write the states ({e}); the program {}",
+                    exited(status)
+                ),
+            ));
+        }
+        let reply = match ch.lines.recv_timeout(self.timeout) {
+            Ok(Ok(reply)) => reply,
+            Ok(Err(e)) => return Err(self.error(batch, format!("cannot read its answer: {e}"))),
+            Err(RecvTimeoutError::Timeout) => {
+                return Err(self.error(
+                    batch,
+                    format!(
+                        "no answer within {:.1} s (--policy-timeout)",
+                        self.timeout.as_secs_f64()
+                    ),
+                ));
+            }
+            Err(RecvTimeoutError::Disconnected) => {
+                let status = ch.child.wait().ok();
+                return Err(self.error(batch, format!("no answer: the program {}", exited(status))));
+            }
+        };
+        self.parse(&reply, batch, rows)
+    }
+
+    /// The program's answer line for `rows` states, checked.
+    fn parse(&self, reply: &str, batch: u64, rows: usize) -> Result<Answer> {
+        let value: serde_json::Value = serde_json::from_str(reply).map_err(|e| {
+            self.error(
+                batch,
+                format!("its answer is not one JSON line ({e}): {}", clip(reply)),
+            )
+        })?;
+        let n = self.n_actions;
+        if let Some(actions) = value.get("actions").and_then(|v| v.as_array()) {
+            if actions.len() != rows {
+                return Err(self.error(
+                    batch,
+                    format!("{} actions for {rows} states", actions.len()),
+                ));
+            }
+            let mut out = Vec::with_capacity(rows);
+            for (i, a) in actions.iter().enumerate() {
+                match a.as_u64() {
+                    Some(a) if (a as usize) < n => out.push(a as usize),
+                    _ => {
+                        return Err(self.error(
+                            batch,
+                            format!("action {a} for state {i} is not an integer in 0..{n}"),
+                        ));
+                    }
+                }
+            }
+            return Ok(Answer::Actions(out));
+        }
+        if let Some(rows_v) = value.get("probabilities").and_then(|v| v.as_array()) {
+            if rows_v.len() != rows {
+                return Err(self.error(
+                    batch,
+                    format!("{} probability rows for {rows} states", rows_v.len()),
+                ));
+            }
+            let mut out = Vec::with_capacity(rows * n);
+            for (i, row) in rows_v.iter().enumerate() {
+                let row = row.as_array().filter(|r| r.len() == n).ok_or_else(|| {
+                    self.error(
+                        batch,
+                        format!("probability row {i} does not hold {n} numbers"),
+                    )
+                })?;
+                let start = out.len();
+                for p in row {
+                    match p.as_f64() {
+                        Some(p) if p.is_finite() && p >= 0.0 => out.push(p),
+                        _ => {
+                            return Err(self.error(
+                                batch,
+                                format!(
+                                    "probability {p} for state {i} is not a finite number >= 0"
+                                ),
+                            ));
+                        }
+                    }
+                }
+                let sum: Scalar = out[start..].iter().sum();
+                if (sum - 1.0).abs() > 1e-6 {
+                    return Err(self.error(
+                        batch,
+                        format!("the probabilities for state {i} sum to {sum}, not 1"),
+                    ));
+                }
+            }
+            return Ok(Answer::Probabilities(out));
+        }
+        Err(self.error(
+            batch,
+            format!(
+                "its answer has neither \"actions\" nor \"probabilities\": {}",
+                clip(reply)
+            ),
+        ))
+    }
+}
+
+/// How a program ended, for messages.
+fn exited(status: Option<std::process::ExitStatus>) -> String {
+    match status {
+        Some(s) => format!("exited ({s})"),
+        None => "closed its output".to_string(),
+    }
+}
+
+/// The first 200 characters of a line, for messages.
+fn clip(s: &str) -> String {
+    let mut out: String = s.chars().take(200).collect();
+    if out.len() < s.len() {
+        out.push_str("...");
+    }
+    out
+}
+
+impl Drop for ProcessPolicy {
+    fn drop(&mut self) {
+        let ch = match self.channel.get_mut() {
+            Ok(ch) => ch,
+            Err(poisoned) => poisoned.into_inner(),
+        };
+        // Closing its input asks a well-behaved program to end; killing makes sure.
+        drop(ch.stdin.take());
+        let _ = ch.child.kill();
+        let _ = ch.child.wait();
+    }
+}
+
+impl Policy for ProcessPolicy {
+    fn n_actions(&self) -> usize {
+        self.n_actions
+    }
+
+    fn act(
+        &self,
+        states: MatRef<'_, Scalar>,
+        rngs: &mut [Rng],
+        _: &mut PolicyScratch,
+        out: &mut [usize],
+    ) -> Result<()> {
+        if states.nrows() == 0 {
+            return Ok(());
+        }
+        match self.ask(states)? {
+            Answer::Actions(a) => out[..a.len()].copy_from_slice(&a),
+            Answer::Probabilities(p) => {
+                let n = self.n_actions;
+                for (i, (o, rng)) in out
+                    .iter_mut()
+                    .zip(rngs.iter_mut())
+                    .take(states.nrows())
+                    .enumerate()
+                {
+                    // One uniform draw per decision, the action by its cumulative share.
+                    let u: Scalar = rng.random();
+                    let row = &p[i * n..(i + 1) * n];
+                    let mut acc = 0.0;
+                    *o = n - 1;
+                    for (a, &q) in row.iter().enumerate() {
+                        acc += q;
+                        if u < acc {
+                            *o = a;
+                            break;
+                        }
+                    }
+                }
+            }
+        }
+        Ok(())
+    }
+
+    fn is_deterministic(&self) -> bool {
+        false
+    }
+
+    fn probabilities(
+        &self,
+        states: MatRef<'_, Scalar>,
+        _: &mut PolicyScratch,
+        out: &mut [Scalar],
+    ) -> Result<()> {
+        let (rows, n) = (states.nrows(), self.n_actions);
+        if rows == 0 {
+            return Ok(());
+        }
+        match self.ask(states)? {
+            Answer::Actions(a) => {
+                out[..rows * n].fill(0.0);
+                for (i, &a) in a.iter().enumerate() {
+                    out[i * n + a] = 1.0;
+                }
+            }
+            Answer::Probabilities(p) => out[..rows * n].copy_from_slice(&p),
+        }
+        Ok(())
+    }
+}
