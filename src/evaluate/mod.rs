@@ -546,7 +546,9 @@ pub fn evaluate(
     let config: &EvaluateConfig = config;
     let log_ends = log.ends.clone();
     let log = PreparedLog::new(log, config)?;
-    let (termination, reason) = choose_termination(config.termination, task, &log.data)?;
+    let terminated = terminated_episodes(task, &log.data);
+    let (termination, reason) =
+        choose_termination(config.termination, task, (terminated, log.episodes()))?;
     let (mut all, init_w) = log.initial_queries(task, policy)?;
     let n_init = all.len();
     all.states.extend_from(&queries.states);
@@ -566,7 +568,12 @@ pub fn evaluate(
             .map_or_else(Vec::new, |m| mean_steps(&m.steps, n_init)),
     };
     let mut warnings: Vec<Warning> = warnings.into_iter().map(Warning::input).collect();
-    warnings.extend(result_warnings(task, &log.data, &termination, initial));
+    warnings.extend(result_warnings(
+        task,
+        (&log.data, terminated),
+        &termination,
+        initial,
+    ));
     Ok(Evaluation {
         task: task.spec().clone(),
         config: EvaluateConfig {
@@ -604,13 +611,9 @@ pub fn evaluate(
 fn choose_termination(
     asked: Option<Termination>,
     task: &UserTask,
-    data: &Dataset,
+    (terminated, episodes): (usize, usize),
 ) -> Result<(Termination, String)> {
     let declared = task.spec().declares_termination();
-    let terminated = (0..data.len())
-        .filter(|&i| logged_termination(&data.transition(i), task))
-        .count();
-    let episodes = data.episode_count();
     match asked {
         Some(Termination::Declared) if !declared => Err(Error::config(
             "termination",
@@ -645,6 +648,13 @@ fn choose_termination(
     }
 }
 
+/// How many of the log's episodes terminated (a logged termination, not the horizon).
+fn terminated_episodes(task: &UserTask, data: &Dataset) -> usize {
+    (0..data.len())
+        .filter(|&i| logged_termination(&data.transition(i), task))
+        .count()
+}
+
 /// Per member, the mean of its rollouts' steps over the first `n` tuples.
 fn mean_steps(steps: &[Vec<usize>], n: usize) -> Vec<Scalar> {
     steps
@@ -659,14 +669,11 @@ fn mean_steps(steps: &[Vec<usize>], n: usize) -> Vec<Scalar> {
 /// The warnings about the result (see [`checks`]).
 fn result_warnings(
     task: &UserTask,
-    data: &Dataset,
+    (data, terminated): (&Dataset, usize),
     termination: &TerminationReport,
     initial: &[QueryResult],
 ) -> Vec<Warning> {
     let episodes = data.episode_count();
-    let terminated = (0..data.len())
-        .filter(|&i| logged_termination(&data.transition(i), task))
-        .count();
     let mut spreads = vec![(
         "FQE",
         initial

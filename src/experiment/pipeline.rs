@@ -437,28 +437,39 @@ impl<'a> EnvContext<'a> {
         (k, m): (usize, usize),
     ) -> Result<FittedTermination> {
         let b = BEHAVIORS[k];
-        let ensemble = format!("mbe/{}/{b}", self.name);
+        let precision = self.config.precision;
+        let key = key_of(&(&self.transition_keys[k], m, "mbe-termination"))?;
+        self.with_member_fit(split, (k, m), &self.mbe_configs[0], |fit| {
+            self.store
+                .get_or_in(&format!("mbe-termination-{b}-m{m}"), &key, precision, || {
+                    FittedTermination::fit(precision, fit)
+                })
+        })
+    }
+
+    /// `f` of member `m` of data set `k`'s fit under `config`: its training data
+    /// (perturbed as configured), the split's validation data, its streams and identity.
+    fn with_member_fit<R>(
+        &self,
+        split: &(Dataset, Dataset),
+        (k, m): (usize, usize),
+        config: &Checked<MbeConfig>,
+        f: impl FnOnce(&MemberFit<'_>) -> Result<R>,
+    ) -> Result<R> {
+        let ensemble = format!("mbe/{}/{}", self.name, BEHAVIORS[k]);
         let identity = member_identity(&ensemble, m);
         let train = self
             .config
             .perturbation
             .member_data(&split.0, (self.seed, &ensemble, m));
-        let fit = MemberFit {
+        f(&MemberFit {
             train: train.as_ref(),
             val: &split.1,
             task: self.env,
-            config: &self.mbe_configs[0],
+            config,
             streams: ModelStreams::draw(&mut stream(self.seed, &identity)),
             name: &identity,
-        };
-        let precision = self.config.precision;
-        let key = key_of(&(&self.transition_keys[k], m, "mbe-termination"))?;
-        self.store.get_or_in(
-            &format!("mbe-termination-{b}-m{m}"),
-            &key,
-            precision,
-            || FittedTermination::fit(precision, &fit),
-        )
+        })
     }
 
     /// Per pair, the learned-termination ensemble's predictions (as
@@ -515,27 +526,14 @@ impl<'a> EnvContext<'a> {
         variant: Option<usize>,
     ) -> Result<MemberPart> {
         let b = BEHAVIORS[k];
-        let ensemble = format!("mbe/{}/{b}", self.name);
-        let identity = member_identity(&ensemble, m);
-        let train = self
-            .config
-            .perturbation
-            .member_data(&split.0, (self.seed, &ensemble, m));
-        let fit = MemberFit {
-            train: train.as_ref(),
-            val: &split.1,
-            task: self.env,
-            config: &self.mbe_configs[variant.unwrap_or(0)],
-            streams: ModelStreams::draw(&mut stream(self.seed, &identity)),
-            name: &identity,
-        };
         let precision = self.config.precision;
-        match variant {
+        let config = &self.mbe_configs[variant.unwrap_or(0)];
+        self.with_member_fit(split, (k, m), config, |fit| match variant {
             None => {
                 let key = key_of(&(&self.transition_keys[k], m))?;
                 let name = format!("mbe-transition-{b}-m{m}");
                 let t = self.store.get_or_in(&name, &key, precision, || {
-                    FittedTransition::fit(precision, &fit)
+                    FittedTransition::fit(precision, fit)
                 })?;
                 Ok(MemberPart::Transition(t))
             }
@@ -544,11 +542,11 @@ impl<'a> EnvContext<'a> {
                 let key = key_of(&(self.reward_key(k, model)?, m))?;
                 let name = format!("mbe-reward-{model}-{b}-m{m}");
                 let r = self.store.get_or_in(&name, &key, precision, || {
-                    FittedReward::fit(precision, &fit, model)
+                    FittedReward::fit(precision, fit, model)
                 })?;
                 Ok(MemberPart::Reward(r))
             }
-        }
+        })
     }
 
     /// The rules FQE members are fitted with, with the names of their ablations: the

@@ -15,7 +15,7 @@ use super::adam::{Adam, AdamConfig};
 use super::float::Float;
 use super::mlp::Network;
 use super::params::Params;
-use super::tape::Tape;
+use super::tape::{Recorder, Tape, Var};
 use crate::{Error, Result, Scalar};
 
 /// The regression loss of a training step.
@@ -77,21 +77,7 @@ impl<T: Float> Trainer<T> {
                 y.ncols(),
             ));
         }
-        let loss = {
-            let mut rec = self.tape.record(net.params());
-            let xv = rec.input(x);
-            let yv = rec.input(y);
-            let out = net.forward(&mut rec, xv);
-            let loss = rec.mse(out, yv);
-            let value = rec.value(loss)[(0, 0)];
-            if !value.is_finite() {
-                return Err(non_finite(self.adam.steps(), value));
-            }
-            rec.backward(loss, &mut self.grads);
-            value
-        };
-        self.adam.step(net.params_mut(), &self.grads);
-        Ok(loss)
+        self.output_step(net, (x, y), |rec, out, yv| rec.mse(out, yv))
     }
 
     /// One step of the binary cross-entropy of `net`'s single output, read as a logit,
@@ -115,21 +101,32 @@ impl<T: Float> Trainer<T> {
                 format!("{} and {}", y.ncols(), net.outputs()),
             ));
         }
-        let loss = {
+        self.output_step(net, (x, y), |rec, out, yv| rec.bce_logits(out, yv))
+    }
+
+    /// One step of `loss(outputs, targets)` on `net`'s whole output (the shapes checked by
+    /// the caller): forward, a finite loss or an error, backward, Adam.
+    fn output_step(
+        &mut self,
+        net: &mut Network<T>,
+        (x, y): (MatRef<'_, T>, MatRef<'_, T>),
+        loss: impl FnOnce(&mut Recorder<'_, T>, Var, Var) -> Var,
+    ) -> Result<T> {
+        let value = {
             let mut rec = self.tape.record(net.params());
             let xv = rec.input(x);
             let yv = rec.input(y);
             let out = net.forward(&mut rec, xv);
-            let loss = rec.bce_logits(out, yv);
-            let value = rec.value(loss)[(0, 0)];
+            let l = loss(&mut rec, out, yv);
+            let value = rec.value(l)[(0, 0)];
             if !value.is_finite() {
                 return Err(non_finite(self.adam.steps(), value));
             }
-            rec.backward(loss, &mut self.grads);
+            rec.backward(l, &mut self.grads);
             value
         };
         self.adam.step(net.params_mut(), &self.grads);
-        Ok(loss)
+        Ok(value)
     }
 
     /// One step regressing output `actions[i]` of row `i` onto `y[i]`. Returns the loss

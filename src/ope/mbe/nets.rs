@@ -117,10 +117,7 @@ pub(super) fn fit_net<T: Float>(
         Mat::zeros(b, train_x.ncols()),
         Mat::zeros(b, train_y.ncols()),
     );
-    let mut best = net.clone();
-    let mut best_val = Scalar::INFINITY;
-    let mut since_best = 0;
-    let mut curve = Vec::new();
+    let mut stop = EarlyStop::new(&net, config.patience);
     let mut step = 0;
     while step < config.max_steps {
         for k in 0..b {
@@ -147,22 +144,12 @@ pub(super) fn fit_net<T: Float>(
                 }
             }
             let mse = se / (val_y.nrows() * val_y.ncols()).max(1) as Scalar;
-            curve.push(mse);
-            if mse < best_val {
-                best_val = mse;
-                best.params_mut().copy_from(net.params());
-                since_best = 0;
-            } else {
-                since_best += 1;
-                if since_best >= config.patience {
-                    break;
-                }
+            if stop.check(&net, mse) {
+                break;
             }
         }
     }
-    if curve.is_empty() {
-        best = net;
-    }
+    let (best, best_val, curve) = stop.finish(net);
     Ok((
         best,
         NetRecord {
@@ -171,4 +158,54 @@ pub(super) fn fit_net<T: Float>(
             best_val,
         },
     ))
+}
+
+/// Early stopping on a validation loss (docs/method.md §7): the weights at the lowest loss
+/// so far, the loss at every check, and when `patience` checks without improvement have
+/// passed.
+pub(super) struct EarlyStop<T: Float> {
+    best: Network<T>,
+    best_val: Scalar,
+    since_best: usize,
+    curve: Vec<Scalar>,
+    patience: usize,
+}
+
+impl<T: Float> EarlyStop<T> {
+    /// Nothing checked yet; `net` sizes the kept weights.
+    pub(super) fn new(net: &Network<T>, patience: usize) -> Self {
+        EarlyStop {
+            best: net.clone(),
+            best_val: Scalar::INFINITY,
+            since_best: 0,
+            curve: Vec::new(),
+            patience,
+        }
+    }
+
+    /// Records `net`'s validation `loss`, keeping its weights if it is the lowest yet;
+    /// returns whether training should stop.
+    pub(super) fn check(&mut self, net: &Network<T>, loss: Scalar) -> bool {
+        self.curve.push(loss);
+        if loss < self.best_val {
+            self.best_val = loss;
+            self.best.params_mut().copy_from(net.params());
+            self.since_best = 0;
+            false
+        } else {
+            self.since_best += 1;
+            self.since_best >= self.patience
+        }
+    }
+
+    /// The kept net (`last`, the trained one, when nothing was checked), its loss and the
+    /// curve.
+    pub(super) fn finish(self, last: Network<T>) -> (Network<T>, Scalar, Vec<Scalar>) {
+        let best = if self.curve.is_empty() {
+            last
+        } else {
+            self.best
+        };
+        (best, self.best_val, self.curve)
+    }
 }

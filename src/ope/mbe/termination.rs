@@ -23,6 +23,7 @@ use rand::RngExt;
 use serde::{Deserialize, Serialize};
 
 use super::config::MbeConfig;
+use super::nets::EarlyStop;
 use crate::data::{Dataset, Transition};
 use crate::env::Task;
 use crate::nn::{AdamConfig, Float, NetSpec, Network, Predictor, Trainer, cast_mat};
@@ -359,8 +360,8 @@ fn train_balanced<T: Float>(
     let b_pos = b / 2;
     let mut trainer = Trainer::new(&net, AdamConfig::with_lr(config.lr))?;
     let (mut x, mut y) = (Mat::<T>::zeros(b, w), Mat::<T>::zeros(b, 1));
-    let mut best = net.clone();
-    let (mut best_val, mut since_best, mut curve, mut step) = (Scalar::INFINITY, 0, Vec::new(), 0);
+    let mut stop = EarlyStop::new(&net, config.patience);
+    let mut step = 0;
     while step < config.max_steps {
         for k in 0..b {
             let (from, label) = if k < b_pos {
@@ -386,21 +387,11 @@ fn train_balanced<T: Float>(
         let Some(loss) = validate(&net, pred)? else {
             continue;
         };
-        curve.push(loss);
-        if loss < best_val {
-            best_val = loss;
-            best.params_mut().copy_from(net.params());
-            since_best = 0;
-        } else {
-            since_best += 1;
-            if since_best >= config.patience {
-                break;
-            }
+        if stop.check(&net, loss) {
+            break;
         }
     }
-    if curve.is_empty() {
-        best = net;
-    }
+    let (best, _, curve) = stop.finish(net);
     Ok((best, step, curve))
 }
 
