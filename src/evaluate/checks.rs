@@ -5,6 +5,7 @@
 use serde::{Deserialize, Serialize};
 
 use crate::Scalar;
+use crate::env::TaskSpec;
 use crate::ope::{Termination, TerminationRecord};
 
 /// What a warning is about.
@@ -23,6 +24,9 @@ pub enum WarningKind {
     RolloutLength,
     /// A learned termination model is poor on its validation split.
     PoorTerminationModel,
+    /// A side of the spec's `terminate_outside` region lies at or beyond the declared
+    /// bounds, so clamped model predictions can never leave the region there.
+    UnreachableTermination,
 }
 
 /// One warning.
@@ -55,6 +59,46 @@ impl std::fmt::Display for Warning {
         }
         Ok(())
     }
+}
+
+/// The sides of `spec`'s `terminate_outside` region that model rollouts cannot cross:
+/// predicted states are clamped to the declared bounds, so a region side at or beyond its
+/// bound is never left (only under the declared rule: a learned one ignores the region).
+pub fn unreachable_termination(spec: &TaskSpec, rule: Termination) -> Option<Warning> {
+    let region = spec.terminate_outside.as_ref()?;
+    if rule != Termination::Declared {
+        return None;
+    }
+    let mut sides = Vec::new();
+    for j in 0..spec.lower.len() {
+        if let Some(lo) = region.lower.get(j).copied().flatten()
+            && lo <= spec.lower[j]
+        {
+            sides.push(format!(
+                "terminate_outside.lower[{j}] = {lo} <= lower[{j}] = {}",
+                spec.lower[j]
+            ));
+        }
+        if let Some(hi) = region.upper.get(j).copied().flatten()
+            && hi >= spec.upper[j]
+        {
+            sides.push(format!(
+                "terminate_outside.upper[{j}] = {hi} >= upper[{j}] = {}",
+                spec.upper[j]
+            ));
+        }
+    }
+    (!sides.is_empty()).then(|| Warning {
+        kind: WarningKind::UnreachableTermination,
+        message: format!(
+            "model predictions are clamped to the declared bounds, so rollouts can never \
+             leave the termination region where it reaches them: {}",
+            sides.join("; ")
+        ),
+        remedy: "widen the spec's lower / upper bounds beyond the region (to the largest \
+                 values a terminating step logs)"
+            .into(),
+    })
 }
 
 /// Rollouts last "far" longer or shorter than the logged episodes beyond this factor.
@@ -275,6 +319,24 @@ mod tests {
             horizon: 200,
             spreads,
         }
+    }
+
+    #[test]
+    fn a_region_side_at_the_bounds_is_unreachable() {
+        let spec = |outside: &str| {
+            let text = format!(
+                r#"{{"gamma": 0.9, "horizon": 5, "n_actions": 2, "lower": [-1, -2], "upper": [1, 2],
+                    "terminate_outside": {outside}}}"#
+            );
+            TaskSpec::parse(text.as_bytes(), "spec").unwrap()
+        };
+        let inside = spec(r#"{"lower": [-0.5, null], "upper": [0.5, null]}"#);
+        assert!(unreachable_termination(&inside, Termination::Declared).is_none());
+        let at = spec(r#"{"lower": [-1, null], "upper": [0.5, 3]}"#);
+        let w = unreachable_termination(&at, Termination::Declared).unwrap();
+        assert_eq!(w.kind, WarningKind::UnreachableTermination);
+        assert!(w.message.contains("lower[0] = -1") && w.message.contains("upper[1] = 3"));
+        assert!(unreachable_termination(&at, Termination::Learned).is_none());
     }
 
     #[test]

@@ -568,6 +568,10 @@ pub fn evaluate(
             .map_or_else(Vec::new, |m| mean_steps(&m.steps, n_init)),
     };
     let mut warnings: Vec<Warning> = warnings.into_iter().map(Warning::input).collect();
+    warnings.extend(checks::unreachable_termination(
+        task.spec(),
+        termination.rule,
+    ));
     warnings.extend(result_warnings(
         task,
         (&log.data, terminated),

@@ -440,10 +440,12 @@ impl<'a> EnvContext<'a> {
         let precision = self.config.precision;
         let key = key_of(&(&self.transition_keys[k], m, "mbe-termination"))?;
         self.with_member_fit(split, (k, m), &self.mbe_configs[0], |fit| {
-            self.store
-                .get_or_in(&format!("mbe-termination-{b}-m{m}"), &key, precision, || {
-                    FittedTermination::fit(precision, fit)
-                })
+            self.store.get_or_in(
+                &format!("mbe-termination-{b}-m{m}"),
+                &key,
+                precision,
+                || FittedTermination::fit(precision, fit),
+            )
         })
     }
 
