@@ -418,6 +418,18 @@ fn arbitrary_bytes_are_errors_never_panics() {
 
 /// Corrupting one byte of a valid log or spec gives `Ok` or `Err`, never a panic; and a
 /// corrupted log that still parses passes or fails its checks without panicking.
+/// A two-episode Mountain Car log with Gymnasium's `terminated,truncated` columns.
+const TT_LOG: &str = "episode,t,s0,s1,s2,action,reward,next_s0,next_s1,next_s2,terminated,truncated\n\
+                      0,0,-0.5,0,0,2,-1,-0.499,0.001,1,false,false\n\
+                      0,1,-0.499,0.001,1,2,-1,-0.497,0.002,2,false,true\n\
+                      1,0,-0.45,0,0,0,-1,-0.451,-0.001,1,true,false\n";
+
+/// The same as JSON lines.
+const TT_JSONL: &str = r#"{"episode": 0, "t": 0, "state": [-0.5, 0, 0], "action": 2, "reward": -1, "next_state": [-0.499, 0.001, 1], "terminated": false, "truncated": false}
+{"episode": 0, "t": 1, "state": [-0.499, 0.001, 1], "action": 2, "reward": -1, "next_state": [-0.497, 0.002, 2], "terminated": false, "truncated": true}
+{"episode": 1, "t": 0, "state": [-0.45, 0, 0], "action": 0, "reward": -1, "next_state": [-0.451, -0.001, 1], "terminated": true, "truncated": false}
+"#;
+
 #[test]
 fn one_corrupted_byte_never_panics() {
     fn prop(at: usize, byte: u8) -> bool {
@@ -430,6 +442,15 @@ fn one_corrupted_byte_never_panics() {
         if let Ok(mut parsed) = Log::parse(&l, "fuzz", 3) {
             let _ = parsed.check(&task, byte.is_multiple_of(2));
         }
+        // The same with Gymnasium's end flags, in CSV and in JSON lines.
+        for text in [TT_LOG, TT_JSONL] {
+            let mut l = text.as_bytes().to_vec();
+            let i = at % l.len();
+            l[i] = byte;
+            if let Ok(mut parsed) = Log::parse(&l, "fuzz", 3) {
+                let _ = parsed.check(&task, byte.is_multiple_of(2));
+            }
+        }
         let mut s = spec.clone();
         let j = at % s.len();
         s[j] = byte;
@@ -439,6 +460,12 @@ fn one_corrupted_byte_never_panics() {
             let _ = t.is_terminal(&vec![0.0; t.state_dim()]);
         }
         true
+    }
+    // Uncorrupted, both flag logs parse and pass the checks (so the property is not vacuous).
+    for text in [TT_LOG, TT_JSONL] {
+        let mut log = Log::parse(text.as_bytes(), "tt", 3).unwrap();
+        log.check(&mc_task(), false).unwrap();
+        assert_eq!((log.ends.terminated, log.ends.truncated), (1, 1));
     }
     common::qc(3000).quickcheck(prop as fn(usize, u8) -> bool);
 }
