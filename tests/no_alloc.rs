@@ -3,6 +3,8 @@
 
 #![allow(clippy::needless_range_loop)] // parallel arrays indexed together read clearer
 
+mod common;
+
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::cell::Cell;
 
@@ -184,28 +186,8 @@ fn model_rollout_steps_allocate_nothing() {
     // The same member under a learned rule that never fires (a constant logit of -50):
     // its classifier and its draws run on every step.
     let never = {
-        use ssw::nn::{ParamId, Params};
-        use ssw::ope::mbe::{LearnedTermination, RolloutEnds, TerminationNet, TerminationRecord};
-        let spec = NetSpec::plain(2, &[], 1);
-        let probe = Network::init(spec.clone(), &mut rng).unwrap();
-        let mut params = Params::zeros(probe.params().layout().clone());
-        params.slice_mut(ParamId(1)).copy_from_slice(&[-50.0]);
-        let net = TerminationNet {
-            net: Network::from_parts(spec, params).unwrap(),
-            logit_offset: 0.0,
-            record: TerminationRecord {
-                train: (0, 0),
-                val: (0, 0),
-                steps: 0,
-                val_curve: Vec::new(),
-                val_log_loss: 0.0,
-                base_log_loss: 0.0,
-                precision: None,
-                recall: None,
-            },
-        };
         let mut m = member.clone();
-        m.ends = RolloutEnds::Learned(LearnedTermination::Net(Box::new(net)));
+        m.ends = common::termination_rule(&[0.0, 0.0], -50.0);
         m
     };
     for (member, record) in [(&member, 0), (&member, 3), (&never, 0), (&never, 3)] {

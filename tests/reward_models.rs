@@ -6,6 +6,8 @@
 //! termination-aware model does not; and the data split gives steps cut by the horizon to
 //! the step net.
 
+mod common;
+
 use ssw::Scalar;
 use ssw::data::{Dataset, Transition};
 use ssw::env::{Task, TaskSpec, UserTask};
@@ -235,28 +237,8 @@ fn constant_reward_models_are_recognized() {
 /// limit.
 #[test]
 fn a_learned_rule_ends_rollouts_where_its_classifier_says() {
-    use ssw::ope::mbe::{LearnedTermination, RolloutEnds, TerminationNet, TerminationRecord};
-    let spec = NetSpec::plain(1, &[], 1);
-    let probe = Network::init(spec.clone(), &mut ssw::seed::stream(0, "const")).unwrap();
-    let mut params = Params::zeros(probe.params().layout().clone());
-    params.slice_mut(ParamId(0)).copy_from_slice(&[200.0]);
-    params.slice_mut(ParamId(1)).copy_from_slice(&[-60.0]);
-    let net = TerminationNet {
-        net: Network::from_parts(spec, params).unwrap(),
-        logit_offset: 0.0,
-        record: TerminationRecord {
-            train: (0, 0),
-            val: (0, 0),
-            steps: 0,
-            val_curve: Vec::new(),
-            val_log_loss: 0.0,
-            base_log_loss: 0.0,
-            precision: None,
-            recall: None,
-        },
-    };
     let mut m = member(1.0, aware());
-    m.ends = RolloutEnds::Learned(LearnedTermination::Net(Box::new(net)));
+    m.ends = common::termination_rule(&[200.0], -60.0);
     let out = rollouts(&m, &[[2.5, 0.0], [5.5, 0.0]], 5);
     let want = -1.0 - GAMMA - GAMMA.powi(2) + GAMMA.powi(3) * 10.0;
     assert!(close(out.q[0], want), "{} vs {want}", out.q[0]);

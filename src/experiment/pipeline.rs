@@ -140,10 +140,16 @@ fn run_stages(run: &EnvContext<'_>) -> Result<EnvRun> {
     };
     let n_mem = config.members;
     let data = stages.run("logged data", 2, || run.logged_data())?;
+    // The model-based training / validation split of each data set, shared by every
+    // model-based fit.
+    let mbe_splits: Vec<(Dataset, Dataset)> = data
+        .iter()
+        .map(|d| mbe_split(d, config.mbe.val_fraction, seed))
+        .collect::<Result<_>>()?;
     let mbe = stages.run(
         "model-based fits (transition and reward models of each member)",
         2 * n_mem * (1 + run.reward_models.len()),
-        || run.model_based_fits(&data),
+        || run.model_based_fits(&mbe_splits),
     )?;
     // FQE's splits: fitting data for the members, and the source of SSW's reference sets.
     let fqe_splits: Vec<(Dataset, Dataset)> = data
@@ -166,7 +172,7 @@ fn run_stages(run: &EnvContext<'_>) -> Result<EnvRun> {
         let ensembles = stages.run(
             "termination models (learned-termination ablation, per member)",
             BEHAVIORS.len() * n_mem,
-            || run.learned_termination_fits(&data, &mbe[0]),
+            || run.learned_termination_fits(&mbe_splits, &mbe[0]),
         )?;
         Some(stages.run(
             "model rollouts (learned-termination ablation, pair x member)",
@@ -348,12 +354,8 @@ impl<'a> EnvContext<'a> {
     /// Per reward model (in [`reward_models`](Self::reward_models) order), the
     /// model-based ensemble of each data set: transition models fitted once per member and
     /// shared, one reward model per member and kind.
-    fn model_based_fits(&self, data: &[Dataset]) -> Result<Vec<Vec<FittedMbe>>> {
-        let (config, n_mem) = (self.config, self.config.members);
-        let splits: Vec<(Dataset, Dataset)> = data
-            .iter()
-            .map(|d| mbe_split(d, config.mbe.val_fraction, self.seed))
-            .collect::<Result<_>>()?;
+    fn model_based_fits(&self, splits: &[(Dataset, Dataset)]) -> Result<Vec<Vec<FittedMbe>>> {
+        let n_mem = self.config.members;
         let per_set = BEHAVIORS.len() * n_mem;
         // Unit u < per_set: transition of (k, m); after: reward model (u - per_set) / per_set.
         let units = per_set * (1 + self.reward_models.len());
@@ -390,62 +392,45 @@ impl<'a> EnvContext<'a> {
     /// the main run's.
     fn learned_termination_fits(
         &self,
-        data: &[Dataset],
+        splits: &[(Dataset, Dataset)],
         main: &[FittedMbe],
     ) -> Result<Vec<FittedMbe>> {
-        let (config, n_mem) = (self.config, self.config.members);
-        let splits: Vec<(Dataset, Dataset)> = data
-            .iter()
-            .map(|d| mbe_split(d, config.mbe.val_fraction, self.seed))
-            .collect::<Result<_>>()?;
-        let per_set = BEHAVIORS.len() * n_mem;
-        let mut terminations = parallel::try_map_range(per_set, |t| {
+        let n_mem = self.config.members;
+        let mains: Vec<Vec<FittedMbeMember>> = main.iter().map(FittedMbe::members).collect();
+        let mut learned = parallel::try_map_range(BEHAVIORS.len() * n_mem, |t| {
             let (k, m) = (t / n_mem, t % n_mem);
-            let fitted = self.termination_part(&splits[k], (k, m))?;
+            let member = mains[k].get(m).cloned().ok_or_else(|| {
+                Error::input("learned termination", format!("no main member {m}"))
+            })?;
+            let with = self.learned_member(&splits[k], (k, m), member)?;
             self.progress.advance();
-            Ok(fitted)
+            Ok(with)
         })?
         .into_iter();
         (0..BEHAVIORS.len())
-            .map(|k| {
-                let ensemble = format!("mbe/{}/{}", self.name, BEHAVIORS[k]);
-                let members = main[k]
-                    .members()
-                    .into_iter()
-                    .enumerate()
-                    .map(|(m, member)| {
-                        let train = self
-                            .config
-                            .perturbation
-                            .member_data(&splits[k].0, (self.seed, &ensemble, m));
-                        let termination = terminations.next().ok_or_else(|| {
-                            Error::input("learned termination", "a member without a classifier")
-                        })?;
-                        member.with_learned_termination(termination, train.as_ref(), self.env)
-                    })
-                    .collect::<Result<Vec<_>>>()?;
-                FittedMbe::from_members(members)
-            })
+            .map(|_| FittedMbe::from_members(learned.by_ref().take(n_mem).collect()))
             .collect()
     }
 
-    /// Member `m` of data set `k`'s termination classifier, loaded or fitted from the
-    /// member's own training data and stream.
-    fn termination_part(
+    /// Member `m` of data set `k` with its termination classifier (loaded, or fitted from
+    /// the member's own training data and stream) in place of the known rule.
+    fn learned_member(
         &self,
         split: &(Dataset, Dataset),
         (k, m): (usize, usize),
-    ) -> Result<FittedTermination> {
+        member: FittedMbeMember,
+    ) -> Result<FittedMbeMember> {
         let b = BEHAVIORS[k];
         let precision = self.config.precision;
         let key = key_of(&(&self.transition_keys[k], m, "mbe-termination"))?;
         self.with_member_fit(split, (k, m), &self.mbe_configs[0], |fit| {
-            self.store.get_or_in(
+            let termination = self.store.get_or_in(
                 &format!("mbe-termination-{b}-m{m}"),
                 &key,
                 precision,
                 || FittedTermination::fit(precision, fit),
-            )
+            )?;
+            member.with_learned_termination(termination, fit.train, self.env)
         })
     }
 

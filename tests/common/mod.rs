@@ -18,3 +18,31 @@ pub fn qc(tests: u64) -> QuickCheck {
         .max_tests(tests * 20)
         .min_tests_passed(tests)
 }
+
+/// A learned termination rule whose classifier is one affine layer with the given
+/// weights (one per input feature) and bias, and no prior correction: its probability is
+/// `sigmoid(w . z + bias)` on the scaled physical features `z` of the next state.
+pub fn termination_rule(weights: &[f64], bias: f64) -> ssw::ope::mbe::RolloutEnds {
+    use ssw::nn::{NetSpec, Network, ParamId, Params};
+    use ssw::ope::mbe::{LearnedTermination, RolloutEnds, TerminationNet, TerminationRecord};
+    let spec = NetSpec::plain(weights.len(), &[], 1);
+    let probe = Network::init(spec.clone(), &mut ssw::seed::stream(0, "termination-rule"))
+        .expect("a one-layer spec is valid");
+    let mut params = Params::zeros(probe.params().layout().clone());
+    params.slice_mut(ParamId(0)).copy_from_slice(weights);
+    params.slice_mut(ParamId(1)).copy_from_slice(&[bias]);
+    RolloutEnds::Learned(LearnedTermination::Net(Box::new(TerminationNet {
+        net: Network::from_parts(spec, params).expect("the parameters fit the spec"),
+        logit_offset: 0.0,
+        record: TerminationRecord {
+            train: (0, 0),
+            val: (0, 0),
+            steps: 0,
+            val_curve: Vec::new(),
+            val_log_loss: 0.0,
+            base_log_loss: 0.0,
+            precision: None,
+            recall: None,
+        },
+    })))
+}
