@@ -85,12 +85,25 @@ fn tiny_reproduce_writes_the_report_and_resumes() {
         "reward_models",
         "reward_model_summary",
         "claims",
+        "bvft",
     ] {
         assert!(out.join(format!("{table}.csv")).exists(), "{table}.csv");
     }
-    // Figures: 2 per pair, SSW vs SSWPR, trajectories; each titled, labelled, with a legend.
+    // Figures: 2 per pair, SSW vs SSWPR, trajectories, every method's MAE per pair; each
+    // titled, labelled, with a legend.
     let figures: Vec<_> = std::fs::read_dir(out.join("figures")).unwrap().collect();
-    assert_eq!(figures.len(), 8 * 2 + 2);
+    assert_eq!(figures.len(), 8 * 2 + 3);
+    let bars = std::fs::read_to_string(out.join("figures/mountaincar-mae-per-pair.svg")).unwrap();
+    for n in [
+        "every method's MAE per pair",
+        "MAE over the tuples",
+        "BVFT (mean",
+        "b2/e3",
+    ] {
+        assert!(bars.contains(n), "the MAE figure lacks {n}");
+    }
+    // An init run has no OPERA bar (it needs bootstrap members).
+    assert!(!bars.contains("OPERA (mean"));
     let svg = std::fs::read_to_string(out.join("figures/mountaincar-b1-e2-predicted-vs-true.svg"))
         .unwrap();
     for n in [
@@ -113,11 +126,11 @@ fn tiny_reproduce_writes_the_report_and_resumes() {
     assert!(String::from_utf8_lossy(&first.stderr).contains("stage: mountaincar: FQE fits"));
     let second = reproduce(&out).output().expect("ssw runs");
     assert!(second.status.success());
-    // 63 artifacts as on 2DWorld (tests/experiment.rs) but for the literal reward model's
+    // 71 artifacts as on 2DWorld (tests/experiment.rs) but for the literal reward model's
     // 8 prediction sets: every Mountain Car reward is -1, so both reward models are that
-    // constant and share the main model's predictions. (63: 51, then the learned-termination
-    // ablation's 2 x 2 classifiers and 8 prediction sets.)
-    assert!(String::from_utf8_lossy(&second.stdout).contains("55 artifacts reused, 0 computed"));
+    // constant and share the main model's predictions. (71: 51, then the learned-termination
+    // ablation's 2 x 2 classifiers and 8 prediction sets, then BVFT's 8.)
+    assert!(String::from_utf8_lossy(&second.stdout).contains("63 artifacts reused, 0 computed"));
     let csv2 = std::fs::read_to_string(out.join("mae.csv")).unwrap();
     assert_eq!(csv, csv2, "a resumed run reproduces the numbers");
     std::fs::remove_dir_all(&out).unwrap();

@@ -108,7 +108,7 @@ fn sharded_and_unsharded_runs_aggregate_identically() {
     let per_seed = read(&whole.join("seeds_per_seed_mae.csv"));
     assert_eq!(
         per_seed.lines().count(),
-        1 + 2 * 8 * 7,
+        1 + 2 * 8 * 9,
         "seeds x pairs x methods"
     );
 
@@ -295,8 +295,89 @@ fn init_and_bootstrap_runs_in_one_directory_are_compared() {
         "(8 pairs + mean) x 5 methods"
     );
     assert_eq!(lines("comparison_ratio.csv"), 2);
-    // `ssw report` rewrites the same comparison.
-    ok(ssw(&["report"], &out).output().unwrap());
-    assert_eq!(read(&out.join("comparison.md")), md);
+    // Within the bootstrap run, OPERA's own weights come from its members around its own
+    // medians; the init run has none (and no verdict on "SSW below OPERA").
+    let b = results(&out.join("bootstrap/seed-0"));
+    let bp = &b["runs"][0]["pairs"][0];
+    let own = ssw::combine::opera_weights(
+        &[
+            bp["values"]["fqe"].as_f64().unwrap(),
+            bp["values"]["mb"].as_f64().unwrap(),
+        ],
+        &[
+            numbers(&bp["values"]["fqe_members"]),
+            numbers(&bp["values"]["mb_members"]),
+        ],
+        1.0,
+    )
+    .unwrap();
+    assert!((bp["opera"]["alpha"][0].as_f64().unwrap() - own.alpha[0]).abs() < 1e-12);
+    assert!(
+        results(&out.join("seed-0"))["runs"][0]["pairs"][0]
+            .get("opera")
+            .is_none()
+    );
+    let claim = |md: &str| -> String {
+        md.lines()
+            .find(|l| l.starts_with("| SSW below OPERA on mean MAE"))
+            .unwrap_or_else(|| panic!("no OPERA claim in\n{md}"))
+            .to_string()
+    };
+    assert!(
+        claim(&init_aggregate).ends_with("| - | - |"),
+        "{}",
+        claim(&init_aggregate)
+    );
+    assert!(claim(&boot).contains("of 2 seeds"), "{}", claim(&boot));
+    // The same seeds in f32 (under out/f32/): `ssw report` on out writes the precision
+    // rule's table, each row the paired f32 - f64 difference of mean MAE over pairs.
+    ok(seeds(&out, None)
+        .args(["--precision", "f32"])
+        .output()
+        .unwrap());
+    let stdout = ok(ssw(&["report"], &out).output().unwrap());
+    assert!(
+        stdout.contains("precision.md (f32 against f64)"),
+        "{stdout}"
+    );
+    assert_eq!(
+        read(&out.join("comparison.md")),
+        md,
+        "the comparison is unchanged"
+    );
+    let mean_mae = |tree: &Path, method: &str, seed: &str| -> f64 {
+        let rows: Vec<f64> = read(&tree.join("seeds_per_seed_mae.csv"))
+            .lines()
+            .filter_map(|l| {
+                let c: Vec<&str> = l.split(',').collect();
+                (c[1] == seed && c[3] == method).then(|| c[4].parse().unwrap())
+            })
+            .collect();
+        assert_eq!(rows.len(), 8, "{method} seed {seed}: one row per pair");
+        rows.iter().sum::<f64>() / 8.0
+    };
+    let want: Vec<f64> = ["0", "1"]
+        .iter()
+        .map(|s| mean_mae(&out.join("f32"), "SSW", s) - mean_mae(&out, "SSW", s))
+        .collect();
+    let precision = read(&out.join("precision.csv"));
+    let row = precision
+        .lines()
+        .find(|l| l.starts_with("mountaincar,SSW,"))
+        .unwrap_or_else(|| panic!("no SSW row in\n{precision}"));
+    let cell: f64 = row
+        .split('"')
+        .nth(1)
+        .unwrap()
+        .split(' ')
+        .next()
+        .unwrap()
+        .parse()
+        .unwrap();
+    assert!(
+        (cell - 0.5 * (want[0] + want[1])).abs() < 1e-3,
+        "{row}: want {want:?}"
+    );
+    assert!(read(&out.join("precision_outcome.csv")).lines().count() == 2);
     std::fs::remove_dir_all(&out).unwrap();
 }

@@ -716,3 +716,110 @@ fn collect_then_evaluate_lands_near_the_monte_carlo_value() {
     eprintln!("BVFT: {selected}, {:.3} vs MC {truth:.3}", bvft["value"]);
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+/// `--perturbation bootstrap`: OPERA's weights over FQE and MB are those of the members'
+/// policy values (each member one resample) around the medians' values, recomputed here
+/// from the members' values BVFT reports; the OPERA value is the weighted sum of the two
+/// medians' values. An `init` run has no OPERA, and a bootstrap with an action table is
+/// refused (its actions are keyed by the episodes a resample renumbers).
+#[test]
+fn bootstrap_evaluations_weigh_fqe_and_mb_by_opera() {
+    let dir = temp("opera");
+    let _ = std::fs::remove_dir_all(&dir);
+    let run = |perturbation: &str, policy: &str, out: &str| {
+        ssw()
+            .args([
+                "evaluate",
+                "--data",
+                "fixtures/evaluate/mountaincar-b1-log.csv",
+                "--spec",
+                "fixtures/evaluate/mountaincar-spec.json",
+                "--queries",
+                "fixtures/evaluate/mountaincar-queries.csv",
+                "--members",
+                "3",
+                "--fqe-steps",
+                "600",
+                "--mbe-steps",
+                "300",
+                "--bvft-transitions",
+                "40",
+                "--perturbation",
+                perturbation,
+                "--policy",
+                policy,
+                "--out",
+            ])
+            .arg(dir.join(out))
+            .output()
+            .unwrap()
+    };
+    let o = run("bootstrap", "fixtures/policies/mountaincar/e1.json", "boot");
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert!(stdout.contains("OPERA"), "{stdout}");
+    let v: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(dir.join("boot/evaluation.json")).unwrap()).unwrap();
+    assert_eq!(v["config"]["perturbation"], "bootstrap");
+    let opera = &v["opera"];
+    let alpha = (
+        opera["alpha"][0].as_f64().unwrap(),
+        opera["alpha"][1].as_f64().unwrap(),
+    );
+    assert!((alpha.0 + alpha.1 - 1.0).abs() < 1e-12, "{opera}");
+    let value = |m: &str| v["value"][m].as_f64().unwrap();
+    let combined = alpha.0 * value("fqe") + alpha.1 * value("mb");
+    assert!((opera["value"].as_f64().unwrap() - combined).abs() < 1e-9);
+    // The members' values, as BVFT lists them, give the same weights.
+    let candidates = v["bvft"]["candidates"].as_array().unwrap();
+    let members = |method: &str| -> Vec<f64> {
+        (0..3)
+            .map(|k| {
+                let name = format!("{method} member {k}");
+                candidates
+                    .iter()
+                    .find(|c| c["name"] == name.as_str())
+                    .unwrap()["value"]
+                    .as_f64()
+                    .unwrap()
+            })
+            .collect()
+    };
+    let w = ssw::combine::opera::opera_weights(
+        &[value("fqe"), value("mb")],
+        &[members("FQE"), members("MB")],
+        1.0,
+    )
+    .unwrap();
+    assert!(
+        (w.alpha[0] - alpha.0).abs() < 1e-9,
+        "{:?} vs {alpha:?}",
+        w.alpha
+    );
+    // Per user query: the same weights on its two medians.
+    let queries = v["queries"].as_array().unwrap();
+    let per_query = opera["queries"].as_array().unwrap();
+    assert_eq!(per_query.len(), queries.len());
+    for (q, o) in queries.iter().zip(per_query) {
+        let e = |m: &str| q["estimates"][m].as_f64().unwrap();
+        let want = alpha.0 * e("fqe") + alpha.1 * e("mb");
+        assert!((o.as_f64().unwrap() - want).abs() < 1e-9);
+    }
+    let o = run("init", "fixtures/policies/mountaincar/e1.json", "init");
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let v: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(dir.join("init/evaluation.json")).unwrap()).unwrap();
+    assert!(v.get("opera").is_none());
+    let o = run(
+        "bootstrap",
+        "fixtures/evaluate/mountaincar-e1-actions.csv",
+        "table",
+    );
+    assert!(!o.status.success());
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        stderr.contains("perturbation") && stderr.contains("acts in any state"),
+        "{stderr}"
+    );
+    std::fs::remove_dir_all(&dir).unwrap();
+}

@@ -6,7 +6,9 @@
 
 use std::path::Path;
 
+use ssw::combine::stats::query_medians;
 use ssw::env::EnvId;
+use ssw::experiment::analysis::{BVFT, estimates};
 use ssw::experiment::{ExperimentConfig, Preset, run_env};
 use ssw::ope::RewardModel;
 use ssw::progress::Silent;
@@ -15,8 +17,9 @@ use ssw::progress::Silent;
 /// transition model and two reward models (termination-aware, and the literal one
 /// reported beside it); 8 pairs x 2 FQE members (each with and without the stopping
 /// rule); 5 query sets; 8 model-based prediction sets per reward model; and the
-/// learned-termination ablation's 2 x 2 classifiers and 8 prediction sets.
-const TINY_ARTIFACTS: usize = 2 + 4 + 8 + 16 + 5 + 16 + 4 + 8;
+/// learned-termination ablation's 2 x 2 classifiers and 8 prediction sets; and 8 sets of
+/// model-based predictions on BVFT's subsamples.
+const TINY_ARTIFACTS: usize = 2 + 4 + 8 + 16 + 5 + 16 + 4 + 8 + 8;
 
 #[test]
 fn tiny_run_resumes_and_never_reuses_stale_artifacts() {
@@ -118,6 +121,29 @@ fn tiny_run_resumes_and_never_reuses_stale_artifacts() {
             assert!((0.0..=1.0).contains(&d.horizon_share) && d.mean_length >= 1.0);
         }
         assert!(p.truth.mean_steps >= 1.0);
+        // BVFT's pick: one of the 2 x (members + 1) candidates, scored on a subsample of
+        // the configured size; its row in the analysis is that candidate's estimates.
+        let b = p
+            .estimates
+            .bvft
+            .as_ref()
+            .expect("the tiny preset runs BVFT");
+        assert_eq!(b.transitions, config.bvft_transitions);
+        assert_eq!(b.scores.len(), 2 * (config.members + 1));
+        let picked = b
+            .selected
+            .estimates(&p.estimates.fqe, &p.estimates.mb)
+            .expect("the pick names a member the pair has");
+        let row = &estimates(p).estimates[BVFT];
+        assert_eq!(row, &picked);
+        let median = |e: &ssw::predictions::Predictions| query_medians(e);
+        match (b.selected.method.as_str(), b.selected.member) {
+            ("FQE", None) => assert_eq!(row, &median(&p.estimates.fqe)),
+            ("MB", None) => assert_eq!(row, &median(&p.estimates.mb)),
+            ("FQE", Some(k)) => assert_eq!(row, &p.estimates.fqe.member(k).collect::<Vec<_>>()),
+            ("MB", Some(k)) => assert_eq!(row, &p.estimates.mb.member(k).collect::<Vec<_>>()),
+            other => panic!("unknown candidate {other:?}"),
+        }
     }
     // Rerun: every artifact comes from disk; results identical.
     let second = run_env(EnvId::TwoDWorld, &config, fixtures, Some(&out), 1, &Silent).unwrap();
@@ -161,10 +187,13 @@ fn tiny_run_resumes_and_never_reuses_stale_artifacts() {
     );
     let sixth = run_env(EnvId::TwoDWorld, &config, fixtures, Some(&out), 2, &Silent).unwrap();
     assert_eq!(sixth.reused, 0);
-    // A run without the literal reward model, then with it: adding it fits only its 4
-    // reward models and its 8 prediction sets (the transition nets are shared).
+    // A run without the literal reward model and without BVFT, then with both: adding
+    // them fits only the literal model's 4 reward models and its 8 prediction sets (the
+    // transition nets are shared) and rolls out on BVFT's 8 subsample pairs; nothing is
+    // refitted for BVFT.
     let mut main_only = config.clone();
     main_only.ablation_reward_models.clear();
+    main_only.bvft_transitions = 0;
     let other = out.join("other");
     let fresh = run_env(
         EnvId::TwoDWorld,
@@ -185,7 +214,8 @@ fn tiny_run_resumes_and_never_reuses_stale_artifacts() {
     )
     .unwrap();
     assert!(fresh.pairs.iter().all(|p| p.reward_variants.is_empty()));
-    assert_eq!((fresh.computed, added.computed), (TINY_ARTIFACTS - 12, 12));
+    assert!(fresh.pairs.iter().all(|p| p.estimates.bvft.is_none()));
+    assert_eq!((fresh.computed, added.computed), (TINY_ARTIFACTS - 20, 20));
     for (a, f) in added.pairs.iter().zip(&fresh.pairs) {
         assert_eq!(
             a.estimates.mae, f.estimates.mae,

@@ -20,6 +20,7 @@ use ssw::states::QuerySet;
 
 use super::PrecisionArg;
 use super::progress::{Bars, Progress};
+use super::reproduce::PerturbationArg;
 
 /// Arguments of `ssw evaluate`.
 #[derive(Debug, Args)]
@@ -127,6 +128,14 @@ pub struct EvaluateArgs {
     /// two rollouts or more; 0 leaves BVFT out.
     #[arg(long, default_value_t = 500)]
     bvft_transitions: usize,
+    /// What makes ensemble members differ: their random initialization alone (the
+    /// paper's), or also a bootstrap resample of the log's episodes per member. With
+    /// bootstrap, OPERA (docs/method.md §15) weighs FQE and MB by a bootstrap estimate of
+    /// their errors: each member is one estimator on one resample, each median the
+    /// full-data estimate (so more members give OPERA more resamples). Needs a policy that
+    /// acts in any state.
+    #[arg(long, value_enum, default_value_t = PerturbationArg::Init)]
+    perturbation: PerturbationArg,
     /// Worker threads (default: all cores).
     #[arg(long)]
     threads: Option<usize>,
@@ -214,6 +223,7 @@ pub fn run(args: EvaluateArgs) -> Result<ExitCode, Error> {
         precision: args.precision.precision(),
         termination: args.termination.map(TerminationArg::rule),
         bvft_transitions: args.bvft_transitions,
+        perturbation: args.perturbation.perturbation(),
         ..EvaluateConfig::default()
     };
     let config = config.check()?;
@@ -304,15 +314,7 @@ fn print_summary(r: &Evaluation) {
     ] {
         println!("{name:<8} {:>8}", opt(v));
     }
-    if let Some(b) = &r.bvft {
-        println!(
-            "BVFT     {:>8.3}  ({} selected from {} candidates on {} logged transitions)",
-            b.value,
-            b.selected,
-            b.candidates.len(),
-            b.transitions
-        );
-    }
+    print_peers(r);
     println!(
         "ensemble spread (mean member std at the initial states): FQE {:.3}, MB {}",
         r.value_spread.0,
@@ -329,22 +331,7 @@ fn print_summary(r: &Evaluation) {
             );
         }
     }
-    if !r.queries.is_empty() {
-        println!("\nqueries:");
-        println!("#   action      FQE       MB      AVG      SSW    SSWPR");
-        for (i, q) in r.queries.iter().enumerate() {
-            let e = &q.estimates;
-            println!(
-                "{i:<3} {:>6} {:>8.3} {:>8} {:>8} {:>8} {:>8}",
-                q.action,
-                e.fqe,
-                opt(e.mb),
-                opt(e.avg),
-                opt(e.ssw),
-                opt(e.sswpr)
-            );
-        }
-    }
+    print_queries(r);
     print_rollouts(r);
     if let Some(why) = &r.skipped {
         println!("\nmodel-based estimates skipped: {why}");
@@ -360,6 +347,49 @@ fn print_summary(r: &Evaluation) {
             if !w.remedy.is_empty() {
                 println!("  what to do: {}", w.remedy);
             }
+        }
+    }
+}
+
+/// OPERA's and BVFT's policy values, where they ran.
+fn print_peers(r: &Evaluation) {
+    if let Some(o) = &r.opera {
+        println!(
+            "OPERA    {:>8.3}  (weights FQE {:.3}, MB {:.3} from {} bootstrap members; estimated RMSE {:.3})",
+            o.value,
+            o.alpha.0,
+            o.alpha.1,
+            r.config.members,
+            o.combined_mse.sqrt()
+        );
+    }
+    if let Some(b) = &r.bvft {
+        println!(
+            "BVFT     {:>8.3}  ({} selected from {} candidates on {} logged transitions)",
+            b.value,
+            b.selected,
+            b.candidates.len(),
+            b.transitions
+        );
+    }
+}
+
+/// Each user query's estimates.
+fn print_queries(r: &Evaluation) {
+    if !r.queries.is_empty() {
+        println!("\nqueries:");
+        println!("#   action      FQE       MB      AVG      SSW    SSWPR");
+        for (i, q) in r.queries.iter().enumerate() {
+            let e = &q.estimates;
+            println!(
+                "{i:<3} {:>6} {:>8.3} {:>8} {:>8} {:>8} {:>8}",
+                q.action,
+                e.fqe,
+                opt(e.mb),
+                opt(e.avg),
+                opt(e.ssw),
+                opt(e.sswpr)
+            );
         }
     }
 }

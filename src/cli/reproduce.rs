@@ -16,7 +16,7 @@ use clap::{Args, ValueEnum};
 use serde::Serialize;
 use ssw::Error;
 use ssw::env::EnvId;
-use ssw::experiment::analysis::{estimates, summarize};
+use ssw::experiment::analysis::{COMPETING, METHODS, estimates, summarize};
 use ssw::experiment::{EnvRun, ExperimentConfig, Preset, run_env};
 use ssw::ope::{KeepRule, Perturbation};
 
@@ -75,9 +75,19 @@ pub struct ReproduceArgs {
 
 /// Ensemble perturbations (docs/method.md §8).
 #[derive(Clone, Copy, Debug, ValueEnum)]
-enum PerturbationArg {
+pub(super) enum PerturbationArg {
     Init,
     Bootstrap,
+}
+
+impl PerturbationArg {
+    /// The library's perturbation.
+    pub(super) fn perturbation(self) -> Perturbation {
+        match self {
+            PerturbationArg::Init => Perturbation::Init,
+            PerturbationArg::Bootstrap => Perturbation::Bootstrap,
+        }
+    }
 }
 
 /// `K/N` with `0 <= K < N`.
@@ -150,10 +160,7 @@ pub fn run(mut args: ReproduceArgs) -> Result<ExitCode, Error> {
         EnvChoice::Mountaincar => vec![EnvId::MountainCar],
         EnvChoice::All => EnvId::ALL.to_vec(),
     };
-    let perturbation = match args.perturbation {
-        PerturbationArg::Init => Perturbation::Init,
-        PerturbationArg::Bootstrap => Perturbation::Bootstrap,
-    };
+    let perturbation = args.perturbation.perturbation();
     if let Some(seeds) = &args.seeds {
         let seeds = ssw::experiment::seeds::parse_seeds(seeds)?;
         let plan = super::seeds::Plan {
@@ -233,11 +240,15 @@ pub fn print_summary(run: &EnvRun) {
     println!("\n{} : mean MAE over {} pairs", run.env, est.len());
     println!("method   mean MAE  #best  #worst  #beats both");
     for s in summarize(&est) {
+        if s.mean_mae.is_nan() {
+            // A method the run did not compute (BVFT with no subsample).
+            continue;
+        }
         let both = s.beats_both.map_or("-".to_string(), |b| b.to_string());
-        let (best, worst) = if s.method == "ORACLE" || s.method == "PICK" {
-            ("-".to_string(), "-".to_string())
-        } else {
+        let (best, worst) = if METHODS[..COMPETING].contains(&s.method.as_str()) {
             (s.best.to_string(), s.worst.to_string())
+        } else {
+            ("-".to_string(), "-".to_string())
         };
         println!(
             "{:<8} {:>9.3}  {:>5}  {:>6}  {:>6}",

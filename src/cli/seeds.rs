@@ -14,7 +14,8 @@ use serde::{Deserialize, Serialize};
 use ssw::Error;
 use ssw::env::EnvId;
 use ssw::experiment::seeds::{
-    SeedRuns, Unit, aggregate_tables, comparison_tables, per_seed_csv, shard, strip_figure, units,
+    SeedRuns, Unit, aggregate_tables, comparison_tables, difference_figure, per_seed_csv, shard,
+    strip_figure, units,
 };
 use ssw::experiment::{EnvRun, ExperimentConfig, Preset, run_env};
 use ssw::ope::Perturbation;
@@ -229,6 +230,9 @@ pub fn merge(out: &Path, policies: &Path) -> Result<ExitCode, Error> {
             merged.push((perturbation, per_env));
         }
     }
+    if let Some((Perturbation::Init, init)) = merged.first() {
+        write_precision(out, init)?;
+    }
     match merged.as_slice() {
         [] => Err(Error::input(
             out.display().to_string(),
@@ -241,6 +245,57 @@ pub fn merge(out: &Path, policies: &Path) -> Result<ExitCode, Error> {
         }
         _ => Ok(ExitCode::SUCCESS),
     }
+}
+
+/// Per environment, its finished runs in seed order.
+fn seed_runs(
+    found: &BTreeMap<Unit, (PathBuf, UnitFile)>,
+    envs: &[EnvId],
+    seeds: &[u64],
+) -> Vec<SeedRuns> {
+    envs.iter()
+        .map(|&env| SeedRuns {
+            env,
+            runs: seeds
+                .iter()
+                .filter_map(|&seed| found.get(&Unit { seed, env }).map(|(_, f)| f.run.clone()))
+                .collect(),
+        })
+        .collect()
+}
+
+/// With an f32 tree beside the f64 init runs (`out/f32/`, as `reproduce --precision
+/// f32` writes it), `precision.md` and `precision*.csv` in `out`: the paired comparison
+/// of the two over the seeds both ran, and the rule's outcome (docs/method.md §3).
+fn write_precision(out: &Path, f64_envs: &[SeedRuns]) -> Result<(), Error> {
+    let root = out.join("f32");
+    if !root.is_dir() {
+        return Ok(());
+    }
+    let Finished {
+        units: found,
+        seeds,
+    } = finished_units(&root)?;
+    if found.is_empty() {
+        return Ok(());
+    }
+    let f32_envs = seed_runs(&found, &EnvId::ALL, &seeds);
+    let (tables, _) = ssw::experiment::precision::precision_tables(f64_envs, &f32_envs);
+    let mut md = String::from(
+        "# f32 against f64 over seeds\n\nThe rule (docs/method.md §3): f32 may become the \
+         default only if, for every method and environment, the 95% interval of the paired \
+         difference f32 - f64 of mean MAE over the seeds both precisions ran contains 0 and \
+         the mean difference is below half the f64 seed-to-seed standard deviation.\n\n",
+    );
+    for t in &tables {
+        let _ = writeln!(md, "## {}\n\n{}", t.title, t.markdown());
+        let mut csv = t.csv_header(&[]);
+        t.csv_rows(&[], &mut csv);
+        ssw::artifact::write_atomic(&out.join(format!("{}.csv", t.name)), csv.as_bytes())?;
+    }
+    ssw::artifact::write_atomic(&out.join("precision.md"), md.as_bytes())?;
+    println!("wrote {}/precision.md (f32 against f64)", out.display());
+    Ok(())
 }
 
 /// One tree's merge (see [`merge`]); `None` when it holds no finished unit.
@@ -274,16 +329,7 @@ fn merge_tree(
             write_seed(out, policies, seed, &runs)?;
         }
     }
-    let per_env: Vec<SeedRuns> = envs
-        .iter()
-        .map(|&env| SeedRuns {
-            env,
-            runs: seeds
-                .iter()
-                .filter_map(|&seed| found.get(&Unit { seed, env }).map(|(_, f)| f.run.clone()))
-                .collect(),
-        })
-        .collect();
+    let per_env = seed_runs(&found, &envs, &seeds);
     let version = found
         .values()
         .next()
@@ -324,13 +370,15 @@ fn write_comparison(out: &Path, init: &[SeedRuns], boot: &[SeedRuns]) -> Result<
         let Some(b) = boot.iter().find(|b| b.env == i.env) else {
             continue;
         };
-        // Comparable only if the runs differ in nothing but the perturbation.
+        // Comparable only if the runs differ in nothing but the perturbation (and
+        // whether BVFT ran, which changes no other estimate).
         let (Some(ri), Some(rb)) = (i.runs.first(), b.runs.first()) else {
             continue;
         };
         let (ci, cb) = (&ri.config, &rb.config);
         let same = ExperimentConfig {
             perturbation: ci.perturbation,
+            bvft_transitions: ci.bvft_transitions,
             ..cb.clone()
         } == *ci;
         if !same {
@@ -350,6 +398,10 @@ fn write_comparison(out: &Path, init: &[SeedRuns], boot: &[SeedRuns]) -> Result<
             i.runs.len(),
             b.runs.len()
         );
+        // The init tree's difference figure gains SSW - OPERA, which needs both runs.
+        let opera = ssw::experiment::peers::ssw_minus_opera(i, b);
+        let figure = out.join(format!("figures/seeds-{}-differences.svg", i.env));
+        ssw::artifact::write_atomic(&figure, difference_figure(i, Some(&opera)).as_bytes())?;
         for t in comparison_tables(i, b) {
             let _ = writeln!(
                 md,
@@ -436,7 +488,15 @@ fn write_aggregate(
         }
         let figure = format!("figures/seeds-{}.svg", r.env);
         ssw::artifact::write_atomic(&out.join(&figure), strip_figure(r).as_bytes())?;
-        let _ = writeln!(md, "- [{figure}]({figure})\n");
+        let differences = format!("figures/seeds-{}-differences.svg", r.env);
+        ssw::artifact::write_atomic(
+            &out.join(&differences),
+            difference_figure(r, None).as_bytes(),
+        )?;
+        let _ = writeln!(
+            md,
+            "- [{figure}]({figure}): mean MAE per seed and method\n- [{differences}]({differences}): SSW - AVG, SSWPR - AVG and the peers per seed\n"
+        );
     }
     ssw::artifact::write_atomic(&out.join("aggregate.md"), md.as_bytes())?;
     for (name, text) in csv {

@@ -104,6 +104,16 @@ pub struct Candidate {
     pub member: Option<usize>,
 }
 
+impl Candidate {
+    /// Its name given its method's, e.g. `FQE member 2` or `MB median`.
+    pub fn name(&self, method: &str) -> String {
+        match self.member {
+            Some(k) => format!("{method} member {k}"),
+            None => format!("{method} median"),
+        }
+    }
+}
+
 /// BVFT's choice among every member and median of some methods.
 #[derive(Clone, Debug, PartialEq)]
 pub struct BvftChoice {
@@ -111,6 +121,14 @@ pub struct BvftChoice {
     pub candidates: Vec<Candidate>,
     /// The tournament's scores and selection (indices into `candidates`).
     pub selection: BvftSelection,
+}
+
+impl BvftChoice {
+    /// The selected candidate.
+    pub fn selected(&self) -> Candidate {
+        // Invariant: bvft() selects an index of its (non-empty) candidates.
+        self.candidates[self.selection.selected]
+    }
 }
 
 /// BVFT among every member and median of the methods whose member predictions on

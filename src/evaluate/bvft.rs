@@ -75,10 +75,7 @@ pub(super) fn select(
                 .map(|i| weights[i] * at(i))
                 .sum::<Scalar>()
                 / episodes as Scalar;
-            let name = match c.member {
-                Some(k) => format!("{} member {k}", m.name),
-                None => format!("{} median", m.name),
-            };
+            let name = c.name(m.name);
             BvftCandidate { name, score, value }
         })
         .collect();

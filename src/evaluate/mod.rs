@@ -11,12 +11,14 @@
 
 mod bvft;
 mod checks;
+mod opera;
 
 use serde::{Deserialize, Serialize};
 
 pub use self::bvft::{BvftCandidate, BvftReport};
 use self::checks::CheckInputs;
 pub use self::checks::{Warning, WarningKind};
+pub use self::opera::OperaReport;
 use crate::checked::Checked;
 use crate::combine::average;
 use crate::combine::stats::{median_sorted, quantile_sorted, query_summaries, sort};
@@ -32,9 +34,9 @@ use crate::estimate::{
 };
 use crate::nn::Precision;
 use crate::ope::{
-    FittedFqe, FittedMbe, FittedMbeMember, FqeConfig, FqeFitIn, MbeConfig, MbeFit, PreparedFqeData,
-    RolloutDiagnostics, StopReason, Termination, TerminationRecord, fqe_split, logged_termination,
-    mbe_split,
+    FittedFqe, FittedMbe, FittedMbeMember, FqeConfig, FqeFitIn, MbeConfig, MbeFit, Perturbation,
+    PreparedFqeData, RolloutDiagnostics, StopReason, Termination, TerminationRecord, fqe_split,
+    logged_termination, mbe_split,
 };
 use crate::parallel;
 use crate::policy::{Policy, PolicyScratch};
@@ -77,6 +79,10 @@ pub struct EvaluateConfig {
     /// next state under each action the policy can take there.
     #[serde(default = "default_bvft_transitions")]
     pub bvft_transitions: usize,
+    /// What makes ensemble members differ (docs/method.md §8); with `bootstrap` each
+    /// member fits one resample of the log's episodes and OPERA runs (§15).
+    #[serde(default, skip_serializing_if = "Perturbation::is_init")]
+    pub perturbation: Perturbation,
 }
 
 fn default_bvft_transitions() -> usize {
@@ -97,6 +103,7 @@ impl Default for EvaluateConfig {
             precision: Precision::F64,
             termination: None,
             bvft_transitions: default_bvft_transitions(),
+            perturbation: Perturbation::Init,
         }
     }
 }
@@ -241,6 +248,10 @@ pub struct Evaluation {
     /// policy acts in any state and `bvft_transitions > 0`.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub bvft: Option<BvftReport>,
+    /// OPERA's weights over FQE and MB and the values they give (docs/method.md §15),
+    /// with `perturbation` bootstrap and the model-based side run.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub opera: Option<OperaReport>,
 }
 
 /// The termination rule of an evaluation's model rollouts.
@@ -421,7 +432,18 @@ fn fit_fqe(
     };
     progress.stage("FQE fits (members)", config.members);
     let members = parallel::try_map_range(config.members, |m| {
-        let f = fit.member(m);
+        let f = match config.perturbation {
+            Perturbation::Init => fit.member(m),
+            p => {
+                let resample = p.member_data(&log.train, (config.seed, fit.identity, m));
+                let train = log.fqe_data(&resample, task, (policy, config.precision))?;
+                FqeFitIn {
+                    train: &train,
+                    ..fit
+                }
+                .member(m)
+            }
+        };
         progress.advance();
         f
     })?;
@@ -481,7 +503,14 @@ fn model_based(inputs: &ModelBasedInputs<'_>) -> Result<ModelBased> {
     };
     progress.stage("model-based fits (members)", config.members);
     let members = parallel::try_map_range(config.members, |m| {
-        let f = FittedMbeMember::fit(config.precision, &fit, m);
+        let resample = config
+            .perturbation
+            .member_data(&mtrain, (config.seed, fit.identity, m));
+        let member_fit = MbeFit {
+            train: &resample,
+            ..fit
+        };
+        let f = FittedMbeMember::fit(config.precision, &member_fit, m);
         progress.advance();
         f
     })?;
@@ -595,6 +624,7 @@ pub fn evaluate(
         warnings,
     } = inputs;
     let config: &EvaluateConfig = config;
+    check_perturbation(config, policy)?;
     let log_ends = log.ends.clone();
     let log = PreparedLog::new(log, config)?;
     let terminated = terminated_episodes(task, &log.data);
@@ -611,6 +641,12 @@ pub fn evaluate(
     let results = query_results(&all, &q_fqe, mb.as_ref());
     let (initial, user) = results.split_at(n_init);
     let (value, value_spread) = policy_value(initial, &init_w, log.episodes());
+    let opera = opera_of(
+        config,
+        (&q_fqe, mb.as_ref()),
+        &value,
+        (user, &init_w, log.episodes()),
+    )?;
     let termination = TerminationReport {
         rule: termination,
         reason,
@@ -619,17 +655,12 @@ pub fn evaluate(
             .as_ref()
             .map_or_else(Vec::new, |m| mean_steps(&m.steps, n_init)),
     };
-    let mut warnings: Vec<Warning> = warnings.into_iter().map(Warning::input).collect();
-    warnings.extend(checks::unreachable_termination(
-        task.spec(),
-        termination.rule,
-    ));
-    warnings.extend(result_warnings(
+    let warnings = all_warnings(
+        warnings,
         task,
         (&log.data, terminated),
-        &termination,
-        initial,
-    ));
+        (&termination, initial),
+    );
     Ok(Evaluation {
         task: task.spec().clone(),
         config: EvaluateConfig {
@@ -655,7 +686,70 @@ pub fn evaluate(
         termination,
         warnings,
         bvft,
+        opera,
     })
+}
+
+/// A bootstrap needs a policy that acts in any state: an action table's actions are
+/// keyed by the log's own episodes, which a resample repeats and renumbers.
+fn check_perturbation(config: &EvaluateConfig, policy: &EvalPolicy) -> Result<()> {
+    if config.perturbation != Perturbation::Init && policy.acting().is_none() {
+        return Err(Error::config(
+            "perturbation",
+            "bootstrap needs a policy that acts in any state (a network or a policy \
+             command): an action table answers only at the log's own episodes, which a \
+             resample repeats and renumbers",
+        ));
+    }
+    Ok(())
+}
+
+/// The inputs' warnings, then those of the termination rule and of the result.
+fn all_warnings(
+    inputs: Vec<String>,
+    task: &UserTask,
+    (data, terminated): (&Dataset, usize),
+    (termination, initial): (&TerminationReport, &[QueryResult]),
+) -> Vec<Warning> {
+    let mut warnings: Vec<Warning> = inputs.into_iter().map(Warning::input).collect();
+    warnings.extend(checks::unreachable_termination(
+        task.spec(),
+        termination.rule,
+    ));
+    warnings.extend(result_warnings(
+        task,
+        (data, terminated),
+        termination,
+        initial,
+    ));
+    warnings
+}
+
+/// OPERA over FQE and MB (docs/method.md §15), with bootstrap members and the
+/// model-based side run: from the members' predictions on every query (`q_fqe`, `mb`),
+/// the medians' policy `value` and, at the `user` queries, their medians; the first
+/// `weights.len()` queries are the initial states, over `episodes`.
+fn opera_of(
+    config: &EvaluateConfig,
+    (q_fqe, mb): (&Predictions, Option<&ModelBased>),
+    value: &Estimates,
+    (user, weights, episodes): (&[QueryResult], &[Scalar], usize),
+) -> Result<Option<OperaReport>> {
+    let (Perturbation::Bootstrap, Some(mb), Some(v_mb)) = (config.perturbation, mb, value.mb)
+    else {
+        return Ok(None);
+    };
+    let medians: Vec<(Scalar, Scalar)> = user
+        .iter()
+        .map(|q| (q.estimates.fqe, q.estimates.mb.unwrap_or(Scalar::NAN)))
+        .collect();
+    opera::opera_report(
+        (q_fqe, &mb.tuples),
+        (weights, episodes),
+        (value.fqe, v_mb),
+        &medians,
+    )
+    .map(Some)
 }
 
 /// BVFT among both methods' members and medians, when it ran (a policy acting in any

@@ -12,10 +12,32 @@ use crate::combine::average;
 use crate::combine::stats::query_medians;
 use crate::predictions::Predictions;
 
-/// The estimates compared, in table order.
-pub const METHODS: [&str; 7] = ["FQE", "MB", "AVG", "SSW", "SSWPR", "ORACLE", "PICK"];
-/// The estimates that compete (the skylines are excluded from best / worst counts).
+/// The estimates compared, in table order: the paper's five, its two skylines (which
+/// need the truth), then two peers beyond the paper (outside its best / worst counts):
+/// OPERA's global weights over FQE and MB (docs/method.md §15; in a bootstrap run only)
+/// and BVFT's pick (§16).
+pub const METHODS: [&str; 9] = [
+    "FQE", "MB", "AVG", "SSW", "SSWPR", "ORACLE", "PICK", "OPERA", "BVFT",
+];
+/// The estimates that compete in the paper's best / worst counts (the skylines and the
+/// peers are excluded).
 pub const COMPETING: usize = 5;
+/// Index of OPERA in [`METHODS`].
+pub const OPERA: usize = 7;
+/// Index of BVFT's pick in [`METHODS`].
+pub const BVFT: usize = 8;
+
+/// Index of the method `name` in [`METHODS`].
+///
+/// # Panics
+/// If `name` is not one of [`METHODS`] (a misspelt constant in the caller).
+#[track_caller]
+pub fn method_index(name: &str) -> usize {
+    match METHODS.iter().position(|m| *m == name) {
+        Some(i) => i,
+        None => panic!("{name} is not one of the methods {METHODS:?}"),
+    }
+}
 
 /// Per-tuple estimates of every method for one pair.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -28,19 +50,39 @@ pub struct PairEstimates {
     pub mae: Vec<Scalar>,
 }
 
-/// Every method's estimates for one pair (ORACLE per tuple, PICK per pair).
+/// Every method's estimates for one pair (ORACLE per tuple, PICK per pair). OPERA's are
+/// its weights on each tuple's two medians, BVFT's its chosen candidate's; either is NaN
+/// (its MAE too) where the run has none.
 pub fn estimates(p: &PairResult) -> PairEstimates {
-    estimates_with(p, (&p.estimates.mb, &p.estimates.ssw, &p.estimates.sswpr))
+    let e = &p.estimates;
+    let bvft = e
+        .bvft
+        .as_ref()
+        .and_then(|b| b.selected.estimates(&e.fqe, &e.mb));
+    let peers = Peers {
+        opera: e.opera.as_ref().map(|o| o.alpha),
+        bvft,
+    };
+    estimates_with(p, (&e.mb, &e.ssw, &e.sswpr), peers)
 }
 
-/// Every method's estimates for one pair with another reward model's MB, SSW and SSWPR.
+/// The peers' inputs to a pair's estimates: OPERA's weights and BVFT's pick.
+#[derive(Default)]
+struct Peers {
+    opera: Option<(Scalar, Scalar)>,
+    bvft: Option<Vec<Scalar>>,
+}
+
+/// Every method's estimates for one pair with another reward model's MB, SSW and SSWPR
+/// (the peers' NaN: they are computed on the main reward model's members).
 pub fn variant_estimates(p: &PairResult, v: &RewardVariant) -> PairEstimates {
-    estimates_with(p, (&v.mb, &v.ssw, &v.sswpr))
+    estimates_with(p, (&v.mb, &v.ssw, &v.sswpr), Peers::default())
 }
 
 fn estimates_with(
     p: &PairResult,
     (mb, ssw, sswpr): (&Predictions, &[Scalar], &[Scalar]),
+    peers: Peers,
 ) -> PairEstimates {
     let n = p.truth.q.len();
     let fqe = query_medians(&p.estimates.fqe);
@@ -60,7 +102,26 @@ fn estimates_with(
     } else {
         mb.clone()
     };
-    let estimates = vec![fqe, mb, avg, ssw.to_vec(), sswpr.to_vec(), oracle, pick];
+    let opera = match peers.opera {
+        Some((a_fqe, a_mb)) => fqe
+            .iter()
+            .zip(&mb)
+            .map(|(f, m)| a_fqe * f + a_mb * m)
+            .collect(),
+        None => vec![Scalar::NAN; n],
+    };
+    let bvft = peers.bvft.unwrap_or_else(|| vec![Scalar::NAN; n]);
+    let estimates = vec![
+        fqe,
+        mb,
+        avg,
+        ssw.to_vec(),
+        sswpr.to_vec(),
+        oracle,
+        pick,
+        opera,
+        bvft,
+    ];
     let mae = estimates.iter().map(|e| mae(e, &p.truth.q)).collect();
     PairEstimates {
         pair: format!("{}/{}", p.behavior, p.policy),

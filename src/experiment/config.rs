@@ -68,6 +68,12 @@ pub struct ExperimentConfig {
     /// initialization alone, or also a bootstrap resample of the training episodes.
     #[serde(default, skip_serializing_if = "Perturbation::is_init")]
     pub perturbation: Perturbation,
+    /// Logged transitions in each of BVFT's two seeded subsamples per pair
+    /// (docs/method.md §16): the candidates are scored on the first, the second tells how
+    /// stable the selection is. 0 runs no BVFT (and is what a `results.json` from before
+    /// BVFT reads as).
+    #[serde(default)]
+    pub bvft_transitions: usize,
     /// The precision the estimators' networks train and predict in (docs/method.md §3);
     /// recorded in the configuration (and so in `results.json`) when it is not the
     /// default.
@@ -120,6 +126,7 @@ impl ExperimentConfig {
             ablation_reward_models: vec![RewardModel::StateAction],
             ablation_learned_termination: true,
             perturbation: Perturbation::Init,
+            bvft_transitions: 500,
             precision: Precision::F64,
         };
         match preset {
@@ -139,6 +146,7 @@ impl ExperimentConfig {
                 tuples: 200,
                 reference: 300,
                 truth_repeats: 20,
+                bvft_transitions: 200,
                 ..full
             },
             Preset::Tiny => ExperimentConfig {
@@ -160,6 +168,7 @@ impl ExperimentConfig {
                 tuples: 20,
                 reference: 30,
                 truth_repeats: 3,
+                bvft_transitions: 20,
                 ..full
             },
         }

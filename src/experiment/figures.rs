@@ -1,8 +1,8 @@
 //! The report's figures (docs/method.md §11), drawn as SVG text (primitives in `svg.rs`):
 //! predicted vs true Q per method and pair, absolute-error histograms, 2DWorld tuples in
-//! the x-y plane coloured by the better method, SSW vs SSWPR errors, and policy
-//! trajectories. Every figure has a title naming its environment and pair, labelled axes
-//! and a legend. The trajectories are simulated by [`super::trajectories`].
+//! the x-y plane coloured by the better method, SSW vs SSWPR errors, policy
+//! trajectories, and every method's MAE per pair side by side. Every figure has a title
+//! naming its environment and pair, labelled axes and a legend. The trajectories are simulated by [`super::trajectories`].
 
 use super::analysis::{METHODS, estimates};
 use super::pair::PairResult;
@@ -14,8 +14,9 @@ use crate::env::two_d_world::PENALTY;
 use crate::states::States;
 
 /// Colours of the methods, in [`METHODS`] order (colour-blind safe Okabe-Ito palette).
-const COLORS: [&str; 8] = [
-    "#0072B2", "#D55E00", "#009E73", "#CC79A7", "#E69F00", "#56B4E9", "#000000", "#F0E442",
+const COLORS: [&str; 9] = [
+    "#0072B2", "#D55E00", "#009E73", "#CC79A7", "#E69F00", "#56B4E9", "#000000", "#999999",
+    "#F0E442",
 ];
 
 /// The 2DWorld penalty grid as a light background (darker = larger penalty; the goal green).
@@ -299,6 +300,56 @@ pub fn ssw_vs_sswpr(run: &EnvRun) -> String {
     )
 }
 
+/// Every method's MAE per pair side by side: one group of bars per pair, one bar per
+/// method of [`METHODS`] the run computed (BVFT's only where it ran).
+pub fn mae_per_pair(run: &EnvRun) -> String {
+    let est: Vec<_> = run.pairs.iter().map(estimates).collect();
+    let shown: Vec<usize> = (0..METHODS.len())
+        .filter(|&m| est.iter().any(|e| e.mae[m].is_finite()))
+        .collect();
+    let top = range(est.iter().flat_map(|e| shown.iter().map(|&m| e.mae[m]))).1;
+    let panel = Panel {
+        x: 80.0,
+        y: 50.0,
+        w: 640.0,
+        h: 360.0,
+        xr: (-0.5, est.len() as Scalar - 0.5),
+        yr: (0.0, top.max(Scalar::MIN_POSITIVE)),
+    };
+    let mut body = String::new();
+    let width = 0.8 / shown.len().max(1) as Scalar;
+    for (i, e) in est.iter().enumerate() {
+        for (j, &m) in shown.iter().enumerate() {
+            let v = e.mae[m];
+            if v.is_finite() {
+                let x0 = i as Scalar - 0.4 + j as Scalar * width;
+                panel.rect(&mut body, (x0, 0.0), (x0 + width, v), COLORS[m]);
+            }
+        }
+    }
+    let labels: Vec<&str> = est.iter().map(|e| e.pair.as_str()).collect();
+    panel.category_axes(
+        &mut body,
+        "ORACLE and PICK need the truth; OPERA and BVFT use data alone",
+        &labels,
+        "MAE over the tuples",
+    );
+    let entries: Vec<(String, &str, bool)> = shown
+        .iter()
+        .map(|&m| {
+            let mean = est.iter().map(|e| e.mae[m]).sum::<Scalar>() / est.len() as Scalar;
+            (format!("{} (mean {mean:.2})", METHODS[m]), COLORS[m], false)
+        })
+        .collect();
+    legend(&mut body, 740.0, 70.0, &entries);
+    document(
+        960.0,
+        460.0,
+        &format!("{}: every method's MAE per pair", run.env),
+        &body,
+    )
+}
+
 /// Trajectories of each policy on the true environment: `(role, episodes of states)`.
 /// 2DWorld in the x-y plane over the penalty grid; Mountain Car in position-velocity.
 pub fn trajectories(env: EnvId, runs: &[(String, Vec<States>)]) -> String {
@@ -357,6 +408,7 @@ pub fn figure_set(
         }
     }
     out.push((format!("{env}-ssw-vs-sswpr.svg"), ssw_vs_sswpr(run)));
+    out.push((format!("{env}-mae-per-pair.svg"), mae_per_pair(run)));
     out.push((
         format!("{env}-trajectories.svg"),
         trajectories(env, trajectories_of),

@@ -6,12 +6,14 @@
 
 pub mod analysis;
 pub mod artifacts;
+pub mod bvft;
 pub mod config;
 pub mod figures;
 pub mod metrics;
 pub mod pair;
 pub mod peers;
 pub mod pipeline;
+pub mod precision;
 pub mod queries;
 pub mod report;
 pub mod seeds;

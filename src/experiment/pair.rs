@@ -4,17 +4,20 @@
 
 use serde::{Deserialize, Serialize};
 
+use super::bvft::{BvftPick, PairBvftSets, bvft_pick};
 use super::config::ExperimentConfig;
 use super::metrics::mae;
+use super::peers::{RunOpera, run_opera};
 use super::queries::{TupleSet, ValueSet};
 use crate::combine::average;
 use crate::combine::stats::query_medians;
+use crate::data::Dataset;
 use crate::env::Task;
 use crate::estimate::{
     Combination, CombinationRequest, MbPredictionSet, PredictionSets, QuerySets, RolloutIndex,
     combination, fqe_prediction_sets,
 };
-use crate::ope::{FittedFqe, RewardModel, RolloutDiagnostics, StopReason};
+use crate::ope::{FittedFqe, Perturbation, RewardModel, RolloutDiagnostics, StopReason};
 use crate::predictions::Predictions;
 use crate::states::{QuerySet, States};
 use crate::{Error, Result, Scalar};
@@ -159,6 +162,14 @@ pub struct MethodEstimates {
     pub ablations: Vec<Ablation>,
     /// Policy value `v(pi_e)` over the reset states (beyond the paper).
     pub values: PolicyValues,
+    /// BVFT's choice among the members and medians (docs/method.md §16); absent when the
+    /// run scored no BVFT subsample (`bvft_transitions` 0, or results from before BVFT).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub bvft: Option<BvftPick>,
+    /// OPERA's weights over FQE and MB from this run's own members (docs/method.md §15),
+    /// in a run whose members are bootstrap refits (`perturbation` bootstrap) only.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub opera: Option<RunOpera>,
 }
 
 /// How a pair's members fitted and rolled out.
@@ -191,6 +202,9 @@ pub struct PairInputs<'a> {
     pub values: &'a ValueSet,
     /// SSW's reference set.
     pub reference: &'a QuerySet,
+    /// BVFT's subsamples of the pair's behavior data with the main model-based
+    /// members' values on them, and that data, if BVFT runs.
+    pub bvft: Option<(&'a PairBvftSets, &'a Dataset)>,
     /// The run's configuration.
     pub config: &'a ExperimentConfig,
     /// `(behavior role, evaluation role)`.
@@ -346,11 +360,19 @@ pub fn pair_result(inputs: &PairInputs<'_>) -> Result<PairResult> {
     let main = state.combine(&fqe_main, config.c, &ks)?;
     let ablations = state.ablations(&fqe_main, &main)?;
     let values = state.policy_values(&fqe_main, &main);
+    let opera = match config.perturbation {
+        Perturbation::Bootstrap => run_opera(&values),
+        Perturbation::Init => None,
+    };
     let fqe_med = query_medians(&fqe_main.tuples);
     let reward_variants = inputs.mb[1..]
         .iter()
         .map(|&(model, mb)| reward_variant(inputs, fqe, (model, mb), &fqe_med))
         .collect::<Result<_>>()?;
+    let bvft = inputs
+        .bvft
+        .map(|(sets, data)| bvft_pick(sets, fqe, data, config.gamma))
+        .transpose()?;
     let sswpr = main.sswpr[0].clone();
     let tuples = inputs.tuples;
     Ok(PairResult {
@@ -375,6 +397,8 @@ pub fn pair_result(inputs: &PairInputs<'_>) -> Result<PairResult> {
             u_mb: main.u_mb,
             ablations,
             values,
+            bvft,
+            opera,
         },
         diagnostics: PairDiagnostics {
             fqe_stops: fqe.stops(),

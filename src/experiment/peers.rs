@@ -2,16 +2,48 @@
 //! perturbations, each pair's OPERA weights over FQE and MB from the bootstrap run's
 //! members' policy values around the init run's medians, applied to the init run's
 //! tuple medians; the MAE that gives against SSW's, and the claim "SSW below OPERA on
-//! mean MAE" judged on the interval over seeds.
+//! mean MAE" judged on the interval over seeds. And OPERA within one bootstrap run
+//! ([`run_opera`]): the same weights from that run's members around its own medians,
+//! the `OPERA` row of its tables.
+
+use serde::{Deserialize, Serialize};
 
 use super::metrics::mae;
-use super::pair::PairResult;
+use super::pair::{PairResult, PolicyValues};
 use super::pipeline::EnvRun;
 use super::report::Table;
 use super::seeds::{Interval, SeedRuns, interval};
 use crate::Scalar;
 use crate::combine::opera_weights;
 use crate::combine::stats::query_medians;
+
+/// OPERA's weights over FQE and MB within one bootstrap run's pair (docs/method.md §15).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct RunOpera {
+    /// Weights on FQE and MB, summing to 1.
+    pub alpha: (Scalar, Scalar),
+    /// The policy value they give, `alpha_FQE v_FQE + alpha_MB v_MB`.
+    pub value: Scalar,
+    /// The bootstrap estimate of that value's mean squared error.
+    pub combined_mse: Scalar,
+}
+
+/// OPERA within one run whose members are bootstrap refits: weights from the members'
+/// policy values around the medians' values (`None` without member values, or when the
+/// weights cannot be solved).
+pub fn run_opera(values: &PolicyValues) -> Option<RunOpera> {
+    if values.fqe_members.is_empty() || values.mb_members.is_empty() {
+        return None;
+    }
+    let full = [values.fqe, values.mb];
+    let boot = [values.fqe_members.clone(), values.mb_members.clone()];
+    let w = opera_weights(&full, &boot, 1.0).ok()?;
+    Some(RunOpera {
+        alpha: (w.alpha[0], w.alpha[1]),
+        value: w.apply(&full),
+        combined_mse: w.combined_mse,
+    })
+}
 
 /// One pair of one seed under OPERA.
 struct OperaPair {
@@ -70,6 +102,15 @@ fn per_seed(init: &SeedRuns, boot: &SeedRuns) -> Vec<(u64, Vec<OperaPair>)> {
                 .collect();
             (!pairs.is_empty()).then_some((i.seed, pairs))
         })
+        .collect()
+}
+
+/// Per seed both perturbations ran, SSW's mean MAE over pairs minus OPERA's (both on the
+/// init run's tuples).
+pub fn ssw_minus_opera(init: &SeedRuns, boot: &SeedRuns) -> Vec<(u64, Scalar)> {
+    per_seed(init, boot)
+        .into_iter()
+        .map(|(seed, pairs)| (seed, mean(pairs.iter().map(|q| q.ssw - q.mae))))
         .collect()
 }
 
@@ -134,13 +175,7 @@ pub fn opera_tables(init: &SeedRuns, boot: &SeedRuns) -> Vec<Table> {
         .iter()
         .filter(|(_, ps)| mean(ps.iter().map(|q| q.ssw - q.mae)) < 0.0)
         .count();
-    let verdict = if diff.hi < 0.0 {
-        "holds"
-    } else if diff.lo > 0.0 {
-        "does not hold"
-    } else {
-        "undecided"
-    };
+    let verdict = diff.verdict_below(0.0);
     claim.rows.push(vec![
         "SSW below OPERA on mean MAE".into(),
         format!("{holds} of {} seeds", seeds.len()),

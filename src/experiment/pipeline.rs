@@ -2,11 +2,14 @@
 //! logged data; model-based and FQE members (FQE also without its stopping rule, for the
 //! ablation); evaluation tuples, policy-value queries and their ground truth; the
 //! model-based members' rollouts (recording the first `k_max` steps for SSWPR, then every
-//! member's `Q_MB` at every partial-rollout state); and per pair FQE, MB, AVG, SSW, SSWPR
-//! with the `c`, `k` and stopping-rule ablations ([`super::pair`]).
+//! member's `Q_MB` at every partial-rollout state); BVFT's two subsamples of each pair's
+//! behavior data with the model-based members' values there ([`super::bvft`]); and per
+//! pair FQE, MB, AVG, SSW, SSWPR and BVFT's pick with the `c`, `k` and stopping-rule
+//! ablations ([`super::pair`]).
 //!
 //! Every finished artifact goes through the [`Store`]: data sets, each fitted member,
-//! each evaluation policy's query sets and each pair's model-based predictions, keyed
+//! each evaluation policy's query sets and each pair's model-based predictions (on the
+//! tuples and on BVFT's subsamples), keyed
 //! by everything that produced them, so an interrupted run resumes and a changed
 //! configuration never reuses a stale result. (FQE predictions and the combinations
 //! are recomputed: they take well under a second.)
@@ -18,6 +21,7 @@ use std::time::Instant;
 use serde::{Deserialize, Serialize};
 
 use super::artifacts::{Store, key_of};
+use super::bvft::PairBvftSets;
 use super::config::ExperimentConfig;
 use super::pair::{PairInputs, PairResult, pair_result};
 use super::queries::{TupleSet, ValueSet, tuple_set, value_set};
@@ -25,7 +29,8 @@ use crate::checked::Checked;
 use crate::data::{DataSummary, Dataset, collect};
 use crate::env::{EnvId, Environment};
 use crate::estimate::{
-    MbPredictionSet, ModelPredictionRequest, QuerySets, mb_prediction_set, mb_prediction_sets,
+    BvftQueries, MbPredictionSet, ModelPredictionRequest, QuerySets, mb_prediction_set,
+    mb_prediction_sets,
 };
 use crate::nn::Precision;
 use crate::ope::{
@@ -36,6 +41,7 @@ use crate::ope::{
 use crate::parallel;
 use crate::policy::QPolicy;
 use crate::policy::fixtures::PolicyFixture;
+use crate::predictions::Predictions;
 use crate::progress::Progress;
 use crate::scaling::FeatureScaler;
 use crate::seed::{Streams, stream};
@@ -140,22 +146,12 @@ fn run_stages(run: &EnvContext<'_>) -> Result<EnvRun> {
     };
     let n_mem = config.members;
     let data = stages.run("logged data", 2, || run.logged_data())?;
-    // The model-based training / validation split of each data set, shared by every
-    // model-based fit.
-    let mbe_splits: Vec<(Dataset, Dataset)> = data
-        .iter()
-        .map(|d| mbe_split(d, config.mbe.val_fraction, seed))
-        .collect::<Result<_>>()?;
+    let (mbe_splits, fqe_splits) = run.splits(&data)?;
     let mbe = stages.run(
         "model-based fits (transition and reward models of each member)",
         2 * n_mem * (1 + run.reward_models.len()),
         || run.model_based_fits(&mbe_splits),
     )?;
-    // FQE's splits: fitting data for the members, and the source of SSW's reference sets.
-    let fqe_splits: Vec<(Dataset, Dataset)> = data
-        .iter()
-        .map(|d| fqe_split(d, config.fqe_val_episodes))
-        .collect::<Result<_>>()?;
     let fqe = stages.run(
         "FQE fits (members; each also without the stopping rule)",
         run.pairs.len() * n_mem,
@@ -168,23 +164,38 @@ fn run_stages(run: &EnvContext<'_>) -> Result<EnvRun> {
         run.reward_models.len() * run.pairs.len() * (n_mem + 1),
         || run.model_predictions(&mbe, &queries, &references),
     )?;
-    let learned = if config.ablation_learned_termination {
-        let ensembles = stages.run(
-            "termination models (learned-termination ablation, per member)",
-            BEHAVIORS.len() * n_mem,
-            || run.learned_termination_fits(&mbe_splits, &mbe[0]),
-        )?;
-        Some(stages.run(
-            "model rollouts (learned-termination ablation, pair x member)",
-            run.pairs.len() * (n_mem + 1),
-            || run.learned_termination_predictions(&ensembles, &queries, &references),
-        )?)
-    } else {
-        None
-    };
-    let results = stages.run("estimates (SSW, SSWPR, ablations)", run.pairs.len(), || {
-        run.pair_results(&fqe, (&mb_preds, learned.as_deref()), &queries, &references)
-    })?;
+    let learned = config
+        .ablation_learned_termination
+        .then(|| -> Result<Vec<MbPredictionSet>> {
+            let ensembles = stages.run(
+                "termination models (learned-termination ablation, per member)",
+                BEHAVIORS.len() * n_mem,
+                || run.learned_termination_fits(&mbe_splits, &mbe[0]),
+            )?;
+            stages.run(
+                "model rollouts (learned-termination ablation, pair x member)",
+                run.pairs.len() * (n_mem + 1),
+                || run.learned_termination_predictions(&ensembles, &queries, &references),
+            )
+        })
+        .transpose()?;
+    let bvft = (config.bvft_transitions > 0)
+        .then(|| {
+            let stage = "model rollouts for BVFT (pair x member, two subsamples)";
+            stages.run(stage, run.pairs.len() * n_mem, || {
+                run.bvft_sets(&data, &mbe[0])
+            })
+        })
+        .transpose()?;
+    let results = stages.run(
+        "estimates (SSW, SSWPR, BVFT, ablations)",
+        run.pairs.len(),
+        || {
+            let mb = (&mb_preds[..], learned.as_deref());
+            let bvft = bvft.as_deref().map(|sets| (sets, &data[..]));
+            run.pair_results(&fqe, mb, bvft, (&queries, &references))
+        },
+    )?;
     Ok(EnvRun {
         env: env_id,
         config: config.clone(),
@@ -200,6 +211,9 @@ fn run_stages(run: &EnvContext<'_>) -> Result<EnvRun> {
         computed: run.store.computed(),
     })
 }
+
+/// A data set's training and validation parts.
+type Split = (Dataset, Dataset);
 
 /// What every stage of one environment's run shares.
 struct EnvContext<'a> {
@@ -310,6 +324,22 @@ impl<'a> EnvContext<'a> {
     fn policy(&self, role: &str) -> &QPolicy {
         let i = ROLES.iter().position(|r| *r == role).unwrap_or(0);
         &self.policies[i].policy
+    }
+
+    /// Per data set, the model-based training / validation split (shared by every
+    /// model-based fit), then FQE's split (fitting data for the members, and the source of
+    /// SSW's reference sets).
+    fn splits(&self, data: &[Dataset]) -> Result<(Vec<Split>, Vec<Split>)> {
+        let config = self.config;
+        let mbe = data
+            .iter()
+            .map(|d| mbe_split(d, config.mbe.val_fraction, self.seed))
+            .collect::<Result<_>>()?;
+        let fqe = data
+            .iter()
+            .map(|d| fqe_split(d, config.fqe_val_episodes))
+            .collect::<Result<_>>()?;
+        Ok((mbe, fqe))
     }
 
     fn scaler(&self) -> Result<FeatureScaler> {
@@ -816,13 +846,64 @@ impl<'a> EnvContext<'a> {
         Ok(out)
     }
 
+    /// Per pair, BVFT's two seeded subsamples of its behavior data (docs/method.md §16)
+    /// and the main model-based members' values on their queries: plain rollouts, no
+    /// partial rollouts recorded, saved one artifact per pair.
+    fn bvft_sets(&self, data: &[Dataset], mbe: &[FittedMbe]) -> Result<Vec<PairBvftSets>> {
+        let (config, n) = (self.config, self.config.bvft_transitions);
+        let model = self.reward_models[0];
+        parallel::try_map_range(self.pairs.len(), |pi| {
+            let (k, p) = self.pairs[pi];
+            let (b, pe) = (BEHAVIORS[k], self.policy(p));
+            let label = format!("bvft/{}/{b}/{p}", self.name);
+            let queries = [
+                BvftQueries::new(&data[k], pe, n, (self.seed, &format!("{label}/first")))?,
+                BvftQueries::new(&data[k], pe, n, (self.seed, &format!("{label}/second")))?,
+            ];
+            let key = key_of(&(
+                (&self.transition_keys[k], self.reward_key(k, model)?),
+                (config.members, config.gamma, n),
+                pe,
+            ))?;
+            let name = format!("mb-bvft-{model}-{b}-{p}");
+            let loaded = self.store.load(&name, &key);
+            let mb: [Predictions; 2] = match loaded {
+                Some(mb) => {
+                    (0..config.members).for_each(|_| self.progress.advance());
+                    mb
+                }
+                None => {
+                    let none = QuerySet::new(self.env.state_dim());
+                    // The two subsamples ride in the tuple and reference slots of one
+                    // request (their rollouts draw from distinct streams).
+                    let set = mb_prediction_set(&ModelPredictionRequest {
+                        task: self.env,
+                        ensemble: &mbe[k],
+                        policy: pe,
+                        sets: QuerySets {
+                            tuples: queries[0].queries().queries(),
+                            reference: queries[1].queries().queries(),
+                            values: none.queries(),
+                        },
+                        gamma: config.gamma,
+                        k_max: 0,
+                        streams: Streams::new(self.seed, &format!("mb-{label}")),
+                        progress: self.progress,
+                    })?;
+                    self.store.save(&name, &key, [set.tuples, set.reference])?
+                }
+            };
+            Ok(PairBvftSets { queries, mb })
+        })
+    }
+
     /// FQE predictions and every combination, per pair.
     fn pair_results(
         &self,
         fqe: &[Vec<FittedFqe>],
         (mb_preds, learned): (&[Vec<MbPredictionSet>], Option<&[MbPredictionSet]>),
-        queries: &[(TupleSet, ValueSet)],
-        references: &[QuerySet],
+        bvft: Option<(&[PairBvftSets], &[Dataset])>,
+        (queries, references): (&[(TupleSet, ValueSet)], &[QuerySet]),
     ) -> Result<Vec<PairResult>> {
         let indexed: Vec<(usize, (usize, &str))> = self.pairs.iter().copied().enumerate().collect();
         let names: Vec<Option<&str>> = self.fqe_rules().into_iter().map(|(_, n)| n).collect();
@@ -848,6 +929,7 @@ impl<'a> EnvContext<'a> {
                 tuples,
                 values,
                 reference: &references[k],
+                bvft: bvft.map(|(sets, data)| (&sets[pi], &data[k])),
                 config: self.config,
                 names: (BEHAVIORS[k], p),
             })?;

@@ -7,9 +7,10 @@
 use std::fmt::Write as _;
 
 use super::analysis::{
-    COMPETING, METHODS, PairEstimates, agreement, claims, estimates, partitions, spearman,
-    summarize, variant_estimates,
+    BVFT, COMPETING, METHODS, OPERA, PairEstimates, agreement, claims, estimates, method_index,
+    partitions, spearman, summarize, variant_estimates,
 };
+use super::bvft::BvftPick;
 use super::pair::{PairErrors, PairResult, PolicyValues};
 use super::pipeline::EnvRun;
 use crate::Scalar;
@@ -167,6 +168,7 @@ pub fn tables(run: &EnvRun) -> Vec<Table> {
         reward_model_table(run),
         reward_model_summary_table(run),
         claims_table(run),
+        bvft_table(run, &est),
         sswpr_weight_table(run),
         value_table(run),
         rank_correlation_table(run),
@@ -469,8 +471,93 @@ fn claims_table(run: &EnvRun) -> Table {
                 evidence.clone(),
             ]);
         }
+        let mean = |m: usize| est.iter().map(|e| e.mae[m]).sum::<Scalar>() / est.len() as Scalar;
+        let ssw = mean(method_index("SSW"));
+        for (peer, claim) in [
+            (OPERA, "SSW below OPERA on mean MAE (beyond the paper)"),
+            (BVFT, "SSW below BVFT's pick on mean MAE (beyond the paper)"),
+        ] {
+            let theirs = mean(peer);
+            if !theirs.is_nan() {
+                t.rows.push(vec![
+                    model.to_string(),
+                    claim.into(),
+                    if ssw < theirs {
+                        "holds"
+                    } else {
+                        "does not hold"
+                    }
+                    .into(),
+                    format!("SSW {ssw:.3}, {} {theirs:.3}", METHODS[peer]),
+                ]);
+            }
+        }
     }
     t
+}
+
+/// BVFT's pick per pair (docs/method.md §16): the candidate chosen on each subsample, its
+/// MAE beside SSW's and PICK's, and its policy value (no rows without BVFT).
+fn bvft_table(run: &EnvRun, est: &[PairEstimates]) -> Table {
+    let mut t = Table::new(
+        "bvft",
+        "BVFT's pick per pair: chosen on the first subsample of logged transitions, again on a second for stability",
+        &[
+            "pair",
+            "transitions",
+            "pick",
+            "pick on second subsample",
+            "BVFT MAE",
+            "SSW MAE",
+            "PICK MAE",
+            "v BVFT",
+            "v true",
+        ],
+    );
+    for (p, e) in run.pairs.iter().zip(est) {
+        let Some(b) = &p.estimates.bvft else {
+            continue;
+        };
+        let v = &p.estimates.values;
+        t.rows.push(vec![
+            pair_name(p),
+            b.transitions.to_string(),
+            b.selected.name(),
+            b.selected_second.name(),
+            f(e.mae[BVFT]),
+            f(e.mae[method_index("SSW")]),
+            f(e.mae[method_index("PICK")]),
+            f(bvft_value(b, v)),
+            f(v.truth),
+        ]);
+    }
+    let stable = run
+        .pairs
+        .iter()
+        .filter_map(|p| p.estimates.bvft.as_ref())
+        .map(|b| usize::from(b.stable()))
+        .collect::<Vec<_>>();
+    if !stable.is_empty() {
+        t.title = format!(
+            "{} (the same pick on both in {} of {} pairs)",
+            t.title,
+            stable.iter().sum::<usize>(),
+            stable.len()
+        );
+    }
+    t
+}
+
+/// The policy value of BVFT's pick (NaN if the values lack its member).
+fn bvft_value(b: &BvftPick, v: &PolicyValues) -> Scalar {
+    let (members, median) = match b.selected.method.as_str() {
+        "FQE" => (&v.fqe_members, v.fqe),
+        _ => (&v.mb_members, v.mb),
+    };
+    match b.selected.member {
+        None => median,
+        Some(k) => members.get(k).copied().unwrap_or(Scalar::NAN),
+    }
 }
 
 /// FQE members by stopping reason and the model-based clamped-reward share, per pair.

@@ -11,7 +11,7 @@
 use std::fmt::Write as _;
 
 use super::analysis::{
-    Agreement, COMPETING, METHODS, PairEstimates, agreement, estimates, summarize,
+    Agreement, COMPETING, METHODS, PairEstimates, agreement, estimates, method_index, summarize,
 };
 use super::pipeline::EnvRun;
 use super::report::Table;
@@ -171,8 +171,10 @@ pub struct Interval {
     pub hi: Scalar,
 }
 
-/// The mean of `values` with its interval.
+/// The mean of `values` with its interval. NaN values (a quantity a run did not
+/// compute, such as BVFT's pick in results from before it) are left out.
 pub fn interval(values: &[Scalar]) -> Interval {
+    let values: Vec<Scalar> = values.iter().copied().filter(|v| !v.is_nan()).collect();
     let n = values.len();
     let mean = values.iter().sum::<Scalar>() / n.max(1) as Scalar;
     if n < 2 {
@@ -194,6 +196,19 @@ pub fn interval(values: &[Scalar]) -> Interval {
 }
 
 impl Interval {
+    /// The verdict on "the mean lies below `threshold`": `holds` if the whole interval
+    /// does, `does not hold` if the whole interval lies above, else `undecided` (also
+    /// with fewer than two values, which have no interval).
+    pub fn verdict_below(&self, threshold: Scalar) -> &'static str {
+        if self.hi < threshold {
+            "holds"
+        } else if self.lo > threshold {
+            "does not hold"
+        } else {
+            "undecided"
+        }
+    }
+
     /// `mean [lo, hi]` to three decimals (`mean` alone for one seed, `-` for none).
     pub fn cell(&self) -> String {
         if self.n == 0 {
@@ -228,19 +243,24 @@ fn pair_mean(pairs: &[PairEstimates], g: impl Fn(&PairEstimates) -> Scalar) -> S
     pairs.iter().map(g).sum::<Scalar>() / pairs.len().max(1) as Scalar
 }
 
-fn method(name: &str) -> usize {
-    METHODS.iter().position(|m| *m == name).unwrap_or(0)
-}
-
-/// The paired differences reported per pair: SSW - AVG, SSWPR - AVG, SSW - min(FQE, MB).
-const DIFFERENCES: [&str; 3] = ["SSW - AVG", "SSWPR - AVG", "SSW - min(FQE, MB)"];
+/// The paired differences reported per pair: SSW - AVG, SSWPR - AVG, SSW - min(FQE, MB),
+/// SSW - OPERA (bootstrap runs) and SSW - BVFT's pick.
+const DIFFERENCES: [&str; 5] = [
+    "SSW - AVG",
+    "SSWPR - AVG",
+    "SSW - min(FQE, MB)",
+    "SSW - OPERA",
+    "SSW - BVFT",
+];
 
 fn difference(p: &PairEstimates, which: usize) -> Scalar {
-    let m = |n: &str| p.mae[method(n)];
+    let m = |n: &str| p.mae[method_index(n)];
     match which {
         0 => m("SSW") - m("AVG"),
         1 => m("SSWPR") - m("AVG"),
-        _ => m("SSW") - m("FQE").min(m("MB")),
+        2 => m("SSW") - m("FQE").min(m("MB")),
+        3 => m("SSW") - m("OPERA"),
+        _ => m("SSW") - m("BVFT"),
     }
 }
 
@@ -306,73 +326,197 @@ fn difference_table(seeds: &[Vec<PairEstimates>]) -> Table {
     t
 }
 
-/// The paper's three claims per seed, "holds in k of n seeds", beside the interval on the
-/// mean of the quantity behind each.
+/// Per seed, the quantities behind the claims (seeds without one left out, a peer's
+/// difference NaN where the run has no such peer).
+struct ClaimQuantities {
+    ssw_avg: Vec<Scalar>,
+    sswpr_avg: Vec<Scalar>,
+    ssw_worst: Vec<Scalar>,
+    sswpr_worst: Vec<Scalar>,
+    ssw_beats: Vec<Scalar>,
+    sswpr_beats: Vec<Scalar>,
+    ssw_opera: Vec<Scalar>,
+    ssw_bvft: Vec<Scalar>,
+}
+
+impl ClaimQuantities {
+    fn new(seeds: &[Vec<PairEstimates>]) -> Self {
+        let summaries: Vec<_> = seeds.iter().map(|s| summarize(s)).collect();
+        let by = |i: usize, name: &str| summaries[i].iter().find(|s| s.method == name).cloned();
+        let col = |g: &dyn Fn(usize) -> Option<Scalar>| -> Vec<Scalar> {
+            (0..seeds.len()).filter_map(g).collect()
+        };
+        let mean_mae = |i: usize, m: &str| by(i, m).map(|s| s.mean_mae);
+        let minus = |a: &str, b: &str| col(&|i| Some(mean_mae(i, a)? - mean_mae(i, b)?));
+        let worst = |m: &str| col(&|i| by(i, m).map(|s| s.worst as Scalar));
+        let beats = |m: &str| col(&|i| by(i, m).and_then(|s| s.beats_both).map(|b| b as Scalar));
+        ClaimQuantities {
+            ssw_avg: minus("SSW", "AVG"),
+            sswpr_avg: minus("SSWPR", "AVG"),
+            ssw_worst: worst("SSW"),
+            sswpr_worst: worst("SSWPR"),
+            ssw_beats: beats("SSW"),
+            sswpr_beats: beats("SSWPR"),
+            ssw_opera: minus("SSW", "OPERA"),
+            ssw_bvft: minus("SSW", "BVFT"),
+        }
+    }
+}
+
+/// Seeds where both `a` and `b` satisfy `ok`.
+fn both(a: &[Scalar], b: &[Scalar], ok: impl Fn(Scalar) -> bool) -> usize {
+    a.iter().zip(b).filter(|(x, y)| ok(**x) && ok(**y)).count()
+}
+
+/// "Never the worst": holds only if no seed has a worst pair; does not hold if the
+/// interval on the count lies above 0.
+fn never_verdict(v: &[Scalar]) -> &'static str {
+    let i = interval(v);
+    if i.n > 0 && v.iter().all(|&x| x == 0.0) {
+        "holds"
+    } else if i.lo > 0.0 {
+        "does not hold"
+    } else {
+        "undecided"
+    }
+}
+
+/// "In at least half the pairs": the interval on the count against `half`.
+fn half_verdict(v: &[Scalar], half: Scalar) -> &'static str {
+    let i = interval(v);
+    if i.lo >= half {
+        "holds"
+    } else if i.hi < half {
+        "does not hold"
+    } else {
+        "undecided"
+    }
+}
+
+/// `k of n seeds`.
+fn holds(k: usize, of: usize) -> String {
+    format!("{k} of {of} seeds")
+}
+
+/// Seeds where a difference is below 0, of those that have it (not NaN).
+fn below_count(v: &[Scalar]) -> String {
+    holds(
+        v.iter().filter(|&&x| x < 0.0).count(),
+        v.iter().filter(|x| !x.is_nan()).count(),
+    )
+}
+
+/// One row of the claims table: claim (empty on its second row), "k of n seeds", the
+/// quantity, its per-seed values and the verdict on them.
+type ClaimRow<'a> = (
+    &'static str,
+    String,
+    &'static str,
+    &'a [Scalar],
+    &'static str,
+);
+
+/// The paper's three claims, each on two rows (SSW's quantity, then SSWPR's).
+fn paper_claim_rows(q: &ClaimQuantities, n: usize, half: Scalar) -> Vec<ClaimRow<'_>> {
+    let below_zero = |v: &[Scalar]| interval(v).verdict_below(0.0);
+    let (avg, pr_avg) = (&q.ssw_avg[..], &q.sswpr_avg[..]);
+    let (worst, pr_worst) = (&q.ssw_worst[..], &q.sswpr_worst[..]);
+    let (beats, pr_beats) = (&q.ssw_beats[..], &q.sswpr_beats[..]);
+    vec![
+        (
+            "SSW and SSWPR below AVG on mean MAE",
+            holds(both(avg, pr_avg, |x| x < 0.0), n),
+            "SSW - AVG mean MAE",
+            avg,
+            below_zero(avg),
+        ),
+        (
+            "",
+            String::new(),
+            "SSWPR - AVG mean MAE",
+            pr_avg,
+            below_zero(pr_avg),
+        ),
+        (
+            "SSW and SSWPR never the worst",
+            holds(both(worst, pr_worst, |x| x == 0.0), n),
+            "pairs where SSW is worst",
+            worst,
+            never_verdict(worst),
+        ),
+        (
+            "",
+            String::new(),
+            "pairs where SSWPR is worst",
+            pr_worst,
+            never_verdict(pr_worst),
+        ),
+        (
+            "SSW and SSWPR beat both FQE and MB in at least half the pairs",
+            holds(both(beats, pr_beats, |x| x >= half), n),
+            "pairs where SSW beats both",
+            beats,
+            half_verdict(beats, half),
+        ),
+        (
+            "",
+            String::new(),
+            "pairs where SSWPR beats both",
+            pr_beats,
+            half_verdict(pr_beats, half),
+        ),
+    ]
+}
+
+/// The paper's three claims, "SSW below OPERA" and "SSW below BVFT's pick" per seed
+/// ("holds in k of n seeds"), beside the interval on the mean of the quantity behind each
+/// and the verdict that interval gives: `holds` if it lies wholly on the claim's side,
+/// `does not hold` if wholly on the other, else `undecided`.
 fn claims_table(seeds: &[Vec<PairEstimates>]) -> Table {
     let mut t = Table::new(
         "seeds_claims",
-        "The paper's claims over seeds: seeds where each holds, and the interval on the mean behind it",
-        &["claim", "holds in", "quantity", "mean [95% interval]"],
+        "The paper's claims over seeds: seeds where each holds, the interval on the mean behind it and its verdict",
+        &[
+            "claim",
+            "holds in",
+            "quantity",
+            "mean [95% interval]",
+            "verdict",
+        ],
     );
-    let n = seeds.len();
-    let pairs = seeds.first().map_or(0, Vec::len);
-    let summaries: Vec<_> = seeds.iter().map(|s| summarize(s)).collect();
-    let by = |i: usize, name: &str| summaries[i].iter().find(|s| s.method == name).cloned();
-    let col =
-        |g: &dyn Fn(usize) -> Option<Scalar>| -> Vec<Scalar> { (0..n).filter_map(g).collect() };
-    let mean_mae = |i: usize, m: &str| by(i, m).map(|s| s.mean_mae);
-    let ssw_avg = col(&|i| Some(mean_mae(i, "SSW")? - mean_mae(i, "AVG")?));
-    let pr_avg = col(&|i| Some(mean_mae(i, "SSWPR")? - mean_mae(i, "AVG")?));
-    let below = ssw_avg
-        .iter()
-        .zip(&pr_avg)
-        .filter(|(a, b)| **a < 0.0 && **b < 0.0)
-        .count();
-    let worst = |m: &str| col(&|i| by(i, m).map(|s| s.worst as Scalar));
-    let (ws, wp) = (worst("SSW"), worst("SSWPR"));
-    let never = ws
-        .iter()
-        .zip(&wp)
-        .filter(|(a, b)| **a == 0.0 && **b == 0.0)
-        .count();
-    let beats = |m: &str| col(&|i| by(i, m).and_then(|s| s.beats_both).map(|b| b as Scalar));
-    let (bs, bp) = (beats("SSW"), beats("SSWPR"));
-    let half = pairs as Scalar / 2.0;
-    let most = bs
-        .iter()
-        .zip(&bp)
-        .filter(|(a, b)| **a >= half && **b >= half)
-        .count();
-    let holds = |k: usize| format!("{k} of {n} seeds");
-    let rows = [
+    let half = seeds.first().map_or(0, Vec::len) as Scalar / 2.0;
+    let q = ClaimQuantities::new(seeds);
+    let mut rows = paper_claim_rows(&q, seeds.len(), half);
+    for (claim, quantity, v) in [
         (
-            "SSW and SSWPR below AVG on mean MAE",
-            holds(below),
-            "SSW - AVG mean MAE",
-            &ssw_avg,
+            "SSW below OPERA on mean MAE",
+            "SSW - OPERA mean MAE",
+            &q.ssw_opera,
         ),
-        ("", String::new(), "SSWPR - AVG mean MAE", &pr_avg),
         (
-            "SSW and SSWPR never the worst",
-            holds(never),
-            "pairs where SSW is worst",
-            &ws,
+            "SSW below BVFT's pick on mean MAE",
+            "SSW - BVFT mean MAE",
+            &q.ssw_bvft,
         ),
-        ("", String::new(), "pairs where SSWPR is worst", &wp),
-        (
-            "SSW and SSWPR beat both FQE and MB in at least half the pairs",
-            holds(most),
-            "pairs where SSW beats both",
-            &bs,
-        ),
-        ("", String::new(), "pairs where SSWPR beats both", &bp),
-    ];
-    for (claim, k, quantity, values) in rows {
+    ] {
+        rows.push((
+            claim,
+            below_count(v),
+            quantity,
+            v,
+            interval(v).verdict_below(0.0),
+        ));
+    }
+    for (claim, k, quantity, values, verdict) in rows {
+        let i = interval(values);
+        // A quantity no run computed (OPERA without bootstrap members) has no verdict.
+        let verdict = if i.n == 0 { "-" } else { verdict };
         t.rows.push(vec![
             claim.to_string(),
             k,
             quantity.to_string(),
-            interval(values).cell(),
+            i.cell(),
+            verdict.to_string(),
         ]);
     }
     t
@@ -404,23 +548,87 @@ pub fn per_seed_csv(runs: &SeedRuns) -> String {
 /// The per-seed mean MAE over pairs of each competing method as strips, one point per
 /// seed, with the mean and its interval.
 pub fn strip_figure(runs: &SeedRuns) -> String {
-    const COLORS: [&str; 5] = ["#0072B2", "#D55E00", "#009E73", "#CC79A7", "#E69F00"];
     let seeds = per_seed(runs);
-    let means: Vec<Vec<Scalar>> = (0..COMPETING)
-        .map(|m| seeds.iter().map(|s| pair_mean(s, |p| p.mae[m])).collect())
+    let columns: Vec<(&str, Vec<Scalar>)> = (0..COMPETING)
+        .map(|m| {
+            let v = seeds.iter().map(|s| pair_mean(s, |p| p.mae[m])).collect();
+            (METHODS[m], v)
+        })
         .collect();
-    let intervals: Vec<Interval> = means.iter().map(|v| interval(v)).collect();
-    let values = means
+    strips(
+        &columns,
+        (
+            &format!("{} seeds; bars: mean and 95% interval", seeds.len()),
+            "mean MAE over the 8 pairs",
+        ),
+        &format!("{}: mean MAE per seed and method", runs.env),
+    )
+}
+
+/// The per-seed paired differences of mean MAE over pairs (SSW - AVG, SSWPR - AVG,
+/// SSW - OPERA, SSW - BVFT; those the runs have) as strips with the mean, its interval
+/// and the zero line: below zero, the first method errs less. `opera`, when given, holds
+/// SSW - OPERA per seed from elsewhere (OPERA on an init run needs the bootstrap run of
+/// the same seed) and replaces the runs' own.
+pub fn difference_figure(runs: &SeedRuns, opera: Option<&[(u64, Scalar)]>) -> String {
+    let seeds = per_seed(runs);
+    let columns: Vec<(&str, Vec<Scalar>)> = [0, 1, 3, 4]
+        .into_iter()
+        .map(|d| {
+            let v: Vec<Scalar> = match (d, opera) {
+                (3, Some(given)) => runs
+                    .runs
+                    .iter()
+                    .map(|r| {
+                        let hit = given.iter().find(|(s, _)| *s == r.seed);
+                        hit.map_or(Scalar::NAN, |&(_, v)| v)
+                    })
+                    .collect(),
+                _ => seeds
+                    .iter()
+                    .map(|s| pair_mean(s, |p| difference(p, d)))
+                    .collect(),
+            };
+            (DIFFERENCES[d], v)
+        })
+        .filter(|(_, v)| v.iter().any(|x| !x.is_nan()))
+        .collect();
+    strips(
+        &columns,
+        (
+            &format!(
+                "{} seeds; bars: mean and 95% interval; below 0: the first errs less",
+                seeds.len()
+            ),
+            "difference of mean MAE over the 8 pairs",
+        ),
+        &format!("{}: paired differences per seed", runs.env),
+    )
+}
+
+/// Strips of per-seed values, one column each, with each column's mean and interval
+/// (NaN values left out) and a line at zero when the range crosses it.
+fn strips(
+    columns: &[(&str, Vec<Scalar>)],
+    (subtitle, ylabel): (&str, &str),
+    title: &str,
+) -> String {
+    const COLORS: [&str; 5] = ["#0072B2", "#D55E00", "#009E73", "#CC79A7", "#E69F00"];
+    let intervals: Vec<Interval> = columns.iter().map(|(_, v)| interval(v)).collect();
+    let values = columns
         .iter()
-        .flatten()
-        .copied()
+        .flat_map(|(_, v)| v.iter().copied())
         .chain(intervals.iter().flat_map(|i| [i.lo, i.hi]))
         .filter(|v| v.is_finite());
     let (lo, hi) = values.fold((Scalar::INFINITY, Scalar::NEG_INFINITY), |(l, h), v| {
         (l.min(v), h.max(v))
     });
     let (lo, hi) = if lo.is_finite() {
-        (0.0_f64.min(lo), hi * 1.08 + 1e-9)
+        let pad = 0.08 * (hi.max(0.0) - lo.min(0.0)) + 1e-9;
+        (
+            0.0_f64.min(lo - pad * Scalar::from(lo < 0.0)),
+            hi.max(0.0) + pad,
+        )
     } else {
         (0.0, 1.0)
     };
@@ -429,32 +637,34 @@ pub fn strip_figure(runs: &SeedRuns) -> String {
         y: 50.0,
         w: 460.0,
         h: 360.0,
-        xr: (-0.5, COMPETING as Scalar - 0.5),
+        xr: (-0.5, columns.len().max(1) as Scalar - 0.5),
         yr: (lo, hi),
     };
     let mut body = String::new();
-    let labels: Vec<&str> = METHODS[..COMPETING].to_vec();
-    panel.category_axes(
-        &mut body,
-        &format!("{} seeds; bars: mean and 95% interval", seeds.len()),
-        &labels,
-        "mean MAE over the 8 pairs",
-    );
-    for (m, (vals, iv)) in means.iter().zip(&intervals).enumerate() {
+    let labels: Vec<&str> = columns.iter().map(|(l, _)| *l).collect();
+    panel.category_axes(&mut body, subtitle, &labels, ylabel);
+    if lo < 0.0 {
+        let right = columns.len() as Scalar - 0.5;
+        panel.polyline(&mut body, &[(-0.5, 0.0), (right, 0.0)], "#777", true);
+    }
+    for (m, ((_, vals), iv)) in columns.iter().zip(&intervals).enumerate() {
         let n = vals.len().max(1) as Scalar;
         let pts: Vec<(Scalar, Scalar)> = vals
             .iter()
             .enumerate()
+            .filter(|(_, v)| v.is_finite())
             .map(|(i, &v)| (m as Scalar - 0.2 + 0.4 * (i as Scalar + 0.5) / n, v))
             .collect();
-        panel.points(&mut body, &pts, COLORS[m]);
+        panel.points(&mut body, &pts, COLORS[m % COLORS.len()]);
         let x = m as Scalar;
-        panel.polyline(
-            &mut body,
-            &[(x - 0.3, iv.mean), (x + 0.3, iv.mean)],
-            "#000",
-            false,
-        );
+        if iv.mean.is_finite() {
+            panel.polyline(
+                &mut body,
+                &[(x - 0.3, iv.mean), (x + 0.3, iv.mean)],
+                "#000",
+                false,
+            );
+        }
         if iv.lo.is_finite() {
             panel.polyline(
                 &mut body,
@@ -473,12 +683,7 @@ pub fn strip_figure(runs: &SeedRuns) -> String {
             ("mean, 95% interval".to_string(), "#000", true),
         ],
     );
-    document(
-        760.0,
-        460.0,
-        &format!("{}: mean MAE per seed and method", runs.env),
-        &body,
-    )
+    document(760.0, 460.0, title, &body)
 }
 
 /// Init vs bootstrap for one environment (docs/method.md §8): per pair the
@@ -581,7 +786,8 @@ fn ratio_comparison(is: &[Vec<PairEstimates>], bs: &[Vec<PairEstimates>]) -> Tab
         let v: Vec<Scalar> = seeds
             .iter()
             .map(|s| {
-                pair_mean(s, |p| p.mae[method("SSW")]) / pair_mean(s, |p| p.mae[method("AVG")])
+                pair_mean(s, |p| p.mae[method_index("SSW")])
+                    / pair_mean(s, |p| p.mae[method_index("AVG")])
             })
             .collect();
         interval(&v).cell()
