@@ -379,5 +379,20 @@ fn init_and_bootstrap_runs_in_one_directory_are_compared() {
         "{row}: want {want:?}"
     );
     assert!(read(&out.join("precision_outcome.csv")).lines().count() == 2);
+    // Running the init seeds again reuses every artifact; each unit's file keeps both
+    // runs' costs, and costs.md lists them (the from-scratch run first).
+    ok(seeds(&out, None).output().unwrap());
+    let unit: serde_json::Value =
+        serde_json::from_str(&read(&out.join("seed-0/mountaincar/run.json"))).unwrap();
+    let history = unit["history"].as_array().unwrap();
+    assert_eq!(history.len(), 2, "{history:?}");
+    assert!(history[0]["computed"].as_u64().unwrap() > 0);
+    assert_eq!(history[1]["computed"], 0);
+    let costs = read(&out.join("costs.md"));
+    let row = costs
+        .lines()
+        .find(|l| l.starts_with("| 0 | mountaincar |"))
+        .unwrap_or_else(|| panic!("{costs}"));
+    assert!(row.contains(" (0) |"), "{row}");
     std::fs::remove_dir_all(&out).unwrap();
 }

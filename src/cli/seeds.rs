@@ -52,9 +52,41 @@ struct UnitFile {
     crate_version: String,
     seed: u64,
     env: EnvId,
-    /// Wall time of the unit, seconds.
+    /// Wall time of the unit's latest run, seconds.
     wall_seconds: f64,
+    /// Every run of the unit so far, oldest first (a re-run that adds rows to finished
+    /// results keeps the from-scratch run's cost here). Files from before it was kept
+    /// start it with their latest run.
+    #[serde(default)]
+    history: Vec<RunCost>,
     run: EnvRun,
+}
+
+/// What one run of a unit cost.
+#[derive(Clone, Copy, Serialize, Deserialize)]
+struct RunCost {
+    /// Wall time, seconds.
+    wall_seconds: f64,
+    /// Artifacts it computed.
+    computed: usize,
+    /// Artifacts it loaded from earlier runs.
+    reused: usize,
+}
+
+impl UnitFile {
+    /// Its runs, oldest first: the history, or the latest run alone for a file from
+    /// before the history was kept.
+    fn runs(&self) -> Vec<RunCost> {
+        if self.history.is_empty() {
+            vec![RunCost {
+                wall_seconds: self.wall_seconds,
+                computed: self.run.computed,
+                reused: self.run.reused,
+            }]
+        } else {
+            self.history.clone()
+        }
+    }
 }
 
 /// Where runs with `perturbation` live under `out`: `out` itself for the paper's, else
@@ -128,14 +160,53 @@ fn run_unit(plan: &Plan, unit: Unit, progress: &Progress) -> Result<(), Error> {
         &bars,
     );
     bars.finish();
+    let path = unit_file(&root, unit);
+    // An earlier run's costs, if its file is readable (a damaged one only loses them).
+    let mut history =
+        ssw::artifact::load_json::<UnitFile>(&path).map_or_else(|_| Vec::new(), |f| f.runs());
+    let (wall_seconds, run) = (start.elapsed().as_secs_f64(), run?);
+    history.push(RunCost {
+        wall_seconds,
+        computed: run.computed,
+        reused: run.reused,
+    });
     let file = UnitFile {
         crate_version: env!("CARGO_PKG_VERSION").to_string(),
         seed: unit.seed,
         env: unit.env,
-        wall_seconds: start.elapsed().as_secs_f64(),
-        run: run?,
+        wall_seconds,
+        history,
+        run,
     };
-    ssw::artifact::save_json(&unit_file(&root, unit), &file)
+    ssw::artifact::save_json(&path, &file)
+}
+
+/// What every run of each finished unit cost, as a Markdown section.
+fn cost_section(found: &BTreeMap<Unit, (PathBuf, UnitFile)>) -> String {
+    let mut md = String::from(
+        "# What the runs cost\n\nPer unit, every run so far (a later run reuses what an earlier one \
+         computed): wall seconds of each, and the artifacts it computed. Units may have run side by \
+         side, so their wall times overlap.\n\n| seed | env | runs: wall s (computed) | total wall s |\n|---|---|---|---|\n",
+    );
+    let mut total = 0.0;
+    for (unit, (_, file)) in found {
+        let runs = file.runs();
+        let cells: Vec<String> = runs
+            .iter()
+            .map(|r| format!("{:.0} ({})", r.wall_seconds, r.computed))
+            .collect();
+        let sum: f64 = runs.iter().map(|r| r.wall_seconds).sum();
+        total += sum;
+        let _ = writeln!(
+            md,
+            "| {} | {} | {} | {sum:.0} |",
+            unit.seed,
+            unit.env,
+            cells.join(", ")
+        );
+    }
+    let _ = writeln!(md, "\nSum over the units: {total:.0} s.\n");
+    md
 }
 
 /// What an output directory holds of a multi-seed run.
@@ -335,6 +406,9 @@ fn merge_tree(
         .next()
         .map_or("", |(_, f)| f.crate_version.as_str());
     write_aggregate(out, &per_env, &missing, version)?;
+    // Wall times differ run to run: they stay out of aggregate.md, which is
+    // byte-identical however the units ran.
+    ssw::artifact::write_atomic(&out.join("costs.md"), cost_section(&found).as_bytes())?;
     for r in &per_env {
         let seeds: Vec<String> = r.runs.iter().map(|x| x.seed.to_string()).collect();
         println!(
