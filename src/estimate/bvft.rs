@@ -107,10 +107,16 @@ pub struct Candidate {
 impl Candidate {
     /// Its name given its method's, e.g. `FQE member 2` or `MB median`.
     pub fn name(&self, method: &str) -> String {
-        match self.member {
-            Some(k) => format!("{method} member {k}"),
-            None => format!("{method} median"),
-        }
+        candidate_name(method, self.member)
+    }
+}
+
+/// The name of `method`'s `member`, or of its median for `None`: `FQE member 2`,
+/// `MB median`.
+pub fn candidate_name(method: &str, member: Option<usize>) -> String {
+    match member {
+        Some(k) => format!("{method} member {k}"),
+        None => format!("{method} median"),
     }
 }
 

@@ -9,6 +9,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::combine::stats::query_medians;
 use crate::data::Dataset;
+use crate::estimate::bvft::candidate_name;
 use crate::estimate::{BvftQueries, Candidate, bvft_choice};
 use crate::ope::FittedFqe;
 use crate::predictions::Predictions;
@@ -57,10 +58,7 @@ impl PickedCandidate {
 
     /// Its name, e.g. `FQE member 2` or `MB median`.
     pub fn name(&self) -> String {
-        match self.member {
-            Some(k) => format!("{} member {k}", self.method),
-            None => format!("{} median", self.method),
-        }
+        candidate_name(&self.method, self.member)
     }
 
     /// Its estimates from FQE's and the model-based method's member predictions (`None`

@@ -14,6 +14,7 @@ use super::pipeline::EnvRun;
 use super::report::Table;
 use super::seeds::{Interval, SeedRuns, interval};
 use crate::Scalar;
+use crate::combine::opera::OperaWeights;
 use crate::combine::opera_weights;
 use crate::combine::stats::query_medians;
 
@@ -32,17 +33,24 @@ pub struct RunOpera {
 /// policy values around the medians' values (`None` without member values, or when the
 /// weights cannot be solved).
 pub fn run_opera(values: &PolicyValues) -> Option<RunOpera> {
-    if values.fqe_members.is_empty() || values.mb_members.is_empty() {
-        return None;
-    }
     let full = [values.fqe, values.mb];
-    let boot = [values.fqe_members.clone(), values.mb_members.clone()];
-    let w = opera_weights(&full, &boot, 1.0).ok()?;
+    let w = weights_around(full, values)?;
     Some(RunOpera {
         alpha: (w.alpha[0], w.alpha[1]),
         value: w.apply(&full),
         combined_mse: w.combined_mse,
     })
+}
+
+/// OPERA's weights over FQE and MB from `members`' member values (the bootstrap refits)
+/// around the full-data values `full`; `None` without member values (results written
+/// before they were recorded), with ragged ones, or when the weights cannot be solved.
+fn weights_around(full: [Scalar; 2], members: &PolicyValues) -> Option<OperaWeights> {
+    let (f, m) = (&members.fqe_members, &members.mb_members);
+    if f.is_empty() || f.len() != m.len() {
+        return None;
+    }
+    opera_weights(&full, &[f.clone(), m.clone()], 1.0).ok()
 }
 
 /// One pair of one seed under OPERA.
@@ -62,11 +70,8 @@ struct OperaPair {
 /// written before they were recorded) or the weights cannot be solved.
 fn opera_pair(init: &PairResult, boot: &PairResult) -> Option<OperaPair> {
     let (iv, bv) = (&init.estimates.values, &boot.estimates.values);
-    if bv.fqe_members.is_empty() || bv.fqe_members.len() != bv.mb_members.len() {
-        return None;
-    }
     let full = [iv.fqe, iv.mb];
-    let w = opera_weights(&full, &[bv.fqe_members.clone(), bv.mb_members.clone()], 1.0).ok()?;
+    let w = weights_around(full, bv)?;
     let fqe = query_medians(&init.estimates.fqe);
     let mb = query_medians(&init.estimates.mb);
     let combined: Vec<Scalar> = fqe
