@@ -4,7 +4,7 @@
 //! deviation of that method. The rule: f32 may become the default only if every paired
 //! interval contains 0 and every |mean difference| is below half that standard deviation.
 
-use super::analysis::{METHODS, estimates};
+use super::analysis::{METHODS, estimates, summarize};
 use super::report::Table;
 use super::seeds::{SeedRuns, interval};
 use crate::Scalar;
@@ -41,9 +41,7 @@ impl Row {
 /// Each method's mean MAE over pairs in `run`, in [`METHODS`] order.
 fn method_means(run: &super::pipeline::EnvRun) -> Vec<Scalar> {
     let est: Vec<_> = run.pairs.iter().map(estimates).collect();
-    (0..METHODS.len())
-        .map(|m| est.iter().map(|e| e.mae[m]).sum::<Scalar>() / est.len().max(1) as Scalar)
-        .collect()
+    summarize(&est).iter().map(|s| s.mean_mae).collect()
 }
 
 /// The rows of one environment over the seeds both runs have (methods neither ran, such

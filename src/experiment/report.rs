@@ -456,7 +456,8 @@ fn claims_table(run: &EnvRun) -> Table {
         &["reward model", "claim", "verdict", "evidence"],
     );
     for (model, est) in estimates_per_reward_model(run) {
-        let c = claims(&summarize(&est), est.len());
+        let summaries = summarize(&est);
+        let c = claims(&summaries, est.len());
         let names = [
             "SSW and SSWPR below AVG on mean MAE",
             "SSW and SSWPR never the worst",
@@ -471,7 +472,7 @@ fn claims_table(run: &EnvRun) -> Table {
                 evidence.clone(),
             ]);
         }
-        let mean = |m: usize| est.iter().map(|e| e.mae[m]).sum::<Scalar>() / est.len() as Scalar;
+        let mean = |m: usize| summaries[m].mean_mae;
         let ssw = mean(method_index("SSW"));
         for (peer, claim) in [
             (OPERA, "SSW below OPERA on mean MAE (beyond the paper)"),
