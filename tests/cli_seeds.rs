@@ -185,6 +185,7 @@ fn init_and_bootstrap_runs_in_one_directory_are_compared() {
     let out = temp("compare");
     ok(seeds(&out, None).output().unwrap());
     let init_aggregate = read(&out.join("aggregate.md"));
+    let init_mae = read(&out.join("seeds_mae.csv"));
     assert!(
         !out.join("comparison.md").exists(),
         "one run has nothing to compare"
@@ -201,10 +202,45 @@ fn init_and_bootstrap_runs_in_one_directory_are_compared() {
         stdout.contains("comparison.md (init vs bootstrap)"),
         "{stdout}"
     );
-    // The bootstrap run has its own tree and leaves the init run's files as they were.
+    // The bootstrap run has its own tree; the init run's aggregate changes only in
+    // gaining OPERA (weights from the bootstrap members of the same seed).
     assert!(out.join("bootstrap/seed-1/mountaincar/run.json").exists());
-    assert_eq!(read(&out.join("aggregate.md")), init_aggregate);
+    let lent_aggregate = read(&out.join("aggregate.md"));
     assert_ne!(read(&out.join("bootstrap/aggregate.md")), init_aggregate);
+    assert!(
+        lent_aggregate.contains("OPERA here: each pair's weights")
+            && lent_aggregate.contains("for the seeds both ran: 0, 1."),
+        "{lent_aggregate}"
+    );
+    let lent_mae = read(&out.join("seeds_mae.csv"));
+    let split = |line: &str| -> Vec<String> {
+        // Interval cells are quoted ("mean [lo, hi]"); bare cells ("-", names) are not.
+        let mut cells = Vec::new();
+        let mut rest = line;
+        while !rest.is_empty() {
+            let (cell, tail) = match rest.strip_prefix('"') {
+                Some(q) => q
+                    .split_once("\",")
+                    .map_or((q.trim_end_matches('"'), ""), |(c, t)| (c, t)),
+                None => rest.split_once(',').unwrap_or((rest, "")),
+            };
+            cells.push(cell.to_string());
+            rest = tail;
+        }
+        cells
+    };
+    let header = split(init_mae.lines().next().unwrap());
+    let opera = header.iter().position(|h| h == "OPERA").unwrap();
+    for (before, after) in init_mae.lines().zip(lent_mae.lines()).skip(1) {
+        let (mut b, mut a) = (split(before), split(after));
+        assert_eq!(b.len(), header.len(), "{before}");
+        assert_eq!(b.remove(opera), "-", "{before}");
+        assert!(
+            a.remove(opera).contains(" ["),
+            "OPERA now has seeds: {after}"
+        );
+        assert_eq!(a, b, "only OPERA changes");
+    }
     // Each aggregate and report names its perturbation and precision in its headers.
     assert!(
         init_aggregate.contains("init perturbation, f64)"),
@@ -327,6 +363,15 @@ fn init_and_bootstrap_runs_in_one_directory_are_compared() {
         claim(&init_aggregate).ends_with("| - | - |"),
         "{}",
         claim(&init_aggregate)
+    );
+    // Lent, the init aggregate's claim is the comparison's: the same interval.
+    let compared = read(&out.join("comparison_opera_claim.csv"));
+    let cell = split(compared.lines().nth(1).unwrap())[3].clone();
+    assert!(
+        claim(&lent_aggregate).contains(&format!("| {cell} |"))
+            && claim(&lent_aggregate).contains("of 2 seeds"),
+        "{} against {cell}",
+        claim(&lent_aggregate)
     );
     assert!(claim(&boot).contains("of 2 seeds"), "{}", claim(&boot));
     // The same seeds in f32 (under out/f32/): `ssw report` on out writes the precision

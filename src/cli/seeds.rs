@@ -289,33 +289,45 @@ fn check_consistent(units: &BTreeMap<Unit, (PathBuf, UnitFile)>) -> Result<(), E
 
 /// Merges the finished units under `out` (the paper's perturbation) and under
 /// `out/bootstrap/`: each tree's seed reports and aggregate, and where both have runs, the
-/// comparison of the two (`comparison.md`, `comparison_*.csv`).
+/// comparison of the two (`comparison.md`, `comparison_*.csv`). With both, the init
+/// tree's aggregate also carries OPERA for the seeds both ran (its weights need the
+/// bootstrap members; docs/method.md §15).
 pub fn merge(out: &Path, policies: &Path) -> Result<ExitCode, Error> {
-    let mut merged: Vec<(Perturbation, Vec<SeedRuns>)> = Vec::new();
+    let mut trees: Vec<Tree> = Vec::new();
     for perturbation in [Perturbation::Init, Perturbation::Bootstrap] {
         let root = tree(out, perturbation);
-        if !root.is_dir() {
-            continue;
-        }
-        if let Some(per_env) = merge_tree(&root, policies, perturbation)? {
-            merged.push((perturbation, per_env));
+        if root.is_dir()
+            && let Some(t) = load_tree(&root, perturbation)?
+        {
+            trees.push(t);
         }
     }
-    if let Some((Perturbation::Init, init)) = merged.first() {
-        write_precision(out, init)?;
-    }
-    match merged.as_slice() {
-        [] => Err(Error::input(
+    if trees.is_empty() {
+        return Err(Error::input(
             out.display().to_string(),
             "no finished unit (seed-<n>/<env>/run.json, or bootstrap/seed-<n>/...) to merge",
-        )),
-        [(_, init), (_, boot)] => {
-            write_comparison(out, init, boot)?;
-            println!("wrote {}/comparison.md (init vs bootstrap)", out.display());
-            Ok(ExitCode::SUCCESS)
-        }
-        _ => Ok(ExitCode::SUCCESS),
+        ));
     }
+    if trees[0].perturbation == Perturbation::Init {
+        // Before OPERA is lent: the f32 tree has no bootstrap run to borrow from.
+        write_precision(out, &trees[0].per_env)?;
+    }
+    if let [init, boot] = trees.as_mut_slice() {
+        for i in &mut init.per_env {
+            if let Some(b) = boot.per_env.iter().find(|b| b.env == i.env) {
+                let seeds = ssw::experiment::peers::lend_opera(i, b);
+                init.opera_lent.push((i.env, seeds));
+            }
+        }
+    }
+    for t in &trees {
+        write_tree(t, policies)?;
+    }
+    if let [init, boot] = trees.as_slice() {
+        write_comparison(out, &init.per_env, &boot.per_env)?;
+        println!("wrote {}/comparison.md (init vs bootstrap)", out.display());
+    }
+    Ok(ExitCode::SUCCESS)
 }
 
 /// Per environment, its finished runs in seed order.
@@ -369,16 +381,27 @@ fn write_precision(out: &Path, f64_envs: &[SeedRuns]) -> Result<(), Error> {
     Ok(())
 }
 
-/// One tree's merge (see [`merge`]); `None` when it holds no finished unit.
-fn merge_tree(
-    out: &Path,
-    policies: &Path,
+/// One perturbation's tree of units, as [`merge`] found it.
+struct Tree {
+    root: PathBuf,
     perturbation: Perturbation,
-) -> Result<Option<Vec<SeedRuns>>, Error> {
+    found: BTreeMap<Unit, (PathBuf, UnitFile)>,
+    seeds: Vec<u64>,
+    /// Seeds and environments with a directory but no finished unit.
+    missing: Vec<Unit>,
+    /// Per environment, its finished runs in seed order.
+    per_env: Vec<SeedRuns>,
+    /// Per environment, the seeds whose init runs borrowed OPERA from the bootstrap tree.
+    opera_lent: Vec<(EnvId, Vec<u64>)>,
+}
+
+/// One tree's finished units, checked for one version and configuration; `None` when it
+/// holds none.
+fn load_tree(root: &Path, perturbation: Perturbation) -> Result<Option<Tree>, Error> {
     let Finished {
         units: found,
         seeds,
-    } = finished_units(out)?;
+    } = finished_units(root)?;
     if found.is_empty() {
         return Ok(None);
     }
@@ -391,35 +414,54 @@ fn merge_tree(
         .into_iter()
         .filter(|u| !found.contains_key(u))
         .collect();
-    for &seed in &seeds {
-        let runs: Vec<EnvRun> = envs
+    let per_env = seed_runs(&found, &envs, &seeds);
+    Ok(Some(Tree {
+        root: root.to_path_buf(),
+        perturbation,
+        found,
+        seeds,
+        missing,
+        per_env,
+        opera_lent: Vec::new(),
+    }))
+}
+
+/// One tree's seed reports, aggregate and costs (see [`merge`]).
+fn write_tree(t: &Tree, policies: &Path) -> Result<(), Error> {
+    let out = &t.root;
+    for &seed in &t.seeds {
+        let runs: Vec<EnvRun> = t
+            .per_env
             .iter()
-            .filter_map(|&env| found.get(&Unit { seed, env }).map(|(_, f)| f.run.clone()))
+            .filter_map(|r| t.found.get(&Unit { seed, env: r.env }))
+            .map(|(_, f)| f.run.clone())
             .collect();
         if !runs.is_empty() {
             write_seed(out, policies, seed, &runs)?;
         }
     }
-    let per_env = seed_runs(&found, &envs, &seeds);
-    let version = found
+    let version = t
+        .found
         .values()
         .next()
         .map_or("", |(_, f)| f.crate_version.as_str());
-    write_aggregate(out, &per_env, &missing, version)?;
+    write_aggregate(out, t, version)?;
     // Wall times differ run to run: they stay out of aggregate.md, which is
     // byte-identical however the units ran.
-    ssw::artifact::write_atomic(&out.join("costs.md"), cost_section(&found).as_bytes())?;
-    for r in &per_env {
+    ssw::artifact::write_atomic(&out.join("costs.md"), cost_section(&t.found).as_bytes())?;
+    for r in &t.per_env {
         let seeds: Vec<String> = r.runs.iter().map(|x| x.seed.to_string()).collect();
         println!(
-            "{} ({perturbation}): {} seeds ({})",
+            "{} ({}): {} seeds ({})",
             r.env,
+            t.perturbation,
             r.runs.len(),
             seeds.join(", ")
         );
     }
-    if !missing.is_empty() {
-        let names: Vec<String> = missing
+    if !t.missing.is_empty() {
+        let names: Vec<String> = t
+            .missing
             .iter()
             .map(|u| format!("seed {} {}", u.seed, u.env))
             .collect();
@@ -429,7 +471,7 @@ fn merge_tree(
         "wrote {}/aggregate.md and the seeds_*.csv tables",
         out.display()
     );
-    Ok(Some(per_env))
+    Ok(())
 }
 
 /// `comparison.md` and `comparison_*.csv`: init vs bootstrap per environment both have.
@@ -444,18 +486,10 @@ fn write_comparison(out: &Path, init: &[SeedRuns], boot: &[SeedRuns]) -> Result<
         let Some(b) = boot.iter().find(|b| b.env == i.env) else {
             continue;
         };
-        // Comparable only if the runs differ in nothing but the perturbation (and
-        // whether BVFT ran, which changes no other estimate).
-        let (Some(ri), Some(rb)) = (i.runs.first(), b.runs.first()) else {
+        if i.runs.is_empty() || b.runs.is_empty() {
             continue;
-        };
-        let (ci, cb) = (&ri.config, &rb.config);
-        let same = ExperimentConfig {
-            perturbation: ci.perturbation,
-            bvft_transitions: ci.bvft_transitions,
-            ..cb.clone()
-        } == *ci;
-        if !same {
+        }
+        if !ssw::experiment::peers::comparable(i, b) {
             let _ = writeln!(
                 md,
                 "## {}\n\nNot compared: the init and bootstrap runs differ in more than \
@@ -472,10 +506,6 @@ fn write_comparison(out: &Path, init: &[SeedRuns], boot: &[SeedRuns]) -> Result<
             i.runs.len(),
             b.runs.len()
         );
-        // The init tree's difference figure gains SSW - OPERA, which needs both runs.
-        let opera = ssw::experiment::peers::ssw_minus_opera(i, b);
-        let figure = out.join(format!("figures/seeds-{}-differences.svg", i.env));
-        ssw::artifact::write_atomic(&figure, difference_figure(i, Some(&opera)).as_bytes())?;
         for t in comparison_tables(i, b) {
             let _ = writeln!(
                 md,
@@ -519,12 +549,8 @@ fn write_seed(out: &Path, policies: &Path, seed: u64, runs: &[EnvRun]) -> Result
 
 /// `aggregate.md`, the `seeds_*.csv` tables (first column the environment) and one strip
 /// figure per environment.
-fn write_aggregate(
-    out: &Path,
-    per_env: &[SeedRuns],
-    missing: &[Unit],
-    version: &str,
-) -> Result<(), Error> {
+fn write_aggregate(out: &Path, tree: &Tree, version: &str) -> Result<(), Error> {
+    let (per_env, missing) = (&tree.per_env, &tree.missing);
     let mut md = String::new();
     let _ = writeln!(md, "# SSW reproduction over seeds\n");
     let _ = writeln!(
@@ -555,6 +581,19 @@ fn write_aggregate(
             config.map_or("init", |c| c.perturbation.name()),
             config.map_or("f64", |c| c.precision.name())
         );
+        if let Some((_, lent)) = tree.opera_lent.iter().find(|(e, _)| *e == r.env)
+            && !lent.is_empty()
+        {
+            let lent: Vec<String> = lent.iter().map(u64::to_string).collect();
+            let _ = writeln!(
+                md,
+                "OPERA here: each pair's weights over FQE and MB from the bootstrap run's \
+                 members of the same seed (`bootstrap/`) around this run's medians \
+                 (docs/method.md §15), for the seeds both ran: {}. The other seeds have \
+                 none (\"-\" where no seed has it).\n",
+                lent.join(", ")
+            );
+        }
         for t in aggregate_tables(r) {
             let _ = writeln!(md, "### {}\n\n{}", t.title, t.markdown());
             let text = csv.entry(t.name).or_insert_with(|| t.csv_header(&["env"]));
@@ -563,10 +602,7 @@ fn write_aggregate(
         let figure = format!("figures/seeds-{}.svg", r.env);
         ssw::artifact::write_atomic(&out.join(&figure), strip_figure(r).as_bytes())?;
         let differences = format!("figures/seeds-{}-differences.svg", r.env);
-        ssw::artifact::write_atomic(
-            &out.join(&differences),
-            difference_figure(r, None).as_bytes(),
-        )?;
+        ssw::artifact::write_atomic(&out.join(&differences), difference_figure(r).as_bytes())?;
         let _ = writeln!(
             md,
             "- [{figure}]({figure}): mean MAE per seed and method\n- [{differences}]({differences}): SSW - AVG, SSWPR - AVG and the peers per seed\n"

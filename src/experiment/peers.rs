@@ -8,6 +8,7 @@
 
 use serde::{Deserialize, Serialize};
 
+use super::config::ExperimentConfig;
 use super::metrics::mae;
 use super::pair::{PairResult, PolicyValues};
 use super::pipeline::EnvRun;
@@ -33,13 +34,69 @@ pub struct RunOpera {
 /// policy values around the medians' values (`None` without member values, or when the
 /// weights cannot be solved).
 pub fn run_opera(values: &PolicyValues) -> Option<RunOpera> {
-    let full = [values.fqe, values.mb];
-    let w = weights_around(full, values)?;
+    opera_around(values, values)
+}
+
+/// OPERA's weights from `members`' member values around `full`'s medians' values, with
+/// the value they give `full`'s medians.
+fn opera_around(full: &PolicyValues, members: &PolicyValues) -> Option<RunOpera> {
+    let at = [full.fqe, full.mb];
+    let w = weights_around(at, members)?;
     Some(RunOpera {
         alpha: (w.alpha[0], w.alpha[1]),
-        value: w.apply(&full),
+        value: w.apply(&at),
         combined_mse: w.combined_mse,
     })
+}
+
+/// Whether an init and a bootstrap run of one environment may be compared: their
+/// configurations differ in nothing but the perturbation (and whether BVFT ran, which
+/// changes no other estimate).
+pub fn comparable(init: &SeedRuns, boot: &SeedRuns) -> bool {
+    let (Some(ri), Some(rb)) = (init.runs.first(), boot.runs.first()) else {
+        return false;
+    };
+    let (ci, cb) = (&ri.config, &rb.config);
+    init.env == boot.env
+        && ExperimentConfig {
+            perturbation: ci.perturbation,
+            bvft_transitions: ci.bvft_transitions,
+            ..cb.clone()
+        } == *ci
+}
+
+/// Gives each init run's pairs the OPERA of the bootstrap run of the same seed: weights
+/// from the bootstrap members' policy values around the init run's medians
+/// (docs/method.md §15), so the init tree's tables carry an `OPERA` row (the same numbers
+/// as `comparison_opera.csv`). Pairs already with OPERA, or whose bootstrap pair has no
+/// member values, are left as they are. Returns the seeds that gained it; none unless
+/// the two runs are [`comparable`].
+pub fn lend_opera(init: &mut SeedRuns, boot: &SeedRuns) -> Vec<u64> {
+    if !comparable(init, boot) {
+        return Vec::new();
+    }
+    let mut lent = Vec::new();
+    for run in &mut init.runs {
+        let Some(b) = boot.runs.iter().find(|r| r.seed == run.seed) else {
+            continue;
+        };
+        let mut any = false;
+        for p in run.pairs.iter_mut().filter(|p| p.estimates.opera.is_none()) {
+            let Some(q) = b
+                .pairs
+                .iter()
+                .find(|q| q.behavior == p.behavior && q.policy == p.policy)
+            else {
+                continue;
+            };
+            p.estimates.opera = opera_around(&p.estimates.values, &q.estimates.values);
+            any |= p.estimates.opera.is_some();
+        }
+        if any {
+            lent.push(run.seed);
+        }
+    }
+    lent
 }
 
 /// OPERA's weights over FQE and MB from `members`' member values (the bootstrap refits)
@@ -69,22 +126,21 @@ struct OperaPair {
 /// OPERA on one pair: `None` when the bootstrap run has no member values (results
 /// written before they were recorded) or the weights cannot be solved.
 fn opera_pair(init: &PairResult, boot: &PairResult) -> Option<OperaPair> {
-    let (iv, bv) = (&init.estimates.values, &boot.estimates.values);
-    let full = [iv.fqe, iv.mb];
-    let w = weights_around(full, bv)?;
+    let iv = &init.estimates.values;
+    let o = opera_around(iv, &boot.estimates.values)?;
     let fqe = query_medians(&init.estimates.fqe);
     let mb = query_medians(&init.estimates.mb);
     let combined: Vec<Scalar> = fqe
         .iter()
         .zip(&mb)
-        .map(|(f, m)| w.alpha[0] * f + w.alpha[1] * m)
+        .map(|(f, m)| o.alpha.0 * f + o.alpha.1 * m)
         .collect();
     Some(OperaPair {
         pair: format!("{}/{}", init.behavior, init.policy),
-        alpha: w.alpha[0],
+        alpha: o.alpha.0,
         mae: mae(&combined, &init.truth.q),
         ssw: init.estimates.mae.ssw,
-        value_errors: ((w.apply(&full) - iv.truth).abs(), (iv.ssw - iv.truth).abs()),
+        value_errors: ((o.value - iv.truth).abs(), (iv.ssw - iv.truth).abs()),
     })
 }
 
@@ -107,15 +163,6 @@ fn per_seed(init: &SeedRuns, boot: &SeedRuns) -> Vec<(u64, Vec<OperaPair>)> {
                 .collect();
             (!pairs.is_empty()).then_some((i.seed, pairs))
         })
-        .collect()
-}
-
-/// Per seed both perturbations ran, SSW's mean MAE over pairs minus OPERA's (both on the
-/// init run's tuples).
-pub fn ssw_minus_opera(init: &SeedRuns, boot: &SeedRuns) -> Vec<(u64, Scalar)> {
-    per_seed(init, boot)
-        .into_iter()
-        .map(|(seed, pairs)| (seed, mean(pairs.iter().map(|q| q.ssw - q.mae))))
         .collect()
 }
 

@@ -567,28 +567,18 @@ pub fn strip_figure(runs: &SeedRuns) -> String {
 
 /// The per-seed paired differences of mean MAE over pairs (SSW - AVG, SSWPR - AVG,
 /// SSW - OPERA, SSW - BVFT; those the runs have) as strips with the mean, its interval
-/// and the zero line: below zero, the first method errs less. `opera`, when given, holds
-/// SSW - OPERA per seed from elsewhere (OPERA on an init run needs the bootstrap run of
-/// the same seed) and replaces the runs' own.
-pub fn difference_figure(runs: &SeedRuns, opera: Option<&[(u64, Scalar)]>) -> String {
+/// and the zero line: below zero, the first method errs less. An init run has SSW - OPERA
+/// once it has borrowed OPERA from the bootstrap run of its seed
+/// ([`super::peers::lend_opera`]).
+pub fn difference_figure(runs: &SeedRuns) -> String {
     let seeds = per_seed(runs);
     let columns: Vec<(&str, Vec<Scalar>)> = [0, 1, 3, 4]
         .into_iter()
         .map(|d| {
-            let v: Vec<Scalar> = match (d, opera) {
-                (3, Some(given)) => runs
-                    .runs
-                    .iter()
-                    .map(|r| {
-                        let hit = given.iter().find(|(s, _)| *s == r.seed);
-                        hit.map_or(Scalar::NAN, |&(_, v)| v)
-                    })
-                    .collect(),
-                _ => seeds
-                    .iter()
-                    .map(|s| pair_mean(s, |p| difference(p, d)))
-                    .collect(),
-            };
+            let v: Vec<Scalar> = seeds
+                .iter()
+                .map(|s| pair_mean(s, |p| difference(p, d)))
+                .collect();
             (DIFFERENCES[d], v)
         })
         .filter(|(_, v)| v.iter().any(|x| !x.is_nan()))
