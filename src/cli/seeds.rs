@@ -315,8 +315,7 @@ pub fn merge(out: &Path, policies: &Path) -> Result<ExitCode, Error> {
     if let [init, boot] = trees.as_mut_slice() {
         for i in &mut init.per_env {
             if let Some(b) = boot.per_env.iter().find(|b| b.env == i.env) {
-                let seeds = ssw::experiment::peers::lend_opera(i, b);
-                init.opera_lent.push((i.env, seeds));
+                ssw::experiment::peers::lend_opera(i, b);
             }
         }
     }
@@ -391,8 +390,6 @@ struct Tree {
     missing: Vec<Unit>,
     /// Per environment, its finished runs in seed order.
     per_env: Vec<SeedRuns>,
-    /// Per environment, the seeds whose init runs borrowed OPERA from the bootstrap tree.
-    opera_lent: Vec<(EnvId, Vec<u64>)>,
 }
 
 /// One tree's finished units, checked for one version and configuration; `None` when it
@@ -422,7 +419,6 @@ fn load_tree(root: &Path, perturbation: Perturbation) -> Result<Option<Tree>, Er
         seeds,
         missing,
         per_env,
-        opera_lent: Vec::new(),
     }))
 }
 
@@ -581,10 +577,14 @@ fn write_aggregate(out: &Path, tree: &Tree, version: &str) -> Result<(), Error> 
             config.map_or("init", |c| c.perturbation.name()),
             config.map_or("f64", |c| c.precision.name())
         );
-        if let Some((_, lent)) = tree.opera_lent.iter().find(|(e, _)| *e == r.env)
-            && !lent.is_empty()
-        {
-            let lent: Vec<String> = lent.iter().map(u64::to_string).collect();
+        // An init run's pairs have OPERA only where it was lent from the bootstrap tree.
+        let lent: Vec<String> = r
+            .runs
+            .iter()
+            .filter(|run| run.pairs.iter().any(|p| p.estimates.opera.is_some()))
+            .map(|run| run.seed.to_string())
+            .collect();
+        if tree.perturbation == Perturbation::Init && !lent.is_empty() {
             let _ = writeln!(
                 md,
                 "OPERA here: each pair's weights over FQE and MB from the bootstrap run's \

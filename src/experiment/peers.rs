@@ -69,18 +69,16 @@ pub fn comparable(init: &SeedRuns, boot: &SeedRuns) -> bool {
 /// from the bootstrap members' policy values around the init run's medians
 /// (docs/method.md §15), so the init tree's tables carry an `OPERA` row (the same numbers
 /// as `comparison_opera.csv`). Pairs already with OPERA, or whose bootstrap pair has no
-/// member values, are left as they are. Returns the seeds that gained it; none unless
-/// the two runs are [`comparable`].
-pub fn lend_opera(init: &mut SeedRuns, boot: &SeedRuns) -> Vec<u64> {
+/// member values, are left as they are; nothing is lent unless the two runs are
+/// [`comparable`].
+pub fn lend_opera(init: &mut SeedRuns, boot: &SeedRuns) {
     if !comparable(init, boot) {
-        return Vec::new();
+        return;
     }
-    let mut lent = Vec::new();
     for run in &mut init.runs {
         let Some(b) = boot.runs.iter().find(|r| r.seed == run.seed) else {
             continue;
         };
-        let mut any = false;
         for p in run.pairs.iter_mut().filter(|p| p.estimates.opera.is_none()) {
             let Some(q) = b
                 .pairs
@@ -90,13 +88,8 @@ pub fn lend_opera(init: &mut SeedRuns, boot: &SeedRuns) -> Vec<u64> {
                 continue;
             };
             p.estimates.opera = opera_around(&p.estimates.values, &q.estimates.values);
-            any |= p.estimates.opera.is_some();
-        }
-        if any {
-            lent.push(run.seed);
         }
     }
-    lent
 }
 
 /// OPERA's weights over FQE and MB from `members`' member values (the bootstrap refits)
