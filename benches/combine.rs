@@ -31,7 +31,7 @@ fn bench(c: &mut Criterion) {
                     .unwrap()
             })
             .collect();
-        let cfg = SswConfig::default();
+        let cfg = SswConfig::default().check().unwrap();
         c.bench_function(&format!("ssw_combine_2x5_{queries}q_1000ref"), |b| {
             b.iter(|| black_box(combine(&methods, &cfg).unwrap().estimate[0]))
         });

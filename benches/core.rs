@@ -48,7 +48,7 @@ fn q_step_bench<T: Float>(
     let n_act = spec.outputs();
     let mut net = Network::<T>::init_in(spec, &mut rng).unwrap();
     let target = net.clone();
-    let mut trainer = Trainer::new(&net, AdamConfig::default()).unwrap();
+    let mut trainer = Trainer::new(&net, &AdamConfig::default().check().unwrap());
     let mut target_tape = Tape::new();
     let s = batches::<T>(d, &mut rng);
     let s2 = batches::<T>(d, &mut rng);
@@ -91,7 +91,7 @@ fn regression_bench<T: Float>(c: &mut Criterion, name: &str, spec: NetSpec) {
     let mut rng = Rng::seed_from_u64(2);
     let (d, o) = (spec.inputs(), spec.outputs());
     let mut net = Network::<T>::init_in(spec, &mut rng).unwrap();
-    let mut trainer = Trainer::new(&net, AdamConfig::with_lr(5e-4)).unwrap();
+    let mut trainer = Trainer::new(&net, &AdamConfig::with_lr(5e-4).check().unwrap());
     let xs = batches::<T>(d, &mut rng);
     let ys = batches::<T>(o, &mut rng);
     let mut i = 0;

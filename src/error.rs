@@ -42,6 +42,13 @@ pub enum Error {
         /// The operating system's error.
         source: std::io::Error,
     },
+    /// A program ssw was asked to run (a policy command) could not be started.
+    ProgramStart {
+        /// The program, as given.
+        program: String,
+        /// The operating system's error.
+        source: std::io::Error,
+    },
     /// A document could not be parsed.
     Parse {
         /// The file (or `<stdin>`).
@@ -98,6 +105,9 @@ impl fmt::Display for Error {
             } => write!(f, "{context}: expected {expected}, found {found}"),
             Error::NonFinite { context } => write!(f, "non-finite value: {context}"),
             Error::Io { path, source } => write!(f, "{}: {source}", path.display()),
+            Error::ProgramStart { program, source } => {
+                write!(f, "cannot start the program {program:?}: {source}")
+            }
             Error::Parse {
                 path,
                 location,
@@ -110,7 +120,7 @@ impl fmt::Display for Error {
 impl std::error::Error for Error {
     fn source(&self) -> Option<&(dyn std::error::Error + 'static)> {
         match self {
-            Error::Io { source, .. } => Some(source),
+            Error::Io { source, .. } | Error::ProgramStart { source, .. } => Some(source),
             _ => None,
         }
     }

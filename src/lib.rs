@@ -54,7 +54,7 @@
 //! let mut net = Network::init(NetSpec::plain(1, &[16], 1), &mut ssw::seed::stream(0, "example/net"))?;
 //! let x = Mat::from_fn(32, 1, |i, _| i as f64 / 16.0 - 1.0);
 //! let y = Mat::from_fn(32, 1, |i, _| 2.0 * x[(i, 0)] - 1.0);
-//! let mut trainer = Trainer::new(&net, AdamConfig::with_lr(1e-2))?;
+//! let mut trainer = Trainer::new(&net, &AdamConfig::with_lr(1e-2).check()?);
 //! let first = trainer.regression_step(&mut net, x.as_ref(), y.as_ref())?;
 //! let mut last = first;
 //! for _ in 0..300 {
@@ -83,7 +83,7 @@
 //!     &[vec![1.0, 2.0, 3.0], vec![0.0, 2.0, 4.0], vec![1.5, 2.0, 2.5]],
 //!     &[vec![3.0, 7.0, 8.0]],
 //! )?;
-//! let ssw = combine(&[fqe, mb], &SswConfig::default())?;
+//! let ssw = combine(&[fqe, mb], &SswConfig::default().check()?)?;
 //! assert_eq!(ssw.estimate, vec![5.0]);
 //! # Ok::<(), ssw::Error>(())
 //! ```

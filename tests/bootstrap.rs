@@ -95,8 +95,17 @@ fn bootstrap_runs_are_thread_independent_and_init_is_the_default() {
             .build()
             .unwrap()
     };
-    let run =
-        |c: &ExperimentConfig| run_env(EnvId::MountainCar, c, fixtures, None, 4, &Silent).unwrap();
+    let run = |c: &ExperimentConfig| {
+        run_env(
+            EnvId::MountainCar,
+            &c.check().unwrap(),
+            fixtures,
+            None,
+            4,
+            &Silent,
+        )
+        .unwrap()
+    };
     let (a, b) = (
         pool(1).install(|| run(&boot)),
         pool(2).install(|| run(&boot)),
@@ -114,7 +123,7 @@ fn bootstrap_runs_are_thread_independent_and_init_is_the_default() {
     // configuration serializes as before (no perturbation field).
     let first = run_env(
         EnvId::MountainCar,
-        &config,
+        &config.check().unwrap(),
         fixtures,
         Some(&out),
         4,
@@ -127,7 +136,7 @@ fn bootstrap_runs_are_thread_independent_and_init_is_the_default() {
     };
     let again = run_env(
         EnvId::MountainCar,
-        &explicit,
+        &explicit.check().unwrap(),
         fixtures,
         Some(&out),
         4,
@@ -142,7 +151,15 @@ fn bootstrap_runs_are_thread_independent_and_init_is_the_default() {
             .contains("perturbation")
     );
     // A bootstrap run in the same directory recomputes its members, never reuses init's.
-    let mixed = run_env(EnvId::MountainCar, &boot, fixtures, Some(&out), 4, &Silent).unwrap();
+    let mixed = run_env(
+        EnvId::MountainCar,
+        &boot.check().unwrap(),
+        fixtures,
+        Some(&out),
+        4,
+        &Silent,
+    )
+    .unwrap();
     assert_eq!(mixed.pairs, a.pairs);
     std::fs::remove_dir_all(&out).unwrap();
 }

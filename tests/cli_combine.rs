@@ -180,7 +180,10 @@ fn sswpr_from_partial_rollouts_matches_the_library() {
             MethodPredictions::from_rows("fqe", &refs[0], &[f.to_vec()]).unwrap(),
             MethodPredictions::from_rows("mb", &refs[1], &[m.to_vec()]).unwrap(),
         ];
-        combine(&methods, &SswConfig { c }).unwrap().methods[1].weight[0]
+        combine(&methods, &SswConfig { c }.check().unwrap())
+            .unwrap()
+            .methods[1]
+            .weight[0]
     };
     let pr = &input["partial_rollouts"];
     let (gamma, k) = (pr["gamma"].as_f64().unwrap(), 2);

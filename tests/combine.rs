@@ -77,7 +77,7 @@ fn worked_example() -> Vec<MethodPredictions> {
 
 #[test]
 fn worked_example_by_hand() {
-    let out = combine(&worked_example(), &SswConfig { c: 0.25 }).unwrap();
+    let out = combine(&worked_example(), &SswConfig { c: 0.25 }.check().unwrap()).unwrap();
     let (f, m) = (&out.methods[0], &out.methods[1]);
     assert_eq!((f.quantiles.lo, f.quantiles.hi), (2.0, 4.0));
     assert_eq!((m.quantiles.lo, m.quantiles.hi), (0.875, 1.625));
@@ -116,7 +116,7 @@ fn zero_interquantile_range() {
         &[vec![0.0, 1.0], vec![0.0, 1.0], vec![0.0, 1.0]],
     )
     .unwrap();
-    let out = combine(&[f, m], &SswConfig::default()).unwrap();
+    let out = combine(&[f, m], &SswConfig::default().check().unwrap()).unwrap();
     assert_eq!(out.methods[0].quantiles.lo, out.methods[0].quantiles.hi);
     assert_eq!(out.methods[0].instability, vec![0.0, 0.0, 1.0]);
 }
@@ -175,7 +175,11 @@ impl Case {
     }
 
     fn run(&self) -> Combined {
-        combine(&self.methods([0, 1]), &SswConfig::default()).unwrap()
+        combine(
+            &self.methods([0, 1]),
+            &SswConfig::default().check().unwrap(),
+        )
+        .unwrap()
     }
 
     fn map(&self, k: usize, f: impl Fn(Scalar) -> Scalar) -> Case {
@@ -200,7 +204,7 @@ fn prop_alpha_in_unit_and_ssw_between_medians(c: Case) -> bool {
 
 fn prop_swap_methods(c: Case) -> bool {
     let out = c.run();
-    let swapped = combine(&c.methods([1, 0]), &SswConfig::default()).unwrap();
+    let swapped = combine(&c.methods([1, 0]), &SswConfig::default().check().unwrap()).unwrap();
     (0..out.estimate.len()).all(|i| {
         close(
             swapped.methods[1].weight[i],
@@ -217,7 +221,7 @@ fn prop_scaling_spreads_keeps_u(c: Case, k: bool, e: i8, a: u16) -> TestResult {
     let pow2 = (2.0 as Scalar).powi(i32::from(e % 20));
     let exact = combine(
         &c.map(k, |v| v * pow2).methods([0, 1]),
-        &SswConfig::default(),
+        &SswConfig::default().check().unwrap(),
     )
     .unwrap();
     if exact.methods[k].instability != out.methods[k].instability {
@@ -232,7 +236,11 @@ fn prop_scaling_spreads_keeps_u(c: Case, k: bool, e: i8, a: u16) -> TestResult {
     if range > 0.0 && range < 1e-9 * q.hi.abs().max(1.0) {
         return TestResult::discard();
     }
-    let scaled = combine(&c.map(k, |v| v * a).methods([0, 1]), &SswConfig::default()).unwrap();
+    let scaled = combine(
+        &c.map(k, |v| v * a).methods([0, 1]),
+        &SswConfig::default().check().unwrap(),
+    )
+    .unwrap();
     for (i, (x, y)) in scaled.methods[k]
         .instability
         .iter()
@@ -360,7 +368,7 @@ fn three_methods_use_inverse_instability() {
             MethodPredictions::from_rows(&format!("m{k}"), &refs, &[spread(med, d)]).unwrap()
         })
         .collect();
-    let out = combine(&ms, &SswConfig { c: 0.25 }).unwrap();
+    let out = combine(&ms, &SswConfig { c: 0.25 }.check().unwrap()).unwrap();
     let want = [12.0 / 22.0, 6.0 / 22.0, 4.0 / 22.0];
     for k in 0..3 {
         assert!(
@@ -561,28 +569,36 @@ fn invalid_input_is_an_error_naming_the_place() {
     let e = err_of(MethodPredictions::from_rows("fqe", &ok, &ragged));
     assert!(e.contains("tuple 1") && e.contains("ragged"), "{e}");
     // c outside (0, 0.5).
-    let ms = worked_example();
     for c in [0.0, 0.5, -0.1, 0.7, Scalar::NAN] {
-        let e = err_of(combine(&ms, &SswConfig { c }));
+        let e = err_of(SswConfig { c }.check());
         assert!(e.contains("`c`"), "{e}");
     }
     // Query counts differ between methods.
     let a = MethodPredictions::from_rows("fqe", &ok, &ok).unwrap();
     let b = MethodPredictions::from_rows("mb", &ok, &ok[..2]).unwrap();
-    let e = err_of(combine(&[a.clone(), b], &SswConfig::default()));
+    let e = err_of(combine(
+        &[a.clone(), b],
+        &SswConfig::default().check().unwrap(),
+    ));
     assert!(e.contains("\"mb\"") && e.contains("2 query tuples"), "{e}");
     // Empty reference set.
     let empty: Vec<Vec<Scalar>> = vec![];
     let c = MethodPredictions::from_rows("mb", &empty, &ok).unwrap();
-    let e = err_of(combine(&[a.clone(), c], &SswConfig::default()));
+    let e = err_of(combine(
+        &[a.clone(), c],
+        &SswConfig::default().check().unwrap(),
+    ));
     assert!(e.contains("reference set is empty"), "{e}");
     // One method.
-    let e = err_of(combine(std::slice::from_ref(&a), &SswConfig::default()));
+    let e = err_of(combine(
+        std::slice::from_ref(&a),
+        &SswConfig::default().check().unwrap(),
+    ));
     assert!(e.contains("at least 2"), "{e}");
     // Member counts differing between a method's reference and query sets.
     let three = vec![vec![1.0, 2.0, 3.0]; 3];
     let d = MethodPredictions::from_rows("mb", &three, &ok).unwrap();
-    let e = err_of(combine(&[a, d], &SswConfig::default()));
+    let e = err_of(combine(&[a, d], &SswConfig::default().check().unwrap()));
     assert!(e.contains("members"), "{e}");
 }
 

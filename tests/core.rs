@@ -63,7 +63,7 @@ fn adam_steps_match_closed_form() {
     let g = Params::from_data(layout.clone(), vec![0.3, -4.0, 1e-9]).unwrap();
     let h = Params::from_data(layout, vec![-0.2, 1.0, 2.0]).unwrap();
     let cfg = AdamConfig::with_lr(0.01);
-    let mut adam = Adam::new(cfg, &p).unwrap();
+    let mut adam = Adam::new(&cfg.check().unwrap(), &p);
     let p0 = p.as_slice().to_vec();
     adam.step(&mut p, &g);
     let mut p1 = Vec::new();
@@ -118,7 +118,7 @@ fn smooth(x: &[Scalar], a: usize) -> Scalar {
 fn fqe_net_fits_a_smooth_function() {
     let mut rng = Rng::seed_from_u64(21);
     let mut net = Network::init(NetSpec::fqe(5, 9), &mut rng).unwrap();
-    let mut trainer = Trainer::new(&net, AdamConfig::default()).unwrap();
+    let mut trainer = Trainer::new(&net, &AdamConfig::default().check().unwrap());
     let sample = |rng: &mut Rng, n: usize| {
         let x = Mat::from_fn(n, 5, |_, _| rng.random_range(-1.0..1.0));
         let a: Vec<usize> = (0..n).map(|_| rng.random_range(0..9)).collect();
@@ -221,7 +221,7 @@ fn non_finite_loss_is_an_error_and_leaves_parameters() {
     let mut rng = Rng::seed_from_u64(8);
     let mut net = Network::init(NetSpec::dqn(2, 3), &mut rng).unwrap();
     let before = net.clone();
-    let mut trainer = Trainer::new(&net, AdamConfig::default()).unwrap();
+    let mut trainer = Trainer::new(&net, &AdamConfig::default().check().unwrap());
     let x = Mat::from_fn(4, 2, |_, _| 0.5);
     let y = [1.0, Scalar::NAN, 0.0, 0.0];
     let err = trainer

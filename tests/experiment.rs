@@ -27,7 +27,15 @@ fn tiny_run_resumes_and_never_reuses_stale_artifacts() {
     let out = std::env::temp_dir().join(format!("ssw-exp-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&out);
     let config = ExperimentConfig::new(Preset::Tiny, EnvId::TwoDWorld);
-    let first = run_env(EnvId::TwoDWorld, &config, fixtures, Some(&out), 1, &Silent).unwrap();
+    let first = run_env(
+        EnvId::TwoDWorld,
+        &config.check().unwrap(),
+        fixtures,
+        Some(&out),
+        1,
+        &Silent,
+    )
+    .unwrap();
     assert_eq!(first.pairs.len(), 8);
     assert_eq!((first.reused, first.computed), (0, TINY_ARTIFACTS));
     let names: Vec<String> = first
@@ -146,7 +154,15 @@ fn tiny_run_resumes_and_never_reuses_stale_artifacts() {
         }
     }
     // Rerun: every artifact comes from disk; results identical.
-    let second = run_env(EnvId::TwoDWorld, &config, fixtures, Some(&out), 1, &Silent).unwrap();
+    let second = run_env(
+        EnvId::TwoDWorld,
+        &config.check().unwrap(),
+        fixtures,
+        Some(&out),
+        1,
+        &Silent,
+    )
+    .unwrap();
     assert_eq!((second.reused, second.computed), (TINY_ARTIFACTS, 0));
     assert_eq!(second.pairs, first.pairs);
     // An interrupted run leaves some artifacts missing (and, at worst, an unreadable
@@ -155,37 +171,85 @@ fn tiny_run_resumes_and_never_reuses_stale_artifacts() {
     std::fs::remove_file(dir.join("mbe-transition-b2-m1.json")).unwrap();
     std::fs::remove_file(dir.join("mb-predictions-termination_aware-b1-e2.json")).unwrap();
     std::fs::write(dir.join("fqe-b2-e3-m0.json"), b"{\"key\": \"trunc").unwrap();
-    let resumed = run_env(EnvId::TwoDWorld, &config, fixtures, Some(&out), 1, &Silent).unwrap();
+    let resumed = run_env(
+        EnvId::TwoDWorld,
+        &config.check().unwrap(),
+        fixtures,
+        Some(&out),
+        1,
+        &Silent,
+    )
+    .unwrap();
     assert_eq!((resumed.reused, resumed.computed), (TINY_ARTIFACTS - 3, 3));
     assert_eq!(resumed.pairs, first.pairs);
     // A changed configuration (or seed) recomputes everything it touches, and only that.
     let mut changed = config.clone();
     changed.sswpr_k = 4;
-    let fourth = run_env(EnvId::TwoDWorld, &changed, fixtures, Some(&out), 1, &Silent).unwrap();
+    let fourth = run_env(
+        EnvId::TwoDWorld,
+        &changed.check().unwrap(),
+        fixtures,
+        Some(&out),
+        1,
+        &Silent,
+    )
+    .unwrap();
     assert_eq!(
         fourth.computed, 0,
         "a horizon within the recorded rollouts reuses them"
     );
     changed.ablation_k = vec![3, 8];
-    let fifth = run_env(EnvId::TwoDWorld, &changed, fixtures, Some(&out), 1, &Silent).unwrap();
+    let fifth = run_env(
+        EnvId::TwoDWorld,
+        &changed.check().unwrap(),
+        fixtures,
+        Some(&out),
+        1,
+        &Silent,
+    )
+    .unwrap();
     assert_eq!(
         fifth.computed, 24,
         "longer rollouts redo the model-based predictions (both reward models and the \
          learned termination's)"
     );
     // Back to the configured horizon: those 24 are stale again.
-    let back = run_env(EnvId::TwoDWorld, &config, fixtures, Some(&out), 1, &Silent).unwrap();
+    let back = run_env(
+        EnvId::TwoDWorld,
+        &config.check().unwrap(),
+        fixtures,
+        Some(&out),
+        1,
+        &Silent,
+    )
+    .unwrap();
     assert_eq!(back.computed, 24);
     assert_eq!(back.pairs, first.pairs);
     let mut changed = config.clone();
     changed.fqe.lr = 2e-3;
-    let third = run_env(EnvId::TwoDWorld, &changed, fixtures, Some(&out), 1, &Silent).unwrap();
+    let third = run_env(
+        EnvId::TwoDWorld,
+        &changed.check().unwrap(),
+        fixtures,
+        Some(&out),
+        1,
+        &Silent,
+    )
+    .unwrap();
     assert_eq!(
         (third.reused, third.computed),
         (TINY_ARTIFACTS - 16, 16),
         "only the FQE members depend on FQE's lr"
     );
-    let sixth = run_env(EnvId::TwoDWorld, &config, fixtures, Some(&out), 2, &Silent).unwrap();
+    let sixth = run_env(
+        EnvId::TwoDWorld,
+        &config.check().unwrap(),
+        fixtures,
+        Some(&out),
+        2,
+        &Silent,
+    )
+    .unwrap();
     assert_eq!(sixth.reused, 0);
     // A run without the literal reward model and without BVFT, then with both: adding
     // them fits only the literal model's 4 reward models and its 8 prediction sets (the
@@ -197,7 +261,7 @@ fn tiny_run_resumes_and_never_reuses_stale_artifacts() {
     let other = out.join("other");
     let fresh = run_env(
         EnvId::TwoDWorld,
-        &main_only,
+        &main_only.check().unwrap(),
         fixtures,
         Some(&other),
         1,
@@ -206,7 +270,7 @@ fn tiny_run_resumes_and_never_reuses_stale_artifacts() {
     .unwrap();
     let added = run_env(
         EnvId::TwoDWorld,
-        &config,
+        &config.check().unwrap(),
         fixtures,
         Some(&other),
         1,

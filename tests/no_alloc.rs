@@ -56,7 +56,7 @@ fn q_steps_allocate_nothing_after_the_first() {
         let mut net = Network::init(spec, &mut rng).unwrap();
         let mut target_net = net.clone();
         let mut target_tape = Tape::new();
-        let mut trainer = Trainer::new(&net, AdamConfig::default()).unwrap();
+        let mut trainer = Trainer::new(&net, &AdamConfig::default().check().unwrap());
         let xs: Vec<Mat<Scalar>> = (0..10).map(|_| batch(32, 5, &mut rng)).collect();
         let actions: Vec<usize> = (0..32).map(|i| i % 9).collect();
         let mut y = vec![0.0; 32];
@@ -92,7 +92,7 @@ fn q_steps_allocate_nothing_after_the_first() {
 fn regression_steps_allocate_nothing_after_the_first() {
     let mut rng = Rng::seed_from_u64(4);
     let mut net = Network::init(NetSpec::mbe(14, 4), &mut rng).unwrap();
-    let mut trainer = Trainer::new(&net, AdamConfig::with_lr(5e-4)).unwrap();
+    let mut trainer = Trainer::new(&net, &AdamConfig::with_lr(5e-4).check().unwrap());
     let xs: Vec<Mat<Scalar>> = (0..6).map(|_| batch(32, 14, &mut rng)).collect();
     let ys: Vec<Mat<Scalar>> = (0..6).map(|_| batch(32, 4, &mut rng)).collect();
     trainer

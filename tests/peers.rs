@@ -210,7 +210,7 @@ fn select(candidates: &[Vec<[f64; 2]>]) -> ssw::combine::BvftSelection {
         done: &done,
         gamma: GAMMA,
     };
-    bvft(&input, &BvftConfig::default()).unwrap()
+    bvft(&input, &BvftConfig::default().check().unwrap()).unwrap()
 }
 
 #[test]
@@ -303,7 +303,7 @@ fn bvft_rejects_bad_shapes_and_settings() {
             done: d,
             gamma,
         };
-        bvft(&input, &BvftConfig::default())
+        bvft(&input, &BvftConfig::default().check().unwrap())
             .map(|s| s.selected)
             .unwrap_err()
             .to_string()
@@ -315,13 +315,6 @@ fn bvft_rejects_bad_shapes_and_settings() {
     assert!(data(&[vec![1.0, f64::NAN]], &next, &rewards, &done, 0.9).contains("transition 1"));
     assert!(data(&q, &next, &[0.0, f64::INFINITY], &done, 0.9).contains("reward of transition 1"));
     assert!(data(&q, &next, &rewards, &done, 1.5).contains("gamma"));
-    let input = BvftData {
-        q: &q,
-        next_value: &next,
-        rewards: &rewards,
-        done: &done,
-        gamma: 0.9,
-    };
     for bad in [
         BvftConfig {
             resolutions: vec![],
@@ -336,7 +329,7 @@ fn bvft_rejects_bad_shapes_and_settings() {
             penalty: -1.0,
         },
     ] {
-        assert!(bvft(&input, &bad).is_err());
+        assert!(bad.check().is_err());
     }
     // One candidate, constant: selected, no panic.
     let flat = vec![vec![0.5, 0.5]];
@@ -347,5 +340,10 @@ fn bvft_rejects_bad_shapes_and_settings() {
         done: &done,
         gamma: 0.9,
     };
-    assert_eq!(bvft(&input, &BvftConfig::default()).unwrap().selected, 0);
+    assert_eq!(
+        bvft(&input, &BvftConfig::default().check().unwrap())
+            .unwrap()
+            .selected,
+        0
+    );
 }

@@ -296,18 +296,17 @@ fn dqn_training_is_deterministic_and_checked() {
         snapshot_every: 1000,
         ..DqnConfig::default()
     };
-    let a = train(env, &cfg, 9, &mut |_| {}).unwrap();
-    let b = train(env, &cfg, 9, &mut |_| {}).unwrap();
+    let checked = cfg.check().unwrap();
+    let a = train(env, &checked, 9, &mut |_| {}).unwrap();
+    let b = train(env, &checked, 9, &mut |_| {}).unwrap();
     assert_eq!(a.len(), 3);
     assert_eq!(a, b);
     assert_ne!(a[0].net, a[2].net, "the network did not train");
-    let bad = DqnConfig { n_step: 0, ..cfg };
-    assert!(
-        train(env, &bad, 9, &mut |_| {})
-            .unwrap_err()
-            .to_string()
-            .contains("n_step")
-    );
+    let bad = DqnConfig {
+        n_step: 0,
+        ..cfg.clone()
+    };
+    assert!(bad.check().unwrap_err().to_string().contains("n_step"));
     assert_eq!(DqnConfig::for_env(EnvId::TwoDWorld).n_step, 3);
     assert_eq!(cfg.epsilon(0), 1.0);
     // Linear over the first 10% of 3000 steps: halfway at 150, 0.05 from 300 on.

@@ -11,7 +11,7 @@ use ssw::seed::Rng;
 fn curve<T: Float>() -> (Vec<f64>, Network<T>) {
     let mut rng = Rng::seed_from_u64(7);
     let mut net = Network::<T>::init_in(NetSpec::plain(3, &[32, 32], 1), &mut rng).unwrap();
-    let mut trainer = Trainer::new(&net, AdamConfig::with_lr(3e-3)).unwrap();
+    let mut trainer = Trainer::new(&net, &AdamConfig::with_lr(3e-3).check().unwrap());
     let mut losses = Vec::new();
     for _ in 0..400 {
         let raw: Vec<[f64; 3]> = (0..32)
@@ -108,7 +108,15 @@ fn f32_runs_are_thread_independent_and_keyed_apart_from_f64() {
             .unwrap()
     };
     let run = |c: &ExperimentConfig, dir: Option<&Path>| {
-        run_env(EnvId::MountainCar, c, fixtures, dir, 4, &Silent).unwrap()
+        run_env(
+            EnvId::MountainCar,
+            &c.check().unwrap(),
+            fixtures,
+            dir,
+            4,
+            &Silent,
+        )
+        .unwrap()
     };
     let (a, b) = (
         pool(1).install(|| run(&narrow, None)),

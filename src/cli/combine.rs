@@ -233,7 +233,7 @@ fn ssw_rule(input: &Input, c: Option<Scalar>) -> Result<Output, Error> {
             MethodPredictions::from_rows(&m.name, reference, &m.query)
         })
         .collect::<Result<Vec<_>, _>>()?;
-    let combined = combine(&methods, &SswConfig { c })?;
+    let combined = combine(&methods, &SswConfig { c }.check()?)?;
     let sswpr = match &input.partial_rollouts {
         Some(r) => Some(partial_rollouts(&methods, r, c)?),
         None => None,

@@ -260,7 +260,7 @@ pub fn bvft_rule(input: &Input) -> Result<BvftOutput, Error> {
         done: &t.done,
         gamma: t.gamma,
     };
-    let pick = bvft(&data, &BvftConfig::default())?;
+    let pick = bvft(&data, &BvftConfig::default().check()?)?;
     Ok(BvftOutput {
         rule: "bvft",
         selected: c.names[pick.selected].clone(),

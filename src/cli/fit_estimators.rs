@@ -62,7 +62,7 @@ pub fn run(mut args: FitEstimatorsArgs) -> Result<ExitCode, Error> {
     if let Some(m) = args.members {
         config.members = m;
     }
-    config.check()?;
+    let config = config.check()?;
     let progress = Progress::new();
     let bars = Bars::new(&progress);
     let start = Instant::now();

@@ -228,7 +228,14 @@ fn run_side_by_side(
             .with_fqe_keep(args.fqe_keep)
             .with_ensembles(perturbation, args.precision.precision());
         let bars = Bars::labelled(progress, &format!("{env}: "));
-        let run = run_env(env, &config, &args.policies, Some(&out), args.seed, &bars);
+        let run = run_env(
+            env,
+            &config.check()?,
+            &args.policies,
+            Some(&out),
+            args.seed,
+            &bars,
+        );
         bars.finish();
         run
     })

@@ -147,7 +147,8 @@ fn run_unit(plan: &Plan, unit: Unit, progress: &Progress) -> Result<(), Error> {
     let start = Instant::now();
     let config = ExperimentConfig::new(plan.preset, unit.env)
         .with_fqe_keep(plan.fqe_keep)
-        .with_ensembles(plan.perturbation, plan.precision);
+        .with_ensembles(plan.perturbation, plan.precision)
+        .check()?;
     let bars = Bars::labelled(progress, &format!("seed {} {}: ", unit.seed, unit.env));
     let root = tree(&plan.out, plan.perturbation);
     let dir = seed_dir(&root, unit.seed);

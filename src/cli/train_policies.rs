@@ -60,7 +60,7 @@ pub fn run(args: TrainPoliciesArgs) -> Result<ExitCode, Error> {
     if let Some(l) = args.learning_starts {
         config.dqn.learning_starts = l;
     }
-    config.check()?;
+    let config = config.check()?;
     let progress = Progress::new();
     progress.stage(&format!(
         "training DQN on {} from {} seeds, {} steps each ({}-step returns)",

@@ -16,6 +16,7 @@
 
 use std::collections::HashMap;
 
+use crate::checked::Checked;
 use crate::{Error, Result, Scalar};
 
 /// BVFT's settings.
@@ -43,7 +44,7 @@ impl BvftConfig {
     /// # Errors
     /// If there is no resolution, one lies outside `(0, 1]`, or the penalty is negative
     /// or not finite.
-    pub fn check(&self) -> Result<()> {
+    pub fn check(&self) -> Result<Checked<BvftConfig>> {
         if self.resolutions.is_empty() {
             return Err(Error::config("resolutions", "need at least one"));
         }
@@ -59,7 +60,7 @@ impl BvftConfig {
                 format!("must be finite and >= 0, got {}", self.penalty),
             ));
         }
-        Ok(())
+        Ok(Checked::after_check(self.clone()))
     }
 }
 
@@ -193,8 +194,7 @@ fn pair_losses(
 /// # Errors
 /// If the config is invalid, the data's shapes disagree, a value is not finite or
 /// `gamma` is outside `[0, 1]`.
-pub fn bvft(data: &BvftData<'_>, config: &BvftConfig) -> Result<BvftSelection> {
-    config.check()?;
+pub fn bvft(data: &BvftData<'_>, config: &Checked<BvftConfig>) -> Result<BvftSelection> {
     let (k, _) = data.check()?;
     let targets: Vec<Vec<Scalar>> = (0..k).map(|c| data.targets(c)).collect();
     let (lo, hi) = data

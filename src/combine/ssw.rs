@@ -12,6 +12,7 @@
 
 use super::ensemble::Ensemble;
 use super::stats::{quantile_sorted, sort, summarize};
+use crate::checked::Checked;
 use crate::{Error, Result, Scalar};
 
 /// SSW's one hyperparameter. Default `c = 0.2` (docs/method.md §9).
@@ -32,14 +33,14 @@ impl SswConfig {
     ///
     /// # Errors
     /// If `c` lies outside `(0, 0.5)`.
-    pub fn check(&self) -> Result<()> {
+    pub fn check(&self) -> Result<Checked<SswConfig>> {
         if !(self.c > 0.0 && self.c < 0.5) {
             return Err(Error::config(
                 "c",
                 format!("must lie strictly between 0 and 0.5, got {}", self.c),
             ));
         }
-        Ok(())
+        Ok(Checked::after_check(*self))
     }
 }
 
@@ -199,12 +200,11 @@ pub struct Combined {
 ///     &[vec![0.0, 0.5], vec![0.0, 1.0], vec![0.0, 2.0]],
 ///     &[vec![4.0, 6.0]],
 /// ).unwrap();
-/// let out = combine(&[fqe, mb], &SswConfig::default()).unwrap();
+/// let out = combine(&[fqe, mb], &SswConfig::default().check().unwrap()).unwrap();
 /// // FQE's spread (0.07) is below its reference range: u = 0, so SSW is FQE's median.
 /// assert_eq!(out.estimate, vec![2.05]);
 /// ```
-pub fn combine(methods: &[MethodPredictions], config: &SswConfig) -> Result<Combined> {
-    config.check()?;
+pub fn combine(methods: &[MethodPredictions], config: &Checked<SswConfig>) -> Result<Combined> {
     check_methods(methods)?;
     let queries = methods[0].query.tuples();
     let mut summaries: Vec<MethodSummary> = methods

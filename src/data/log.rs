@@ -113,7 +113,7 @@ pub struct LogReport {
     pub warnings: Vec<String>,
 }
 
-fn parse_err(source: &str, line: usize, reason: impl Into<String>) -> Error {
+pub(super) fn parse_err(source: &str, line: usize, reason: impl Into<String>) -> Error {
     Error::Parse {
         path: source.to_string(),
         location: format!("line {line}"),
@@ -171,36 +171,6 @@ impl Log {
             origin: LogOrigin::Lines,
             read_warnings: Vec::new(),
         })
-    }
-
-    /// Reads a log file: a NumPy archive (`.npz`, recognised by its zip signature; needs
-    /// the `npz` feature, see [`super::npz`]) or a text log ([`parse`](Self::parse)).
-    pub fn load(path: &std::path::Path, n_actions: usize) -> Result<Self> {
-        let bytes = std::fs::read(path).map_err(|source| Error::Io {
-            path: path.to_path_buf(),
-            source,
-        })?;
-        let source = path.display().to_string();
-        if bytes.starts_with(b"PK") {
-            return Self::from_npz(&bytes, &source);
-        }
-        Self::parse(&bytes, &source, n_actions)
-    }
-
-    #[cfg(feature = "npz")]
-    fn from_npz(bytes: &[u8], source: &str) -> Result<Self> {
-        super::npz::Npz::parse(bytes, source)?
-            .log_arrays()?
-            .into_log(source)
-    }
-
-    #[cfg(not(feature = "npz"))]
-    fn from_npz(_: &[u8], source: &str) -> Result<Self> {
-        Err(parse_err(
-            source,
-            1,
-            "a NumPy archive (.npz) needs the `npz` feature; convert it to the transition CSV",
-        ))
     }
 
     /// Where row `row` is, for messages: `line 12`, or `index 11` for arrays.

@@ -489,6 +489,7 @@ pub(crate) struct CsvRows {
 pub mod action_table;
 pub mod arrays;
 pub mod log;
+mod log_file;
 #[cfg(feature = "npz")]
 pub mod npz;
 #[cfg(feature = "json")]

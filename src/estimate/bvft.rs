@@ -168,7 +168,7 @@ pub fn bvft_choice(
             done: &done,
             gamma,
         },
-        &BvftConfig::default(),
+        &BvftConfig::default().check()?,
     )?;
     Ok(BvftChoice {
         candidates,

@@ -69,7 +69,7 @@ pub fn ssw_of(methods: &[(&str, &Predictions, &Predictions)], c: Scalar) -> Resu
             })
         })
         .collect::<Result<Vec<_>>>()?;
-    combine(&methods, &SswConfig { c })
+    combine(&methods, &SswConfig { c }.check()?)
 }
 
 /// SSW and SSWPR of one evaluation (see [`CombinationRequest`]). FQE member `j` pairs

@@ -487,12 +487,11 @@ fn model_based(inputs: &ModelBasedInputs<'_>) -> Result<ModelBased> {
     let (task, config, progress) = (inputs.task, inputs.config, inputs.progress);
     let gamma = task.spec().gamma;
     let (mtrain, mval) = mbe_split(&inputs.log.data, config.mbe.val_fraction, config.seed)?;
-    // EvaluateConfig::check checked it (evaluate takes only a checked configuration), and
-    // the termination rule is a free choice: no field to check again.
-    let mbe_config = Checked::after_check(MbeConfig {
+    let mbe_config = MbeConfig {
         termination: inputs.termination,
         ..config.mbe.clone()
-    });
+    }
+    .check()?;
     let fit = MbeFit {
         train: &mtrain,
         val: &mval,

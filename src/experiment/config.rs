@@ -3,6 +3,7 @@
 
 use serde::{Deserialize, Serialize};
 
+use crate::checked::Checked;
 use crate::env::EnvId;
 use crate::nn::Precision;
 use crate::ope::{FqeConfig, KeepRule, MbeConfig, Perturbation, RewardModel};
@@ -195,8 +196,11 @@ impl ExperimentConfig {
             .fold(self.sswpr_k, usize::max)
     }
 
-    /// Validates every field.
-    pub fn check(&self) -> Result<()> {
+    /// Validates every field; [`super::run_env`] takes the result.
+    ///
+    /// # Errors
+    /// [`crate::Error::InvalidConfig`] naming the first field out of range.
+    pub fn check(&self) -> Result<Checked<ExperimentConfig>> {
         self.fqe.check()?;
         self.mbe.check()?;
         for (name, v) in [
@@ -240,6 +244,6 @@ impl ExperimentConfig {
         if !(self.gamma > 0.0 && self.gamma <= 1.0) {
             return Err(Error::config("gamma", "must lie in (0, 1]"));
         }
-        Ok(())
+        Ok(Checked::after_check(self.clone()))
     }
 }

@@ -126,13 +126,12 @@ impl Stages<'_> {
 /// ground truth and every combination stay in `f64`.
 pub fn run_env(
     env_id: EnvId,
-    config: &ExperimentConfig,
+    config: &Checked<ExperimentConfig>,
     fixtures: &Path,
     out: Option<&Path>,
     seed: u64,
     progress: &dyn Progress,
 ) -> Result<EnvRun> {
-    config.check()?;
     let run = EnvContext::new(env_id, config, fixtures, out, seed, progress)?;
     run_stages(&run)
 }
@@ -269,16 +268,14 @@ impl<'a> EnvContext<'a> {
             transition_keys: Vec::new(),
             reward_models: config.reward_models(),
             mbe_configs: Vec::new(),
-            // run_env checked the whole configuration (ExperimentConfig::check checks
-            // both), and the reward model is a free choice: no field to check again.
-            fqe_config: Checked::after_check(config.fqe.clone()),
+            fqe_config: config.fqe.check()?,
             progress,
         };
         run.mbe_configs = run
             .reward_models
             .iter()
-            .map(|&m| Checked::after_check(run.mbe_config(m)))
-            .collect();
+            .map(|&m| run.mbe_config(m).check())
+            .collect::<Result<_>>()?;
         // Logged data, keyed by the behavior policy itself: retrained fixtures recollect.
         run.data_keys = BEHAVIORS
             .iter()

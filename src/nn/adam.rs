@@ -9,6 +9,7 @@ use serde::{Deserialize, Serialize};
 use super::float::Float;
 use super::params::Params;
 use super::simd::widest;
+use crate::checked::Checked;
 use crate::{Error, Result, Scalar};
 
 /// Adam's hyperparameters. Defaults: lr 1e-3, betas 0.9 / 0.999, eps 1e-8 (docs/method.md §3).
@@ -49,7 +50,7 @@ impl AdamConfig {
     /// # Errors
     /// [`Error::InvalidConfig`] naming the first field out of
     /// range.
-    pub fn check(&self) -> Result<()> {
+    pub fn check(&self) -> Result<Checked<AdamConfig>> {
         if !(self.lr.is_finite() && self.lr > 0.0) {
             return Err(Error::config("adam.lr", "must be finite and > 0"));
         }
@@ -61,7 +62,7 @@ impl AdamConfig {
         if !(self.eps.is_finite() && self.eps > 0.0) {
             return Err(Error::config("adam.eps", "must be finite and > 0"));
         }
-        Ok(())
+        Ok(Checked::after_check(*self))
     }
 }
 
@@ -90,18 +91,14 @@ pub struct Adam<T: Float = f64> {
 
 impl<T: Float> Adam<T> {
     /// A fresh optimizer for parameters of `params`' size.
-    ///
-    /// # Errors
-    /// If the configuration is invalid.
-    pub fn new(config: AdamConfig, params: &Params<T>) -> Result<Self> {
-        config.check()?;
+    pub fn new(config: &Checked<AdamConfig>, params: &Params<T>) -> Self {
         let n = params.as_slice().len();
-        Ok(Adam {
-            config,
+        Adam {
+            config: **config,
             m: vec![T::ZERO; n],
             v: vec![T::ZERO; n],
             t: 0,
-        })
+        }
     }
 
     /// The configuration.

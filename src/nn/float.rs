@@ -29,8 +29,6 @@ use faer::traits::RealField;
 use serde::de::DeserializeOwned;
 use serde::{Deserialize, Serialize};
 
-use super::in_precision::{Family, InPrecision};
-
 mod sealed {
     pub trait Sealed {}
     impl Sealed for f32 {}
@@ -91,16 +89,10 @@ pub trait Float:
     fn tanh(self) -> Self;
     /// Neither infinite nor NaN.
     fn is_finite(self) -> bool;
-    /// The value of `x` if it is in this precision.
-    fn select<F: Family>(x: &InPrecision<F>) -> Option<&F::Of<Self>>;
-    /// The value of `x` if it is in this precision.
-    fn take<F: Family>(x: InPrecision<F>) -> Option<F::Of<Self>>;
-    /// `x`, tagged with this precision.
-    fn wrap<F: Family>(x: F::Of<Self>) -> InPrecision<F>;
 }
 
 macro_rules! impl_float {
-    ($t:ty, $p:expr, $variant:ident) => {
+    ($t:ty, $p:expr) => {
         impl Float for $t {
             const PRECISION: Precision = $p;
             const ZERO: Self = 0.0;
@@ -158,27 +150,12 @@ macro_rules! impl_float {
             fn is_finite(self) -> bool {
                 <$t>::is_finite(self)
             }
-            fn select<F: Family>(x: &InPrecision<F>) -> Option<&F::Of<Self>> {
-                match x {
-                    InPrecision::$variant(v) => Some(v),
-                    _ => None,
-                }
-            }
-            fn take<F: Family>(x: InPrecision<F>) -> Option<F::Of<Self>> {
-                match x {
-                    InPrecision::$variant(v) => Some(v),
-                    _ => None,
-                }
-            }
-            fn wrap<F: Family>(x: F::Of<Self>) -> InPrecision<F> {
-                InPrecision::$variant(x)
-            }
         }
     };
 }
 
-impl_float!(f32, Precision::F32, F32);
-impl_float!(f64, Precision::F64, F64);
+impl_float!(f32, Precision::F32);
+impl_float!(f64, Precision::F64);
 
 /// Copies `src` into `dst` (same length), each value rounded to `T`: a plain copy for
 /// `f64`. How `f64` data enter a network of precision `T`.

@@ -41,6 +41,42 @@ pub trait Family {
     type Of<T: Float>;
 }
 
+/// A [`Float`] that tags the instances of a family: how generic code reaches the
+/// instance in its own precision (`f32` and `f64` only, as `Float` is sealed).
+pub trait PrecisionTag: Float {
+    /// The value of `x` if it is in this precision.
+    fn select<F: Family>(x: &InPrecision<F>) -> Option<&F::Of<Self>>;
+    /// The value of `x` if it is in this precision.
+    fn take<F: Family>(x: InPrecision<F>) -> Option<F::Of<Self>>;
+    /// `x`, tagged with this precision.
+    fn wrap<F: Family>(x: F::Of<Self>) -> InPrecision<F>;
+}
+
+macro_rules! impl_tag {
+    ($t:ty, $variant:ident) => {
+        impl PrecisionTag for $t {
+            fn select<F: Family>(x: &InPrecision<F>) -> Option<&F::Of<Self>> {
+                match x {
+                    InPrecision::$variant(v) => Some(v),
+                    _ => None,
+                }
+            }
+            fn take<F: Family>(x: InPrecision<F>) -> Option<F::Of<Self>> {
+                match x {
+                    InPrecision::$variant(v) => Some(v),
+                    _ => None,
+                }
+            }
+            fn wrap<F: Family>(x: F::Of<Self>) -> InPrecision<F> {
+                InPrecision::$variant(x)
+            }
+        }
+    };
+}
+
+impl_tag!(f32, F32);
+impl_tag!(f64, F64);
+
 /// The `f64` or the `f32` instance of the family `F`.
 pub enum InPrecision<F: Family> {
     /// Double precision.

@@ -24,7 +24,7 @@ pub mod train;
 pub use adam::{Adam, AdamConfig};
 pub use float::{Float, Precision, cast_into, cast_mat};
 pub use gradcheck::{GradCheck, GradEntry, GradReport};
-pub use in_precision::{Family, InPrecision};
+pub use in_precision::{Family, InPrecision, PrecisionTag};
 pub(crate) use in_precision::{each_precision, map_precision};
 pub use mlp::{Layer, NetSpec, Network, PREDICT_BLOCK_ROWS, Predictor};
 pub use params::{ParamId, ParamLayout, Params};

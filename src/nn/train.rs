@@ -16,6 +16,7 @@ use super::float::Float;
 use super::mlp::Network;
 use super::params::Params;
 use super::tape::{Recorder, Tape, Var};
+use crate::checked::Checked;
 use crate::{Error, Result, Scalar};
 
 /// The regression loss of a training step.
@@ -40,16 +41,13 @@ pub struct Trainer<T: Float = f64> {
 }
 
 impl<T: Float> Trainer<T> {
-    /// A trainer for `net` with the given Adam configuration.
-    ///
-    /// # Errors
-    /// If the Adam configuration is invalid.
-    pub fn new(net: &Network<T>, adam: AdamConfig) -> Result<Self> {
-        Ok(Trainer {
+    /// A trainer for `net` with the given (checked) Adam configuration.
+    pub fn new(net: &Network<T>, adam: &Checked<AdamConfig>) -> Self {
+        Trainer {
             tape: Tape::new(),
             grads: net.params().zeros_like(),
-            adam: Adam::new(adam, net.params())?,
-        })
+            adam: Adam::new(adam, net.params()),
+        }
     }
 
     /// Steps taken so far.

@@ -21,7 +21,9 @@ use super::stopping::StopReason;
 use crate::checked::Checked;
 use crate::data::Dataset;
 use crate::env::Task;
-use crate::nn::{Family, Float, InPrecision, Precision, each_precision, map_precision};
+use crate::nn::{
+    Family, Float, InPrecision, Precision, PrecisionTag, each_precision, map_precision,
+};
 use crate::policy::Policy;
 use crate::predictions::Predictions;
 use crate::scaling::FeatureScaler;
@@ -104,7 +106,7 @@ fn mismatch(what: &str, expected: Precision, found: Precision) -> Error {
 }
 
 /// The `T` instances of `values`, which must all be in `T`'s precision.
-fn all_in<'a, T: Float, F: Family>(
+fn all_in<'a, T: PrecisionTag, F: Family>(
     what: &str,
     values: &[&'a InPrecision<F>],
 ) -> Result<Vec<&'a F::Of<T>>> {
@@ -115,7 +117,7 @@ fn all_in<'a, T: Float, F: Family>(
 }
 
 /// The `T` instances of owned `values`, which must all be in `T`'s precision.
-fn all_owned_in<T: Float, F: Family>(
+fn all_owned_in<T: PrecisionTag, F: Family>(
     what: &str,
     values: Vec<InPrecision<F>>,
 ) -> Result<Vec<F::Of<T>>> {
@@ -184,7 +186,7 @@ pub struct FqeFitIn<'a> {
 
 impl FqeFitIn<'_> {
     /// The fit in `T`, if both data sets are in `T`'s precision.
-    fn typed<T: Float>(&self) -> Result<FqeFit<'_, T>> {
+    fn typed<T: PrecisionTag>(&self) -> Result<FqeFit<'_, T>> {
         let data = all_in::<T, _>("FQE fit data", &[self.train, self.val])?;
         Ok(FqeFit {
             train: data[0],
@@ -502,15 +504,15 @@ impl FittedMbe {
     }
 }
 
-fn predicts_like<T: Float>(e: &MbeEnsemble<T>, other: &FittedMbe) -> bool {
+fn predicts_like<T: PrecisionTag>(e: &MbeEnsemble<T>, other: &FittedMbe) -> bool {
     T::select(other).is_some_and(|o| e.predicts_like(o))
 }
 
-fn shares_transitions<T: Float>(e: &MbeEnsemble<T>, variants: &[&FittedMbe]) -> bool {
+fn shares_transitions<T: PrecisionTag>(e: &MbeEnsemble<T>, variants: &[&FittedMbe]) -> bool {
     all_in::<T, _>("", variants).is_ok_and(|v| e.shares_transitions(&v))
 }
 
-fn predict_shared<T: Float>(
+fn predict_shared<T: PrecisionTag>(
     e: &MbeEnsemble<T>,
     variants: &[&FittedMbe],
     request: &RolloutRequest<'_>,
@@ -518,7 +520,7 @@ fn predict_shared<T: Float>(
     e.predict_shared(&all_in::<T, _>("model-based variants", variants)?, request)
 }
 
-fn member_rollouts_shared<T: Float>(
+fn member_rollouts_shared<T: PrecisionTag>(
     e: &MbeEnsemble<T>,
     variants: &[&FittedMbe],
     j: usize,

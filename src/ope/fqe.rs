@@ -590,7 +590,7 @@ pub fn fit_rules<T: Float>(
     let (d, n_act, b) = (train.d, train.n_actions, config.batch);
     let mut net = Network::init_in(NetSpec::fqe(d, n_act), rng)?;
     let mut target = net.clone();
-    let mut trainer = Trainer::new(&net, AdamConfig::with_lr(config.lr))?;
+    let mut trainer = Trainer::new(&net, &AdamConfig::with_lr(config.lr).check()?);
     let mut pred = Predictor::new();
     let mut tracks: Vec<RuleTrack<T>> = rules.iter().map(|&r| RuleTrack::new(r, config)).collect();
     let (mut x, mut x2) = (Mat::zeros(b, d), Mat::zeros(b, d));

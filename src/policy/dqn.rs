@@ -13,6 +13,7 @@ use rand::RngExt;
 use serde::{Deserialize, Serialize};
 
 use super::{PolicyScratch, QPolicy};
+use crate::checked::Checked;
 use crate::env::{EnvId, Environment};
 use crate::nn::{AdamConfig, Loss, NetSpec, Network, Predictor, Trainer};
 use crate::scaling::FeatureScaler;
@@ -82,8 +83,11 @@ impl DqnConfig {
         }
     }
 
-    /// Validates every field.
-    pub fn check(&self) -> Result<()> {
+    /// Validates every field; [`train`] takes the result.
+    ///
+    /// # Errors
+    /// [`Error::InvalidConfig`] naming the first field out of range.
+    pub fn check(&self) -> Result<Checked<DqnConfig>> {
         let positive = [
             ("dqn.steps", self.steps),
             ("dqn.buffer", self.buffer),
@@ -111,7 +115,8 @@ impl DqnConfig {
         if !(self.gamma > 0.0 && self.gamma <= 1.0) {
             return Err(Error::config("dqn.gamma", "must lie in (0, 1]"));
         }
-        AdamConfig::with_lr(self.lr).check()
+        AdamConfig::with_lr(self.lr).check()?;
+        Ok(Checked::after_check(self.clone()))
     }
 
     /// Epsilon after `step` environment steps.
@@ -203,7 +208,7 @@ impl Learner {
         let net = Network::init(NetSpec::dqn(d, env.n_actions()), init_rng)?;
         Ok(Learner {
             target: net.clone(),
-            trainer: Trainer::new(&net, AdamConfig::with_lr(config.lr))?,
+            trainer: Trainer::new(&net, &AdamConfig::with_lr(config.lr).check()?),
             net,
             predictor: Predictor::new(),
             scaler: env.scaler()?,
@@ -290,11 +295,11 @@ impl NStep {
 /// `snapshot_every` steps, and the final net). `progress` is called every 1000 steps.
 pub fn train(
     env: &dyn Environment,
-    config: &DqnConfig,
+    config: &Checked<DqnConfig>,
     seed: u64,
     progress: &mut dyn FnMut(TrainProgress),
 ) -> Result<Vec<Snapshot>> {
-    config.check()?;
+    let config: &DqnConfig = config;
     let id = format!("dqn/{}/seed{seed}", env.name());
     let (d, n_act) = (env.state_dim(), env.n_actions());
     let mut init_rng = stream(seed, &format!("{id}/init"));

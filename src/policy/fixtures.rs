@@ -12,6 +12,7 @@ use super::QPolicy;
 use super::dqn::{self, DqnConfig, Snapshot, TrainProgress};
 use super::roles::{Candidate, RolePick, pick_roles};
 use super::rollout::{EpisodeRequest, Starts, run_episodes};
+use crate::checked::Checked;
 use crate::env::{EnvId, Environment};
 use crate::parallel;
 use crate::seed::{Streams, derive_seed};
@@ -44,8 +45,11 @@ impl TrainPoliciesConfig {
         }
     }
 
-    /// Validates every field.
-    pub fn check(&self) -> Result<()> {
+    /// Validates every field; [`train_policies`] takes the result.
+    ///
+    /// # Errors
+    /// [`Error::InvalidConfig`] naming the first field out of range.
+    pub fn check(&self) -> Result<Checked<TrainPoliciesConfig>> {
         self.dqn.check()?;
         if self.seeds == 0 {
             return Err(Error::config("seeds", "need at least one training seed"));
@@ -56,7 +60,7 @@ impl TrainPoliciesConfig {
         if !(0.0..=1.0).contains(&self.behavior_epsilon) {
             return Err(Error::config("behavior_epsilon", "must lie in [0, 1]"));
         }
-        Ok(())
+        Ok(Checked::after_check(self.clone()))
     }
 }
 
@@ -108,15 +112,16 @@ pub fn train_seed(env: EnvId, master: u64, k: usize) -> u64 {
 /// `progress(seed_index, p)` is called during training (from several threads).
 pub fn train_policies(
     env_id: EnvId,
-    config: &TrainPoliciesConfig,
+    config: &Checked<TrainPoliciesConfig>,
     master: u64,
     progress: &(dyn Fn(usize, TrainProgress) + Sync),
     on_evaluate: &(dyn Fn(usize, usize) + Sync),
 ) -> Result<TrainedPolicies> {
-    config.check()?;
+    // Checked with the whole configuration.
+    let dqn = config.dqn.check()?;
     let env = env_id.env();
     let runs: Vec<Result<Vec<Snapshot>>> = parallel::map_range(config.seeds, |k| {
-        dqn::train(env, &config.dqn, train_seed(env_id, master, k), &mut |p| {
+        dqn::train(env, &dqn, train_seed(env_id, master, k), &mut |p| {
             progress(k, p)
         })
     });
@@ -174,7 +179,7 @@ pub fn train_policies(
                 } else {
                     c.greedy_hazard
                 },
-                recipe: config.clone(),
+                recipe: (**config).clone(),
                 policy: dqn::snapshot_policy(env, snap, epsilon)?,
             })
         })

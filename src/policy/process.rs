@@ -86,6 +86,69 @@ pub struct ProcessPolicy {
     channel: Mutex<Channel>,
 }
 
+/// Splits a command line into words as a POSIX shell does, without expanding anything:
+/// whitespace separates words; `'...'` keeps everything inside literally; `"..."` keeps
+/// everything but `\"`, `\\`, `\$` and `` \` ``, whose backslash it drops; a backslash
+/// outside quotes keeps the next character literally. So a program path with a space is
+/// given as `"/opt/my models/serve.py"` or `/opt/my\ models/serve.py`.
+///
+/// ```
+/// use ssw::policy::process::split_command;
+///
+/// let words = split_command(r#"python3 "/opt/my models/serve.py" --name 'a b' c\ d"#)?;
+/// assert_eq!(words, ["python3", "/opt/my models/serve.py", "--name", "a b", "c d"]);
+/// # Ok::<(), ssw::Error>(())
+/// ```
+///
+/// # Errors
+/// [`Error::InvalidConfig`] for an unclosed quote or a trailing backslash.
+pub fn split_command(command: &str) -> Result<Vec<String>> {
+    let bad = |why: &str| Error::config("policy-command", format!("{command:?}: {why}"));
+    let mut words = Vec::new();
+    let mut word: Option<String> = None;
+    let mut chars = command.chars();
+    while let Some(c) = chars.next() {
+        match c {
+            c if c.is_whitespace() => words.extend(word.take()),
+            '\'' => {
+                let w = word.get_or_insert_with(String::new);
+                loop {
+                    match chars.next() {
+                        Some('\'') => break,
+                        Some(c) => w.push(c),
+                        None => return Err(bad("a single quote is not closed")),
+                    }
+                }
+            }
+            '"' => {
+                let w = word.get_or_insert_with(String::new);
+                loop {
+                    match chars.next() {
+                        Some('"') => break,
+                        Some('\\') => match chars.next() {
+                            Some(e @ ('"' | '\\' | '$' | '`')) => w.push(e),
+                            Some(other) => {
+                                w.push('\\');
+                                w.push(other);
+                            }
+                            None => return Err(bad("a double quote is not closed")),
+                        },
+                        Some(c) => w.push(c),
+                        None => return Err(bad("a double quote is not closed")),
+                    }
+                }
+            }
+            '\\' => match chars.next() {
+                Some(e) => word.get_or_insert_with(String::new).push(e),
+                None => return Err(bad("it ends with a backslash")),
+            },
+            c => word.get_or_insert_with(String::new).push(c),
+        }
+    }
+    words.extend(word);
+    Ok(words)
+}
+
 /// One answer of the program.
 enum Answer {
     Actions(Vec<usize>),
@@ -93,25 +156,27 @@ enum Answer {
 }
 
 impl ProcessPolicy {
-    /// Starts `command` (split on whitespace: the program, then its arguments; quote
-    /// nothing) as the policy over `n_actions` actions, each answer awaited at most
-    /// `timeout`.
+    /// Starts `command` (a program and its arguments, split as a POSIX shell splits
+    /// words: see [`split_command`]) as the policy over `n_actions` actions, each answer
+    /// awaited at most `timeout`.
     ///
     /// # Errors
-    /// If the command is empty or the program cannot be started.
+    /// [`Error::InvalidConfig`] if the command is empty or its quoting is unbalanced;
+    /// [`Error::ProgramStart`] naming the program if it cannot be started.
     pub fn start(command: &str, n_actions: usize, timeout: Duration) -> Result<Self> {
-        let mut words = command.split_whitespace();
-        let program = words
-            .next()
+        let words = split_command(command)?;
+        let (program, args) = words
+            .split_first()
             .ok_or_else(|| Error::config("policy-command", "is empty"))?;
         let mut child = Command::new(program)
-            .args(words)
+            .args(args)
             .stdin(Stdio::piped())
             .stdout(Stdio::piped())
             .stderr(Stdio::inherit())
             .spawn()
-            .map_err(|e| {
-                Error::config("policy-command", format!("cannot start {program:?}: {e}"))
+            .map_err(|source| Error::ProgramStart {
+                program: program.clone(),
+                source,
             })?;
         let stdin = child.stdin.take();
         let stdout = child.stdout.take().ok_or_else(|| {

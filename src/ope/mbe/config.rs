@@ -3,7 +3,6 @@
 use rand::seq::SliceRandom;
 use serde::{Deserialize, Serialize};
 
-use super::termination::Termination;
 use crate::checked::Checked;
 use crate::data::Dataset;
 use crate::nn::AdamConfig;
@@ -133,4 +132,63 @@ pub fn mbe_split(data: &Dataset, fraction: Scalar, seed: u64) -> Result<(Dataset
         data.episodes_where(|e| !is_val(e)),
         data.episodes_where(is_val),
     ))
+}
+
+/// Where a model-based member's rollouts learn when an episode ends (besides the horizon,
+/// which always ends them).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Termination {
+    /// The task's declared rule: a goal, termination regions (the paper's environments'
+    /// known rules; the default).
+    #[default]
+    Declared,
+    /// A classifier fitted on the log's terminations, per member.
+    Learned,
+    /// None: rollouts end only at the horizon.
+    None,
+}
+
+impl Termination {
+    /// Every choice, in the order `--help` lists them.
+    pub const ALL: [Termination; 3] = [
+        Termination::Declared,
+        Termination::Learned,
+        Termination::None,
+    ];
+
+    /// The name used on the command line and in configurations.
+    pub fn name(self) -> &'static str {
+        match self {
+            Termination::Declared => "declared",
+            Termination::Learned => "learned",
+            Termination::None => "none",
+        }
+    }
+
+    /// Whether this is the default (configurations leave it out).
+    pub fn is_declared(&self) -> bool {
+        *self == Termination::Declared
+    }
+}
+
+impl std::fmt::Display for Termination {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+impl std::str::FromStr for Termination {
+    type Err = Error;
+    fn from_str(s: &str) -> Result<Self> {
+        Termination::ALL
+            .into_iter()
+            .find(|t| t.name() == s)
+            .ok_or_else(|| {
+                Error::config(
+                    "termination",
+                    format!("{s:?} is not one of declared, learned, none"),
+                )
+            })
+    }
 }

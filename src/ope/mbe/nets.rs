@@ -110,7 +110,7 @@ pub(super) fn fit_net<T: Float>(
         cast_mat(val_x.as_ref()),
     );
     let mut net = Network::<T>::init_in(spec, rng)?;
-    let mut trainer = Trainer::new(&net, AdamConfig::with_lr(config.lr))?;
+    let mut trainer = Trainer::new(&net, &AdamConfig::with_lr(config.lr).check()?);
     let mut pred = Predictor::new();
     let (b, n) = (config.batch, train_x.nrows());
     let (mut x, mut y) = (

@@ -23,6 +23,7 @@ use rand::RngExt;
 use serde::{Deserialize, Serialize};
 
 use super::config::MbeConfig;
+pub use super::config::Termination;
 use super::nets::EarlyStop;
 use crate::data::{Dataset, Transition};
 use crate::env::Task;
@@ -31,65 +32,6 @@ use crate::scaling::FeatureScaler;
 use crate::seed::Rng;
 use crate::states::States;
 use crate::{Error, Result, Scalar};
-
-/// Where a model-based member's rollouts learn when an episode ends (besides the horizon,
-/// which always ends them).
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum Termination {
-    /// The task's declared rule: a goal, termination regions (the paper's environments'
-    /// known rules; the default).
-    #[default]
-    Declared,
-    /// A classifier fitted on the log's terminations, per member.
-    Learned,
-    /// None: rollouts end only at the horizon.
-    None,
-}
-
-impl Termination {
-    /// Every choice, in the order `--help` lists them.
-    pub const ALL: [Termination; 3] = [
-        Termination::Declared,
-        Termination::Learned,
-        Termination::None,
-    ];
-
-    /// The name used on the command line and in configurations.
-    pub fn name(self) -> &'static str {
-        match self {
-            Termination::Declared => "declared",
-            Termination::Learned => "learned",
-            Termination::None => "none",
-        }
-    }
-
-    /// Whether this is the default (configurations leave it out).
-    pub fn is_declared(&self) -> bool {
-        *self == Termination::Declared
-    }
-}
-
-impl std::fmt::Display for Termination {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.write_str(self.name())
-    }
-}
-
-impl std::str::FromStr for Termination {
-    type Err = Error;
-    fn from_str(s: &str) -> Result<Self> {
-        Termination::ALL
-            .into_iter()
-            .find(|t| t.name() == s)
-            .ok_or_else(|| {
-                Error::config(
-                    "termination",
-                    format!("{s:?} is not one of declared, learned, none"),
-                )
-            })
-    }
-}
 
 /// Whether the time step (or the step count) reaches the horizon at `tr`'s next state: an
 /// end the horizon explains.
@@ -358,7 +300,7 @@ fn train_balanced<T: Float>(
 ) -> Result<(Network<T>, usize, Vec<Scalar>)> {
     let (b, w) = (config.batch.max(2), classes.x.ncols());
     let b_pos = b / 2;
-    let mut trainer = Trainer::new(&net, AdamConfig::with_lr(config.lr))?;
+    let mut trainer = Trainer::new(&net, &AdamConfig::with_lr(config.lr).check()?);
     let (mut x, mut y) = (Mat::<T>::zeros(b, w), Mat::<T>::zeros(b, 1));
     let mut stop = EarlyStop::new(&net, config.patience);
     let mut step = 0;

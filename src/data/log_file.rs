@@ -1,0 +1,44 @@
+//! Reading a log file of either kind: a NumPy archive (`.npz`, recognised by its zip
+//! signature; needs the `npz` feature, see [`super::npz`] and [`super::arrays`]) or a text
+//! log ([`Log::parse`]). Apart from the log's parsers, so that neither format's module
+//! needs the other.
+
+use super::log::Log;
+#[cfg(not(feature = "npz"))]
+use super::log::parse_err;
+use crate::{Error, Result};
+
+impl Log {
+    /// Reads a log file: a NumPy archive (`.npz`, recognised by its zip signature; needs
+    /// the `npz` feature) or a text log ([`parse`](Self::parse)).
+    ///
+    /// # Errors
+    /// If the file cannot be read, or as [`parse`](Self::parse) and the archive readers.
+    pub fn load(path: &std::path::Path, n_actions: usize) -> Result<Self> {
+        let bytes = std::fs::read(path).map_err(|source| Error::Io {
+            path: path.to_path_buf(),
+            source,
+        })?;
+        let source = path.display().to_string();
+        if bytes.starts_with(b"PK") {
+            return from_npz(&bytes, &source);
+        }
+        Self::parse(&bytes, &source, n_actions)
+    }
+}
+
+#[cfg(feature = "npz")]
+fn from_npz(bytes: &[u8], source: &str) -> Result<Log> {
+    super::npz::Npz::parse(bytes, source)?
+        .log_arrays()?
+        .into_log(source)
+}
+
+#[cfg(not(feature = "npz"))]
+fn from_npz(_: &[u8], source: &str) -> Result<Log> {
+    Err(parse_err(
+        source,
+        1,
+        "a NumPy archive (.npz) needs the `npz` feature; convert it to the transition CSV",
+    ))
+}
