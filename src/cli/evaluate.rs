@@ -7,20 +7,21 @@
 use std::path::PathBuf;
 use std::process::ExitCode;
 
-use clap::{Args, ValueEnum};
+use clap::Args;
 use ssw::Error;
 use ssw::data::log::Log;
 use ssw::env::{Task, TaskSpec, UserTask};
+use ssw::evaluate::summary::{summary, traffic};
 use ssw::evaluate::{
-    EvalPolicy, EvaluateConfig, EvaluateInputs, Evaluation, evaluate, load_policy, load_queries,
+    EvalPolicy, EvaluateConfig, EvaluateInputs, evaluate, load_policy, load_queries,
 };
-use ssw::ope::{FqeConfig, KeepRule, MbeConfig, RewardModel, Termination};
+use ssw::nn::Precision;
+use ssw::ope::{FqeConfig, KeepRule, MbeConfig, Perturbation, RewardModel, Termination};
 use ssw::policy::process::ProcessPolicy;
 use ssw::states::QuerySet;
 
-use super::PrecisionArg;
+use super::parse_from_str;
 use super::progress::{Bars, Progress};
-use super::reproduce::PerturbationArg;
 
 /// Arguments of `ssw evaluate`.
 #[derive(Debug, Args)]
@@ -51,8 +52,8 @@ pub struct EvaluateArgs {
         conflicts_with = "policy_command"
     )]
     policy: Option<PathBuf>,
-    /// The policy to evaluate as any program (instead of --policy): "PROGRAM ARGS..."
-    /// (split on spaces), started once. Per batch of states ssw writes one JSON line
+    /// The policy to evaluate as any program (instead of --policy): "PROGRAM ARGS...",
+    /// split into words as a shell splits them (quote a path with a space), started once. Per batch of states ssw writes one JSON line
     /// {"batch": N, "states": [[s0, s1, ..], ..]} to its standard input and reads one line
     /// back: {"actions": [a, ..]} or {"probabilities": [[p0, p1, ..], ..]} (see the
     /// README). A program that exits, answers wrongly or stays silent past
@@ -101,7 +102,7 @@ pub struct EvaluateArgs {
     /// relative TD. last: the network at the stop. within:<f>: the latest check with a TD
     /// at most f times the lowest so far. A member whose TD diverged keeps its lowest-TD
     /// network from before the divergence, whatever the rule (docs/method.md §6, §14).
-    #[arg(long, default_value = "relative_within:1.15", value_parser = parse_keep)]
+    #[arg(long, default_value = "relative_within:1.15", value_parser = parse_from_str::<KeepRule>)]
     fqe_keep: KeepRule,
     /// Model-based step budget per net (the paper's: 50000).
     #[arg(long, default_value_t = 50_000)]
@@ -113,15 +114,15 @@ pub struct EvaluateArgs {
     /// step that ends the episode to predicted ends (one net for steps into the goal or
     /// termination regions, or logged terminations under a learned rule; one for all other
     /// steps); state_action is the paper's single (s, a) net.
-    #[arg(long, value_enum, default_value_t = RewardArg::TerminationAware)]
-    reward_model: RewardArg,
+    #[arg(long, value_enum, default_value_t = RewardModel::TerminationAware)]
+    reward_model: RewardModel,
     /// How model rollouts end besides the horizon. declared: the spec's rule (goal,
     /// terminate_outside, terminate_inside). learned: each model-based member fits a
     /// classifier of "this step terminated" on its training split of the log (the spec's
     /// rule ignored). none: only the horizon. Default: declared if the spec has a rule,
     /// else learned if the log has terminations, else none.
     #[arg(long, value_enum)]
-    termination: Option<TerminationArg>,
+    termination: Option<Termination>,
     /// Logged transitions BVFT scores its candidates on (every FQE and model-based
     /// member, and both medians; a seeded subsample). BVFT reports the candidate the
     /// data support best and its value. Each transition costs every model-based member
@@ -134,40 +135,15 @@ pub struct EvaluateArgs {
     /// their errors: each member is one estimator on one resample, each median the
     /// full-data estimate (so more members give OPERA more resamples). Needs a policy that
     /// acts in any state.
-    #[arg(long, value_enum, default_value_t = PerturbationArg::Init)]
-    perturbation: PerturbationArg,
+    #[arg(long, value_enum, default_value_t = Perturbation::Init)]
+    perturbation: Perturbation,
     /// Worker threads (default: all cores).
     #[arg(long)]
     threads: Option<usize>,
     /// The precision of the estimators' networks (training and model rollouts); the
     /// log, the policy and the combinations stay f64.
-    #[arg(long, value_enum, default_value_t = PrecisionArg::F64)]
-    precision: PrecisionArg,
-}
-
-/// The termination rules (`ssw::ope::Termination`).
-#[derive(Clone, Copy, Debug, ValueEnum)]
-enum TerminationArg {
-    Declared,
-    Learned,
-    None,
-}
-
-impl TerminationArg {
-    fn rule(self) -> Termination {
-        match self {
-            TerminationArg::Declared => Termination::Declared,
-            TerminationArg::Learned => Termination::Learned,
-            TerminationArg::None => Termination::None,
-        }
-    }
-}
-
-/// The reward models (`ssw::ope::RewardModel`).
-#[derive(Clone, Copy, Debug, ValueEnum)]
-enum RewardArg {
-    TerminationAware,
-    StateAction,
+    #[arg(long, value_enum, default_value_t = Precision::F64)]
+    precision: Precision,
 }
 
 /// Checks every input, fits, writes `evaluation.json` and prints the summary.
@@ -213,17 +189,14 @@ pub fn run(args: EvaluateArgs) -> Result<ExitCode, Error> {
         },
         mbe: MbeConfig {
             max_steps: args.mbe_steps,
-            reward_model: match args.reward_model {
-                RewardArg::TerminationAware => RewardModel::TerminationAware,
-                RewardArg::StateAction => RewardModel::StateAction,
-            },
+            reward_model: args.reward_model,
             ..MbeConfig::default()
         },
         k: args.k,
-        precision: args.precision.precision(),
-        termination: args.termination.map(TerminationArg::rule),
+        precision: args.precision,
+        termination: args.termination,
         bvft_transitions: args.bvft_transitions,
-        perturbation: args.perturbation.perturbation(),
+        perturbation: args.perturbation,
         ..EvaluateConfig::default()
     };
     let config = config.check()?;
@@ -245,8 +218,10 @@ pub fn run(args: EvaluateArgs) -> Result<ExitCode, Error> {
     let result = evaluate(inputs, &config, &bars)?;
     bars.finish();
     ssw::artifact::save_json(&out_file, &result)?;
-    print_summary(&result);
-    print_traffic(&policy);
+    print!("{}", summary(&result));
+    if let Some(t) = traffic(&policy) {
+        println!("{t}");
+    }
     println!("\nwrote {}", out_file.display());
     Ok(ExitCode::SUCCESS)
 }
@@ -278,183 +253,4 @@ fn policy_of(args: &EvaluateArgs, task: &UserTask) -> Result<(EvalPolicy, String
             "give --policy FILE or --policy-command CMD",
         )),
     }
-}
-
-/// A policy program's batches and the time its answers took.
-fn print_traffic(policy: &EvalPolicy) {
-    if let EvalPolicy::Program(program) = policy {
-        let t = program.traffic();
-        println!(
-            "\npolicy command: {} batches ({} states), {:.1} s waiting for its answers \
-             ({:.3} ms per batch)",
-            t.batches,
-            t.states,
-            t.waiting.as_secs_f64(),
-            1e3 * t.waiting.as_secs_f64() / t.batches.max(1) as f64
-        );
-    }
-}
-
-fn opt(v: Option<f64>) -> String {
-    v.map_or("-".to_string(), |v| format!("{v:.3}"))
-}
-
-fn print_summary(r: &Evaluation) {
-    println!(
-        "\npolicy value over the {} initial states ({} transitions, {} members per method):",
-        r.episodes, r.transitions, r.config.members
-    );
-    println!("method   estimate");
-    println!("FQE      {:>8.3}", r.value.fqe);
-    for (name, v) in [
-        ("MB", r.value.mb),
-        ("AVG", r.value.avg),
-        ("SSW", r.value.ssw),
-        ("SSWPR", r.value.sswpr),
-    ] {
-        println!("{name:<8} {:>8}", opt(v));
-    }
-    print_peers(r);
-    println!(
-        "ensemble spread (mean member std at the initial states): FQE {:.3}, MB {}",
-        r.value_spread.0,
-        opt(r.value_spread.1)
-    );
-    for (what, w) in [
-        ("initial states", &r.value_weights),
-        ("queries", &r.query_weights),
-    ] {
-        if let Some(w) = w {
-            println!(
-                "SSW weight on MB over the {what}: min {:.2}, q25 {:.2}, median {:.2}, q75 {:.2}, max {:.2} (mean {:.2})",
-                w.min, w.q25, w.median, w.q75, w.max, w.mean
-            );
-        }
-    }
-    print_queries(r);
-    print_rollouts(r);
-    if let Some(why) = &r.skipped {
-        println!("\nmodel-based estimates skipped: {why}");
-    }
-    print_termination(r);
-    if !r.warnings.is_empty() {
-        println!(
-            "\nWARNINGS ({}): the result is likely wrong where they say so",
-            r.warnings.len()
-        );
-        for w in &r.warnings {
-            println!("- [{}] {}", kind_name(w.kind), w.message);
-            if !w.remedy.is_empty() {
-                println!("  what to do: {}", w.remedy);
-            }
-        }
-    }
-}
-
-/// OPERA's and BVFT's policy values, where they ran.
-fn print_peers(r: &Evaluation) {
-    if let Some(o) = &r.opera {
-        println!(
-            "OPERA    {:>8.3}  (weights FQE {:.3}, MB {:.3} from {} bootstrap members; estimated RMSE {:.3})",
-            o.value,
-            o.alpha.0,
-            o.alpha.1,
-            r.config.members,
-            o.combined_mse.sqrt()
-        );
-    }
-    if let Some(b) = &r.bvft {
-        println!(
-            "BVFT     {:>8.3}  ({} selected from {} candidates on {} logged transitions)",
-            b.value,
-            b.selected,
-            b.candidates.len(),
-            b.transitions
-        );
-    }
-}
-
-/// Each user query's estimates.
-fn print_queries(r: &Evaluation) {
-    if !r.queries.is_empty() {
-        println!("\nqueries:");
-        println!("#   action      FQE       MB      AVG      SSW    SSWPR");
-        for (i, q) in r.queries.iter().enumerate() {
-            let e = &q.estimates;
-            println!(
-                "{i:<3} {:>6} {:>8.3} {:>8} {:>8} {:>8} {:>8}",
-                q.action,
-                e.fqe,
-                opt(e.mb),
-                opt(e.avg),
-                opt(e.ssw),
-                opt(e.sswpr)
-            );
-        }
-    }
-}
-
-/// The model rollouts' diagnostics, averaged over the members.
-fn print_rollouts(r: &Evaluation) {
-    if !r.mb_diagnostics.is_empty() {
-        let n = r.mb_diagnostics.len() as f64;
-        let mean = |g: &dyn Fn(&ssw::ope::RolloutDiagnostics) -> f64| {
-            r.mb_diagnostics.iter().map(g).sum::<f64>() / n
-        };
-        let bonuses: usize = r
-            .mb_diagnostics
-            .iter()
-            .map(|d| d.bonus_without_termination)
-            .sum();
-        println!(
-            "\nmodel rollouts ({} reward model, mean over members): {:.1} steps, {:.0}% end at the \
-         horizon rather than by termination, {:.1}% of rewards clamped, {bonuses} bonus rewards \
-         without termination",
-            r.config.mbe.reward_model,
-            mean(&|d| d.mean_length),
-            100.0 * mean(&|d| d.horizon_share),
-            100.0 * mean(&|d| d.clamped_share),
-        );
-    }
-}
-
-/// The warning kind as written in evaluation.json.
-fn kind_name(kind: ssw::evaluate::WarningKind) -> String {
-    serde_json::to_value(kind)
-        .ok()
-        .and_then(|v| v.as_str().map(str::to_string))
-        .unwrap_or_default()
-}
-
-/// The log's episode ends and the rollouts' termination rule, with the learned
-/// classifiers' validation.
-fn print_termination(r: &Evaluation) {
-    println!(
-        "\nlogged episodes: {} terminated, {} truncated; rollout termination: {} ({})",
-        r.log_ends.terminated, r.log_ends.truncated, r.termination.rule, r.termination.reason
-    );
-    let records: Vec<_> = r.termination.members.iter().flatten().collect();
-    if records.is_empty() {
-        return;
-    }
-    let pct = |v: Option<f64>| v.map_or("-".to_string(), |v| format!("{:.0}%", 100.0 * v));
-    for (m, rec) in r.termination.members.iter().enumerate() {
-        if let Some(rec) = rec {
-            println!(
-                "  member {m}: validation log loss {:.4} (base rate {:.4}), precision {}, recall {} \
-                 ({} of {} validation steps terminated)",
-                rec.val_log_loss,
-                rec.base_log_loss,
-                pct(rec.precision),
-                pct(rec.recall),
-                rec.val.1,
-                rec.val.0
-            );
-        }
-    }
-}
-
-/// A keep rule from its command-line name.
-pub fn parse_keep(s: &str) -> Result<KeepRule, String> {
-    s.parse().map_err(|e: Error| e.to_string())
 }

@@ -5,12 +5,14 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 use std::time::Instant;
 
-use clap::{Args, ValueEnum};
+use clap::Args;
 use ssw::Error;
 use ssw::env::EnvId;
+use ssw::experiment::report::estimator_errors;
+use ssw::experiment::seeds::precision_tree;
 use ssw::experiment::{ExperimentConfig, Preset, run_env};
+use ssw::nn::Precision;
 
-use super::PrecisionArg;
 use super::progress::{Bars, Progress};
 
 /// Arguments of `ssw fit-estimators`.
@@ -20,8 +22,8 @@ pub struct FitEstimatorsArgs {
     #[arg(long, value_parser = |s: &str| EnvId::parse(s).map_err(|e| e.to_string()))]
     env: EnvId,
     /// Scale: the paper's protocol, a few-minute smoke run, or seconds.
-    #[arg(long, value_enum, default_value_t = PresetArg::Full)]
-    preset: PresetArg,
+    #[arg(long, value_enum, default_value_t = Preset::Full)]
+    preset: Preset,
     /// Master seed.
     #[arg(long, default_value_t = 0)]
     seed: u64,
@@ -36,27 +38,16 @@ pub struct FitEstimatorsArgs {
     #[arg(long)]
     members: Option<usize>,
     /// The precision of the estimators' networks; f32 writes under OUT/f32/.
-    #[arg(long, value_enum, default_value_t = PrecisionArg::F64)]
-    precision: PrecisionArg,
-}
-
-#[derive(Clone, Copy, Debug, ValueEnum)]
-enum PresetArg {
-    Full,
-    Quick,
-    Tiny,
+    #[arg(long, value_enum, default_value_t = Precision::F64)]
+    precision: Precision,
 }
 
 /// Fits, evaluates, prints, writes.
 pub fn run(mut args: FitEstimatorsArgs) -> Result<ExitCode, Error> {
-    args.out = args.precision.tree(&args.out);
-    let preset = match args.preset {
-        PresetArg::Full => Preset::Full,
-        PresetArg::Quick => Preset::Quick,
-        PresetArg::Tiny => Preset::Tiny,
-    };
+    args.out = precision_tree(&args.out, args.precision);
+    let preset = args.preset;
     let mut config = ExperimentConfig {
-        precision: args.precision.precision(),
+        precision: args.precision,
         ..ExperimentConfig::new(preset, args.env)
     };
     if let Some(m) = args.members {
@@ -80,31 +71,7 @@ pub fn run(mut args: FitEstimatorsArgs) -> Result<ExitCode, Error> {
         "{} ({:?} preset, {} members, seed {})",
         args.env, preset, config.members, args.seed
     );
-    println!(
-        "pair      MAE: FQE      MB     AVG     SSW   SSWPR   FQE stops (converged/diverged/capped)"
-    );
-    for p in &run.pairs {
-        let count = |r| {
-            p.diagnostics
-                .fqe_stops
-                .iter()
-                .filter(|(s, _)| *s == r)
-                .count()
-        };
-        println!(
-            "{}/{}  {:>10.3} {:>7.3} {:>7.3} {:>7.3} {:>7.3}   {}/{}/{}",
-            p.behavior,
-            p.policy,
-            p.estimates.mae.fqe,
-            p.estimates.mae.mb,
-            p.estimates.mae.avg,
-            p.estimates.mae.ssw,
-            p.estimates.mae.sswpr,
-            count(ssw::ope::StopReason::Converged),
-            count(ssw::ope::StopReason::Diverged),
-            count(ssw::ope::StopReason::Capped)
-        );
-    }
+    print!("{}", estimator_errors(&run));
     for (stage, secs) in &run.timings {
         println!("time {stage}: {secs:.1} s");
     }

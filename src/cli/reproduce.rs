@@ -16,21 +16,23 @@ use clap::{Args, ValueEnum};
 use serde::Serialize;
 use ssw::Error;
 use ssw::env::EnvId;
-use ssw::experiment::analysis::{COMPETING, METHODS, estimates, summarize};
+use ssw::experiment::report::console_summary;
+use ssw::experiment::report_files::write_report_to;
+use ssw::experiment::seeds::{Plan, parse_seeds, precision_tree, tree};
 use ssw::experiment::{EnvRun, ExperimentConfig, Preset, run_env};
+use ssw::nn::Precision;
 use ssw::ope::{KeepRule, Perturbation};
 
-use super::PrecisionArg;
+use super::parse_from_str;
 use super::progress::{Bars, Progress};
-use super::report_files::write_report_to;
 
 /// Arguments of `ssw reproduce`.
 #[derive(Debug, Args)]
 pub struct ReproduceArgs {
     /// Which configuration to run: the paper's protocol, a smoke run of a few minutes,
     /// or seconds (what the tests run).
-    #[arg(long, value_enum, default_value_t = PresetArg::Full)]
-    preset: PresetArg,
+    #[arg(long, value_enum, default_value_t = Preset::Full)]
+    preset: Preset,
     /// Which environment(s).
     #[arg(long, value_enum, default_value_t = EnvChoice::All)]
     env: EnvChoice,
@@ -58,36 +60,19 @@ pub struct ReproduceArgs {
     /// paper's), or also an episode-level bootstrap resample of the training data. A
     /// bootstrap run writes under OUT/bootstrap/; with --seeds, `ssw report` compares it
     /// with the init run in OUT.
-    #[arg(long, value_enum, default_value_t = PerturbationArg::Init)]
-    perturbation: PerturbationArg,
+    #[arg(long, value_enum, default_value_t = Perturbation::Init)]
+    perturbation: Perturbation,
     /// The precision of the estimators' networks (training and model rollouts); data,
     /// policies, ground truth and the combinations stay f64. A run in f32 writes under
     /// OUT/f32/ (merge its seeds with `ssw report --out OUT/f32`).
-    #[arg(long, value_enum, default_value_t = PrecisionArg::F64)]
-    precision: PrecisionArg,
+    #[arg(long, value_enum, default_value_t = Precision::F64)]
+    precision: Precision,
     /// Which checked network each FQE member keeps (docs/method.md §6): relative_within:1.15
     /// (the default), lowest_td (the rule before this option), relative_td, last,
     /// within:<f> or relative_within:<f>; see `ssw evaluate --help`. With any rule but
     /// lowest_td, the report's ablations add FQE keeping its lowest-TD network.
-    #[arg(long, default_value = "relative_within:1.15", value_parser = super::evaluate::parse_keep)]
+    #[arg(long, default_value = "relative_within:1.15", value_parser = parse_from_str::<KeepRule>)]
     fqe_keep: KeepRule,
-}
-
-/// Ensemble perturbations (docs/method.md §8).
-#[derive(Clone, Copy, Debug, ValueEnum)]
-pub(super) enum PerturbationArg {
-    Init,
-    Bootstrap,
-}
-
-impl PerturbationArg {
-    /// The library's perturbation.
-    pub(super) fn perturbation(self) -> Perturbation {
-        match self {
-            PerturbationArg::Init => Perturbation::Init,
-            PerturbationArg::Bootstrap => Perturbation::Bootstrap,
-        }
-    }
 }
 
 /// `K/N` with `0 <= K < N`.
@@ -105,14 +90,6 @@ fn parse_shard(s: &str) -> Result<(usize, usize), String> {
         return Err(format!("{s:?}: need 0 <= K < N (K counts from 0)"));
     }
     Ok((k, n))
-}
-
-/// Configuration presets (docs/method.md §12).
-#[derive(Clone, Copy, Debug, ValueEnum)]
-enum PresetArg {
-    Full,
-    Quick,
-    Tiny,
 }
 
 /// Environments to run.
@@ -148,22 +125,16 @@ fn peak_memory_mib() -> Option<f64> {
 /// Runs the selected environments and writes the report.
 pub fn run(mut args: ReproduceArgs) -> Result<ExitCode, Error> {
     super::install_threads(args.threads)?;
-    args.out = args.precision.tree(&args.out);
-    let precision = args.precision.precision();
-    let preset = match args.preset {
-        PresetArg::Full => Preset::Full,
-        PresetArg::Quick => Preset::Quick,
-        PresetArg::Tiny => Preset::Tiny,
-    };
+    args.out = precision_tree(&args.out, args.precision);
+    let (preset, precision, perturbation) = (args.preset, args.precision, args.perturbation);
     let envs: Vec<EnvId> = match args.env {
         EnvChoice::TwoDWorld => vec![EnvId::TwoDWorld],
         EnvChoice::Mountaincar => vec![EnvId::MountainCar],
         EnvChoice::All => EnvId::ALL.to_vec(),
     };
-    let perturbation = args.perturbation.perturbation();
     if let Some(seeds) = &args.seeds {
-        let seeds = ssw::experiment::seeds::parse_seeds(seeds)?;
-        let plan = super::seeds::Plan {
+        let seeds = parse_seeds(seeds)?;
+        let plan = Plan {
             preset,
             perturbation,
             precision,
@@ -176,7 +147,7 @@ pub fn run(mut args: ReproduceArgs) -> Result<ExitCode, Error> {
         };
         return super::seeds::run(&plan);
     }
-    let out = super::seeds::tree(&args.out, perturbation);
+    let out = tree(&args.out, perturbation);
     let progress = Progress::new();
     let start = Instant::now();
     let runs = run_side_by_side(&args, (preset, perturbation), &envs, &progress)?;
@@ -197,7 +168,7 @@ pub fn run(mut args: ReproduceArgs) -> Result<ExitCode, Error> {
     };
     ssw::artifact::save_json(&out.join("results.json"), &results)?;
     for run in &runs {
-        print_summary(run);
+        print!("{}", console_summary(run));
     }
     let memory = peak.map_or(String::new(), |m| format!(", peak memory {m:.0} MiB"));
     println!(
@@ -217,7 +188,7 @@ fn run_side_by_side(
     envs: &[EnvId],
     progress: &Progress,
 ) -> Result<Vec<EnvRun>, Error> {
-    let out = super::seeds::tree(&args.out, perturbation);
+    let out = tree(&args.out, perturbation);
     let names: Vec<&str> = envs.iter().map(|e| e.name()).collect();
     progress.stage(&format!(
         "== {} ({preset:?} preset), side by side",
@@ -226,7 +197,7 @@ fn run_side_by_side(
     ssw::parallel::try_map(envs, |&env| {
         let config = ExperimentConfig::new(preset, env)
             .with_fqe_keep(args.fqe_keep)
-            .with_ensembles(perturbation, args.precision.precision());
+            .with_ensembles(perturbation, args.precision);
         let bars = Bars::labelled(progress, &format!("{env}: "));
         let run = run_env(
             env,
@@ -239,41 +210,4 @@ fn run_side_by_side(
         bars.finish();
         run
     })
-}
-
-/// One environment's summary table and stage times on standard output.
-pub fn print_summary(run: &EnvRun) {
-    let est: Vec<_> = run.pairs.iter().map(estimates).collect();
-    println!("\n{} : mean MAE over {} pairs", run.env, est.len());
-    println!("method   mean MAE  #best  #worst  #beats both");
-    for s in summarize(&est) {
-        if s.mean_mae.is_nan() {
-            // A method the run did not compute (BVFT with no subsample).
-            continue;
-        }
-        let both = s.beats_both.map_or("-".to_string(), |b| b.to_string());
-        let (best, worst) = if METHODS[..COMPETING].contains(&s.method.as_str()) {
-            (s.best.to_string(), s.worst.to_string())
-        } else {
-            ("-".to_string(), "-".to_string())
-        };
-        println!(
-            "{:<8} {:>9.3}  {:>5}  {:>6}  {:>6}",
-            s.method, s.mean_mae, best, worst, both
-        );
-    }
-    let reused = if run.reused > 0 {
-        format!(
-            " ({} artifacts reused, {} computed)",
-            run.reused, run.computed
-        )
-    } else {
-        String::new()
-    };
-    let stages: Vec<String> = run
-        .timings
-        .iter()
-        .map(|(s, t)| format!("{s} {t:.0} s"))
-        .collect();
-    println!("time{reused}: {}", stages.join(", "));
 }

@@ -11,6 +11,8 @@ use crate::policy::{Policy, PolicyScratch};
 use crate::predictions::Predictions;
 use crate::seed::stream;
 use crate::states::QuerySet;
+use serde::{Deserialize, Serialize};
+
 use crate::{Result, Scalar};
 
 /// The subsample's queries (see the [module documentation](self)).
@@ -95,28 +97,106 @@ impl BvftQueries {
     }
 }
 
-/// Which member of which method a candidate is.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+/// One candidate Q function: a member of a method's ensemble, or the method's median.
+/// Serialized as `{"method": "FQE", "member": 2}` (`null` for the median).
+#[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
 pub struct Candidate {
-    /// Index of the method.
-    pub method: usize,
+    /// The method's name (`FQE`, `MB`, or a user's method in `ssw combine`).
+    pub method: String,
     /// Its member, or `None` for the method's median.
     pub member: Option<usize>,
 }
 
 impl Candidate {
-    /// Its name given its method's, e.g. `FQE member 2` or `MB median`.
-    pub fn name(&self, method: &str) -> String {
-        candidate_name(method, self.member)
+    /// Its name, e.g. `FQE member 2` or `MB median` ([`candidate_name`]).
+    pub fn name(&self) -> String {
+        candidate_name(&self.method, self.member)
     }
 }
 
 /// The name of `method`'s `member`, or of its median for `None`: `FQE member 2`,
-/// `MB median`.
+/// `MB median`. Every report names BVFT's candidates so.
 pub fn candidate_name(method: &str, member: Option<usize>) -> String {
     match member {
         Some(k) => format!("{method} member {k}"),
         None => format!("{method} median"),
+    }
+}
+
+/// One candidate's line in a report: its name, its BVFT score (lower is better) and,
+/// where the report has them, its policy value and the resolution it scored best at.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct CandidateScore {
+    /// Its [name](candidate_name).
+    pub name: String,
+    /// Its BVFT score.
+    pub score: Scalar,
+    /// Its policy value at the log's initial states (an evaluation's report).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub value: Option<Scalar>,
+    /// The resolution of its score (`ssw combine`'s report).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub resolution: Option<Scalar>,
+}
+
+/// BVFT's candidates with their values at the sampled transitions and the expected
+/// values at the next states, built method by method: each method's members in order,
+/// then its median.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct BvftCandidates {
+    /// The candidates, in order.
+    pub candidates: Vec<Candidate>,
+    /// `q[c][i]`: candidate `c`'s `Q(s_i, a_i)`.
+    pub q: Vec<Vec<Scalar>>,
+    /// `next[c][i]`: candidate `c`'s `E_pi Q(s'_i, .)`.
+    pub next: Vec<Vec<Scalar>>,
+}
+
+impl BvftCandidates {
+    /// No candidates yet.
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    /// Adds `members` members of `method`, then its median: `column(Some(k))` gives
+    /// member `k`'s `(q, next)` values, `column(None)` the median's.
+    pub fn push_method(
+        &mut self,
+        method: &str,
+        members: usize,
+        mut column: impl FnMut(Option<usize>) -> (Vec<Scalar>, Vec<Scalar>),
+    ) {
+        for member in (0..members).map(Some).chain([None]) {
+            let (q, next) = column(member);
+            self.q.push(q);
+            self.next.push(next);
+            self.candidates.push(Candidate {
+                method: method.to_string(),
+                member,
+            });
+        }
+    }
+
+    /// BVFT's choice among the candidates on transitions with `rewards`, `done` flags and
+    /// discount `gamma`.
+    ///
+    /// # Errors
+    /// If a value is not finite, the shapes disagree or `gamma` is outside `[0, 1]`.
+    pub fn select(self, rewards: &[Scalar], done: &[bool], gamma: Scalar) -> Result<BvftChoice> {
+        let selection = bvft(
+            &BvftData {
+                q: &self.q,
+                next_value: &self.next,
+                rewards,
+                done,
+                gamma,
+            },
+            &BvftConfig::default().check()?,
+        )?;
+        Ok(BvftChoice {
+            candidates: self.candidates,
+            selection,
+        })
     }
 }
 
@@ -131,13 +211,13 @@ pub struct BvftChoice {
 
 impl BvftChoice {
     /// The selected candidate.
-    pub fn selected(&self) -> Candidate {
+    pub fn selected(&self) -> &Candidate {
         // Invariant: bvft() selects an index of its (non-empty) candidates.
-        self.candidates[self.selection.selected]
+        &self.candidates[self.selection.selected]
     }
 }
 
-/// BVFT among every member and median of the methods whose member predictions on
+/// BVFT among every member and median of the named methods whose member predictions on
 /// `queries.queries()` are `methods`, scored on `data`'s sampled transitions.
 ///
 /// # Errors
@@ -146,32 +226,87 @@ pub fn bvft_choice(
     queries: &BvftQueries,
     data: &Dataset,
     gamma: Scalar,
-    methods: &[&Predictions],
+    methods: &[(&str, &Predictions)],
 ) -> Result<BvftChoice> {
-    let (mut q, mut next, mut candidates) = (Vec::new(), Vec::new(), Vec::new());
-    for (m, p) in methods.iter().enumerate() {
+    let mut candidates = BvftCandidates::new();
+    for &(name, p) in methods {
         let medians = query_medians(p);
-        for member in (0..p.members()).map(Some).chain([None]) {
-            let (cq, cn) = queries.candidate(|i| member.map_or(medians[i], |k| p.get(k, i)));
-            q.push(cq);
-            next.push(cn);
-            candidates.push(Candidate { method: m, member });
-        }
+        candidates.push_method(name, p.members(), |member| {
+            queries.candidate(|i| member.map_or(medians[i], |k| p.get(k, i)))
+        });
     }
     let rewards: Vec<Scalar> = queries.rows.iter().map(|&i| data.rewards[i]).collect();
     let done: Vec<bool> = queries.rows.iter().map(|&i| data.done[i]).collect();
-    let selection = bvft(
-        &BvftData {
-            q: &q,
-            next_value: &next,
-            rewards: &rewards,
-            done: &done,
-            gamma,
-        },
-        &BvftConfig::default().check()?,
-    )?;
-    Ok(BvftChoice {
+    candidates.select(&rewards, &done, gamma)
+}
+
+/// BVFT's choice in an evaluation: the candidate selected, its policy value at the log's
+/// initial states, and every candidate's score and value.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct BvftReport {
+    /// Transitions of the subsample the candidates were scored on.
+    pub transitions: usize,
+    /// The selected candidate, e.g. `FQE member 2` or `MB median`.
+    pub selected: String,
+    /// Its policy value at the log's initial states.
+    pub value: Scalar,
+    /// Every candidate with its score (lower is better) and value.
+    pub candidates: Vec<CandidateScore>,
+}
+
+/// A method's member predictions on BVFT's queries and at an evaluation's initial-state
+/// queries.
+#[derive(Clone, Copy, Debug)]
+pub struct MethodCandidates<'a> {
+    /// `FQE` or `MB`.
+    pub name: &'a str,
+    /// Members' predictions on the BVFT queries.
+    pub on_queries: &'a Predictions,
+    /// Members' predictions on the initial-state queries.
+    pub initial: &'a Predictions,
+}
+
+/// BVFT among every member and median of `methods` in an evaluation, with each
+/// candidate's policy value from the initial-state queries' `weights` (each action's
+/// probability) over `episodes`.
+///
+/// # Errors
+/// If the candidates' values are not finite.
+pub fn evaluation_report(
+    queries: &BvftQueries,
+    data: &Dataset,
+    gamma: Scalar,
+    methods: &[MethodCandidates<'_>],
+    (weights, episodes): (&[Scalar], usize),
+) -> Result<BvftReport> {
+    let on: Vec<(&str, &Predictions)> = methods.iter().map(|m| (m.name, m.on_queries)).collect();
+    let choice = bvft_choice(queries, data, gamma, &on)?;
+    let value_of = |c: &Candidate| -> Scalar {
+        let Some(m) = methods.iter().find(|m| m.name == c.method) else {
+            return Scalar::NAN;
+        };
+        let at: Vec<Scalar> = match c.member {
+            Some(k) => m.initial.member(k).collect(),
+            None => query_medians(m.initial),
+        };
+        at.iter().zip(weights).map(|(q, w)| w * q).sum::<Scalar>() / episodes as Scalar
+    };
+    let candidates: Vec<CandidateScore> = choice
+        .candidates
+        .iter()
+        .zip(&choice.selection.scores)
+        .map(|(c, &score)| CandidateScore {
+            name: c.name(),
+            score,
+            value: Some(value_of(c)),
+            resolution: None,
+        })
+        .collect();
+    let picked = &candidates[choice.selection.selected];
+    Ok(BvftReport {
+        transitions: queries.transitions(),
+        selected: picked.name.clone(),
+        value: picked.value.unwrap_or(Scalar::NAN),
         candidates,
-        selection,
     })
 }

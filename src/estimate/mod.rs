@@ -22,16 +22,25 @@
 
 pub mod bvft;
 pub mod combination;
+pub mod document;
+pub mod method;
 pub mod model_predictions;
+pub mod opera;
 pub mod partial_rollouts;
 pub mod rollout_index;
 pub mod sets;
 
-pub use bvft::{BvftChoice, BvftQueries, Candidate, bvft_choice};
+pub use bvft::{BvftChoice, BvftQueries, Candidate, bvft_choice, candidate_name};
 pub use combination::{Combination, CombinationRequest, combination, ssw_of};
+pub use method::{Method, MethodKind, MethodMap};
 pub use model_predictions::{
     MbPredictionSet, ModelPredictionRequest, mb_prediction_set, mb_prediction_sets,
 };
 pub use partial_rollouts::{RolloutSpan, SswprRequest, SswprSet, sswpr_set};
 pub use rollout_index::RolloutIndex;
 pub use sets::{MethodSets, PredictionSets, QuerySets, fqe_prediction_sets};
+
+// The ensemble summaries and the AVG baseline the layers above read their medians,
+// spreads and averages from.
+pub use crate::combine::average;
+pub use crate::combine::stats::{query_medians, query_summaries};

@@ -9,16 +9,13 @@
 //! rollouts visit new states: with a table the model-based estimates (and so MB, AVG,
 //! SSW, SSWPR) are skipped and [`Evaluation::skipped`] says why.
 
-mod bvft;
 mod checks;
-mod opera;
+pub mod summary;
 
 use serde::{Deserialize, Serialize};
 
-pub use self::bvft::{BvftCandidate, BvftReport};
 use self::checks::CheckInputs;
 pub use self::checks::{Warning, WarningKind};
-pub use self::opera::OperaReport;
 use crate::checked::Checked;
 use crate::combine::average;
 use crate::combine::stats::{median_sorted, quantile_sorted, query_summaries, sort};
@@ -28,9 +25,12 @@ use crate::data::log::{EpisodeEnds, Log};
 pub use crate::data::policy_file::{EvalPolicy, load_policy, parse_policy};
 pub use crate::data::query_file::{load_queries, parse_queries};
 use crate::env::{Task, TaskSpec, UserTask};
+use crate::estimate::bvft::MethodCandidates;
+pub use crate::estimate::bvft::{BvftReport, CandidateScore};
+pub use crate::estimate::opera::OperaReport;
 use crate::estimate::{
-    BvftQueries, CombinationRequest, ModelPredictionRequest, PredictionSets, QuerySets,
-    RolloutIndex, combination, mb_prediction_set,
+    BvftQueries, CombinationRequest, Method, MethodMap, ModelPredictionRequest, PredictionSets,
+    QuerySets, RolloutIndex, combination, mb_prediction_set,
 };
 use crate::nn::Precision;
 use crate::ope::{
@@ -138,21 +138,13 @@ impl EvaluateConfig {
     }
 }
 
-/// Estimates of one quantity by each method (`None` where the model-based method was
-/// skipped).
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-pub struct Estimates {
-    /// FQE ensemble median.
-    pub fqe: Scalar,
-    /// Model-based ensemble median.
-    pub mb: Option<Scalar>,
-    /// `(FQE + MB) / 2`.
-    pub avg: Option<Scalar>,
-    /// Soft stability weighting.
-    pub ssw: Option<Scalar>,
-    /// SSW via partial rollouts.
-    pub sswpr: Option<Scalar>,
-}
+/// The methods an evaluation estimates every quantity by: FQE, MB and the combinations
+/// AVG, SSW, SSWPR (OPERA and BVFT report apart, where they run).
+pub const METHODS: [Method; 5] = Method::COMPETING;
+
+/// Estimates of one quantity by each of [`METHODS`]: FQE always, the others `None` where
+/// the model-based method was skipped.
+pub type Estimates = MethodMap<Option<Scalar>>;
 
 /// One query's estimates with the ensembles' spreads and SSW's model-based weight.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -734,19 +726,22 @@ fn opera_of(
     value: &Estimates,
     (user, weights, episodes): (&[QueryResult], &[Scalar], usize),
 ) -> Result<Option<OperaReport>> {
-    let (Perturbation::Bootstrap, Some(mb), Some(v_mb)) = (config.perturbation, mb, value.mb)
+    let (Perturbation::Bootstrap, Some(mb), Some(v_mb)) =
+        (config.perturbation, mb, value[Method::Mb])
     else {
         return Ok(None);
     };
-    let medians: Vec<(Scalar, Scalar)> = user
-        .iter()
-        .map(|q| (q.estimates.fqe, q.estimates.mb.unwrap_or(Scalar::NAN)))
-        .collect();
-    opera::opera_report(
+    let median = |m: Method| -> Vec<Scalar> {
+        user.iter()
+            .map(|q| q.estimates[m].unwrap_or(Scalar::NAN))
+            .collect()
+    };
+    let (fqe, mb_medians) = (median(Method::Fqe), median(Method::Mb));
+    crate::estimate::opera::evaluation_report(
         (q_fqe, &mb.tuples),
         (weights, episodes),
-        (value.fqe, v_mb),
-        &medians,
+        (value[Method::Fqe].unwrap_or(Scalar::NAN), v_mb),
+        (&fqe, &mb_medians),
     )
     .map(Some)
 }
@@ -767,19 +762,20 @@ fn bvft_report(
         first_queries(&mb.tuples, n_init),
     );
     let methods = [
-        bvft::MethodCandidates {
-            name: "FQE",
+        MethodCandidates {
+            name: Method::Fqe.name(),
             on_queries: fqe_on,
             initial: &fqe_init,
         },
-        bvft::MethodCandidates {
-            name: "MB",
+        MethodCandidates {
+            name: Method::Mb.name(),
             on_queries: &mb.on_bvft,
             initial: &mb_init,
         },
     ];
     let at = (w, log.episodes());
-    bvft::select(queries, &log.data, task.spec().gamma, &methods, at).map(Some)
+    crate::estimate::bvft::evaluation_report(queries, &log.data, task.spec().gamma, &methods, at)
+        .map(Some)
 }
 
 /// The predictions on the first `n` queries.
@@ -873,12 +869,12 @@ fn result_warnings(
         "FQE",
         initial
             .iter()
-            .map(|q| (q.estimates.fqe, q.fqe_std))
+            .map(|q| (q.estimates[Method::Fqe].unwrap_or(Scalar::NAN), q.fqe_std))
             .collect(),
     )];
     let mb: Option<Vec<(Scalar, Scalar)>> = initial
         .iter()
-        .map(|q| Some((q.estimates.mb?, q.mb_std?)))
+        .map(|q| Some((q.estimates[Method::Mb]?, q.mb_std?)))
         .collect();
     if let Some(mb) = mb {
         spreads.push(("MB", mb));
@@ -978,13 +974,13 @@ fn query_results(all: &QuerySet, q_fqe: &Predictions, mb: Option<&ModelBased>) -
             QueryResult {
                 state: all.states.row(i).to_vec(),
                 action: all.actions[i],
-                estimates: Estimates {
-                    fqe: fqe_med[i],
-                    mb: mb.map(|m| at(&m.median)),
-                    avg: mb_avg.as_deref().map(at),
-                    ssw: mb.map(|m| at(&m.ssw)),
-                    sswpr: mb.map(|m| at(&m.sswpr)),
-                },
+                estimates: MethodMap::from_iter([
+                    (Method::Fqe, Some(fqe_med[i])),
+                    (Method::Mb, mb.map(|m| at(&m.median))),
+                    (Method::Avg, mb_avg.as_deref().map(at)),
+                    (Method::Ssw, mb.map(|m| at(&m.ssw))),
+                    (Method::Sswpr, mb.map(|m| at(&m.sswpr))),
+                ]),
                 fqe_std: fqe_std[i],
                 mb_std: mb.map(|m| at(&m.std)),
                 alpha: mb.map(|m| at(&m.alpha)),
@@ -1007,13 +1003,7 @@ fn policy_value(
         }
         Some(total / episodes as Scalar)
     };
-    let value = Estimates {
-        fqe: weigh(&|q| Some(q.estimates.fqe)).unwrap_or(Scalar::NAN),
-        mb: weigh(&|q| q.estimates.mb),
-        avg: weigh(&|q| q.estimates.avg),
-        ssw: weigh(&|q| q.estimates.ssw),
-        sswpr: weigh(&|q| q.estimates.sswpr),
-    };
+    let value = MethodMap::from_fn(&METHODS, |m| weigh(&|q| q.estimates[m]));
     let mean = |v: &[Scalar]| v.iter().sum::<Scalar>() / v.len().max(1) as Scalar;
     let fqe_std: Vec<Scalar> = initial.iter().map(|q| q.fqe_std).collect();
     let mb_std: Option<Vec<Scalar>> = initial.iter().map(|q| q.mb_std).collect();

@@ -5,49 +5,23 @@
 
 use serde::{Deserialize, Serialize};
 
+use super::bvft::candidate_estimates;
 use super::metrics::mae;
 use super::pair::{PairResult, RewardVariant};
 use crate::Scalar;
-use crate::combine::average;
-use crate::combine::stats::query_medians;
+use crate::estimate::opera::weighted_medians;
+use crate::estimate::{Method, MethodMap, average, query_medians};
 use crate::predictions::Predictions;
-
-/// The estimates compared, in table order: the paper's five, its two skylines (which
-/// need the truth), then two peers beyond the paper (outside its best / worst counts):
-/// OPERA's global weights over FQE and MB (docs/method.md §15; in a bootstrap run only)
-/// and BVFT's pick (§16).
-pub const METHODS: [&str; 9] = [
-    "FQE", "MB", "AVG", "SSW", "SSWPR", "ORACLE", "PICK", "OPERA", "BVFT",
-];
-/// The estimates that compete in the paper's best / worst counts (the skylines and the
-/// peers are excluded).
-pub const COMPETING: usize = 5;
-/// Index of OPERA in [`METHODS`].
-pub const OPERA: usize = 7;
-/// Index of BVFT's pick in [`METHODS`].
-pub const BVFT: usize = 8;
-
-/// Index of the method `name` in [`METHODS`].
-///
-/// # Panics
-/// If `name` is not one of [`METHODS`] (a misspelt constant in the caller).
-#[track_caller]
-pub fn method_index(name: &str) -> usize {
-    match METHODS.iter().position(|m| *m == name) {
-        Some(i) => i,
-        None => panic!("{name} is not one of the methods {METHODS:?}"),
-    }
-}
 
 /// Per-tuple estimates of every method for one pair.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct PairEstimates {
     /// `behavior/policy`.
     pub pair: String,
-    /// Estimates per method (in [`METHODS`] order), per tuple.
-    pub estimates: Vec<Vec<Scalar>>,
+    /// Estimates per method (every one of [`Method::ALL`]), per tuple.
+    pub estimates: MethodMap<Vec<Scalar>>,
     /// Mean absolute error per method.
-    pub mae: Vec<Scalar>,
+    pub mae: MethodMap<Scalar>,
 }
 
 /// Every method's estimates for one pair (ORACLE per tuple, PICK per pair). OPERA's are
@@ -58,7 +32,7 @@ pub fn estimates(p: &PairResult) -> PairEstimates {
     let bvft = e
         .bvft
         .as_ref()
-        .and_then(|b| b.selected.estimates(&e.fqe, &e.mb));
+        .and_then(|b| candidate_estimates(&b.selected, &e.fqe, &e.mb));
     let peers = Peers {
         opera: e.opera.as_ref().map(|o| o.alpha),
         bvft,
@@ -103,28 +77,24 @@ fn estimates_with(
         mb.clone()
     };
     let opera = match peers.opera {
-        Some((a_fqe, a_mb)) => fqe
-            .iter()
-            .zip(&mb)
-            .map(|(f, m)| a_fqe * f + a_mb * m)
-            .collect(),
+        Some((a_fqe, a_mb)) => weighted_medians(&[a_fqe, a_mb], &[&fqe, &mb]),
         None => vec![Scalar::NAN; n],
     };
     let bvft = peers.bvft.unwrap_or_else(|| vec![Scalar::NAN; n]);
-    let estimates = vec![
-        fqe,
-        mb,
-        avg,
-        ssw.to_vec(),
-        sswpr.to_vec(),
-        oracle,
-        pick,
-        opera,
-        bvft,
-    ];
-    let mae = estimates.iter().map(|e| mae(e, &p.truth.q)).collect();
+    let estimates = MethodMap::from_iter([
+        (Method::Fqe, fqe),
+        (Method::Mb, mb),
+        (Method::Avg, avg),
+        (Method::Ssw, ssw.to_vec()),
+        (Method::Sswpr, sswpr.to_vec()),
+        (Method::Oracle, oracle),
+        (Method::Pick, pick),
+        (Method::Opera, opera),
+        (Method::Bvft, bvft),
+    ]);
+    let mae = estimates.map(|_, e| mae(e, &p.truth.q));
     PairEstimates {
-        pair: format!("{}/{}", p.behavior, p.policy),
+        pair: p.name(),
         estimates,
         mae,
     }
@@ -133,8 +103,8 @@ fn estimates_with(
 /// Table 2/3 row of one method over an environment's pairs.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Summary {
-    /// Method name.
-    pub method: String,
+    /// The method.
+    pub method: Method,
     /// Mean MAE over pairs.
     pub mean_mae: Scalar,
     /// Pairs where it has the lowest MAE among FQE, MB, AVG, SSW, SSWPR.
@@ -146,40 +116,34 @@ pub struct Summary {
 }
 
 /// Summaries of every method over the pairs of one environment.
-pub fn summarize(pairs: &[PairEstimates]) -> Vec<Summary> {
-    METHODS
-        .iter()
-        .enumerate()
-        .map(|(m, name)| {
-            let mean_mae =
-                pairs.iter().map(|p| p.mae[m]).sum::<Scalar>() / pairs.len().max(1) as Scalar;
-            let rank = |p: &PairEstimates, better: bool| {
-                let target = p.mae[..COMPETING].iter().copied().fold(
-                    if better {
-                        Scalar::INFINITY
-                    } else {
-                        Scalar::NEG_INFINITY
-                    },
-                    |a, b| {
-                        if better { a.min(b) } else { a.max(b) }
-                    },
-                );
-                m < COMPETING && p.mae[m] == target
-            };
-            Summary {
-                method: name.to_string(),
-                mean_mae,
-                best: pairs.iter().filter(|p| rank(p, true)).count(),
-                worst: pairs.iter().filter(|p| rank(p, false)).count(),
-                beats_both: (2..COMPETING).contains(&m).then(|| {
-                    pairs
-                        .iter()
-                        .filter(|p| p.mae[m] < p.mae[0].min(p.mae[1]))
-                        .count()
-                }),
-            }
-        })
-        .collect()
+pub fn summarize(pairs: &[PairEstimates]) -> MethodMap<Summary> {
+    MethodMap::from_fn(&Method::ALL, |m| {
+        let mean_mae =
+            pairs.iter().map(|p| p.mae[m]).sum::<Scalar>() / pairs.len().max(1) as Scalar;
+        let rank = |p: &PairEstimates, better: bool| {
+            let target = Method::COMPETING.iter().map(|&c| p.mae[c]).fold(
+                if better {
+                    Scalar::INFINITY
+                } else {
+                    Scalar::NEG_INFINITY
+                },
+                |a, b| {
+                    if better { a.min(b) } else { a.max(b) }
+                },
+            );
+            m.competes() && p.mae[m] == target
+        };
+        let beats_both = |p: &&PairEstimates| p.mae[m] < p.mae[Method::Fqe].min(p.mae[Method::Mb]);
+        Summary {
+            method: m,
+            mean_mae,
+            best: pairs.iter().filter(|p| rank(p, true)).count(),
+            worst: pairs.iter().filter(|p| rank(p, false)).count(),
+            beats_both: m
+                .is_combination()
+                .then(|| pairs.iter().filter(beats_both).count()),
+        }
+    })
 }
 
 /// Errors of each method on the tuples where FQE errs less (partition A) and where MB
@@ -191,33 +155,30 @@ pub struct Partitions {
     /// Share of tuples in partition A.
     pub share_a: Scalar,
     /// MAE per competing method on A.
-    pub mae_a: Vec<Scalar>,
+    pub mae_a: MethodMap<Scalar>,
     /// MAE per competing method on B.
-    pub mae_b: Vec<Scalar>,
+    pub mae_b: MethodMap<Scalar>,
 }
 
 /// Partition errors of one pair.
 pub fn partitions(p: &PairResult, e: &PairEstimates) -> Partitions {
     let n = p.truth.q.len();
+    let (fqe, mb) = (&e.estimates[Method::Fqe], &e.estimates[Method::Mb]);
     let in_a: Vec<bool> = (0..n)
-        .map(|i| {
-            (e.estimates[0][i] - p.truth.q[i]).abs() <= (e.estimates[1][i] - p.truth.q[i]).abs()
-        })
+        .map(|i| (fqe[i] - p.truth.q[i]).abs() <= (mb[i] - p.truth.q[i]).abs())
         .collect();
-    let part = |want: bool| -> Vec<Scalar> {
-        (0..COMPETING)
-            .map(|m| {
-                let errs: Vec<Scalar> = (0..n)
-                    .filter(|&i| in_a[i] == want)
-                    .map(|i| (e.estimates[m][i] - p.truth.q[i]).abs())
-                    .collect();
-                if errs.is_empty() {
-                    Scalar::NAN
-                } else {
-                    errs.iter().sum::<Scalar>() / errs.len() as Scalar
-                }
-            })
-            .collect()
+    let part = |want: bool| -> MethodMap<Scalar> {
+        MethodMap::from_fn(&Method::COMPETING, |m| {
+            let errs: Vec<Scalar> = (0..n)
+                .filter(|&i| in_a[i] == want)
+                .map(|i| (e.estimates[m][i] - p.truth.q[i]).abs())
+                .collect();
+            if errs.is_empty() {
+                Scalar::NAN
+            } else {
+                errs.iter().sum::<Scalar>() / errs.len() as Scalar
+            }
+        })
     };
     Partitions {
         pair: e.pair.clone(),
@@ -250,8 +211,8 @@ pub fn agreement(p: &PairResult, e: &PairEstimates) -> Agreement {
             continue;
         }
         untied += 1;
-        let fqe_err = (e.estimates[0][i] - p.truth.q[i]).abs();
-        let mb_err = (e.estimates[1][i] - p.truth.q[i]).abs();
+        let fqe_err = (e.estimates[Method::Fqe][i] - p.truth.q[i]).abs();
+        let mb_err = (e.estimates[Method::Mb][i] - p.truth.q[i]).abs();
         if (p.estimates.u_fqe[i] > p.estimates.u_mb[i]) == (fqe_err > mb_err) {
             agree += 1;
         }
@@ -324,9 +285,10 @@ pub struct Claims {
 }
 
 /// Checks the three claims on `summaries` (of [`summarize`]) over `pairs` pairs.
-pub fn claims(summaries: &[Summary], pairs: usize) -> Claims {
-    let by = |name: &str| summaries.iter().find(|s| s.method == name);
-    let (Some(avg), Some(ssw), Some(pr)) = (by("AVG"), by("SSW"), by("SSWPR")) else {
+pub fn claims(summaries: &MethodMap<Summary>, pairs: usize) -> Claims {
+    let by = |m: Method| summaries.get(m);
+    let (Some(avg), Some(ssw), Some(pr)) = (by(Method::Avg), by(Method::Ssw), by(Method::Sswpr))
+    else {
         return Claims {
             below_avg: false,
             never_worst: false,

@@ -7,16 +7,11 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::combine::stats::query_medians;
 use crate::data::Dataset;
-use crate::estimate::bvft::candidate_name;
-use crate::estimate::{BvftQueries, Candidate, bvft_choice};
+use crate::estimate::{BvftQueries, Candidate, Method, bvft_choice, query_medians};
 use crate::ope::FittedFqe;
 use crate::predictions::Predictions;
 use crate::{Result, Scalar};
-
-/// The candidates' methods, in [`Candidate::method`] order.
-const METHOD_NAMES: [&str; 2] = ["FQE", "MB"];
 
 /// What BVFT chose for one pair.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -24,9 +19,9 @@ pub struct BvftPick {
     /// Logged transitions in each subsample.
     pub transitions: usize,
     /// The candidate chosen on the first subsample (the one reported).
-    pub selected: PickedCandidate,
+    pub selected: Candidate,
     /// The candidate chosen on the second subsample.
-    pub selected_second: PickedCandidate,
+    pub selected_second: Candidate,
     /// Every candidate's score on the first subsample (lower is better), FQE's members
     /// then its median, then the model-based ones.
     pub scores: Vec<Scalar>,
@@ -39,41 +34,22 @@ impl BvftPick {
     }
 }
 
-/// A candidate as recorded in `results.json`.
-#[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
-pub struct PickedCandidate {
-    /// `FQE` or `MB`.
-    pub method: String,
-    /// Its member, or `None` for the method's median.
-    pub member: Option<usize>,
-}
-
-impl PickedCandidate {
-    fn of(c: Candidate) -> Self {
-        PickedCandidate {
-            method: METHOD_NAMES[c.method].to_string(),
-            member: c.member,
-        }
-    }
-
-    /// Its name, e.g. `FQE member 2` or `MB median`.
-    pub fn name(&self) -> String {
-        candidate_name(&self.method, self.member)
-    }
-
-    /// Its estimates from FQE's and the model-based method's member predictions (`None`
-    /// if it names a method or member they do not have).
-    pub fn estimates(&self, fqe: &Predictions, mb: &Predictions) -> Option<Vec<Scalar>> {
-        let p = match self.method.as_str() {
-            "FQE" => fqe,
-            "MB" => mb,
-            _ => return None,
-        };
-        match self.member {
-            None => Some(query_medians(p)),
-            Some(k) if k < p.members() => Some(p.member(k).collect()),
-            Some(_) => None,
-        }
+/// A candidate's estimates from FQE's and the model-based method's member predictions
+/// (`None` if it names a method or member they do not have).
+pub fn candidate_estimates(
+    c: &Candidate,
+    fqe: &Predictions,
+    mb: &Predictions,
+) -> Option<Vec<Scalar>> {
+    let p = match c.method.parse::<Method>().ok()? {
+        Method::Fqe => fqe,
+        Method::Mb => mb,
+        _ => return None,
+    };
+    match c.member {
+        None => Some(query_medians(p)),
+        Some(k) if k < p.members() => Some(p.member(k).collect()),
+        Some(_) => None,
     }
 }
 
@@ -100,12 +76,13 @@ pub fn bvft_pick(
     let mut choices = Vec::with_capacity(2);
     for (queries, mb) in sets.queries.iter().zip(&sets.mb) {
         let on_fqe = fqe.predict(queries.queries().queries())?;
-        choices.push(bvft_choice(queries, data, gamma, &[&on_fqe, mb])?);
+        let methods = [(Method::Fqe.name(), &on_fqe), (Method::Mb.name(), mb)];
+        choices.push(bvft_choice(queries, data, gamma, &methods)?);
     }
     Ok(BvftPick {
         transitions: sets.queries[0].transitions(),
-        selected: PickedCandidate::of(choices[0].selected()),
-        selected_second: PickedCandidate::of(choices[1].selected()),
+        selected: choices[0].selected().clone(),
+        selected_second: choices[1].selected().clone(),
         scores: choices[0].selection.scores.clone(),
     })
 }

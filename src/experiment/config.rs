@@ -12,12 +12,22 @@ use crate::{Error, Result, Scalar};
 /// Which scale to run at.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
+#[cfg_attr(feature = "cli", derive(clap::ValueEnum))]
 pub enum Preset {
     /// The paper's protocol.
+    #[cfg_attr(
+        feature = "cli",
+        value(help = "the paper's protocol (about half an hour on 2 cores)")
+    )]
     Full,
     /// The same pipeline scaled down for a smoke run of a couple of minutes.
+    #[cfg_attr(
+        feature = "cli",
+        value(help = "the same pipeline scaled down: a few minutes")
+    )]
     Quick,
     /// Seconds: what the tests run.
+    #[cfg_attr(feature = "cli", value(help = "seconds: what the tests run"))]
     Tiny,
 }
 

@@ -4,16 +4,18 @@
 //! trajectories, and every method's MAE per pair side by side. Every figure has a title
 //! naming its environment and pair, labelled axes and a legend. The trajectories are simulated by [`super::trajectories`].
 
-use super::analysis::{METHODS, estimates};
+use super::analysis::estimates;
 use super::pair::PairResult;
-use super::pipeline::EnvRun;
+use super::results::EnvRun;
 use super::svg::{Panel, document, legend, range};
 use crate::Scalar;
 use crate::env::EnvId;
 use crate::env::two_d_world::PENALTY;
+use crate::estimate::Method;
+use crate::policy::Role;
 use crate::states::States;
 
-/// Colours of the methods, in [`METHODS`] order (colour-blind safe Okabe-Ito palette).
+/// Colours of the methods, in [`Method::ALL`] order (colour-blind safe Okabe-Ito palette).
 const COLORS: [&str; 9] = [
     "#0072B2", "#D55E00", "#009E73", "#CC79A7", "#E69F00", "#56B4E9", "#000000", "#999999",
     "#F0E442",
@@ -36,22 +38,28 @@ fn two_d_world_background(p: &Panel, out: &mut String) {
     }
 }
 
-const PRED_METHODS: usize = 5;
+/// A method's colour.
+fn color(m: Method) -> &'static str {
+    COLORS[m.index()]
+}
+
+/// The methods whose per-tuple predictions the figures draw.
+const PRED_METHODS: [Method; 5] = Method::COMPETING;
 
 /// Predicted vs true Q for FQE, MB, AVG, SSW and SSWPR on one pair: five panels, the
 /// diagonal dashed.
 pub fn predicted_vs_true(env: EnvId, p: &PairResult) -> String {
     let e = estimates(p);
-    let all = e.estimates[..PRED_METHODS]
+    let all = PRED_METHODS
         .iter()
-        .flatten()
+        .flat_map(|&m| &e.estimates[m])
         .chain(&p.truth.q)
         .copied();
     let r = range(all);
     let mut body = String::new();
-    for m in 0..PRED_METHODS {
+    for (col, m) in PRED_METHODS.into_iter().enumerate() {
         let panel = Panel {
-            x: 70.0 + m as Scalar * 250.0,
+            x: 70.0 + col as Scalar * 250.0,
             y: 60.0,
             w: 190.0,
             h: 190.0,
@@ -60,7 +68,7 @@ pub fn predicted_vs_true(env: EnvId, p: &PairResult) -> String {
         };
         panel.axes(
             &mut body,
-            &format!("{} (MAE {:.2})", METHODS[m], e.mae[m]),
+            &format!("{m} (MAE {:.2})", e.mae[m]),
             "true Q (discounted return)",
             "predicted Q",
         );
@@ -72,7 +80,7 @@ pub fn predicted_vs_true(env: EnvId, p: &PairResult) -> String {
             .copied()
             .zip(e.estimates[m].iter().copied())
             .collect();
-        panel.points(&mut body, &pts, COLORS[m]);
+        panel.points(&mut body, &pts, color(m));
     }
     legend(
         &mut body,
@@ -99,8 +107,9 @@ pub fn predicted_vs_true(env: EnvId, p: &PairResult) -> String {
 /// Histograms (as outlines) of absolute errors of the five methods on one pair.
 pub fn error_histograms(env: EnvId, p: &PairResult) -> String {
     let e = estimates(p);
-    let errs: Vec<Vec<Scalar>> = e.estimates[..PRED_METHODS]
+    let errs: Vec<Vec<Scalar>> = PRED_METHODS
         .iter()
+        .map(|&m| &e.estimates[m])
         .map(|est| {
             est.iter()
                 .zip(&p.truth.q)
@@ -128,7 +137,7 @@ pub fn error_histograms(env: EnvId, p: &PairResult) -> String {
         "absolute error |estimate - true Q| (reward units)",
         "tuples",
     );
-    for (m, c) in counts.iter().enumerate() {
+    for (&m, c) in PRED_METHODS.iter().zip(&counts) {
         let mut pts = vec![(0.0, 0.0)];
         for (b, &n) in c.iter().enumerate() {
             let (x0, x1) = (b as Scalar * width, (b + 1) as Scalar * width);
@@ -136,16 +145,11 @@ pub fn error_histograms(env: EnvId, p: &PairResult) -> String {
             pts.push((x1, n as Scalar));
         }
         pts.push((top, 0.0));
-        panel.polyline(&mut body, &pts, COLORS[m], false);
+        panel.polyline(&mut body, &pts, color(m), false);
     }
-    let entries: Vec<(String, &str, bool)> = (0..PRED_METHODS)
-        .map(|m| {
-            (
-                format!("{} (MAE {:.2})", METHODS[m], e.mae[m]),
-                COLORS[m],
-                true,
-            )
-        })
+    let entries: Vec<(String, &str, bool)> = PRED_METHODS
+        .into_iter()
+        .map(|m| (format!("{m} (MAE {:.2})", e.mae[m]), color(m), true))
         .collect();
     legend(&mut body, 660.0, 70.0, &entries);
     document(
@@ -208,13 +212,13 @@ pub fn better_method_map(p: &PairResult) -> String {
     two_d_world_background(&panel, &mut body);
     let (mut fqe, mut mb) = (Vec::new(), Vec::new());
     for (i, s) in p.truth.states.rows().enumerate() {
-        let fe = (e.estimates[0][i] - p.truth.q[i]).abs();
-        let me = (e.estimates[1][i] - p.truth.q[i]).abs();
+        let fe = (e.estimates[Method::Fqe][i] - p.truth.q[i]).abs();
+        let me = (e.estimates[Method::Mb][i] - p.truth.q[i]).abs();
         if fe <= me { &mut fqe } else { &mut mb }.push((s[0], s[1]));
     }
     let share = fqe.len() as Scalar / p.truth.states.len().max(1) as Scalar;
-    panel.points(&mut body, &fqe, COLORS[0]);
-    panel.points(&mut body, &mb, COLORS[1]);
+    panel.points(&mut body, &fqe, color(Method::Fqe));
+    panel.points(&mut body, &mb, color(Method::Mb));
     panel.axes(
         &mut body,
         &format!("FQE better on {:.0}% of tuples", 100.0 * share),
@@ -226,8 +230,8 @@ pub fn better_method_map(p: &PairResult) -> String {
         490.0,
         70.0,
         &[
-            ("FQE errs less".to_string(), COLORS[0], false),
-            ("MB errs less".to_string(), COLORS[1], false),
+            ("FQE errs less".to_string(), color(Method::Fqe), false),
+            ("MB errs less".to_string(), color(Method::Mb), false),
             ("cell penalty -2".to_string(), "#f9dede", false),
             ("cell penalty -4".to_string(), "#f2b8b8", false),
             ("goal (+10)".to_string(), "#d9f2d9", false),
@@ -284,7 +288,10 @@ pub fn ssw_vs_sswpr(run: &EnvRun) -> String {
         entries.push((
             format!(
                 "{}/{} (MAE {:.2} vs {:.2})",
-                p.behavior, p.policy, p.estimates.mae.ssw, p.estimates.mae.sswpr
+                p.behavior,
+                p.policy,
+                p.estimates.mae[Method::Ssw],
+                p.estimates.mae[Method::Sswpr]
             ),
             color,
             false,
@@ -301,10 +308,11 @@ pub fn ssw_vs_sswpr(run: &EnvRun) -> String {
 }
 
 /// Every method's MAE per pair side by side: one group of bars per pair, one bar per
-/// method of [`METHODS`] the run computed (BVFT's only where it ran).
+/// method the run computed (BVFT's only where it ran).
 pub fn mae_per_pair(run: &EnvRun) -> String {
     let est: Vec<_> = run.pairs.iter().map(estimates).collect();
-    let shown: Vec<usize> = (0..METHODS.len())
+    let shown: Vec<Method> = Method::ALL
+        .into_iter()
         .filter(|&m| est.iter().any(|e| e.mae[m].is_finite()))
         .collect();
     let top = range(est.iter().flat_map(|e| shown.iter().map(|&m| e.mae[m]))).1;
@@ -323,7 +331,7 @@ pub fn mae_per_pair(run: &EnvRun) -> String {
             let v = e.mae[m];
             if v.is_finite() {
                 let x0 = i as Scalar - 0.4 + j as Scalar * width;
-                panel.rect(&mut body, (x0, 0.0), (x0 + width, v), COLORS[m]);
+                panel.rect(&mut body, (x0, 0.0), (x0 + width, v), color(m));
             }
         }
     }
@@ -338,7 +346,7 @@ pub fn mae_per_pair(run: &EnvRun) -> String {
         .iter()
         .map(|&m| {
             let mean = est.iter().map(|e| e.mae[m]).sum::<Scalar>() / est.len() as Scalar;
-            (format!("{} (mean {mean:.2})", METHODS[m]), COLORS[m], false)
+            (format!("{m} (mean {mean:.2})"), color(m), false)
         })
         .collect();
     legend(&mut body, 740.0, 70.0, &entries);
@@ -352,7 +360,7 @@ pub fn mae_per_pair(run: &EnvRun) -> String {
 
 /// Trajectories of each policy on the true environment: `(role, episodes of states)`.
 /// 2DWorld in the x-y plane over the penalty grid; Mountain Car in position-velocity.
-pub fn trajectories(env: EnvId, runs: &[(String, Vec<States>)]) -> String {
+pub fn trajectories(env: EnvId, runs: &[(Role, Vec<States>)]) -> String {
     let (xr, yr, xl, yl) = match env {
         EnvId::TwoDWorld => ((0.0, 5.0), (0.0, 5.0), "x position", "y position"),
         EnvId::MountainCar => ((-1.2, 0.6), (-0.07, 0.07), "position", "velocity"),
@@ -387,10 +395,7 @@ pub fn trajectories(env: EnvId, runs: &[(String, Vec<States>)]) -> String {
 /// true and error histograms (and for 2DWorld the better-method map), SSW vs SSWPR, and
 /// the policies' trajectories (`(role, episodes)`, from
 /// [`super::trajectories::policy_trajectories`]).
-pub fn figure_set(
-    run: &EnvRun,
-    trajectories_of: &[(String, Vec<States>)],
-) -> Vec<(String, String)> {
+pub fn figure_set(run: &EnvRun, trajectories_of: &[(Role, Vec<States>)]) -> Vec<(String, String)> {
     let env = run.env;
     let mut out = Vec::new();
     for p in &run.pairs {

@@ -4,11 +4,16 @@
 //! artifacts are JSON documents). The estimates themselves come from
 //! [`crate::estimate`].
 
+pub mod ablation;
+pub mod aggregate;
 pub mod analysis;
 pub mod artifacts;
 pub mod bvft;
+pub mod comparison;
 pub mod config;
 pub mod figures;
+pub mod interval;
+pub mod merge;
 pub mod metrics;
 pub mod pair;
 pub mod peers;
@@ -16,12 +21,15 @@ pub mod pipeline;
 pub mod precision;
 pub mod queries;
 pub mod report;
+pub mod report_files;
+pub mod results;
 pub mod seeds;
 mod svg;
+pub mod table;
 pub mod trajectories;
 
+pub use ablation::AblationKind;
 pub use config::{ExperimentConfig, Preset};
-pub use pair::{
-    Ablation, MethodEstimates, PairDiagnostics, PairErrors, PairResult, PolicyValues, TupleTruth,
-};
-pub use pipeline::{EnvRun, ROLES, run_env};
+pub use pair::{Ablation, MethodEstimates, PairDiagnostics, PairResult, PolicyValues, TupleTruth};
+pub use pipeline::run_env;
+pub use results::{DataSummaryRecord, EnvRun, SeedRuns};

@@ -4,23 +4,29 @@
 
 use serde::{Deserialize, Serialize};
 
+use super::ablation::AblationKind;
 use super::bvft::{BvftPick, PairBvftSets, bvft_pick};
 use super::config::ExperimentConfig;
 use super::metrics::mae;
-use super::peers::{RunOpera, run_opera};
 use super::queries::{TupleSet, ValueSet};
-use crate::combine::average;
-use crate::combine::stats::query_medians;
 use crate::data::Dataset;
 use crate::env::Task;
+use crate::estimate::opera::{OperaWeighting, two_methods};
 use crate::estimate::{
-    Combination, CombinationRequest, MbPredictionSet, PredictionSets, QuerySets, RolloutIndex,
-    combination, fqe_prediction_sets,
+    Combination, CombinationRequest, MbPredictionSet, Method, MethodMap, PredictionSets, QuerySets,
+    RolloutIndex, average, combination, fqe_prediction_sets, query_medians,
 };
 use crate::ope::{FittedFqe, Perturbation, RewardModel, RolloutDiagnostics, StopReason};
+use crate::policy::Role;
 use crate::predictions::Predictions;
 use crate::states::{QuerySet, States};
 use crate::{Error, Result, Scalar};
+
+/// The methods a pair's policy value is estimated by.
+pub const VALUE_METHODS: [Method; 4] = [Method::Fqe, Method::Mb, Method::Avg, Method::Ssw];
+
+/// The methods whose errors every pair (and ablation) records.
+pub const ERROR_METHODS: [Method; 5] = Method::COMPETING;
 
 /// `v(pi_e)`: the mean over reset states of `Q(s0, pi_e(s0))` (docs/method.md §11),
 /// true and estimated.
@@ -28,14 +34,10 @@ use crate::{Error, Result, Scalar};
 pub struct PolicyValues {
     /// From ground-truth Q.
     pub truth: Scalar,
-    /// From the FQE ensemble median.
-    pub fqe: Scalar,
-    /// From the model-based ensemble median.
-    pub mb: Scalar,
-    /// From `(FQE + MB) / 2`.
-    pub avg: Scalar,
-    /// From SSW.
-    pub ssw: Scalar,
+    /// Per method of [`VALUE_METHODS`]: from the FQE and model-based ensemble medians,
+    /// their average and SSW (serialized beside `truth`, by method key).
+    #[serde(flatten)]
+    pub methods: MethodMap<Scalar>,
     /// Each FQE member's value (what OPERA's bootstrap reads from a bootstrap run).
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub fqe_members: Vec<Scalar>,
@@ -44,35 +46,21 @@ pub struct PolicyValues {
     pub mb_members: Vec<Scalar>,
 }
 
-/// Mean absolute errors of one pair.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-pub struct PairErrors {
-    /// FQE ensemble median.
-    pub fqe: Scalar,
-    /// Model-based ensemble median.
-    pub mb: Scalar,
-    /// `(FQE + MB) / 2`.
-    pub avg: Scalar,
-    /// Soft stability weighting.
-    pub ssw: Scalar,
-    /// SSW via partial rollouts.
-    pub sswpr: Scalar,
-}
-
 /// One ablation of a pair (Table 8): the estimates under a changed setting.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Ablation {
     /// What changed: `c = 0.15`, `k = 3`, `FQE rule none`, ...
-    pub name: String,
+    #[serde(rename = "name")]
+    pub kind: AblationKind,
     /// FQE median per tuple (differs from the main run only without the stopping rule).
     pub fqe: Vec<Scalar>,
     /// SSW per tuple.
     pub ssw: Vec<Scalar>,
     /// SSWPR per tuple.
     pub sswpr: Vec<Scalar>,
-    /// Mean absolute errors (MB is the main run's, but for an ablation of the
-    /// model-based method itself).
-    pub mae: PairErrors,
+    /// Mean absolute error per method of [`ERROR_METHODS`] (MB is the main run's, but
+    /// for an ablation of the model-based method itself).
+    pub mae: MethodMap<Scalar>,
     /// The model-based median per tuple, for an ablation of the model-based method (the
     /// learned termination); absent where MB is the main run's.
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -93,8 +81,8 @@ pub struct RewardVariant {
     pub sswpr: Vec<Scalar>,
     /// The model-based method's instability per tuple.
     pub u_mb: Vec<Scalar>,
-    /// Mean absolute errors (FQE is the main run's).
-    pub mae: PairErrors,
+    /// Mean absolute error per method of [`ERROR_METHODS`] (FQE is the main run's).
+    pub mae: MethodMap<Scalar>,
     /// Per model-based member: its rollouts' diagnostics on the tuples.
     pub mb_diagnostics: Vec<RolloutDiagnostics>,
 }
@@ -103,10 +91,10 @@ pub struct RewardVariant {
 /// flat: each group's fields sit beside the roles in the pair's JSON object.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct PairResult {
-    /// Behavior role (`b1`, `b2`).
-    pub behavior: String,
-    /// Evaluation role.
-    pub policy: String,
+    /// Whose data the estimators learned from (`b1`, `b2`).
+    pub behavior: Role,
+    /// The policy evaluated (`e1`, `e2`, `e3`).
+    pub policy: Role,
     /// The evaluation tuples and their ground truth.
     #[serde(flatten)]
     pub truth: TupleTruth,
@@ -154,8 +142,8 @@ pub struct MethodEstimates {
     pub u_fqe: Vec<Scalar>,
     /// The model-based method's instability per tuple.
     pub u_mb: Vec<Scalar>,
-    /// Mean absolute errors.
-    pub mae: PairErrors,
+    /// Mean absolute error per method of [`ERROR_METHODS`].
+    pub mae: MethodMap<Scalar>,
     /// The ablations of docs/method.md §11, in configuration order: each `c`, each `k`,
     /// then each FQE ablation (without its stopping rule, keeping its lowest-TD network),
     /// then the model-based method with its termination learned (§7a).
@@ -169,7 +157,21 @@ pub struct MethodEstimates {
     /// OPERA's weights over FQE and MB from this run's own members (docs/method.md §15),
     /// in a run whose members are bootstrap refits (`perturbation` bootstrap) only.
     #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub opera: Option<RunOpera>,
+    pub opera: Option<OperaWeighting>,
+}
+
+impl MethodEstimates {
+    /// The ablation of `kind`, if the run has it.
+    pub fn ablation(&self, kind: AblationKind) -> Option<&Ablation> {
+        self.ablations.iter().find(|a| a.kind == kind)
+    }
+}
+
+impl PairResult {
+    /// `behavior/policy`, e.g. `b1/e2`.
+    pub fn name(&self) -> String {
+        format!("{}/{}", self.behavior, self.policy)
+    }
 }
 
 /// How a pair's members fitted and rolled out.
@@ -188,9 +190,9 @@ pub struct PairInputs<'a> {
     pub task: &'a dyn Task,
     /// The FQE ensemble with the configured stopping and keep rules.
     pub fqe: &'a FittedFqe,
-    /// FQE ensembles under other rules, each with its ablation's name (`FQE rule none`,
+    /// FQE ensembles under other rules, each with its ablation (`FQE rule none`,
     /// `FQE keep lowest_td`), in the order they are reported.
-    pub fqe_ablations: &'a [(&'a str, &'a FittedFqe)],
+    pub fqe_ablations: &'a [(AblationKind, &'a FittedFqe)],
     /// The model-based predictions on every set, per reward model (the main one first).
     pub mb: &'a [(RewardModel, &'a MbPredictionSet)],
     /// The main reward model's predictions with each member's termination learned from
@@ -208,7 +210,7 @@ pub struct PairInputs<'a> {
     /// The run's configuration.
     pub config: &'a ExperimentConfig,
     /// `(behavior role, evaluation role)`.
-    pub names: (&'a str, &'a str),
+    pub roles: (Role, Role),
 }
 
 /// A pair's predictions with one reward model, shared by its estimates and ablations.
@@ -243,16 +245,17 @@ impl PairState<'_> {
         })
     }
 
-    /// MAE of every method given FQE's medians, SSW and SSWPR (MB's is fixed).
-    fn errors(&self, fqe: &[Scalar], ssw: &[Scalar], sswpr: &[Scalar]) -> PairErrors {
+    /// MAE of every method of [`ERROR_METHODS`] given FQE's medians, SSW and SSWPR
+    /// (MB's is fixed).
+    fn errors(&self, fqe: &[Scalar], ssw: &[Scalar], sswpr: &[Scalar]) -> MethodMap<Scalar> {
         let truth = &self.inputs.tuples.truth;
-        PairErrors {
-            fqe: mae(fqe, truth),
-            mb: mae(&self.mb_med, truth),
-            avg: mae(&average(fqe, &self.mb_med), truth),
-            ssw: mae(ssw, truth),
-            sswpr: mae(sswpr, truth),
-        }
+        MethodMap::from_iter([
+            (Method::Fqe, mae(fqe, truth)),
+            (Method::Mb, mae(&self.mb_med, truth)),
+            (Method::Avg, mae(&average(fqe, &self.mb_med), truth)),
+            (Method::Ssw, mae(ssw, truth)),
+            (Method::Sswpr, mae(sswpr, truth)),
+        ])
     }
 
     /// The `c` and `k` ablations (from the main combination and FQE ensemble), then each
@@ -263,12 +266,12 @@ impl PairState<'_> {
         let mut out = Vec::new();
         for &c in &config.ablation_c {
             let a = self.combine(fqe_main, c, &[config.sswpr_k])?;
-            out.push(self.ablation(format!("c = {c}"), fqe_med.clone(), a));
+            out.push(self.ablation(AblationKind::C(c), fqe_med.clone(), a));
         }
         for (h, &k) in config.ablation_k.iter().enumerate() {
             let sswpr = main.sswpr[h + 1].clone();
             out.push(Ablation {
-                name: format!("k = {k}"),
+                kind: AblationKind::K(k),
                 fqe: fqe_med.clone(),
                 mae: self.errors(&fqe_med, &main.ssw, &sswpr),
                 ssw: main.ssw.clone(),
@@ -276,17 +279,18 @@ impl PairState<'_> {
                 mb: None,
             });
         }
-        for &(name, ensemble) in self.inputs.fqe_ablations {
+        for &(kind, ensemble) in self.inputs.fqe_ablations {
             let f = fqe_prediction_sets(ensemble, self.sets(), &self.index)?;
             let a = self.combine(&f, config.c, &[config.sswpr_k])?;
-            out.push(self.ablation(name.into(), query_medians(&f.tuples), a));
+            out.push(self.ablation(kind, query_medians(&f.tuples), a));
         }
         if let Some(learned) = self.inputs.mb_learned_termination {
             // The main FQE members at the learned rule's rollout states.
             let state = PairState::new(self.inputs, learned);
             let f = fqe_prediction_sets(self.inputs.fqe, state.sets(), &state.index)?;
             let a = state.combine(&f, config.c, &[config.sswpr_k])?;
-            let mut row = state.ablation("MB termination learned".into(), fqe_med.clone(), a);
+            let kind = AblationKind::MbTerminationLearned;
+            let mut row = state.ablation(kind, fqe_med.clone(), a);
             row.mb = Some(state.mb_med.clone());
             out.push(row);
         }
@@ -294,11 +298,11 @@ impl PairState<'_> {
     }
 
     /// An ablation from its FQE medians and a combination at the main horizon.
-    fn ablation(&self, name: String, fqe: Vec<Scalar>, a: Combination) -> Ablation {
+    fn ablation(&self, kind: AblationKind, fqe: Vec<Scalar>, a: Combination) -> Ablation {
         let sswpr = a.sswpr.into_iter().next().unwrap_or_default();
         Ablation {
             mae: self.errors(&fqe, &a.ssw, &sswpr),
-            name,
+            kind,
             fqe,
             ssw: a.ssw,
             sswpr,
@@ -313,10 +317,12 @@ impl PairState<'_> {
         let v_mb = query_medians(&self.mb.values);
         PolicyValues {
             truth: values.value(&values.truth),
-            fqe: values.value(&v_fqe),
-            mb: values.value(&v_mb),
-            avg: values.value(&average(&v_fqe, &v_mb)),
-            ssw: values.value(&main.value_ssw),
+            methods: MethodMap::from_iter([
+                (Method::Fqe, values.value(&v_fqe)),
+                (Method::Mb, values.value(&v_mb)),
+                (Method::Avg, values.value(&average(&v_fqe, &v_mb))),
+                (Method::Ssw, values.value(&main.value_ssw)),
+            ]),
             fqe_members: member_values(&fqe_main.values, values),
             mb_members: member_values(&self.mb.values, values),
         }
@@ -361,7 +367,7 @@ pub fn pair_result(inputs: &PairInputs<'_>) -> Result<PairResult> {
     let ablations = state.ablations(&fqe_main, &main)?;
     let values = state.policy_values(&fqe_main, &main);
     let opera = match config.perturbation {
-        Perturbation::Bootstrap => run_opera(&values),
+        Perturbation::Bootstrap => opera_of(&values, &values),
         Perturbation::Init => None,
     };
     let fqe_med = query_medians(&fqe_main.tuples);
@@ -376,8 +382,8 @@ pub fn pair_result(inputs: &PairInputs<'_>) -> Result<PairResult> {
     let sswpr = main.sswpr[0].clone();
     let tuples = inputs.tuples;
     Ok(PairResult {
-        behavior: inputs.names.0.to_string(),
-        policy: inputs.names.1.to_string(),
+        behavior: inputs.roles.0,
+        policy: inputs.roles.1,
         truth: TupleTruth {
             states: tuples.states.clone(),
             actions: tuples.actions.clone(),
@@ -406,6 +412,18 @@ pub fn pair_result(inputs: &PairInputs<'_>) -> Result<PairResult> {
         },
         reward_variants,
     })
+}
+
+/// OPERA's weights over FQE and MB (docs/method.md §15) from `members`' member values
+/// (bootstrap refits) around `full`'s medians' values, with the value they give `full`'s
+/// medians: within a bootstrap run both are the pair's own values; an init run borrows
+/// the members of the bootstrap run of its seed. `None` without member values (results
+/// written before they were recorded), or when the weights cannot be solved.
+pub fn opera_of(full: &PolicyValues, members: &PolicyValues) -> Option<OperaWeighting> {
+    two_methods(
+        (full.methods[Method::Fqe], full.methods[Method::Mb]),
+        (&members.fqe_members, &members.mb_members),
+    )
 }
 
 /// The pair's estimates with another reward model's predictions `mb` (FQE at that

@@ -2,52 +2,19 @@
 //! perturbations, each pair's OPERA weights over FQE and MB from the bootstrap run's
 //! members' policy values around the init run's medians, applied to the init run's
 //! tuple medians; the MAE that gives against SSW's, and the claim "SSW below OPERA on
-//! mean MAE" judged on the interval over seeds. And OPERA within one bootstrap run
-//! ([`run_opera`]): the same weights from that run's members around its own medians,
-//! the `OPERA` row of its tables.
-
-use serde::{Deserialize, Serialize};
+//! mean MAE" judged on the interval over seeds; and lending the init run those weights
+//! ([`lend_opera`]), so its tables carry an `OPERA` row. (Within one bootstrap run the
+//! weights come from its own members, [`super::pair::opera_of`].)
 
 use super::config::ExperimentConfig;
+use super::interval::{Interval, interval};
 use super::metrics::mae;
-use super::pair::{PairResult, PolicyValues};
-use super::pipeline::EnvRun;
-use super::report::Table;
-use super::seeds::{Interval, SeedRuns, interval};
+use super::pair::{PairResult, opera_of};
+use super::results::{EnvRun, SeedRuns};
+use super::table::Table;
 use crate::Scalar;
-use crate::combine::opera::OperaWeights;
-use crate::combine::opera_weights;
-use crate::combine::stats::query_medians;
-
-/// OPERA's weights over FQE and MB within one bootstrap run's pair (docs/method.md §15).
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-pub struct RunOpera {
-    /// Weights on FQE and MB, summing to 1.
-    pub alpha: (Scalar, Scalar),
-    /// The policy value they give, `alpha_FQE v_FQE + alpha_MB v_MB`.
-    pub value: Scalar,
-    /// The bootstrap estimate of that value's mean squared error.
-    pub combined_mse: Scalar,
-}
-
-/// OPERA within one run whose members are bootstrap refits: weights from the members'
-/// policy values around the medians' values (`None` without member values, or when the
-/// weights cannot be solved).
-pub fn run_opera(values: &PolicyValues) -> Option<RunOpera> {
-    opera_around(values, values)
-}
-
-/// OPERA's weights from `members`' member values around `full`'s medians' values, with
-/// the value they give `full`'s medians.
-fn opera_around(full: &PolicyValues, members: &PolicyValues) -> Option<RunOpera> {
-    let at = [full.fqe, full.mb];
-    let w = weights_around(at, members)?;
-    Some(RunOpera {
-        alpha: (w.alpha[0], w.alpha[1]),
-        value: w.apply(&at),
-        combined_mse: w.combined_mse,
-    })
-}
+use crate::estimate::opera::weighted_medians;
+use crate::estimate::{Method, query_medians};
 
 /// Whether an init and a bootstrap run of one environment may be compared: their
 /// configurations differ in nothing but the perturbation (and whether BVFT ran, which
@@ -80,27 +47,12 @@ pub fn lend_opera(init: &mut SeedRuns, boot: &SeedRuns) {
             continue;
         };
         for p in run.pairs.iter_mut().filter(|p| p.estimates.opera.is_none()) {
-            let Some(q) = b
-                .pairs
-                .iter()
-                .find(|q| q.behavior == p.behavior && q.policy == p.policy)
-            else {
+            let Some(q) = b.pair(p.behavior, p.policy) else {
                 continue;
             };
-            p.estimates.opera = opera_around(&p.estimates.values, &q.estimates.values);
+            p.estimates.opera = opera_of(&p.estimates.values, &q.estimates.values);
         }
     }
-}
-
-/// OPERA's weights over FQE and MB from `members`' member values (the bootstrap refits)
-/// around the full-data values `full`; `None` without member values (results written
-/// before they were recorded), with ragged ones, or when the weights cannot be solved.
-fn weights_around(full: [Scalar; 2], members: &PolicyValues) -> Option<OperaWeights> {
-    let (f, m) = (&members.fqe_members, &members.mb_members);
-    if f.is_empty() || f.len() != m.len() {
-        return None;
-    }
-    opera_weights(&full, &[f.clone(), m.clone()], 1.0).ok()
 }
 
 /// One pair of one seed under OPERA.
@@ -120,20 +72,17 @@ struct OperaPair {
 /// written before they were recorded) or the weights cannot be solved.
 fn opera_pair(init: &PairResult, boot: &PairResult) -> Option<OperaPair> {
     let iv = &init.estimates.values;
-    let o = opera_around(iv, &boot.estimates.values)?;
+    let o = opera_of(iv, &boot.estimates.values)?;
     let fqe = query_medians(&init.estimates.fqe);
     let mb = query_medians(&init.estimates.mb);
-    let combined: Vec<Scalar> = fqe
-        .iter()
-        .zip(&mb)
-        .map(|(f, m)| o.alpha.0 * f + o.alpha.1 * m)
-        .collect();
+    let combined = weighted_medians(&[o.alpha.0, o.alpha.1], &[&fqe, &mb]);
+    let ssw_value = iv.methods[Method::Ssw];
     Some(OperaPair {
-        pair: format!("{}/{}", init.behavior, init.policy),
+        pair: init.name(),
         alpha: o.alpha.0,
         mae: mae(&combined, &init.truth.q),
-        ssw: init.estimates.mae.ssw,
-        value_errors: ((o.value - iv.truth).abs(), (iv.ssw - iv.truth).abs()),
+        ssw: init.estimates.mae[Method::Ssw],
+        value_errors: ((o.value - iv.truth).abs(), (ssw_value - iv.truth).abs()),
     })
 }
 
@@ -146,13 +95,7 @@ fn per_seed(init: &SeedRuns, boot: &SeedRuns) -> Vec<(u64, Vec<OperaPair>)> {
             let pairs: Vec<OperaPair> = i
                 .pairs
                 .iter()
-                .filter_map(|p| {
-                    let q = b
-                        .pairs
-                        .iter()
-                        .find(|q| q.behavior == p.behavior && q.policy == p.policy)?;
-                    opera_pair(p, q)
-                })
+                .filter_map(|p| opera_pair(p, b.pair(p.behavior, p.policy)?))
                 .collect();
             (!pairs.is_empty()).then_some((i.seed, pairs))
         })

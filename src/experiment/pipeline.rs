@@ -18,15 +18,15 @@ use std::path::Path;
 use std::sync::{Arc, Mutex};
 use std::time::Instant;
 
-use serde::{Deserialize, Serialize};
-
+use super::ablation::AblationKind;
 use super::artifacts::{Store, key_of};
 use super::bvft::PairBvftSets;
 use super::config::ExperimentConfig;
 use super::pair::{PairInputs, PairResult, pair_result};
 use super::queries::{TupleSet, ValueSet, tuple_set, value_set};
+use super::results::EnvRun;
 use crate::checked::Checked;
-use crate::data::{DataSummary, Dataset, collect};
+use crate::data::{Dataset, collect};
 use crate::env::{EnvId, Environment};
 use crate::estimate::{
     BvftQueries, MbPredictionSet, ModelPredictionRequest, QuerySets, mb_prediction_set,
@@ -39,8 +39,8 @@ use crate::ope::{
     Perturbation, PreparedFqeData, RewardModel, StopRule, fqe_split, mbe_split, member_identity,
 };
 use crate::parallel;
-use crate::policy::QPolicy;
 use crate::policy::fixtures::PolicyFixture;
+use crate::policy::{QPolicy, Role};
 use crate::predictions::Predictions;
 use crate::progress::Progress;
 use crate::scaling::FeatureScaler;
@@ -48,59 +48,9 @@ use crate::seed::{Streams, stream};
 use crate::states::QuerySet;
 use crate::{Error, Result, Scalar};
 
-/// The five policies of an environment.
-pub const ROLES: [&str; 5] = ["b1", "b2", "e1", "e2", "e3"];
-
-/// The two behavior policies, whose data every estimator learns from.
-const BEHAVIORS: [&str; 2] = ["b1", "b2"];
-
-/// One environment's results.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-pub struct EnvRun {
-    /// The environment.
-    pub env: EnvId,
-    /// The configuration.
-    pub config: ExperimentConfig,
-    /// The master seed.
-    pub seed: u64,
-    /// Table 4 statistics of each behavior data set.
-    pub data: Vec<(String, DataSummaryRecord)>,
-    /// The eight pairs.
-    pub pairs: Vec<PairResult>,
-    /// Wall time per stage, seconds.
-    pub timings: Vec<(String, Scalar)>,
-    /// Artifacts loaded from earlier runs instead of computed.
-    pub reused: usize,
-    /// Artifacts computed by this run.
-    pub computed: usize,
-}
-
-/// Serializable form of [`DataSummary`].
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-pub struct DataSummaryRecord {
-    /// Transitions.
-    pub transitions: usize,
-    /// Episodes.
-    pub episodes: usize,
-    /// Mean steps per episode.
-    pub mean_steps: Scalar,
-    /// Mean undiscounted return per episode.
-    pub mean_return: Scalar,
-    /// `(reward, share)` pairs.
-    pub reward_shares: Vec<(Scalar, Scalar)>,
-}
-
-impl From<DataSummary> for DataSummaryRecord {
-    fn from(s: DataSummary) -> Self {
-        DataSummaryRecord {
-            transitions: s.transitions,
-            episodes: s.episodes,
-            mean_steps: s.mean_steps,
-            mean_return: s.mean_return,
-            reward_shares: s.reward_shares,
-        }
-    }
-}
+/// The two behavior policies, whose data every estimator learns from (data sets are
+/// indexed in this order).
+const BEHAVIORS: [Role; 2] = Role::BEHAVIORS;
 
 /// A stage's wall time, recorded when the stage ends.
 struct Stages<'a> {
@@ -156,7 +106,9 @@ fn run_stages(run: &EnvContext<'_>) -> Result<EnvRun> {
         run.pairs.len() * n_mem,
         || run.fqe_fits(&fqe_splits),
     )?;
-    let queries = stages.run("tuples and ground truth", ROLES.len(), || run.query_sets())?;
+    let queries = stages.run("tuples and ground truth", Role::ALL.len(), || {
+        run.query_sets()
+    })?;
     let references = run.reference_sets(&fqe_splits);
     let mb_preds = stages.run(
         "model rollouts (reward model x pair x member)",
@@ -202,7 +154,7 @@ fn run_stages(run: &EnvContext<'_>) -> Result<EnvRun> {
         data: BEHAVIORS
             .iter()
             .zip(&data)
-            .map(|(b, d)| (b.to_string(), d.summary().into()))
+            .map(|(&b, d)| (b, d.summary().into()))
             .collect(),
         pairs: results,
         timings: stages.timings,
@@ -222,9 +174,10 @@ struct EnvContext<'a> {
     config: &'a ExperimentConfig,
     seed: u64,
     store: Store,
+    /// The five policies, in [`Role::ALL`] order.
     policies: Vec<PolicyFixture>,
     /// `(behavior index, evaluation role)` of the eight pairs.
-    pairs: Vec<(usize, &'static str)>,
+    pairs: Vec<(usize, Role)>,
     /// Keys of the two data sets (every later key builds on them).
     data_keys: Vec<String>,
     /// Keys of the two data sets' transition models (shared by every reward model).
@@ -248,12 +201,17 @@ impl<'a> EnvContext<'a> {
         progress: &'a dyn Progress,
     ) -> Result<Self> {
         let name = env_id.name();
-        let policies: Vec<PolicyFixture> = ROLES
+        let policies: Vec<PolicyFixture> = Role::ALL
             .iter()
-            .map(|r| PolicyFixture::load(&fixtures.join(name).join(format!("{r}.json"))))
+            .map(|&r| PolicyFixture::load_role(fixtures, env_id, r))
             .collect::<Result<_>>()?;
+        // Each behavior's data evaluates its own policy too, then the three evaluation
+        // policies.
         let pairs = (0..BEHAVIORS.len())
-            .flat_map(|k| [BEHAVIORS[k], "e1", "e2", "e3"].map(|p| (k, p)))
+            .flat_map(|k| {
+                let [e1, e2, e3] = Role::EVALUATIONS;
+                [BEHAVIORS[k], e1, e2, e3].map(|p| (k, p))
+            })
             .collect();
         let mut run = EnvContext {
             env_id,
@@ -284,7 +242,7 @@ impl<'a> EnvContext<'a> {
                     format!("data/{name}/{b}"),
                     seed,
                     config.episodes,
-                    run.policy(b),
+                    run.policy(*b),
                 ))
             })
             .collect::<Result<_>>()?;
@@ -318,9 +276,8 @@ impl<'a> EnvContext<'a> {
     }
 
     /// The policy of `role`.
-    fn policy(&self, role: &str) -> &QPolicy {
-        let i = ROLES.iter().position(|r| *r == role).unwrap_or(0);
-        &self.policies[i].policy
+    fn policy(&self, role: Role) -> &QPolicy {
+        &self.policies[role.index()].policy
     }
 
     /// Per data set, the model-based training / validation split (shared by every
@@ -352,7 +309,13 @@ impl<'a> EnvContext<'a> {
             .map(|(b, key)| {
                 let csv: String = self.store.get_or(&format!("data-{b}"), key, || {
                     let label = format!("data/{name}/{b}");
-                    let d = collect(env, self.policy(b), self.config.episodes, self.seed, &label)?;
+                    let d = collect(
+                        env,
+                        self.policy(*b),
+                        self.config.episodes,
+                        self.seed,
+                        &label,
+                    )?;
                     Ok(d.to_csv())
                 })?;
                 self.progress.advance();
@@ -509,7 +472,7 @@ impl<'a> EnvContext<'a> {
             ))?;
             let name = format!("mb-predictions-learned-termination-{b}-{p}");
             let set = self.store.get_or(&name, &key, || {
-                let (tuples, values) = &queries[role_index(p)];
+                let (tuples, values) = &queries[p.index()];
                 let label = format!("mb/{}/{b}/{p}", self.name);
                 mb_prediction_set(&ModelPredictionRequest {
                     task: self.env,
@@ -568,7 +531,7 @@ impl<'a> EnvContext<'a> {
     /// and, when the configured keep rule is another, keeping the lowest-TD network. One
     /// training run per member serves them all (the rules only choose when to stop and
     /// what to keep).
-    fn fqe_rules(&self) -> Vec<(FqeRule, Option<&'static str>)> {
+    fn fqe_rules(&self) -> Vec<(FqeRule, Option<AblationKind>)> {
         let fqe = &self.config.fqe;
         let main = FqeRule {
             stop: fqe.rule,
@@ -580,14 +543,14 @@ impl<'a> EnvContext<'a> {
                 stop: StopRule::None,
                 ..main
             };
-            rules.push((rule, Some("FQE rule none")));
+            rules.push((rule, Some(AblationKind::FqeNoRule)));
         }
         if fqe.keep != KeepRule::LowestTd {
             let rule = FqeRule {
                 keep: KeepRule::LowestTd,
                 ..main
             };
-            rules.push((rule, Some("FQE keep lowest_td")));
+            rules.push((rule, Some(AblationKind::FqeKeepLowestTd)));
         }
         rules
     }
@@ -602,7 +565,7 @@ impl<'a> EnvContext<'a> {
         })
     }
 
-    fn fqe_key(&self, k: usize, p: &str, rules: &[FqeRule]) -> Result<String> {
+    fn fqe_key(&self, k: usize, p: Role, rules: &[FqeRule]) -> Result<String> {
         let cfg = FqeConfig {
             rule: StopRule::Paper,
             keep: KeepRule::LowestTd,
@@ -624,7 +587,7 @@ impl<'a> EnvContext<'a> {
     fn fqe_pair(
         &self,
         split: &(Dataset, Dataset),
-        (k, p): (usize, &str),
+        (k, p): (usize, Role),
         key: &str,
         rules: &[FqeRule],
         scaler: &FeatureScaler,
@@ -683,7 +646,7 @@ impl<'a> EnvContext<'a> {
             .collect()
     }
 
-    fn query_key(&self, p: &str) -> Result<String> {
+    fn query_key(&self, p: Role) -> Result<String> {
         let config = self.config;
         key_of(&(
             (self.name, p, self.seed),
@@ -696,7 +659,7 @@ impl<'a> EnvContext<'a> {
     /// Evaluation tuples and policy-value queries with ground truth, per policy.
     fn query_sets(&self) -> Result<Vec<(TupleSet, ValueSet)>> {
         let (env, name, seed) = (self.env, self.name, self.seed);
-        parallel::try_map(&ROLES, |&p| {
+        parallel::try_map(&Role::ALL, |&p| {
             let key = self.query_key(p)?;
             let pe = self.policy(p);
             let out = self.store.get_or(&format!("queries-{p}"), &key, || {
@@ -801,7 +764,7 @@ impl<'a> EnvContext<'a> {
             .filter(|&v| !slots[v].like_main && slots[v].set.is_none())
             .collect();
         if let Some((&first, rest)) = missing.split_first() {
-            let (tuples, values) = &queries[role_index(p)];
+            let (tuples, values) = &queries[p.index()];
             let label = format!("mb/{}/{}/{p}", self.name, BEHAVIORS[k]);
             let variants: Vec<&FittedMbe> = rest.iter().map(|&v| &mbe[v][k]).collect();
             let computed = mb_prediction_sets(
@@ -902,11 +865,12 @@ impl<'a> EnvContext<'a> {
         bvft: Option<(&[PairBvftSets], &[Dataset])>,
         (queries, references): (&[(TupleSet, ValueSet)], &[QuerySet]),
     ) -> Result<Vec<PairResult>> {
-        let indexed: Vec<(usize, (usize, &str))> = self.pairs.iter().copied().enumerate().collect();
-        let names: Vec<Option<&str>> = self.fqe_rules().into_iter().map(|(_, n)| n).collect();
+        let indexed: Vec<(usize, (usize, Role))> = self.pairs.iter().copied().enumerate().collect();
+        let kinds: Vec<Option<AblationKind>> =
+            self.fqe_rules().into_iter().map(|(_, n)| n).collect();
         parallel::try_map(&indexed, |&(pi, (k, p))| {
-            let (tuples, values) = &queries[role_index(p)];
-            let fqe_ablations: Vec<(&str, &FittedFqe)> = names
+            let (tuples, values) = &queries[p.index()];
+            let fqe_ablations: Vec<(AblationKind, &FittedFqe)> = kinds
                 .iter()
                 .zip(&fqe[pi])
                 .filter_map(|(n, e)| n.map(|n| (n, e)))
@@ -928,7 +892,7 @@ impl<'a> EnvContext<'a> {
                 reference: &references[k],
                 bvft: bvft.map(|(sets, data)| (&sets[pi], &data[k])),
                 config: self.config,
-                names: (BEHAVIORS[k], p),
+                roles: (BEHAVIORS[k], p),
             })?;
             self.progress.advance();
             Ok(r)
@@ -967,9 +931,4 @@ impl MemberPart {
             _ => Err(Error::input("model-based fits", "parts out of order")),
         }
     }
-}
-
-/// Index of `role` in [`ROLES`].
-fn role_index(role: &str) -> usize {
-    ROLES.iter().position(|r| *r == role).unwrap_or(0)
 }

@@ -4,14 +4,16 @@
 //! deviation of that method. The rule: f32 may become the default only if every paired
 //! interval contains 0 and every |mean difference| is below half that standard deviation.
 
-use super::analysis::{METHODS, estimates, summarize};
-use super::report::Table;
-use super::seeds::{SeedRuns, interval};
+use super::analysis::{estimates, summarize};
+use super::interval::interval;
+use super::results::{EnvRun, SeedRuns};
+use super::table::Table;
 use crate::Scalar;
+use crate::estimate::{Method, MethodMap};
 
 /// One method's row of the comparison.
 struct Row {
-    method: &'static str,
+    method: Method,
     /// Per common seed: f32's mean MAE over pairs minus f64's.
     differences: Vec<Scalar>,
     /// f64's mean MAE over pairs on the same seeds.
@@ -38,26 +40,27 @@ impl Row {
     }
 }
 
-/// Each method's mean MAE over pairs in `run`, in [`METHODS`] order.
-fn method_means(run: &super::pipeline::EnvRun) -> Vec<Scalar> {
+/// Each method's mean MAE over pairs in `run`.
+fn method_means(run: &EnvRun) -> MethodMap<Scalar> {
     let est: Vec<_> = run.pairs.iter().map(estimates).collect();
-    summarize(&est).iter().map(|s| s.mean_mae).collect()
+    summarize(&est).map(|_, s| s.mean_mae)
 }
 
 /// The rows of one environment over the seeds both runs have (methods neither ran, such
 /// as OPERA in init runs, are left out).
 fn rows(f64_runs: &SeedRuns, f32_runs: &SeedRuns) -> (Vec<u64>, Vec<Row>) {
     let mut seeds = Vec::new();
-    let mut per_seed: Vec<(Vec<Scalar>, Vec<Scalar>)> = Vec::new();
+    let mut per_seed: Vec<(MethodMap<Scalar>, MethodMap<Scalar>)> = Vec::new();
     for a in &f64_runs.runs {
         if let Some(b) = f32_runs.runs.iter().find(|b| b.seed == a.seed) {
             seeds.push(a.seed);
             per_seed.push((method_means(a), method_means(b)));
         }
     }
-    let rows = (0..METHODS.len())
+    let rows = Method::ALL
+        .into_iter()
         .map(|m| Row {
-            method: METHODS[m],
+            method: m,
             differences: per_seed.iter().map(|(a, b)| b[m] - a[m]).collect(),
             f64_values: per_seed.iter().map(|(a, _)| a[m]).collect(),
         })

@@ -7,89 +7,23 @@
 use std::fmt::Write as _;
 
 use super::analysis::{
-    BVFT, COMPETING, METHODS, OPERA, PairEstimates, agreement, claims, estimates, method_index,
-    partitions, spearman, summarize, variant_estimates,
+    PairEstimates, agreement, claims, estimates, partitions, spearman, summarize, variant_estimates,
 };
 use super::bvft::BvftPick;
-use super::pair::{PairErrors, PairResult, PolicyValues};
-use super::pipeline::EnvRun;
+use super::pair::{ERROR_METHODS, PolicyValues, VALUE_METHODS};
+use super::results::EnvRun;
+use super::table::Table;
 use crate::Scalar;
 use crate::env::EnvId;
+use crate::estimate::{Method, MethodMap};
 use crate::ope::{RewardModel, RolloutDiagnostics, StopReason};
+use crate::policy::Role;
 
 fn f(v: Scalar) -> String {
     if v.is_nan() {
         "-".into()
     } else {
         format!("{v:.3}")
-    }
-}
-
-/// One table of the report, rendered both as Markdown and as CSV.
-#[derive(Clone, Debug, PartialEq)]
-pub struct Table {
-    /// File stem of its CSV (`mae`, `summary`, ...).
-    pub name: &'static str,
-    /// Heading in the Markdown report.
-    pub title: String,
-    /// Column names.
-    pub header: Vec<String>,
-    /// Rows of cells (numbers already formatted).
-    pub rows: Vec<Vec<String>>,
-}
-
-impl Table {
-    /// An empty table.
-    pub fn new(name: &'static str, title: &str, header: &[&str]) -> Self {
-        Table {
-            name,
-            title: title.to_string(),
-            header: header.iter().map(|h| h.to_string()).collect(),
-            rows: Vec::new(),
-        }
-    }
-
-    /// The table in Markdown.
-    pub fn markdown(&self) -> String {
-        let mut out = format!(
-            "| {} |\n|{}\n",
-            self.header.join(" | "),
-            "---|".repeat(self.header.len())
-        );
-        for r in &self.rows {
-            let _ = writeln!(out, "| {} |", r.join(" | "));
-        }
-        out
-    }
-
-    /// The CSV header line: `prefix` column names, then the table's.
-    pub fn csv_header(&self, prefix: &[&str]) -> String {
-        let header: Vec<String> = prefix
-            .iter()
-            .map(|p| p.to_string())
-            .chain(self.header.iter().map(|h| csv_cell(h)))
-            .collect();
-        format!("{}\n", header.join(","))
-    }
-
-    /// The table's rows in CSV under the header, each prefixed by `prefix` cells.
-    pub fn csv_rows(&self, prefix: &[&str], out: &mut String) {
-        for r in &self.rows {
-            let cells: Vec<String> = prefix
-                .iter()
-                .map(|p| p.to_string())
-                .chain(r.iter().map(|c| csv_cell(c)))
-                .collect();
-            let _ = writeln!(out, "{}", cells.join(","));
-        }
-    }
-}
-
-fn csv_cell(c: &str) -> String {
-    if c.contains([',', '"', '\n']) {
-        format!("\"{}\"", c.replace('"', "\"\""))
-    } else {
-        c.to_string()
     }
 }
 
@@ -112,42 +46,39 @@ fn ablation_table(run: &EnvRun) -> Table {
             "SSWPR beats both",
         ],
     );
-    let main: Vec<(String, &PairErrors)> = run
-        .pairs
-        .iter()
-        .map(|p| ("main".to_string(), &p.estimates.mae))
-        .collect();
-    let mut variants: Vec<(String, Vec<&PairErrors>)> =
-        vec![(main_label(run), main.iter().map(|(_, e)| *e).collect())];
+    let mut variants: Vec<(String, Vec<&MethodMap<Scalar>>)> = vec![(
+        main_label(run),
+        run.pairs.iter().map(|p| &p.estimates.mae).collect(),
+    )];
     if let Some(first) = run.pairs.first() {
-        for (v, a) in first.estimates.ablations.iter().enumerate() {
+        for a in &first.estimates.ablations {
             variants.push((
-                a.name.clone(),
+                a.kind.to_string(),
                 run.pairs
                     .iter()
-                    .filter_map(|p| p.estimates.ablations.get(v).map(|a| &a.mae))
+                    .filter_map(|p| p.estimates.ablation(a.kind).map(|a| &a.mae))
                     .collect(),
             ));
         }
     }
     for (name, errs) in variants {
         let n = errs.len().max(1) as Scalar;
-        let mean =
-            |g: &dyn Fn(&PairErrors) -> Scalar| f(errs.iter().map(|e| g(e)).sum::<Scalar>() / n);
-        let count =
-            |g: &dyn Fn(&PairErrors) -> bool| errs.iter().filter(|e| g(e)).count().to_string();
-        t.rows.push(vec![
-            name,
-            mean(&|e| e.fqe),
-            mean(&|e| e.mb),
-            mean(&|e| e.avg),
-            mean(&|e| e.ssw),
-            mean(&|e| e.sswpr),
-            count(&|e| e.ssw < e.avg),
-            count(&|e| e.sswpr < e.avg),
-            count(&|e| e.ssw < e.fqe.min(e.mb)),
-            count(&|e| e.sswpr < e.fqe.min(e.mb)),
+        let mean = |m: Method| f(errs.iter().map(|e| e[m]).sum::<Scalar>() / n);
+        let count = |g: &dyn Fn(&MethodMap<Scalar>) -> bool| {
+            errs.iter().filter(|e| g(e)).count().to_string()
+        };
+        let below_avg = |m: Method| move |e: &MethodMap<Scalar>| e[m] < e[Method::Avg];
+        let beats_both =
+            |m: Method| move |e: &MethodMap<Scalar>| e[m] < e[Method::Fqe].min(e[Method::Mb]);
+        let mut row = vec![name];
+        row.extend(ERROR_METHODS.map(mean));
+        row.extend([
+            count(&below_avg(Method::Ssw)),
+            count(&below_avg(Method::Sswpr)),
+            count(&beats_both(Method::Ssw)),
+            count(&beats_both(Method::Sswpr)),
         ]);
+        t.rows.push(row);
     }
     t
 }
@@ -177,19 +108,14 @@ pub fn tables(run: &EnvRun) -> Vec<Table> {
     ]
 }
 
-/// `behavior/policy` of a pair.
-fn pair_name(p: &PairResult) -> String {
-    format!("{}/{}", p.behavior, p.policy)
-}
-
 /// Tables 1, 9: every method's MAE per pair.
 fn mae_table(est: &[PairEstimates]) -> Table {
     let mut header = vec!["pair"];
-    header.extend(METHODS);
+    header.extend(Method::ALL.map(Method::name));
     let mut t = Table::new("mae", "MAE per pair (Tables 1, 9)", &header);
     for e in est {
         let mut row = vec![e.pair.clone()];
-        row.extend(e.mae.iter().map(|&v| f(v)));
+        row.extend(Method::ALL.map(|m| f(e.mae[m])));
         t.rows.push(row);
     }
     t
@@ -202,11 +128,16 @@ fn summary_table(est: &[PairEstimates]) -> Table {
         "Summary (Tables 2, 3): best / worst among FQE, MB, AVG, SSW, SSWPR",
         &["method", "mean MAE", "# best", "# worst", "# beats both"],
     );
-    for s in summarize(est) {
-        let competing = METHODS[..COMPETING].contains(&s.method.as_str());
-        let count = |c: usize| if competing { c.to_string() } else { "-".into() };
+    for (_, s) in summarize(est).iter() {
+        let count = |c: usize| {
+            if s.method.competes() {
+                c.to_string()
+            } else {
+                "-".into()
+            }
+        };
         t.rows.push(vec![
-            s.method.clone(),
+            s.method.to_string(),
             f(s.mean_mae),
             count(s.best),
             count(s.worst),
@@ -220,7 +151,7 @@ fn summary_table(est: &[PairEstimates]) -> Table {
 fn partition_table(run: &EnvRun, est: &[PairEstimates]) -> Table {
     let mut header = vec!["pair".to_string(), "share A".to_string()];
     for part in ["A", "B"] {
-        header.extend(METHODS[..COMPETING].iter().map(|m| format!("{m} {part}")));
+        header.extend(Method::COMPETING.iter().map(|m| format!("{m} {part}")));
     }
     let header: Vec<&str> = header.iter().map(String::as_str).collect();
     let mut t = Table::new(
@@ -231,7 +162,7 @@ fn partition_table(run: &EnvRun, est: &[PairEstimates]) -> Table {
     for (p, e) in run.pairs.iter().zip(est) {
         let q = partitions(p, e);
         let mut row = vec![q.pair, f(q.share_a)];
-        row.extend(q.mae_a.iter().chain(&q.mae_b).map(|&v| f(v)));
+        row.extend(q.mae_a.iter().chain(q.mae_b.iter()).map(|(_, &v)| f(v)));
         t.rows.push(row);
     }
     t
@@ -283,7 +214,7 @@ fn sswpr_weight_table(run: &EnvRun) -> Table {
         &header,
     );
     for p in &run.pairs {
-        let mut row = vec![pair_name(p)];
+        let mut row = vec![p.name()];
         row.extend(p.estimates.sswpr_weights.iter().map(|&w| f(w)));
         t.rows.push(row);
     }
@@ -299,14 +230,9 @@ fn value_table(run: &EnvRun) -> Table {
     );
     for p in &run.pairs {
         let v = &p.estimates.values;
-        t.rows.push(vec![
-            pair_name(p),
-            f(v.truth),
-            f(v.fqe),
-            f(v.mb),
-            f(v.avg),
-            f(v.ssw),
-        ]);
+        let mut row = vec![p.name(), f(v.truth)];
+        row.extend(VALUE_METHODS.map(|m| f(v.methods[m])));
+        t.rows.push(row);
     }
     t
 }
@@ -319,24 +245,16 @@ fn rank_correlation_table(run: &EnvRun) -> Table {
         "Rank correlation (Spearman) of each data set's four estimated policy values with the true ones",
         &["data", "FQE", "MB", "AVG", "SSW"],
     );
-    for b in ["b1", "b2"] {
+    for b in Role::BEHAVIORS {
         let ps: Vec<_> = run.pairs.iter().filter(|p| p.behavior == b).collect();
         let truth: Vec<Scalar> = ps.iter().map(|p| p.estimates.values.truth).collect();
-        let col = |g: &dyn Fn(&PolicyValues) -> Scalar| {
-            f(spearman(
-                &ps.iter()
-                    .map(|p| g(&p.estimates.values))
-                    .collect::<Vec<_>>(),
-                &truth,
-            ))
+        let col = |m: Method| {
+            let v: Vec<Scalar> = ps.iter().map(|p| p.estimates.values.methods[m]).collect();
+            f(spearman(&v, &truth))
         };
-        t.rows.push(vec![
-            b.to_string(),
-            col(&|v| v.fqe),
-            col(&|v| v.mb),
-            col(&|v| v.avg),
-            col(&|v| v.ssw),
-        ]);
+        let mut row = vec![b.to_string()];
+        row.extend(VALUE_METHODS.map(col));
+        t.rows.push(row);
     }
     t
 }
@@ -373,12 +291,12 @@ fn reward_model_table(run: &EnvRun) -> Table {
         for (model, mae, diag) in std::iter::once(main).chain(variants) {
             let (horizon, bonuses, length) = rollout_means(diag);
             t.rows.push(vec![
-                pair_name(p),
+                p.name(),
                 model.to_string(),
-                f(mae.mb),
-                f(mae.avg),
-                f(mae.ssw),
-                f(mae.sswpr),
+                f(mae[Method::Mb]),
+                f(mae[Method::Avg]),
+                f(mae[Method::Ssw]),
+                f(mae[Method::Sswpr]),
                 f(horizon),
                 bonuses.to_string(),
                 format!("{length:.1}"),
@@ -434,10 +352,11 @@ fn reward_model_summary_table(run: &EnvRun) -> Table {
         ],
     );
     for (model, est) in estimates_per_reward_model(run) {
-        for s in summarize(&est).into_iter().take(COMPETING) {
+        let summaries = summarize(&est);
+        for s in Method::COMPETING.map(|m| &summaries[m]) {
             t.rows.push(vec![
                 model.to_string(),
-                s.method.clone(),
+                s.method.to_string(),
                 f(s.mean_mae),
                 s.best.to_string(),
                 s.worst.to_string(),
@@ -472,11 +391,17 @@ fn claims_table(run: &EnvRun) -> Table {
                 evidence.clone(),
             ]);
         }
-        let mean = |m: usize| summaries[m].mean_mae;
-        let ssw = mean(method_index("SSW"));
+        let mean = |m: Method| summaries[m].mean_mae;
+        let ssw = mean(Method::Ssw);
         for (peer, claim) in [
-            (OPERA, "SSW below OPERA on mean MAE (beyond the paper)"),
-            (BVFT, "SSW below BVFT's pick on mean MAE (beyond the paper)"),
+            (
+                Method::Opera,
+                "SSW below OPERA on mean MAE (beyond the paper)",
+            ),
+            (
+                Method::Bvft,
+                "SSW below BVFT's pick on mean MAE (beyond the paper)",
+            ),
         ] {
             let theirs = mean(peer);
             if !theirs.is_nan() {
@@ -489,7 +414,7 @@ fn claims_table(run: &EnvRun) -> Table {
                         "does not hold"
                     }
                     .into(),
-                    format!("SSW {ssw:.3}, {} {theirs:.3}", METHODS[peer]),
+                    format!("SSW {ssw:.3}, {peer} {theirs:.3}"),
                 ]);
             }
         }
@@ -521,13 +446,13 @@ fn bvft_table(run: &EnvRun, est: &[PairEstimates]) -> Table {
         };
         let v = &p.estimates.values;
         t.rows.push(vec![
-            pair_name(p),
+            p.name(),
             b.transitions.to_string(),
             b.selected.name(),
             b.selected_second.name(),
-            f(e.mae[BVFT]),
-            f(e.mae[method_index("SSW")]),
-            f(e.mae[method_index("PICK")]),
+            f(e.mae[Method::Bvft]),
+            f(e.mae[Method::Ssw]),
+            f(e.mae[Method::Pick]),
             f(bvft_value(b, v)),
             f(v.truth),
         ]);
@@ -551,9 +476,9 @@ fn bvft_table(run: &EnvRun, est: &[PairEstimates]) -> Table {
 
 /// The policy value of BVFT's pick (NaN if the values lack its member).
 fn bvft_value(b: &BvftPick, v: &PolicyValues) -> Scalar {
-    let (members, median) = match b.selected.method.as_str() {
-        "FQE" => (&v.fqe_members, v.fqe),
-        _ => (&v.mb_members, v.mb),
+    let (members, median) = match b.selected.method.parse() {
+        Ok(Method::Fqe) => (&v.fqe_members, v.methods[Method::Fqe]),
+        _ => (&v.mb_members, v.methods[Method::Mb]),
     };
     match b.selected.member {
         None => median,
@@ -591,7 +516,7 @@ fn diagnostics_table(run: &EnvRun) -> Table {
             .sum::<Scalar>()
             / p.diagnostics.mb_diagnostics.len().max(1) as Scalar;
         t.rows.push(vec![
-            pair_name(p),
+            p.name(),
             c(StopReason::Converged),
             c(StopReason::Diverged),
             c(StopReason::Capped),
@@ -621,7 +546,7 @@ fn data_table(run: &EnvRun) -> Table {
             .map(|(r, s)| format!("{r}: {:.2}%", 100.0 * s))
             .collect();
         t.rows.push(vec![
-            b.clone(),
+            b.to_string(),
             d.transitions.to_string(),
             format!("{:.1}", d.mean_steps),
             format!("{:.2}", d.mean_return),
@@ -687,4 +612,81 @@ pub fn csv_tables(runs: &[EnvRun]) -> Vec<(String, String)> {
         }
     }
     files
+}
+
+/// Per pair, every method's MAE and how the FQE members stopped: what `ssw
+/// fit-estimators` prints.
+pub fn estimator_errors(run: &EnvRun) -> String {
+    let mut out = String::from(
+        "pair      MAE: FQE      MB     AVG     SSW   SSWPR   FQE stops (converged/diverged/capped)\n",
+    );
+    for p in &run.pairs {
+        let count = |r| {
+            p.diagnostics
+                .fqe_stops
+                .iter()
+                .filter(|(s, _)| *s == r)
+                .count()
+        };
+        let e = &p.estimates.mae;
+        let _ = writeln!(
+            out,
+            "{}/{}  {:>10.3} {:>7.3} {:>7.3} {:>7.3} {:>7.3}   {}/{}/{}",
+            p.behavior,
+            p.policy,
+            e[Method::Fqe],
+            e[Method::Mb],
+            e[Method::Avg],
+            e[Method::Ssw],
+            e[Method::Sswpr],
+            count(StopReason::Converged),
+            count(StopReason::Diverged),
+            count(StopReason::Capped)
+        );
+    }
+    out
+}
+
+/// One environment's summary table and stage times: what `ssw reproduce` prints after a
+/// run.
+pub fn console_summary(run: &EnvRun) -> String {
+    let est: Vec<_> = run.pairs.iter().map(estimates).collect();
+    let mut out = format!("\n{} : mean MAE over {} pairs\n", run.env, est.len());
+    out.push_str("method   mean MAE  #best  #worst  #beats both\n");
+    for (_, s) in summarize(&est).iter() {
+        if s.mean_mae.is_nan() {
+            // A method the run did not compute (BVFT with no subsample).
+            continue;
+        }
+        let both = s.beats_both.map_or("-".to_string(), |b| b.to_string());
+        let (best, worst) = if s.method.competes() {
+            (s.best.to_string(), s.worst.to_string())
+        } else {
+            ("-".to_string(), "-".to_string())
+        };
+        let _ = writeln!(
+            out,
+            "{:<8} {:>9.3}  {:>5}  {:>6}  {:>6}",
+            s.method.name(),
+            s.mean_mae,
+            best,
+            worst,
+            both
+        );
+    }
+    let reused = if run.reused > 0 {
+        format!(
+            " ({} artifacts reused, {} computed)",
+            run.reused, run.computed
+        )
+    } else {
+        String::new()
+    };
+    let stages: Vec<String> = run
+        .timings
+        .iter()
+        .map(|(s, t)| format!("{s} {t:.0} s"))
+        .collect();
+    let _ = writeln!(out, "time{reused}: {}", stages.join(", "));
+    out
 }

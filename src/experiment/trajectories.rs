@@ -3,10 +3,10 @@
 
 use std::path::Path;
 
-use super::pipeline::ROLES;
 use crate::Result;
 use crate::data::trajectories;
 use crate::env::EnvId;
+use crate::policy::Role;
 use crate::policy::fixtures::PolicyFixture;
 use crate::states::States;
 
@@ -19,11 +19,11 @@ pub fn policy_trajectories(
     env: EnvId,
     fixtures: &Path,
     seed: u64,
-) -> Result<Vec<(String, Vec<States>)>> {
-    ROLES
+) -> Result<Vec<(Role, Vec<States>)>> {
+    Role::ALL
         .iter()
-        .map(|role| {
-            let f = PolicyFixture::load(&fixtures.join(env.name()).join(format!("{role}.json")))?;
+        .map(|&role| {
+            let f = PolicyFixture::load_role(fixtures, env, role)?;
             let t = trajectories(
                 env.env(),
                 &f.policy,
@@ -31,7 +31,7 @@ pub fn policy_trajectories(
                 seed,
                 &format!("figures/{env}/{role}"),
             )?;
-            Ok((role.to_string(), t))
+            Ok((role, t))
         })
         .collect()
 }

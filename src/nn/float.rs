@@ -173,10 +173,13 @@ pub fn cast_mat<T: Float>(m: faer::MatRef<'_, f64>) -> faer::Mat<T> {
 /// The precision of the networks and estimators of a run, chosen at run time.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
+#[cfg_attr(feature = "cli", derive(clap::ValueEnum))]
 pub enum Precision {
     /// Single precision: networks, training and model rollouts in `f32`.
+    #[cfg_attr(feature = "cli", value(help = "single precision"))]
     F32,
     /// Double precision (the default).
+    #[cfg_attr(feature = "cli", value(help = "double precision"))]
     #[default]
     F64,
 }

@@ -62,12 +62,21 @@ pub fn fqe_split(data: &Dataset, val_episodes: usize) -> Result<(Dataset, Datase
 /// What makes an ensemble's members differ (docs/method.md §8).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
+#[cfg_attr(feature = "cli", derive(clap::ValueEnum))]
 pub enum Perturbation {
     /// Only the random stream (initialization and batch order), as in the paper.
+    #[cfg_attr(
+        feature = "cli",
+        value(help = "members differ by their random initialization alone (the paper's)")
+    )]
     #[default]
     Init,
     /// The random stream and an episode-level bootstrap resample of the training split,
     /// drawn from the member's own stream `"<member identity>/bootstrap"`.
+    #[cfg_attr(
+        feature = "cli",
+        value(help = "each member also fits its own bootstrap resample of the episodes")
+    )]
     Bootstrap,
 }
 

@@ -10,7 +10,7 @@ use serde::{Deserialize, Serialize};
 
 use super::QPolicy;
 use super::dqn::{self, DqnConfig, Snapshot, TrainProgress};
-use super::roles::{Candidate, RolePick, pick_roles};
+use super::roles::{Candidate, Role, RolePick, pick_roles};
 use super::rollout::{EpisodeRequest, Starts, run_episodes};
 use crate::checked::Checked;
 use crate::env::{EnvId, Environment};
@@ -70,8 +70,8 @@ impl TrainPoliciesConfig {
 pub struct PolicyFixture {
     /// The environment.
     pub env: EnvId,
-    /// `b1`, `b2`, `e1`, `e2` or `e3`.
-    pub role: String,
+    /// Which of the five it is.
+    pub role: Role,
     /// Random-action probability (0.25 for behavior policies, 0 for evaluation ones).
     pub epsilon: Scalar,
     /// The master seed of the `train-policies` run.
@@ -143,17 +143,11 @@ pub fn train_policies(
             format!("{total} snapshots: need at least 5 to pick five policies"),
         )
     })?;
-    let roles = [
-        ("b1", pick.b1),
-        ("b2", pick.b2),
-        ("e1", pick.e1),
-        ("e2", pick.e2),
-        ("e3", pick.e3),
-    ];
-    let fixtures = roles
+    let fixtures = Role::ALL
         .iter()
-        .map(|&(role, i)| {
-            let behavior = role.starts_with('b');
+        .map(|&role| {
+            let i = pick.candidate(role);
+            let behavior = role.is_behavior();
             let (k, snap) = &snaps[i];
             let c = &candidates[i];
             let epsilon = if behavior {
@@ -163,7 +157,7 @@ pub fn train_policies(
             };
             Ok(PolicyFixture {
                 env: env_id,
-                role: role.to_string(),
+                role,
                 epsilon,
                 master_seed: master,
                 train_seed: train_seed(env_id, master, *k),
@@ -259,6 +253,27 @@ impl PolicyFixture {
                     "{} and {}",
                     fixture.policy.net.inputs(),
                     fixture.policy.net.outputs()
+                ),
+            ));
+        }
+        Ok(fixture)
+    }
+
+    /// The fixture of `role` of `env` in the fixture directory `dir`:
+    /// `dir/<env>/<role>.json`, checked to be that environment's and that role's.
+    ///
+    /// # Errors
+    /// As [`load`](Self::load), or if the file holds another environment's or role's
+    /// policy.
+    pub fn load_role(dir: &std::path::Path, env: EnvId, role: Role) -> Result<Self> {
+        let path = dir.join(env.name()).join(format!("{role}.json"));
+        let fixture = Self::load(&path)?;
+        if (fixture.env, fixture.role) != (env, role) {
+            return Err(Error::input(
+                path.display().to_string(),
+                format!(
+                    "holds {}'s {} policy, expected {env}'s {role}",
+                    fixture.env, fixture.role
                 ),
             ));
         }

@@ -22,6 +22,8 @@ pub mod process;
 pub mod roles;
 pub mod rollout;
 
+pub use roles::Role;
+
 /// Reusable buffers for a policy's forward passes.
 #[derive(Debug, Default)]
 pub struct PolicyScratch {

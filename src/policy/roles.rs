@@ -16,9 +16,75 @@
 //! The five come from five different snapshots. The roles are met when `e1` beats both
 //! behaviors, `e3` is worse than both, and `e1 - e3 >= 10`.
 
+use std::fmt;
+
 use serde::{Deserialize, Serialize};
 
-use crate::Scalar;
+use crate::{Error, Scalar};
+
+/// One of an environment's five policies: the two behavior policies whose data every
+/// estimator learns from, and the three evaluation policies (docs/method.md §4).
+/// Serialized and displayed as `b1`, `b2`, `e1`, `e2`, `e3`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Role {
+    /// The better behavior policy (greedy DQN with 25% random actions).
+    B1,
+    /// The second behavior policy, from the other training seed.
+    B2,
+    /// The best evaluation policy (greedy).
+    E1,
+    /// The middle evaluation policy.
+    E2,
+    /// The worst evaluation policy.
+    E3,
+}
+
+impl Role {
+    /// Every role, in fixture order.
+    pub const ALL: [Role; 5] = [Role::B1, Role::B2, Role::E1, Role::E2, Role::E3];
+    /// The behavior policies, in order (their data sets are indexed so).
+    pub const BEHAVIORS: [Role; 2] = [Role::B1, Role::B2];
+    /// The evaluation policies, in order.
+    pub const EVALUATIONS: [Role; 3] = [Role::E1, Role::E2, Role::E3];
+
+    /// `b1`, `b2`, `e1`, `e2` or `e3`.
+    pub fn name(self) -> &'static str {
+        match self {
+            Role::B1 => "b1",
+            Role::B2 => "b2",
+            Role::E1 => "e1",
+            Role::E2 => "e2",
+            Role::E3 => "e3",
+        }
+    }
+
+    /// Whether it is a behavior policy.
+    pub fn is_behavior(self) -> bool {
+        matches!(self, Role::B1 | Role::B2)
+    }
+
+    /// Its position in [`Role::ALL`].
+    pub fn index(self) -> usize {
+        self as usize
+    }
+}
+
+impl fmt::Display for Role {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+impl std::str::FromStr for Role {
+    type Err = Error;
+    fn from_str(s: &str) -> Result<Self, Error> {
+        Role::ALL
+            .into_iter()
+            .find(|r| r.name() == s)
+            .ok_or_else(|| Error::config("role", format!("{s:?} is not one of b1, b2, e1, e2, e3")))
+    }
+}
 
 /// One snapshot's evaluations.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -54,6 +120,19 @@ pub struct RolePick {
     pub met: bool,
     /// The constraints that fail (empty when `met`).
     pub problems: Vec<String>,
+}
+
+impl RolePick {
+    /// The candidate that fills `role`.
+    pub fn candidate(&self, role: Role) -> usize {
+        match role {
+            Role::B1 => self.b1,
+            Role::B2 => self.b2,
+            Role::E1 => self.e1,
+            Role::E2 => self.e2,
+            Role::E3 => self.e3,
+        }
+    }
 }
 
 /// Picks the five policies (see the [module documentation](self)). `None` when there

@@ -35,13 +35,25 @@ pub struct MbeConfig {
 /// How a model-based member predicts rewards.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
+#[cfg_attr(feature = "cli", derive(clap::ValueEnum))]
 pub enum RewardModel {
     /// Rewards tied to the termination rule: one net for steps that end the episode (into
     /// the goal, or a logged termination for a learned rule), one for every other step; a
     /// rollout is paid the first net's reward only on a step that ends it (the default).
+    #[cfg_attr(
+        feature = "cli",
+        value(
+            help = "one net for steps that end the episode, one for the rest",
+            alias = "termination_aware"
+        )
+    )]
     #[default]
     TerminationAware,
     /// The paper's literal model: one net of `(s, a)` for every step.
+    #[cfg_attr(
+        feature = "cli",
+        value(help = "the paper's single (s, a) net", alias = "state_action")
+    )]
     StateAction,
 }
 
@@ -138,14 +150,24 @@ pub fn mbe_split(data: &Dataset, fraction: Scalar, seed: u64) -> Result<(Dataset
 /// which always ends them).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
+#[cfg_attr(feature = "cli", derive(clap::ValueEnum))]
 pub enum Termination {
     /// The task's declared rule: a goal, termination regions (the paper's environments'
     /// known rules; the default).
+    #[cfg_attr(
+        feature = "cli",
+        value(help = "the spec's rule: goal, terminate_outside, terminate_inside")
+    )]
     #[default]
     Declared,
     /// A classifier fitted on the log's terminations, per member.
+    #[cfg_attr(
+        feature = "cli",
+        value(help = "each member learns when episodes end from the log's terminations")
+    )]
     Learned,
     /// None: rollouts end only at the horizon.
+    #[cfg_attr(feature = "cli", value(help = "rollouts end only at the horizon"))]
     None,
 }
 

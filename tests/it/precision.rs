@@ -138,7 +138,10 @@ fn f32_runs_are_thread_independent_and_keyed_apart_from_f64() {
             p64.estimates.fqe, p32.estimates.fqe,
             "the precision changes the members"
         );
-        let (x, y) = (p64.estimates.mae.avg, p32.estimates.mae.avg);
+        let (x, y) = (
+            p64.estimates.mae[ssw::estimate::Method::Avg],
+            p32.estimates.mae[ssw::estimate::Method::Avg],
+        );
         assert!(
             (x - y).abs() <= 0.25 * x.abs().max(1.0),
             "{}/{}: AVG MAE {x} (f64) vs {y} (f32)",

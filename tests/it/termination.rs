@@ -12,6 +12,7 @@ use ssw::Scalar;
 use ssw::data::log::{EndFlags, Log};
 use ssw::data::{Dataset, Transition};
 use ssw::env::{Task, TaskSpec, UserTask};
+use ssw::estimate::Method;
 use ssw::evaluate::{
     EvalPolicy, EvaluateConfig, EvaluateInputs, Evaluation, WarningKind, evaluate, load_policy,
 };
@@ -412,14 +413,14 @@ fn the_learned_rule_ends_model_rollouts_near_the_true_episode_lengths() {
         );
     }
     assert!(e.termination.members.iter().all(Option::is_some));
-    let mb = e.value.mb.unwrap();
+    let mb = e.value[Method::Mb].unwrap();
     assert!((mb - value).abs() < 0.15 * value, "MB {mb} vs {value}");
     assert!(e.warnings.is_empty(), "{:?}", e.warnings);
     // The declared rule gives the same kind of answer, chosen because the spec has it.
     let d = balance("evaluate/balance-spec-declared.json", None);
     assert_eq!(d.termination.rule, Termination::Declared);
     assert!(d.termination.members.iter().all(Option::is_none));
-    let mb = d.value.mb.unwrap();
+    let mb = d.value[Method::Mb].unwrap();
     assert!(
         (mb - value).abs() < 0.15 * value,
         "declared MB {mb} vs {value}"
@@ -497,10 +498,14 @@ fn no_warning_fires_on_the_readme_example() {
     assert_eq!(e.termination.rule, Termination::Declared);
     assert!(e.warnings.is_empty(), "{:?}", e.warnings);
     // The README's numbers (its FQE and MB at these budgets).
-    assert!((e.value.fqe - -62.517).abs() < 5e-4, "{}", e.value.fqe);
     assert!(
-        (e.value.mb.unwrap() - -65.756).abs() < 5e-4,
+        (e.value[Method::Fqe].unwrap() - -62.517).abs() < 5e-4,
+        "{}",
+        e.value[Method::Fqe].unwrap()
+    );
+    assert!(
+        (e.value[Method::Mb].unwrap() - -65.756).abs() < 5e-4,
         "{:?}",
-        e.value.mb
+        e.value[Method::Mb]
     );
 }

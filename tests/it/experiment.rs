@@ -8,8 +8,10 @@ use std::path::Path;
 
 use ssw::combine::stats::query_medians;
 use ssw::env::EnvId;
-use ssw::experiment::analysis::{BVFT, estimates};
-use ssw::experiment::{ExperimentConfig, Preset, run_env};
+use ssw::estimate::Method;
+use ssw::experiment::analysis::estimates;
+use ssw::experiment::bvft::candidate_estimates;
+use ssw::experiment::{AblationKind, ExperimentConfig, Preset, run_env};
 use ssw::ope::RewardModel;
 use ssw::progress::Silent;
 
@@ -38,11 +40,7 @@ fn tiny_run_resumes_and_never_reuses_stale_artifacts() {
     .unwrap();
     assert_eq!(first.pairs.len(), 8);
     assert_eq!((first.reused, first.computed), (0, TINY_ARTIFACTS));
-    let names: Vec<String> = first
-        .pairs
-        .iter()
-        .map(|p| format!("{}/{}", p.behavior, p.policy))
-        .collect();
+    let names: Vec<String> = first.pairs.iter().map(|p| p.name()).collect();
     assert_eq!(
         names,
         [
@@ -56,28 +54,24 @@ fn tiny_run_resumes_and_never_reuses_stale_artifacts() {
             (config.members, config.members)
         );
         assert_eq!(p.estimates.sswpr.len(), config.tuples);
-        for v in [
-            p.estimates.mae.fqe,
-            p.estimates.mae.mb,
-            p.estimates.mae.avg,
-            p.estimates.mae.ssw,
-            p.estimates.mae.sswpr,
-        ] {
+        let mae = &p.estimates.mae;
+        assert_eq!(mae.methods().collect::<Vec<_>>(), Method::COMPETING);
+        for (_, &v) in mae.iter() {
             assert!(v.is_finite() && v >= 0.0);
         }
         // SSW lies between the two medians, so its error is at most the worse one's.
-        assert!(p.estimates.mae.ssw <= p.estimates.mae.fqe.max(p.estimates.mae.mb) + 1e-9);
+        assert!(mae[Method::Ssw] <= mae[Method::Fqe].max(mae[Method::Mb]) + 1e-9);
         // SSWPR's step weights: k of them, a distribution.
         assert_eq!(p.estimates.sswpr_weights.len(), config.sswpr_k);
         assert!((p.estimates.sswpr_weights.iter().sum::<f64>() - 1.0).abs() < 1e-9);
         // Ablations: two c, two k, FQE without its rule, FQE keeping its lowest-TD
         // network, MB with its termination learned; the k ablations keep SSW, the rule ablation changes FQE (its members run
         // the whole budget).
-        let names: Vec<&str> = p
+        let names: Vec<String> = p
             .estimates
             .ablations
             .iter()
-            .map(|a| a.name.as_str())
+            .map(|a| a.kind.to_string())
             .collect();
         assert_eq!(
             names,
@@ -91,34 +85,39 @@ fn tiny_run_resumes_and_never_reuses_stale_artifacts() {
                 "MB termination learned"
             ]
         );
-        for a in &p.estimates.ablations[2..4] {
+        let ablation = |kind| p.estimates.ablation(kind).expect("the tiny preset runs it");
+        for kind in [AblationKind::K(3), AblationKind::K(7)] {
+            let a = ablation(kind);
             assert_eq!(a.ssw, p.estimates.ssw);
-            assert_eq!(a.mae.fqe, p.estimates.mae.fqe);
+            assert_eq!(a.mae[Method::Fqe], mae[Method::Fqe]);
         }
         // Without the rule a member keeps its best-TD network of the whole budget, which
         // can be the one the rule kept: nothing to assert beyond finite errors here
-        // (tests/fqe.rs checks the two-rule fit against separate fits).
-        assert!(
-            p.estimates.ablations[4].mae.fqe.is_finite()
-                && p.estimates.ablations[4].mae.sswpr.is_finite()
-        );
+        // (the fqe tests check the two-rule fit against separate fits).
+        let no_rule = ablation(AblationKind::FqeNoRule);
+        assert!(no_rule.mae[Method::Fqe].is_finite() && no_rule.mae[Method::Sswpr].is_finite());
         // The learned termination changes MB (and so everything downstream), not FQE; its
         // row carries its MB medians, the other rows none.
-        let learned = &p.estimates.ablations[6];
-        assert_eq!(learned.mae.fqe, p.estimates.mae.fqe);
+        let learned = ablation(AblationKind::MbTerminationLearned);
+        assert_eq!(learned.mae[Method::Fqe], mae[Method::Fqe]);
         assert_eq!(learned.mb.as_ref().map(Vec::len), Some(config.tuples));
-        assert!(learned.mae.mb.is_finite() && learned.mae.ssw.is_finite());
-        assert!(p.estimates.ablations[..6].iter().all(|a| a.mb.is_none()));
+        assert!(learned.mae[Method::Mb].is_finite() && learned.mae[Method::Ssw].is_finite());
+        assert!(
+            p.estimates
+                .ablations
+                .iter()
+                .all(|a| a.mb.is_some() == a.kind.changes_mb())
+        );
         // Values over reset states: finite; the true value of a 2DWorld policy lies between
         // "never reach the goal" (-95.1) and the goal's best case.
         let v = &p.estimates.values;
-        assert!([v.fqe, v.mb, v.avg, v.ssw].iter().all(|x| x.is_finite()));
+        assert!(v.methods.iter().all(|(_, x)| x.is_finite()) && v.methods.len() == 4);
         assert!(v.truth >= -95.2 && v.truth < 10.0, "{}", v.truth);
         // The literal reward model beside the main one, with its own MB, SSW, SSWPR.
         assert_eq!(p.estimates.reward_model, RewardModel::TerminationAware);
         let literal = &p.reward_variants[0];
         assert_eq!(literal.reward_model, RewardModel::StateAction);
-        assert_eq!(literal.mae.fqe, p.estimates.mae.fqe, "FQE is shared");
+        assert_eq!(literal.mae[Method::Fqe], mae[Method::Fqe], "FQE is shared");
         assert_eq!(literal.ssw.len(), config.tuples);
         for d in p
             .diagnostics
@@ -138,11 +137,9 @@ fn tiny_run_resumes_and_never_reuses_stale_artifacts() {
             .expect("the tiny preset runs BVFT");
         assert_eq!(b.transitions, config.bvft_transitions);
         assert_eq!(b.scores.len(), 2 * (config.members + 1));
-        let picked = b
-            .selected
-            .estimates(&p.estimates.fqe, &p.estimates.mb)
+        let picked = candidate_estimates(&b.selected, &p.estimates.fqe, &p.estimates.mb)
             .expect("the pick names a member the pair has");
-        let row = &estimates(p).estimates[BVFT];
+        let row = &estimates(p).estimates[Method::Bvft];
         assert_eq!(row, &picked);
         let median = |e: &ssw::predictions::Predictions| query_medians(e);
         match (b.selected.method.as_str(), b.selected.member) {

@@ -4,7 +4,7 @@
 //! `--force`; and a collect -> evaluate round trip lands near the Monte Carlo truth.
 #![cfg(feature = "cli")]
 
-mod common;
+use crate::common;
 
 use std::path::{Path, PathBuf};
 use std::process::Command;

@@ -14,7 +14,7 @@
 use faer::Mat;
 use quickcheck::TestResult;
 
-mod common;
+use crate::common;
 use rand::{RngExt, SeedableRng};
 use rand_distr::{Distribution, StandardNormal};
 use ssw::Scalar;

@@ -6,7 +6,7 @@
 //! termination-aware model does not; and the data split gives steps cut by the horizon to
 //! the step net.
 
-mod common;
+use crate::common;
 
 use ssw::Scalar;
 use ssw::data::{Dataset, Transition};

@@ -69,7 +69,7 @@ fn committed_fixtures_meet_the_roles_and_reproduce_their_values() {
         );
         assert!(best - worst >= 10.0, "{env}: spread {}", best - worst);
         for x in &f {
-            assert_eq!(x.epsilon, if x.role.starts_with('b') { 0.25 } else { 0.0 });
+            assert_eq!(x.epsilon, if x.role.is_behavior() { 0.25 } else { 0.0 });
             assert_eq!(x.policy.epsilon, x.epsilon);
             assert_eq!(x.value_episodes, 1000);
         }

@@ -11,7 +11,7 @@ use ssw::combine::{
     two_method_alpha,
 };
 
-mod common;
+use crate::common;
 
 fn close(a: Scalar, b: Scalar, tol: Scalar) -> bool {
     (a - b).abs() <= tol * (1.0 + a.abs().max(b.abs()))

@@ -143,7 +143,7 @@ use quickcheck::TestResult;
 use rand::RngExt;
 use ssw::combine::{BvftConfig, BvftData, bvft};
 
-mod common;
+use crate::common;
 
 /// A six-state chain: action 0 moves right, action 1 stays; entering state 5 pays 1 and
 /// ends the episode. The evaluated policy moves right with probability 0.7.

@@ -7,7 +7,7 @@
 //! corrupted bytes never panic.
 #![cfg(all(feature = "npz", feature = "cli"))]
 
-mod common;
+use crate::common;
 
 use std::io::Write;
 use std::path::{Path, PathBuf};

@@ -1,0 +1,200 @@
+//! What `ssw evaluate` prints of an [`Evaluation`]: the summary, as text.
+
+use std::fmt::Write as _;
+
+use super::{EvalPolicy, Evaluation, METHODS};
+use crate::estimate::Method;
+
+/// A policy program's batches and the time its answers took (`None` for a policy that is
+/// not a program).
+pub fn traffic(policy: &EvalPolicy) -> Option<String> {
+    let EvalPolicy::Program(program) = policy else {
+        return None;
+    };
+    let t = program.traffic();
+    Some(format!(
+        "\npolicy command: {} batches ({} states), {:.1} s waiting for its answers \
+             ({:.3} ms per batch)",
+        t.batches,
+        t.states,
+        t.waiting.as_secs_f64(),
+        1e3 * t.waiting.as_secs_f64() / t.batches.max(1) as f64
+    ))
+}
+
+fn opt(v: Option<f64>) -> String {
+    v.map_or("-".to_string(), |v| format!("{v:.3}"))
+}
+
+/// The summary `ssw evaluate` prints: the policy value by every method (and the peers
+/// where they ran), the ensembles' spreads, SSW's weights, each query's estimates, the
+/// model rollouts, the termination rule and every warning with its remedy.
+pub fn summary(r: &Evaluation) -> String {
+    let mut out = String::new();
+    write_summary(&mut out, r);
+    out
+}
+
+fn write_summary(out: &mut String, r: &Evaluation) {
+    let _ = writeln!(
+        out,
+        "\npolicy value over the {} initial states ({} transitions, {} members per method):",
+        r.episodes, r.transitions, r.config.members
+    );
+    let _ = writeln!(out, "method   estimate");
+    let fqe = r.value[Method::Fqe].unwrap_or(f64::NAN);
+    let _ = writeln!(out, "FQE      {fqe:>8.3}");
+    for m in METHODS.into_iter().filter(|&m| m != Method::Fqe) {
+        let _ = writeln!(out, "{:<8} {:>8}", m.name(), opt(r.value[m]));
+    }
+    write_peers(out, r);
+    let _ = writeln!(
+        out,
+        "ensemble spread (mean member std at the initial states): FQE {:.3}, MB {}",
+        r.value_spread.0,
+        opt(r.value_spread.1)
+    );
+    for (what, w) in [
+        ("initial states", &r.value_weights),
+        ("queries", &r.query_weights),
+    ] {
+        if let Some(w) = w {
+            let _ = writeln!(
+                out,
+                "SSW weight on MB over the {what}: min {:.2}, q25 {:.2}, median {:.2}, q75 {:.2}, max {:.2} (mean {:.2})",
+                w.min, w.q25, w.median, w.q75, w.max, w.mean
+            );
+        }
+    }
+    write_queries(out, r);
+    write_rollouts(out, r);
+    if let Some(why) = &r.skipped {
+        let _ = writeln!(out, "\nmodel-based estimates skipped: {why}");
+    }
+    write_termination(out, r);
+    if !r.warnings.is_empty() {
+        let _ = writeln!(
+            out,
+            "\nWARNINGS ({}): the result is likely wrong where they say so",
+            r.warnings.len()
+        );
+        for w in &r.warnings {
+            let _ = writeln!(out, "- [{}] {}", kind_name(w.kind), w.message);
+            if !w.remedy.is_empty() {
+                let _ = writeln!(out, "  what to do: {}", w.remedy);
+            }
+        }
+    }
+}
+
+/// OPERA's and BVFT's policy values, where they ran.
+fn write_peers(out: &mut String, r: &Evaluation) {
+    if let Some(o) = &r.opera {
+        let _ = writeln!(
+            out,
+            "OPERA    {:>8.3}  (weights FQE {:.3}, MB {:.3} from {} bootstrap members; estimated RMSE {:.3})",
+            o.weighting.value,
+            o.weighting.alpha.0,
+            o.weighting.alpha.1,
+            r.config.members,
+            o.weighting.combined_mse.sqrt()
+        );
+    }
+    if let Some(b) = &r.bvft {
+        let _ = writeln!(
+            out,
+            "BVFT     {:>8.3}  ({} selected from {} candidates on {} logged transitions)",
+            b.value,
+            b.selected,
+            b.candidates.len(),
+            b.transitions
+        );
+    }
+}
+
+/// Each user query's estimates.
+fn write_queries(out: &mut String, r: &Evaluation) {
+    if !r.queries.is_empty() {
+        let _ = writeln!(out, "\nqueries:");
+        let _ = writeln!(
+            out,
+            "#   action      FQE       MB      AVG      SSW    SSWPR"
+        );
+        for (i, q) in r.queries.iter().enumerate() {
+            let e = &q.estimates;
+            let _ = writeln!(
+                out,
+                "{i:<3} {:>6} {:>8.3} {:>8} {:>8} {:>8} {:>8}",
+                q.action,
+                e[Method::Fqe].unwrap_or(f64::NAN),
+                opt(e[Method::Mb]),
+                opt(e[Method::Avg]),
+                opt(e[Method::Ssw]),
+                opt(e[Method::Sswpr])
+            );
+        }
+    }
+}
+
+/// The model rollouts' diagnostics, averaged over the members.
+fn write_rollouts(out: &mut String, r: &Evaluation) {
+    if !r.mb_diagnostics.is_empty() {
+        let n = r.mb_diagnostics.len() as f64;
+        let mean = |g: &dyn Fn(&crate::ope::RolloutDiagnostics) -> f64| {
+            r.mb_diagnostics.iter().map(g).sum::<f64>() / n
+        };
+        let bonuses: usize = r
+            .mb_diagnostics
+            .iter()
+            .map(|d| d.bonus_without_termination)
+            .sum();
+        let _ = writeln!(
+            out,
+            "\nmodel rollouts ({} reward model, mean over members): {:.1} steps, {:.0}% end at the \
+         horizon rather than by termination, {:.1}% of rewards clamped, {bonuses} bonus rewards \
+         without termination",
+            r.config.mbe.reward_model,
+            mean(&|d| d.mean_length),
+            100.0 * mean(&|d| d.horizon_share),
+            100.0 * mean(&|d| d.clamped_share),
+        );
+    }
+}
+
+/// The warning kind as written in evaluation.json.
+fn kind_name(kind: super::WarningKind) -> String {
+    serde_json::to_value(kind)
+        .ok()
+        .and_then(|v| v.as_str().map(str::to_string))
+        .unwrap_or_default()
+}
+
+/// The log's episode ends and the rollouts' termination rule, with the learned
+/// classifiers' validation.
+fn write_termination(out: &mut String, r: &Evaluation) {
+    let _ = writeln!(
+        out,
+        "\nlogged episodes: {} terminated, {} truncated; rollout termination: {} ({})",
+        r.log_ends.terminated, r.log_ends.truncated, r.termination.rule, r.termination.reason
+    );
+    let records: Vec<_> = r.termination.members.iter().flatten().collect();
+    if records.is_empty() {
+        return;
+    }
+    let pct = |v: Option<f64>| v.map_or("-".to_string(), |v| format!("{:.0}%", 100.0 * v));
+    for (m, rec) in r.termination.members.iter().enumerate() {
+        if let Some(rec) = rec {
+            let _ = writeln!(
+                out,
+                "  member {m}: validation log loss {:.4} (base rate {:.4}), precision {}, recall {} \
+                 ({} of {} validation steps terminated)",
+                rec.val_log_loss,
+                rec.base_log_loss,
+                pct(rec.precision),
+                pct(rec.recall),
+                rec.val.1,
+                rec.val.0
+            );
+        }
+    }
+}

@@ -1,0 +1,28 @@
+//! The integration tests, one binary (so CI links one instead of two dozen), a module
+//! per area. Tests that need a process of their own stay apart: `tests/no_alloc.rs`
+//! (a counting global allocator) and `tests/lean.rs` (built without default features).
+
+#[path = "../common/mod.rs"]
+mod common;
+
+mod bootstrap;
+mod cli_combine;
+mod cli_policies;
+mod cli_reproduce;
+mod cli_seeds;
+mod combine;
+mod env;
+mod evaluate;
+mod experiment;
+mod fqe;
+mod gradients;
+mod mbe;
+mod nn_core;
+mod npz;
+mod peers;
+mod policy_command;
+mod policy_data;
+mod precision;
+mod reward_models;
+mod termination;
+mod toy;
