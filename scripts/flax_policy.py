@@ -1,6 +1,6 @@
 #!/usr/bin/env python3
 """Exports a small Flax (JAX) MLP with the README's export lines and records what Flax
-itself computes, so that `tests/npz.rs` checks ssw reads such an archive as Flax runs it:
+itself computes, so that `tests/it/npz.rs` checks ssw reads such an archive as Flax runs it:
 float32 weights transposed from Flax's `in x out` kernels (numpy then stores them in
 Fortran order), ReLU, inputs scaled from the spec's bounds onto [-1, 1].
 

@@ -158,7 +158,7 @@ fn model_rollout_steps_allocate_nothing() {
                 action: (e + t) % 3,
                 reward: -1.0 - s[0].abs(),
                 next_state: &s2,
-                done: t == 9,
+                terminated: t == 9,
             });
         }
     }

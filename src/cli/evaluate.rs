@@ -37,14 +37,14 @@ pub struct EvaluateArgs {
     /// or Minari's (terminations, truncations for the flags); without next_observations
     /// the next state is the following row of the episode, or, when observations has one
     /// row more per episode, each episode's final observation. Actions: integers or
-    /// one-hot floats. See the README.
+    /// one-hot floats. See docs/inputs.md.
     #[arg(long)]
     data: PathBuf,
     /// The policy to evaluate: a network policy JSON (as in fixtures/policies/); a NumPy
     /// archive (.npz) of an MLP as torch.nn.Sequential(...).state_dict() names it
     /// (0.weight (out x in), 0.bias, 2.weight, ...) plus activation ("relu" or "tanh")
     /// and optional input_low/input_high or input_mean/input_std and epsilon, greedy in
-    /// its outputs (see the README for the PyTorch and JAX export); or a CSV table
+    /// its outputs (see docs/inputs.md for the PyTorch and JAX export); or a CSV table
     /// episode,t,action of its action at each logged state (FQE only).
     #[arg(
         long,
@@ -55,8 +55,8 @@ pub struct EvaluateArgs {
     /// The policy to evaluate as any program (instead of --policy): "PROGRAM ARGS...",
     /// split into words as a shell splits them (quote a path with a space), started once. Per batch of states ssw writes one JSON line
     /// {"batch": N, "states": [[s0, s1, ..], ..]} to its standard input and reads one line
-    /// back: {"actions": [a, ..]} or {"probabilities": [[p0, p1, ..], ..]} (see the
-    /// README). A program that exits, answers wrongly or stays silent past
+    /// back: {"actions": [a, ..]} or {"probabilities": [[p0, p1, ..], ..]} (see
+    /// docs/inputs.md). A program that exits, answers wrongly or stays silent past
     /// --policy-timeout stops the command with an error naming the batch.
     #[arg(long, value_name = "COMMAND")]
     policy_command: Option<String>,
@@ -65,7 +65,7 @@ pub struct EvaluateArgs {
     policy_timeout: f64,
     /// Task spec JSON: gamma, horizon, n_actions, lower, upper, optional time_feature and
     /// the declared termination rule: a goal box, terminate_outside (the box an episode
-    /// ends on leaving), terminate_inside (boxes it ends on entering). See the README.
+    /// ends on leaving), terminate_inside (boxes it ends on entering). See docs/inputs.md.
     #[arg(long)]
     spec: PathBuf,
     /// Optional (state, action) queries: CSV with header s0,...,s{d-1},action.

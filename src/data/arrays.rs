@@ -314,7 +314,7 @@ impl LogArrays {
                         action: self.actions[i],
                         reward: self.rewards[i],
                         next_state: &next,
-                        done: self.terminations[i],
+                        terminated: self.terminations[i],
                     });
                     rows.lines.push(i);
                     rows.truncated

@@ -302,12 +302,12 @@ impl Log {
             if self.flags == EndFlags::Done
                 && task.time_feature().is_none()
                 && at_horizon
-                && self.data.done[row]
+                && self.data.terminated[row]
             {
-                self.data.done[row] = false;
+                self.data.terminated[row] = false;
                 ends.done_at_horizon_read_as_truncated += 1;
             }
-            if self.data.done[row] {
+            if self.data.terminated[row] {
                 ends.terminated += 1;
             } else {
                 ends.truncated += 1;
@@ -324,7 +324,7 @@ impl Log {
             let (e, t) = (data.episode[row], data.t[row]);
             let continues = row > 0 && data.episode[row - 1] == e;
             if continues {
-                let flag = if data.done[row - 1] {
+                let flag = if data.terminated[row - 1] {
                     Some(match self.flags {
                         EndFlags::Done => "its terminal transition (done",
                         EndFlags::TerminatedTruncated => "its terminal transition (terminated",
@@ -495,7 +495,7 @@ fn parse_jsonl(text: &str, source: &str, n_actions: usize) -> Result<super::CsvR
             action: r.action,
             reward: r.reward,
             next_state: &r.next_state,
-            done: terminated,
+            terminated,
         });
         lines.push(line_no);
     }

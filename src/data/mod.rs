@@ -1,5 +1,7 @@
 //! Logged data sets (docs/method.md §5): episodes of a behavior policy on the true environment,
-//! their one on-disk format, and the summaries of the paper's Table 4.
+//! the transition CSV they are written in, and the summaries of the paper's Table 4. Users'
+//! logs come in more formats: CSV and JSON lines ([`log`]) and NumPy arrays ([`arrays`],
+//! [`npz`](mod@npz)).
 //!
 //! ## The transition CSV format
 //!
@@ -46,8 +48,9 @@ pub struct Dataset {
     pub rewards: Vec<Scalar>,
     /// Next states, one per transition.
     pub next_states: States,
-    /// Whether the next state is terminal.
-    pub done: Vec<bool>,
+    /// Whether the next state is terminal (the episode terminated there; a time limit's
+    /// cut is not a termination). Written as the CSV's `done` column.
+    pub terminated: Vec<bool>,
 }
 
 /// One logged transition, as [`Dataset::push`] takes it.
@@ -66,7 +69,7 @@ pub struct Transition<'a> {
     /// State after the step.
     pub next_state: &'a [Scalar],
     /// Whether `next_state` is terminal.
-    pub done: bool,
+    pub terminated: bool,
 }
 
 /// Table 4's statistics of a data set.
@@ -128,7 +131,7 @@ impl Dataset {
             action: self.actions[i],
             reward: self.rewards[i],
             next_state: self.next_state(i),
-            done: self.done[i],
+            terminated: self.terminated[i],
         }
     }
 
@@ -144,7 +147,7 @@ impl Dataset {
         self.actions.push(tr.action);
         self.rewards.push(tr.reward);
         self.next_states.push(tr.next_state);
-        self.done.push(tr.done);
+        self.terminated.push(tr.terminated);
     }
 
     /// The transitions of the episodes whose id passes `keep` (e.g. the last 20 for
@@ -250,7 +253,7 @@ impl Dataset {
             for v in self.next_state(i) {
                 let _ = write!(out, ",{v}");
             }
-            let _ = writeln!(out, ",{}", self.done[i]);
+            let _ = writeln!(out, ",{}", self.terminated[i]);
         }
         out
     }
@@ -317,7 +320,7 @@ impl Dataset {
                 action,
                 reward,
                 next_state: &next,
-                done,
+                terminated: done,
             });
             rows.lines.push(row.number);
         }
@@ -519,7 +522,7 @@ pub fn collect(
                 action: s.action,
                 reward: s.reward,
                 next_state: &s.next_state,
-                done: s.done,
+                terminated: s.done,
             });
         }
     }

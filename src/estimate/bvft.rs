@@ -57,7 +57,7 @@ impl BvftQueries {
         let mut next = Vec::with_capacity(rows.len());
         for (t, &i) in rows.iter().enumerate() {
             let mut terms = Vec::new();
-            if !data.done[i] {
+            if !data.terminated[i] {
                 for a in 0..n_act {
                     let p = probs[t * n_act + a];
                     if p > 0.0 {
@@ -236,7 +236,7 @@ pub fn bvft_choice(
         });
     }
     let rewards: Vec<Scalar> = queries.rows.iter().map(|&i| data.rewards[i]).collect();
-    let done: Vec<bool> = queries.rows.iter().map(|&i| data.done[i]).collect();
+    let done: Vec<bool> = queries.rows.iter().map(|&i| data.terminated[i]).collect();
     candidates.select(&rewards, &done, gamma)
 }
 

@@ -381,7 +381,7 @@ impl PreparedLog {
             EvalPolicy::Table(t) => {
                 let mut probs = vec![0.0; part.len() * n_act];
                 for r in 0..part.len() {
-                    if !part.done[r] {
+                    if !part.terminated[r] {
                         let a = t.require(
                             self.original[part.episode[r]],
                             part.t[r] + 1,

@@ -344,7 +344,7 @@ impl<T: Float> FqeData<T> {
             actions: data.actions.clone(),
             rewards: data.rewards.clone(),
             live: data
-                .done
+                .terminated
                 .iter()
                 .map(|&d| if d { 0.0 } else { 1.0 })
                 .collect(),

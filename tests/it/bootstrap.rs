@@ -32,7 +32,11 @@ fn episodes(d: &Dataset) -> Vec<Vec<u64>> {
                 .chain(tr.next_state)
                 .map(|v: &Scalar| v.to_bits()),
         );
-        e.extend([tr.action as u64, tr.reward.to_bits(), u64::from(tr.done)]);
+        e.extend([
+            tr.action as u64,
+            tr.reward.to_bits(),
+            u64::from(tr.terminated),
+        ]);
     }
     out
 }

@@ -558,7 +558,7 @@ fn the_action_table_fixture_matches_its_network_policy() {
     for r in 0..d.len() {
         rows.push(format!("{},{},{}", d.episode[r], d.t[r], act(d.state(r))));
         let last = r + 1 == d.len() || d.episode[r + 1] != d.episode[r];
-        if last && !d.done[r] {
+        if last && !d.terminated[r] {
             rows.push(format!(
                 "{},{},{}",
                 d.episode[r],

@@ -84,7 +84,7 @@ fn chain(episodes: usize) -> Dataset {
                 action: a,
                 reward: -1.0,
                 next_state: &[(t + 1) as Scalar],
-                done: t == len - 1,
+                terminated: t == len - 1,
             });
         }
     }
@@ -517,7 +517,7 @@ fn the_default_keep_rule_recovers_a_noisy_long_chain_that_lowest_td_does_not() {
                 action: (e + t) % 2,
                 reward: -1.0,
                 next_state: &[next.clamp(-30.0, 130.0)],
-                done: t == len - 1,
+                terminated: t == len - 1,
             });
             obs = next;
         }

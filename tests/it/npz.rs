@@ -159,7 +159,7 @@ fn a_hand_built_archive_reads_its_episodes_and_flags() {
     );
     assert_eq!(log.data.episode, [0, 0, 0, 1]);
     assert_eq!(log.data.t, [0, 1, 2, 0]);
-    assert_eq!(log.data.done, [false, false, true, false]);
+    assert_eq!(log.data.terminated, [false, false, true, false]);
     assert_eq!(log.truncated, [false, false, false, true]);
     assert_eq!(log.data.next_states.row(2), [0.55, 0.002, 3.0]);
     // Fortran order, float flags and (n, 1) rewards read the same.
@@ -230,7 +230,7 @@ fn without_next_states_a_truncated_last_row_is_dropped_and_a_terminated_one_refu
     a.observations = vec![0.0, 1.0, 9.0, 2.0, 3.0, 8.0];
     let log = a.into_log("a").unwrap();
     assert_eq!(log.data.next_states.as_slice(), [1.0, 9.0, 3.0, 8.0]);
-    assert_eq!(log.data.done, [false, true, false, false]);
+    assert_eq!(log.data.terminated, [false, true, false, false]);
     // Neither layout.
     let mut a = arrays([false; 4], [false; 4]);
     a.observations = vec![0.0; 7];

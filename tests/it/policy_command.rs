@@ -105,11 +105,49 @@ fn misbehaving_programs_stop_with_an_error_naming_the_batch() {
         let again = act(&p).unwrap_err().to_string();
         assert!(again.contains("failed earlier"), "{flags}: {again}");
     }
-    let msg = ProcessPolicy::start("/nonexistent/policy --x", 3, Duration::from_secs(1))
-        .unwrap_err()
-        .to_string();
-    assert!(msg.contains("cannot start"), "{msg}");
+    let err =
+        ProcessPolicy::start("/nonexistent/policy --x", 3, Duration::from_secs(1)).unwrap_err();
+    assert!(
+        matches!(&err, ssw::Error::ProgramStart { program, .. } if program == "/nonexistent/policy"),
+        "{err:?}"
+    );
+    assert!(
+        err.to_string()
+            .contains("cannot start the program \"/nonexistent/policy\"")
+    );
     assert!(ProcessPolicy::start("  ", 3, Duration::from_secs(1)).is_err());
+    assert!(ProcessPolicy::start("python3 'unclosed", 3, Duration::from_secs(1)).is_err());
+}
+
+/// A program whose path holds a space starts when the path is quoted (or its space
+/// escaped), as in a shell, and answers like the same program anywhere else.
+#[test]
+fn a_program_path_with_a_space_is_quoted_as_in_a_shell() {
+    let dir = std::env::temp_dir().join(format!("ssw policy dir {}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let script = dir.join("serve policy.py");
+    std::fs::copy(root().join("scripts/policy_server.py"), &script).unwrap();
+    let e1 = root().join("fixtures/policies/mountaincar/e1.json");
+    let plain = ProcessPolicy::start(&server(""), 3, Duration::from_secs(20)).unwrap();
+    let want = act(&plain).unwrap();
+    for command in [
+        format!("python3 \"{}\" '{}'", script.display(), e1.display()),
+        format!(
+            "python3 {} {}",
+            script.display().to_string().replace(' ', "\\ "),
+            e1.display()
+        ),
+    ] {
+        let p = ProcessPolicy::start(&command, 3, Duration::from_secs(20))
+            .unwrap_or_else(|e| panic!("{command}: {e}"));
+        assert_eq!(act(&p).unwrap(), want, "{command}");
+    }
+    // Unquoted, the path splits into two words and the program (python3) fails on the
+    // first: the policy's first request names the failure.
+    let split = format!("python3 {} {}", script.display(), e1.display());
+    let p = ProcessPolicy::start(&split, 3, Duration::from_secs(20)).unwrap();
+    assert!(act(&p).is_err(), "{split}");
+    std::fs::remove_dir_all(&dir).ok();
 }
 
 fn ssw() -> Command {

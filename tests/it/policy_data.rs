@@ -169,7 +169,7 @@ fn csv_round_trip_is_exact() {
     // Episodes end with a terminal step and t counts from 0.
     for i in 0..data.len() {
         let last = i + 1 == data.len() || data.episode[i + 1] != data.episode[i];
-        assert_eq!(data.done[i], last);
+        assert_eq!(data.terminated[i], last);
         assert_eq!(data.state(i)[4], data.t[i] as Scalar);
     }
 }
@@ -240,7 +240,7 @@ fn summary_counts_rewards() {
             action: 0,
             reward: r,
             next_state: &[0.0],
-            done: false,
+            terminated: false,
         });
     }
     let s = d.summary();

@@ -187,7 +187,7 @@ fn steps_cut_by_the_horizon_train_the_step_net() {
             action: 0,
             reward,
             next_state: &[x2, (t + 1) as Scalar],
-            done,
+            terminated: done,
         });
     };
     push(0, 0, 3.5, 4.5, -1.0, false);

@@ -61,7 +61,7 @@ fn terminated_and_truncated_columns_parse_and_set_the_end_of_each_episode() {
     .unwrap();
     assert_eq!(log.flags, EndFlags::TerminatedTruncated);
     // `done` is "terminated": FQE stops there and bootstraps through the cut.
-    assert_eq!(log.data.done, vec![false, true, false, false, true]);
+    assert_eq!(log.data.terminated, vec![false, true, false, false, true]);
     assert_eq!(log.ends.terminated, 2);
     assert_eq!(log.ends.truncated, 1);
     let task = square("");
@@ -108,7 +108,7 @@ fn json_lines_take_either_form_of_end_flags_but_not_both() {
     .unwrap();
     assert_eq!(log.flags, EndFlags::TerminatedTruncated);
     assert_eq!(log.truncated, vec![true]);
-    assert!(!log.data.done[0]);
+    assert!(!log.data.terminated[0]);
     for (flags, want) in [
         (
             r#""done": true, "terminated": true, "truncated": false"#,
@@ -147,7 +147,7 @@ fn done_at_a_featureless_horizon_is_read_as_a_cut_and_elsewhere_as_a_termination
                 1,0,0,0,1,1,0.1,0,true\n";
     let mut log = Log::parse(text.as_bytes(), "log.csv", 2).unwrap();
     let report = log.check(&task, false).unwrap();
-    assert_eq!(log.data.done, vec![false, false, true]);
+    assert_eq!(log.data.terminated, vec![false, false, true]);
     assert_eq!(report.ends.done_at_horizon_read_as_truncated, 1);
     assert_eq!((report.ends.terminated, report.ends.truncated), (1, 1));
     // With a time feature the state says the horizon is reached: done stays terminal.
@@ -157,7 +157,7 @@ fn done_at_a_featureless_horizon_is_read_as_a_cut_and_elsewhere_as_a_termination
                 0,0,0,0,1,1,0.1,1,false\n0,1,0.1,1,1,1,0.2,2,true\n";
     let mut log = Log::parse(text.as_bytes(), "log.csv", 2).unwrap();
     log.check(&task, false).unwrap();
-    assert_eq!(log.data.done, vec![false, true]);
+    assert_eq!(log.data.terminated, vec![false, true]);
     // ... and the learned rule's labels leave the horizon's end out.
     assert!(!logged_termination(&log.data.transition(1), &task));
 }
@@ -218,7 +218,7 @@ fn region_data(episodes: usize, cut_every: usize, seed: u64) -> Dataset {
                 action: a,
                 reward: 1.0,
                 next_state: &next,
-                done: inside && !cut,
+                terminated: inside && !cut,
             });
             s = next;
             if inside {
@@ -308,7 +308,7 @@ fn truncations_never_become_terminal_labels() {
     let task = square("");
     // Every episode is cut on entering the region: not one termination to learn.
     let (train, val) = (region_data(100, 1, 4), region_data(20, 1, 5));
-    assert!(train.done.iter().all(|&d| !d));
+    assert!(train.terminated.iter().all(|&d| !d));
     let rule: LearnedTermination = fit_termination(
         (&train, &val),
         &task,
@@ -326,7 +326,7 @@ fn truncations_never_become_terminal_labels() {
     let entered = (0..mixed.len())
         .filter(|&i| mixed.next_state(i)[0] > 0.4)
         .count();
-    assert_eq!(labels, mixed.done.iter().filter(|&&d| d).count());
+    assert_eq!(labels, mixed.terminated.iter().filter(|&&d| d).count());
     assert!(labels > 0 && labels < entered, "{labels} of {entered}");
 }
 

@@ -48,7 +48,7 @@ pub fn time_limit_reached(task: &dyn Task, state: &[Scalar]) -> bool {
 /// Whether a logged transition terminated its episode: `done`, except where the horizon
 /// explains the end.
 pub fn logged_termination(tr: &Transition<'_>, task: &dyn Task) -> bool {
-    tr.done && !reaches_horizon(tr, task)
+    tr.terminated && !reaches_horizon(tr, task)
 }
 
 /// Whether a logged transition ended its episode under `rule` (the steps whose reward
@@ -57,7 +57,7 @@ pub fn logged_termination(tr: &Transition<'_>, task: &dyn Task) -> bool {
 /// none without termination.
 pub fn ends_episode(tr: &Transition<'_>, task: &dyn Task, rule: Termination) -> bool {
     match rule {
-        Termination::Declared => tr.done && task.is_goal(tr.next_state),
+        Termination::Declared => tr.terminated && task.is_goal(tr.next_state),
         Termination::Learned => logged_termination(tr, task),
         Termination::None => false,
     }
