@@ -26,7 +26,9 @@ use super::progress::{Bars, Progress};
 /// Arguments of `ssw evaluate`.
 #[derive(Debug, Args)]
 pub struct EvaluateArgs {
-    /// Logged transitions: the CSV that `ssw collect` writes
+    /// The logged transitions: CSV, JSON lines or a NumPy archive (.npz).
+    ///
+    /// The CSV that `ssw collect` writes
     /// (episode,t,s0..,action,reward,next_s0..,done) or JSON lines with the same fields
     /// (state and next_state as arrays). Instead of done, Gymnasium's terminated and
     /// truncated columns (or fields): FQE bootstraps through a truncation and stops at a
@@ -40,7 +42,9 @@ pub struct EvaluateArgs {
     /// one-hot floats. See docs/inputs.md.
     #[arg(long)]
     data: PathBuf,
-    /// The policy to evaluate: a network policy JSON (as in fixtures/policies/); a NumPy
+    /// The policy to evaluate: network JSON, PyTorch/JAX .npz, or an action-table CSV.
+    ///
+    /// A network policy JSON (as in fixtures/policies/); a NumPy
     /// archive (.npz) of an MLP as torch.nn.Sequential(...).state_dict() names it
     /// (0.weight (out x in), 0.bias, 2.weight, ...) plus activation ("relu" or "tanh")
     /// and optional input_low/input_high or input_mean/input_std and epsilon, greedy in
@@ -52,8 +56,10 @@ pub struct EvaluateArgs {
         conflicts_with = "policy_command"
     )]
     policy: Option<PathBuf>,
-    /// The policy to evaluate as any program (instead of --policy): "PROGRAM ARGS...",
-    /// split into words as a shell splits them (quote a path with a space), started once. Per batch of states ssw writes one JSON line
+    /// The policy as any program (instead of --policy), quoted as in a shell.
+    ///
+    /// "PROGRAM ARGS...", split into words as a shell splits them (quote a path with a
+    /// space), started once. Per batch of states ssw writes one JSON line
     /// {"batch": N, "states": [[s0, s1, ..], ..]} to its standard input and reads one line
     /// back: {"actions": [a, ..]} or {"probabilities": [[p0, p1, ..], ..]} (see
     /// docs/inputs.md). A program that exits, answers wrongly or stays silent past
@@ -63,7 +69,9 @@ pub struct EvaluateArgs {
     /// Seconds to wait for each answer of --policy-command.
     #[arg(long, default_value_t = 30.0)]
     policy_timeout: f64,
-    /// Task spec JSON: gamma, horizon, n_actions, lower, upper, optional time_feature and
+    /// The task spec (JSON): discount, horizon, actions, state bounds, termination rule.
+    ///
+    /// Fields: gamma, horizon, n_actions, lower, upper, optional time_feature and
     /// the declared termination rule: a goal box, terminate_outside (the box an episode
     /// ends on leaving), terminate_inside (boxes it ends on entering). See docs/inputs.md.
     #[arg(long)]
@@ -77,8 +85,7 @@ pub struct EvaluateArgs {
     /// Write into an existing output directory, replacing its evaluation.json.
     #[arg(long)]
     force: bool,
-    /// Clamp logged states outside the spec's bounds into them (with a warning) instead
-    /// of stopping with an error.
+    /// Clamp logged states outside the spec's bounds (with a warning) instead of failing.
     #[arg(long)]
     clamp_states: bool,
     /// Members per ensemble.
@@ -90,11 +97,15 @@ pub struct EvaluateArgs {
     /// FQE step budget per member (the paper's: 75000).
     #[arg(long, default_value_t = 75_000)]
     fqe_steps: usize,
-    /// FQE stopping tolerance on the moving mean of the held-out TD error, per unit of the
-    /// log's mean |reward| (so a log whose rewards are 100 times larger stops alike).
+    /// FQE's stopping tolerance, per unit of the log's mean |reward|.
+    ///
+    /// The tolerance on the moving mean of the held-out TD error, scaled by the log's mean
+    /// |reward| (so a log whose rewards are 100 times larger stops alike).
     #[arg(long, default_value_t = 0.001)]
     fqe_tol: f64,
-    /// Which checked network each FQE member keeps. relative_within:<f> (the default,
+    /// Which checked network each FQE member keeps (docs/method.md §6).
+    ///
+    /// relative_within:<f> (the default,
     /// f = 1.15): the latest check whose TD, relative to the mean |Q| the network predicts
     /// on the same transitions, is at most f times the lowest relative TD so far.
     /// lowest_td: the lowest held-out TD (the rule before this option; it favours early
@@ -110,27 +121,35 @@ pub struct EvaluateArgs {
     /// SSWPR's partial-rollout horizon k.
     #[arg(long, default_value_t = 5)]
     k: usize,
-    /// How the model-based method predicts rewards: termination_aware ties the reward of a
-    /// step that ends the episode to predicted ends (one net for steps into the goal or
-    /// termination regions, or logged terminations under a learned rule; one for all other
-    /// steps); state_action is the paper's single (s, a) net.
+    /// How the model-based method predicts rewards.
+    ///
+    /// termination-aware ties the reward of a step that ends the episode to predicted
+    /// ends (one net for steps into the goal or termination regions, or logged
+    /// terminations under a learned rule; one for all other steps); state-action is the
+    /// paper's single (s, a) net.
     #[arg(long, value_enum, default_value_t = RewardModel::TerminationAware)]
     reward_model: RewardModel,
-    /// How model rollouts end besides the horizon. declared: the spec's rule (goal,
+    /// How model rollouts end besides the horizon (docs/termination.md).
+    ///
+    /// declared: the spec's rule (goal,
     /// terminate_outside, terminate_inside). learned: each model-based member fits a
     /// classifier of "this step terminated" on its training split of the log (the spec's
     /// rule ignored). none: only the horizon. Default: declared if the spec has a rule,
     /// else learned if the log has terminations, else none.
     #[arg(long, value_enum)]
     termination: Option<Termination>,
-    /// Logged transitions BVFT scores its candidates on (every FQE and model-based
-    /// member, and both medians; a seeded subsample). BVFT reports the candidate the
+    /// Logged transitions BVFT scores its candidates on (0 leaves BVFT out).
+    ///
+    /// Every FQE and model-based member, and both medians, are scored on a seeded
+    /// subsample of the log. BVFT reports the candidate the
     /// data support best and its value. Each transition costs every model-based member
     /// two rollouts or more; 0 leaves BVFT out.
     #[arg(long, default_value_t = 500)]
     bvft_transitions: usize,
-    /// What makes ensemble members differ: their random initialization alone (the
-    /// paper's), or also a bootstrap resample of the log's episodes per member. With
+    /// What makes ensemble members differ (bootstrap also runs OPERA).
+    ///
+    /// Their random initialization alone (the paper's), or also a bootstrap resample of
+    /// the log's episodes per member. With
     /// bootstrap, OPERA (docs/method.md §15) weighs FQE and MB by a bootstrap estimate of
     /// their errors: each member is one estimator on one resample, each median the
     /// full-data estimate (so more members give OPERA more resamples). Needs a policy that
@@ -140,8 +159,9 @@ pub struct EvaluateArgs {
     /// Worker threads (default: all cores).
     #[arg(long)]
     threads: Option<usize>,
-    /// The precision of the estimators' networks (training and model rollouts); the
-    /// log, the policy and the combinations stay f64.
+    /// The precision of the estimators' networks.
+    ///
+    /// Training and model rollouts; the log, the policy and the combinations stay f64.
     #[arg(long, value_enum, default_value_t = Precision::F64)]
     precision: Precision,
 }

@@ -29,8 +29,7 @@ use super::progress::{Bars, Progress};
 /// Arguments of `ssw reproduce`.
 #[derive(Debug, Args)]
 pub struct ReproduceArgs {
-    /// Which configuration to run: the paper's protocol, a smoke run of a few minutes,
-    /// or seconds (what the tests run).
+    /// Which configuration to run.
     #[arg(long, value_enum, default_value_t = Preset::Full)]
     preset: Preset,
     /// Which environment(s).
@@ -42,12 +41,16 @@ pub struct ReproduceArgs {
     /// Master seed every random stream derives from.
     #[arg(long, default_value_t = 0, conflicts_with = "seeds")]
     seed: u64,
-    /// Several master seeds, each its own run under OUT/seed-<n>/, then an aggregate
-    /// report over them in OUT: a range A..B (A up to B - 1) or a list 0,3,7.
+    /// Several master seeds: a range A..B (A up to B - 1) or a list 0,3,7.
+    ///
+    /// Each seed is its own run under OUT/seed-<n>/, then an aggregate report over them
+    /// is written in OUT.
     #[arg(long)]
     seeds: Option<String>,
-    /// Run only shard K of N (K from 0) of the (seed, environment) units, for a cluster's
-    /// job array; shards may share OUT. Merge with `ssw report --out OUT` afterwards.
+    /// Run only shard K of N (K from 0) of the (seed, environment) units.
+    ///
+    /// For a cluster's job array (docs/cluster.md); shards may share OUT. Merge with `ssw
+    /// report --out OUT` afterwards.
     #[arg(long, requires = "seeds", value_parser = parse_shard)]
     shard: Option<(usize, usize)>,
     /// Worker threads (default: all cores).
@@ -56,18 +59,24 @@ pub struct ReproduceArgs {
     /// Directory of the policy fixtures.
     #[arg(long, default_value = "fixtures/policies")]
     policies: PathBuf,
-    /// What makes ensemble members differ: their random initialization alone (the
-    /// paper's), or also an episode-level bootstrap resample of the training data. A
+    /// What makes ensemble members differ.
+    ///
+    /// Their random initialization alone (the paper's), or also an episode-level
+    /// bootstrap resample of the training data. A
     /// bootstrap run writes under OUT/bootstrap/; with --seeds, `ssw report` compares it
     /// with the init run in OUT.
     #[arg(long, value_enum, default_value_t = Perturbation::Init)]
     perturbation: Perturbation,
-    /// The precision of the estimators' networks (training and model rollouts); data,
-    /// policies, ground truth and the combinations stay f64. A run in f32 writes under
+    /// The precision of the estimators' networks.
+    ///
+    /// Training and model rollouts; data, policies, ground truth and the combinations
+    /// stay f64. A run in f32 writes under
     /// OUT/f32/ (merge its seeds with `ssw report --out OUT/f32`).
     #[arg(long, value_enum, default_value_t = Precision::F64)]
     precision: Precision,
-    /// Which checked network each FQE member keeps (docs/method.md §6): relative_within:1.15
+    /// Which checked network each FQE member keeps (docs/method.md §6).
+    ///
+    /// relative_within:1.15
     /// (the default), lowest_td (the rule before this option), relative_td, last,
     /// within:<f> or relative_within:<f>; see `ssw evaluate --help`. With any rule but
     /// lowest_td, the report's ablations add FQE keeping its lowest-TD network.
