@@ -22,6 +22,7 @@ use ssw::states::QuerySet;
 
 use super::parse_from_str;
 use super::progress::{Bars, Progress};
+use ssw::progress::Progress as _;
 
 /// Arguments of `ssw evaluate`.
 #[derive(Debug, Args)]
@@ -156,6 +157,14 @@ pub struct EvaluateArgs {
     /// acts in any state.
     #[arg(long, value_enum, default_value_t = Perturbation::Init)]
     perturbation: Perturbation,
+    /// The most initial states the policy's value is computed over.
+    ///
+    /// A log with more episodes has its value computed, by every method, over a seeded
+    /// subsample of this many initial states (each costs every model-based member
+    /// rollouts); FQE's value over all of them is printed beside it. docs/performance.md
+    /// measures what a larger number costs and how far the subsample's value moves.
+    #[arg(long, default_value_t = ssw::evaluate::DEFAULT_VALUE_STATES)]
+    value_states: usize,
     /// Worker threads (default: all cores).
     #[arg(long)]
     threads: Option<usize>,
@@ -177,6 +186,49 @@ pub fn run(args: EvaluateArgs) -> Result<ExitCode, Error> {
         ));
     }
     super::install_threads(args.threads)?;
+    let config = config_of(&args).check()?;
+    let progress = Progress::new();
+    let bars = Bars::new(&progress);
+    bars.stage("reading and checking the inputs", 1);
+    let read = read_inputs(&args)?;
+    bars.advance();
+    progress.stage(&format!(
+        "evaluating {} on {} ({} transitions)",
+        read.policy_name,
+        args.data.display(),
+        read.log.data.len()
+    ));
+    let inputs = EvaluateInputs {
+        task: &read.task,
+        log: read.log,
+        policy: &read.policy,
+        queries: &read.queries,
+        warnings: read.warnings,
+    };
+    let result = evaluate(inputs, &config, &bars)?;
+    bars.finish();
+    ssw::artifact::save_json(&out_file, &result)?;
+    print!("{}", summary(&result));
+    if let Some(t) = traffic(&read.policy) {
+        println!("{t}");
+    }
+    println!("\nwrote {}", out_file.display());
+    Ok(ExitCode::SUCCESS)
+}
+
+/// Everything `ssw evaluate` reads, checked.
+struct ReadInputs {
+    task: UserTask,
+    log: Log,
+    warnings: Vec<String>,
+    policy: EvalPolicy,
+    policy_name: String,
+    queries: QuerySet,
+}
+
+/// Reads and checks the spec, the log (its warnings and notes on standard error), the
+/// policy and the queries.
+fn read_inputs(args: &EvaluateArgs) -> Result<ReadInputs, Error> {
     let spec = TaskSpec::load(&args.spec)?;
     let task = UserTask::new(spec, &args.spec.display().to_string())?;
     let n_actions = task.spec().n_actions;
@@ -193,12 +245,24 @@ pub fn run(args: EvaluateArgs) -> Result<ExitCode, Error> {
             ends.done_at_horizon_read_as_truncated
         );
     }
-    let (policy, policy_name) = policy_of(&args, &task)?;
+    let (policy, policy_name) = policy_of(args, &task)?;
     let queries = match &args.queries {
         Some(path) => load_queries(path, &task)?,
         None => QuerySet::new(task.state_dim()),
     };
-    let config = EvaluateConfig {
+    Ok(ReadInputs {
+        task,
+        log,
+        warnings: report.warnings,
+        policy,
+        policy_name,
+        queries,
+    })
+}
+
+/// The evaluation's settings from the arguments.
+fn config_of(args: &EvaluateArgs) -> EvaluateConfig {
+    EvaluateConfig {
         members: args.members,
         seed: args.seed,
         fqe: FqeConfig {
@@ -217,33 +281,9 @@ pub fn run(args: EvaluateArgs) -> Result<ExitCode, Error> {
         termination: args.termination,
         bvft_transitions: args.bvft_transitions,
         perturbation: args.perturbation,
+        value_states: args.value_states,
         ..EvaluateConfig::default()
-    };
-    let config = config.check()?;
-    let progress = Progress::new();
-    progress.stage(&format!(
-        "evaluating {} on {} ({} transitions)",
-        policy_name,
-        args.data.display(),
-        log.data.len()
-    ));
-    let bars = Bars::new(&progress);
-    let inputs = EvaluateInputs {
-        task: &task,
-        log,
-        policy: &policy,
-        queries: &queries,
-        warnings: report.warnings,
-    };
-    let result = evaluate(inputs, &config, &bars)?;
-    bars.finish();
-    ssw::artifact::save_json(&out_file, &result)?;
-    print!("{}", summary(&result));
-    if let Some(t) = traffic(&policy) {
-        println!("{t}");
     }
-    println!("\nwrote {}", out_file.display());
-    Ok(ExitCode::SUCCESS)
 }
 
 /// The policy to evaluate, from `--policy` or `--policy-command`, with its name for

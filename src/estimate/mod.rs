@@ -41,6 +41,6 @@ pub use rollout_index::RolloutIndex;
 pub use sets::{MethodSets, PredictionSets, QuerySets, fqe_prediction_sets};
 
 // The ensemble summaries and the AVG baseline the layers above read their medians,
-// spreads and averages from.
+// spreads, quantiles and averages from.
 pub use crate::combine::average;
-pub use crate::combine::stats::{query_medians, query_summaries};
+pub use crate::combine::stats::{self, query_medians, query_summaries};

@@ -10,15 +10,15 @@
 //! SSW, SSWPR) are skipped and [`Evaluation::skipped`] says why.
 
 mod checks;
+mod prepared_log;
 pub mod summary;
 
 use serde::{Deserialize, Serialize};
 
 use self::checks::CheckInputs;
 pub use self::checks::{Warning, WarningKind};
+use self::prepared_log::PreparedLog;
 use crate::checked::Checked;
-use crate::combine::average;
-use crate::combine::stats::{median_sorted, quantile_sorted, query_summaries, sort};
 use crate::data::Dataset;
 pub use crate::data::action_table::ActionTable;
 use crate::data::log::{EpisodeEnds, Log};
@@ -28,18 +28,20 @@ use crate::env::{Task, TaskSpec, UserTask};
 use crate::estimate::bvft::MethodCandidates;
 pub use crate::estimate::bvft::{BvftReport, CandidateScore};
 pub use crate::estimate::opera::OperaReport;
+use crate::estimate::stats::{median_sorted, quantile_sorted, sort};
 use crate::estimate::{
     BvftQueries, CombinationRequest, Method, MethodMap, ModelPredictionRequest, PredictionSets,
-    QuerySets, RolloutIndex, combination, mb_prediction_set,
+    QuerySets, RolloutIndex, average, combination, mb_prediction_set, query_medians,
+    query_summaries,
 };
 use crate::nn::Precision;
 use crate::ope::{
-    FittedFqe, FittedMbe, FittedMbeMember, FqeConfig, FqeFitIn, MbeConfig, MbeFit, Perturbation,
-    PreparedFqeData, RolloutDiagnostics, StopReason, Termination, TerminationRecord, fqe_split,
+    FittedFqe, FittedMbe, FittedMbeMember, FittedNet, FqeConfig, FqeFitIn, MbeConfig, MbeFit,
+    MemberNet, Perturbation, RolloutDiagnostics, StopReason, Termination, TerminationRecord,
     logged_termination, mbe_split,
 };
 use crate::parallel;
-use crate::policy::{Policy, PolicyScratch};
+use crate::policy::Policy;
 use crate::predictions::Predictions;
 use crate::progress::Progress;
 use crate::seed::Streams;
@@ -83,10 +85,31 @@ pub struct EvaluateConfig {
     /// member fits one resample of the log's episodes and OPERA runs (§15).
     #[serde(default, skip_serializing_if = "Perturbation::is_init")]
     pub perturbation: Perturbation,
+    /// The most initial states the policy's value is computed over (docs/method.md §14):
+    /// a log with more episodes has its value computed, by every method, over a seeded
+    /// subsample of this many of them; FQE's value over all of them is reported beside
+    /// it ([`Evaluation::value_states`]). Each costs every model-based member rollouts
+    /// from it and from its first `k` rollout states.
+    #[serde(
+        default = "default_value_states",
+        skip_serializing_if = "is_default_value_states"
+    )]
+    pub value_states: usize,
 }
 
 fn default_bvft_transitions() -> usize {
     500
+}
+
+/// The default of [`EvaluateConfig::value_states`].
+pub const DEFAULT_VALUE_STATES: usize = 1000;
+
+fn default_value_states() -> usize {
+    DEFAULT_VALUE_STATES
+}
+
+fn is_default_value_states(n: &usize) -> bool {
+    *n == DEFAULT_VALUE_STATES
 }
 
 impl Default for EvaluateConfig {
@@ -104,6 +127,7 @@ impl Default for EvaluateConfig {
             termination: None,
             bvft_transitions: default_bvft_transitions(),
             perturbation: Perturbation::Init,
+            value_states: DEFAULT_VALUE_STATES,
         }
     }
 }
@@ -133,6 +157,9 @@ impl EvaluateConfig {
         }
         if self.k == 0 {
             return Err(Error::config("k", "must be at least 1"));
+        }
+        if self.value_states == 0 {
+            return Err(Error::config("value_states", "must be at least 1"));
         }
         Ok(Checked::after_check(self.clone()))
     }
@@ -244,6 +271,25 @@ pub struct Evaluation {
     /// with `perturbation` bootstrap and the model-based side run.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub opera: Option<OperaReport>,
+    /// Which initial states the value is over, when the log has more episodes than
+    /// [`EvaluateConfig::value_states`] (absent: all of them).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub value_states: Option<ValueStates>,
+}
+
+/// The initial states a policy's value is computed over, when they are a subsample of
+/// the log's (see [`EvaluateConfig::value_states`]).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ValueStates {
+    /// The log's episodes (and so initial states).
+    pub episodes: usize,
+    /// The initial states the value is over: a seeded subsample of that many.
+    pub used: usize,
+    /// FQE's value over the subsample (as in `value`).
+    pub fqe_subsample: Scalar,
+    /// FQE's value over every initial state: how far the subsample's mean is from the
+    /// whole log's, for the one method cheap to evaluate everywhere.
+    pub fqe_all: Scalar,
 }
 
 /// The termination rule of an evaluation's model rollouts.
@@ -279,123 +325,6 @@ struct ModelBased {
     alpha: Vec<Scalar>,
 }
 
-/// A checked log ready for fitting: episodes renumbered `0, 1, ...`, FQE's split.
-struct PreparedLog {
-    /// The log's own episode ids, in order (action tables are keyed by them).
-    original: Vec<usize>,
-    /// The renumbered transitions.
-    data: Dataset,
-    /// Row of each episode's first transition.
-    initial_rows: Vec<usize>,
-    /// FQE's training episodes (also the source of SSW's reference set).
-    train: Dataset,
-    /// FQE's validation episodes (the last ones).
-    val: Dataset,
-}
-
-impl PreparedLog {
-    fn new(mut log: Log, config: &EvaluateConfig) -> Result<Self> {
-        let original: Vec<usize> = {
-            let mut ids = log.data.episode.clone();
-            ids.dedup();
-            ids
-        };
-        let initial_rows = log.initial_rows();
-        log.renumber_episodes();
-        let episodes = initial_rows.len();
-        if episodes < 2 {
-            return Err(Error::Parse {
-                path: log.source.clone(),
-                location: "whole file".into(),
-                reason: format!(
-                    "{episodes} episode(s): fitting needs at least 2 (training and validation)"
-                ),
-            });
-        }
-        let val_episodes = ((episodes as Scalar * config.fqe_val_fraction).round() as usize)
-            .clamp(1, episodes - 1);
-        let (train, val) = fqe_split(&log.data, val_episodes)?;
-        Ok(PreparedLog {
-            original,
-            data: log.data,
-            initial_rows,
-            train,
-            val,
-        })
-    }
-
-    fn episodes(&self) -> usize {
-        self.initial_rows.len()
-    }
-
-    /// The initial-state queries: each initial state with every action the policy can
-    /// take there, and that action's probability.
-    fn initial_queries(
-        &self,
-        task: &dyn Task,
-        policy: &EvalPolicy,
-    ) -> Result<(QuerySet, Vec<Scalar>)> {
-        let n_act = task.n_actions();
-        let starts = self.data.states.select(&self.initial_rows);
-        let mut queries = QuerySet::new(task.state_dim());
-        let mut weights = Vec::new();
-        match policy.acting() {
-            Some(p) => {
-                let mut probs = vec![0.0; starts.len() * n_act];
-                p.probabilities(starts.view(), &mut PolicyScratch::default(), &mut probs)?;
-                for (i, s) in starts.rows().enumerate() {
-                    for a in 0..n_act {
-                        if probs[i * n_act + a] > 0.0 {
-                            queries.push(s, a);
-                            weights.push(probs[i * n_act + a]);
-                        }
-                    }
-                }
-            }
-            None => {
-                let t = policy
-                    .table()
-                    .ok_or_else(|| Error::input("policy", "neither acts nor is an action table"))?;
-                for (i, s) in starts.rows().enumerate() {
-                    queries.push(s, t.require(self.original[i], 0, "an initial state")?);
-                    weights.push(1.0);
-                }
-            }
-        }
-        Ok((queries, weights))
-    }
-
-    /// FQE's view of `part` under `policy`: a network's action probabilities at the next
-    /// states, or a table's action there.
-    fn fqe_data(
-        &self,
-        part: &Dataset,
-        task: &UserTask,
-        (policy, precision): (&EvalPolicy, Precision),
-    ) -> Result<PreparedFqeData> {
-        let scaler = task.scaler()?;
-        let n_act = task.n_actions();
-        match policy {
-            EvalPolicy::Network(p) => PreparedFqeData::new(precision, part, &scaler, p),
-            EvalPolicy::Program(p) => PreparedFqeData::new(precision, part, &scaler, &**p),
-            EvalPolicy::Table(t) => {
-                let mut probs = vec![0.0; part.len() * n_act];
-                for r in 0..part.len() {
-                    if !part.terminated[r] {
-                        let a = t.require(
-                            self.original[part.episode[r]],
-                            part.t[r] + 1,
-                            "the next state of a transition that is not terminal",
-                        )?;
-                        probs[r * n_act + a] = 1.0;
-                    }
-                }
-                PreparedFqeData::with_next_probabilities(precision, part, &scaler, (n_act, probs))
-            }
-        }
-    }
-}
-
 /// Fits the FQE members on the log's training split, checking TD on its validation split.
 fn fit_fqe(
     task: &UserTask,
@@ -411,10 +340,11 @@ fn fit_fqe(
         ..config.fqe.clone()
     }
     .check()?;
-    let (train, val) = (
-        log.fqe_data(&log.train, task, (policy, config.precision))?,
-        log.fqe_data(&log.val, task, (policy, config.precision))?,
-    );
+    progress.stage("FQE data (the policy at every logged next state)", 2);
+    let train = log.fqe_data(&log.train, task, (policy, config.precision))?;
+    progress.advance();
+    let val = log.fqe_data(&log.val, task, (policy, config.precision))?;
+    progress.advance();
     let fit = FqeFitIn {
         train: &train,
         val: &val,
@@ -492,20 +422,7 @@ fn model_based(inputs: &ModelBasedInputs<'_>) -> Result<ModelBased> {
         seed: config.seed,
         identity: "evaluate/mbe",
     };
-    progress.stage("model-based fits (members)", config.members);
-    let members = parallel::try_map_range(config.members, |m| {
-        let resample = config
-            .perturbation
-            .member_data(&mtrain, (config.seed, fit.identity, m));
-        let member_fit = MbeFit {
-            train: &resample,
-            ..fit
-        };
-        let f = FittedMbeMember::fit(config.precision, &member_fit, m);
-        progress.advance();
-        f
-    })?;
-    let mbe = FittedMbe::from_members(members)?;
+    let mbe = model_based_fits(&fit, (inputs.termination, config), progress)?;
     progress.stage("model rollouts (members)", config.members);
     let no_values = QuerySet::new(task.state_dim());
     let set = mb_prediction_set(&ModelPredictionRequest {
@@ -553,6 +470,46 @@ fn model_based(inputs: &ModelBasedInputs<'_>) -> Result<ModelBased> {
         ssw: comb.ssw,
         alpha: comb.alpha,
     })
+}
+
+/// Every member of the model-based fit `fit`, each of its networks fitted as its own
+/// parallel unit (a member's transition model, reward model and classifier train at once
+/// on different cores: bit for bit the member fitted in one go), each member on its own
+/// resample of the training split under a bootstrap perturbation.
+fn model_based_fits(
+    fit: &MbeFit<'_>,
+    (rule, config): (Termination, &EvaluateConfig),
+    progress: &dyn Progress,
+) -> Result<FittedMbe> {
+    let nets = MemberNet::of(config.mbe.reward_model, rule);
+    let resample = |m: usize| {
+        config
+            .perturbation
+            .member_data(fit.train, (config.seed, fit.identity, m))
+    };
+    progress.stage(
+        "model-based fits (member x network)",
+        config.members * nets.len(),
+    );
+    let fitted = parallel::try_map_range(config.members * nets.len(), |u| {
+        let (m, net) = (u / nets.len(), nets[u % nets.len()]);
+        let train = resample(m);
+        let member_fit = MbeFit {
+            train: &train,
+            ..*fit
+        };
+        let f = member_fit.with_member(m, |mf| FittedNet::fit(net, config.precision, mf));
+        progress.advance();
+        f
+    })?;
+    let mut fitted = fitted.into_iter();
+    let members = (0..config.members)
+        .map(|m| {
+            let member_nets = fitted.by_ref().take(nets.len()).collect();
+            FittedMbeMember::from_nets(member_nets, rule, &resample(m), fit.task)
+        })
+        .collect::<Result<_>>()?;
+    FittedMbe::from_members(members)
 }
 
 /// The model-based members' predictions on BVFT's queries (none without BVFT): plain
@@ -621,23 +578,29 @@ pub fn evaluate(
     let terminated = terminated_episodes(task, &log.data);
     let (termination, reason) =
         choose_termination(config.termination, task, (terminated, log.episodes()))?;
-    let (mut all, init_w) = log.initial_queries(task, policy)?;
-    let n_init = all.len();
+    let starts = ValueQueries::new(&log, task, policy, config)?;
+    let (n_init, used) = (starts.queries.len(), starts.episodes);
+    let mut all = starts.queries.clone();
     all.states.extend_from(&queries.states);
     all.actions.extend_from_slice(&queries.actions);
 
-    let est = estimates(task, &log, (policy, termination), &all, config, progress)?;
-    let bvft = bvft_report(&est, (n_init, &init_w), &log, task)?;
+    let every = starts.every.as_ref().map(|(q, _)| q);
+    let est = estimates(
+        task,
+        &log,
+        (policy, termination),
+        (&all, every),
+        config,
+        progress,
+    )?;
+    let init_w = &starts.weights[..];
+    let bvft = bvft_report(&est, (n_init, init_w), used, &log, task)?;
     let (q_fqe, mb, skipped) = (est.q_fqe, est.mb, est.skipped);
     let results = query_results(&all, &q_fqe, mb.as_ref());
     let (initial, user) = results.split_at(n_init);
-    let (value, value_spread) = policy_value(initial, &init_w, log.episodes());
-    let opera = opera_of(
-        config,
-        (&q_fqe, mb.as_ref()),
-        &value,
-        (user, &init_w, log.episodes()),
-    )?;
+    let (value, value_spread) = policy_value(initial, init_w, used);
+    let value_states = starts.report(&value, est.fqe_every.as_ref(), log.episodes());
+    let opera = opera_of(config, (&q_fqe, mb.as_ref()), &value, (user, init_w, used))?;
     let termination = TerminationReport {
         rule: termination,
         reason,
@@ -678,7 +641,63 @@ pub fn evaluate(
         warnings,
         bvft,
         opera,
+        value_states,
     })
+}
+
+/// The initial-state queries the value is over: each used episode's initial state with
+/// every action the policy can take there and its probability; and, when those are a
+/// subsample, the same queries of every episode (for FQE's value over all of them).
+struct ValueQueries {
+    queries: QuerySet,
+    weights: Vec<Scalar>,
+    /// Initial states used.
+    episodes: usize,
+    /// Every episode's queries and weights, when `queries` are a subsample.
+    every: Option<(QuerySet, Vec<Scalar>)>,
+}
+
+impl ValueQueries {
+    fn new(
+        log: &PreparedLog,
+        task: &UserTask,
+        policy: &EvalPolicy,
+        config: &EvaluateConfig,
+    ) -> Result<Self> {
+        let used = log.value_episodes(config.value_states, config.seed);
+        let (queries, weights) = log.initial_queries(task, policy, &used)?;
+        let every = if used.len() < log.episodes() {
+            let all: Vec<usize> = (0..log.episodes()).collect();
+            Some(log.initial_queries(task, policy, &all)?)
+        } else {
+            None
+        };
+        Ok(ValueQueries {
+            queries,
+            weights,
+            episodes: used.len(),
+            every,
+        })
+    }
+
+    /// What the evaluation reports of a subsample: FQE's value over it (in `value`) and
+    /// over every initial state (from FQE's predictions there, `fqe_every`).
+    fn report(
+        &self,
+        value: &Estimates,
+        fqe_every: Option<&Predictions>,
+        episodes: usize,
+    ) -> Option<ValueStates> {
+        let ((_, weights), p) = (self.every.as_ref()?, fqe_every?);
+        let medians = query_medians(p);
+        let total: Scalar = medians.iter().zip(weights).map(|(q, w)| w * q).sum();
+        Some(ValueStates {
+            episodes,
+            used: self.episodes,
+            fqe_subsample: value[Method::Fqe].unwrap_or(Scalar::NAN),
+            fqe_all: total / episodes as Scalar,
+        })
+    }
 }
 
 /// A bootstrap needs a policy that acts in any state: an action table's actions are
@@ -751,6 +770,7 @@ fn opera_of(
 fn bvft_report(
     est: &EstimatorOutputs,
     (n_init, w): (usize, &[Scalar]),
+    used: usize,
     log: &PreparedLog,
     task: &UserTask,
 ) -> Result<Option<BvftReport>> {
@@ -773,7 +793,7 @@ fn bvft_report(
             initial: &mb_init,
         },
     ];
-    let at = (w, log.episodes());
+    let at = (w, used);
     crate::estimate::bvft::evaluation_report(queries, &log.data, task.spec().gamma, &methods, at)
         .map(Some)
 }
@@ -894,6 +914,9 @@ fn result_warnings(
 struct EstimatorOutputs {
     /// FQE's member predictions on every query.
     q_fqe: Predictions,
+    /// FQE's member predictions on every episode's initial-state queries, when the value
+    /// is over a subsample of them.
+    fqe_every: Option<Predictions>,
     /// Each FQE member's stop: why and when.
     fqe_stops: Vec<(StopReason, usize)>,
     /// The model-based side, if the policy allows it.
@@ -909,7 +932,7 @@ fn estimates(
     task: &UserTask,
     log: &PreparedLog,
     (policy, termination): (&EvalPolicy, Termination),
-    all: &QuerySet,
+    (all, every): (&QuerySet, Option<&QuerySet>),
     config: &EvaluateConfig,
     progress: &dyn Progress,
 ) -> Result<EstimatorOutputs> {
@@ -918,6 +941,7 @@ fn estimates(
         .train
         .draw(config.reference, config.seed, "evaluate/reference");
     let q_fqe = fqe.predict(all.queries())?;
+    let fqe_every = every.map(|q| fqe.predict(q.queries())).transpose()?;
     // BVFT's queries and FQE's members on them.
     let bvft = match policy.acting() {
         Some(p) if config.bvft_transitions > 0 => {
@@ -957,6 +981,7 @@ fn estimates(
     let fqe_stops = fqe.stops();
     Ok(EstimatorOutputs {
         q_fqe,
+        fqe_every,
         fqe_stops,
         mb,
         skipped,

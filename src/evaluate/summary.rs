@@ -36,10 +36,18 @@ pub fn summary(r: &Evaluation) -> String {
 }
 
 fn write_summary(out: &mut String, r: &Evaluation) {
+    let over = match &r.value_states {
+        None => format!("the {} initial states", r.episodes),
+        Some(v) => format!(
+            "{} of the {} initial states (a seeded subsample; FQE over all of them: {:.3}, \
+             over the subsample: {:.3})",
+            v.used, v.episodes, v.fqe_all, v.fqe_subsample
+        ),
+    };
     let _ = writeln!(
         out,
-        "\npolicy value over the {} initial states ({} transitions, {} members per method):",
-        r.episodes, r.transitions, r.config.members
+        "\npolicy value over {over} ({} transitions, {} members per method):",
+        r.transitions, r.config.members
     );
     let _ = writeln!(out, "method   estimate");
     let fqe = r.value[Method::Fqe].unwrap_or(f64::NAN);

@@ -295,6 +295,21 @@ impl std::fmt::Debug for MbeFit<'_> {
 }
 
 impl MbeFit<'_> {
+    /// `f` of member `k`'s [`MemberFit`]: its streams drawn from `(seed,
+    /// "<identity>/member<k>")` as [`MbeEnsemble::fit_member_in`] draws them, its identity
+    /// as its name. Fitting each of its networks under it gives that member's networks.
+    pub fn with_member<R>(&self, k: usize, f: impl FnOnce(&MemberFit<'_>) -> R) -> R {
+        let id = member_identity(self.identity, k);
+        f(&MemberFit {
+            train: self.train,
+            val: self.val,
+            task: self.task,
+            config: self.config,
+            streams: ModelStreams::draw(&mut stream(self.seed, &id)),
+            name: &id,
+        })
+    }
+
     /// Member `k`'s fit: its streams drawn from its own stream, its identity as its name.
     fn member<T: Float>(&self, rng: &mut Rng, id: &str) -> Result<MbeMember<T>> {
         mbe::fit(&MemberFit {

@@ -14,8 +14,8 @@ use super::fqe::FqeRule;
 use super::fqe::{FqeConfig, FqeData, FqeMember};
 use super::mbe::{
     LearnedTermination, MbeMember, MemberFit, ModelRollouts, RewardModel, RewardNets, RolloutEnds,
-    RolloutRequest, TerminationRecord, TransitionModel, fit_member_reward, fit_member_termination,
-    fit_member_transition, shared_rollouts,
+    RolloutRequest, Termination, TerminationRecord, TransitionModel, fit_member_reward,
+    fit_member_termination, fit_member_transition, shared_rollouts,
 };
 use super::stopping::StopReason;
 use crate::checked::Checked;
@@ -329,7 +329,98 @@ impl FittedTermination {
     }
 }
 
+/// One of a model-based member's networks, fitted on its own (each from its own stream of
+/// [`crate::ope::ModelStreams`], so a member's networks can be fitted in parallel and
+/// give bit for bit the member fitted in one go).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum MemberNet {
+    /// The transition model.
+    Transition,
+    /// A reward model.
+    Reward(RewardModel),
+    /// The termination classifier of a learned rule.
+    Termination,
+}
+
+impl MemberNet {
+    /// The networks a member with reward model `reward` and termination rule `rule` has,
+    /// in the order [`FittedMbeMember::from_nets`] takes them.
+    pub fn of(reward: RewardModel, rule: Termination) -> Vec<MemberNet> {
+        let mut nets = vec![MemberNet::Transition, MemberNet::Reward(reward)];
+        if rule == Termination::Learned {
+            nets.push(MemberNet::Termination);
+        }
+        nets
+    }
+}
+
+/// A fitted [`MemberNet`], in some precision.
+#[derive(Clone, Debug, PartialEq)]
+pub enum FittedNet {
+    /// The transition model.
+    Transition(FittedTransition),
+    /// A reward model.
+    Reward(FittedReward),
+    /// A learned termination rule.
+    Termination(FittedTermination),
+}
+
+impl FittedNet {
+    /// Fits `net` of the member `fit` in `precision`.
+    ///
+    /// # Errors
+    /// As the net's own fit.
+    pub fn fit(net: MemberNet, precision: Precision, fit: &MemberFit<'_>) -> Result<Self> {
+        Ok(match net {
+            MemberNet::Transition => FittedNet::Transition(FittedTransition::fit(precision, fit)?),
+            MemberNet::Reward(model) => {
+                FittedNet::Reward(FittedReward::fit(precision, fit, model)?)
+            }
+            MemberNet::Termination => {
+                FittedNet::Termination(FittedTermination::fit(precision, fit)?)
+            }
+        })
+    }
+}
+
 impl FittedMbeMember {
+    /// The member made of its networks fitted one by one ([`MemberNet::of`] its reward
+    /// model and `rule`, in that order), ending its rollouts by `rule`: bit for bit the
+    /// member [`crate::ope::mbe::fit`] fits in one go on the same data and streams.
+    ///
+    /// # Errors
+    /// If the networks are not those of [`MemberNet::of`] or differ in precision.
+    pub fn from_nets(
+        nets: Vec<FittedNet>,
+        rule: Termination,
+        train: &Dataset,
+        task: &dyn Task,
+    ) -> Result<Self> {
+        let mut nets = nets.into_iter();
+        let (Some(FittedNet::Transition(t)), Some(FittedNet::Reward(r))) =
+            (nets.next(), nets.next())
+        else {
+            return Err(Error::input(
+                "model-based member",
+                "its networks must be a transition model, then a reward model",
+            ));
+        };
+        let member = FittedMbeMember::new(t, r, train, task)?;
+        match (rule, nets.next()) {
+            (Termination::Declared, None) => Ok(member),
+            (Termination::Learned, Some(FittedNet::Termination(c))) => {
+                member.with_learned_termination(c, train, task)
+            }
+            (Termination::None, None) => {
+                Ok(map_precision!(member, m => m.with_ends(RolloutEnds::Horizon, train, task)))
+            }
+            _ => Err(Error::input(
+                "model-based member",
+                format!("its networks do not match its termination rule {rule}"),
+            )),
+        }
+    }
+
     /// [`MbeMember::with_ends`] with the learned rule `termination`: the member's
     /// rollouts end by it instead of the task's declared rule.
     ///

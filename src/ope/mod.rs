@@ -15,8 +15,8 @@ pub use ensemble::{
     member_identity,
 };
 pub use fitted::{
-    FittedFqe, FittedFqeMember, FittedFqeRules, FittedMbe, FittedMbeMember, FittedReward,
-    FittedTermination, FittedTransition, FqeFitIn, PreparedFqeData,
+    FittedFqe, FittedFqeMember, FittedFqeRules, FittedMbe, FittedMbeMember, FittedNet,
+    FittedReward, FittedTermination, FittedTransition, FqeFitIn, MemberNet, PreparedFqeData,
 };
 pub use fqe::{FqeConfig, FqeData, FqeMember, FqeRule, KeepRule};
 pub use mbe::{

@@ -823,3 +823,74 @@ fn bootstrap_evaluations_weigh_fqe_and_mb_by_opera() {
     );
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+/// `value_states`: a log with more episodes than it has its value computed over a seeded
+/// subsample of that many initial states, says so in `value_states`, and reports FQE's
+/// value over every initial state, which is FQE's value of the run that uses them all
+/// (the fits do not depend on the subsample). A log with no more episodes uses them all
+/// and says nothing.
+#[test]
+fn a_value_state_subsample_is_seeded_reported_and_leaves_the_fits_alone() {
+    let task = mc_task();
+    let policy =
+        ssw::data::policy_file::load_policy(&fixture("policies/mountaincar/e1.json"), &task)
+            .unwrap();
+    let run = |value_states: usize| {
+        let log = Log::load(&fixture("evaluate/mountaincar-b1-log.csv"), 3).unwrap();
+        let cfg = EvaluateConfig {
+            members: 2,
+            fqe: FqeConfig {
+                max_steps: 200,
+                check_every: 100,
+                ..FqeConfig::default()
+            },
+            mbe: MbeConfig {
+                max_steps: 100,
+                check_every: 50,
+                ..MbeConfig::default()
+            },
+            bvft_transitions: 0,
+            value_states,
+            ..EvaluateConfig::default()
+        };
+        evaluate(
+            EvaluateInputs {
+                task: &task,
+                log,
+                policy: &policy,
+                queries: &QuerySet::new(3),
+                warnings: Vec::new(),
+            },
+            &cfg.check().unwrap(),
+            &Silent,
+        )
+        .unwrap()
+    };
+    let all = run(20);
+    assert!(all.value_states.is_none(), "20 episodes, 20 used");
+    let sub = run(5);
+    let vs = sub.value_states.clone().expect("a subsample is reported");
+    assert_eq!((vs.episodes, vs.used), (20, 5));
+    let fqe = |e: &ssw::evaluate::Evaluation| e.value[ssw::estimate::Method::Fqe].unwrap();
+    assert_eq!(vs.fqe_subsample, fqe(&sub));
+    assert!(
+        (vs.fqe_all - fqe(&all)).abs() < 1e-9,
+        "{} vs {}",
+        vs.fqe_all,
+        fqe(&all)
+    );
+    assert_ne!(
+        vs.fqe_subsample, vs.fqe_all,
+        "5 of 20 starts differ from all 20"
+    );
+    // Seeded: the same subsample again.
+    assert_eq!(run(5).value, sub.value);
+    assert!(
+        EvaluateConfig {
+            value_states: 0,
+            ..EvaluateConfig::default()
+        }
+        .check()
+        .is_err()
+    );
+}

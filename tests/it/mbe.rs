@@ -467,3 +467,53 @@ fn shared_rollouts_give_each_reward_models_own_predictions() {
         assert_eq!(sets[1], mb_prediction_set(&model_request(variant)).unwrap());
     }
 }
+
+/// A member's networks fitted one by one (as `evaluate` fits them, each its own parallel
+/// unit) equal the member fitted in one go, for every termination rule: each network
+/// draws from its own stream of the member's.
+#[test]
+fn a_member_fitted_net_by_net_equals_the_member_fitted_in_one_go() {
+    use ssw::nn::Precision;
+    use ssw::ope::{FittedMbeMember, FittedNet, MemberNet};
+    let env = EnvId::MountainCar.env();
+    let b1 = fixture(EnvId::MountainCar, "b1");
+    let data = collect(env, &b1.policy, 12, 2, "test/mbe-nets").unwrap();
+    let (train, val) = mbe_split(&data, 0.2, 2).unwrap();
+    for rule in [
+        Termination::Declared,
+        Termination::Learned,
+        Termination::None,
+    ] {
+        let cfg = MbeConfig {
+            max_steps: 200,
+            check_every: 100,
+            termination: rule,
+            ..MbeConfig::default()
+        }
+        .check()
+        .unwrap();
+        let fit = MbeFit {
+            train: &train,
+            val: &val,
+            task: env,
+            config: &cfg,
+            seed: 5,
+            identity: "mbe-nets",
+        };
+        for precision in [Precision::F64, Precision::F32] {
+            let one_go = FittedMbeMember::fit(precision, &fit, 1).unwrap();
+            let nets = MemberNet::of(cfg.reward_model, rule)
+                .into_iter()
+                .map(|net| fit.with_member(1, |mf| FittedNet::fit(net, precision, mf)))
+                .collect::<ssw::Result<Vec<_>>>()
+                .unwrap();
+            let by_net = FittedMbeMember::from_nets(nets, rule, &train, env).unwrap();
+            assert_eq!(one_go, by_net, "{rule} in {precision:?}");
+        }
+        // Networks that do not match the rule are refused.
+        let transition_only = vec![fit.with_member(0, |mf| {
+            FittedNet::fit(MemberNet::Transition, Precision::F64, mf).unwrap()
+        })];
+        assert!(FittedMbeMember::from_nets(transition_only, rule, &train, env).is_err());
+    }
+}
