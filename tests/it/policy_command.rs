@@ -169,9 +169,12 @@ fn evaluate(policy: &[&str], out: &Path) -> std::process::Output {
             "1000",
             "--mbe-steps",
             "500",
-            // BVFT's extra rollouts would go through the plain-Python server too.
+            // BVFT's extra rollouts would go through the plain-Python server too, and
+            // so do the rollouts from each initial state: 4 of the 20 keep it quick.
             "--bvft-transitions",
             "0",
+            "--value-states",
+            "4",
             "--force",
             "--out",
         ])
