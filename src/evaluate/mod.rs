@@ -580,9 +580,7 @@ pub fn evaluate(
         choose_termination(config.termination, task, (terminated, log.episodes()))?;
     let starts = ValueQueries::new(&log, task, policy, config)?;
     let (n_init, used) = (starts.queries.len(), starts.episodes);
-    let mut all = starts.queries.clone();
-    all.states.extend_from(&queries.states);
-    all.actions.extend_from_slice(&queries.actions);
+    let all = starts.followed_by(queries);
 
     let every = starts.every.as_ref().map(|(q, _)| q);
     let est = estimates(
@@ -617,14 +615,7 @@ pub fn evaluate(
     );
     Ok(Evaluation {
         task: task.spec().clone(),
-        config: EvaluateConfig {
-            fqe: FqeConfig {
-                gamma: task.spec().gamma,
-                ..config.fqe.clone()
-            },
-            termination: Some(termination.rule),
-            ..config.clone()
-        },
+        config: recorded_config(config, task, termination.rule),
         transitions: log.data.len(),
         episodes: log.episodes(),
         value,
@@ -643,6 +634,19 @@ pub fn evaluate(
         opera,
         value_states,
     })
+}
+
+/// The configuration an evaluation records: `config` with the task's discount as FQE's
+/// and the termination rule the rollouts used.
+fn recorded_config(config: &EvaluateConfig, task: &UserTask, rule: Termination) -> EvaluateConfig {
+    EvaluateConfig {
+        fqe: FqeConfig {
+            gamma: task.spec().gamma,
+            ..config.fqe.clone()
+        },
+        termination: Some(rule),
+        ..config.clone()
+    }
 }
 
 /// The initial-state queries the value is over: each used episode's initial state with
@@ -682,6 +686,14 @@ impl ValueQueries {
 
     /// What the evaluation reports of a subsample: FQE's value over it (in `value`) and
     /// over every initial state (from FQE's predictions there, `fqe_every`).
+    /// These queries followed by the user's `queries`: every query the estimators answer.
+    fn followed_by(&self, queries: &QuerySet) -> QuerySet {
+        let mut all = self.queries.clone();
+        all.states.extend_from(&queries.states);
+        all.actions.extend_from_slice(&queries.actions);
+        all
+    }
+
     fn report(
         &self,
         value: &Estimates,
