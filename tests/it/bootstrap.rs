@@ -118,13 +118,6 @@ fn bootstrap_runs_are_thread_independent_and_init_is_the_default() {
         a.pairs, b.pairs,
         "bootstrap members depend on the thread count"
     );
-    let init = run(&config);
-    assert_ne!(
-        init.pairs[0].estimates.fqe, a.pairs[0].estimates.fqe,
-        "the resample changes the members"
-    );
-    // `init` chosen explicitly: the same artifacts (same keys) and the same results; the
-    // configuration serializes as before (no perturbation field).
     let first = run_env(
         EnvId::MountainCar,
         &config.check().unwrap(),
@@ -134,6 +127,12 @@ fn bootstrap_runs_are_thread_independent_and_init_is_the_default() {
         &Silent,
     )
     .unwrap();
+    assert_ne!(
+        first.pairs[0].estimates.fqe, a.pairs[0].estimates.fqe,
+        "the resample changes the members"
+    );
+    // `init` chosen explicitly: the same artifacts (same keys) and the same results; the
+    // configuration serializes as before (no perturbation field).
     let explicit = ExperimentConfig {
         perturbation: Perturbation::Init,
         ..config.clone()

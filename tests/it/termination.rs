@@ -354,6 +354,9 @@ fn small_config(termination: Option<Termination>) -> EvaluateConfig {
             ..MbeConfig::default()
         },
         termination,
+        // BVFT reads none of what these tests check, and its rollouts from 500 logged
+        // transitions (to the horizon where rollouts cannot end) cost more than the rest.
+        bvft_transitions: 0,
         ..EvaluateConfig::default()
     }
 }
@@ -430,7 +433,18 @@ fn the_learned_rule_ends_model_rollouts_near_the_true_episode_lengths() {
 
 #[test]
 fn rollouts_that_cannot_end_are_warned_about_with_their_numbers() {
-    let e = balance("evaluate/balance-spec.json", Some(Termination::None));
+    // Rollouts that cannot end all run the 200-step horizon: 100 of the 500 initial
+    // states show it as well as all of them.
+    let e = evaluate_fixture(
+        "evaluate/balance-spec.json",
+        "evaluate/balance-log.csv",
+        "evaluate/balance-policy.json",
+        &EvaluateConfig {
+            value_states: 100,
+            ..small_config(Some(Termination::None))
+        },
+    );
+    assert_eq!(e.value_states.as_ref().map(|v| v.used), Some(100));
     let k = kinds(&e);
     for want in [
         WarningKind::RolloutsCannotEnd,
@@ -487,6 +501,8 @@ fn no_warning_fires_on_the_readme_example() {
             max_steps: 5000,
             ..MbeConfig::default()
         },
+        // The README's FQE and MB do not depend on BVFT's rollouts (their own streams).
+        bvft_transitions: 0,
         ..EvaluateConfig::default()
     };
     let e = evaluate_fixture(
