@@ -684,8 +684,6 @@ impl ValueQueries {
         })
     }
 
-    /// What the evaluation reports of a subsample: FQE's value over it (in `value`) and
-    /// over every initial state (from FQE's predictions there, `fqe_every`).
     /// These queries followed by the user's `queries`: every query the estimators answer.
     fn followed_by(&self, queries: &QuerySet) -> QuerySet {
         let mut all = self.queries.clone();
@@ -694,6 +692,8 @@ impl ValueQueries {
         all
     }
 
+    /// What the evaluation reports of a subsample: FQE's value over it (in `value`) and
+    /// over every initial state (from FQE's predictions there, `fqe_every`).
     fn report(
         &self,
         value: &Estimates,

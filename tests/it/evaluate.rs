@@ -58,6 +58,25 @@ fn check_log(text: &str, clamp: bool) -> ssw::Result<Log> {
     Ok(log)
 }
 
+/// `evaluate` of `policy` on `log` of the Mountain Car task, no queries, silently.
+fn evaluate_mc(
+    log: Log,
+    policy: &EvalPolicy,
+    cfg: &EvaluateConfig,
+) -> ssw::Result<ssw::evaluate::Evaluation> {
+    evaluate(
+        EvaluateInputs {
+            task: &mc_task(),
+            log,
+            policy,
+            queries: &QuerySet::new(3),
+            warnings: Vec::new(),
+        },
+        &cfg.check()?,
+        &Silent,
+    )
+}
+
 fn err(r: ssw::Result<impl std::fmt::Debug>) -> String {
     r.expect_err("expected an error").to_string()
 }
@@ -327,17 +346,7 @@ fn action_tables_and_queries_report_rows_and_fields() {
         },
         ..EvaluateConfig::default()
     };
-    let msg = err(evaluate(
-        EvaluateInputs {
-            task: &task,
-            log,
-            policy: &EvalPolicy::Table(table),
-            queries: &QuerySet::new(3),
-            warnings: Vec::new(),
-        },
-        &cfg.check().unwrap(),
-        &Silent,
-    ));
+    let msg = err(evaluate_mc(log, &EvalPolicy::Table(table), &cfg));
     assert_names(&msg, &["table.csv", "episode 0, t = 2", "no row"]);
     let msg = err(parse_queries(
         b"s0,s1,s2,action\n-0.5,0,0,1\n-0.5,0.5,0,1\n",
@@ -388,17 +397,7 @@ fn a_non_finite_training_loss_names_the_member_and_the_step() {
         fqe_val_fraction: 0.25,
         ..EvaluateConfig::default()
     };
-    let msg = err(evaluate(
-        EvaluateInputs {
-            task: &task,
-            log,
-            policy: &policy,
-            queries: &QuerySet::new(3),
-            warnings: Vec::new(),
-        },
-        &cfg.check().unwrap(),
-        &Silent,
-    ));
+    let msg = err(evaluate_mc(log, &policy, &cfg));
     assert_names(&msg, &["non-finite", "evaluate/fqe/member", "step "]);
 }
 
@@ -853,18 +852,7 @@ fn a_value_state_subsample_is_seeded_reported_and_leaves_the_fits_alone() {
             value_states,
             ..EvaluateConfig::default()
         };
-        evaluate(
-            EvaluateInputs {
-                task: &task,
-                log,
-                policy: &policy,
-                queries: &QuerySet::new(3),
-                warnings: Vec::new(),
-            },
-            &cfg.check().unwrap(),
-            &Silent,
-        )
-        .unwrap()
+        evaluate_mc(log, &policy, &cfg).unwrap()
     };
     let all = run(20);
     assert!(all.value_states.is_none(), "20 episodes, 20 used");
