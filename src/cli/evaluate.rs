@@ -231,7 +231,16 @@ struct ReadInputs {
 fn read_inputs(args: &EvaluateArgs) -> Result<ReadInputs, Error> {
     let spec = TaskSpec::load(&args.spec)?;
     let task = UserTask::new(spec, &args.spec.display().to_string())?;
-    let n_actions = task.spec().n_actions;
+    let Some(n_actions) = task.action_space().n_discrete() else {
+        return Err(Error::config(
+            "spec",
+            format!(
+                "{}: declares a box of continuous actions; `ssw evaluate` reads them from \
+                 the spec but evaluates discrete-action tasks only so far",
+                args.spec.display()
+            ),
+        ));
+    };
     let mut log = Log::load(&args.data, n_actions)?;
     let report = log.check(&task, args.clamp_states)?;
     for w in &report.warnings {

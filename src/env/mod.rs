@@ -8,14 +8,18 @@
 //! includes the time step `t` (docs/method.md §1), so the time limit keeps the MDP
 //! Markov; the last step of an episode, at the goal or at the horizon, is terminal.
 
+pub mod action_space;
 pub mod id;
 pub mod mountain_car;
+pub mod pendulum;
 pub mod task;
 pub mod two_d_world;
 pub mod user;
 
+pub use action_space::{ActionBox, ActionSpace};
 pub use id::EnvId;
 pub use mountain_car::MountainCar;
-pub use task::{Environment, Task};
+pub use pendulum::Pendulum;
+pub use task::{ContinuousEnvironment, Environment, Task};
 pub use two_d_world::TwoDWorld;
 pub use user::{GoalBox, TaskSpec, UserTask};

@@ -1,6 +1,7 @@
 //! The two traits every task implements: [`Task`], what is known without the dynamics,
 //! and [`Environment`], a task that can also be simulated.
 
+use super::action_space::ActionSpace;
 use crate::scaling::FeatureScaler;
 use crate::seed::Rng;
 use crate::{Result, Scalar};
@@ -15,8 +16,17 @@ pub trait Task: Send + Sync + std::fmt::Debug {
     fn name(&self) -> &str;
     /// Width of a state, the time step (if any) included.
     fn state_dim(&self) -> usize;
-    /// Number of discrete actions.
-    fn n_actions(&self) -> usize;
+    /// The task's actions: discrete choices or a box.
+    fn action_space(&self) -> &ActionSpace;
+    /// Number of discrete actions; 0 for a box action space (which has no such count:
+    /// see [`action_space`](Self::action_space)).
+    fn n_actions(&self) -> usize {
+        self.action_space().n_discrete().unwrap_or(0)
+    }
+    /// Width of an action's encoding as a model input ([`ActionSpace::width`]).
+    fn action_width(&self) -> usize {
+        self.action_space().width()
+    }
     /// Declared per-feature lower bounds (used for input scaling and clamping).
     fn lower(&self) -> &[Scalar];
     /// Declared per-feature upper bounds.
@@ -55,4 +65,14 @@ pub trait Environment: Task {
     /// Applies `action` in `state`, writes the next state into `next` and returns the
     /// reward and whether the next state is terminal.
     fn step(&self, state: &[Scalar], action: usize, next: &mut [Scalar]) -> (Scalar, bool);
+}
+
+/// A task with continuous (box) actions and its true dynamics, as [`Environment`] is
+/// for discrete ones.
+pub trait ContinuousEnvironment: Task {
+    /// Writes a fresh initial state into `out`.
+    fn reset(&self, rng: &mut Rng, out: &mut [Scalar]);
+    /// Applies `action` (one value per action dimension) in `state`, writes the next
+    /// state into `next` and returns the reward and whether the next state is terminal.
+    fn step(&self, state: &[Scalar], action: &[Scalar], next: &mut [Scalar]) -> (Scalar, bool);
 }

@@ -3,9 +3,13 @@
 
 use rand::RngExt;
 
+use super::action_space::ActionSpace;
 use super::task::{Environment, Task};
 use crate::Scalar;
 use crate::seed::Rng;
+
+/// The environment's actions.
+static ACTIONS: ActionSpace = ActionSpace::Discrete(9);
 
 /// The environment's name on the command line and in file paths.
 pub const NAME: &str = "2dworld";
@@ -92,8 +96,8 @@ impl Task for TwoDWorld {
     fn state_dim(&self) -> usize {
         5
     }
-    fn n_actions(&self) -> usize {
-        9
+    fn action_space(&self) -> &ActionSpace {
+        &ACTIONS
     }
     fn lower(&self) -> &[Scalar] {
         &LOWER

@@ -1,5 +1,5 @@
 //! A user's own task, declared in a small JSON spec: discount, horizon, number of
-//! actions, per-feature bounds, which feature is the time step (if any) and optionally a
+//! actions (or, for continuous actions, their bounds), per-feature bounds, which feature is the time step (if any) and optionally a
 //! declared termination rule: a goal box, a box the episode ends on leaving, boxes it
 //! ends on entering. It carries no dynamics (a [`Task`], not an
 //! [`Environment`](super::Environment)): it is what model-based rollouts and FQE need to
@@ -42,6 +42,7 @@
 
 use serde::{Deserialize, Serialize};
 
+use super::action_space::{ActionBox, ActionSpace};
 use super::task::Task;
 use crate::{Error, Result, Scalar};
 
@@ -90,8 +91,16 @@ pub struct TaskSpec {
     pub gamma: Scalar,
     /// Maximum steps per episode (at least 1).
     pub horizon: usize,
-    /// Number of discrete actions (at least 1).
-    pub n_actions: usize,
+    /// Number of discrete actions (at least 1), for a discrete action space; exactly
+    /// one of this and the box bounds `action_low`/`action_high`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub n_actions: Option<usize>,
+    /// Lower bound per action dimension, for a box action space (with `action_high`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub action_low: Option<Vec<Scalar>>,
+    /// Upper bound per action dimension, for a box action space (with `action_low`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub action_high: Option<Vec<Scalar>>,
     /// Lower bound per state feature.
     pub lower: Vec<Scalar>,
     /// Upper bound per state feature (each above its lower bound).
@@ -127,9 +136,7 @@ impl TaskSpec {
         if self.horizon == 0 {
             return Err(bad("horizon".into(), "must be at least 1".into()));
         }
-        if self.n_actions == 0 {
-            return Err(bad("n_actions".into(), "must be at least 1".into()));
-        }
+        self.action_space(source)?;
         let d = self.lower.len();
         if d == 0 {
             return Err(bad(
@@ -203,6 +210,50 @@ impl TaskSpec {
         Ok(())
     }
 
+    /// The action space the spec declares: `n_actions` for discrete actions, or
+    /// `action_low` with `action_high` for a box; exactly one of the two.
+    ///
+    /// # Errors
+    /// If neither or both are given, `n_actions` is 0, or the box's bounds are invalid;
+    /// the error names `source` and the field.
+    pub fn action_space(&self, source: &str) -> Result<ActionSpace> {
+        let bad = |field: &str, reason: String| Error::Parse {
+            path: source.to_string(),
+            location: format!("field `{field}`"),
+            reason,
+        };
+        match (self.n_actions, &self.action_low, &self.action_high) {
+            (Some(0), None, None) => Err(bad("n_actions", "must be at least 1".into())),
+            (Some(n), None, None) => Ok(ActionSpace::Discrete(n)),
+            (None, Some(low), Some(high)) => ActionBox::new(low.clone(), high.clone())
+                .map(ActionSpace::Box)
+                .map_err(|e| match e {
+                    Error::InvalidConfig { field, reason } => bad(&field, reason),
+                    other => other,
+                }),
+            (None, None, None) => Err(bad(
+                "n_actions",
+                "missing: give `n_actions` for discrete actions, or `action_low` and \
+                 `action_high` for a box of continuous ones"
+                    .into(),
+            )),
+            (Some(_), _, _) => Err(bad(
+                "n_actions",
+                "given with `action_low`/`action_high`: a task has discrete actions or a \
+                 box, not both"
+                    .into(),
+            )),
+            (None, Some(_), None) => Err(bad(
+                "action_high",
+                "missing: a box needs `action_low` and `action_high`".into(),
+            )),
+            (None, None, Some(_)) => Err(bad(
+                "action_low",
+                "missing: a box needs `action_low` and `action_high`".into(),
+            )),
+        }
+    }
+
     /// Whether the spec declares a termination rule besides the horizon (a goal, or a
     /// termination region).
     pub fn declares_termination(&self) -> bool {
@@ -254,13 +305,15 @@ impl TaskSpec {
 #[derive(Clone, Debug, PartialEq)]
 pub struct UserTask {
     spec: TaskSpec,
+    actions: ActionSpace,
 }
 
 impl UserTask {
     /// Validates `spec` (errors name `source`).
     pub fn new(spec: TaskSpec, source: &str) -> Result<Self> {
         spec.check(source)?;
-        Ok(UserTask { spec })
+        let actions = spec.action_space(source)?;
+        Ok(UserTask { spec, actions })
     }
 
     /// The spec.
@@ -276,8 +329,8 @@ impl Task for UserTask {
     fn state_dim(&self) -> usize {
         self.spec.lower.len()
     }
-    fn n_actions(&self) -> usize {
-        self.spec.n_actions
+    fn action_space(&self) -> &ActionSpace {
+        &self.actions
     }
     fn lower(&self) -> &[Scalar] {
         &self.spec.lower

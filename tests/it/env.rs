@@ -58,6 +58,57 @@ fn mountain_car_matches_gymnasium() {
     assert!(steps > 2000, "{steps}");
 }
 
+/// Five 200-step episodes of Gymnasium 1.4's `Pendulum-v1` driven by random float64
+/// torques, some beyond the clip (`scripts/pendulum_replay.py`,
+/// `fixtures/gymnasium-pendulum-v1.jsonl`): the Rust Pendulum, stepped from each
+/// recorded initial state, follows every recorded state and reward to 1e-9.
+#[test]
+fn pendulum_matches_gymnasium() {
+    use ssw::env::{ContinuousEnvironment, Pendulum, Task};
+    let text = std::fs::read_to_string(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/fixtures/gymnasium-pendulum-v1.jsonl"
+    ))
+    .unwrap();
+    let env = Pendulum::new();
+    let mut episodes = 0;
+    for line in text.lines().filter(|l| !l.trim().is_empty()) {
+        let ep: serde_json::Value = serde_json::from_str(line).unwrap();
+        let init: Vec<Scalar> = serde_json::from_value(ep["initial_state"].clone()).unwrap();
+        let torques: Vec<Scalar> = serde_json::from_value(ep["torques"].clone()).unwrap();
+        let after: Vec<Vec<Scalar>> = serde_json::from_value(ep["states_after"].clone()).unwrap();
+        let rewards: Vec<Scalar> = serde_json::from_value(ep["rewards"].clone()).unwrap();
+        assert_eq!(torques.len(), env.horizon());
+        let mut s = vec![init[0].cos(), init[0].sin(), init[1], 0.0];
+        let mut next = vec![0.0; 4];
+        for (t, &u) in torques.iter().enumerate() {
+            let (r, done) = env.step(&s, &[u], &mut next);
+            let want = [after[t][0].cos(), after[t][0].sin(), after[t][1]];
+            for j in 0..3 {
+                assert!(
+                    (next[j] - want[j]).abs() <= 1e-9,
+                    "episode {episodes} step {t} feature {j}: {} vs {}",
+                    next[j],
+                    want[j]
+                );
+            }
+            assert!(
+                (r - rewards[t]).abs() <= 1e-9,
+                "episode {episodes} step {t}: reward"
+            );
+            assert_eq!(next[3], (t + 1) as Scalar);
+            assert_eq!(
+                done,
+                t + 1 == 200,
+                "episode {episodes} step {t}: only the cut ends it"
+            );
+            s.copy_from_slice(&next);
+        }
+        episodes += 1;
+    }
+    assert_eq!(episodes, 5);
+}
+
 #[test]
 fn mountain_car_reset_and_left_wall() {
     let env = MountainCar::new();
@@ -218,8 +269,9 @@ fn bad_task_bounds_are_errors() {
         fn state_dim(&self) -> usize {
             5
         }
-        fn n_actions(&self) -> usize {
-            9
+        fn action_space(&self) -> &ssw::env::ActionSpace {
+            static NINE: ssw::env::ActionSpace = ssw::env::ActionSpace::Discrete(9);
+            &NINE
         }
         fn lower(&self) -> &[Scalar] {
             &[0.0, 0.0, -0.1, -0.1, 0.0]

@@ -295,6 +295,70 @@ fn spec_errors_name_the_place() {
 }
 
 #[test]
+fn a_spec_declares_discrete_actions_or_a_box_and_errors_name_the_field() {
+    use ssw::env::{ActionSpace, Task};
+    let good = std::fs::read_to_string(fixture("evaluate/mountaincar-spec.json")).unwrap();
+    let discrete = TaskSpec::parse(good.as_bytes(), "spec.json").unwrap();
+    assert_eq!(
+        discrete.action_space("spec.json").unwrap(),
+        ActionSpace::Discrete(3)
+    );
+    let torque = good.replace(
+        "\"n_actions\": 3",
+        "\"action_low\": [-2.0, 0], \"action_high\": [2.0, 1]",
+    );
+    let task = UserTask::new(
+        TaskSpec::parse(torque.as_bytes(), "spec.json").unwrap(),
+        "s",
+    )
+    .unwrap();
+    let b = task.action_space().as_box().unwrap();
+    assert_eq!((b.low(), b.high()), (&[-2.0, 0.0][..], &[2.0, 1.0][..]));
+    assert_eq!((task.action_width(), task.n_actions()), (2, 0));
+    for (text, names) in [
+        (
+            good.replace("\"n_actions\": 3", "\"n_actions\": 0"),
+            &["field `n_actions`", "at least 1"][..],
+        ),
+        (
+            good.replace("\"n_actions\": 3,", ""),
+            &["field `n_actions`", "missing", "action_low"][..],
+        ),
+        (
+            good.replace(
+                "\"n_actions\": 3",
+                "\"n_actions\": 3, \"action_low\": [-1], \"action_high\": [1]",
+            ),
+            &["field `n_actions`", "not both"][..],
+        ),
+        (
+            good.replace("\"n_actions\": 3", "\"action_low\": [-1]"),
+            &["field `action_high`", "missing"][..],
+        ),
+        (
+            good.replace(
+                "\"n_actions\": 3",
+                "\"action_low\": [-1, 2], \"action_high\": [1, 2]",
+            ),
+            &[
+                "spec.json",
+                "field `action_low[1], action_high[1]`",
+                "low < high",
+            ][..],
+        ),
+        (
+            good.replace(
+                "\"n_actions\": 3",
+                "\"action_low\": [-1, 0], \"action_high\": [1]",
+            ),
+            &["field `action_high`", "1 bounds", "has 2"][..],
+        ),
+    ] {
+        assert_names(&err(TaskSpec::parse(text.as_bytes(), "spec.json")), names);
+    }
+}
+
+#[test]
 fn a_policy_of_the_wrong_width_is_refused() {
     let bytes = std::fs::read(fixture("policies/2dworld/e1.json")).unwrap();
     let msg = err(parse_policy(&bytes, "e1.json", &mc_task()));

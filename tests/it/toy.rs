@@ -39,8 +39,9 @@ impl Task for Walk {
     fn state_dim(&self) -> usize {
         2
     }
-    fn n_actions(&self) -> usize {
-        2
+    fn action_space(&self) -> &ssw::env::ActionSpace {
+        static TWO: ssw::env::ActionSpace = ssw::env::ActionSpace::Discrete(2);
+        &TWO
     }
     fn lower(&self) -> &[Scalar] {
         &LOWER
