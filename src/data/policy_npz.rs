@@ -18,13 +18,26 @@
 //!   `high = mean + std`). Without either the network reads raw states.
 //! - optional `epsilon` (0-d float in `[0, 1]`): probability of a uniformly random
 //!   action.
+//!
+//! An *actor* for a task with a box of continuous actions ([`parse_actor_npz`]) has the
+//! same layers, input normalisation and `activation`; its last layer outputs the `k`
+//! action dimensions (the mean, for a Gaussian), and beside them:
+//!
+//! - `action_squash`: `"tanh"` (the output's `tanh` scaled onto the bounds: TD3, DDPG,
+//!   SAC) or `"clip"` (the output clipped to the bounds: a linear actor, PPO), a 0-d
+//!   string;
+//! - for a Gaussian actor with a state-independent log-std (PPO), `log_std` of shape
+//!   `(k,)`; for one whose log-std is a second head on the last hidden layer (SAC),
+//!   `log_std.weight` (`k x h`) and `log_std.bias` (`k`), optionally with 0-d
+//!   `log_std_min` and `log_std_max` (the clamp; default -20 and 2). Without either the
+//!   actor is deterministic.
 
 use std::collections::BTreeMap;
 
 use super::npz::{NpyArray, NpyValues, Npz};
 use crate::env::Task;
 use crate::nn::{Layer, NetSpec, Network, ParamLayout, Params};
-use crate::policy::QPolicy;
+use crate::policy::{Actor, ActorSpec, LogStd, QPolicy, Squash};
 use crate::scaling::FeatureScaler;
 use crate::{Error, Result, Scalar};
 
@@ -36,6 +49,21 @@ const EXTRAS: [&str; 6] = [
     "input_mean",
     "input_std",
     "epsilon",
+];
+
+/// Arrays other than layer weights an actor archive may hold.
+const ACTOR_EXTRAS: [&str; 11] = [
+    "activation",
+    "input_low",
+    "input_high",
+    "input_mean",
+    "input_std",
+    "action_squash",
+    "log_std",
+    "log_std.weight",
+    "log_std.bias",
+    "log_std_min",
+    "log_std_max",
 ];
 
 /// One linear layer's arrays.
@@ -59,12 +87,13 @@ fn layer_key(name: &str) -> Option<(&str, u64, &str)> {
     Some((prefix, k.parse().ok()?, part))
 }
 
-/// The linear layers of the archive, in index order.
-fn linear_layers(npz: &Npz) -> Result<Vec<Linear<'_>>> {
+/// The linear layers of the archive, in index order; `extras` are the other arrays it
+/// may hold.
+fn linear_layers<'a>(npz: &'a Npz, extras: &[&str]) -> Result<Vec<Linear<'a>>> {
     let mut layers: BTreeMap<u64, Linear<'_>> = BTreeMap::new();
     let mut prefix: Option<&str> = None;
     for (name, array) in &npz.arrays {
-        if EXTRAS.contains(&name.as_str()) {
+        if extras.contains(&name.as_str()) {
             continue;
         }
         let Some((p, k, part)) = layer_key(name) else {
@@ -74,7 +103,7 @@ fn linear_layers(npz: &Npz) -> Result<Vec<Linear<'_>>> {
                 format!(
                     "not a layer's weight or bias (<prefix><k>.weight, <prefix><k>.bias) \
                      nor one of {}",
-                    EXTRAS.join(", ")
+                    extras.join(", ")
                 ),
             ));
         };
@@ -104,11 +133,19 @@ fn linear_layers(npz: &Npz) -> Result<Vec<Linear<'_>>> {
     Ok(layers.into_values().collect())
 }
 
-/// The network's spec and parameters, checking that the widths chain.
-fn network(npz: &Npz, layers: &[Linear<'_>], activation: Layer) -> Result<Network> {
+/// The network's spec and parameters, checking that the widths chain; `head`, when
+/// given, is a second linear layer reading what the last one reads, its outputs
+/// appended to the last layer's.
+fn network(
+    npz: &Npz,
+    layers: &[Linear<'_>],
+    activation: Layer,
+    head: Option<Linear<'_>>,
+) -> Result<Network> {
     let (mut specs, mut layout, mut data) = (Vec::new(), ParamLayout::new(), Vec::new());
     let mut width: Option<usize> = None;
     for (i, layer) in layers.iter().enumerate() {
+        let head = head.as_ref().filter(|_| i + 1 == layers.len());
         let (Some((wname, w)), Some((bname, b))) = (layer.weight, layer.bias) else {
             let (have, missing) = match (layer.weight, layer.bias) {
                 (Some((n, _)), None) => (n, "its bias"),
@@ -143,21 +180,59 @@ fn network(npz: &Npz, layers: &[Linear<'_>], activation: Layer) -> Result<Networ
         if i > 0 {
             specs.push(activation);
         }
+        let extra = match head {
+            Some(h) => Some(head_arrays(npz, h, inp)?),
+            None => None,
+        };
+        let total = out + extra.map_or(0, |(_, (_, hw), _)| hw.shape[0]);
         specs.push(Layer::Affine {
             inputs: inp,
-            outputs: out,
+            outputs: total,
         });
         // PyTorch's `out x in` row-major weight has the flat order of ssw's `in x out`
-        // column-major one.
-        layout.push(inp, out);
-        layout.push(1, out);
-        for (name, array) in [(wname, w), (bname, b)] {
-            data.extend(finite_numbers(npz, name, array)?);
+        // column-major one; a head's rows follow the layer's (and its biases theirs).
+        layout.push(inp, total);
+        layout.push(1, total);
+        data.extend(finite_numbers(npz, wname, w)?);
+        if let Some((_, (hname, hw), _)) = extra {
+            data.extend(finite_numbers(npz, hname, hw)?);
         }
-        width = Some(out);
+        data.extend(finite_numbers(npz, bname, b)?);
+        if let Some((_, _, (hname, hb))) = extra {
+            data.extend(finite_numbers(npz, hname, hb)?);
+        }
+        width = Some(total);
     }
     let spec = NetSpec::new(specs)?;
     Network::from_parts(spec, Params::from_data(layout, data)?)
+}
+
+/// A head's weight and bias, checked to read `inputs` values: `(inputs, weight, bias)`.
+type HeadArrays<'a> = (usize, (&'a str, &'a NpyArray), (&'a str, &'a NpyArray));
+
+fn head_arrays<'a>(npz: &Npz, head: &Linear<'a>, inputs: usize) -> Result<HeadArrays<'a>> {
+    let (Some((wname, w)), Some((bname, b))) = (head.weight, head.bias) else {
+        let have = head.weight.or(head.bias).map_or("log_std", |(n, _)| n);
+        return Err(npz.err(have, None, "a head needs its weight and its bias"));
+    };
+    if w.shape.len() != 2 || w.shape[1] != inputs {
+        return Err(npz.err(
+            wname,
+            None,
+            format!(
+                "shape {:?}; expected (k, {inputs}): it reads what the last layer reads",
+                w.shape
+            ),
+        ));
+    }
+    if b.shape != [w.shape[0]] {
+        return Err(npz.err(
+            bname,
+            None,
+            format!("shape {:?}; expected ({},)", b.shape, w.shape[0]),
+        ));
+    }
+    Ok((inputs, (wname, w), (bname, b)))
 }
 
 /// A 0-d (or one-element) array's only value.
@@ -283,8 +358,8 @@ fn epsilon(npz: &Npz) -> Result<Scalar> {
 /// or holds a value out of range.
 pub fn parse_policy_npz(bytes: &[u8], source: &str, task: &dyn Task) -> Result<QPolicy> {
     let npz = Npz::parse(bytes, source)?;
-    let layers = linear_layers(&npz)?;
-    let net = network(&npz, &layers, activation(&npz)?)?;
+    let layers = linear_layers(&npz, &EXTRAS)?;
+    let net = network(&npz, &layers, activation(&npz)?, None)?;
     let (d, n) = (task.state_dim(), task.n_actions());
     let first = layers[0].weight.map_or("0.weight", |(name, _)| name);
     if net.inputs() != d {
@@ -311,4 +386,137 @@ pub fn parse_policy_npz(bytes: &[u8], source: &str, task: &dyn Task) -> Result<Q
         ));
     }
     QPolicy::new(net, input_scaler(&npz, d)?, epsilon(&npz)?)
+}
+
+/// A 0-d string array's value.
+fn text_of<'a>(npz: &Npz, name: &str, array: &'a NpyArray) -> Result<&'a str> {
+    match scalar_of(npz, name, array)? {
+        NpyValues::Text(v) => Ok(&v[0]),
+        _ => Err(npz.err(name, None, "expected a string")),
+    }
+}
+
+/// A 0-d float array's value, or `default` without the array.
+fn optional_number(npz: &Npz, name: &str, default: Scalar) -> Result<Scalar> {
+    let Some(array) = npz.arrays.get(name) else {
+        return Ok(default);
+    };
+    scalar_of(npz, name, array)?;
+    Ok(finite_numbers(npz, name, array)?[0])
+}
+
+/// The actor's noise: a fixed `log_std` vector, a `log_std.weight`/`log_std.bias` head
+/// (returned for the network to append), or none.
+fn actor_noise<'a>(npz: &'a Npz, k: usize) -> Result<(LogStd, Option<Linear<'a>>)> {
+    let get = |n: &str| npz.arrays.get_key_value(n).map(|(n, a)| (n.as_str(), a));
+    let head = Linear {
+        weight: get("log_std.weight"),
+        bias: get("log_std.bias"),
+    };
+    let fixed = npz.arrays.get("log_std");
+    match (fixed, head.weight.is_some() || head.bias.is_some()) {
+        (Some(_), true) => Err(npz.err(
+            "log_std",
+            None,
+            "give log_std (state-independent) or log_std.weight/log_std.bias (a head), not both",
+        )),
+        (Some(array), false) => {
+            if array.shape != [k] {
+                return Err(npz.err(
+                    "log_std",
+                    None,
+                    format!(
+                        "shape {:?}; expected ({k},), one per action dimension",
+                        array.shape
+                    ),
+                ));
+            }
+            Ok((LogStd::Fixed(finite_numbers(npz, "log_std", array)?), None))
+        }
+        (None, true) => {
+            let min = optional_number(npz, "log_std_min", -20.0)?;
+            let max = optional_number(npz, "log_std_max", 2.0)?;
+            Ok((LogStd::FromNetwork { min, max }, Some(head)))
+        }
+        (None, false) => {
+            for name in ["log_std_min", "log_std_max"] {
+                if npz.arrays.contains_key(name) {
+                    return Err(npz.err(name, None, "a clamp without a log_std head"));
+                }
+            }
+            Ok((LogStd::Deterministic, None))
+        }
+    }
+}
+
+/// The actor in an actor archive (see the [module documentation](self)), checked against
+/// `task`'s state width and action box.
+///
+/// # Errors
+/// [`Error::Parse`] naming the array when one is missing, unexpected, of the wrong shape
+/// or holds a value out of range, or when the task's actions are not a box.
+pub fn parse_actor_npz(bytes: &[u8], source: &str, task: &dyn Task) -> Result<Actor> {
+    let npz = Npz::parse(bytes, source)?;
+    let Some(bounds) = task.action_space().as_box() else {
+        return Err(npz.err(
+            "archive",
+            None,
+            "an actor needs a task with a box of continuous actions",
+        ));
+    };
+    let (d, k) = (task.state_dim(), bounds.dim());
+    let squash = npz.require(
+        "action_squash",
+        "the state dict does not say how outputs become actions: add action_squash=\"tanh\" \
+         (TD3, DDPG, SAC) or \"clip\" (a linear output, PPO)",
+    )?;
+    let squash: Squash = text_of(&npz, "action_squash", squash)?
+        .parse()
+        .map_err(|e: Error| npz.err("action_squash", None, e.to_string()))?;
+    let layers = linear_layers(&npz, &ACTOR_EXTRAS)?;
+    let (log_std, head) = actor_noise(&npz, k)?;
+    let net = network(&npz, &layers, activation(&npz)?, head)?;
+    let first = layers[0].weight.map_or("0.weight", |(name, _)| name);
+    if net.inputs() != d {
+        return Err(npz.err(
+            first,
+            None,
+            format!(
+                "the first layer reads {} state features, the task's states have {d}",
+                net.inputs()
+            ),
+        ));
+    }
+    let last = layers[layers.len() - 1]
+        .weight
+        .map_or("weight", |(name, _)| name);
+    let mean = layers[layers.len() - 1]
+        .weight
+        .map_or(0, |(_, w)| w.shape[0]);
+    if mean != k {
+        return Err(npz.err(
+            last,
+            None,
+            format!("the last layer outputs {mean} values, the task's actions have {k} dimensions"),
+        ));
+    }
+    if let LogStd::FromNetwork { .. } = log_std
+        && net.outputs() != 2 * k
+    {
+        return Err(npz.err(
+            "log_std.weight",
+            None,
+            format!(
+                "outputs {} log-stds, the task's actions have {k} dimensions",
+                net.outputs() - k
+            ),
+        ));
+    }
+    let spec = ActorSpec {
+        net,
+        scaler: input_scaler(&npz, d)?,
+        squash,
+        log_std,
+    };
+    Actor::new(spec, bounds.clone()).map_err(|e| npz.err("archive", None, e.to_string()))
 }

@@ -1,4 +1,4 @@
-//! Policies and everything that runs them on the true environment: batched lockstep
+//! Policies (discrete ones, and continuous-action [`actor`]s) and everything that runs them on the true environment: batched lockstep
 //! rollouts, Monte Carlo values from reset, ground-truth returns from any (state,
 //! action), and the DQN training that produces the paper's policies.
 //!
@@ -15,6 +15,7 @@ use crate::scaling::FeatureScaler;
 use crate::seed::Rng;
 use crate::{Error, Result, Scalar};
 
+pub mod actor;
 pub mod dqn;
 pub mod fixtures;
 #[cfg(feature = "json")]
@@ -22,6 +23,7 @@ pub mod process;
 pub mod roles;
 pub mod rollout;
 
+pub use actor::{Actor, ActorSpec, ContinuousPolicy, LogStd, Squash};
 pub use roles::Role;
 
 /// Reusable buffers for a policy's forward passes.
@@ -30,6 +32,10 @@ pub struct PolicyScratch {
     predictor: Predictor,
     scaled: Vec<Scalar>,
     actions: Vec<usize>,
+    /// A continuous actor's raw outputs.
+    raw: Vec<Scalar>,
+    /// A Gaussian actor's standard normal draws.
+    noise: Vec<Scalar>,
 }
 
 /// Chooses actions for states.

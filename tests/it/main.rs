@@ -5,6 +5,7 @@
 #[path = "../common/mod.rs"]
 mod common;
 
+mod actors;
 mod bootstrap;
 mod cli_combine;
 mod cli_policies;
