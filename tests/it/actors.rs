@@ -189,3 +189,50 @@ fn actor_archives_that_say_too_little_or_too_much_are_refused() {
         .to_string();
     assert!(e.contains("not both"), "{e}");
 }
+
+/// A Gaussian actor's Monte Carlo value on the Rust Pendulum is the same bit for bit on
+/// 1 and 2 threads, moves with the seed, and its recorded episodes chain: each step
+/// starts where the last ended, actions stay in the box, and only the 200-step cut ends
+/// an episode.
+#[test]
+fn a_gaussian_actors_value_is_reproducible_whatever_the_thread_count() {
+    use ssw::policy::continuous_rollout::{
+        ContinuousRequest, continuous_mc_value, run_continuous_episodes,
+    };
+    use ssw::seed::Streams;
+    let (env, a) = (Pendulum::new(), actor("ppo"));
+    let pool = |n| {
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(n)
+            .build()
+            .unwrap()
+    };
+    let value = |seed| continuous_mc_value(&env, &a, 130, 0.99, Streams::new(seed, "mc"));
+    let one = pool(1).install(|| value(3)).unwrap();
+    let two = pool(2).install(|| value(3)).unwrap();
+    assert_eq!(one.to_bits(), two.to_bits());
+    assert_ne!(one, value(4).unwrap());
+    assert!(one.is_finite() && one < 0.0, "{one}");
+    let episodes = run_continuous_episodes(&ContinuousRequest {
+        env: &env,
+        policy: &a,
+        episodes: 3,
+        gamma: 0.99,
+        streams: Streams::new(3, "mc"),
+        record: true,
+    })
+    .unwrap();
+    for e in &episodes {
+        assert_eq!((e.steps, e.trajectory.len()), (200, 200));
+        for (t, w) in e.trajectory.windows(2).enumerate() {
+            assert_eq!(w[0].next_state, w[1].state);
+            assert!(!w[0].done, "step {t}");
+        }
+        assert!(e.trajectory.last().unwrap().done);
+        assert!(
+            e.trajectory
+                .iter()
+                .all(|s| (-2.0..=2.0).contains(&s.action[0]))
+        );
+    }
+}
