@@ -35,6 +35,28 @@
 //! A program that exits, answers with the wrong count, an action out of range or a bad
 //! probability, or stays silent past the timeout stops the evaluation with an error
 //! naming the batch and what was wrong. The program is killed when the policy is dropped.
+//!
+//! ## Continuous actions
+//!
+//! For a task with a box of actions ([`ProcessPolicy::start_continuous`]) each request
+//! also carries one seed per state, drawn from that state's own random stream (an
+//! integer below 2^53):
+//!
+//! ```text
+//! {"batch": 17, "states": [[1.0, 0.0, 0.3, 5], [0.8, 0.6, -1.2, 5]], "seeds": [80923, 5521]}
+//! ```
+//!
+//! and the program answers one action vector per state, every value finite and within
+//! the bounds:
+//!
+//! ```text
+//! {"actions": [[0.52], [-1.9]]}
+//! ```
+//!
+//! A stochastic program draws each state's action from a generator seeded with that
+//! state's seed (e.g. `numpy.random.default_rng(seed)`), so its actions, and every
+//! estimate, depend only on ssw's seed, never on batching or threads; a deterministic
+//! one ignores the seeds.
 
 use std::io::{BufRead, BufReader, Write};
 use std::process::{Child, ChildStdin, Command, Stdio};
@@ -45,7 +67,9 @@ use std::time::Duration;
 use faer::MatRef;
 use rand::RngExt;
 
+use super::actor::ContinuousPolicy;
 use super::{Policy, PolicyScratch};
+use crate::env::{ActionBox, ActionSpace};
 use crate::seed::Rng;
 use crate::{Error, Result, Scalar};
 
@@ -81,7 +105,7 @@ pub struct ProgramTraffic {
 #[derive(Debug)]
 pub struct ProcessPolicy {
     command: String,
-    n_actions: usize,
+    actions: ActionSpace,
     timeout: Duration,
     channel: Mutex<Channel>,
 }
@@ -153,6 +177,8 @@ pub fn split_command(command: &str) -> Result<Vec<String>> {
 enum Answer {
     Actions(Vec<usize>),
     Probabilities(Vec<Scalar>),
+    /// Action vectors, row-major.
+    Vectors(Vec<Scalar>),
 }
 
 impl ProcessPolicy {
@@ -164,6 +190,19 @@ impl ProcessPolicy {
     /// [`Error::InvalidConfig`] if the command is empty or its quoting is unbalanced;
     /// [`Error::ProgramStart`] naming the program if it cannot be started.
     pub fn start(command: &str, n_actions: usize, timeout: Duration) -> Result<Self> {
+        Self::spawn(command, ActionSpace::Discrete(n_actions), timeout)
+    }
+
+    /// Starts `command` as a policy over the continuous actions of `bounds` (see
+    /// [Continuous actions](self#continuous-actions)).
+    ///
+    /// # Errors
+    /// As [`start`](Self::start).
+    pub fn start_continuous(command: &str, bounds: ActionBox, timeout: Duration) -> Result<Self> {
+        Self::spawn(command, ActionSpace::Box(bounds), timeout)
+    }
+
+    fn spawn(command: &str, actions: ActionSpace, timeout: Duration) -> Result<Self> {
         let words = split_command(command)?;
         let (program, args) = words
             .split_first()
@@ -192,7 +231,7 @@ impl ProcessPolicy {
         });
         Ok(ProcessPolicy {
             command: command.to_string(),
-            n_actions,
+            actions,
             timeout,
             channel: Mutex::new(Channel {
                 child,
@@ -225,8 +264,9 @@ impl ProcessPolicy {
         )
     }
 
-    /// One round trip: the states out, the answer checked and back.
-    fn ask(&self, states: MatRef<'_, Scalar>) -> Result<Answer> {
+    /// One round trip: the states (and, for continuous actions, their seeds) out, the
+    /// answer checked and back.
+    fn ask(&self, states: MatRef<'_, Scalar>, seeds: &[u64]) -> Result<Answer> {
         // A poisoned lock means another thread panicked mid-request; the conversation
         // cannot be trusted then, so it is an error like any other failure.
         let mut ch = self
@@ -239,7 +279,7 @@ impl ProcessPolicy {
             return Err(self.error(batch, format!("the program failed earlier: {why}")));
         }
         let started = std::time::Instant::now();
-        let result = self.round_trip(&mut ch, batch, states);
+        let result = self.round_trip(&mut ch, batch, states, seeds);
         ch.waiting += started.elapsed();
         ch.states += states.nrows() as u64;
         if let Err(e) = &result {
@@ -253,6 +293,7 @@ impl ProcessPolicy {
         ch: &mut Channel,
         batch: u64,
         states: MatRef<'_, Scalar>,
+        seeds: &[u64],
     ) -> Result<Answer> {
         let rows = states.nrows();
         let mut line = format!("{{\"batch\": {batch}, \"states\": [");
@@ -266,7 +307,12 @@ impl ProcessPolicy {
             }
             line.push(']');
         }
-        line.push_str("]}\n");
+        line.push(']');
+        if !seeds.is_empty() {
+            let seeds: Vec<String> = seeds.iter().map(u64::to_string).collect();
+            line.push_str(&format!(", \"seeds\": [{}]", seeds.join(", ")));
+        }
+        line.push_str("}\n");
         let stdin = ch
             .stdin
             .as_mut()
@@ -312,7 +358,10 @@ impl ProcessPolicy {
                 format!("its answer is not one JSON line ({e}): {}", clip(reply)),
             )
         })?;
-        let n = self.n_actions;
+        let n = match &self.actions {
+            ActionSpace::Discrete(n) => *n,
+            ActionSpace::Box(b) => return self.vectors(&value, reply, b, batch, rows),
+        };
         if let Some(actions) = value.get("actions").and_then(|v| v.as_array()) {
             if actions.len() != rows {
                 return Err(self.error(
@@ -383,6 +432,59 @@ impl ProcessPolicy {
     }
 }
 
+impl ProcessPolicy {
+    /// A continuous-action answer: `rows` action vectors of the box's width, every
+    /// value finite and within its bounds.
+    fn vectors(
+        &self,
+        value: &serde_json::Value,
+        reply: &str,
+        bounds: &ActionBox,
+        batch: u64,
+        rows: usize,
+    ) -> Result<Answer> {
+        let k = bounds.dim();
+        let Some(actions) = value.get("actions").and_then(|v| v.as_array()) else {
+            return Err(self.error(
+                batch,
+                format!("its answer has no \"actions\": {}", clip(reply)),
+            ));
+        };
+        if actions.len() != rows {
+            return Err(self.error(
+                batch,
+                format!("{} actions for {rows} states", actions.len()),
+            ));
+        }
+        let mut out = Vec::with_capacity(rows * k);
+        for (i, a) in actions.iter().enumerate() {
+            let row: Option<Vec<Scalar>> = a
+                .as_array()
+                .filter(|r| r.len() == k)
+                .and_then(|r| r.iter().map(serde_json::Value::as_f64).collect());
+            let Some(row) = row.filter(|r| r.iter().all(|v| v.is_finite())) else {
+                return Err(self.error(
+                    batch,
+                    format!("action {a} for state {i} is not a list of {k} finite numbers"),
+                ));
+            };
+            if let Some(j) = bounds.violation(&row) {
+                return Err(self.error(
+                    batch,
+                    format!(
+                        "action {a} for state {i} is outside the box on dimension {j} \
+                         ([{}, {}])",
+                        bounds.low()[j],
+                        bounds.high()[j]
+                    ),
+                ));
+            }
+            out.extend(row);
+        }
+        Ok(Answer::Vectors(out))
+    }
+}
+
 /// How a program ended, for messages.
 fn exited(status: Option<std::process::ExitStatus>) -> String {
     match status {
@@ -415,7 +517,7 @@ impl Drop for ProcessPolicy {
 
 impl Policy for ProcessPolicy {
     fn n_actions(&self) -> usize {
-        self.n_actions
+        self.actions.n_discrete().unwrap_or(0)
     }
 
     fn act(
@@ -428,10 +530,13 @@ impl Policy for ProcessPolicy {
         if states.nrows() == 0 {
             return Ok(());
         }
-        match self.ask(states)? {
+        match self.ask(states, &[])? {
             Answer::Actions(a) => out[..a.len()].copy_from_slice(&a),
+            Answer::Vectors(_) => {
+                return Err(self.error(0, "a continuous policy asked for indices"));
+            }
             Answer::Probabilities(p) => {
-                let n = self.n_actions;
+                let n = self.n_actions();
                 for (i, (o, rng)) in out
                     .iter_mut()
                     .zip(rngs.iter_mut())
@@ -466,11 +571,14 @@ impl Policy for ProcessPolicy {
         _: &mut PolicyScratch,
         out: &mut [Scalar],
     ) -> Result<()> {
-        let (rows, n) = (states.nrows(), self.n_actions);
+        let (rows, n) = (states.nrows(), self.n_actions());
         if rows == 0 {
             return Ok(());
         }
-        match self.ask(states)? {
+        match self.ask(states, &[])? {
+            Answer::Vectors(_) => {
+                return Err(self.error(0, "a continuous policy asked for probabilities"));
+            }
             Answer::Actions(a) => {
                 out[..rows * n].fill(0.0);
                 for (i, &a) in a.iter().enumerate() {
@@ -480,5 +588,39 @@ impl Policy for ProcessPolicy {
             Answer::Probabilities(p) => out[..rows * n].copy_from_slice(&p),
         }
         Ok(())
+    }
+}
+
+impl ContinuousPolicy for ProcessPolicy {
+    fn action_dim(&self) -> usize {
+        self.actions.as_box().map_or(0, ActionBox::dim)
+    }
+
+    fn act(
+        &self,
+        states: MatRef<'_, Scalar>,
+        rngs: &mut [Rng],
+        _: &mut PolicyScratch,
+        out: &mut [Scalar],
+    ) -> Result<()> {
+        let rows = states.nrows();
+        if rows == 0 {
+            return Ok(());
+        }
+        // One seed per decision from the state's own stream, below 2^53 so that every
+        // JSON reader holds it exactly.
+        let seeds: Vec<u64> = rngs[..rows]
+            .iter_mut()
+            .map(|r| r.random::<u64>() >> 11)
+            .collect();
+        match self.ask(states, &seeds)? {
+            Answer::Vectors(v) => out[..v.len()].copy_from_slice(&v),
+            _ => return Err(self.error(0, "a discrete policy asked for action vectors")),
+        }
+        Ok(())
+    }
+
+    fn is_deterministic(&self) -> bool {
+        false
     }
 }

@@ -236,3 +236,51 @@ fn a_gaussian_actors_value_is_reproducible_whatever_the_thread_count() {
         );
     }
 }
+
+/// A stochastic Pendulum controller served by a Python program (seeded per state from
+/// the seeds ssw sends) has the same Monte Carlo value bit for bit on 1 and 2 threads;
+/// its noise moves the value; an action outside the box is an error naming the batch,
+/// the state and the dimension.
+#[cfg(feature = "json")]
+#[test]
+fn a_program_policy_with_continuous_actions_is_seeded_by_ssw() {
+    use ssw::policy::continuous_rollout::continuous_mc_value;
+    use ssw::policy::process::ProcessPolicy;
+    use ssw::seed::Streams;
+    use std::time::Duration;
+    let env = Pendulum::new();
+    let bounds = ActionBox::new(vec![-2.0], vec![2.0]).unwrap();
+    let script = fixture("policy.py");
+    let program = |flags: &str| {
+        let command = format!("python3 {} {flags}", script.display());
+        ProcessPolicy::start_continuous(&command, bounds.clone(), Duration::from_secs(20)).unwrap()
+    };
+    let pool = |n| {
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(n)
+            .build()
+            .unwrap()
+    };
+    let noisy = program("--noise 0.5");
+    let value = |p: &ProcessPolicy| continuous_mc_value(&env, p, 70, 0.99, Streams::new(1, "mc"));
+    let one = pool(1).install(|| value(&noisy)).unwrap();
+    let two = pool(2).install(|| value(&noisy)).unwrap();
+    assert_eq!(one.to_bits(), two.to_bits());
+    let plain = value(&program("")).unwrap();
+    assert_ne!(one, plain);
+    assert!(
+        plain > -300.0 && plain < 0.0,
+        "the swing-up holds the pendulum up: {plain}"
+    );
+    let outside = ProcessPolicy::start_continuous(
+        r#"python3 -c "import sys, json; [print(json.dumps({'actions': [[2.5]] * len(json.loads(l)['states'])}), flush=True) for l in sys.stdin]""#,
+        bounds,
+        Duration::from_secs(20),
+    )
+    .unwrap();
+    let e = pool(1).install(|| value(&outside)).unwrap_err().to_string();
+    assert!(
+        e.contains("batch 1:") && e.contains("state 0") && e.contains("dimension 0"),
+        "{e}"
+    );
+}
