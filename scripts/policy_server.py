@@ -21,6 +21,7 @@ JSON).
 """
 
 import json
+import operator
 import sys
 import time
 
@@ -45,7 +46,11 @@ def load(path):
         if layer == "relu":
             layers.append(("relu",))
         elif "affine" in layer:
-            layers.append(("affine", mats[k], mats[k + 1][0]))
+            # Kept per output (a column of the inputs x outputs weight) for forward's dot
+            # products.
+            w = mats[k]
+            columns = [[w[i][o] for i in range(len(w))] for o in range(len(w[0]))]
+            layers.append(("affine", columns, mats[k + 1][0]))
             k += 2
         else:
             sys.exit(f"policy_server.py does not know the layer {layer}")
@@ -57,8 +62,9 @@ def forward(layers, x):
         if layer[0] == "relu":
             x = [max(v, 0.0) for v in x]
         else:
-            _, w, b = layer  # w: inputs x outputs
-            x = [sum(x[i] * w[i][o] for i in range(len(x))) + b[o] for o in range(len(b))]
+            _, columns, b = layer  # one weight column per output
+            # Summed in input order, as the plain loop over inputs would.
+            x = [sum(map(operator.mul, x, col)) + bo for col, bo in zip(columns, b)]
     return x
 
 
