@@ -22,6 +22,7 @@
 
 use super::log::{EpisodeEnds, Log, LogOrigin};
 use super::{Dataset, EndFlags, Transition};
+use crate::states::States;
 use crate::{Error, Result, Scalar};
 
 /// Which names a log's arrays carry (for messages).
@@ -52,9 +53,10 @@ impl ArrayNames {
     }
 }
 
-/// A log as arrays (see the [module documentation](self)).
+/// A log as arrays (see the [module documentation](self)); `A` holds the actions
+/// (indices by default, [`States`](crate::states::States) rows for continuous actions).
 #[derive(Clone, Debug, Default, PartialEq)]
-pub struct LogArrays {
+pub struct LogArrays<A = Vec<usize>> {
     /// Features per observation.
     pub state_dim: usize,
     /// Observations, row-major: one row per transition (transition layout) or one more
@@ -63,7 +65,7 @@ pub struct LogArrays {
     /// Next observations, row-major, one row per transition (transition layout only).
     pub next_observations: Option<Vec<Scalar>>,
     /// Actions, one per transition.
-    pub actions: Vec<usize>,
+    pub actions: A,
     /// Rewards, one per transition.
     pub rewards: Vec<Scalar>,
     /// Whether each transition's next state is terminal.
@@ -86,9 +88,8 @@ struct Layout {
 }
 
 /// The transitions assembled from the arrays, with where each came from.
-#[derive(Default)]
-struct Transitions {
-    data: Dataset,
+struct Transitions<A> {
+    data: Dataset<A>,
     lines: Vec<usize>,
     truncated: Vec<bool>,
     state_rows: Vec<usize>,
@@ -96,7 +97,7 @@ struct Transitions {
     dropped: usize,
 }
 
-impl LogArrays {
+impl<A: super::log::LogActions> LogArrays<A> {
     fn err(&self, source: &str, location: String, reason: impl Into<String>) -> Error {
         Error::Parse {
             path: source.to_string(),
@@ -251,7 +252,7 @@ impl LogArrays {
     /// [`Error::Parse`] naming the array (and the index) when lengths disagree, a value
     /// is not finite, the observations fit neither layout, or a terminated episode's
     /// last transition has no next state.
-    pub fn into_log(self, source: &str) -> Result<Log> {
+    pub fn into_log(self, source: &str) -> Result<Log<A>> {
         self.check_lengths(source)?;
         self.check_finite(source)?;
         let layout = self.layout(source)?;
@@ -290,7 +291,7 @@ impl LogArrays {
 
     /// The transitions in `layout`, numbered into episodes, and how many truncated
     /// episodes' last rows had no next state.
-    fn transitions(&self, layout: &Layout, source: &str) -> Result<Transitions> {
+    fn transitions(&self, layout: &Layout, source: &str) -> Result<Transitions<A>> {
         let d = self.state_dim;
         let next_values = self
             .next_observations
@@ -298,8 +299,20 @@ impl LogArrays {
             .unwrap_or(&self.observations);
         let row_of = |values: &[Scalar], k: usize| values[k * d..(k + 1) * d].to_vec();
         let mut rows = Transitions {
-            data: Dataset::new(d),
-            ..Transitions::default()
+            data: Dataset {
+                states: States::new(d),
+                actions: self.actions.empty_like(),
+                next_states: States::new(d),
+                episode: Vec::new(),
+                t: Vec::new(),
+                rewards: Vec::new(),
+                terminated: Vec::new(),
+            },
+            lines: Vec::new(),
+            truncated: Vec::new(),
+            state_rows: Vec::new(),
+            next_rows: Vec::new(),
+            dropped: 0,
         };
         let (mut episode, mut t) = (0, 0);
         for i in 0..self.actions.len() {
@@ -307,15 +320,19 @@ impl LogArrays {
                 Some(k) => {
                     let state = row_of(&self.observations, layout.state_rows[i]);
                     let next = row_of(next_values, k);
-                    rows.data.push(Transition {
-                        episode,
-                        t,
-                        state: &state,
-                        action: self.actions[i],
-                        reward: self.rewards[i],
-                        next_state: &next,
-                        terminated: self.terminations[i],
-                    });
+                    rows.data.push_taking(
+                        Transition {
+                            episode,
+                            t,
+                            state: &state,
+                            action: (),
+                            reward: self.rewards[i],
+                            next_state: &next,
+                            terminated: self.terminations[i],
+                        },
+                        &self.actions,
+                        i,
+                    );
                     rows.lines.push(i);
                     rows.truncated
                         .push(self.truncations[i] && !self.terminations[i]);

@@ -42,11 +42,13 @@ use crate::Scalar;
 use crate::env::Task;
 use crate::{Error, Result};
 
-/// A parsed log with the line number of each row (for messages).
+/// A parsed log with the line number of each row (for messages); `A` holds its actions
+/// (indices by default, [`States`](crate::states::States) rows for continuous actions:
+/// [`super::continuous_log`]).
 #[derive(Clone, Debug, PartialEq)]
-pub struct Log {
+pub struct Log<A = Vec<usize>> {
     /// The transitions; `done` is "terminated" (see the [module documentation](self)).
-    pub data: Dataset,
+    pub data: Dataset<A>,
     /// Line of the file each row came from (for a log read from arrays, the row's index
     /// in them).
     pub lines: Vec<usize>,
@@ -84,10 +86,65 @@ pub enum LogOrigin {
 
 /// A field of one row, for messages.
 #[derive(Clone, Copy)]
-enum Field {
-    Action,
+pub(super) enum Field {
+    /// The action; for continuous actions, its dimension.
+    Action(Option<usize>),
     State(usize),
     Next(usize),
+}
+
+/// A log's actions as [`Log::check`] checks them against the task.
+pub trait LogActions: super::ActionColumn {
+    /// Whether a task's action space is the kind these actions are; else why not.
+    ///
+    /// # Errors
+    /// A message saying what the spec declares and what the log holds.
+    fn fits(&self, task: &dyn Task) -> std::result::Result<(), String>;
+
+    /// Checks action `row` (after [`fits`](Self::fits)): `Ok(None)` when it fits,
+    /// `Ok(Some(j))` when dimension `j` lay outside the bounds and `clamp` clamped it
+    /// (the first such), `Err((dimension, reason))` otherwise.
+    ///
+    /// # Errors
+    /// The action's dimension (continuous) and what is wrong.
+    fn check_row(
+        &mut self,
+        row: usize,
+        task: &dyn Task,
+        clamp: bool,
+    ) -> std::result::Result<Option<usize>, (Option<usize>, String)>;
+}
+
+impl LogActions for Vec<usize> {
+    fn fits(&self, task: &dyn Task) -> std::result::Result<(), String> {
+        match task.action_space() {
+            crate::env::ActionSpace::Discrete(_) => Ok(()),
+            crate::env::ActionSpace::Box(b) => Err(format!(
+                "the log's actions are indices, but the task spec declares a box of {} \
+                 continuous dimension(s): write them as columns a0..a{} (arrays: float \
+                 actions of shape n x {})",
+                b.dim(),
+                b.dim() - 1,
+                b.dim()
+            )),
+        }
+    }
+
+    fn check_row(
+        &mut self,
+        row: usize,
+        task: &dyn Task,
+        _: bool,
+    ) -> std::result::Result<Option<usize>, (Option<usize>, String)> {
+        let action = self[row];
+        if action >= task.n_actions() {
+            return Err((
+                None,
+                format!("{action} is out of range 0..{}", task.n_actions()),
+            ));
+        }
+        Ok(None)
+    }
 }
 
 /// How a checked log's episodes end.
@@ -172,9 +229,11 @@ impl Log {
             read_warnings: Vec::new(),
         })
     }
+}
 
+impl<A: LogActions> Log<A> {
     /// Where row `row` is, for messages: `line 12`, or `index 11` for arrays.
-    fn location(&self, row: usize) -> String {
+    pub(super) fn location(&self, row: usize) -> String {
         match self.origin {
             LogOrigin::Lines => format!("line {}", self.lines[row]),
             LogOrigin::Arrays { .. } => format!("index {}", self.lines[row]),
@@ -182,12 +241,18 @@ impl Log {
     }
 
     /// The name of a row's field, for messages: `field s1`, or `observations[11, 1]`.
-    fn field(&self, row: usize, field: Field) -> String {
+    pub(super) fn field(&self, row: usize, field: Field) -> String {
         match (&self.origin, field) {
-            (LogOrigin::Lines, Field::Action) => "field action".into(),
+            (LogOrigin::Lines, Field::Action(None)) => "field action".into(),
+            (LogOrigin::Lines, Field::Action(Some(j))) => format!("field a{j}"),
             (LogOrigin::Lines, Field::State(j)) => format!("field s{j}"),
             (LogOrigin::Lines, Field::Next(j)) => format!("field next_s{j}"),
-            (LogOrigin::Arrays { .. }, Field::Action) => format!("actions[{}]", self.lines[row]),
+            (LogOrigin::Arrays { .. }, Field::Action(None)) => {
+                format!("actions[{}]", self.lines[row])
+            }
+            (LogOrigin::Arrays { .. }, Field::Action(Some(j))) => {
+                format!("actions[{}, {j}]", self.lines[row])
+            }
             (LogOrigin::Arrays { state_rows, .. }, Field::State(j)) => {
                 format!("observations[{}, {j}]", state_rows[row])
             }
@@ -202,7 +267,7 @@ impl Log {
         }
     }
 
-    fn at(&self, row: usize, reason: impl Into<String>) -> Error {
+    pub(super) fn at(&self, row: usize, reason: impl Into<String>) -> Error {
         Error::Parse {
             path: self.source.clone(),
             location: self.location(row),
@@ -214,7 +279,25 @@ impl Log {
     /// outside the declared bounds are an error, or with `clamp` are clamped into them
     /// and reported in the returned warnings.
     pub fn check(&mut self, task: &dyn Task, clamp: bool) -> Result<LogReport> {
+        self.check_clamping(task, clamp, false)
+    }
+
+    /// [`check`](Self::check) with continuous actions outside the task's box clamped
+    /// into it (`clamp_actions`, reported in the warnings) instead of refused.
+    ///
+    /// # Errors
+    /// As [`check`](Self::check).
+    pub fn check_clamping(
+        &mut self,
+        task: &dyn Task,
+        clamp: bool,
+        clamp_actions: bool,
+    ) -> Result<LogReport> {
         let d = task.state_dim();
+        self.data
+            .actions
+            .fits(task)
+            .map_err(|reason| self.at(0, reason))?;
         if self.data.state_dim() != d {
             return Err(self.at(
                 0,
@@ -233,15 +316,18 @@ impl Log {
         };
         let (lo, hi) = (task.lower(), task.upper());
         let mut first_clamp: Option<(usize, Field)> = None;
+        let (mut actions_clamped, mut first_action_clamp) = (0, None);
         for row in 0..self.data.len() {
-            let action = self.data.actions[row];
-            if action >= task.n_actions() {
-                let reason = format!(
-                    "{}: {action} is out of range 0..{}",
-                    self.field(row, Field::Action),
-                    task.n_actions()
-                );
-                return Err(self.at(row, reason));
+            match self.data.actions.check_row(row, task, clamp_actions) {
+                Ok(None) => {}
+                Ok(Some(j)) => {
+                    actions_clamped += 1;
+                    first_action_clamp.get_or_insert((row, Field::Action(Some(j))));
+                }
+                Err((j, why)) => {
+                    let reason = format!("{}: {why}", self.field(row, Field::Action(j)));
+                    return Err(self.at(row, reason));
+                }
             }
             let span = row * d..(row + 1) * d;
             for next in [false, true] {
@@ -280,6 +366,15 @@ impl Log {
                 "{}: clamped {} value(s) into the declared bounds, the first at {}, {}",
                 self.source,
                 report.clamped,
+                self.location(row),
+                self.field(row, field)
+            ));
+        }
+        if let Some((row, field)) = first_action_clamp {
+            report.warnings.push(format!(
+                "{}: clamped {actions_clamped} action(s) into the declared action bounds, the \
+                 first at {}, {}",
+                self.source,
                 self.location(row),
                 self.field(row, field)
             ));

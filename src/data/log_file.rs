@@ -27,6 +27,42 @@ impl Log {
     }
 }
 
+impl Log<crate::states::States> {
+    /// Reads a log file with `k`-dimensional continuous actions: a NumPy archive (float
+    /// `actions` of shape `n x k`; needs the `npz` feature) or a text log
+    /// ([`parse_continuous`](Self::parse_continuous)).
+    ///
+    /// # Errors
+    /// If the file cannot be read, or as the parsers.
+    pub fn load_continuous(path: &std::path::Path, k: usize) -> Result<Self> {
+        let bytes = std::fs::read(path).map_err(|source| Error::Io {
+            path: path.to_path_buf(),
+            source,
+        })?;
+        let source = path.display().to_string();
+        if bytes.starts_with(b"PK") {
+            return continuous_from_npz(&bytes, &source, k);
+        }
+        Self::parse_continuous(&bytes, &source, k)
+    }
+}
+
+#[cfg(feature = "npz")]
+fn continuous_from_npz(bytes: &[u8], source: &str, k: usize) -> Result<Log<crate::states::States>> {
+    super::npz::Npz::parse(bytes, source)?
+        .continuous_log_arrays(k)?
+        .into_log(source)
+}
+
+#[cfg(not(feature = "npz"))]
+fn continuous_from_npz(_: &[u8], source: &str, _: usize) -> Result<Log<crate::states::States>> {
+    Err(parse_err(
+        source,
+        1,
+        "a NumPy archive (.npz) needs the `npz` feature; convert it to the transition CSV",
+    ))
+}
+
 #[cfg(feature = "npz")]
 fn from_npz(bytes: &[u8], source: &str) -> Result<Log> {
     super::npz::Npz::parse(bytes, source)?

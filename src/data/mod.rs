@@ -33,9 +33,54 @@ use crate::seed::{Streams, stream};
 use crate::states::{QuerySet, States};
 use crate::{Error, Result, Scalar};
 
-/// A set of logged transitions, stored by column.
+/// What a data set stores as its actions, one per transition: indices (`Vec<usize>`,
+/// discrete actions) or rows of values ([`States`], a box of continuous actions).
+pub trait ActionColumn: Clone + std::fmt::Debug + PartialEq {
+    /// Number of actions held.
+    fn len(&self) -> usize;
+    /// Whether none is held.
+    fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+    /// An empty column of the same kind (and, for vectors, width).
+    fn empty_like(&self) -> Self;
+    /// Appends `other`'s action `i`.
+    ///
+    /// # Panics
+    /// If `i` is out of range or the widths differ.
+    fn push_from(&mut self, other: &Self, i: usize);
+}
+
+impl ActionColumn for Vec<usize> {
+    fn len(&self) -> usize {
+        self.as_slice().len()
+    }
+    fn empty_like(&self) -> Self {
+        Vec::new()
+    }
+    #[track_caller]
+    fn push_from(&mut self, other: &Self, i: usize) {
+        self.push(other[i]);
+    }
+}
+
+impl ActionColumn for States {
+    fn len(&self) -> usize {
+        States::len(self)
+    }
+    fn empty_like(&self) -> Self {
+        States::new(self.width())
+    }
+    #[track_caller]
+    fn push_from(&mut self, other: &Self, i: usize) {
+        self.push(other.row(i));
+    }
+}
+
+/// A set of logged transitions, stored by column; `A` holds the actions: indices by
+/// default, [`States`] rows for continuous actions ([`ContinuousDataset`]).
 #[derive(Clone, Debug, PartialEq, Default)]
-pub struct Dataset {
+pub struct Dataset<A = Vec<usize>> {
     /// Episode id of each transition.
     pub episode: Vec<usize>,
     /// Step index within its episode.
@@ -43,7 +88,7 @@ pub struct Dataset {
     /// States, one per transition.
     pub states: States,
     /// Actions.
-    pub actions: Vec<usize>,
+    pub actions: A,
     /// Rewards.
     pub rewards: Vec<Scalar>,
     /// Next states, one per transition.
@@ -53,9 +98,13 @@ pub struct Dataset {
     pub terminated: Vec<bool>,
 }
 
-/// One logged transition, as [`Dataset::push`] takes it.
+/// Logged transitions with continuous actions, one row of values per transition.
+pub type ContinuousDataset = Dataset<States>;
+
+/// One logged transition, as [`Dataset::push`] takes it; `A` is its action (an index by
+/// default, a slice of values for continuous actions).
 #[derive(Clone, Copy, Debug, PartialEq)]
-pub struct Transition<'a> {
+pub struct Transition<'a, A = usize> {
     /// Episode id.
     pub episode: usize,
     /// Step index within the episode.
@@ -63,7 +112,7 @@ pub struct Transition<'a> {
     /// State before the step.
     pub state: &'a [Scalar],
     /// Action taken.
-    pub action: usize,
+    pub action: A,
     /// Reward received.
     pub reward: Scalar,
     /// State after the step.
@@ -87,13 +136,17 @@ pub struct DataSummary {
     pub reward_shares: Vec<(Scalar, Scalar)>,
 }
 
-impl Dataset {
-    /// An empty data set for states of width `state_dim`.
-    pub fn new(state_dim: usize) -> Self {
+impl<A: ActionColumn> Dataset<A> {
+    /// An empty data set with this one's state width and kind of actions.
+    pub fn empty_like(&self) -> Self {
         Dataset {
-            states: States::new(state_dim),
-            next_states: States::new(state_dim),
-            ..Dataset::default()
+            episode: Vec::new(),
+            t: Vec::new(),
+            states: States::new(self.state_dim()),
+            actions: self.actions.empty_like(),
+            rewards: Vec::new(),
+            next_states: States::new(self.state_dim()),
+            terminated: Vec::new(),
         }
     }
 
@@ -122,75 +175,58 @@ impl Dataset {
         self.next_states.row(i)
     }
 
-    /// Transition `i`.
-    pub fn transition(&self, i: usize) -> Transition<'_> {
-        Transition {
-            episode: self.episode[i],
-            t: self.t[i],
-            state: self.state(i),
-            action: self.actions[i],
-            reward: self.rewards[i],
-            next_state: self.next_state(i),
-            terminated: self.terminated[i],
-        }
-    }
-
-    /// Appends one transition.
+    /// Appends a transition whose action is entry `i` of `actions`.
     ///
     /// # Panics
-    /// If a state does not have [`state_dim`](Self::state_dim) features.
+    /// If a state does not have [`state_dim`](Self::state_dim) features, or `i` is not
+    /// an entry of `actions`.
     #[track_caller]
-    pub fn push(&mut self, tr: Transition<'_>) {
+    pub fn push_taking(&mut self, tr: Transition<'_, ()>, actions: &A, i: usize) {
         self.episode.push(tr.episode);
         self.t.push(tr.t);
         self.states.push(tr.state);
-        self.actions.push(tr.action);
+        self.actions.push_from(actions, i);
         self.rewards.push(tr.reward);
         self.next_states.push(tr.next_state);
         self.terminated.push(tr.terminated);
     }
 
+    /// Appends `other`'s transition `i` as one of episode `episode`.
+    fn push_row_of(&mut self, other: &Self, i: usize, episode: usize) {
+        self.episode.push(episode);
+        self.t.push(other.t[i]);
+        self.states.push(other.state(i));
+        self.actions.push_from(&other.actions, i);
+        self.rewards.push(other.rewards[i]);
+        self.next_states.push(other.next_state(i));
+        self.terminated.push(other.terminated[i]);
+    }
+
     /// The transitions of the episodes whose id passes `keep` (e.g. the last 20 for
     /// FQE's validation split).
-    pub fn episodes_where(&self, keep: impl Fn(usize) -> bool) -> Dataset {
-        let mut out = Dataset::new(self.state_dim());
+    pub fn episodes_where(&self, keep: impl Fn(usize) -> bool) -> Self {
+        let mut out = self.empty_like();
         for i in 0..self.len() {
             if keep(self.episode[i]) {
-                out.push(self.transition(i));
+                out.push_row_of(self, i, self.episode[i]);
             }
         }
         out
-    }
-
-    /// `n` distinct transitions' `(state, action)`, drawn without replacement from the
-    /// stream `(seed, label)` (all of them, shuffled, when there are fewer): e.g. SSW's
-    /// reference set (docs/method.md §9).
-    pub fn draw(&self, n: usize, seed: u64, label: &str) -> QuerySet {
-        let mut idx: Vec<usize> = (0..self.len()).collect();
-        idx.shuffle(&mut stream(seed, label));
-        idx.truncate(n);
-        QuerySet {
-            states: self.states.select(&idx),
-            actions: idx.iter().map(|&i| self.actions[i]).collect(),
-        }
     }
 
     /// An episode-level bootstrap resample: as many episodes as the data hold, each drawn
     /// uniformly with replacement from `rng` and copied whole, renumbered `0, 1, ...` in
     /// draw order (a copy drawn twice is two episodes). The data's episodes must be
     /// contiguous, as collected and split data are.
-    pub fn resample_episodes(&self, rng: &mut crate::seed::Rng) -> Dataset {
+    pub fn resample_episodes(&self, rng: &mut crate::seed::Rng) -> Self {
         let mut starts: Vec<usize> = self.episode_starts().collect();
         let n = starts.len();
         starts.push(self.len());
-        let mut out = Dataset::new(self.state_dim());
+        let mut out = self.empty_like();
         for e in 0..n {
             let pick = rng.random_range(0..n);
             for r in starts[pick]..starts[pick + 1] {
-                out.push(Transition {
-                    episode: e,
-                    ..self.transition(r)
-                });
+                out.push_row_of(self, r, e);
             }
         }
         out
@@ -228,6 +264,108 @@ impl Dataset {
                 .values()
                 .map(|&(r, c)| (r, c as Scalar / n))
                 .collect(),
+        }
+    }
+}
+
+impl ContinuousDataset {
+    /// An empty data set for states of width `state_dim` and actions of `action_dim`
+    /// values.
+    pub fn new_continuous(state_dim: usize, action_dim: usize) -> Self {
+        Dataset {
+            episode: Vec::new(),
+            t: Vec::new(),
+            states: States::new(state_dim),
+            actions: States::new(action_dim),
+            rewards: Vec::new(),
+            next_states: States::new(state_dim),
+            terminated: Vec::new(),
+        }
+    }
+
+    /// Values per action.
+    pub fn action_dim(&self) -> usize {
+        self.actions.width()
+    }
+
+    /// Transition `i`.
+    pub fn transition(&self, i: usize) -> Transition<'_, &[Scalar]> {
+        Transition {
+            episode: self.episode[i],
+            t: self.t[i],
+            state: self.state(i),
+            action: self.actions.row(i),
+            reward: self.rewards[i],
+            next_state: self.next_state(i),
+            terminated: self.terminated[i],
+        }
+    }
+
+    /// Appends one transition.
+    ///
+    /// # Panics
+    /// If a state or the action does not have the data set's width.
+    #[track_caller]
+    pub fn push(&mut self, tr: Transition<'_, &[Scalar]>) {
+        assert_eq!(tr.action.len(), self.action_dim(), "action width");
+        self.episode.push(tr.episode);
+        self.t.push(tr.t);
+        self.states.push(tr.state);
+        self.actions.push(tr.action);
+        self.rewards.push(tr.reward);
+        self.next_states.push(tr.next_state);
+        self.terminated.push(tr.terminated);
+    }
+}
+
+impl Dataset {
+    /// An empty data set for states of width `state_dim`.
+    pub fn new(state_dim: usize) -> Self {
+        Dataset {
+            states: States::new(state_dim),
+            next_states: States::new(state_dim),
+            ..Dataset::default()
+        }
+    }
+
+    /// Transition `i`.
+    pub fn transition(&self, i: usize) -> Transition<'_> {
+        Transition {
+            episode: self.episode[i],
+            t: self.t[i],
+            state: self.state(i),
+            action: self.actions[i],
+            reward: self.rewards[i],
+            next_state: self.next_state(i),
+            terminated: self.terminated[i],
+        }
+    }
+
+    /// Appends one transition.
+    ///
+    /// # Panics
+    /// If a state does not have [`state_dim`](Self::state_dim) features.
+    #[track_caller]
+    pub fn push(&mut self, tr: Transition<'_>) {
+        self.episode.push(tr.episode);
+        self.t.push(tr.t);
+        self.states.push(tr.state);
+        self.actions.push(tr.action);
+        self.rewards.push(tr.reward);
+        self.next_states.push(tr.next_state);
+        self.terminated.push(tr.terminated);
+    }
+
+    /// `n` distinct transitions' `(state, action)`, drawn without replacement from the
+    /// stream `(seed, label)` (all of them, shuffled, when there are fewer): e.g. SSW's
+    /// reference set (docs/method.md §9).
+    pub fn draw(&self, n: usize, seed: u64, label: &str) -> QuerySet {
+        let mut idx: Vec<usize> = (0..self.len()).collect();
+        idx.shuffle(&mut stream(seed, label));
+        idx.truncate(n);
+        QuerySet {
+            states: self.states.select(&idx),
+            actions: idx.iter().map(|&i| self.actions[i]).collect(),
         }
     }
 
@@ -406,15 +544,15 @@ fn csv_header(header: &str) -> std::result::Result<(Vec<String>, EndFlags), Stri
 }
 
 /// One data line of a transition CSV, split into its fields.
-struct CsvLine<'a> {
-    fields: Vec<&'a str>,
-    expected: &'a [String],
-    number: usize,
-    source: &'a str,
+pub(crate) struct CsvLine<'a> {
+    pub(crate) fields: Vec<&'a str>,
+    pub(crate) expected: &'a [String],
+    pub(crate) number: usize,
+    pub(crate) source: &'a str,
 }
 
 impl CsvLine<'_> {
-    fn err(&self, j: usize, what: &str) -> Error {
+    pub(crate) fn err(&self, j: usize, what: &str) -> Error {
         Error::Parse {
             path: self.source.to_string(),
             location: format!("line {}", self.number),
@@ -427,13 +565,13 @@ impl CsvLine<'_> {
         }
     }
 
-    fn int(&self, j: usize) -> Result<usize> {
+    pub(crate) fn int(&self, j: usize) -> Result<usize> {
         self.fields[j]
             .parse::<usize>()
             .map_err(|_| self.err(j, "expected a non-negative integer"))
     }
 
-    fn num(&self, j: usize) -> Result<Scalar> {
+    pub(crate) fn num(&self, j: usize) -> Result<Scalar> {
         match self.fields[j].parse::<Scalar>() {
             Ok(v) if v.is_finite() => Ok(v),
             Ok(_) => Err(self.err(j, "expected a finite number")),
@@ -470,7 +608,7 @@ impl CsvLine<'_> {
 
     /// Field `j` as a flag: `true` or `false` (also `1`/`0` and Python's `True`/`False`,
     /// as pandas and NumPy write them).
-    fn flag(&self, j: usize) -> Result<bool> {
+    pub(crate) fn flag(&self, j: usize) -> Result<bool> {
         match self.fields[j] {
             "true" | "True" | "1" => Ok(true),
             "false" | "False" | "0" => Ok(false),
@@ -482,8 +620,8 @@ impl CsvLine<'_> {
 /// The rows of a transition CSV: the data, each row's line, and the end flags' form
 /// (with each row's `truncated` flag when the log has that column).
 #[derive(Clone, Debug, PartialEq)]
-pub(crate) struct CsvRows {
-    pub(crate) data: Dataset,
+pub(crate) struct CsvRows<A = Vec<usize>> {
+    pub(crate) data: Dataset<A>,
     pub(crate) lines: Vec<usize>,
     pub(crate) flags: EndFlags,
     pub(crate) truncated: Vec<bool>,
@@ -491,6 +629,7 @@ pub(crate) struct CsvRows {
 
 pub mod action_table;
 pub mod arrays;
+pub mod continuous_log;
 pub mod log;
 mod log_file;
 #[cfg(feature = "npz")]

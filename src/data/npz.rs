@@ -15,6 +15,7 @@ use std::io::Read;
 use npyz::{DType, NpyFile, Order, TypeChar};
 
 use super::arrays::{ArrayNames, LogArrays};
+use crate::states::States;
 use crate::{Error, Result, Scalar};
 
 /// The values of one array, flat in C order.
@@ -342,9 +343,40 @@ impl Npz {
     /// [`Error::Parse`] naming the array when one is missing, both spellings are mixed,
     /// a shape or dtype is wrong, or a value is not an action or a flag.
     pub fn log_arrays(&self) -> Result<LogArrays> {
-        let names = self.end_flag_names()?;
         let actions = self.actions(self.require("actions", "one action per transition")?)?;
-        let n = Some(actions.len());
+        let n = actions.len();
+        self.log_arrays_with(actions, n)
+    }
+
+    /// The log's arrays with continuous actions: `actions` of float values, shape `(n,
+    /// k)` (or `(n,)` for `k = 1`), each finite (values, never one-hot); the other arrays
+    /// as [`log_arrays`](Self::log_arrays) reads them.
+    ///
+    /// # Errors
+    /// As [`log_arrays`](Self::log_arrays), and naming the action array's index when a
+    /// row is not `k` wide or a value is not finite.
+    pub fn continuous_log_arrays(&self, k: usize) -> Result<LogArrays<States>> {
+        let name = "actions";
+        let array = self.require(name, "one action vector per transition")?;
+        self.check_rows(name, array, None, Rows::Matrix(Some(k)))?;
+        let values = self.numbers(name, array)?;
+        if let Some(i) = values.iter().position(|v| !v.is_finite()) {
+            let at = format!("[{}, {}]", i / k, i % k);
+            return Err(self.err(
+                name,
+                Some(at),
+                format!("{} is not a finite number", values[i]),
+            ));
+        }
+        let actions = States::from_flat(k, values)?;
+        let n = actions.len();
+        self.log_arrays_with(actions, n)
+    }
+
+    /// Every array but the actions, checked against `n` transitions.
+    fn log_arrays_with<A>(&self, actions: A, n: usize) -> Result<LogArrays<A>> {
+        let names = self.end_flag_names()?;
+        let n = Some(n);
         let observations = self.require("observations", "the states")?;
         let state_dim = self.check_rows("observations", observations, None, Rows::Matrix(None))?;
         let next_observations = match self.arrays.get("next_observations") {
