@@ -225,21 +225,33 @@ pub struct FqeRule {
     pub keep: KeepRule,
 }
 
-/// Transitions prepared for FQE: scaled inputs (in the networks' precision `T`) and the
-/// policy's next-action probabilities, computed once.
+/// Transitions prepared for FQE: scaled inputs (in the networks' precision `T`) and what
+/// the policy does at each next state, computed once.
+///
+/// For discrete actions the network reads the scaled state and has one output per
+/// action; the target takes the expectation over the policy's next-action
+/// probabilities. For a box of continuous actions ([`FqeData::continuous_in`]) the
+/// network reads the scaled state followed by the scaled action and has one output; the
+/// target is the mean of `Q(s', a'_j)` over `samples` draws `a'_j` of the policy at `s'`.
 #[derive(Clone, Debug)]
 pub struct FqeData<T: Float = f64> {
+    /// Width of a network input row.
     d: usize,
+    /// Network outputs: one per discrete action, 1 for continuous actions.
     n_actions: usize,
-    /// Scaled states, row-major.
+    /// Network input rows, row-major.
     x: Vec<T>,
+    /// The output each transition's `Q(s, a)` is read from (0 for continuous actions).
     actions: Vec<usize>,
     rewards: Vec<Scalar>,
     /// `1 - done`.
     live: Vec<Scalar>,
-    /// Scaled next states, row-major.
+    /// Next input rows, row-major, `samples` per transition.
     next_x: Vec<T>,
-    /// `pi(a | s')`, row-major `len x n_actions`.
+    /// Next input rows per transition: 1 for discrete actions, the number of policy
+    /// draws for continuous ones.
+    samples: usize,
+    /// `pi(a | s')`, row-major `len x n_actions` (empty for continuous actions).
     next_probs: Vec<Scalar>,
 }
 
@@ -349,7 +361,80 @@ impl<T: Float> FqeData<T> {
                 .map(|&d| if d { 0.0 } else { 1.0 })
                 .collect(),
             next_x,
+            samples: 1,
             next_probs,
+        })
+    }
+
+    /// Prepares continuous-action `data` for FQE: inputs are the state scaled by
+    /// `scaler` followed by the action scaled by `bounds`; `next_actions` holds
+    /// `samples` draws of the policy's action at each transition's next state
+    /// (transition `i`'s draws are rows `i * samples ..`; raw values).
+    ///
+    /// # Errors
+    /// If the widths disagree, `samples` is 0, or `next_actions` does not hold `samples`
+    /// rows per transition.
+    pub fn continuous_in(
+        data: &crate::data::ContinuousDataset,
+        scaler: &FeatureScaler,
+        bounds: &crate::env::ActionBox,
+        next_actions: &crate::states::States,
+        samples: usize,
+    ) -> Result<Self> {
+        let (d, k, n) = (data.state_dim(), data.action_dim(), data.len());
+        if scaler.dim() != d {
+            return Err(Error::shape("FQE data states", scaler.dim(), d));
+        }
+        if bounds.dim() != k || next_actions.width() != k {
+            return Err(Error::shape("FQE actions", k, bounds.dim()));
+        }
+        if samples == 0 || next_actions.len() != n * samples {
+            return Err(Error::shape(
+                "FQE next-action draws",
+                n * samples.max(1),
+                next_actions.len(),
+            ));
+        }
+        let w = d + k;
+        let mut row = vec![0.0; w];
+        let mut input = |state: &[Scalar], action: &[Scalar], out: &mut [T]| {
+            scaler.scale_into(state, &mut row[..d]);
+            for (j, &a) in action.iter().enumerate() {
+                row[d + j] = bounds.scale(j, a);
+            }
+            cast_into(&row, out);
+        };
+        let mut x = vec![T::ZERO; n * w];
+        let mut next_x = vec![T::ZERO; n * samples * w];
+        for i in 0..n {
+            input(
+                data.state(i),
+                data.actions.row(i),
+                &mut x[i * w..(i + 1) * w],
+            );
+            for j in 0..samples {
+                let r = i * samples + j;
+                input(
+                    data.next_state(i),
+                    next_actions.row(r),
+                    &mut next_x[r * w..(r + 1) * w],
+                );
+            }
+        }
+        Ok(FqeData {
+            d: w,
+            n_actions: 1,
+            x,
+            actions: vec![0; n],
+            rewards: data.rewards.clone(),
+            live: data
+                .terminated
+                .iter()
+                .map(|&t| if t { 0.0 } else { 1.0 })
+                .collect(),
+            next_x,
+            samples,
+            next_probs: Vec::new(),
         })
     }
 
@@ -371,8 +456,27 @@ impl<T: Float> FqeData<T> {
         }
     }
 
-    /// `sum_a pi(a | s'_i) q[(row, a)]`.
+    /// The next input rows of the transitions `idx` (`samples` each) into `out`.
+    fn next_rows(&self, idx: &[usize], out: &mut Mat<T>) {
+        let (w, m) = (self.d, self.samples);
+        for (k, &i) in idx.iter().enumerate() {
+            for s in 0..m {
+                for j in 0..w {
+                    out[(k * m + s, j)] = self.next_x[(i * m + s) * w + j];
+                }
+            }
+        }
+    }
+
+    /// The next value of transition `i`, whose next rows start at row `row * samples`
+    /// of `q`: `sum_a pi(a | s'_i) q[(row, a)]` for discrete actions, the mean of the
+    /// draws' `Q` for continuous ones.
     fn expected(&self, i: usize, q: MatRef<'_, T>, row: usize) -> Scalar {
+        if self.next_probs.is_empty() {
+            let m = self.samples;
+            let sum: Scalar = (0..m).map(|s| q[(row * m + s, 0)].to_f64()).sum();
+            return sum / m as Scalar;
+        }
         let p = &self.next_probs[i * self.n_actions..(i + 1) * self.n_actions];
         p.iter()
             .enumerate()
@@ -436,7 +540,7 @@ fn td_check<T: Float>(
         let q = pred.predict(net, x)?;
         (0..n).map(|i| q[(i, data.actions[i])].to_f64()).collect()
     };
-    let x2 = MatRef::from_row_major_slice(&data.next_x, n, data.d);
+    let x2 = MatRef::from_row_major_slice(&data.next_x, n * data.samples, data.d);
     let q2 = pred.predict(net, x2)?;
     let total: Scalar = (0..n)
         .map(|i| (q[i] - data.rewards[i] - gamma * data.live[i] * data.expected(i, q2, i)).abs())
@@ -593,7 +697,7 @@ pub fn fit_rules<T: Float>(
     let mut trainer = Trainer::new(&net, &AdamConfig::with_lr(config.lr).check()?);
     let mut pred = Predictor::new();
     let mut tracks: Vec<RuleTrack<T>> = rules.iter().map(|&r| RuleTrack::new(r, config)).collect();
-    let (mut x, mut x2) = (Mat::zeros(b, d), Mat::zeros(b, d));
+    let (mut x, mut x2) = (Mat::zeros(b, d), Mat::zeros(b * train.samples, d));
     let mut idx = vec![0usize; b];
     let mut acts = vec![0usize; b];
     let mut y = vec![T::ZERO; b];
@@ -604,7 +708,7 @@ pub fn fit_rules<T: Float>(
             acts[k] = train.actions[*i];
         }
         train.rows(&train.x, &idx, &mut x);
-        train.rows(&train.next_x, &idx, &mut x2);
+        train.next_rows(&idx, &mut x2);
         let q2 = pred.predict(&target, x2.as_ref())?;
         for (k, &i) in idx.iter().enumerate() {
             // The target in f64 from the target net's outputs, then in the net's precision.
@@ -655,4 +759,77 @@ impl<T: Float> FqeMember<T> {
             .map(|(i, &a)| q[(i, a)].to_f64())
             .collect())
     }
+}
+
+impl<T: Float> FqeMember<T> {
+    /// `Q(s_i, a_i)` of a continuous-action member for raw states and action vectors
+    /// (the inputs of [`FqeData::continuous_in`]).
+    ///
+    /// # Errors
+    /// If the widths do not fit the scaler, the bounds or the network, or the counts
+    /// differ.
+    pub fn q_continuous(
+        &self,
+        scaler: &FeatureScaler,
+        bounds: &crate::env::ActionBox,
+        states: &crate::states::States,
+        actions: &crate::states::States,
+        pred: &mut Predictor<T>,
+    ) -> Result<Vec<Scalar>> {
+        let (d, k) = (scaler.dim(), bounds.dim());
+        if states.width() != d || actions.width() != k || self.net.inputs() != d + k {
+            return Err(Error::shape(
+                "continuous FQE queries",
+                format!("{d} state and {k} action values"),
+                format!("{} and {}", states.width(), actions.width()),
+            ));
+        }
+        if states.len() != actions.len() {
+            return Err(Error::shape("query actions", states.len(), actions.len()));
+        }
+        let x = Mat::from_fn(states.len(), d + k, |i, j| {
+            T::from_f64(if j < d {
+                scaler.scale(j, states.row(i)[j])
+            } else {
+                bounds.scale(j - d, actions.row(i)[j - d])
+            })
+        });
+        let q = pred.predict(&self.net, x.as_ref())?;
+        Ok((0..states.len()).map(|i| q[(i, 0)].to_f64()).collect())
+    }
+}
+
+/// `samples` draws of a continuous `policy`'s action at each next state of `data`:
+/// transition `i`'s draw `j` is row `i * samples + j`, drawn from the stream
+/// `(streams.seed, "<streams.label>/<row>")`, so the draws depend only on the seed,
+/// never on batching or threads.
+///
+/// # Errors
+/// If the policy fails or its width is not the data's.
+pub fn next_action_draws(
+    data: &crate::data::ContinuousDataset,
+    policy: &dyn crate::policy::ContinuousPolicy,
+    samples: usize,
+    streams: crate::seed::Streams<'_>,
+) -> Result<crate::states::States> {
+    let (d, k) = (data.state_dim(), data.action_dim());
+    if policy.action_dim() != k {
+        return Err(Error::shape(
+            "policy action dimensions",
+            k,
+            policy.action_dim(),
+        ));
+    }
+    let rows = data.len() * samples;
+    let mut out = crate::states::States::zeros(k, rows);
+    let mut scratch = PolicyScratch::default();
+    const BLOCK: usize = 4096;
+    for start in (0..rows).step_by(BLOCK) {
+        let len = BLOCK.min(rows - start);
+        let states = Mat::from_fn(len, d, |r, c| data.next_state((start + r) / samples)[c]);
+        let mut rngs: Vec<Rng> = (start..start + len).map(|r| streams.item(r)).collect();
+        let block = &mut out.as_mut_slice()[start * k..(start + len) * k];
+        policy.act(states.as_ref(), &mut rngs, &mut scratch, block)?;
+    }
+    Ok(out)
 }
