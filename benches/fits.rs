@@ -61,7 +61,7 @@ fn fits(c: &mut Criterion) {
             k += 1;
             let mut rng = stream(k, "bench/mbe");
             black_box(
-                mbe::fit::<f64>(&MemberFit {
+                mbe::fit::<f64, _>(&MemberFit {
                     train: &mtrain,
                     val: &mval,
                     task: env,

@@ -26,7 +26,7 @@ use rand::RngExt;
 use rand::seq::SliceRandom;
 
 use crate::artifact::write_atomic;
-use crate::env::Environment;
+use crate::env::{ActionSpace, Environment};
 use crate::policy::Policy;
 use crate::policy::rollout::{EpisodeOutcome, EpisodeRequest, Starts, run_episodes};
 use crate::seed::{Streams, stream};
@@ -49,6 +49,13 @@ pub trait ActionColumn: Clone + std::fmt::Debug + PartialEq {
     /// # Panics
     /// If `i` is out of range or the widths differ.
     fn push_from(&mut self, other: &Self, i: usize);
+    /// Writes action `i`'s model-input encoding in `space` into `out` (its
+    /// [`width`](ActionSpace::width) values): one-hot for an index, the values mapped
+    /// from the box onto `[-1, 1]` for a vector.
+    ///
+    /// # Panics
+    /// If `i` is out of range, or the action does not fit `space`.
+    fn encode(&self, i: usize, space: &ActionSpace, out: &mut [Scalar]);
 }
 
 impl ActionColumn for Vec<usize> {
@@ -62,6 +69,11 @@ impl ActionColumn for Vec<usize> {
     fn push_from(&mut self, other: &Self, i: usize) {
         self.push(other[i]);
     }
+    #[track_caller]
+    fn encode(&self, i: usize, _: &ActionSpace, out: &mut [Scalar]) {
+        out.fill(0.0);
+        out[self[i]] = 1.0;
+    }
 }
 
 impl ActionColumn for States {
@@ -74,6 +86,15 @@ impl ActionColumn for States {
     #[track_caller]
     fn push_from(&mut self, other: &Self, i: usize) {
         self.push(other.row(i));
+    }
+    #[track_caller]
+    fn encode(&self, i: usize, space: &ActionSpace, out: &mut [Scalar]) {
+        let b = space
+            .as_box()
+            .expect("vector actions are checked against a box before models read them");
+        for (j, (o, &v)) in out.iter_mut().zip(self.row(i)).enumerate() {
+            *o = b.scale(j, v);
+        }
     }
 }
 
@@ -189,6 +210,24 @@ impl<A: ActionColumn> Dataset<A> {
         self.rewards.push(tr.reward);
         self.next_states.push(tr.next_state);
         self.terminated.push(tr.terminated);
+    }
+
+    /// Transition `i` without its action (what termination rules and splits read).
+    pub fn step(&self, i: usize) -> Transition<'_, ()> {
+        Transition {
+            episode: self.episode[i],
+            t: self.t[i],
+            state: self.state(i),
+            action: (),
+            reward: self.rewards[i],
+            next_state: self.next_state(i),
+            terminated: self.terminated[i],
+        }
+    }
+
+    /// Appends `other`'s transition `i` unchanged.
+    pub fn push_copy(&mut self, other: &Self, i: usize) {
+        self.push_row_of(other, i, other.episode[i]);
     }
 
     /// Appends `other`'s transition `i` as one of episode `episode`.

@@ -14,6 +14,7 @@ mod cli_seeds;
 mod combine;
 mod continuous_fqe;
 mod continuous_logs;
+mod continuous_models;
 mod document;
 mod env;
 mod evaluate;

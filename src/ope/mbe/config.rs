@@ -4,7 +4,7 @@ use rand::seq::SliceRandom;
 use serde::{Deserialize, Serialize};
 
 use crate::checked::Checked;
-use crate::data::Dataset;
+use crate::data::{ActionColumn, Dataset};
 use crate::nn::AdamConfig;
 use crate::seed::stream;
 use crate::{Error, Result, Scalar};
@@ -120,7 +120,11 @@ impl MbeConfig {
 ///
 /// # Errors
 /// If the fraction leaves no training or no validation episode.
-pub fn mbe_split(data: &Dataset, fraction: Scalar, seed: u64) -> Result<(Dataset, Dataset)> {
+pub fn mbe_split<A: ActionColumn>(
+    data: &Dataset<A>,
+    fraction: Scalar,
+    seed: u64,
+) -> Result<(Dataset<A>, Dataset<A>)> {
     let mut ids: Vec<usize> = data.episode.clone();
     ids.dedup();
     ids.sort_unstable();

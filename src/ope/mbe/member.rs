@@ -9,7 +9,7 @@ use super::reward::{RewardNets, fit_reward, reward_split};
 use super::termination::{LearnedTermination, RolloutEnds, Termination, fit_termination};
 use super::transition::{TransitionModel, fit_transition};
 use crate::checked::Checked;
-use crate::data::Dataset;
+use crate::data::{ActionColumn, Dataset};
 use crate::env::Task;
 use crate::nn::Float;
 use crate::seed::{Rng, stream};
@@ -65,7 +65,12 @@ impl ModelStreams {
 }
 
 /// Errors unless `train` and `val` can fit a member of `task`.
-fn check_data(train: &Dataset, val: &Dataset, task: &dyn Task, name: &str) -> Result<()> {
+fn check_data<A: ActionColumn>(
+    train: &Dataset<A>,
+    val: &Dataset<A>,
+    task: &dyn Task,
+    name: &str,
+) -> Result<()> {
     if train.is_empty() || val.is_empty() {
         return Err(Error::input(
             name,
@@ -82,13 +87,13 @@ fn check_data(train: &Dataset, val: &Dataset, task: &dyn Task, name: &str) -> Re
     Ok(())
 }
 
-/// What one model-based member's models are fitted from.
-#[derive(Clone, Copy)]
-pub struct MemberFit<'a> {
+/// What one model-based member's models are fitted from (`A`: the data's actions,
+/// indices by default).
+pub struct MemberFit<'a, A = Vec<usize>> {
     /// Training transitions.
-    pub train: &'a Dataset,
+    pub train: &'a Dataset<A>,
     /// Validation transitions (early stopping).
-    pub val: &'a Dataset,
+    pub val: &'a Dataset<A>,
     /// What is known of the task (bounds, time feature, termination rule).
     pub task: &'a dyn Task,
     /// The checked model-based configuration.
@@ -99,7 +104,15 @@ pub struct MemberFit<'a> {
     pub name: &'a str,
 }
 
-impl std::fmt::Debug for MemberFit<'_> {
+impl<A> Clone for MemberFit<'_, A> {
+    fn clone(&self) -> Self {
+        *self
+    }
+}
+
+impl<A> Copy for MemberFit<'_, A> {}
+
+impl<A: ActionColumn> std::fmt::Debug for MemberFit<'_, A> {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.debug_struct("MemberFit")
             .field("train", &self.train.len())
@@ -115,7 +128,9 @@ impl std::fmt::Debug for MemberFit<'_> {
 ///
 /// # Errors
 /// If the data cannot fit a member of the task, or training fails.
-pub fn fit_member_transition<T: Float>(fit: &MemberFit<'_>) -> Result<TransitionModel<T>> {
+pub fn fit_member_transition<T: Float, A: ActionColumn>(
+    fit: &MemberFit<'_, A>,
+) -> Result<TransitionModel<T>> {
     check_data(fit.train, fit.val, fit.task, fit.name)?;
     fit_transition(
         (fit.train, fit.val),
@@ -130,8 +145,8 @@ pub fn fit_member_transition<T: Float>(fit: &MemberFit<'_>) -> Result<Transition
 ///
 /// # Errors
 /// If the data cannot fit a member of the task, or training fails.
-pub fn fit_member_reward<T: Float>(
-    fit: &MemberFit<'_>,
+pub fn fit_member_reward<T: Float, A: ActionColumn>(
+    fit: &MemberFit<'_, A>,
     model: RewardModel,
 ) -> Result<RewardNets<T>> {
     check_data(fit.train, fit.val, fit.task, fit.name)?;
@@ -150,7 +165,9 @@ pub fn fit_member_reward<T: Float>(
 ///
 /// # Errors
 /// If the data cannot fit a member of the task, or training fails.
-pub fn fit_member_termination<T: Float>(fit: &MemberFit<'_>) -> Result<LearnedTermination<T>> {
+pub fn fit_member_termination<T: Float, A: ActionColumn>(
+    fit: &MemberFit<'_, A>,
+) -> Result<LearnedTermination<T>> {
     check_data(fit.train, fit.val, fit.task, fit.name)?;
     fit_termination(
         (fit.train, fit.val),
@@ -164,10 +181,10 @@ pub fn fit_member_termination<T: Float>(fit: &MemberFit<'_>) -> Result<LearnedTe
 impl<T: Float> MbeMember<T> {
     /// A member ending its rollouts by the task's declared rule, from its two fitted
     /// models and the data they were fitted on.
-    pub fn new(
+    pub fn new<A: ActionColumn>(
         transition: TransitionModel<T>,
         reward: RewardNets<T>,
-        train: &Dataset,
+        train: &Dataset<A>,
         task: &dyn Task,
     ) -> Self {
         MbeMember {
@@ -181,7 +198,12 @@ impl<T: Float> MbeMember<T> {
 
     /// The member with its rollouts ended by `ends` (the largest step reward recomputed
     /// from `train`'s steps that do not end an episode under that rule).
-    pub fn with_ends(mut self, ends: RolloutEnds<T>, train: &Dataset, task: &dyn Task) -> Self {
+    pub fn with_ends<A: ActionColumn>(
+        mut self,
+        ends: RolloutEnds<T>,
+        train: &Dataset<A>,
+        task: &dyn Task,
+    ) -> Self {
         let (steps, _) = reward_split(train, task, ends.kind());
         self.step_reward_max = steps
             .rewards
@@ -193,12 +215,47 @@ impl<T: Float> MbeMember<T> {
     }
 }
 
+impl<T: Float> MbeMember<T> {
+    /// The member's one-step predictions at every logged `(state, action)` of `data`:
+    /// the next state and the reward (the state-action reward, or for a
+    /// termination-aware model the step reward), e.g. to measure the models' error on
+    /// held-out transitions.
+    ///
+    /// # Errors
+    /// If the data's width or actions do not fit the task, or its bounds are invalid.
+    pub fn one_step<A: ActionColumn>(
+        &self,
+        task: &dyn Task,
+        data: &Dataset<A>,
+    ) -> Result<(crate::states::States, Vec<Scalar>)> {
+        let scaler = task.scaler()?;
+        let inputs =
+            super::nets::model_data(data, &scaler, task.action_space(), task.time_feature());
+        let x = crate::nn::cast_mat::<T>(inputs.x.as_ref());
+        let mut pred = crate::nn::Predictor::new();
+        let mut next = crate::states::States::zeros(task.state_dim(), data.len());
+        self.transition.next_states(
+            task,
+            &scaler,
+            (x.as_ref(), &data.states),
+            &mut pred,
+            &mut next,
+        )?;
+        let mut rewards = vec![0.0; data.len()];
+        let ends = vec![false; data.len()];
+        let mut scratch = super::reward::RewardScratch::default();
+        self.reward
+            .step_rewards((x.as_ref(), &ends), &mut pred, &mut scratch, &mut rewards)?;
+        Ok((next, rewards))
+    }
+}
+
 /// Fits one member: its transition model, its `config.reward_model` and, for a learned
 /// termination, its classifier.
 ///
 /// # Errors
 /// As [`fit_member_transition`], [`fit_member_reward`] and [`fit_member_termination`].
-pub fn fit<T: Float>(fit: &MemberFit<'_>) -> Result<MbeMember<T>> {
+pub fn fit<T: Float, A: ActionColumn>(fit: &MemberFit<'_, A>) -> Result<MbeMember<T>> {
     let transition = fit_member_transition(fit)?;
     let reward = fit_member_reward(fit, fit.config.reward_model)?;
     let ends = match fit.config.termination {

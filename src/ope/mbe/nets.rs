@@ -1,4 +1,4 @@
-//! What both of a member's models train with: the `(scaled state, one-hot action)`
+//! What both of a member's models train with: the `(scaled state, encoded action)`
 //! inputs and targets of a data set, and one net's fit with early stopping.
 
 use faer::Mat;
@@ -6,7 +6,8 @@ use rand::RngExt;
 use serde::{Deserialize, Serialize};
 
 use super::config::MbeConfig;
-use crate::data::Dataset;
+use crate::data::{ActionColumn, Dataset};
+use crate::env::ActionSpace;
 use crate::nn::{AdamConfig, Float, NetSpec, Network, Predictor, Trainer, cast_mat};
 use crate::scaling::FeatureScaler;
 use crate::seed::Rng;
@@ -51,16 +52,17 @@ pub(super) fn learned(d: usize, time: Option<usize>) -> usize {
     d - usize::from(time.is_some())
 }
 
-pub(super) fn model_data(
-    data: &Dataset,
+pub(super) fn model_data<A: ActionColumn>(
+    data: &Dataset<A>,
     scaler: &FeatureScaler,
-    n_actions: usize,
+    space: &ActionSpace,
     time: Option<usize>,
 ) -> ModelData {
-    let (n, d) = (data.len(), data.state_dim());
+    let (n, d, w) = (data.len(), data.state_dim(), space.width());
     let mut z = vec![0.0; d];
     let mut z2 = vec![0.0; d];
-    let mut x = Mat::zeros(n, d + n_actions);
+    let mut code = vec![0.0; w];
+    let mut x = Mat::zeros(n, d + w);
     let mut delta = Mat::zeros(n, learned(d, time));
     for i in 0..n {
         scaler.scale_into(data.state(i), &mut z);
@@ -68,7 +70,10 @@ pub(super) fn model_data(
         for j in 0..d {
             x[(i, j)] = z[j];
         }
-        x[(i, d + data.actions[i])] = 1.0;
+        data.actions.encode(i, space, &mut code);
+        for (j, &c) in code.iter().enumerate() {
+            x[(i, d + j)] = c;
+        }
         for (k, j) in (0..d).filter(|&j| Some(j) != time).enumerate() {
             delta[(i, k)] = z2[j] - z[j];
         }

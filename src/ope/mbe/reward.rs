@@ -22,7 +22,7 @@ use serde::{Deserialize, Serialize};
 use super::config::{MbeConfig, RewardModel};
 use super::nets::{NetRecord, fit_net, model_data};
 use super::termination::{Termination, ends_episode};
-use crate::data::Dataset;
+use crate::data::{ActionColumn, Dataset};
 use crate::env::Task;
 use crate::nn::{Float, NetSpec, Network, Predictor};
 use crate::seed::Rng;
@@ -94,22 +94,24 @@ impl<T> Default for RewardScratch<T> {
 /// `rule` ([`ends_episode`]): for the declared rule an end is terminal with a next state
 /// the task's rule calls a goal, for a learned rule a logged termination; steps cut by
 /// the horizon are never ends.
-pub fn reward_split(data: &Dataset, task: &dyn Task, rule: Termination) -> (Dataset, Dataset) {
-    let d = data.state_dim();
-    let (mut steps, mut goals) = (Dataset::new(d), Dataset::new(d));
+pub fn reward_split<A: ActionColumn>(
+    data: &Dataset<A>,
+    task: &dyn Task,
+    rule: Termination,
+) -> (Dataset<A>, Dataset<A>) {
+    let (mut steps, mut goals) = (data.empty_like(), data.empty_like());
     for i in 0..data.len() {
-        let tr = data.transition(i);
-        if ends_episode(&tr, task, rule) {
-            goals.push(tr);
+        if ends_episode(&data.step(i), task, rule) {
+            goals.push_copy(data, i);
         } else {
-            steps.push(tr);
+            steps.push_copy(data, i);
         }
     }
     (steps, goals)
 }
 
 /// The smallest and largest reward of `data` (`(inf, -inf)` when empty).
-fn reward_range(data: &Dataset) -> (Scalar, Scalar) {
+fn reward_range<A: ActionColumn>(data: &Dataset<A>) -> (Scalar, Scalar) {
     data.rewards
         .iter()
         .fold((Scalar::INFINITY, Scalar::NEG_INFINITY), |(lo, hi), &r| {
@@ -120,8 +122,8 @@ fn reward_range(data: &Dataset) -> (Scalar, Scalar) {
 /// Fits the reward model of `train`'s transitions, validating on `val`'s: the fixed
 /// mean when every reward is the same or there are too few transitions to train (a
 /// minibatch) and validate (one) a net, else a net.
-fn fit_reward_fit<T: Float>(
-    (train, val): (&Dataset, &Dataset),
+fn fit_reward_fit<T: Float, A: ActionColumn>(
+    (train, val): (&Dataset<A>, &Dataset<A>),
     task: &dyn Task,
     config: &MbeConfig,
     rng: &mut Rng,
@@ -134,10 +136,10 @@ fn fit_reward_fit<T: Float>(
             count: train.len(),
         });
     }
-    let (d, n_act, time) = (task.state_dim(), task.n_actions(), task.time_feature());
+    let (d, n_act, time) = (task.state_dim(), task.action_width(), task.time_feature());
     let scaler = task.scaler()?;
-    let tr = model_data(train, &scaler, n_act, time);
-    let va = model_data(val, &scaler, n_act, time);
+    let tr = model_data(train, &scaler, task.action_space(), time);
+    let va = model_data(val, &scaler, task.action_space(), time);
     let (net, record) = fit_net(
         NetSpec::mbe(d + n_act, 1),
         (&tr.x, &tr.reward),
@@ -159,8 +161,8 @@ fn fit_reward_fit<T: Float>(
 /// # Errors
 /// If the termination-aware model has no step transitions to learn from, or training
 /// fails.
-pub fn fit_reward<T: Float>(
-    (train, val): (&Dataset, &Dataset),
+pub fn fit_reward<T: Float, A: ActionColumn>(
+    (train, val): (&Dataset<A>, &Dataset<A>),
     task: &dyn Task,
     config: &MbeConfig,
     model: RewardModel,

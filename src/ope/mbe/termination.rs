@@ -25,7 +25,7 @@ use serde::{Deserialize, Serialize};
 use super::config::MbeConfig;
 pub use super::config::Termination;
 use super::nets::EarlyStop;
-use crate::data::{Dataset, Transition};
+use crate::data::{ActionColumn, Dataset, Transition};
 use crate::env::Task;
 use crate::nn::{AdamConfig, Float, NetSpec, Network, Predictor, Trainer, cast_mat};
 use crate::scaling::FeatureScaler;
@@ -35,7 +35,7 @@ use crate::{Error, Result, Scalar};
 
 /// Whether the time step (or the step count) reaches the horizon at `tr`'s next state: an
 /// end the horizon explains.
-pub fn reaches_horizon(tr: &Transition<'_>, task: &dyn Task) -> bool {
+pub fn reaches_horizon<A>(tr: &Transition<'_, A>, task: &dyn Task) -> bool {
     tr.t + 1 >= task.horizon() || time_limit_reached(task, tr.next_state)
 }
 
@@ -47,7 +47,7 @@ pub fn time_limit_reached(task: &dyn Task, state: &[Scalar]) -> bool {
 
 /// Whether a logged transition terminated its episode: `done`, except where the horizon
 /// explains the end.
-pub fn logged_termination(tr: &Transition<'_>, task: &dyn Task) -> bool {
+pub fn logged_termination<A>(tr: &Transition<'_, A>, task: &dyn Task) -> bool {
     tr.terminated && !reaches_horizon(tr, task)
 }
 
@@ -55,7 +55,7 @@ pub fn logged_termination(tr: &Transition<'_>, task: &dyn Task) -> bool {
 /// the termination-aware reward model learns apart): for the declared rule a terminal
 /// step into a state the rule ends in, for the learned one a logged termination, and
 /// none without termination.
-pub fn ends_episode(tr: &Transition<'_>, task: &dyn Task, rule: Termination) -> bool {
+pub fn ends_episode<A>(tr: &Transition<'_, A>, task: &dyn Task, rule: Termination) -> bool {
     match rule {
         Termination::Declared => tr.terminated && task.is_goal(tr.next_state),
         Termination::Learned => logged_termination(tr, task),
@@ -239,8 +239,8 @@ fn sigmoid(z: Scalar) -> Scalar {
 }
 
 /// The classifier's inputs (scaled physical next-state features) and labels of `data`.
-fn termination_data(
-    data: &Dataset,
+fn termination_data<A: ActionColumn>(
+    data: &Dataset<A>,
     task: &dyn Task,
     scaler: &FeatureScaler,
 ) -> (Mat<Scalar>, Vec<bool>) {
@@ -250,7 +250,7 @@ fn termination_data(
     let mut x = Mat::zeros(data.len(), w);
     let mut labels = Vec::with_capacity(data.len());
     for i in 0..data.len() {
-        let tr = data.transition(i);
+        let tr = data.step(i);
         for (k, j) in (0..d).filter(|&j| Some(j) != time).enumerate() {
             x[(i, k)] = scaler.scale(j, tr.next_state[j]);
         }
@@ -345,8 +345,8 @@ fn train_balanced<T: Float>(
 /// # Errors
 /// If every training transition terminated (there is nothing to tell apart), the task's
 /// bounds are invalid, or training fails.
-pub fn fit_termination<T: Float>(
-    (train, val): (&Dataset, &Dataset),
+pub fn fit_termination<T: Float, A: ActionColumn>(
+    (train, val): (&Dataset<A>, &Dataset<A>),
     task: &dyn Task,
     config: &MbeConfig,
     rng: &mut Rng,

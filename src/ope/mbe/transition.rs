@@ -7,7 +7,7 @@ use serde::{Deserialize, Serialize};
 
 use super::config::MbeConfig;
 use super::nets::{NetRecord, delta_scales, fit_net, learned, model_data, standardize};
-use crate::data::Dataset;
+use crate::data::{ActionColumn, Dataset};
 use crate::env::Task;
 use crate::nn::{Float, NetSpec, Network, Predictor};
 use crate::scaling::FeatureScaler;
@@ -32,17 +32,17 @@ pub struct TransitionModel<T: Float = f64> {
 ///
 /// # Errors
 /// If the task's bounds are invalid or training fails.
-pub fn fit_transition<T: Float>(
-    (train, val): (&Dataset, &Dataset),
+pub fn fit_transition<T: Float, A: ActionColumn>(
+    (train, val): (&Dataset<A>, &Dataset<A>),
     task: &dyn Task,
     config: &MbeConfig,
     rng: &mut Rng,
     name: &str,
 ) -> Result<TransitionModel<T>> {
-    let (d, n_act, time) = (task.state_dim(), task.n_actions(), task.time_feature());
+    let (d, n_act, time) = (task.state_dim(), task.action_width(), task.time_feature());
     let scaler = task.scaler()?;
-    let mut tr = model_data(train, &scaler, n_act, time);
-    let mut va = model_data(val, &scaler, n_act, time);
+    let mut tr = model_data(train, &scaler, task.action_space(), time);
+    let mut va = model_data(val, &scaler, task.action_space(), time);
     let delta_scale = delta_scales(&tr.delta);
     standardize(&mut tr.delta, &delta_scale);
     standardize(&mut va.delta, &delta_scale);
