@@ -54,7 +54,7 @@ impl ArrayNames {
 }
 
 /// A log as arrays (see the [module documentation](self)); `A` holds the actions
-/// (indices by default, [`States`](crate::states::States) rows for continuous actions).
+/// (indices by default, [`States`] rows for continuous actions).
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct LogArrays<A = Vec<usize>> {
     /// Features per observation.

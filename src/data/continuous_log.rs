@@ -188,18 +188,6 @@ struct Record {
     truncated: Option<bool>,
 }
 
-/// The record's end flags, as [`super::log`] reads them.
-#[cfg(feature = "json")]
-fn record_flags(r: &Record) -> std::result::Result<(bool, bool, EndFlags), &'static str> {
-    match (r.done, r.terminated, r.truncated) {
-        (Some(d), None, None) => Ok((d, false, EndFlags::Done)),
-        (None, Some(te), Some(tr)) => Ok((te, tr, EndFlags::TerminatedTruncated)),
-        (Some(_), _, _) => Err("give either `done` or `terminated` and `truncated`, not both"),
-        (None, None, None) => Err("missing field `done` (or `terminated` and `truncated`)"),
-        (None, _, _) => Err("`terminated` and `truncated` go together; one is missing"),
-    }
-}
-
 /// Field `field`'s values checked: `width` of them (at least one), each finite.
 #[cfg(feature = "json")]
 fn finite_values(source: &str, line: usize, field: &str, v: &[Scalar], width: usize) -> Result<()> {
@@ -244,8 +232,8 @@ fn jsonl_rows(text: &str, source: &str, k: usize) -> Result<CsvRows<States>> {
                 "field reward: expected a finite number",
             ));
         }
-        let (terminated, cut, flags) =
-            record_flags(&r).map_err(|e| parse_err(source, line_no, e))?;
+        let (terminated, cut, flags) = super::log::record_flags(r.done, r.terminated, r.truncated)
+            .map_err(|e| parse_err(source, line_no, e))?;
         if *form.get_or_insert(flags) != flags {
             return Err(parse_err(
                 source,

@@ -314,7 +314,6 @@ impl<A: LogActions> Log<A> {
             warnings: self.read_warnings.clone(),
             ..LogReport::default()
         };
-        let (lo, hi) = (task.lower(), task.upper());
         let mut first_clamp: Option<(usize, Field)> = None;
         let (mut actions_clamped, mut first_action_clamp) = (0, None);
         for row in 0..self.data.len() {
@@ -329,36 +328,8 @@ impl<A: LogActions> Log<A> {
                     return Err(self.at(row, reason));
                 }
             }
-            let span = row * d..(row + 1) * d;
-            for next in [false, true] {
-                for j in 0..d {
-                    let values = match next {
-                        false => &mut self.data.states,
-                        true => &mut self.data.next_states,
-                    };
-                    let v = values.as_slice()[span.start + j];
-                    if v >= lo[j] && v <= hi[j] {
-                        continue;
-                    }
-                    let field = if next {
-                        Field::Next(j)
-                    } else {
-                        Field::State(j)
-                    };
-                    if !clamp {
-                        let reason = format!(
-                            "{}: {v} lies outside the declared bounds [{}, {}] \
-                             (widen them in the spec, or pass --clamp-states to clamp)",
-                            self.field(row, field),
-                            lo[j],
-                            hi[j]
-                        );
-                        return Err(self.at(row, reason));
-                    }
-                    values.as_mut_slice()[span.start + j] = v.clamp(lo[j], hi[j]);
-                    report.clamped += 1;
-                    first_clamp.get_or_insert((row, field));
-                }
+            if let Some(field) = self.check_states(row, task, clamp, &mut report.clamped)? {
+                first_clamp.get_or_insert((row, field));
             }
         }
         if let Some((row, field)) = first_clamp {
@@ -380,6 +351,52 @@ impl<A: LogActions> Log<A> {
             ));
         }
         Ok(report)
+    }
+
+    /// Row `row`'s state and next state against the task's bounds: an error for a value
+    /// outside them, or with `clamp` the value clamped (counted in `clamped`); returns
+    /// the first clamped field.
+    fn check_states(
+        &mut self,
+        row: usize,
+        task: &dyn Task,
+        clamp: bool,
+        clamped: &mut usize,
+    ) -> Result<Option<Field>> {
+        let (d, lo, hi) = (task.state_dim(), task.lower(), task.upper());
+        let mut first = None;
+        let span = row * d..(row + 1) * d;
+        for next in [false, true] {
+            for j in 0..d {
+                let values = match next {
+                    false => &mut self.data.states,
+                    true => &mut self.data.next_states,
+                };
+                let v = values.as_slice()[span.start + j];
+                if v >= lo[j] && v <= hi[j] {
+                    continue;
+                }
+                let field = if next {
+                    Field::Next(j)
+                } else {
+                    Field::State(j)
+                };
+                if !clamp {
+                    let reason = format!(
+                        "{}: {v} lies outside the declared bounds [{}, {}] \
+                         (widen them in the spec, or pass --clamp-states to clamp)",
+                        self.field(row, field),
+                        lo[j],
+                        hi[j]
+                    );
+                    return Err(self.at(row, reason));
+                }
+                values.as_mut_slice()[span.start + j] = v.clamp(lo[j], hi[j]);
+                *clamped += 1;
+                first.get_or_insert(field);
+            }
+        }
+        Ok(first)
     }
 
     /// Reads `done` at the horizon of a task without a time feature as a cut (a log with
@@ -505,18 +522,20 @@ struct Record {
     truncated: Option<bool>,
 }
 
+/// A JSON-lines record's end flags from its `done`, `terminated` and `truncated` fields:
+/// `(terminated, truncated)` and their form, or why they are malformed.
 #[cfg(feature = "json")]
-impl Record {
-    /// The record's end flags: `(terminated, truncated)` and their form, or why they are
-    /// malformed.
-    fn flags(&self) -> std::result::Result<(bool, bool, EndFlags), &'static str> {
-        match (self.done, self.terminated, self.truncated) {
-            (Some(d), None, None) => Ok((d, false, EndFlags::Done)),
-            (None, Some(te), Some(tr)) => Ok((te, tr, EndFlags::TerminatedTruncated)),
-            (Some(_), _, _) => Err("give either `done` or `terminated` and `truncated`, not both"),
-            (None, None, None) => Err("missing field `done` (or `terminated` and `truncated`)"),
-            (None, _, _) => Err("`terminated` and `truncated` go together; one is missing"),
-        }
+pub(super) fn record_flags(
+    done: Option<bool>,
+    terminated: Option<bool>,
+    truncated: Option<bool>,
+) -> std::result::Result<(bool, bool, EndFlags), &'static str> {
+    match (done, terminated, truncated) {
+        (Some(d), None, None) => Ok((d, false, EndFlags::Done)),
+        (None, Some(te), Some(tr)) => Ok((te, tr, EndFlags::TerminatedTruncated)),
+        (Some(_), _, _) => Err("give either `done` or `terminated` and `truncated`, not both"),
+        (None, None, None) => Err("missing field `done` (or `terminated` and `truncated`)"),
+        (None, _, _) => Err("`terminated` and `truncated` go together; one is missing"),
     }
 }
 
@@ -570,7 +589,8 @@ fn parse_jsonl(text: &str, source: &str, n_actions: usize) -> Result<super::CsvR
                 format!("field action: {} is out of range 0..{n_actions}", r.action),
             ));
         }
-        let (terminated, cut, flags) = r.flags().map_err(|e| parse_err(source, line_no, e))?;
+        let (terminated, cut, flags) = record_flags(r.done, r.terminated, r.truncated)
+            .map_err(|e| parse_err(source, line_no, e))?;
         if *form.get_or_insert(flags) != flags {
             return Err(parse_err(
                 source,

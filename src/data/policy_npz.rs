@@ -235,6 +235,22 @@ fn head_arrays<'a>(npz: &Npz, head: &Linear<'a>, inputs: usize) -> Result<HeadAr
     Ok((inputs, (wname, w), (bname, b)))
 }
 
+/// Errors unless the network's first layer reads `d` state features (naming its array).
+fn reads_states(npz: &Npz, layers: &[Linear<'_>], net: &Network, d: usize) -> Result<()> {
+    if net.inputs() == d {
+        return Ok(());
+    }
+    let first = layers[0].weight.map_or("0.weight", |(name, _)| name);
+    Err(npz.err(
+        first,
+        None,
+        format!(
+            "the first layer reads {} state features, the task's states have {d}",
+            net.inputs()
+        ),
+    ))
+}
+
 /// A 0-d (or one-element) array's only value.
 fn scalar_of<'a>(npz: &Npz, name: &str, array: &'a NpyArray) -> Result<&'a NpyValues> {
     if array.len() != 1 {
@@ -361,17 +377,7 @@ pub fn parse_policy_npz(bytes: &[u8], source: &str, task: &dyn Task) -> Result<Q
     let layers = linear_layers(&npz, &EXTRAS)?;
     let net = network(&npz, &layers, activation(&npz)?, None)?;
     let (d, n) = (task.state_dim(), task.n_actions());
-    let first = layers[0].weight.map_or("0.weight", |(name, _)| name);
-    if net.inputs() != d {
-        return Err(npz.err(
-            first,
-            None,
-            format!(
-                "the first layer reads {} state features, the task's states have {d}",
-                net.inputs()
-            ),
-        ));
-    }
+    reads_states(&npz, &layers, &net, d)?;
     let last = layers[layers.len() - 1]
         .weight
         .map_or("weight", |(name, _)| name);
@@ -476,17 +482,7 @@ pub fn parse_actor_npz(bytes: &[u8], source: &str, task: &dyn Task) -> Result<Ac
     let layers = linear_layers(&npz, &ACTOR_EXTRAS)?;
     let (log_std, head) = actor_noise(&npz, k)?;
     let net = network(&npz, &layers, activation(&npz)?, head)?;
-    let first = layers[0].weight.map_or("0.weight", |(name, _)| name);
-    if net.inputs() != d {
-        return Err(npz.err(
-            first,
-            None,
-            format!(
-                "the first layer reads {} state features, the task's states have {d}",
-                net.inputs()
-            ),
-        ));
-    }
+    reads_states(&npz, &layers, &net, d)?;
     let last = layers[layers.len() - 1]
         .weight
         .map_or("weight", |(name, _)| name);
