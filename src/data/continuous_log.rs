@@ -13,6 +13,8 @@
 
 use std::fmt::Write as _;
 
+#[cfg(feature = "json")]
+use super::log::finite_values;
 use super::log::{EpisodeEnds, Log, LogActions, LogOrigin, parse_err, utf8_text};
 use super::{ContinuousDataset, CsvLine, CsvRows, EndFlags, Transition};
 use crate::Result;
@@ -186,23 +188,6 @@ struct Record {
     terminated: Option<bool>,
     #[serde(default)]
     truncated: Option<bool>,
-}
-
-/// Field `field`'s values checked: `width` of them (at least one), each finite.
-#[cfg(feature = "json")]
-fn finite_values(source: &str, line: usize, field: &str, v: &[Scalar], width: usize) -> Result<()> {
-    if v.len() != width || width == 0 {
-        let why = format!(
-            "field {field}: {} values, expected {width} (and at least 1)",
-            v.len()
-        );
-        return Err(parse_err(source, line, why));
-    }
-    if let Some(j) = v.iter().position(|x| !x.is_finite()) {
-        let why = format!("field {field}[{j}]: expected a finite number, got {}", v[j]);
-        return Err(parse_err(source, line, why));
-    }
-    Ok(())
 }
 
 #[cfg(feature = "json")]

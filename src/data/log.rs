@@ -522,6 +522,30 @@ struct Record {
     truncated: Option<bool>,
 }
 
+/// Field `field`'s values of a JSON-lines record checked: `width` of them (at least
+/// one), each finite.
+#[cfg(feature = "json")]
+pub(super) fn finite_values(
+    source: &str,
+    line: usize,
+    field: &str,
+    v: &[Scalar],
+    width: usize,
+) -> Result<()> {
+    if v.len() != width || width == 0 {
+        let why = format!(
+            "field {field}: {} values, expected {width} (and at least 1)",
+            v.len()
+        );
+        return Err(parse_err(source, line, why));
+    }
+    if let Some(j) = v.iter().position(|x| !x.is_finite()) {
+        let why = format!("field {field}[{j}]: expected a finite number, got {}", v[j]);
+        return Err(parse_err(source, line, why));
+    }
+    Ok(())
+}
+
 /// A JSON-lines record's end flags from its `done`, `terminated` and `truncated` fields:
 /// `(terminated, truncated)` and their form, or why they are malformed.
 #[cfg(feature = "json")]
@@ -556,25 +580,8 @@ fn parse_jsonl(text: &str, source: &str, n_actions: usize) -> Result<super::CsvR
             reason: e.to_string(),
         })?;
         let d = data.as_ref().map_or(r.state.len(), Dataset::state_dim);
-        for (field, v) in [("state", &r.state), ("next_state", &r.next_state)] {
-            if v.len() != d || d == 0 {
-                return Err(parse_err(
-                    source,
-                    line_no,
-                    format!(
-                        "field {field}: {} values, expected {d} (and at least 1)",
-                        v.len()
-                    ),
-                ));
-            }
-            if let Some(j) = v.iter().position(|x| !x.is_finite()) {
-                return Err(parse_err(
-                    source,
-                    line_no,
-                    format!("field {field}[{j}]: expected a finite number, got {}", v[j]),
-                ));
-            }
-        }
+        finite_values(source, line_no, "state", &r.state, d)?;
+        finite_values(source, line_no, "next_state", &r.next_state, d)?;
         if !r.reward.is_finite() {
             return Err(parse_err(
                 source,
