@@ -75,44 +75,14 @@ impl LogActions for States {
 /// The header's expected names for `k` action dimensions (or why it is wrong), with its
 /// end flags and state width.
 fn header(line: &str, k: usize) -> std::result::Result<(Vec<String>, EndFlags, usize), String> {
-    let cols: Vec<&str> = line.split(',').map(str::trim).collect();
-    let flags = if cols.last() == Some(&"truncated") {
-        EndFlags::TerminatedTruncated
-    } else {
-        EndFlags::Done
-    };
-    let flag_names: &[&str] = match flags {
-        EndFlags::Done => &["done"],
-        EndFlags::TerminatedTruncated => &["terminated", "truncated"],
-    };
-    let fixed = 3 + k + flag_names.len();
-    if cols.len() < fixed + 2 || !(cols.len() - fixed).is_multiple_of(2) {
-        return Err(format!(
-            "header has {} fields; expected episode,t,s0..,a0..a{},reward,next_s0..,done \
-             (or ..,terminated,truncated) for {k} action dimension(s)",
-            cols.len(),
-            k - 1
-        ));
-    }
-    let d = (cols.len() - fixed) / 2;
-    let mut expected = vec!["episode".to_string(), "t".to_string()];
-    expected.extend((0..d).map(|j| format!("s{j}")));
-    expected.extend((0..k).map(|j| format!("a{j}")));
-    expected.push("reward".into());
-    expected.extend((0..d).map(|j| format!("next_s{j}")));
-    expected.extend(flag_names.iter().map(|f| f.to_string()));
-    if let Some((j, (got, want))) = cols
-        .iter()
-        .zip(&expected)
-        .enumerate()
-        .find(|(_, (g, w))| *g != w)
-    {
-        return Err(format!(
-            "header field {} is {got:?}, expected {want:?}",
-            j + 1
-        ));
-    }
-    Ok((expected, flags, d))
+    let actions: Vec<String> = (0..k).map(|j| format!("a{j}")).collect();
+    super::csv_header_with(line, &actions, &format!("a0..a{}", k - 1)).map_err(|why| {
+        if why.starts_with("header has") {
+            format!("{why} for {k} action dimension(s)")
+        } else {
+            why
+        }
+    })
 }
 
 /// The rows of a continuous-action transition CSV.
@@ -171,25 +141,6 @@ fn csv_rows(text: &str, source: &str, k: usize) -> Result<CsvRows<States>> {
     Ok(rows)
 }
 
-/// One JSON-lines record with a continuous action.
-#[cfg(feature = "json")]
-#[derive(serde::Deserialize)]
-#[serde(deny_unknown_fields)]
-struct Record {
-    episode: usize,
-    t: usize,
-    state: Vec<Scalar>,
-    action: Vec<Scalar>,
-    reward: Scalar,
-    next_state: Vec<Scalar>,
-    #[serde(default)]
-    done: Option<bool>,
-    #[serde(default)]
-    terminated: Option<bool>,
-    #[serde(default)]
-    truncated: Option<bool>,
-}
-
 #[cfg(feature = "json")]
 fn jsonl_rows(text: &str, source: &str, k: usize) -> Result<CsvRows<States>> {
     let mut data: Option<ContinuousDataset> = None;
@@ -199,11 +150,12 @@ fn jsonl_rows(text: &str, source: &str, k: usize) -> Result<CsvRows<States>> {
         if line.trim().is_empty() {
             continue;
         }
-        let r: Record = serde_json::from_str(line).map_err(|e| crate::Error::Parse {
-            path: source.to_string(),
-            location: format!("line {line_no}, column {}", e.column()),
-            reason: e.to_string(),
-        })?;
+        let r: super::log::Record<Vec<Scalar>> =
+            serde_json::from_str(line).map_err(|e| crate::Error::Parse {
+                path: source.to_string(),
+                location: format!("line {line_no}, column {}", e.column()),
+                reason: e.to_string(),
+            })?;
         let d = data
             .as_ref()
             .map_or(r.state.len(), ContinuousDataset::state_dim);

@@ -503,23 +503,24 @@ impl<A: LogActions> Log<A> {
     }
 }
 
-/// One JSON-lines record.
+/// One JSON-lines record; `A` is its action (an index, or a vector for continuous
+/// actions).
 #[cfg(feature = "json")]
 #[derive(serde::Deserialize)]
 #[serde(deny_unknown_fields)]
-struct Record {
-    episode: usize,
-    t: usize,
-    state: Vec<Scalar>,
-    action: usize,
-    reward: Scalar,
-    next_state: Vec<Scalar>,
+pub(super) struct Record<A = usize> {
+    pub(super) episode: usize,
+    pub(super) t: usize,
+    pub(super) state: Vec<Scalar>,
+    pub(super) action: A,
+    pub(super) reward: Scalar,
+    pub(super) next_state: Vec<Scalar>,
     #[serde(default)]
-    done: Option<bool>,
+    pub(super) done: Option<bool>,
     #[serde(default)]
-    terminated: Option<bool>,
+    pub(super) terminated: Option<bool>,
     #[serde(default)]
-    truncated: Option<bool>,
+    pub(super) truncated: Option<bool>,
 }
 
 /// Field `field`'s values of a JSON-lines record checked: `width` of them (at least

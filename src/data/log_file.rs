@@ -15,16 +15,21 @@ impl Log {
     /// # Errors
     /// If the file cannot be read, or as [`parse`](Self::parse) and the archive readers.
     pub fn load(path: &std::path::Path, n_actions: usize) -> Result<Self> {
-        let bytes = std::fs::read(path).map_err(|source| Error::Io {
-            path: path.to_path_buf(),
-            source,
-        })?;
-        let source = path.display().to_string();
+        let (bytes, source) = read_log(path)?;
         if bytes.starts_with(b"PK") {
             return from_npz(&bytes, &source);
         }
         Self::parse(&bytes, &source, n_actions)
     }
+}
+
+/// A log file's bytes and its name for messages.
+fn read_log(path: &std::path::Path) -> Result<(Vec<u8>, String)> {
+    let bytes = std::fs::read(path).map_err(|source| Error::Io {
+        path: path.to_path_buf(),
+        source,
+    })?;
+    Ok((bytes, path.display().to_string()))
 }
 
 impl Log<crate::states::States> {
@@ -35,11 +40,7 @@ impl Log<crate::states::States> {
     /// # Errors
     /// If the file cannot be read, or as the parsers.
     pub fn load_continuous(path: &std::path::Path, k: usize) -> Result<Self> {
-        let bytes = std::fs::read(path).map_err(|source| Error::Io {
-            path: path.to_path_buf(),
-            source,
-        })?;
-        let source = path.display().to_string();
+        let (bytes, source) = read_log(path)?;
         if bytes.starts_with(b"PK") {
             return continuous_from_npz(&bytes, &source, k);
         }

@@ -203,10 +203,16 @@ impl<A: ActionColumn> Dataset<A> {
     /// an entry of `actions`.
     #[track_caller]
     pub fn push_taking(&mut self, tr: Transition<'_, ()>, actions: &A, i: usize) {
+        self.push_fields(&tr);
+        self.actions.push_from(actions, i);
+    }
+
+    /// Appends every column of `tr` but the action (the caller pushes it).
+    #[track_caller]
+    fn push_fields<B>(&mut self, tr: &Transition<'_, B>) {
         self.episode.push(tr.episode);
         self.t.push(tr.t);
         self.states.push(tr.state);
-        self.actions.push_from(actions, i);
         self.rewards.push(tr.reward);
         self.next_states.push(tr.next_state);
         self.terminated.push(tr.terminated);
@@ -232,13 +238,11 @@ impl<A: ActionColumn> Dataset<A> {
 
     /// Appends `other`'s transition `i` as one of episode `episode`.
     fn push_row_of(&mut self, other: &Self, i: usize, episode: usize) {
-        self.episode.push(episode);
-        self.t.push(other.t[i]);
-        self.states.push(other.state(i));
-        self.actions.push_from(&other.actions, i);
-        self.rewards.push(other.rewards[i]);
-        self.next_states.push(other.next_state(i));
-        self.terminated.push(other.terminated[i]);
+        let tr = Transition {
+            episode,
+            ..other.step(i)
+        };
+        self.push_taking(tr, &other.actions, i);
     }
 
     /// The transitions of the episodes whose id passes `keep` (e.g. the last 20 for
@@ -347,13 +351,8 @@ impl ContinuousDataset {
     #[track_caller]
     pub fn push(&mut self, tr: Transition<'_, &[Scalar]>) {
         assert_eq!(tr.action.len(), self.action_dim(), "action width");
-        self.episode.push(tr.episode);
-        self.t.push(tr.t);
-        self.states.push(tr.state);
+        self.push_fields(&tr);
         self.actions.push(tr.action);
-        self.rewards.push(tr.reward);
-        self.next_states.push(tr.next_state);
-        self.terminated.push(tr.terminated);
     }
 }
 
@@ -386,13 +385,8 @@ impl Dataset {
     /// If a state does not have [`state_dim`](Self::state_dim) features.
     #[track_caller]
     pub fn push(&mut self, tr: Transition<'_>) {
-        self.episode.push(tr.episode);
-        self.t.push(tr.t);
-        self.states.push(tr.state);
+        self.push_fields(&tr);
         self.actions.push(tr.action);
-        self.rewards.push(tr.reward);
-        self.next_states.push(tr.next_state);
-        self.terminated.push(tr.terminated);
     }
 
     /// `n` distinct transitions' `(state, action)`, drawn without replacement from the
@@ -543,6 +537,17 @@ impl EndFlags {
 /// The field names a transition CSV header must have, given its field count and last
 /// field, with the end flags they declare (or why the header is wrong).
 fn csv_header(header: &str) -> std::result::Result<(Vec<String>, EndFlags), String> {
+    csv_header_with(header, &["action".to_string()], "action")
+        .map(|(expected, flags, _)| (expected, flags))
+}
+
+/// [`csv_header`] for the action columns `actions` (`action`, or `a0..a{k-1}` for
+/// continuous actions, named `shown` in messages), also returning the state width.
+pub(crate) fn csv_header_with(
+    header: &str,
+    actions: &[String],
+    shown: &str,
+) -> std::result::Result<(Vec<String>, EndFlags, usize), String> {
     let cols: Vec<&str> = header.split(',').map(str::trim).collect();
     let flags = if cols.last() == Some(&"truncated") {
         EndFlags::TerminatedTruncated
@@ -553,10 +558,10 @@ fn csv_header(header: &str) -> std::result::Result<(Vec<String>, EndFlags), Stri
         EndFlags::Done => &["done"],
         EndFlags::TerminatedTruncated => &["terminated", "truncated"],
     };
-    let fixed = 4 + flag_names.len();
+    let fixed = 3 + actions.len() + flag_names.len();
     if cols.len() < fixed + 2 || !(cols.len() - fixed).is_multiple_of(2) {
         return Err(format!(
-            "header has {} fields; expected episode,t,s0..,action,reward,next_s0..,done \
+            "header has {} fields; expected episode,t,s0..,{shown},reward,next_s0..,done \
              (or ..,terminated,truncated)",
             cols.len()
         ));
@@ -564,7 +569,7 @@ fn csv_header(header: &str) -> std::result::Result<(Vec<String>, EndFlags), Stri
     let d = (cols.len() - fixed) / 2;
     let mut expected = vec!["episode".to_string(), "t".to_string()];
     expected.extend((0..d).map(|j| format!("s{j}")));
-    expected.push("action".into());
+    expected.extend(actions.iter().cloned());
     expected.push("reward".into());
     expected.extend((0..d).map(|j| format!("next_s{j}")));
     expected.extend(flag_names.iter().map(|f| f.to_string()));
@@ -579,7 +584,7 @@ fn csv_header(header: &str) -> std::result::Result<(Vec<String>, EndFlags), Stri
             j + 1
         ));
     }
-    Ok((expected, flags))
+    Ok((expected, flags, d))
 }
 
 /// One data line of a transition CSV, split into its fields.

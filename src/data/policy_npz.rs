@@ -184,7 +184,7 @@ fn network(
             Some(h) => Some(head_arrays(npz, h, inp)?),
             None => None,
         };
-        let total = out + extra.map_or(0, |(_, (_, hw), _)| hw.shape[0]);
+        let total = out + extra.map_or(0, |((_, hw), _)| hw.shape[0]);
         specs.push(Layer::Affine {
             inputs: inp,
             outputs: total,
@@ -194,11 +194,11 @@ fn network(
         layout.push(inp, total);
         layout.push(1, total);
         data.extend(finite_numbers(npz, wname, w)?);
-        if let Some((_, (hname, hw), _)) = extra {
+        if let Some(((hname, hw), _)) = extra {
             data.extend(finite_numbers(npz, hname, hw)?);
         }
         data.extend(finite_numbers(npz, bname, b)?);
-        if let Some((_, _, (hname, hb))) = extra {
+        if let Some((_, (hname, hb))) = extra {
             data.extend(finite_numbers(npz, hname, hb)?);
         }
         width = Some(total);
@@ -207,9 +207,10 @@ fn network(
     Network::from_parts(spec, Params::from_data(layout, data)?)
 }
 
-/// A head's weight and bias, checked to read `inputs` values: `(inputs, weight, bias)`.
-type HeadArrays<'a> = (usize, (&'a str, &'a NpyArray), (&'a str, &'a NpyArray));
+/// A head's weight and bias, each with its name.
+type HeadArrays<'a> = ((&'a str, &'a NpyArray), (&'a str, &'a NpyArray));
 
+/// The head's arrays, checked to read `inputs` values (what the last layer reads).
 fn head_arrays<'a>(npz: &Npz, head: &Linear<'a>, inputs: usize) -> Result<HeadArrays<'a>> {
     let (Some((wname, w)), Some((bname, b))) = (head.weight, head.bias) else {
         let have = head.weight.or(head.bias).map_or("log_std", |(n, _)| n);
@@ -232,7 +233,7 @@ fn head_arrays<'a>(npz: &Npz, head: &Linear<'a>, inputs: usize) -> Result<HeadAr
             format!("shape {:?}; expected ({},)", b.shape, w.shape[0]),
         ));
     }
-    Ok((inputs, (wname, w), (bname, b)))
+    Ok(((wname, w), (bname, b)))
 }
 
 /// Errors unless the network's first layer reads `d` state features (naming its array).

@@ -46,3 +46,22 @@ pub fn termination_rule(weights: &[f64], bias: f64) -> ssw::ope::mbe::RolloutEnd
         },
     })))
 }
+
+/// One of the PyTorch-exported Pendulum actors of `fixtures/evaluate/pendulum/`
+/// (`td3`, `linear`, `sac`, `ppo`), loaded for the Rust Pendulum.
+#[cfg(feature = "npz")]
+pub fn pendulum_actor(name: &str) -> ssw::policy::Actor {
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join(format!("fixtures/evaluate/pendulum/{name}-actor.npz"));
+    let bytes = std::fs::read(path).unwrap();
+    ssw::data::policy_npz::parse_actor_npz(&bytes, name, &ssw::env::Pendulum::new()).unwrap()
+}
+
+/// The Pendulum as a user's spec declares it: a torque box, the time step in the state.
+pub fn pendulum_spec() -> ssw::env::UserTask {
+    let text = r#"{"name": "pendulum", "gamma": 0.99, "horizon": 200,
+        "action_low": [-2.0], "action_high": [2.0],
+        "lower": [-1, -1, -8, 0], "upper": [1, 1, 8, 200], "time_feature": 3}"#;
+    let spec = ssw::env::TaskSpec::parse(text.as_bytes(), "spec").unwrap();
+    ssw::env::UserTask::new(spec, "spec").unwrap()
+}

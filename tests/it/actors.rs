@@ -16,8 +16,7 @@ fn fixture(name: &str) -> std::path::PathBuf {
 }
 
 fn actor(name: &str) -> Actor {
-    let bytes = std::fs::read(fixture(&format!("{name}-actor.npz"))).unwrap();
-    parse_actor_npz(&bytes, name, &Pendulum::new()).unwrap()
+    crate::common::pendulum_actor(name)
 }
 
 fn rows(v: &serde_json::Value) -> Vec<Vec<Scalar>> {

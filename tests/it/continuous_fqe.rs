@@ -111,16 +111,7 @@ fn fqe_learns_a_known_continuous_q() {
 /// for any block split, and a Gaussian actor's draws differ between draws of a state.
 #[test]
 fn next_action_draws_are_seeded_per_row() {
-    let path = concat!(
-        env!("CARGO_MANIFEST_DIR"),
-        "/fixtures/evaluate/pendulum/ppo-actor.npz"
-    );
-    let actor = ssw::data::policy_npz::parse_actor_npz(
-        &std::fs::read(path).unwrap(),
-        "ppo",
-        &Pendulum::new(),
-    )
-    .unwrap();
+    let actor = crate::common::pendulum_actor("ppo");
     let data = ssw::data::continuous_log::collect_continuous(
         &Pendulum::new(),
         &actor,

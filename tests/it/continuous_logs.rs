@@ -6,23 +6,12 @@
 use ssw::data::continuous_log::collect_continuous;
 use ssw::data::log::Log;
 use ssw::env::{Pendulum, TaskSpec, UserTask};
-use ssw::policy::Actor;
 use ssw::seed::Streams;
 
-fn pendulum_spec() -> UserTask {
-    let text = r#"{"name": "pendulum", "gamma": 0.99, "horizon": 200,
-        "action_low": [-2.0], "action_high": [2.0],
-        "lower": [-1, -1, -8, 0], "upper": [1, 1, 8, 200], "time_feature": 3}"#;
-    UserTask::new(TaskSpec::parse(text.as_bytes(), "spec").unwrap(), "spec").unwrap()
-}
+use crate::common::{pendulum_actor, pendulum_spec};
 
-fn ppo() -> Actor {
-    let path = concat!(
-        env!("CARGO_MANIFEST_DIR"),
-        "/fixtures/evaluate/pendulum/ppo-actor.npz"
-    );
-    ssw::data::policy_npz::parse_actor_npz(&std::fs::read(path).unwrap(), "ppo", &Pendulum::new())
-        .unwrap()
+fn ppo() -> ssw::policy::Actor {
+    pendulum_actor("ppo")
 }
 
 fn jsonl(log: &ssw::data::ContinuousDataset) -> String {

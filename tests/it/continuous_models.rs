@@ -4,17 +4,10 @@
 
 use ssw::Scalar;
 use ssw::data::continuous_log::collect_continuous;
-use ssw::env::{Pendulum, TaskSpec, UserTask};
+use ssw::env::Pendulum;
 use ssw::ope::mbe::member::fit;
 use ssw::ope::{MbeConfig, MemberFit, ModelStreams, Termination, mbe_split};
 use ssw::seed::{Streams, stream};
-
-fn pendulum_task() -> UserTask {
-    let text = r#"{"name": "pendulum", "gamma": 0.99, "horizon": 200,
-        "action_low": [-2.0], "action_high": [2.0],
-        "lower": [-1, -1, -8, 0], "upper": [1, 1, 8, 200], "time_feature": 3}"#;
-    UserTask::new(TaskSpec::parse(text.as_bytes(), "spec").unwrap(), "spec").unwrap()
-}
 
 /// On held-out transitions of a Gaussian actor's Pendulum log, a member's predicted
 /// angular speed is far closer than "no change", its reward error small, and pushing
@@ -22,18 +15,9 @@ fn pendulum_task() -> UserTask {
 /// true `3 * 4 * 0.05 = 0.6` (away from the speed limit).
 #[test]
 fn a_member_learns_pendulum_dynamics_with_the_torque() {
-    let path = concat!(
-        env!("CARGO_MANIFEST_DIR"),
-        "/fixtures/evaluate/pendulum/ppo-actor.npz"
-    );
-    let actor = ssw::data::policy_npz::parse_actor_npz(
-        &std::fs::read(path).unwrap(),
-        "ppo",
-        &Pendulum::new(),
-    )
-    .unwrap();
+    let actor = crate::common::pendulum_actor("ppo");
     let data = collect_continuous(&Pendulum::new(), &actor, 40, Streams::new(2, "log")).unwrap();
-    let task = pendulum_task();
+    let task = crate::common::pendulum_spec();
     let (train, val) = mbe_split(&data, 0.1, 7).unwrap();
     let config = MbeConfig {
         max_steps: 1500,
