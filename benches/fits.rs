@@ -99,7 +99,7 @@ fn fits(c: &mut Criterion) {
     let actions: Vec<usize> = rows.iter().map(|&i| data.actions[i]).collect();
     let request = RolloutRequest {
         task: env,
-        policy: &e1.policy,
+        policy: &e1.policy as &dyn ssw::policy::Policy,
         queries: Queries::new(&states, &actions).unwrap(),
         gamma: 0.99,
         streams: Streams::new(0, "bench/q"),

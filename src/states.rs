@@ -7,6 +7,7 @@
 use faer::MatRef;
 use serde::{Deserialize, Serialize};
 
+use crate::env::ActionSpace;
 use crate::{Error, Result, Scalar};
 
 /// `len` states of `width` features, row-major.
@@ -223,42 +224,204 @@ impl<'de> Deserialize<'de> for States {
     }
 }
 
-/// A borrowed list of `(state, action)` queries: `states.len() == actions.len()`.
-#[derive(Clone, Copy, Debug)]
-pub struct Queries<'a> {
+/// The actions of a list of queries, owned: one action index per query (`Vec<usize>`, a
+/// discrete action space) or one row of values per query ([`States`], a box). Everything
+/// that holds queries is generic over it, discrete by default.
+pub trait QueryColumn: Clone + std::fmt::Debug + PartialEq + Send + Sync {
+    /// The borrowed form: `[usize]` or [`States`].
+    type Rows: ?Sized + std::fmt::Debug + Sync;
+
+    /// The actions, borrowed.
+    fn rows(&self) -> &Self::Rows;
+
+    /// Number of actions in `rows`.
+    fn count(rows: &Self::Rows) -> usize;
+
+    /// The actions of `rows` at `ids`, in that order.
+    ///
+    /// # Panics
+    /// If an id is out of range.
+    fn select(rows: &Self::Rows, ids: &[usize]) -> Self;
+
+    /// Appends `rows`.
+    ///
+    /// # Panics
+    /// If `rows` has another width (a box).
+    fn extend_from(&mut self, rows: &Self::Rows);
+
+    /// Errors unless every action of `rows` lies in `space` (an index below its action
+    /// count, or a row of its width within its bounds); `what` names the set.
+    ///
+    /// # Errors
+    /// Naming the first query that does not fit.
+    fn check_in(rows: &Self::Rows, what: &str, space: &ActionSpace) -> Result<()>;
+
+    /// The actions as indices, if they are.
+    fn indices(rows: &Self::Rows) -> Option<&[usize]>;
+
+    /// The actions as rows of values, if they are.
+    fn vectors(rows: &Self::Rows) -> Option<&States>;
+}
+
+impl QueryColumn for Vec<usize> {
+    type Rows = [usize];
+    fn rows(&self) -> &[usize] {
+        self
+    }
+    fn count(rows: &[usize]) -> usize {
+        rows.len()
+    }
+    #[track_caller]
+    fn select(rows: &[usize], ids: &[usize]) -> Self {
+        ids.iter().map(|&i| rows[i]).collect()
+    }
+    fn extend_from(&mut self, rows: &[usize]) {
+        self.extend_from_slice(rows);
+    }
+    fn check_in(rows: &[usize], what: &str, space: &ActionSpace) -> Result<()> {
+        let n_actions = space.n_discrete().unwrap_or(0);
+        if let Some(i) = rows.iter().position(|&a| a >= n_actions) {
+            return Err(Error::input(
+                format!("{what}, query {i}"),
+                format!("action {} out of range 0..{n_actions}", rows[i]),
+            ));
+        }
+        Ok(())
+    }
+    fn indices(rows: &[usize]) -> Option<&[usize]> {
+        Some(rows)
+    }
+    fn vectors(_: &[usize]) -> Option<&States> {
+        None
+    }
+}
+
+impl QueryColumn for States {
+    type Rows = States;
+    fn rows(&self) -> &States {
+        self
+    }
+    fn count(rows: &States) -> usize {
+        rows.len()
+    }
+    #[track_caller]
+    fn select(rows: &States, ids: &[usize]) -> Self {
+        States::select(rows, ids)
+    }
+    #[track_caller]
+    fn extend_from(&mut self, rows: &States) {
+        States::extend_from(self, rows);
+    }
+    fn check_in(rows: &States, what: &str, space: &ActionSpace) -> Result<()> {
+        let Some(bounds) = space.as_box() else {
+            return Err(Error::input(
+                what,
+                format!("vector actions for a discrete action space ({space})"),
+            ));
+        };
+        if !rows.is_empty() && rows.width() != bounds.dim() {
+            return Err(Error::shape(
+                format!("{what}: action width"),
+                bounds.dim(),
+                rows.width(),
+            ));
+        }
+        for (i, a) in States::rows(rows).enumerate() {
+            if let Some(j) = bounds.violation(a) {
+                return Err(Error::input(
+                    format!("{what}, query {i}"),
+                    format!(
+                        "action a{j} = {} outside its bounds [{}, {}]",
+                        a[j],
+                        bounds.low()[j],
+                        bounds.high()[j]
+                    ),
+                ));
+            }
+        }
+        Ok(())
+    }
+    fn indices(_: &States) -> Option<&[usize]> {
+        None
+    }
+    fn vectors(rows: &States) -> Option<&States> {
+        Some(rows)
+    }
+}
+
+/// A borrowed list of `(state, action)` queries: `states.len()` equals the number of
+/// actions. Discrete (`C = Vec<usize>`, actions a `&[usize]`) unless `C` says otherwise.
+pub struct Queries<'a, C: QueryColumn = Vec<usize>> {
     /// The states.
     pub states: &'a States,
     /// One action per state.
-    pub actions: &'a [usize],
+    pub actions: &'a C::Rows,
+}
+
+impl<C: QueryColumn> Clone for Queries<'_, C> {
+    fn clone(&self) -> Self {
+        *self
+    }
+}
+
+impl<C: QueryColumn> Copy for Queries<'_, C> {}
+
+impl<C: QueryColumn> std::fmt::Debug for Queries<'_, C> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Queries")
+            .field("states", self.states)
+            .field("actions", &self.actions)
+            .finish()
+    }
 }
 
 impl<'a> Queries<'a> {
-    /// Pairs `states` with `actions`; errors when their counts differ.
+    /// Pairs `states` with discrete `actions`; errors when their counts differ.
+    ///
+    /// # Errors
+    /// If the counts differ.
     pub fn new(states: &'a States, actions: &'a [usize]) -> Result<Self> {
-        if states.len() != actions.len() {
-            return Err(Error::shape("query actions", states.len(), actions.len()));
+        Queries::of(states, actions)
+    }
+}
+
+impl<'a, C: QueryColumn> Queries<'a, C> {
+    /// Pairs `states` with `actions` of any kind; errors when their counts differ.
+    ///
+    /// # Errors
+    /// If the counts differ.
+    pub fn of(states: &'a States, actions: &'a C::Rows) -> Result<Self> {
+        if states.len() != C::count(actions) {
+            return Err(Error::shape(
+                "query actions",
+                states.len(),
+                C::count(actions),
+            ));
         }
         Ok(Queries { states, actions })
     }
 
     /// Number of queries.
     pub fn len(&self) -> usize {
-        self.actions.len()
+        C::count(self.actions)
     }
 
     /// Whether there are none.
     pub fn is_empty(&self) -> bool {
-        self.actions.is_empty()
+        self.len() == 0
     }
 
-    /// Errors unless every state has `width` features and every action is below
-    /// `n_actions`; `what` names the set.
-    pub fn check(&self, what: &str, width: usize, n_actions: usize) -> Result<()> {
-        if self.states.len() != self.actions.len() {
+    /// Errors unless there is one action per state, every state has `width` features and
+    /// every action lies in `space`; `what` names the set.
+    ///
+    /// # Errors
+    /// Naming what does not fit.
+    pub fn check_in(&self, what: &str, width: usize, space: &ActionSpace) -> Result<()> {
+        if self.states.len() != self.len() {
             return Err(Error::shape(
                 format!("{what}: actions"),
                 self.states.len(),
-                self.actions.len(),
+                self.len(),
             ));
         }
         if !self.states.is_empty() && self.states.width() != width {
@@ -268,23 +431,28 @@ impl<'a> Queries<'a> {
                 self.states.width(),
             ));
         }
-        if let Some(i) = self.actions.iter().position(|&a| a >= n_actions) {
-            return Err(Error::input(
-                format!("{what}, query {i}"),
-                format!("action {} out of range 0..{n_actions}", self.actions[i]),
-            ));
-        }
-        Ok(())
+        C::check_in(self.actions, what, space)
     }
 }
 
-/// An owned list of `(state, action)` queries.
+impl Queries<'_> {
+    /// Errors unless every state has `width` features and every action is below
+    /// `n_actions`; `what` names the set.
+    ///
+    /// # Errors
+    /// Naming what does not fit.
+    pub fn check(&self, what: &str, width: usize, n_actions: usize) -> Result<()> {
+        self.check_in(what, width, &ActionSpace::Discrete(n_actions))
+    }
+}
+
+/// An owned list of `(state, action)` queries (discrete unless `C` says otherwise).
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
-pub struct QuerySet {
+pub struct QuerySet<C: QueryColumn = Vec<usize>> {
     /// The states.
     pub states: States,
     /// One action per state.
-    pub actions: Vec<usize>,
+    pub actions: C,
 }
 
 impl QuerySet {
@@ -305,22 +473,55 @@ impl QuerySet {
         self.states.push(state);
         self.actions.push(action);
     }
+}
 
+impl QuerySet<States> {
+    /// An empty set of queries on states of `width` features with actions of `dim`
+    /// values.
+    pub fn new_box(width: usize, dim: usize) -> Self {
+        QuerySet {
+            states: States::new(width),
+            actions: States::new(dim),
+        }
+    }
+
+    /// Appends a query.
+    ///
+    /// # Panics
+    /// If `state` or `action` does not have the set's width.
+    #[track_caller]
+    pub fn push_box(&mut self, state: &[Scalar], action: &[Scalar]) {
+        self.states.push(state);
+        self.actions.push(action);
+    }
+}
+
+impl<C: QueryColumn> QuerySet<C> {
     /// Number of queries.
     pub fn len(&self) -> usize {
-        self.actions.len()
+        C::count(self.actions.rows())
     }
 
     /// Whether there are none.
     pub fn is_empty(&self) -> bool {
-        self.actions.is_empty()
+        self.len() == 0
     }
 
     /// The queries, borrowed.
-    pub fn queries(&self) -> Queries<'_> {
+    pub fn queries(&self) -> Queries<'_, C> {
         Queries {
             states: &self.states,
-            actions: &self.actions,
+            actions: self.actions.rows(),
         }
+    }
+
+    /// Appends every query of `other`.
+    ///
+    /// # Panics
+    /// If `other`'s states or actions have another width.
+    #[track_caller]
+    pub fn extend_from(&mut self, other: &QuerySet<C>) {
+        self.states.extend_from(&other.states);
+        self.actions.extend_from(other.actions.rows());
     }
 }

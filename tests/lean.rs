@@ -103,7 +103,7 @@ fn a_small_run_through_every_layer_is_pinned() {
     let mb = mb_prediction_set(&ModelPredictionRequest {
         task: env,
         ensemble: &ssw::ope::FittedMbe::F64(mbe),
-        policy: &target,
+        policy: &target as &dyn ssw::policy::Policy,
         sets,
         gamma: 0.99,
         k_max: 3,

@@ -196,7 +196,7 @@ fn model_rollout_steps_allocate_nothing() {
         let count = |task: &UserTask| {
             let request = RolloutRequest {
                 task,
-                policy: &policy,
+                policy: &policy as &dyn ssw::policy::Policy,
                 queries: queries.queries(),
                 gamma: 0.99,
                 streams: Streams::new(0, "alloc"),

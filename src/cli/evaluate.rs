@@ -1,5 +1,6 @@
 //! `ssw evaluate`: a policy's value (and any query's Q) from a user's own logged data,
-//! by FQE, model-based, AVG, SSW and SSWPR.
+//! by FQE, model-based, AVG, SSW and SSWPR, for discrete actions or a box of continuous
+//! ones (the spec says which; the log, queries and policy are read accordingly).
 //!
 //! Every input is read and checked before anything is fitted; an existing output
 //! directory is refused unless `--force` is given, and the result is written atomically.
@@ -10,15 +11,16 @@ use std::process::ExitCode;
 use clap::Args;
 use ssw::Error;
 use ssw::data::log::Log;
-use ssw::env::{Task, TaskSpec, UserTask};
+use ssw::env::{ActionSpace, Task, TaskSpec, UserTask};
 use ssw::evaluate::summary::{summary, traffic};
 use ssw::evaluate::{
-    EvalPolicy, EvaluateConfig, EvaluateInputs, evaluate, load_policy, load_queries,
+    EvalPolicy, EvaluateConfig, EvaluateInputs, EvaluatedActions, Evaluation, evaluate,
+    load_box_queries, load_policy, load_queries,
 };
 use ssw::nn::Precision;
 use ssw::ope::{FqeConfig, KeepRule, MbeConfig, Perturbation, RewardModel, Termination};
 use ssw::policy::process::ProcessPolicy;
-use ssw::states::QuerySet;
+use ssw::states::{QuerySet, States};
 
 use super::parse_from_str;
 use super::progress::{Bars, Progress};
@@ -40,7 +42,10 @@ pub struct EvaluateArgs {
     /// or Minari's (terminations, truncations for the flags); without next_observations
     /// the next state is the following row of the episode, or, when observations has one
     /// row more per episode, each episode's final observation. Actions: integers or
-    /// one-hot floats. See docs/inputs.md.
+    /// one-hot floats. For a spec with a box of actions (action_low, action_high) the
+    /// CSV has a0..a{k-1} in place of action, JSON lines an action array, the archive
+    /// float actions of shape n x k; an action outside the box is an error unless
+    /// --clamp-actions. See docs/inputs.md and docs/continuous.md.
     #[arg(long)]
     data: PathBuf,
     /// The policy to evaluate: network JSON, PyTorch/JAX .npz, or an action-table CSV.
@@ -50,7 +55,11 @@ pub struct EvaluateArgs {
     /// (0.weight (out x in), 0.bias, 2.weight, ...) plus activation ("relu" or "tanh")
     /// and optional input_low/input_high or input_mean/input_std and epsilon, greedy in
     /// its outputs (see docs/inputs.md for the PyTorch and JAX export); or a CSV table
-    /// episode,t,action of its action at each logged state (FQE only).
+    /// episode,t,action of its action at each logged state (FQE only). For a box of
+    /// actions: an actor archive with action_squash "tanh" (TD3, DDPG, SAC) or "clip"
+    /// (linear, PPO) and, for a Gaussian actor, log_std (PPO) or a log_std.weight/bias
+    /// head (SAC), or an actor JSON (net, scaler, squash, log_std); see
+    /// docs/continuous.md for the export lines.
     #[arg(
         long,
         required_unless_present = "policy_command",
@@ -63,8 +72,11 @@ pub struct EvaluateArgs {
     /// space), started once. Per batch of states ssw writes one JSON line
     /// {"batch": N, "states": [[s0, s1, ..], ..]} to its standard input and reads one line
     /// back: {"actions": [a, ..]} or {"probabilities": [[p0, p1, ..], ..]} (see
-    /// docs/inputs.md). A program that exits, answers wrongly or stays silent past
-    /// --policy-timeout stops the command with an error naming the batch.
+    /// docs/inputs.md). For a box of actions the request also carries "seeds": [..], one
+    /// per state, and the answer is {"actions": [[a0, ..], ..]}, one vector per state
+    /// within the bounds; a stochastic program seeds each state's draw with its seed, so
+    /// its actions depend only on --seed. A program that exits, answers wrongly or stays
+    /// silent past --policy-timeout stops the command with an error naming the batch.
     #[arg(long, value_name = "COMMAND")]
     policy_command: Option<String>,
     /// Seconds to wait for each answer of --policy-command.
@@ -72,12 +84,15 @@ pub struct EvaluateArgs {
     policy_timeout: f64,
     /// The task spec (JSON): discount, horizon, actions, state bounds, termination rule.
     ///
-    /// Fields: gamma, horizon, n_actions, lower, upper, optional time_feature and
+    /// Fields: gamma, horizon, n_actions (or action_low and action_high: a box of
+    /// continuous actions, one bound pair per dimension), lower, upper, optional
+    /// time_feature and
     /// the declared termination rule: a goal box, terminate_outside (the box an episode
     /// ends on leaving), terminate_inside (boxes it ends on entering). See docs/inputs.md.
     #[arg(long)]
     spec: PathBuf,
-    /// Optional (state, action) queries: CSV with header s0,...,s{d-1},action.
+    /// Optional (state, action) queries: CSV with header s0,...,s{d-1},action (or
+    /// a0,...,a{k-1} for a box of actions).
     #[arg(long)]
     queries: Option<PathBuf>,
     /// Output directory (must not exist unless --force); gets evaluation.json.
@@ -89,6 +104,20 @@ pub struct EvaluateArgs {
     /// Clamp logged states outside the spec's bounds (with a warning) instead of failing.
     #[arg(long)]
     clamp_states: bool,
+    /// Clamp logged continuous actions outside the spec's action bounds (with a warning)
+    /// instead of failing.
+    #[arg(long)]
+    clamp_actions: bool,
+    /// Draws of a stochastic continuous policy's action per state [default: 1].
+    ///
+    /// For a box of actions: FQE's target at each logged next state is the mean of Q
+    /// over this many draws of the policy's action there, each initial state's value the
+    /// mean over this many first actions, and BVFT's next-state value the same. One draw
+    /// keeps them unbiased; more lower their variance. A deterministic actor takes one.
+    /// Each draw costs FQE one more network evaluation per training target and the
+    /// rollouts one more start per initial state.
+    #[arg(long, value_name = "K")]
+    action_samples: Option<usize>,
     /// Members per ensemble.
     #[arg(long, default_value_t = 5)]
     members: usize,
@@ -196,16 +225,18 @@ pub fn run(args: EvaluateArgs) -> Result<ExitCode, Error> {
         "evaluating {} on {} ({} transitions)",
         read.policy_name,
         args.data.display(),
-        read.log.data.len()
+        read.log.transitions()
     ));
-    let inputs = EvaluateInputs {
-        task: &read.task,
-        log: read.log,
-        policy: &read.policy,
-        queries: &read.queries,
-        warnings: read.warnings,
+    let (task, policy) = (&read.task, &read.policy);
+    let of = |warnings| (task, policy, warnings);
+    let result = match read.log {
+        KindOfLog::Discrete(log, queries) => {
+            evaluate_kind(of(read.warnings), (log, &queries), &config, &bars)?
+        }
+        KindOfLog::Box(log, queries) => {
+            evaluate_kind(of(read.warnings), (log, &queries), &config, &bars)?
+        }
     };
-    let result = evaluate(inputs, &config, &bars)?;
     bars.finish();
     ssw::artifact::save_json(&out_file, &result)?;
     print!("{}", summary(&result));
@@ -216,14 +247,47 @@ pub fn run(args: EvaluateArgs) -> Result<ExitCode, Error> {
     Ok(ExitCode::SUCCESS)
 }
 
+/// [`evaluate`] on a log and queries of either kind of action.
+fn evaluate_kind<C: EvaluatedActions>(
+    (task, policy, warnings): (&UserTask, &EvalPolicy, Vec<String>),
+    (log, queries): (Log<C>, &QuerySet<C>),
+    config: &ssw::checked::Checked<EvaluateConfig>,
+    progress: &dyn ssw::progress::Progress,
+) -> Result<Evaluation, Error> {
+    let inputs = EvaluateInputs {
+        task,
+        log,
+        policy,
+        queries,
+        warnings,
+    };
+    evaluate(inputs, config, progress)
+}
+
+/// The log and the queries, of the spec's kind of action.
+enum KindOfLog {
+    /// Discrete actions.
+    Discrete(Log, QuerySet),
+    /// A box of continuous actions.
+    Box(Log<States>, QuerySet<States>),
+}
+
+impl KindOfLog {
+    fn transitions(&self) -> usize {
+        match self {
+            KindOfLog::Discrete(log, _) => log.data.len(),
+            KindOfLog::Box(log, _) => log.data.len(),
+        }
+    }
+}
+
 /// Everything `ssw evaluate` reads, checked.
 struct ReadInputs {
     task: UserTask,
-    log: Log,
+    log: KindOfLog,
     warnings: Vec<String>,
     policy: EvalPolicy,
     policy_name: String,
-    queries: QuerySet,
 }
 
 /// Reads and checks the spec, the log (its warnings and notes on standard error), the
@@ -231,18 +295,33 @@ struct ReadInputs {
 fn read_inputs(args: &EvaluateArgs) -> Result<ReadInputs, Error> {
     let spec = TaskSpec::load(&args.spec)?;
     let task = UserTask::new(spec, &args.spec.display().to_string())?;
-    let Some(n_actions) = task.action_space().n_discrete() else {
-        return Err(Error::config(
-            "spec",
-            format!(
-                "{}: declares a box of continuous actions; `ssw evaluate` reads them from \
-                 the spec but evaluates discrete-action tasks only so far",
-                args.spec.display()
-            ),
-        ));
+    let (log, report) = match task.action_space() {
+        ActionSpace::Discrete(n_actions) => {
+            if args.clamp_actions {
+                return Err(Error::config(
+                    "clamp-actions",
+                    "the spec's actions are discrete (n_actions): there are no bounds to \
+                     clamp logged actions into",
+                ));
+            }
+            let mut log = Log::load(&args.data, *n_actions)?;
+            let report = log.check(&task, args.clamp_states)?;
+            let queries = match &args.queries {
+                Some(path) => load_queries(path, &task)?,
+                None => QuerySet::new(task.state_dim()),
+            };
+            (KindOfLog::Discrete(log, queries), report)
+        }
+        ActionSpace::Box(bounds) => {
+            let mut log = Log::load_continuous(&args.data, bounds.dim())?;
+            let report = log.check_clamping(&task, args.clamp_states, args.clamp_actions)?;
+            let queries = match &args.queries {
+                Some(path) => load_box_queries(path, &task)?,
+                None => QuerySet::new_box(task.state_dim(), bounds.dim()),
+            };
+            (KindOfLog::Box(log, queries), report)
+        }
     };
-    let mut log = Log::load(&args.data, n_actions)?;
-    let report = log.check(&task, args.clamp_states)?;
     for w in &report.warnings {
         eprintln!("warning: {w}");
     }
@@ -255,17 +334,12 @@ fn read_inputs(args: &EvaluateArgs) -> Result<ReadInputs, Error> {
         );
     }
     let (policy, policy_name) = policy_of(args, &task)?;
-    let queries = match &args.queries {
-        Some(path) => load_queries(path, &task)?,
-        None => QuerySet::new(task.state_dim()),
-    };
     Ok(ReadInputs {
         task,
         log,
         warnings: report.warnings,
         policy,
         policy_name,
-        queries,
     })
 }
 
@@ -291,6 +365,7 @@ fn config_of(args: &EvaluateArgs) -> EvaluateConfig {
         bvft_transitions: args.bvft_transitions,
         perturbation: args.perturbation,
         value_states: args.value_states,
+        action_samples: args.action_samples,
         ..EvaluateConfig::default()
     }
 }
@@ -307,11 +382,13 @@ fn policy_of(args: &EvaluateArgs, task: &UserTask) -> Result<(EvalPolicy, String
                     "must be a positive number of seconds",
                 ));
             }
-            let program = ProcessPolicy::start(
-                command,
-                task.n_actions(),
-                std::time::Duration::from_secs_f64(args.policy_timeout),
-            )?;
+            let timeout = std::time::Duration::from_secs_f64(args.policy_timeout);
+            let program = match task.action_space() {
+                ActionSpace::Discrete(n) => ProcessPolicy::start(command, *n, timeout)?,
+                ActionSpace::Box(bounds) => {
+                    ProcessPolicy::start_continuous(command, bounds.clone(), timeout)?
+                }
+            };
             Ok((
                 EvalPolicy::Program(std::sync::Arc::new(program)),
                 format!("`{command}`"),

@@ -27,15 +27,42 @@ use rand::seq::SliceRandom;
 
 use crate::artifact::write_atomic;
 use crate::env::{ActionSpace, Environment};
-use crate::policy::Policy;
+use crate::nn::Float;
 use crate::policy::rollout::{EpisodeOutcome, EpisodeRequest, Starts, run_episodes};
-use crate::seed::{Streams, stream};
-use crate::states::{QuerySet, States};
+use crate::policy::{ContinuousPolicy, Policy, PolicyScratch};
+use crate::seed::{Rng, Streams, stream};
+use crate::states::{QueryColumn, QuerySet, States};
 use crate::{Error, Result, Scalar};
+use faer::MatRef;
 
 /// What a data set stores as its actions, one per transition: indices (`Vec<usize>`,
 /// discrete actions) or rows of values ([`States`], a box of continuous actions).
-pub trait ActionColumn: Clone + std::fmt::Debug + PartialEq {
+pub trait ActionColumn: QueryColumn {
+    /// The policies that choose such actions: [`Policy`] for indices,
+    /// [`ContinuousPolicy`] for vectors.
+    type Policy: ?Sized + Sync + std::fmt::Debug;
+
+    /// `policy`'s action at each row of `states` into `out` (resized to one action per
+    /// row); row `i` draws from `rngs[i]`.
+    ///
+    /// # Errors
+    /// If the policy cannot answer (a program that failed).
+    fn act(
+        policy: &Self::Policy,
+        states: MatRef<'_, Scalar>,
+        rngs: &mut [Rng],
+        scratch: &mut PolicyScratch,
+        out: &mut Self,
+    ) -> Result<()>;
+
+    /// Writes every action's model-input encoding (as [`encode`](Self::encode)) into the
+    /// columns `d..d + space.width()` of `inputs`, a column-major matrix with one row per
+    /// action whose action columns are zero.
+    ///
+    /// # Panics
+    /// If `inputs` is too short or an action does not fit `space`.
+    fn encode_inputs<T: Float>(&self, space: &ActionSpace, d: usize, inputs: &mut [T]);
+
     /// Number of actions held.
     fn len(&self) -> usize;
     /// Whether none is held.
@@ -59,6 +86,24 @@ pub trait ActionColumn: Clone + std::fmt::Debug + PartialEq {
 }
 
 impl ActionColumn for Vec<usize> {
+    type Policy = dyn Policy;
+    fn act(
+        policy: &dyn Policy,
+        states: MatRef<'_, Scalar>,
+        rngs: &mut [Rng],
+        scratch: &mut PolicyScratch,
+        out: &mut Self,
+    ) -> Result<()> {
+        out.resize(states.nrows(), 0);
+        policy.act(states, rngs, scratch, out)
+    }
+    #[track_caller]
+    fn encode_inputs<T: Float>(&self, _: &ActionSpace, d: usize, inputs: &mut [T]) {
+        let m = self.as_slice().len();
+        for (i, &a) in self.iter().enumerate() {
+            inputs[(d + a) * m + i] = T::ONE;
+        }
+    }
     fn len(&self) -> usize {
         self.as_slice().len()
     }
@@ -77,6 +122,29 @@ impl ActionColumn for Vec<usize> {
 }
 
 impl ActionColumn for States {
+    type Policy = dyn ContinuousPolicy;
+    fn act(
+        policy: &dyn ContinuousPolicy,
+        states: MatRef<'_, Scalar>,
+        rngs: &mut [Rng],
+        scratch: &mut PolicyScratch,
+        out: &mut Self,
+    ) -> Result<()> {
+        out.resize(states.nrows());
+        policy.act(states, rngs, scratch, out.as_mut_slice())
+    }
+    #[track_caller]
+    fn encode_inputs<T: Float>(&self, space: &ActionSpace, d: usize, inputs: &mut [T]) {
+        let b = space
+            .as_box()
+            .expect("vector actions are checked against a box before models read them");
+        let m = States::len(self);
+        for (i, row) in self.rows().enumerate() {
+            for (j, &v) in row.iter().enumerate() {
+                inputs[(d + j) * m + i] = T::from_f64(b.scale(j, v));
+            }
+        }
+    }
     fn len(&self) -> usize {
         States::len(self)
     }
@@ -158,6 +226,19 @@ pub struct DataSummary {
 }
 
 impl<A: ActionColumn> Dataset<A> {
+    /// `n` distinct transitions' `(state, action)`, drawn without replacement from the
+    /// stream `(seed, label)` (all of them, shuffled, when there are fewer): e.g. SSW's
+    /// reference set (docs/method.md §9).
+    pub fn draw(&self, n: usize, seed: u64, label: &str) -> QuerySet<A> {
+        let mut idx: Vec<usize> = (0..self.len()).collect();
+        idx.shuffle(&mut stream(seed, label));
+        idx.truncate(n);
+        QuerySet {
+            states: self.states.select(&idx),
+            actions: A::select(self.actions.rows(), &idx),
+        }
+    }
+
     /// An empty data set with this one's state width and kind of actions.
     pub fn empty_like(&self) -> Self {
         Dataset {
@@ -387,19 +468,6 @@ impl Dataset {
     pub fn push(&mut self, tr: Transition<'_>) {
         self.push_fields(&tr);
         self.actions.push(tr.action);
-    }
-
-    /// `n` distinct transitions' `(state, action)`, drawn without replacement from the
-    /// stream `(seed, label)` (all of them, shuffled, when there are fewer): e.g. SSW's
-    /// reference set (docs/method.md §9).
-    pub fn draw(&self, n: usize, seed: u64, label: &str) -> QuerySet {
-        let mut idx: Vec<usize> = (0..self.len()).collect();
-        idx.shuffle(&mut stream(seed, label));
-        idx.truncate(n);
-        QuerySet {
-            states: self.states.select(&idx),
-            actions: idx.iter().map(|&i| self.actions[i]).collect(),
-        }
     }
 
     /// The data set as CSV text (see the [module documentation](self)).

@@ -5,10 +5,10 @@
 //! action count.
 
 use super::action_table::ActionTable;
-use crate::env::Task;
+use crate::env::{ActionBox, Task};
 use crate::policy::fixtures::PolicyFixture;
 use crate::policy::process::ProcessPolicy;
-use crate::policy::{Policy, QPolicy};
+use crate::policy::{Actor, ActorSpec, ContinuousPolicy, Policy, QPolicy};
 use crate::{Error, Result};
 
 fn parse_err(source: &str, location: impl Into<String>, reason: impl Into<String>) -> Error {
@@ -24,6 +24,53 @@ fn read(path: &std::path::Path) -> Result<Vec<u8>> {
         path: path.to_path_buf(),
         source,
     })
+}
+
+/// An actor for a task whose actions lie in `bounds`.
+fn parse_actor(
+    bytes: &[u8],
+    source: &str,
+    task: &dyn Task,
+    bounds: &ActionBox,
+) -> Result<EvalPolicy> {
+    if bytes.starts_with(b"PK") {
+        return actor_npz(bytes, source, task);
+    }
+    let spec: ActorSpec = serde_json::from_slice(bytes).map_err(|e| {
+        parse_err(
+            source,
+            format!("line {}, column {}", e.line(), e.column()),
+            format!("an actor for a box of actions (`net`, `scaler`, `squash`, `log_std`): {e}"),
+        )
+    })?;
+    if spec.net.inputs() != task.state_dim() {
+        return Err(parse_err(
+            source,
+            "network input layer",
+            format!(
+                "reads {} state features, the task's states have {}",
+                spec.net.inputs(),
+                task.state_dim()
+            ),
+        ));
+    }
+    Actor::new(spec, bounds.clone())
+        .map(EvalPolicy::Actor)
+        .map_err(|e| parse_err(source, "actor", e.to_string()))
+}
+
+#[cfg(feature = "npz")]
+fn actor_npz(bytes: &[u8], source: &str, task: &dyn Task) -> Result<EvalPolicy> {
+    super::policy_npz::parse_actor_npz(bytes, source, task).map(EvalPolicy::Actor)
+}
+
+#[cfg(not(feature = "npz"))]
+fn actor_npz(_: &[u8], source: &str, _: &dyn Task) -> Result<EvalPolicy> {
+    Err(parse_err(
+        source,
+        "archive",
+        "a NumPy archive (.npz) actor needs the `npz` feature",
+    ))
 }
 
 #[cfg(feature = "npz")]
@@ -49,16 +96,28 @@ pub enum EvalPolicy {
     Program(std::sync::Arc<ProcessPolicy>),
     /// Actions at the logged states only.
     Table(ActionTable),
+    /// A continuous-action actor (deterministic or Gaussian).
+    Actor(Actor),
 }
 
 impl EvalPolicy {
     /// The policy as one that acts in any state (`None` for an action table, which knows
     /// only the logged states).
-    pub fn acting(&self) -> Option<&dyn Policy> {
+    pub fn acting(&self) -> Option<&(dyn Policy + 'static)> {
         match self {
             EvalPolicy::Network(p) => Some(p),
-            EvalPolicy::Program(p) => Some(&**p),
-            EvalPolicy::Table(_) => None,
+            EvalPolicy::Program(p) if !p.is_continuous() => Some(&**p),
+            _ => None,
+        }
+    }
+
+    /// The policy as one choosing continuous actions (`None` unless it is an actor or a
+    /// program started for a box).
+    pub fn continuous(&self) -> Option<&(dyn ContinuousPolicy + 'static)> {
+        match self {
+            EvalPolicy::Actor(a) => Some(a),
+            EvalPolicy::Program(p) if p.is_continuous() => Some(&**p),
+            _ => None,
         }
     }
 
@@ -81,8 +140,15 @@ pub fn load_policy(path: &std::path::Path, task: &dyn Task) -> Result<EvalPolicy
     parse_policy(&bytes, &source, task)
 }
 
-/// [`load_policy`] on bytes; `source` names them in errors.
+/// [`load_policy`] on bytes; `source` names them in errors. For a task with a box of
+/// actions the policy is an actor: a NumPy archive ([`parse_actor_npz`]) or an actor in
+/// the project's JSON ([`ActorSpec`]).
+///
+/// [`parse_actor_npz`]: super::policy_npz::parse_actor_npz
 pub fn parse_policy(bytes: &[u8], source: &str, task: &dyn Task) -> Result<EvalPolicy> {
+    if let Some(bounds) = task.action_space().as_box() {
+        return parse_actor(bytes, source, task, bounds);
+    }
     if bytes.starts_with(b"PK") {
         return npz_policy(bytes, source, task);
     }

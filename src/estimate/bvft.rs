@@ -1,27 +1,28 @@
 //! BVFT's inputs from fitted ensembles (docs/method.md §16): a seeded subsample of logged
 //! transitions as queries (each `(s, a)`, then each next state with every action the
-//! evaluated policy can take there), and the tournament among every member and median of
+//! evaluated policy can take there, or, for continuous actions, with `K` draws of its
+//! action there), and the tournament among every member and median of
 //! each method from their predictions on those queries. The reproduction and a user's
 //! evaluation both build on it.
 
 use crate::combine::stats::query_medians;
 use crate::combine::{BvftConfig, BvftData, BvftSelection, bvft};
-use crate::data::Dataset;
-use crate::policy::{Policy, PolicyScratch};
+use crate::data::{ActionColumn, ContinuousDataset, Dataset};
+use crate::policy::{ContinuousPolicy, Policy, PolicyScratch};
 use crate::predictions::Predictions;
-use crate::seed::stream;
-use crate::states::QuerySet;
+use crate::seed::{Rng, Streams, stream};
+use crate::states::{QueryColumn, QuerySet, States};
 use serde::{Deserialize, Serialize};
 
 use crate::{Result, Scalar};
 
 /// The subsample's queries (see the [module documentation](self)).
 #[derive(Clone, Debug, PartialEq)]
-pub struct BvftQueries {
+pub struct BvftQueries<C: QueryColumn = Vec<usize>> {
     /// Rows of the data in the subsample, ascending.
     rows: Vec<usize>,
     /// The transitions' `(s, a)`, then the next-state queries.
-    queries: QuerySet,
+    queries: QuerySet<C>,
     /// Per transition: its next-state queries and their probabilities (none if terminal).
     next: Vec<Vec<(usize, Scalar)>>,
 }
@@ -37,11 +38,7 @@ impl BvftQueries {
         n: usize,
         (seed, label): (u64, &str),
     ) -> Result<Self> {
-        use rand::seq::SliceRandom;
-        let mut rows: Vec<usize> = (0..data.len()).collect();
-        rows.shuffle(&mut stream(seed, label));
-        rows.truncate(n);
-        rows.sort_unstable();
+        let rows = subsample(data.len(), n, (seed, label));
         let mut queries = QuerySet::new(data.state_dim());
         for &i in &rows {
             queries.push(data.states.row(i), data.actions[i]);
@@ -74,9 +71,76 @@ impl BvftQueries {
             next,
         })
     }
+}
 
+impl BvftQueries<States> {
+    /// Up to `n` transitions of `data`, drawn from the stream `(seed, label)`, each next
+    /// state with `samples` draws of `policy`'s action there, each of weight
+    /// `1 / samples` (transition `t`'s draw `j` from the stream `"<label>/next/<t *
+    /// samples + j>"`).
+    ///
+    /// # Errors
+    /// If the policy fails on the next states.
+    pub fn new_continuous(
+        data: &ContinuousDataset,
+        policy: &dyn ContinuousPolicy,
+        (n, samples): (usize, usize),
+        (seed, label): (u64, &str),
+    ) -> Result<Self> {
+        let rows = subsample(data.len(), n, (seed, label));
+        let mut queries = QuerySet::new_box(data.state_dim(), data.action_dim());
+        for &i in &rows {
+            queries.push_box(data.states.row(i), data.actions.row(i));
+        }
+        let samples = samples.max(1);
+        let next_label = format!("{label}/next");
+        let streams = Streams::new(seed, &next_label);
+        let mut next = Vec::with_capacity(rows.len());
+        let repeated: Vec<usize> = rows
+            .iter()
+            .flat_map(|&i| std::iter::repeat_n(i, samples))
+            .collect();
+        let states = data.next_states.select(&repeated);
+        let mut rngs: Vec<Rng> = (0..repeated.len()).map(|r| streams.item(r)).collect();
+        let mut actions = States::zeros(data.action_dim(), repeated.len());
+        policy.act(
+            states.view(),
+            &mut rngs,
+            &mut PolicyScratch::default(),
+            actions.as_mut_slice(),
+        )?;
+        let w = 1.0 / samples as Scalar;
+        for (t, &i) in rows.iter().enumerate() {
+            let mut terms = Vec::new();
+            if !data.terminated[i] {
+                for r in t * samples..(t + 1) * samples {
+                    terms.push((queries.len(), w));
+                    queries.push_box(data.next_states.row(i), actions.row(r));
+                }
+            }
+            next.push(terms);
+        }
+        Ok(BvftQueries {
+            rows,
+            queries,
+            next,
+        })
+    }
+}
+
+/// Up to `n` of `len` rows drawn from the stream `(seed, label)`, ascending.
+fn subsample(len: usize, n: usize, (seed, label): (u64, &str)) -> Vec<usize> {
+    use rand::seq::SliceRandom;
+    let mut rows: Vec<usize> = (0..len).collect();
+    rows.shuffle(&mut stream(seed, label));
+    rows.truncate(n);
+    rows.sort_unstable();
+    rows
+}
+
+impl<C: QueryColumn> BvftQueries<C> {
     /// Every query, for the methods to predict on.
-    pub fn queries(&self) -> &QuerySet {
+    pub fn queries(&self) -> &QuerySet<C> {
         &self.queries
     }
 
@@ -222,9 +286,9 @@ impl BvftChoice {
 ///
 /// # Errors
 /// If a prediction is not finite or `gamma` is outside `[0, 1]`.
-pub fn bvft_choice(
-    queries: &BvftQueries,
-    data: &Dataset,
+pub fn bvft_choice<C: ActionColumn>(
+    queries: &BvftQueries<C>,
+    data: &Dataset<C>,
     gamma: Scalar,
     methods: &[(&str, &Predictions)],
 ) -> Result<BvftChoice> {
@@ -272,9 +336,9 @@ pub struct MethodCandidates<'a> {
 ///
 /// # Errors
 /// If the candidates' values are not finite.
-pub fn evaluation_report(
-    queries: &BvftQueries,
-    data: &Dataset,
+pub fn evaluation_report<C: ActionColumn>(
+    queries: &BvftQueries<C>,
+    data: &Dataset<C>,
     gamma: Scalar,
     methods: &[MethodCandidates<'_>],
     (weights, episodes): (&[Scalar], usize),

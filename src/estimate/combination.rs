@@ -9,6 +9,7 @@ use super::sets::MethodSets;
 use crate::combine::{Combined, Ensemble, MethodPredictions, SswConfig, combine};
 use crate::ope::ModelPath;
 use crate::predictions::Predictions;
+use crate::states::QueryColumn;
 use crate::{Error, Result, Scalar};
 
 /// Everything one combination produces.
@@ -32,16 +33,16 @@ pub struct Combination {
 
 /// What to combine: both methods' predictions on every set, the model-based partial
 /// rollouts from the tuples and their flattened states.
-#[derive(Clone, Copy, Debug)]
-pub struct CombinationRequest<'a> {
+#[derive(Debug)]
+pub struct CombinationRequest<'a, C: QueryColumn = Vec<usize>> {
     /// FQE's member predictions.
     pub fqe: MethodSets<'a>,
     /// The model-based members' predictions.
     pub mb: MethodSets<'a>,
     /// `members x tuples` partial rollouts.
-    pub paths: &'a [Vec<ModelPath>],
+    pub paths: &'a [Vec<ModelPath<C>>],
     /// Their flattened states (the `rollout` predictions' order).
-    pub index: &'a RolloutIndex,
+    pub index: &'a RolloutIndex<C>,
     /// SSW's quantile level.
     pub c: Scalar,
     /// SSWPR horizons, each at most the recorded rollout length.
@@ -78,7 +79,7 @@ pub fn ssw_of(methods: &[(&str, &Predictions, &Predictions)], c: Scalar) -> Resu
 /// # Errors
 /// If the two methods' member counts differ, or as [`crate::combine::combine`] and
 /// [`super::sswpr_set`].
-pub fn combination(request: &CombinationRequest<'_>) -> Result<Combination> {
+pub fn combination<C: QueryColumn>(request: &CombinationRequest<'_, C>) -> Result<Combination> {
     let (fqe, mb) = (request.fqe, request.mb);
     let members = fqe.tuples.members();
     if mb.tuples.members() != members || request.paths.len() != members {

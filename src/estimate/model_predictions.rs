@@ -8,10 +8,10 @@ use serde::{Deserialize, Serialize};
 
 use super::rollout_index::RolloutIndex;
 use super::sets::{MethodSets, QuerySets};
+use crate::data::ActionColumn;
 use crate::env::Task;
 use crate::ope::{FittedMbe, MbePredictions, ModelPath, RolloutDiagnostics, RolloutRequest};
 use crate::parallel;
-use crate::policy::Policy;
 use crate::predictions::Predictions;
 use crate::progress::Progress;
 use crate::seed::Streams;
@@ -21,7 +21,7 @@ use crate::{Result, Scalar};
 /// Model-based member predictions on one evaluation's query sets: the expensive
 /// artifact of a run.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-pub struct MbPredictionSet {
+pub struct MbPredictionSet<C: ActionColumn = Vec<usize>> {
     /// `members x tuples`.
     pub tuples: Predictions,
     /// Per member: its rollouts' diagnostics on the tuples.
@@ -31,7 +31,7 @@ pub struct MbPredictionSet {
     /// `members x value queries`.
     pub values: Predictions,
     /// `members x tuples`: each member's first `k_max` steps from each tuple.
-    pub paths: Vec<Vec<ModelPath>>,
+    pub paths: Vec<Vec<ModelPath<C>>>,
     /// `members x rollout states` ([`RolloutIndex`] order): every member's `Q_MB` at
     /// every member's rollout states.
     pub rollout: Predictions,
@@ -41,7 +41,7 @@ pub struct MbPredictionSet {
     pub tuple_steps: Vec<Vec<usize>>,
 }
 
-impl MbPredictionSet {
+impl<C: ActionColumn> MbPredictionSet<C> {
     /// The predictions on every set, borrowed.
     pub fn as_sets(&self) -> MethodSets<'_> {
         MethodSets {
@@ -53,17 +53,16 @@ impl MbPredictionSet {
     }
 }
 
-/// What [`mb_prediction_set`] computes from.
-#[derive(Clone, Copy)]
-pub struct ModelPredictionRequest<'a> {
+/// What [`mb_prediction_set`] computes from (discrete actions unless `C` says otherwise).
+pub struct ModelPredictionRequest<'a, C: ActionColumn = Vec<usize>> {
     /// What is known of the task.
     pub task: &'a dyn Task,
     /// The fitted model-based members.
     pub ensemble: &'a FittedMbe,
     /// The evaluation policy the rollouts follow.
-    pub policy: &'a dyn Policy,
+    pub policy: &'a C::Policy,
     /// Where predictions are wanted.
-    pub sets: QuerySets<'a>,
+    pub sets: QuerySets<'a, C>,
     /// Discount.
     pub gamma: Scalar,
     /// Steps recorded from every tuple for SSWPR.
@@ -74,14 +73,22 @@ pub struct ModelPredictionRequest<'a> {
     pub progress: &'a dyn Progress,
 }
 
-impl<'a> ModelPredictionRequest<'a> {
+impl<C: ActionColumn> Clone for ModelPredictionRequest<'_, C> {
+    fn clone(&self) -> Self {
+        *self
+    }
+}
+
+impl<C: ActionColumn> Copy for ModelPredictionRequest<'_, C> {}
+
+impl<'a, C: ActionColumn> ModelPredictionRequest<'a, C> {
     /// Rollouts of this request's members from `queries`, on the streams `label`.
     fn rollouts<'b>(
         &self,
-        queries: Queries<'b>,
+        queries: Queries<'b, C>,
         label: &'b str,
         record: usize,
-    ) -> RolloutRequest<'b>
+    ) -> RolloutRequest<'b, C>
     where
         'a: 'b,
     {
@@ -96,7 +103,7 @@ impl<'a> ModelPredictionRequest<'a> {
     }
 }
 
-impl std::fmt::Debug for ModelPredictionRequest<'_> {
+impl<C: ActionColumn> std::fmt::Debug for ModelPredictionRequest<'_, C> {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.debug_struct("ModelPredictionRequest")
             .field("task", &self.task)
@@ -117,7 +124,9 @@ impl std::fmt::Debug for ModelPredictionRequest<'_> {
 ///
 /// # Errors
 /// If a model fails or a query set does not fit the task.
-pub fn mb_prediction_set(request: &ModelPredictionRequest<'_>) -> Result<MbPredictionSet> {
+pub fn mb_prediction_set<C: ActionColumn>(
+    request: &ModelPredictionRequest<'_, C>,
+) -> Result<MbPredictionSet<C>> {
     let mut one = mb_prediction_sets(request, &[])?;
     // Invariant: mb_prediction_sets returns one set per ensemble, and it got one.
     Ok(one.pop().expect("one ensemble in, one prediction set out"))
@@ -133,10 +142,10 @@ pub fn mb_prediction_set(request: &ModelPredictionRequest<'_>) -> Result<MbPredi
 /// # Errors
 /// If a model fails, a query set does not fit the task, or a variant is in another
 /// precision.
-pub fn mb_prediction_sets(
-    request: &ModelPredictionRequest<'_>,
+pub fn mb_prediction_sets<C: ActionColumn>(
+    request: &ModelPredictionRequest<'_, C>,
     variants: &[&FittedMbe],
-) -> Result<Vec<MbPredictionSet>> {
+) -> Result<Vec<MbPredictionSet<C>>> {
     let mbe = request.ensemble;
     if !mbe.shares_transitions(variants) {
         let mut sets = mb_prediction_sets(request, &[])?;
@@ -159,7 +168,8 @@ pub fn mb_prediction_sets(
     let on_ref = shared(sets.reference, &ref_label, 0)?;
     let on_values = shared(sets.values, &values_label, 0)?;
     // The rollout states are the same for every ensemble (shared paths).
-    let index = RolloutIndex::new(&on_tuples[0].paths, request.task.state_dim());
+    let empty = C::select(sets.tuples.actions, &[]);
+    let index = RolloutIndex::with_actions(&on_tuples[0].paths, request.task.state_dim(), empty);
     // Member j's Q_MB at every other member's rollout states (its own are the tails of
     // the rollouts just run), for every ensemble: `per_member[j][e]`.
     let per_member = parallel::try_map_range(mbe.len(), |j| {
@@ -196,19 +206,19 @@ pub fn mb_prediction_sets(
 /// Member `j`'s `Q_MB` at every rollout state of `index`, one row per ensemble (the
 /// request's, then each variant): the other members' states rolled out once for all
 /// ensembles, its own states' values the tails of its tuple rollouts `on_tuples`.
-fn rollout_state_rows(
-    request: &ModelPredictionRequest<'_>,
+fn rollout_state_rows<C: ActionColumn>(
+    request: &ModelPredictionRequest<'_, C>,
     variants: &[&FittedMbe],
-    (j, index): (usize, &RolloutIndex),
-    on_tuples: &[MbePredictions],
+    (j, index): (usize, &RolloutIndex<C>),
+    on_tuples: &[MbePredictions<C>],
 ) -> Result<Vec<Vec<Scalar>>> {
     let others: Vec<usize> = (0..index.len()).filter(|&f| index.member[f] != j).collect();
     let states = index.set.states.select(&others);
-    let actions: Vec<usize> = others.iter().map(|&f| index.set.actions[f]).collect();
+    let actions = C::select(index.set.actions.rows(), &others);
     let member_label = format!("{}/sswpr/member{j}", request.streams.label);
     let queries = Queries {
         states: &states,
-        actions: &actions,
+        actions: actions.rows(),
     };
     let runs = request.ensemble.member_rollouts_shared(
         variants,

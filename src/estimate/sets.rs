@@ -4,17 +4,34 @@ use super::rollout_index::RolloutIndex;
 use crate::Result;
 use crate::ope::FittedFqe;
 use crate::predictions::Predictions;
-use crate::states::Queries;
+use crate::states::{Queries, QueryColumn};
 
 /// The query sets of one evaluation.
-#[derive(Clone, Copy, Debug)]
-pub struct QuerySets<'a> {
+pub struct QuerySets<'a, C: QueryColumn = Vec<usize>> {
     /// Where SSW and SSWPR are wanted (partial rollouts are recorded from these).
-    pub tuples: Queries<'a>,
+    pub tuples: Queries<'a, C>,
     /// SSW's reference set (its spreads give the quantiles).
-    pub reference: Queries<'a>,
+    pub reference: Queries<'a, C>,
     /// Where SSW alone is wanted (may be empty), e.g. a policy value's reset states.
-    pub values: Queries<'a>,
+    pub values: Queries<'a, C>,
+}
+
+impl<C: QueryColumn> Clone for QuerySets<'_, C> {
+    fn clone(&self) -> Self {
+        *self
+    }
+}
+
+impl<C: QueryColumn> Copy for QuerySets<'_, C> {}
+
+impl<C: QueryColumn> std::fmt::Debug for QuerySets<'_, C> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("QuerySets")
+            .field("tuples", &self.tuples)
+            .field("reference", &self.reference)
+            .field("values", &self.values)
+            .finish()
+    }
 }
 
 /// One method's member predictions (`members x queries`) on every query set of an

@@ -5,8 +5,9 @@
 use serde::{Deserialize, Serialize};
 
 use crate::Scalar;
-use crate::env::TaskSpec;
+use crate::env::{ActionBox, TaskSpec};
 use crate::ope::{Termination, TerminationRecord};
+use crate::states::States;
 
 /// What a warning is about.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
@@ -27,6 +28,12 @@ pub enum WarningKind {
     /// A side of the spec's `terminate_outside` region lies at or beyond the declared
     /// bounds, so clamped model predictions can never leave the region there.
     UnreachableTermination,
+    /// The policy's actions at logged states fall outside the range the log's actions
+    /// cover on some dimension: the models and FQE extrapolate there.
+    ActionsOutsideLog,
+    /// The policy's actions sit at the box's bounds at most logged states: a saturated
+    /// or mis-scaled actor.
+    SaturatedActions,
 }
 
 /// One warning.
@@ -284,6 +291,73 @@ fn poor_termination(c: &CheckInputs<'_>) -> Option<Warning> {
     })
 }
 
+/// Share of the checked states beyond which the policy's actions outside the log's
+/// range make a warning.
+const OUTSIDE_LOG_SHARE: Scalar = 0.1;
+
+/// Share of the checked states beyond which actions at the bounds make a warning.
+const SATURATED_SHARE: Scalar = 0.5;
+
+/// The warnings about a continuous policy's `actions` at logged states, against the
+/// log's own `logged` actions and the box `bounds`: a dimension on which more than 10%
+/// of them lie outside the logged range, and more than half of them at a bound (within
+/// 0.1% of its width) on some dimension.
+pub(super) fn continuous_action_warnings(
+    logged: &States,
+    actions: &States,
+    bounds: &ActionBox,
+) -> Vec<Warning> {
+    let n = actions.len().max(1) as Scalar;
+    let mut warnings = Vec::new();
+    for j in 0..bounds.dim() {
+        let (lo, hi) = logged
+            .rows()
+            .fold((Scalar::INFINITY, Scalar::NEG_INFINITY), |(lo, hi), r| {
+                (lo.min(r[j]), hi.max(r[j]))
+            });
+        let outside = actions.rows().filter(|a| a[j] < lo || a[j] > hi).count();
+        if outside as Scalar / n > OUTSIDE_LOG_SHARE {
+            warnings.push(Warning {
+                kind: WarningKind::ActionsOutsideLog,
+                message: format!(
+                    "at {outside} of {} logged states the policy's a{j} lies outside the \
+                     range the log's actions cover, [{lo}, {hi}]: the models and FQE \
+                     extrapolate to actions they never saw",
+                    actions.len()
+                ),
+                remedy: "log data whose actions cover the policy's (e.g. a noisier \
+                         behavior policy), or read MB and FQE there as extrapolations"
+                    .into(),
+            });
+        }
+    }
+    let at_bound = actions
+        .rows()
+        .filter(|a| {
+            (0..bounds.dim()).any(|j| {
+                let (lo, hi) = (bounds.low()[j], bounds.high()[j]);
+                let tol = 1e-3 * (hi - lo);
+                a[j] <= lo + tol || a[j] >= hi - tol
+            })
+        })
+        .count();
+    if at_bound as Scalar / n > SATURATED_SHARE {
+        warnings.push(Warning {
+            kind: WarningKind::SaturatedActions,
+            message: format!(
+                "at {at_bound} of {} logged states the policy's action sits at a bound of \
+                 the box on some dimension: a saturated actor, or one whose output is \
+                 scaled to other bounds than the spec's",
+                actions.len()
+            ),
+            remedy: "check the actor's output (tanh scaled to the bounds, or clipped) \
+                     against the spec's action_low and action_high"
+                .into(),
+        });
+    }
+    warnings
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -413,5 +487,32 @@ mod tests {
         c.termination = Termination::None;
         c.rollout_mean_steps = &[];
         assert!(warnings(&c).is_empty());
+    }
+
+    fn column(values: &[f64]) -> States {
+        let rows: Vec<[f64; 1]> = values.iter().map(|&v| [v]).collect();
+        States::from_rows(1, &rows).unwrap()
+    }
+
+    #[test]
+    fn actions_beyond_the_logged_range_or_at_the_bounds_warn_and_covered_ones_do_not() {
+        let bounds = ActionBox::new(vec![-2.0], vec![2.0]).unwrap();
+        let logged = column(&[-0.5, 0.0, 0.5]);
+        // Covered and inside: no warning.
+        let inside = column(&[-0.4, 0.1, 0.3, 0.45]);
+        assert!(continuous_action_warnings(&logged, &inside, &bounds).is_empty());
+        // Two of four outside [-0.5, 0.5] (but far from the bounds).
+        let beyond = column(&[-1.0, 0.1, 0.3, 1.5]);
+        let w = continuous_action_warnings(&logged, &beyond, &bounds);
+        assert_eq!(w.len(), 1);
+        assert_eq!(w[0].kind, WarningKind::ActionsOutsideLog);
+        assert!(w[0].message.contains("2 of 4") && w[0].message.contains("a0"));
+        // Three of four at a bound, all within the logged range of a wide log.
+        let wide = column(&[-2.0, 2.0]);
+        let saturated = column(&[-2.0, 2.0, 1.9999, 0.0]);
+        let w = continuous_action_warnings(&wide, &saturated, &bounds);
+        assert_eq!(w.len(), 1);
+        assert_eq!(w[0].kind, WarningKind::SaturatedActions);
+        assert!(w[0].message.contains("3 of 4"));
     }
 }

@@ -8,22 +8,32 @@
 //! need the policy only at logged next states) but not for the model-based method, whose
 //! rollouts visit new states: with a table the model-based estimates (and so MB, AVG,
 //! SSW, SSWPR) are skipped and [`Evaluation::skipped`] says why.
+//!
+//! A task whose actions are a box evaluates an actor (or a policy command answering
+//! action vectors) on a log of action vectors the same way: [`evaluate`] is generic over
+//! the action kind ([`EvaluatedActions`]), and only where the policy's actions are needed
+//! do the two differ (`src/evaluate/actions.rs`).
 
+mod actions;
 mod checks;
 mod prepared_log;
 pub mod summary;
 
 use serde::{Deserialize, Serialize};
 
+use self::actions::ActionDraws;
+pub use self::actions::{EvaluatedActions, QueryAction};
 use self::checks::CheckInputs;
 pub use self::checks::{Warning, WarningKind};
 use self::prepared_log::PreparedLog;
 use crate::checked::Checked;
-use crate::data::Dataset;
 pub use crate::data::action_table::ActionTable;
 use crate::data::log::{EpisodeEnds, Log};
 pub use crate::data::policy_file::{EvalPolicy, load_policy, parse_policy};
-pub use crate::data::query_file::{load_queries, parse_queries};
+pub use crate::data::query_file::{
+    load_box_queries, load_queries, parse_box_queries, parse_queries,
+};
+use crate::data::{ActionColumn, Dataset};
 use crate::env::{Task, TaskSpec, UserTask};
 use crate::estimate::bvft::MethodCandidates;
 pub use crate::estimate::bvft::{BvftReport, CandidateScore};
@@ -41,11 +51,10 @@ use crate::ope::{
     logged_termination, mbe_split,
 };
 use crate::parallel;
-use crate::policy::Policy;
 use crate::predictions::Predictions;
 use crate::progress::Progress;
 use crate::seed::Streams;
-use crate::states::QuerySet;
+use crate::states::{QueryColumn, QuerySet};
 use crate::{Error, Result, Scalar};
 
 /// Settings of an evaluation; `Default` is the paper's (docs/method.md §6-10) with 5 members.
@@ -95,7 +104,19 @@ pub struct EvaluateConfig {
         skip_serializing_if = "is_default_value_states"
     )]
     pub value_states: usize,
+    /// For a box of actions and a stochastic policy: the draws of the policy's action
+    /// per state that stand for its distribution (FQE's targets, the initial-state
+    /// queries, BVFT's next states); `None` is [`DEFAULT_ACTION_SAMPLES`]. A
+    /// deterministic policy takes one. Recorded (as used) only for a box.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub action_samples: Option<usize>,
 }
+
+/// The default of [`EvaluateConfig::action_samples`]: one draw per state. FQE's targets
+/// and the value stay unbiased with one (each transition and initial state has its own
+/// draw, and the fits and the value average over them); more draws lower their variance
+/// at the cost of one more network evaluation (and policy call) per draw.
+pub const DEFAULT_ACTION_SAMPLES: usize = 1;
 
 fn default_bvft_transitions() -> usize {
     500
@@ -128,6 +149,7 @@ impl Default for EvaluateConfig {
             bvft_transitions: default_bvft_transitions(),
             perturbation: Perturbation::Init,
             value_states: DEFAULT_VALUE_STATES,
+            action_samples: None,
         }
     }
 }
@@ -161,6 +183,9 @@ impl EvaluateConfig {
         if self.value_states == 0 {
             return Err(Error::config("value_states", "must be at least 1"));
         }
+        if self.action_samples == Some(0) {
+            return Err(Error::config("action_samples", "must be at least 1"));
+        }
         Ok(Checked::after_check(self.clone()))
     }
 }
@@ -178,8 +203,8 @@ pub type Estimates = MethodMap<Option<Scalar>>;
 pub struct QueryResult {
     /// The state.
     pub state: Vec<Scalar>,
-    /// The action.
-    pub action: usize,
+    /// The action (an index, or a continuous action's values).
+    pub action: QueryAction,
     /// Per method.
     pub estimates: Estimates,
     /// Standard deviation over the FQE members.
@@ -326,13 +351,22 @@ struct ModelBased {
 }
 
 /// Fits the FQE members on the log's training split, checking TD on its validation split.
-fn fit_fqe(
+fn fit_fqe<C: EvaluatedActions>(
     task: &UserTask,
-    log: &PreparedLog,
+    log: &PreparedLog<C>,
     policy: &EvalPolicy,
     config: &EvaluateConfig,
     progress: &dyn Progress,
 ) -> Result<FittedFqe> {
+    let samples = action_samples(config, policy);
+    let draws = |label: &'static str| ActionDraws {
+        samples,
+        seed: config.seed,
+        label,
+    };
+    let fqe_data = |part: &Dataset<C>, draws: ActionDraws<'_>| {
+        C::fqe_data(log, part, (task, policy), config.precision, draws)
+    };
     // The stopping tolerance is per unit of the log's rewards (docs/method.md §14 item 5).
     let fqe_config = FqeConfig {
         gamma: task.spec().gamma,
@@ -341,9 +375,9 @@ fn fit_fqe(
     }
     .check()?;
     progress.stage("FQE data (the policy at every logged next state)", 2);
-    let train = log.fqe_data(&log.train, task, (policy, config.precision))?;
+    let train = fqe_data(&log.train, draws("evaluate/fqe/train/next-actions"))?;
     progress.advance();
-    let val = log.fqe_data(&log.val, task, (policy, config.precision))?;
+    let val = fqe_data(&log.val, draws("evaluate/fqe/val/next-actions"))?;
     progress.advance();
     let fit = FqeFitIn {
         train: &train,
@@ -358,7 +392,14 @@ fn fit_fqe(
             Perturbation::Init => fit.member(m),
             p => {
                 let resample = p.member_data(&log.train, (config.seed, fit.identity, m));
-                let train = log.fqe_data(&resample, task, (policy, config.precision))?;
+                let label = format!("evaluate/fqe/member{m}/next-actions");
+                let train = fqe_data(
+                    &resample,
+                    ActionDraws {
+                        label: &label,
+                        ..draws("")
+                    },
+                )?;
                 FqeFitIn {
                     train: &train,
                     ..fit
@@ -374,7 +415,7 @@ fn fit_fqe(
 
 /// The scale FQE's stopping tolerance is measured in: the mean `|reward|` of the log (1
 /// for a log without a nonzero reward).
-fn reward_scale(data: &Dataset) -> Scalar {
+fn reward_scale<A: ActionColumn>(data: &Dataset<A>) -> Scalar {
     let n = data.rewards.len().max(1) as Scalar;
     let scale = data.rewards.iter().map(|r| r.abs()).sum::<Scalar>() / n;
     if scale.is_finite() && scale > 0.0 {
@@ -385,27 +426,27 @@ fn reward_scale(data: &Dataset) -> Scalar {
 }
 
 /// What the model-based side of an evaluation starts from.
-struct ModelBasedInputs<'a> {
+struct ModelBasedInputs<'a, C: EvaluatedActions> {
     task: &'a UserTask,
-    log: &'a PreparedLog,
-    policy: &'a dyn Policy,
+    log: &'a PreparedLog<C>,
+    policy: &'a C::Policy,
     /// Every query: the initial-state ones, then the user's.
-    queries: &'a QuerySet,
+    queries: &'a QuerySet<C>,
     /// SSW's reference set.
-    reference: &'a QuerySet,
+    reference: &'a QuerySet<C>,
     /// The fitted FQE members and their predictions on `queries`.
     fqe: (&'a FittedFqe, &'a Predictions),
     config: &'a EvaluateConfig,
     /// How the rollouts end.
     termination: Termination,
     /// BVFT's queries, if it runs.
-    bvft: Option<&'a BvftQueries>,
+    bvft: Option<&'a BvftQueries<C>>,
     progress: &'a dyn Progress,
 }
 
 /// The model-based side of an evaluation: fit the members, roll them out (recording
 /// SSWPR's partial rollouts) and combine with FQE's predictions on the queries.
-fn model_based(inputs: &ModelBasedInputs<'_>) -> Result<ModelBased> {
+fn model_based<C: EvaluatedActions>(inputs: &ModelBasedInputs<'_, C>) -> Result<ModelBased> {
     let (task, config, progress) = (inputs.task, inputs.config, inputs.progress);
     let gamma = task.spec().gamma;
     let (mtrain, mval) = mbe_split(&inputs.log.data, config.mbe.val_fraction, config.seed)?;
@@ -424,7 +465,7 @@ fn model_based(inputs: &ModelBasedInputs<'_>) -> Result<ModelBased> {
     };
     let mbe = model_based_fits(&fit, (inputs.termination, config), progress)?;
     progress.stage("model rollouts (members)", config.members);
-    let no_values = QuerySet::new(task.state_dim());
+    let no_values = empty_like(inputs.queries);
     let set = mb_prediction_set(&ModelPredictionRequest {
         task,
         ensemble: &mbe,
@@ -439,13 +480,14 @@ fn model_based(inputs: &ModelBasedInputs<'_>) -> Result<ModelBased> {
         streams: Streams::new(config.seed, "evaluate/mb"),
         progress,
     })?;
-    let index = RolloutIndex::new(&set.paths, task.state_dim());
+    let index = RolloutIndex::with_actions(&set.paths, task.state_dim(), no_values.actions);
     let (fqe, q_fqe) = inputs.fqe;
+    let space = task.action_space();
     let fqe_sets = PredictionSets {
         tuples: q_fqe.clone(),
-        reference: fqe.predict(inputs.reference.queries())?,
+        reference: fqe.predict_in(inputs.reference.queries(), space)?,
         values: Predictions::zeros(config.members, 0),
-        rollout: fqe.predict(index.queries())?,
+        rollout: fqe.predict_in(index.queries(), space)?,
     };
     let comb = combination(&CombinationRequest {
         fqe: fqe_sets.as_sets(),
@@ -476,8 +518,8 @@ fn model_based(inputs: &ModelBasedInputs<'_>) -> Result<ModelBased> {
 /// parallel unit (a member's transition model, reward model and classifier train at once
 /// on different cores: bit for bit the member fitted in one go), each member on its own
 /// resample of the training split under a bootstrap perturbation.
-fn model_based_fits(
-    fit: &MbeFit<'_>,
+fn model_based_fits<A: ActionColumn>(
+    fit: &MbeFit<'_, A>,
     (rule, config): (Termination, &EvaluateConfig),
     progress: &dyn Progress,
 ) -> Result<FittedMbe> {
@@ -514,13 +556,16 @@ fn model_based_fits(
 
 /// The model-based members' predictions on BVFT's queries (none without BVFT): plain
 /// rollouts from their own streams, no partial rollouts recorded.
-fn mb_on_bvft(inputs: &ModelBasedInputs<'_>, mbe: &FittedMbe) -> Result<Predictions> {
+fn mb_on_bvft<C: EvaluatedActions>(
+    inputs: &ModelBasedInputs<'_, C>,
+    mbe: &FittedMbe,
+) -> Result<Predictions> {
     let (config, progress) = (inputs.config, inputs.progress);
     let Some(b) = inputs.bvft else {
         return Ok(Predictions::zeros(config.members, 0));
     };
     progress.stage("model rollouts for BVFT (members)", config.members);
-    let none = QuerySet::new(inputs.task.state_dim());
+    let none = empty_like(inputs.queries);
     Ok(mb_prediction_set(&ModelPredictionRequest {
         task: inputs.task,
         ensemble: mbe,
@@ -540,15 +585,15 @@ fn mb_on_bvft(inputs: &ModelBasedInputs<'_>, mbe: &FittedMbe) -> Result<Predicti
 
 /// What [`evaluate`] evaluates.
 #[derive(Debug)]
-pub struct EvaluateInputs<'a> {
+pub struct EvaluateInputs<'a, C: QueryColumn = Vec<usize>> {
     /// The user's task.
     pub task: &'a UserTask,
     /// The log, already [checked](Log::check) against `task`.
-    pub log: Log,
+    pub log: Log<C>,
     /// The policy to evaluate.
     pub policy: &'a EvalPolicy,
     /// The (state, action) queries to estimate besides the policy's value (may be empty).
-    pub queries: &'a QuerySet,
+    pub queries: &'a QuerySet<C>,
     /// Warnings from reading the inputs, carried into the result.
     pub warnings: Vec<String>,
 }
@@ -559,8 +604,8 @@ pub struct EvaluateInputs<'a> {
 /// # Errors
 /// If the log is too small to split, the policy does not fit the task, or a fit fails
 /// (e.g. a non-finite training loss, naming the member and the step).
-pub fn evaluate(
-    inputs: EvaluateInputs<'_>,
+pub fn evaluate<C: EvaluatedActions>(
+    inputs: EvaluateInputs<'_, C>,
     config: &Checked<EvaluateConfig>,
     progress: &dyn Progress,
 ) -> Result<Evaluation> {
@@ -572,7 +617,7 @@ pub fn evaluate(
         warnings,
     } = inputs;
     let config: &EvaluateConfig = config;
-    check_perturbation(config, policy)?;
+    check_perturbation::<C>(config, policy)?;
     let log_ends = log.ends.clone();
     let log = PreparedLog::new(log, config)?;
     let terminated = terminated_episodes(task, &log.data);
@@ -607,15 +652,17 @@ pub fn evaluate(
             .as_ref()
             .map_or_else(Vec::new, |m| mean_steps(&m.steps, n_init)),
     };
-    let warnings = all_warnings(
+    let mut warnings = all_warnings(
         warnings,
         task,
         (&log.data, terminated),
         (&termination, initial),
     );
+    let checks = ActionDraws::checks(config.seed);
+    warnings.extend(C::action_warnings(&log.data, task, policy, checks)?);
     Ok(Evaluation {
         task: task.spec().clone(),
-        config: recorded_config(config, task, termination.rule),
+        config: recorded_config(config, task, (termination.rule, policy)),
         transitions: log.data.len(),
         episodes: log.episodes(),
         value,
@@ -638,41 +685,69 @@ pub fn evaluate(
 
 /// The configuration an evaluation records: `config` with the task's discount as FQE's
 /// and the termination rule the rollouts used.
-fn recorded_config(config: &EvaluateConfig, task: &UserTask, rule: Termination) -> EvaluateConfig {
+fn recorded_config(
+    config: &EvaluateConfig,
+    task: &UserTask,
+    (rule, policy): (Termination, &EvalPolicy),
+) -> EvaluateConfig {
+    let boxed = task.action_space().as_box().is_some();
     EvaluateConfig {
         fqe: FqeConfig {
             gamma: task.spec().gamma,
             ..config.fqe.clone()
         },
         termination: Some(rule),
+        action_samples: boxed.then(|| action_samples(config, policy)),
         ..config.clone()
+    }
+}
+
+/// The draws of a continuous policy's action per state: one for a deterministic policy,
+/// else [`EvaluateConfig::action_samples`] or its default.
+fn action_samples(config: &EvaluateConfig, policy: &EvalPolicy) -> usize {
+    match policy.continuous() {
+        Some(p) if !p.is_deterministic() => config.action_samples.unwrap_or(DEFAULT_ACTION_SAMPLES),
+        _ => 1,
+    }
+}
+
+/// An empty query set of the kind and widths of `like`.
+fn empty_like<C: QueryColumn>(like: &QuerySet<C>) -> QuerySet<C> {
+    QuerySet {
+        states: crate::states::States::new(like.states.width()),
+        actions: C::select(like.actions.rows(), &[]),
     }
 }
 
 /// The initial-state queries the value is over: each used episode's initial state with
 /// every action the policy can take there and its probability; and, when those are a
 /// subsample, the same queries of every episode (for FQE's value over all of them).
-struct ValueQueries {
-    queries: QuerySet,
+struct ValueQueries<C: QueryColumn> {
+    queries: QuerySet<C>,
     weights: Vec<Scalar>,
     /// Initial states used.
     episodes: usize,
     /// Every episode's queries and weights, when `queries` are a subsample.
-    every: Option<(QuerySet, Vec<Scalar>)>,
+    every: Option<(QuerySet<C>, Vec<Scalar>)>,
 }
 
-impl ValueQueries {
+impl<C: EvaluatedActions> ValueQueries<C> {
     fn new(
-        log: &PreparedLog,
+        log: &PreparedLog<C>,
         task: &UserTask,
         policy: &EvalPolicy,
         config: &EvaluateConfig,
     ) -> Result<Self> {
         let used = log.value_episodes(config.value_states, config.seed);
-        let (queries, weights) = log.initial_queries(task, policy, &used)?;
+        let draws = ActionDraws {
+            samples: action_samples(config, policy),
+            seed: config.seed,
+            label: "evaluate/initial-actions",
+        };
+        let (queries, weights) = C::initial_queries(log, task, policy, &used, draws)?;
         let every = if used.len() < log.episodes() {
             let all: Vec<usize> = (0..log.episodes()).collect();
-            Some(log.initial_queries(task, policy, &all)?)
+            Some(C::initial_queries(log, task, policy, &all, draws)?)
         } else {
             None
         };
@@ -685,10 +760,9 @@ impl ValueQueries {
     }
 
     /// These queries followed by the user's `queries`: every query the estimators answer.
-    fn followed_by(&self, queries: &QuerySet) -> QuerySet {
+    fn followed_by(&self, queries: &QuerySet<C>) -> QuerySet<C> {
         let mut all = self.queries.clone();
-        all.states.extend_from(&queries.states);
-        all.actions.extend_from_slice(&queries.actions);
+        all.extend_from(queries);
         all
     }
 
@@ -714,8 +788,11 @@ impl ValueQueries {
 
 /// A bootstrap needs a policy that acts in any state: an action table's actions are
 /// keyed by the log's own episodes, which a resample repeats and renumbers.
-fn check_perturbation(config: &EvaluateConfig, policy: &EvalPolicy) -> Result<()> {
-    if config.perturbation != Perturbation::Init && policy.acting().is_none() {
+fn check_perturbation<C: EvaluatedActions>(
+    config: &EvaluateConfig,
+    policy: &EvalPolicy,
+) -> Result<()> {
+    if config.perturbation != Perturbation::Init && C::acting(policy).is_none() {
         return Err(Error::config(
             "perturbation",
             "bootstrap needs a policy that acts in any state (a network or a policy \
@@ -727,10 +804,10 @@ fn check_perturbation(config: &EvaluateConfig, policy: &EvalPolicy) -> Result<()
 }
 
 /// The inputs' warnings, then those of the termination rule and of the result.
-fn all_warnings(
+fn all_warnings<A: ActionColumn>(
     inputs: Vec<String>,
     task: &UserTask,
-    (data, terminated): (&Dataset, usize),
+    (data, terminated): (&Dataset<A>, usize),
     (termination, initial): (&TerminationReport, &[QueryResult]),
 ) -> Vec<Warning> {
     let mut warnings: Vec<Warning> = inputs.into_iter().map(Warning::input).collect();
@@ -779,11 +856,11 @@ fn opera_of(
 
 /// BVFT among both methods' members and medians, when it ran (a policy acting in any
 /// state, `bvft_transitions > 0`); values at the first `n_init` queries with weights `w`.
-fn bvft_report(
-    est: &EstimatorOutputs,
+fn bvft_report<C: EvaluatedActions>(
+    est: &EstimatorOutputs<C>,
     (n_init, w): (usize, &[Scalar]),
     used: usize,
-    log: &PreparedLog,
+    log: &PreparedLog<C>,
     task: &UserTask,
 ) -> Result<Option<BvftReport>> {
     let (Some((queries, fqe_on)), Some(mb)) = (&est.bvft, &est.mb) else {
@@ -872,9 +949,9 @@ fn choose_termination(
 }
 
 /// How many of the log's episodes terminated (a logged termination, not the horizon).
-fn terminated_episodes(task: &UserTask, data: &Dataset) -> usize {
+fn terminated_episodes<A: ActionColumn>(task: &UserTask, data: &Dataset<A>) -> usize {
     (0..data.len())
-        .filter(|&i| logged_termination(&data.transition(i), task))
+        .filter(|&i| logged_termination(&data.step(i), task))
         .count()
 }
 
@@ -890,9 +967,9 @@ fn mean_steps(steps: &[Vec<usize>], n: usize) -> Vec<Scalar> {
 }
 
 /// The warnings about the result (see [`checks`]).
-fn result_warnings(
+fn result_warnings<A: ActionColumn>(
     task: &UserTask,
-    (data, terminated): (&Dataset, usize),
+    (data, terminated): (&Dataset<A>, usize),
     termination: &TerminationReport,
     initial: &[QueryResult],
 ) -> Vec<Warning> {
@@ -923,7 +1000,7 @@ fn result_warnings(
 }
 
 /// What the estimators give an evaluation, whatever their precision.
-struct EstimatorOutputs {
+struct EstimatorOutputs<C: QueryColumn> {
     /// FQE's member predictions on every query.
     q_fqe: Predictions,
     /// FQE's member predictions on every episode's initial-state queries, when the value
@@ -936,35 +1013,42 @@ struct EstimatorOutputs {
     /// Why the model-based side was skipped, if it was.
     skipped: Option<String>,
     /// BVFT's queries and FQE's member predictions on them, if BVFT runs.
-    bvft: Option<(BvftQueries, Predictions)>,
+    bvft: Option<(BvftQueries<C>, Predictions)>,
 }
 
 /// Fits both ensembles (networks in `config.precision`) and predicts at every query.
-fn estimates(
+fn estimates<C: EvaluatedActions>(
     task: &UserTask,
-    log: &PreparedLog,
+    log: &PreparedLog<C>,
     (policy, termination): (&EvalPolicy, Termination),
-    (all, every): (&QuerySet, Option<&QuerySet>),
+    (all, every): (&QuerySet<C>, Option<&QuerySet<C>>),
     config: &EvaluateConfig,
     progress: &dyn Progress,
-) -> Result<EstimatorOutputs> {
+) -> Result<EstimatorOutputs<C>> {
     let fqe = fit_fqe(task, log, policy, config, progress)?;
+    let space = task.action_space();
     let reference = log
         .train
         .draw(config.reference, config.seed, "evaluate/reference");
-    let q_fqe = fqe.predict(all.queries())?;
-    let fqe_every = every.map(|q| fqe.predict(q.queries())).transpose()?;
+    let q_fqe = fqe.predict_in(all.queries(), space)?;
+    let fqe_every = every
+        .map(|q| fqe.predict_in(q.queries(), space))
+        .transpose()?;
     // BVFT's queries and FQE's members on them.
-    let bvft = match policy.acting() {
+    let bvft = match C::acting(policy) {
         Some(p) if config.bvft_transitions > 0 => {
-            let at = (config.seed, "evaluate/bvft");
-            let queries = BvftQueries::new(&log.data, p, config.bvft_transitions, at)?;
-            let on = fqe.predict(queries.queries().queries())?;
+            let draws = ActionDraws {
+                samples: action_samples(config, policy),
+                seed: config.seed,
+                label: "evaluate/bvft",
+            };
+            let queries = C::bvft_queries(&log.data, p, config.bvft_transitions, draws)?;
+            let on = fqe.predict_in(queries.queries().queries(), space)?;
             Some((queries, on))
         }
         _ => None,
     };
-    let (mb, skipped) = match policy.acting() {
+    let (mb, skipped) = match C::acting(policy) {
         None => (
             None,
             Some(
@@ -1002,7 +1086,11 @@ fn estimates(
 }
 
 /// Every query's estimates from FQE's member predictions and the model-based side.
-fn query_results(all: &QuerySet, q_fqe: &Predictions, mb: Option<&ModelBased>) -> Vec<QueryResult> {
+fn query_results<C: EvaluatedActions>(
+    all: &QuerySet<C>,
+    q_fqe: &Predictions,
+    mb: Option<&ModelBased>,
+) -> Vec<QueryResult> {
     let (fqe_med, fqe_std) = query_summaries(q_fqe);
     let mb_avg = mb.map(|m| average(&fqe_med, &m.median));
     (0..all.len())
@@ -1010,7 +1098,7 @@ fn query_results(all: &QuerySet, q_fqe: &Predictions, mb: Option<&ModelBased>) -
             let at = |v: &[Scalar]| v[i];
             QueryResult {
                 state: all.states.row(i).to_vec(),
-                action: all.actions[i],
+                action: C::query_action(all, i),
                 estimates: MethodMap::from_iter([
                     (Method::Fqe, Some(fqe_med[i])),
                     (Method::Mb, mb.map(|m| at(&m.median))),

@@ -1,36 +1,30 @@
 //! A user's log made ready for the estimators: episodes renumbered, FQE's training and
 //! validation split, the initial states the policy's value is computed over (all of
-//! them, or a seeded subsample of a log with many episodes), and FQE's view of the data
-//! under the policy.
+//! them, or a seeded subsample of a log with many episodes).
 
 use super::EvaluateConfig;
-use crate::data::Dataset;
-use crate::data::log::Log;
-use crate::env::{Task, UserTask};
-use crate::evaluate::EvalPolicy;
-use crate::nn::Precision;
-use crate::ope::{PreparedFqeData, fqe_split};
-use crate::policy::PolicyScratch;
+use crate::data::log::{Log, LogActions};
+use crate::data::{ActionColumn, Dataset};
+use crate::ope::fqe_split;
 use crate::seed::stream;
-use crate::states::QuerySet;
 use crate::{Error, Result, Scalar};
 
 /// A checked log ready for fitting: episodes renumbered `0, 1, ...`, FQE's split.
-pub(super) struct PreparedLog {
+pub struct PreparedLog<A: ActionColumn = Vec<usize>> {
     /// The log's own episode ids, in order (action tables are keyed by them).
     pub(super) original: Vec<usize>,
     /// The renumbered transitions.
-    pub(super) data: Dataset,
+    pub(super) data: Dataset<A>,
     /// Row of each episode's first transition.
     pub(super) initial_rows: Vec<usize>,
     /// FQE's training episodes (also the source of SSW's reference set).
-    pub(super) train: Dataset,
+    pub(super) train: Dataset<A>,
     /// FQE's validation episodes (the last ones).
-    pub(super) val: Dataset,
+    pub(super) val: Dataset<A>,
 }
 
-impl PreparedLog {
-    pub(super) fn new(mut log: Log, config: &EvaluateConfig) -> Result<Self> {
+impl<A: LogActions> PreparedLog<A> {
+    pub(super) fn new(mut log: Log<A>, config: &EvaluateConfig) -> Result<Self> {
         let original: Vec<usize> = {
             let mut ids = log.data.episode.clone();
             ids.dedup();
@@ -59,7 +53,9 @@ impl PreparedLog {
             val,
         })
     }
+}
 
+impl<A: ActionColumn> PreparedLog<A> {
     pub(super) fn episodes(&self) -> usize {
         self.initial_rows.len()
     }
@@ -76,74 +72,5 @@ impl PreparedLog {
             episodes.sort_unstable();
         }
         episodes
-    }
-
-    /// The initial-state queries of `episodes`: each episode's initial state with every
-    /// action the policy can take there, and that action's probability.
-    pub(super) fn initial_queries(
-        &self,
-        task: &dyn Task,
-        policy: &EvalPolicy,
-        episodes: &[usize],
-    ) -> Result<(QuerySet, Vec<Scalar>)> {
-        let n_act = task.n_actions();
-        let rows: Vec<usize> = episodes.iter().map(|&e| self.initial_rows[e]).collect();
-        let starts = self.data.states.select(&rows);
-        let mut queries = QuerySet::new(task.state_dim());
-        let mut weights = Vec::new();
-        match policy.acting() {
-            Some(p) => {
-                let mut probs = vec![0.0; starts.len() * n_act];
-                p.probabilities(starts.view(), &mut PolicyScratch::default(), &mut probs)?;
-                for (i, s) in starts.rows().enumerate() {
-                    for a in 0..n_act {
-                        if probs[i * n_act + a] > 0.0 {
-                            queries.push(s, a);
-                            weights.push(probs[i * n_act + a]);
-                        }
-                    }
-                }
-            }
-            None => {
-                let t = policy
-                    .table()
-                    .ok_or_else(|| Error::input("policy", "neither acts nor is an action table"))?;
-                for (&e, s) in episodes.iter().zip(starts.rows()) {
-                    queries.push(s, t.require(self.original[e], 0, "an initial state")?);
-                    weights.push(1.0);
-                }
-            }
-        }
-        Ok((queries, weights))
-    }
-
-    /// FQE's view of `part` under `policy`: a network's action probabilities at the next
-    /// states, or a table's action there.
-    pub(super) fn fqe_data(
-        &self,
-        part: &Dataset,
-        task: &UserTask,
-        (policy, precision): (&EvalPolicy, Precision),
-    ) -> Result<PreparedFqeData> {
-        let scaler = task.scaler()?;
-        let n_act = task.n_actions();
-        match policy {
-            EvalPolicy::Network(p) => PreparedFqeData::new(precision, part, &scaler, p),
-            EvalPolicy::Program(p) => PreparedFqeData::new(precision, part, &scaler, &**p),
-            EvalPolicy::Table(t) => {
-                let mut probs = vec![0.0; part.len() * n_act];
-                for r in 0..part.len() {
-                    if !part.terminated[r] {
-                        let a = t.require(
-                            self.original[part.episode[r]],
-                            part.t[r] + 1,
-                            "the next state of a transition that is not terminal",
-                        )?;
-                        probs[r * n_act + a] = 1.0;
-                    }
-                }
-                PreparedFqeData::with_next_probabilities(precision, part, &scaler, (n_act, probs))
-            }
-        }
     }
 }

@@ -40,7 +40,7 @@ use crate::ope::{
 };
 use crate::parallel;
 use crate::policy::fixtures::PolicyFixture;
-use crate::policy::{QPolicy, Role};
+use crate::policy::{Policy, QPolicy, Role};
 use crate::predictions::Predictions;
 use crate::progress::Progress;
 use crate::scaling::FeatureScaler;
@@ -477,7 +477,7 @@ impl<'a> EnvContext<'a> {
                 mb_prediction_set(&ModelPredictionRequest {
                     task: self.env,
                     ensemble: &ensembles[k],
-                    policy: self.policy(p),
+                    policy: self.policy(p) as &dyn Policy,
                     sets: QuerySets {
                         tuples: tuples.queries(),
                         reference: references[k].queries(),
@@ -771,7 +771,7 @@ impl<'a> EnvContext<'a> {
                 &ModelPredictionRequest {
                     task: self.env,
                     ensemble: &mbe[first][k],
-                    policy: self.policy(p),
+                    policy: self.policy(p) as &dyn Policy,
                     sets: QuerySets {
                         tuples: tuples.queries(),
                         reference: references[k].queries(),
@@ -839,7 +839,7 @@ impl<'a> EnvContext<'a> {
                     let set = mb_prediction_set(&ModelPredictionRequest {
                         task: self.env,
                         ensemble: &mbe[k],
-                        policy: pe,
+                        policy: pe as &dyn Policy,
                         sets: QuerySets {
                             tuples: queries[0].queries().queries(),
                             reference: queries[1].queries().queries(),

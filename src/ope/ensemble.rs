@@ -11,14 +11,14 @@ use super::mbe::{
     RolloutRequest, shared_rollouts,
 };
 use crate::checked::Checked;
-use crate::data::Dataset;
-use crate::env::Task;
+use crate::data::{ActionColumn, Dataset};
+use crate::env::{ActionSpace, Task};
 use crate::nn::{Float, Predictor};
 use crate::parallel;
 use crate::predictions::Predictions;
 use crate::scaling::FeatureScaler;
 use crate::seed::{Rng, Streams, stream};
-use crate::states::Queries;
+use crate::states::{Queries, QueryColumn};
 use crate::{Error, Result};
 
 /// An FQE ensemble for one (behavior data, evaluation policy) pair.
@@ -36,7 +36,10 @@ pub struct FqeEnsemble<T: Float = f64> {
 ///
 /// # Errors
 /// If the data are empty or `val_episodes` leaves no training or no validation episode.
-pub fn fqe_split(data: &Dataset, val_episodes: usize) -> Result<(Dataset, Dataset)> {
+pub fn fqe_split<A: ActionColumn>(
+    data: &Dataset<A>,
+    val_episodes: usize,
+) -> Result<(Dataset<A>, Dataset<A>)> {
     let max = data
         .episode
         .iter()
@@ -96,11 +99,11 @@ impl Perturbation {
 
     /// Member `k`'s training data: `train` itself, or its bootstrap resample drawn from
     /// the stream `(master, "<member identity>/bootstrap")`.
-    pub fn member_data<'a>(
+    pub fn member_data<'a, A: ActionColumn>(
         self,
-        train: &'a Dataset,
+        train: &'a Dataset<A>,
         (master, identity, k): (u64, &str, usize),
-    ) -> std::borrow::Cow<'a, Dataset> {
+    ) -> std::borrow::Cow<'a, Dataset<A>> {
         match self {
             Perturbation::Init => std::borrow::Cow::Borrowed(train),
             Perturbation::Bootstrap => {
@@ -239,6 +242,34 @@ impl<T: Float> FqeEnsemble<T> {
         }
         Ok(out)
     }
+
+    /// Every member's `Q(s_i, a_i)` for queries of either action kind in `space`:
+    /// [`predict`](Self::predict) for indices, [`FqeMember::q_continuous`] for vectors.
+    ///
+    /// # Errors
+    /// If the queries' kind is not `space`'s, or they do not fit the members' networks.
+    pub fn predict_in<C: QueryColumn>(
+        &self,
+        queries: Queries<'_, C>,
+        space: &ActionSpace,
+    ) -> Result<Predictions> {
+        if let Some(actions) = C::indices(queries.actions) {
+            return self.predict(Queries::new(queries.states, actions)?);
+        }
+        let (Some(actions), Some(bounds)) = (C::vectors(queries.actions), space.as_box()) else {
+            return Err(Error::input(
+                "FQE queries",
+                format!("the queries' actions are not of the task's kind ({space})"),
+            ));
+        };
+        let mut pred = Predictor::<T>::new();
+        let mut out = Predictions::zeros(self.members.len(), queries.len());
+        for (k, m) in self.members.iter().enumerate() {
+            let q = m.q_continuous(&self.scaler, bounds, queries.states, actions, &mut pred)?;
+            out.set_member(k, &q);
+        }
+        Ok(out)
+    }
 }
 
 /// A model-based ensemble for one behavior data set, shared by its evaluation policies.
@@ -251,14 +282,14 @@ pub struct MbeEnsemble<T: Float = f64> {
 
 /// Member predictions of a model-based ensemble with its rollout diagnostics.
 #[derive(Clone, Debug, PartialEq)]
-pub struct MbePredictions {
+pub struct MbePredictions<C: ActionColumn = Vec<usize>> {
     /// `members x queries` rollout returns.
     pub q: Predictions,
     /// Per member: clamped-reward share, horizon endings, bonuses without termination,
     /// rollout length.
     pub diagnostics: Vec<RolloutDiagnostics>,
     /// Per member, per query: the recorded first rollout steps (empty unless asked for).
-    pub paths: Vec<Vec<ModelPath>>,
+    pub paths: Vec<Vec<ModelPath<C>>>,
     /// Per member, per query: the steps its rollout took (0 for a terminal query state).
     pub steps: Vec<Vec<usize>>,
 }
@@ -266,12 +297,11 @@ pub struct MbePredictions {
 /// What every member of one model-based fit shares: the data, the task, the checked
 /// configuration, and the ensemble's seed and identity (member `k`'s stream is
 /// `(seed, "<identity>/member<k>")`, which also names it in errors).
-#[derive(Clone, Copy)]
-pub struct MbeFit<'a> {
+pub struct MbeFit<'a, A: ActionColumn = Vec<usize>> {
     /// Training transitions.
-    pub train: &'a Dataset,
+    pub train: &'a Dataset<A>,
     /// Validation transitions (early stopping).
-    pub val: &'a Dataset,
+    pub val: &'a Dataset<A>,
     /// What is known of the task.
     pub task: &'a dyn Task,
     /// The checked configuration (its reward model is the one fitted).
@@ -282,7 +312,15 @@ pub struct MbeFit<'a> {
     pub identity: &'a str,
 }
 
-impl std::fmt::Debug for MbeFit<'_> {
+impl<A: ActionColumn> Clone for MbeFit<'_, A> {
+    fn clone(&self) -> Self {
+        *self
+    }
+}
+
+impl<A: ActionColumn> Copy for MbeFit<'_, A> {}
+
+impl<A: ActionColumn> std::fmt::Debug for MbeFit<'_, A> {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.debug_struct("MbeFit")
             .field("train", &self.train.len())
@@ -294,11 +332,11 @@ impl std::fmt::Debug for MbeFit<'_> {
     }
 }
 
-impl MbeFit<'_> {
+impl<A: ActionColumn> MbeFit<'_, A> {
     /// `f` of member `k`'s [`MemberFit`]: its streams drawn from `(seed,
     /// "<identity>/member<k>")` as [`MbeEnsemble::fit_member_in`] draws them, its identity
     /// as its name. Fitting each of its networks under it gives that member's networks.
-    pub fn with_member<R>(&self, k: usize, f: impl FnOnce(&MemberFit<'_>) -> R) -> R {
+    pub fn with_member<R>(&self, k: usize, f: impl FnOnce(&MemberFit<'_, A>) -> R) -> R {
         let id = member_identity(self.identity, k);
         f(&MemberFit {
             train: self.train,
@@ -404,7 +442,10 @@ impl<T: Float> MbeEnsemble<T> {
     ///
     /// # Errors
     /// If a model fails or the queries do not fit the task.
-    pub fn predict(&self, request: &RolloutRequest<'_>) -> Result<MbePredictions> {
+    pub fn predict<C: ActionColumn>(
+        &self,
+        request: &RolloutRequest<'_, C>,
+    ) -> Result<MbePredictions<C>> {
         let mut one = self.predict_shared(&[], request)?;
         // Invariant: predict_shared returns one result per ensemble, and it got one.
         Ok(one.pop().expect("one ensemble in, one prediction set out"))
@@ -418,11 +459,11 @@ impl<T: Float> MbeEnsemble<T> {
     ///
     /// # Errors
     /// If a variant's transition models differ from this ensemble's, or a model fails.
-    pub fn predict_shared(
+    pub fn predict_shared<C: ActionColumn>(
         &self,
         variants: &[&MbeEnsemble<T>],
-        request: &RolloutRequest<'_>,
-    ) -> Result<Vec<MbePredictions>> {
+        request: &RolloutRequest<'_, C>,
+    ) -> Result<Vec<MbePredictions<C>>> {
         if !self.shares_transitions(variants) {
             return Err(Error::input(
                 "shared model predictions",
@@ -443,7 +484,7 @@ impl<T: Float> MbeEnsemble<T> {
                 },
             )
         })?;
-        let mut out: Vec<MbePredictions> = ensembles
+        let mut out: Vec<MbePredictions<C>> = ensembles
             .iter()
             .map(|_| MbePredictions {
                 q: Predictions::zeros(self.members.len(), request.queries.len()),

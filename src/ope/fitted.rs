@@ -19,15 +19,15 @@ use super::mbe::{
 };
 use super::stopping::StopReason;
 use crate::checked::Checked;
-use crate::data::Dataset;
-use crate::env::Task;
+use crate::data::{ActionColumn, Dataset};
+use crate::env::{ActionBox, ActionSpace, Task};
 use crate::nn::{
     Family, Float, InPrecision, Precision, PrecisionTag, each_precision, map_precision,
 };
 use crate::policy::Policy;
 use crate::predictions::Predictions;
 use crate::scaling::FeatureScaler;
-use crate::states::Queries;
+use crate::states::{Queries, QueryColumn, States};
 use crate::{Error, Result, Scalar};
 
 macro_rules! family {
@@ -144,6 +144,34 @@ impl PreparedFqeData {
         Ok(match precision {
             Precision::F64 => InPrecision::F64(FqeData::new_in(data, scaler, policy)?),
             Precision::F32 => InPrecision::F32(FqeData::new_in(data, scaler, policy)?),
+        })
+    }
+
+    /// [`FqeData::continuous_in`] in `precision`.
+    ///
+    /// # Errors
+    /// As [`FqeData::continuous_in`].
+    pub fn continuous(
+        precision: Precision,
+        data: &crate::data::ContinuousDataset,
+        scaler: &FeatureScaler,
+        (bounds, next_actions, samples): (&ActionBox, &States, usize),
+    ) -> Result<Self> {
+        Ok(match precision {
+            Precision::F64 => InPrecision::F64(FqeData::continuous_in(
+                data,
+                scaler,
+                bounds,
+                next_actions,
+                samples,
+            )?),
+            Precision::F32 => InPrecision::F32(FqeData::continuous_in(
+                data,
+                scaler,
+                bounds,
+                next_actions,
+                samples,
+            )?),
         })
     }
 
@@ -284,6 +312,18 @@ impl FittedFqe {
         each_precision!(self, e => e.predict(queries))
     }
 
+    /// [`FqeEnsemble::predict_in`], in `f64`.
+    ///
+    /// # Errors
+    /// As [`FqeEnsemble::predict_in`].
+    pub fn predict_in<C: QueryColumn>(
+        &self,
+        queries: Queries<'_, C>,
+        space: &ActionSpace,
+    ) -> Result<Predictions> {
+        each_precision!(self, e => e.predict_in(queries, space))
+    }
+
     /// Per member: why and when it stopped.
     pub fn stops(&self) -> Vec<(StopReason, usize)> {
         each_precision!(self, e => e.members.iter().map(|m| (m.reason, m.stopped_at)).collect())
@@ -295,7 +335,7 @@ impl FittedTransition {
     ///
     /// # Errors
     /// As [`fit_member_transition`].
-    pub fn fit(precision: Precision, fit: &MemberFit<'_>) -> Result<Self> {
+    pub fn fit<A: ActionColumn>(precision: Precision, fit: &MemberFit<'_, A>) -> Result<Self> {
         Ok(match precision {
             Precision::F64 => InPrecision::F64(fit_member_transition(fit)?),
             Precision::F32 => InPrecision::F32(fit_member_transition(fit)?),
@@ -308,7 +348,11 @@ impl FittedReward {
     ///
     /// # Errors
     /// As [`fit_member_reward`].
-    pub fn fit(precision: Precision, fit: &MemberFit<'_>, model: RewardModel) -> Result<Self> {
+    pub fn fit<A: ActionColumn>(
+        precision: Precision,
+        fit: &MemberFit<'_, A>,
+        model: RewardModel,
+    ) -> Result<Self> {
         Ok(match precision {
             Precision::F64 => InPrecision::F64(fit_member_reward(fit, model)?),
             Precision::F32 => InPrecision::F32(fit_member_reward(fit, model)?),
@@ -321,7 +365,7 @@ impl FittedTermination {
     ///
     /// # Errors
     /// As [`fit_member_termination`].
-    pub fn fit(precision: Precision, fit: &MemberFit<'_>) -> Result<Self> {
+    pub fn fit<A: ActionColumn>(precision: Precision, fit: &MemberFit<'_, A>) -> Result<Self> {
         Ok(match precision {
             Precision::F64 => InPrecision::F64(fit_member_termination(fit)?),
             Precision::F32 => InPrecision::F32(fit_member_termination(fit)?),
@@ -370,7 +414,11 @@ impl FittedNet {
     ///
     /// # Errors
     /// As the net's own fit.
-    pub fn fit(net: MemberNet, precision: Precision, fit: &MemberFit<'_>) -> Result<Self> {
+    pub fn fit<A: ActionColumn>(
+        net: MemberNet,
+        precision: Precision,
+        fit: &MemberFit<'_, A>,
+    ) -> Result<Self> {
         Ok(match net {
             MemberNet::Transition => FittedNet::Transition(FittedTransition::fit(precision, fit)?),
             MemberNet::Reward(model) => {
@@ -390,10 +438,10 @@ impl FittedMbeMember {
     ///
     /// # Errors
     /// If the networks are not those of [`MemberNet::of`] or differ in precision.
-    pub fn from_nets(
+    pub fn from_nets<A: ActionColumn>(
         nets: Vec<FittedNet>,
         rule: Termination,
-        train: &Dataset,
+        train: &Dataset<A>,
         task: &dyn Task,
     ) -> Result<Self> {
         let mut nets = nets.into_iter();
@@ -426,10 +474,10 @@ impl FittedMbeMember {
     ///
     /// # Errors
     /// If the member and the rule differ in precision.
-    pub fn with_learned_termination(
+    pub fn with_learned_termination<A: ActionColumn>(
         self,
         termination: FittedTermination,
-        train: &Dataset,
+        train: &Dataset<A>,
         task: &dyn Task,
     ) -> Result<Self> {
         match (self, termination) {
@@ -455,10 +503,10 @@ impl FittedMbeMember {
     ///
     /// # Errors
     /// If the two models differ in precision.
-    pub fn new(
+    pub fn new<A: ActionColumn>(
         transition: FittedTransition,
         reward: FittedReward,
-        train: &Dataset,
+        train: &Dataset<A>,
         task: &dyn Task,
     ) -> Result<Self> {
         match (transition, reward) {
@@ -563,7 +611,10 @@ impl FittedMbe {
     ///
     /// # Errors
     /// As [`MbeEnsemble::predict`].
-    pub fn predict(&self, request: &RolloutRequest<'_>) -> Result<MbePredictions> {
+    pub fn predict<C: ActionColumn>(
+        &self,
+        request: &RolloutRequest<'_, C>,
+    ) -> Result<MbePredictions<C>> {
         each_precision!(self, e => e.predict(request))
     }
 
@@ -571,11 +622,11 @@ impl FittedMbe {
     ///
     /// # Errors
     /// If a variant is in another precision, or as [`MbeEnsemble::predict_shared`].
-    pub fn predict_shared(
+    pub fn predict_shared<C: ActionColumn>(
         &self,
         variants: &[&FittedMbe],
-        request: &RolloutRequest<'_>,
-    ) -> Result<Vec<MbePredictions>> {
+        request: &RolloutRequest<'_, C>,
+    ) -> Result<Vec<MbePredictions<C>>> {
         each_precision!(self, e => predict_shared(e, variants, request))
     }
 
@@ -585,12 +636,12 @@ impl FittedMbe {
     /// # Errors
     /// If a variant is in another precision or has no member `j`, or as
     /// [`shared_rollouts`].
-    pub fn member_rollouts_shared(
+    pub fn member_rollouts_shared<C: ActionColumn>(
         &self,
         variants: &[&FittedMbe],
         j: usize,
-        request: &RolloutRequest<'_>,
-    ) -> Result<Vec<ModelRollouts>> {
+        request: &RolloutRequest<'_, C>,
+    ) -> Result<Vec<ModelRollouts<C>>> {
         each_precision!(self, e => member_rollouts_shared(e, variants, j, request))
     }
 }
@@ -603,20 +654,20 @@ fn shares_transitions<T: PrecisionTag>(e: &MbeEnsemble<T>, variants: &[&FittedMb
     all_in::<T, _>("", variants).is_ok_and(|v| e.shares_transitions(&v))
 }
 
-fn predict_shared<T: PrecisionTag>(
+fn predict_shared<T: PrecisionTag, C: ActionColumn>(
     e: &MbeEnsemble<T>,
     variants: &[&FittedMbe],
-    request: &RolloutRequest<'_>,
-) -> Result<Vec<MbePredictions>> {
+    request: &RolloutRequest<'_, C>,
+) -> Result<Vec<MbePredictions<C>>> {
     e.predict_shared(&all_in::<T, _>("model-based variants", variants)?, request)
 }
 
-fn member_rollouts_shared<T: PrecisionTag>(
+fn member_rollouts_shared<T: PrecisionTag, C: ActionColumn>(
     e: &MbeEnsemble<T>,
     variants: &[&FittedMbe],
     j: usize,
-    request: &RolloutRequest<'_>,
-) -> Result<Vec<ModelRollouts>> {
+    request: &RolloutRequest<'_, C>,
+) -> Result<Vec<ModelRollouts<C>>> {
     let ensembles = all_in::<T, _>("model-based variants", variants)?;
     let members: Vec<&MbeMember<T>> = std::iter::once(e)
         .chain(ensembles)

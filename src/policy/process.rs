@@ -245,6 +245,11 @@ impl ProcessPolicy {
         })
     }
 
+    /// Whether the program answers action vectors (it was started for a box).
+    pub fn is_continuous(&self) -> bool {
+        self.actions.as_box().is_some()
+    }
+
     /// The batches sent so far and the time their answers took.
     pub fn traffic(&self) -> ProgramTraffic {
         // A poisoned lock only means a request panicked; the counters stay readable.

@@ -590,43 +590,6 @@ fn an_existing_output_is_never_overwritten_without_force() {
     std::fs::remove_dir_all(&out).unwrap();
 }
 
-/// A spec with a box of continuous actions is read, and `evaluate` stops on it with a
-/// message saying so (before reading the log), writing nothing.
-#[test]
-fn a_box_action_spec_is_refused_by_evaluate_with_a_reason() {
-    let out = temp("box");
-    let spec = out.with_extension("spec.json");
-    let good = std::fs::read_to_string(fixture("evaluate/mountaincar-spec.json")).unwrap();
-    let boxed = good.replace(
-        "\"n_actions\": 3",
-        "\"action_low\": [-1], \"action_high\": [1]",
-    );
-    std::fs::write(&spec, boxed).unwrap();
-    let o = ssw()
-        .args([
-            "evaluate",
-            "--data",
-            "fixtures/evaluate/mountaincar-b1-log.csv",
-        ])
-        .args([
-            "--policy",
-            "fixtures/policies/mountaincar/e1.json",
-            "--spec",
-        ])
-        .arg(&spec)
-        .arg("--out")
-        .arg(&out)
-        .output()
-        .unwrap();
-    assert!(!o.status.success());
-    assert_names(
-        &String::from_utf8_lossy(&o.stderr),
-        &["box of continuous actions", "discrete-action tasks only"],
-    );
-    assert!(!out.exists());
-    std::fs::remove_file(&spec).ok();
-}
-
 /// The committed action table is the network policy e1's greedy action at every state of
 /// the committed log (and at each episode's last next state): it regenerates from them.
 #[test]

@@ -12,6 +12,7 @@ mod cli_policies;
 mod cli_reproduce;
 mod cli_seeds;
 mod combine;
+mod continuous_evaluate;
 mod continuous_fqe;
 mod continuous_logs;
 mod continuous_models;

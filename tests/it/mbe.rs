@@ -18,7 +18,7 @@ use ssw::states::{Queries, States};
 fn predict(
     ens: &MbeEnsemble,
     task: &dyn Task,
-    policy: &dyn Policy,
+    policy: &(dyn Policy + 'static),
     states: &States,
     actions: &[usize],
     (gamma, seed, label): (Scalar, u64, &str),
@@ -338,7 +338,7 @@ fn recorded_partial_rollouts_agree_with_fresh_rollouts() {
                 let fresh = ens.members[m]
                     .rollouts(&RolloutRequest {
                         task: env,
-                        policy: &e1.policy,
+                        policy: &e1.policy as &dyn Policy,
                         queries: Queries::new(&one, &p.actions[t..=t]).unwrap(),
                         gamma,
                         streams: Streams::new(0, "fresh"),
@@ -425,7 +425,7 @@ fn shared_rollouts_give_each_reward_models_own_predictions() {
     let values = data.draw(4, 8, "test/mbe-shared/values");
     let request = RolloutRequest {
         task: env,
-        policy: &b1.policy,
+        policy: &b1.policy as &dyn Policy,
         queries: tuples.queries(),
         gamma: 0.99,
         streams: Streams::new(3, "shared"),
@@ -449,7 +449,7 @@ fn shared_rollouts_give_each_reward_models_own_predictions() {
     let model_request = |ensemble| ModelPredictionRequest {
         task: env,
         ensemble,
-        policy: &b1.policy,
+        policy: &b1.policy as &dyn Policy,
         sets: QuerySets {
             tuples: tuples.queries(),
             reference: reference.queries(),

@@ -99,7 +99,7 @@ fn rollouts(m: &MbeMember, starts: &[[Scalar; 2]], record: usize) -> ssw::ope::M
     }
     m.rollouts(&RolloutRequest {
         task: &task,
-        policy: &UniformRandom { n_actions: 1 },
+        policy: &UniformRandom { n_actions: 1 } as &dyn ssw::policy::Policy,
         queries: q.queries(),
         gamma: GAMMA,
         streams: Streams::new(0, "corridor"),

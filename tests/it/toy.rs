@@ -135,7 +135,7 @@ fn both_estimators_recover_closed_form_q() {
     let qs = queries();
     let request = RolloutRequest {
         task: &Walk,
-        policy: &Push,
+        policy: &Push as &dyn Policy,
         queries: qs.queries(),
         gamma: 0.99,
         streams: Streams::new(0, "toy/q"),

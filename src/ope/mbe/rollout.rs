@@ -10,24 +10,27 @@ use super::member::MbeMember;
 use super::reward::RewardScratch;
 use super::termination::{LearnedTermination, RolloutEnds, TerminationScratch, time_limit_reached};
 use super::transition::TransitionModel;
+use crate::data::ActionColumn;
 use crate::env::Task;
 use crate::nn::{Float, Predictor};
+use crate::policy::PolicyScratch;
 use crate::policy::rollout::retain_by;
-use crate::policy::{Policy, PolicyScratch};
 use crate::scaling::FeatureScaler;
 use crate::seed::{Rng, Streams};
-use crate::states::{Queries, States};
+use crate::states::{Queries, QueryColumn, States};
 use crate::{Error, Result, Scalar};
 
 /// A batch of model rollouts: from which queries, under which policy, how far to record.
-#[derive(Clone, Copy, Debug)]
-pub struct RolloutRequest<'a> {
+/// Discrete actions unless `C` is [`States`] (a box, with a [`ContinuousPolicy`]).
+///
+/// [`ContinuousPolicy`]: crate::policy::ContinuousPolicy
+pub struct RolloutRequest<'a, C: ActionColumn = Vec<usize>> {
     /// What is known of the task: bounds, time feature, termination rule, horizon.
     pub task: &'a dyn Task,
     /// The policy the rollouts follow after each query's own first action.
-    pub policy: &'a dyn Policy,
+    pub policy: &'a C::Policy,
     /// Where the rollouts start: `(s_0, a_0)` per query.
-    pub queries: Queries<'a>,
+    pub queries: Queries<'a, C>,
     /// Discount.
     pub gamma: Scalar,
     /// Query `i` draws its policy randomness from `streams.item(i)`.
@@ -36,9 +39,30 @@ pub struct RolloutRequest<'a> {
     pub record: usize,
 }
 
+impl<C: ActionColumn> Clone for RolloutRequest<'_, C> {
+    fn clone(&self) -> Self {
+        *self
+    }
+}
+
+impl<C: ActionColumn> Copy for RolloutRequest<'_, C> {}
+
+impl<C: ActionColumn> std::fmt::Debug for RolloutRequest<'_, C> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("RolloutRequest")
+            .field("task", &self.task)
+            .field("policy", &self.policy)
+            .field("queries", &self.queries)
+            .field("gamma", &self.gamma)
+            .field("streams", &self.streams)
+            .field("record", &self.record)
+            .finish()
+    }
+}
+
 /// The result of rolling a member out from a batch of queries.
 #[derive(Clone, Debug, PartialEq)]
-pub struct ModelRollouts {
+pub struct ModelRollouts<C: ActionColumn = Vec<usize>> {
     /// `Q_MB(s_i, a_i)` per query.
     pub q: Vec<Scalar>,
     /// Predicted rewards that were clamped to their model's range.
@@ -53,7 +77,7 @@ pub struct ModelRollouts {
     /// Steps each query's rollout took (0 for a terminal query state).
     pub steps: Vec<usize>,
     /// Per query, the first steps of its rollout (empty unless recording was asked for).
-    pub paths: Vec<ModelPath>,
+    pub paths: Vec<ModelPath<C>>,
 }
 
 /// A member's rollout statistics on a query set (the failure modes of docs/method.md §7).
@@ -69,7 +93,7 @@ pub struct RolloutDiagnostics {
     pub mean_length: Scalar,
 }
 
-impl ModelRollouts {
+impl<C: ActionColumn> ModelRollouts<C> {
     /// No rewards yet, for `n` queries.
     fn empty(n: usize) -> Self {
         ModelRollouts {
@@ -98,11 +122,11 @@ impl ModelRollouts {
 /// The first `k` steps of one model rollout from a query `(s_0, a_0)`: what SSWPR
 /// (docs/method.md §10) reads.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-pub struct ModelPath {
+pub struct ModelPath<C: QueryColumn = Vec<usize>> {
     /// `s_t` for `t = 1..`, up to `k` states or until the rollout ended.
     pub states: States,
     /// `a_t`, the policy's action at each recorded state.
-    pub actions: Vec<usize>,
+    pub actions: C,
     /// `CR_t = sum_{u < t} gamma^u r_u` for `t = 1..=k` (constant once the rollout ended).
     pub discounted_rewards: Vec<Scalar>,
     /// The step `tau <= k` at which the predicted state became terminal, if it did (1 for
@@ -115,7 +139,7 @@ pub struct ModelPath {
 
 /// The live rows of one member's lockstep rollouts and every buffer a step needs, sized
 /// when the batch starts: a step allocates nothing.
-struct RolloutBatch<T: Float> {
+struct RolloutBatch<T: Float, C: ActionColumn> {
     /// The query of each live row.
     ids: Vec<usize>,
     /// Current states of the live rows.
@@ -123,14 +147,14 @@ struct RolloutBatch<T: Float> {
     /// Predicted next states (at least as many rows as `cur`).
     next: States,
     /// The action of each live row at its current state.
-    actions: Vec<usize>,
+    actions: C,
     /// Each live query's policy stream.
     rngs: Vec<Rng>,
     /// Predicted (clamped) rewards of the last step, one vector per reward model.
     rewards: Vec<Vec<Scalar>>,
     /// Which rows go on after the last step.
     keep: Vec<bool>,
-    /// Model inputs `(scaled state, one-hot action)`, column-major, in the models'
+    /// Model inputs `(scaled state, encoded action)`, column-major, in the models'
     /// precision.
     inputs: Vec<T>,
     /// The reward model's buffers.
@@ -143,10 +167,10 @@ struct RolloutBatch<T: Float> {
     term: TerminationScratch<T>,
 }
 
-impl<T: Float> RolloutBatch<T> {
+impl<T: Float, C: ActionColumn> RolloutBatch<T, C> {
     /// The queries whose own state is not terminal under `rule`, with their first
     /// actions.
-    fn start(request: &RolloutRequest<'_>, reward_models: usize, rule: &RolloutEnds<T>) -> Self {
+    fn start(request: &RolloutRequest<'_, C>, reward_models: usize, rule: &RolloutEnds<T>) -> Self {
         let (task, q) = (request.task, request.queries);
         let ids: Vec<usize> = (0..q.len())
             .filter(|&i| !rule.starts_terminal(task, q.states.row(i)))
@@ -164,11 +188,11 @@ impl<T: Float> RolloutBatch<T> {
         RolloutBatch {
             cur: q.states.select(&ids),
             next: States::zeros(d, m),
-            actions: ids.iter().map(|&i| q.actions[i]).collect(),
+            actions: C::select(q.actions, &ids),
             rngs: ids.iter().map(|&i| request.streams.item(i)).collect(),
             rewards: vec![vec![0.0; m]; reward_models],
             keep: Vec::with_capacity(m),
-            inputs: Vec::with_capacity(m * (d + task.n_actions())),
+            inputs: Vec::with_capacity(m * (d + task.action_width())),
             reward: RewardScratch::default(),
             ends: Vec::with_capacity(m),
             term_rngs,
@@ -192,17 +216,17 @@ impl<T: Float> RolloutBatch<T> {
 
 /// What a recording rollout keeps per query: the first `record` steps and every reward
 /// (for the tails). With `record = 0` it keeps nothing.
-struct PathRecorder {
+struct PathRecorder<C: ActionColumn> {
     record: usize,
-    paths: Vec<ModelPath>,
+    paths: Vec<ModelPath<C>>,
     rewards: Vec<Vec<Scalar>>,
 }
 
 /// Rewards reserved per recorded query up front (longer rollouts grow the buffer).
 const REWARDS_RESERVED: usize = 512;
 
-impl PathRecorder {
-    fn new<T: Float>(request: &RolloutRequest<'_>, rule: &RolloutEnds<T>) -> Self {
+impl<C: ActionColumn> PathRecorder<C> {
+    fn new<T: Float>(request: &RolloutRequest<'_, C>, rule: &RolloutEnds<T>) -> Self {
         let (task, q, record) = (request.task, request.queries, request.record);
         if record == 0 {
             return PathRecorder {
@@ -215,7 +239,8 @@ impl PathRecorder {
         let paths = (0..q.len())
             .map(|i| ModelPath {
                 states: States::with_capacity(d, record),
-                actions: Vec::with_capacity(record),
+                // An empty column of the queries' kind and width.
+                actions: C::select(q.actions, &[]),
                 discounted_rewards: Vec::with_capacity(record),
                 // A terminal query takes no step: it "ends" at the first.
                 ended_at: rule.starts_terminal(task, q.states.row(i)).then_some(1),
@@ -246,18 +271,18 @@ impl PathRecorder {
     }
 
     /// The live rows' states and actions after `step` steps.
-    fn states<T: Float>(&mut self, step: usize, batch: &RolloutBatch<T>) {
+    fn states<T: Float>(&mut self, step: usize, batch: &RolloutBatch<T, C>) {
         if self.record == 0 || step > self.record {
             return;
         }
         for (r, &i) in batch.ids.iter().enumerate() {
             self.paths[i].states.push(batch.cur.row(r));
-            self.paths[i].actions.push(batch.actions[r]);
+            self.paths[i].actions.push_from(&batch.actions, r);
         }
     }
 
     /// The paths, with `CR_t` held after the end and each state's tail.
-    fn finish(mut self, gamma: Scalar) -> Vec<ModelPath> {
+    fn finish(mut self, gamma: Scalar) -> Vec<ModelPath<C>> {
         for (path, rewards) in self.paths.iter_mut().zip(&self.rewards) {
             // CR_t stays at its last value once the rollout ended.
             let last = path.discounted_rewards.last().copied().unwrap_or(0.0);
@@ -285,7 +310,10 @@ impl<T: Float> MbeMember<T> {
     ///
     /// # Errors
     /// If the queries do not fit the task or a model fails.
-    pub fn rollouts(&self, request: &RolloutRequest<'_>) -> Result<ModelRollouts> {
+    pub fn rollouts<C: ActionColumn>(
+        &self,
+        request: &RolloutRequest<'_, C>,
+    ) -> Result<ModelRollouts<C>> {
         let mut one = shared_rollouts(&[self], request)?;
         // Invariant: shared_rollouts returns one result per member, and it got one.
         Ok(one.pop().expect("one member in, one rollout set out"))
@@ -294,35 +322,37 @@ impl<T: Float> MbeMember<T> {
 
 /// Predicted next states of the batch's live rows into `batch.next`, with `transition`;
 /// leaves the rows' model inputs in `batch.inputs`.
-fn transition_step<T: Float>(
+fn transition_step<T: Float, C: ActionColumn>(
     transition: &TransitionModel<T>,
     task: &dyn Task,
     scaler: &FeatureScaler,
-    batch: &mut RolloutBatch<T>,
+    batch: &mut RolloutBatch<T, C>,
     pred: &mut Predictor<T>,
 ) -> Result<()> {
-    let (d, n_act) = (task.state_dim(), task.n_actions());
+    let d = task.state_dim();
     let m = batch.ids.len();
-    let w = d + n_act;
+    let w = d + task.action_width();
     batch.inputs.clear();
     batch.inputs.resize(m * w, T::ZERO);
     for i in 0..m {
         for (j, &v) in batch.cur.row(i).iter().enumerate() {
             batch.inputs[j * m + i] = T::from_f64(scaler.scale(j, v));
         }
-        batch.inputs[(d + batch.actions[i]) * m + i] = T::ONE;
     }
+    batch
+        .actions
+        .encode_inputs(task.action_space(), d, &mut batch.inputs);
     let x = MatRef::from_column_major_slice(&batch.inputs, m, w);
     transition.next_states(task, scaler, (x, &batch.cur), pred, &mut batch.next)
 }
 
 /// Which live rows the step [`transition_step`] just predicted ends by termination under
 /// `rule`, into `batch.ends`.
-fn termination_step<T: Float>(
+fn termination_step<T: Float, C: ActionColumn>(
     rule: &RolloutEnds<T>,
     task: &dyn Task,
     scaler: &FeatureScaler,
-    batch: &mut RolloutBatch<T>,
+    batch: &mut RolloutBatch<T, C>,
 ) -> Result<()> {
     batch.ends.clear();
     batch.ends.resize(batch.ids.len(), false);
@@ -338,15 +368,15 @@ fn termination_step<T: Float>(
 /// Member `r`'s (clamped) rewards for the step [`transition_step`] just predicted, into
 /// `batch.rewards[r]`. Returns how many were clamped and how many were bonuses without
 /// termination.
-fn reward_step<T: Float>(
+fn reward_step<T: Float, C: ActionColumn>(
     member: &MbeMember<T>,
     r: usize,
     task: &dyn Task,
-    batch: &mut RolloutBatch<T>,
+    batch: &mut RolloutBatch<T, C>,
     pred: &mut Predictor<T>,
 ) -> Result<(usize, usize)> {
     let m = batch.ids.len();
-    let w = task.state_dim() + task.n_actions();
+    let w = task.state_dim() + task.action_width();
     let x = MatRef::from_column_major_slice(&batch.inputs, m, w);
     let rewards = &mut batch.rewards[r][..m];
     let ends = &batch.ends[..m];
@@ -366,12 +396,12 @@ fn reward_step<T: Float>(
 /// Pays every live row the rewards of step `step` (discounted by `discount`) in each
 /// reward model's results, ends the rows the step terminated (`batch.ends`) or brought to
 /// the horizon, and marks which rows go on (`batch.keep`).
-fn settle_step<T: Float>(
+fn settle_step<T: Float, C: ActionColumn>(
     task: &dyn Task,
-    batch: &mut RolloutBatch<T>,
+    batch: &mut RolloutBatch<T, C>,
     (step, discount): (usize, Scalar),
-    outs: &mut [ModelRollouts],
-    recorders: &mut [PathRecorder],
+    outs: &mut [ModelRollouts<C>],
+    recorders: &mut [PathRecorder<C>],
 ) {
     batch.keep.clear();
     for row in 0..batch.ids.len() {
@@ -405,10 +435,10 @@ fn settle_step<T: Float>(
 ///
 /// # Errors
 /// If `members` is empty, the members' transition models differ, or a model fails.
-pub fn shared_rollouts<T: Float>(
+pub fn shared_rollouts<T: Float, C: ActionColumn>(
     members: &[&MbeMember<T>],
-    request: &RolloutRequest<'_>,
-) -> Result<Vec<ModelRollouts>> {
+    request: &RolloutRequest<'_, C>,
+) -> Result<Vec<ModelRollouts<C>>> {
     let Some(first) = members.first() else {
         return Err(Error::input("shared rollouts", "needs at least one member"));
     };
@@ -424,13 +454,13 @@ pub fn shared_rollouts<T: Float>(
     let task = request.task;
     request
         .queries
-        .check("model queries", task.state_dim(), task.n_actions())?;
+        .check_in("model queries", task.state_dim(), task.action_space())?;
     let scaler = task.scaler()?;
     let mut pred = Predictor::<T>::new();
     let mut scratch = PolicyScratch::default();
     let n = request.queries.len();
-    let mut outs: Vec<ModelRollouts> = members.iter().map(|_| ModelRollouts::empty(n)).collect();
-    let mut recorders: Vec<PathRecorder> = members
+    let mut outs: Vec<ModelRollouts<C>> = members.iter().map(|_| ModelRollouts::empty(n)).collect();
+    let mut recorders: Vec<PathRecorder<C>> = members
         .iter()
         .map(|_| PathRecorder::new(request, &first.ends))
         .collect();
@@ -458,8 +488,8 @@ pub fn shared_rollouts<T: Float>(
         if batch.ids.is_empty() {
             break;
         }
-        batch.actions.truncate(batch.ids.len());
-        request.policy.act(
+        C::act(
+            request.policy,
             batch.cur.view(),
             &mut batch.rngs,
             &mut scratch,

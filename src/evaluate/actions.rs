@@ -1,0 +1,349 @@
+//! What an evaluation does differently for each kind of action: where the policy's
+//! actions come from at the initial states and the logged next states, BVFT's
+//! next-state queries, how a query's action is reported, and the warnings only one kind
+//! can raise. Discrete actions (`Vec<usize>`) take every action the policy can take,
+//! weighted by its probability; a box (`States`) takes `K` draws of the policy's action,
+//! each of weight `1 / K` (one draw for a deterministic policy), from named streams.
+
+use super::checks::Warning;
+use super::prepared_log::PreparedLog;
+use crate::data::log::LogActions;
+use crate::data::{ContinuousDataset, Dataset};
+use crate::env::{Task, UserTask};
+use crate::estimate::bvft::BvftQueries;
+use crate::evaluate::EvalPolicy;
+use crate::nn::Precision;
+use crate::ope::PreparedFqeData;
+use crate::ope::fqe::next_action_draws;
+use crate::policy::{ContinuousPolicy, Policy, PolicyScratch};
+use crate::seed::{Rng, Streams};
+use crate::states::{QuerySet, States};
+use crate::{Error, Result, Scalar};
+
+/// Where an evaluation draws a stochastic continuous policy's actions: `samples` draws
+/// per state from the streams `(seed, label/...)`.
+#[derive(Clone, Copy, Debug)]
+pub struct ActionDraws<'a> {
+    /// Draws per state (1 for a deterministic policy).
+    pub(super) samples: usize,
+    /// The master seed.
+    pub(super) seed: u64,
+    /// The streams' label.
+    pub(super) label: &'a str,
+}
+
+impl ActionDraws<'static> {
+    /// The one draw per state the action warnings check, from the streams
+    /// `(seed, "evaluate/action-checks/...")`.
+    pub(super) fn checks(seed: u64) -> Self {
+        ActionDraws {
+            samples: 1,
+            seed,
+            label: "evaluate/action-checks",
+        }
+    }
+}
+
+/// How an evaluation's query reports its action: an index, or the action's values.
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(untagged)]
+pub enum QueryAction {
+    /// A discrete action.
+    Index(usize),
+    /// A continuous action, one value per dimension.
+    Values(Vec<Scalar>),
+}
+
+impl std::fmt::Display for QueryAction {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        // Both forms honour the caller's width and alignment.
+        match self {
+            QueryAction::Index(a) => std::fmt::Display::fmt(a, f),
+            QueryAction::Values(v) => {
+                let parts: Vec<String> = v.iter().map(|x| format!("{x:.3}")).collect();
+                f.pad(&format!("[{}]", parts.join(",")))
+            }
+        }
+    }
+}
+
+/// The kind-specific steps of an evaluation: implemented for `Vec<usize>` (discrete
+/// actions: every action the policy can take, weighted by its probability) and
+/// [`States`] (a box: `K` draws of the policy's action, each of weight `1 / K`), and only
+/// for them (its methods take the crate's own private types).
+pub trait EvaluatedActions: LogActions {
+    /// The evaluated policy as one acting in any state, if it is.
+    fn acting(policy: &EvalPolicy) -> Option<&Self::Policy>;
+
+    /// The initial-state queries of `episodes` with their weights.
+    fn initial_queries(
+        log: &PreparedLog<Self>,
+        task: &dyn Task,
+        policy: &EvalPolicy,
+        episodes: &[usize],
+        draws: ActionDraws<'_>,
+    ) -> Result<(QuerySet<Self>, Vec<Scalar>)>;
+
+    /// FQE's view of `part` under `policy`: the policy's action probabilities (or a
+    /// table's action, or `K` action draws) at the next states.
+    fn fqe_data(
+        log: &PreparedLog<Self>,
+        part: &Dataset<Self>,
+        task_policy: (&UserTask, &EvalPolicy),
+        precision: Precision,
+        draws: ActionDraws<'_>,
+    ) -> Result<PreparedFqeData>;
+
+    /// BVFT's queries: `n` logged transitions and their next states under the policy.
+    fn bvft_queries(
+        data: &Dataset<Self>,
+        policy: &Self::Policy,
+        n: usize,
+        draws: ActionDraws<'_>,
+    ) -> Result<BvftQueries<Self>>;
+
+    /// Query `i`'s action as reported.
+    fn query_action(set: &QuerySet<Self>, i: usize) -> QueryAction;
+
+    /// The warnings about the policy's actions at the logged states (none for discrete
+    /// actions).
+    ///
+    /// # Errors
+    /// If the policy fails.
+    fn action_warnings(
+        data: &Dataset<Self>,
+        task: &dyn Task,
+        policy: &EvalPolicy,
+        draws: ActionDraws<'_>,
+    ) -> Result<Vec<Warning>>;
+}
+
+impl EvaluatedActions for Vec<usize> {
+    fn acting(policy: &EvalPolicy) -> Option<&(dyn Policy + 'static)> {
+        policy.acting()
+    }
+
+    fn initial_queries(
+        log: &PreparedLog,
+        task: &dyn Task,
+        policy: &EvalPolicy,
+        episodes: &[usize],
+        _: ActionDraws<'_>,
+    ) -> Result<(QuerySet, Vec<Scalar>)> {
+        let n_act = task.n_actions();
+        let rows: Vec<usize> = episodes.iter().map(|&e| log.initial_rows[e]).collect();
+        let starts = log.data.states.select(&rows);
+        let mut queries = QuerySet::new(task.state_dim());
+        let mut weights = Vec::new();
+        match policy.acting() {
+            Some(p) => {
+                let mut probs = vec![0.0; starts.len() * n_act];
+                p.probabilities(starts.view(), &mut PolicyScratch::default(), &mut probs)?;
+                for (i, s) in starts.rows().enumerate() {
+                    for a in 0..n_act {
+                        if probs[i * n_act + a] > 0.0 {
+                            queries.push(s, a);
+                            weights.push(probs[i * n_act + a]);
+                        }
+                    }
+                }
+            }
+            None => {
+                let t = policy
+                    .table()
+                    .ok_or_else(|| Error::input("policy", "neither acts nor is an action table"))?;
+                for (&e, s) in episodes.iter().zip(starts.rows()) {
+                    queries.push(s, t.require(log.original[e], 0, "an initial state")?);
+                    weights.push(1.0);
+                }
+            }
+        }
+        Ok((queries, weights))
+    }
+
+    fn fqe_data(
+        log: &PreparedLog,
+        part: &Dataset,
+        (task, policy): (&UserTask, &EvalPolicy),
+        precision: Precision,
+        _: ActionDraws<'_>,
+    ) -> Result<PreparedFqeData> {
+        let scaler = task.scaler()?;
+        let n_act = task.n_actions();
+        if let Some(p) = policy.acting() {
+            return PreparedFqeData::new(precision, part, &scaler, p);
+        }
+        let t = policy.table().ok_or_else(|| {
+            Error::input(
+                "policy",
+                "a continuous-action policy for a task with discrete actions",
+            )
+        })?;
+        let mut probs = vec![0.0; part.len() * n_act];
+        for r in 0..part.len() {
+            if !part.terminated[r] {
+                let a = t.require(
+                    log.original[part.episode[r]],
+                    part.t[r] + 1,
+                    "the next state of a transition that is not terminal",
+                )?;
+                probs[r * n_act + a] = 1.0;
+            }
+        }
+        PreparedFqeData::with_next_probabilities(precision, part, &scaler, (n_act, probs))
+    }
+
+    fn bvft_queries(
+        data: &Dataset,
+        policy: &dyn Policy,
+        n: usize,
+        draws: ActionDraws<'_>,
+    ) -> Result<BvftQueries> {
+        BvftQueries::new(data, policy, n, (draws.seed, draws.label))
+    }
+
+    fn query_action(set: &QuerySet, i: usize) -> QueryAction {
+        QueryAction::Index(set.actions[i])
+    }
+
+    fn action_warnings(
+        _: &Dataset,
+        _: &dyn Task,
+        _: &EvalPolicy,
+        _: ActionDraws<'_>,
+    ) -> Result<Vec<Warning>> {
+        Ok(Vec::new())
+    }
+}
+
+/// The continuous policy of `policy`, or an error saying the task needs one.
+fn continuous(policy: &EvalPolicy) -> Result<&dyn ContinuousPolicy> {
+    policy.continuous().ok_or_else(|| {
+        Error::input(
+            "policy",
+            "the task's actions are a box: the policy must be an actor (.npz or JSON) or a \
+             policy command started for continuous actions",
+        )
+    })
+}
+
+/// `draws.samples` of `policy`'s actions at each of `states` (row `i * samples + j` is
+/// state `i`'s draw `j`, from the stream `draws.label/<ids[i] * samples + j>`).
+fn draw_actions(
+    policy: &dyn ContinuousPolicy,
+    states: &States,
+    ids: &[usize],
+    draws: ActionDraws<'_>,
+) -> Result<States> {
+    let k = draws.samples.max(1);
+    let rows: Vec<usize> = (0..states.len())
+        .flat_map(|i| std::iter::repeat_n(i, k))
+        .collect();
+    let repeated = states.select(&rows);
+    let streams = Streams::new(draws.seed, draws.label);
+    let mut rngs: Vec<Rng> = (0..rows.len())
+        .map(|r| streams.item(ids[r / k] * k + r % k))
+        .collect();
+    let mut out = States::zeros(policy.action_dim(), rows.len());
+    policy.act(
+        repeated.view(),
+        &mut rngs,
+        &mut PolicyScratch::default(),
+        out.as_mut_slice(),
+    )?;
+    Ok(out)
+}
+
+impl EvaluatedActions for States {
+    fn acting(policy: &EvalPolicy) -> Option<&(dyn ContinuousPolicy + 'static)> {
+        policy.continuous()
+    }
+
+    fn initial_queries(
+        log: &PreparedLog<States>,
+        task: &dyn Task,
+        policy: &EvalPolicy,
+        episodes: &[usize],
+        draws: ActionDraws<'_>,
+    ) -> Result<(QuerySet<States>, Vec<Scalar>)> {
+        let p = continuous(policy)?;
+        let k = draws.samples.max(1);
+        let rows: Vec<usize> = episodes.iter().map(|&e| log.initial_rows[e]).collect();
+        let starts = log.data.states.select(&rows);
+        let actions = draw_actions(p, &starts, episodes, draws)?;
+        let mut queries = QuerySet::new_box(task.state_dim(), p.action_dim());
+        for (r, a) in actions.rows().enumerate() {
+            queries.push_box(starts.row(r / k), a);
+        }
+        Ok((queries, vec![1.0 / k as Scalar; actions.len()]))
+    }
+
+    fn fqe_data(
+        _: &PreparedLog<States>,
+        part: &ContinuousDataset,
+        (task, policy): (&UserTask, &EvalPolicy),
+        precision: Precision,
+        draws: ActionDraws<'_>,
+    ) -> Result<PreparedFqeData> {
+        let p = continuous(policy)?;
+        let bounds = task
+            .action_space()
+            .as_box()
+            .ok_or_else(|| Error::input("FQE data", "vector actions need a box action space"))?;
+        let k = draws.samples.max(1);
+        let next = next_action_draws(part, p, k, Streams::new(draws.seed, draws.label))?;
+        PreparedFqeData::continuous(precision, part, &task.scaler()?, (bounds, &next, k))
+    }
+
+    fn bvft_queries(
+        data: &ContinuousDataset,
+        policy: &dyn ContinuousPolicy,
+        n: usize,
+        draws: ActionDraws<'_>,
+    ) -> Result<BvftQueries<States>> {
+        BvftQueries::new_continuous(data, policy, (n, draws.samples), (draws.seed, draws.label))
+    }
+
+    fn query_action(set: &QuerySet<States>, i: usize) -> QueryAction {
+        QueryAction::Values(set.actions.row(i).to_vec())
+    }
+
+    fn action_warnings(
+        data: &ContinuousDataset,
+        task: &dyn Task,
+        policy: &EvalPolicy,
+        draws: ActionDraws<'_>,
+    ) -> Result<Vec<Warning>> {
+        let p = continuous(policy)?;
+        let Some(bounds) = task.action_space().as_box() else {
+            return Ok(Vec::new());
+        };
+        let rows = sample_rows(data.len(), ACTION_CHECK_STATES);
+        let states = data.states.select(&rows);
+        let actions = draw_actions(
+            p,
+            &states,
+            &rows,
+            ActionDraws {
+                samples: 1,
+                ..draws
+            },
+        )?;
+        Ok(super::checks::continuous_action_warnings(
+            &data.actions,
+            &actions,
+            bounds,
+        ))
+    }
+}
+
+/// The most logged states the policy's actions are checked at.
+const ACTION_CHECK_STATES: usize = 2000;
+
+/// At most `cap` of `len` rows, evenly spaced (every row when there are fewer).
+fn sample_rows(len: usize, cap: usize) -> Vec<usize> {
+    if len <= cap {
+        return (0..len).collect();
+    }
+    (0..cap).map(|i| i * len / cap).collect()
+}
