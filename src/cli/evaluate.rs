@@ -148,6 +148,13 @@ pub struct EvaluateArgs {
     /// Model-based step budget per net (the paper's: 50000).
     #[arg(long, default_value_t = 50_000)]
     mbe_steps: usize,
+    /// Size of SSW's reference set.
+    ///
+    /// Logged (state, action) pairs drawn from FQE's training split; SSW's instability of
+    /// each method at a query is its spread's quantile among the spreads here. Each costs
+    /// every model-based member a rollout.
+    #[arg(long, default_value_t = 1000)]
+    reference: usize,
     /// SSWPR's partial-rollout horizon k.
     #[arg(long, default_value_t = 5)]
     k: usize,
@@ -360,6 +367,7 @@ fn config_of(args: &EvaluateArgs) -> EvaluateConfig {
             ..MbeConfig::default()
         },
         k: args.k,
+        reference: args.reference,
         precision: args.precision,
         termination: args.termination,
         bvft_transitions: args.bvft_transitions,

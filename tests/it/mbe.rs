@@ -118,8 +118,9 @@ fn one_step_predictions_beat_trivial_baselines_on_held_out_data() {
     }
     // The termination-aware model on the same data: the same transition nets (the
     // reward model has its own stream), a step net clamped to the non-goal rewards, and
-    // for the goal entries, which all pay +10, that value (no net).
-    let aware = MbeEnsemble::fit(
+    // for the goal entries, which all pay +10, that value (no net). Its first member
+    // shows it (a member's fit depends only on its own streams).
+    let aware = MbeEnsemble::fit_member(
         &MbeFit {
             train: &train,
             val: &val,
@@ -128,10 +129,10 @@ fn one_step_predictions_beat_trivial_baselines_on_held_out_data() {
             seed: 1,
             identity: "mbe-test",
         },
-        2,
+        0,
     )
     .unwrap();
-    for (a, l) in aware.members.iter().zip(&ens.members) {
+    for (a, l) in [aware].iter().zip(&ens.members) {
         assert_eq!(a.transition, l.transition, "transition nets are shared");
         let RewardNets::TerminationAware {
             step: RewardFit::Net(step),

@@ -175,6 +175,9 @@ fn evaluate(policy: &[&str], out: &Path) -> std::process::Output {
             "0",
             "--value-states",
             "4",
+            // SSW's reference rollouts too: 100 of the default 1000.
+            "--reference",
+            "100",
             "--force",
             "--out",
         ])

@@ -357,6 +357,10 @@ fn small_config(termination: Option<Termination>) -> EvaluateConfig {
         // BVFT reads none of what these tests check, and its rollouts from 500 logged
         // transitions (to the horizon where rollouts cannot end) cost more than the rest.
         bvft_transitions: 0,
+        // SSW's reference set and the value's initial states are rollouts too: 200 of
+        // each (of the default 1000 and the log's 500) show what these tests check.
+        reference: 200,
+        value_states: 200,
         ..EvaluateConfig::default()
     }
 }
