@@ -238,44 +238,30 @@ fn tiny_run_resumes_and_never_reuses_stale_artifacts() {
         (TINY_ARTIFACTS - 16, 16),
         "only the FQE members depend on FQE's lr"
     );
-    // Another seed reuses nothing (shown on the main estimates alone, without the literal
-    // reward model, BVFT and the learned termination, to keep it quick).
+    // Another seed reuses nothing: a run of seed 2 into the same directory, on the main
+    // estimates alone (without the literal reward model and BVFT), then with both:
+    // adding them fits only the literal model's 4 reward models and its 8 prediction
+    // sets (the transition nets are shared) and rolls out on BVFT's 8 subsample pairs;
+    // nothing is refitted for BVFT.
     let mut main_only = config.clone();
     main_only.ablation_reward_models.clear();
     main_only.bvft_transitions = 0;
-    let mut lean = main_only.clone();
-    lean.ablation_learned_termination = false;
-    let sixth = run_env(
+    let fresh = run_env(
         EnvId::TwoDWorld,
-        &lean.check().unwrap(),
+        &main_only.check().unwrap(),
         fixtures,
         Some(&out),
         2,
         &Silent,
     )
     .unwrap();
-    assert_eq!(sixth.reused, 0);
-    assert!(sixth.computed > 0);
-    // A run without the literal reward model and without BVFT, then with both: adding
-    // them fits only the literal model's 4 reward models and its 8 prediction sets (the
-    // transition nets are shared) and rolls out on BVFT's 8 subsample pairs; nothing is
-    // refitted for BVFT.
-    let other = out.join("other");
-    let fresh = run_env(
-        EnvId::TwoDWorld,
-        &main_only.check().unwrap(),
-        fixtures,
-        Some(&other),
-        1,
-        &Silent,
-    )
-    .unwrap();
+    assert_eq!(fresh.reused, 0, "another seed reuses nothing");
     let added = run_env(
         EnvId::TwoDWorld,
         &config.check().unwrap(),
         fixtures,
-        Some(&other),
-        1,
+        Some(&out),
+        2,
         &Silent,
     )
     .unwrap();
