@@ -124,15 +124,24 @@ fn write_peers(out: &mut String, r: &Evaluation) {
 fn write_queries(out: &mut String, r: &Evaluation) {
     if !r.queries.is_empty() {
         let _ = writeln!(out, "\nqueries:");
+        // The action column fits the widest action (a vector's values), at least 6.
+        let w = r
+            .queries
+            .iter()
+            .map(|q| q.action.to_string().len())
+            .max()
+            .unwrap_or(0)
+            .max(6);
         let _ = writeln!(
             out,
-            "#   action      FQE       MB      AVG      SSW    SSWPR"
+            "#   {:>w$}      FQE       MB      AVG      SSW    SSWPR",
+            "action"
         );
         for (i, q) in r.queries.iter().enumerate() {
             let e = &q.estimates;
             let _ = writeln!(
                 out,
-                "{i:<3} {:>6} {:>8.3} {:>8} {:>8} {:>8} {:>8}",
+                "{i:<3} {:>w$} {:>8.3} {:>8} {:>8} {:>8} {:>8}",
                 q.action,
                 e[Method::Fqe].unwrap_or(f64::NAN),
                 opt(e[Method::Mb]),
