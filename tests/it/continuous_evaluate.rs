@@ -257,3 +257,63 @@ fn an_actor_in_ssws_json_is_read_for_a_box_task() {
         .to_string();
     assert!(e.contains("bad.json") && e.contains("squash"), "{e}");
 }
+
+/// A logged action outside the box stops `ssw evaluate` with the line, the dimension and
+/// the flag that clamps it; with `--clamp-actions` it is clamped, the run goes on and the
+/// evaluation carries the warning.
+#[test]
+fn the_cli_refuses_or_clamps_a_logged_action_outside_the_box() {
+    let dir = std::env::temp_dir().join(format!("ssw-box-clamp-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    let text = std::fs::read_to_string(fixture("log.csv")).unwrap();
+    let mut lines: Vec<String> = text.lines().map(str::to_string).collect();
+    let mut fields: Vec<String> = lines[2].split(',').map(str::to_string).collect();
+    fields[6] = "2.5".into(); // a0 of line 3
+    lines[2] = fields.join(",");
+    let log = dir.join("log.csv");
+    std::fs::write(&log, lines.join("\n") + "\n").unwrap();
+    let run = |clamp: bool, out: &Path| {
+        let mut c = ssw();
+        c.args(["evaluate", "--spec", "fixtures/evaluate/pendulum/spec.json"])
+            .args(["--policy", "fixtures/evaluate/pendulum/td3-actor.npz"])
+            .args(["--members", "2", "--fqe-steps", "200", "--mbe-steps", "200"])
+            .args([
+                "--bvft-transitions",
+                "0",
+                "--value-states",
+                "2",
+                "--reference",
+                "20",
+            ])
+            .arg("--data")
+            .arg(&log)
+            .arg("--out")
+            .arg(out);
+        if clamp {
+            c.arg("--clamp-actions");
+        }
+        c.output().unwrap()
+    };
+    let refused = dir.join("refused");
+    let o = run(false, &refused);
+    assert!(!o.status.success());
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    for part in ["line 3", "a0", "--clamp-actions"] {
+        assert!(stderr.contains(part), "{stderr} lacks {part}");
+    }
+    assert!(!refused.exists());
+    let clamped = dir.join("clamped");
+    let o = run(true, &clamped);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let v: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(clamped.join("evaluation.json")).unwrap()).unwrap();
+    let warnings = v["warnings"].as_array().unwrap();
+    assert!(
+        warnings
+            .iter()
+            .any(|w| w["kind"] == "input" && w["message"].as_str().unwrap().contains("line 3")),
+        "{warnings:?}"
+    );
+    std::fs::remove_dir_all(&dir).unwrap();
+}
