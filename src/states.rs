@@ -279,7 +279,12 @@ impl QueryColumn for Vec<usize> {
         self.extend_from_slice(rows);
     }
     fn check_in(rows: &[usize], what: &str, space: &ActionSpace) -> Result<()> {
-        let n_actions = space.n_discrete().unwrap_or(0);
+        let Some(n_actions) = space.n_discrete() else {
+            return Err(Error::input(
+                what,
+                format!("action indices for a box of continuous actions ({space})"),
+            ));
+        };
         if let Some(i) = rows.iter().position(|&a| a >= n_actions) {
             return Err(Error::input(
                 format!("{what}, query {i}"),

@@ -88,10 +88,7 @@ fn header(line: &str, k: usize) -> std::result::Result<(Vec<String>, EndFlags, u
 /// The rows of a continuous-action transition CSV.
 fn csv_rows(text: &str, source: &str, k: usize) -> Result<CsvRows<States>> {
     let mut lines = text.lines().enumerate();
-    let head = match lines.next() {
-        Some((_, h)) if !h.trim().is_empty() => h,
-        _ => return Err(parse_err(source, 1, "empty file: expected a header line")),
-    };
+    let head = super::csv_header_line(&mut lines, source)?;
     let (expected, flags, d) = header(head, k).map_err(|reason| parse_err(source, 1, reason))?;
     let mut rows = CsvRows {
         data: ContinuousDataset::new_continuous(d, k),
@@ -101,19 +98,9 @@ fn csv_rows(text: &str, source: &str, k: usize) -> Result<CsvRows<States>> {
     };
     let (mut state, mut action, mut next) = (vec![0.0; d], vec![0.0; k], vec![0.0; d]);
     for (ln, line) in lines {
-        if line.trim().is_empty() {
+        let Some(row) = CsvLine::read(line, ln + 1, &expected, source)? else {
             continue;
-        }
-        let row = CsvLine {
-            fields: line.split(',').map(str::trim).collect(),
-            expected: &expected,
-            number: ln + 1,
-            source,
         };
-        if row.fields.len() != expected.len() {
-            let why = format!("{} fields, expected {}", row.fields.len(), expected.len());
-            return Err(parse_err(source, row.number, why));
-        }
         for (j, s) in state.iter_mut().enumerate() {
             *s = row.num(2 + j)?;
         }
@@ -144,18 +131,13 @@ fn csv_rows(text: &str, source: &str, k: usize) -> Result<CsvRows<States>> {
 #[cfg(feature = "json")]
 fn jsonl_rows(text: &str, source: &str, k: usize) -> Result<CsvRows<States>> {
     let mut data: Option<ContinuousDataset> = None;
-    let (mut lines, mut truncated, mut form) = (Vec::new(), Vec::new(), None::<EndFlags>);
+    let (mut lines, mut ends) = (Vec::new(), super::log::RecordEnds::default());
     for (ln, line) in text.lines().enumerate() {
         let line_no = ln + 1;
         if line.trim().is_empty() {
             continue;
         }
-        let r: super::log::Record<Vec<Scalar>> =
-            serde_json::from_str(line).map_err(|e| crate::Error::Parse {
-                path: source.to_string(),
-                location: format!("line {line_no}, column {}", e.column()),
-                reason: e.to_string(),
-            })?;
+        let r = super::log::Record::<Vec<Scalar>>::read(line, source, line_no)?;
         let d = data
             .as_ref()
             .map_or(r.state.len(), ContinuousDataset::state_dim);
@@ -169,19 +151,7 @@ fn jsonl_rows(text: &str, source: &str, k: usize) -> Result<CsvRows<States>> {
                 "field reward: expected a finite number",
             ));
         }
-        let (terminated, cut, flags) = super::log::record_flags(r.done, r.terminated, r.truncated)
-            .map_err(|e| parse_err(source, line_no, e))?;
-        if *form.get_or_insert(flags) != flags {
-            return Err(parse_err(
-                source,
-                line_no,
-                "end flags change form: every record needs `done`, or every record \
-                 `terminated` and `truncated`",
-            ));
-        }
-        if flags == EndFlags::TerminatedTruncated {
-            truncated.push(cut);
-        }
+        let terminated = ends.read(&r, source, line_no)?;
         data.get_or_insert_with(|| ContinuousDataset::new_continuous(d, k))
             .push(Transition {
                 episode: r.episode,
@@ -197,8 +167,8 @@ fn jsonl_rows(text: &str, source: &str, k: usize) -> Result<CsvRows<States>> {
     Ok(CsvRows {
         data: data.unwrap_or_else(|| ContinuousDataset::new_continuous(0, k)),
         lines,
-        flags: form.unwrap_or_default(),
-        truncated,
+        flags: ends.form.unwrap_or_default(),
+        truncated: ends.truncated,
     })
 }
 

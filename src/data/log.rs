@@ -523,6 +523,48 @@ pub(super) struct Record<A = usize> {
     pub(super) truncated: Option<bool>,
 }
 
+#[cfg(feature = "json")]
+impl<A: serde::de::DeserializeOwned> Record<A> {
+    /// Line `line_no` of `source` as a record.
+    pub(super) fn read(line: &str, source: &str, line_no: usize) -> Result<Self> {
+        serde_json::from_str(line).map_err(|e| Error::Parse {
+            path: source.to_string(),
+            location: format!("line {line_no}, column {}", e.column()),
+            reason: e.to_string(),
+        })
+    }
+}
+
+/// The end flags of a log's JSON-lines records as they are read: one form for every
+/// record, and each record's `truncated` flag when the form has one.
+#[cfg(feature = "json")]
+#[derive(Default)]
+pub(super) struct RecordEnds {
+    pub(super) form: Option<EndFlags>,
+    pub(super) truncated: Vec<bool>,
+}
+
+#[cfg(feature = "json")]
+impl RecordEnds {
+    /// Record `line_no`'s end flags: whether its next state is terminal.
+    pub(super) fn read<A>(&mut self, r: &Record<A>, source: &str, line_no: usize) -> Result<bool> {
+        let (terminated, cut, flags) = record_flags(r.done, r.terminated, r.truncated)
+            .map_err(|e| parse_err(source, line_no, e))?;
+        if *self.form.get_or_insert(flags) != flags {
+            return Err(parse_err(
+                source,
+                line_no,
+                "end flags change form: every record needs `done`, or every record \
+                 `terminated` and `truncated`",
+            ));
+        }
+        if flags == EndFlags::TerminatedTruncated {
+            self.truncated.push(cut);
+        }
+        Ok(terminated)
+    }
+}
+
 /// Field `field`'s values of a JSON-lines record checked: `width` of them (at least
 /// one), each finite.
 #[cfg(feature = "json")]
@@ -568,18 +610,13 @@ pub(super) fn record_flags(
 fn parse_jsonl(text: &str, source: &str, n_actions: usize) -> Result<super::CsvRows> {
     let mut data: Option<Dataset> = None;
     let mut lines = Vec::new();
-    let mut form: Option<EndFlags> = None;
-    let mut truncated = Vec::new();
+    let mut ends = RecordEnds::default();
     for (ln, line) in text.lines().enumerate() {
         let line_no = ln + 1;
         if line.trim().is_empty() {
             continue;
         }
-        let r: Record = serde_json::from_str(line).map_err(|e| Error::Parse {
-            path: source.to_string(),
-            location: format!("line {line_no}, column {}", e.column()),
-            reason: e.to_string(),
-        })?;
+        let r: Record = Record::read(line, source, line_no)?;
         let d = data.as_ref().map_or(r.state.len(), Dataset::state_dim);
         finite_values(source, line_no, "state", &r.state, d)?;
         finite_values(source, line_no, "next_state", &r.next_state, d)?;
@@ -597,19 +634,7 @@ fn parse_jsonl(text: &str, source: &str, n_actions: usize) -> Result<super::CsvR
                 format!("field action: {} is out of range 0..{n_actions}", r.action),
             ));
         }
-        let (terminated, cut, flags) = record_flags(r.done, r.terminated, r.truncated)
-            .map_err(|e| parse_err(source, line_no, e))?;
-        if *form.get_or_insert(flags) != flags {
-            return Err(parse_err(
-                source,
-                line_no,
-                "end flags change form: every record needs `done`, or every record \
-                 `terminated` and `truncated`",
-            ));
-        }
-        if flags == EndFlags::TerminatedTruncated {
-            truncated.push(cut);
-        }
+        let terminated = ends.read(&r, source, line_no)?;
         let data = data.get_or_insert_with(|| Dataset::new(d));
         data.push(Transition {
             episode: r.episode,
@@ -625,8 +650,8 @@ fn parse_jsonl(text: &str, source: &str, n_actions: usize) -> Result<super::CsvR
     Ok(super::CsvRows {
         data: data.unwrap_or_else(|| Dataset::new(0)),
         lines,
-        flags: form.unwrap_or_default(),
-        truncated,
+        flags: ends.form.unwrap_or_default(),
+        truncated: ends.truncated,
     })
 }
 

@@ -64,13 +64,17 @@ pub trait ActionColumn: QueryColumn {
     fn encode_inputs<T: Float>(&self, space: &ActionSpace, d: usize, inputs: &mut [T]);
 
     /// Number of actions held.
-    fn len(&self) -> usize;
+    fn len(&self) -> usize {
+        Self::count(self.rows())
+    }
     /// Whether none is held.
     fn is_empty(&self) -> bool {
         self.len() == 0
     }
     /// An empty column of the same kind (and, for vectors, width).
-    fn empty_like(&self) -> Self;
+    fn empty_like(&self) -> Self {
+        Self::select(self.rows(), &[])
+    }
     /// Appends `other`'s action `i`.
     ///
     /// # Panics
@@ -103,12 +107,6 @@ impl ActionColumn for Vec<usize> {
         for (i, &a) in self.iter().enumerate() {
             inputs[(d + a) * m + i] = T::ONE;
         }
-    }
-    fn len(&self) -> usize {
-        self.as_slice().len()
-    }
-    fn empty_like(&self) -> Self {
-        Vec::new()
     }
     #[track_caller]
     fn push_from(&mut self, other: &Self, i: usize) {
@@ -144,12 +142,6 @@ impl ActionColumn for States {
                 inputs[(d + j) * m + i] = T::from_f64(b.scale(j, v));
             }
         }
-    }
-    fn len(&self) -> usize {
-        States::len(self)
-    }
-    fn empty_like(&self) -> Self {
-        States::new(self.width())
     }
     #[track_caller]
     fn push_from(&mut self, other: &Self, i: usize) {
@@ -511,17 +503,10 @@ impl Dataset {
         source: &str,
         n_actions: Option<usize>,
     ) -> Result<CsvRows> {
-        let err = |line: usize, reason: String| Error::Parse {
-            path: source.to_string(),
-            location: format!("line {line}"),
-            reason,
-        };
         let mut lines = text.lines().enumerate();
-        let header = match lines.next() {
-            Some((_, h)) if !h.trim().is_empty() => h,
-            _ => return Err(err(1, "empty file: expected a header line".into())),
-        };
-        let (expected, flags) = csv_header(header).map_err(|reason| err(1, reason))?;
+        let header = csv_header_line(&mut lines, source)?;
+        let (expected, flags) =
+            csv_header(header).map_err(|reason| log::parse_err(source, 1, reason))?;
         let d = (expected.len() - 4 - flags.columns()) / 2;
         let mut rows = CsvRows {
             data: Dataset::new(d),
@@ -532,21 +517,9 @@ impl Dataset {
         let mut state = vec![0.0; d];
         let mut next = vec![0.0; d];
         for (ln, line) in lines {
-            if line.trim().is_empty() {
+            let Some(row) = CsvLine::read(line, ln + 1, &expected, source)? else {
                 continue;
-            }
-            let row = CsvLine {
-                fields: line.split(',').map(str::trim).collect(),
-                expected: &expected,
-                number: ln + 1,
-                source,
             };
-            if row.fields.len() != expected.len() {
-                return Err(err(
-                    row.number,
-                    format!("{} fields, expected {}", row.fields.len(), expected.len()),
-                ));
-            }
             let (episode, t, action, reward) = row.transition(n_actions, &mut state, &mut next)?;
             let done = row.flag(4 + 2 * d)?;
             if flags == EndFlags::TerminatedTruncated {
@@ -661,6 +634,47 @@ pub(crate) struct CsvLine<'a> {
     pub(crate) expected: &'a [String],
     pub(crate) number: usize,
     pub(crate) source: &'a str,
+}
+
+/// The first line of a transition CSV (its header), from `lines`.
+pub(crate) fn csv_header_line<'t>(
+    lines: &mut impl Iterator<Item = (usize, &'t str)>,
+    source: &str,
+) -> Result<&'t str> {
+    match lines.next() {
+        Some((_, h)) if !h.trim().is_empty() => Ok(h),
+        _ => Err(log::parse_err(
+            source,
+            1,
+            "empty file: expected a header line",
+        )),
+    }
+}
+
+impl<'a> CsvLine<'a> {
+    /// Line `number` of `source` split into its fields, which must be as many as the
+    /// header's `expected`; `None` for a blank line.
+    pub(crate) fn read(
+        line: &'a str,
+        number: usize,
+        expected: &'a [String],
+        source: &'a str,
+    ) -> Result<Option<Self>> {
+        if line.trim().is_empty() {
+            return Ok(None);
+        }
+        let row = CsvLine {
+            fields: line.split(',').map(str::trim).collect(),
+            expected,
+            number,
+            source,
+        };
+        if row.fields.len() != expected.len() {
+            let why = format!("{} fields, expected {}", row.fields.len(), expected.len());
+            return Err(log::parse_err(source, number, why));
+        }
+        Ok(Some(row))
+    }
 }
 
 impl CsvLine<'_> {

@@ -8,9 +8,9 @@
 use crate::combine::stats::query_medians;
 use crate::combine::{BvftConfig, BvftData, BvftSelection, bvft};
 use crate::data::{ActionColumn, ContinuousDataset, Dataset};
-use crate::policy::{ContinuousPolicy, Policy, PolicyScratch};
+use crate::policy::{ContinuousPolicy, Policy, PolicyScratch, draw_actions};
 use crate::predictions::Predictions;
-use crate::seed::{Rng, Streams, stream};
+use crate::seed::{Streams, stream};
 use crate::states::{QueryColumn, QuerySet, States};
 use serde::{Deserialize, Serialize};
 
@@ -96,18 +96,13 @@ impl BvftQueries<States> {
         let next_label = format!("{label}/next");
         let streams = Streams::new(seed, &next_label);
         let mut next = Vec::with_capacity(rows.len());
-        let repeated: Vec<usize> = rows
-            .iter()
-            .flat_map(|&i| std::iter::repeat_n(i, samples))
-            .collect();
-        let states = data.next_states.select(&repeated);
-        let mut rngs: Vec<Rng> = (0..repeated.len()).map(|r| streams.item(r)).collect();
-        let mut actions = States::zeros(data.action_dim(), repeated.len());
-        policy.act(
-            states.view(),
-            &mut rngs,
-            &mut PolicyScratch::default(),
-            actions.as_mut_slice(),
+        let state = |t: usize| data.next_states.row(rows[t]);
+        let actions = draw_actions(
+            policy,
+            (rows.len(), data.state_dim()),
+            state,
+            samples,
+            |r| streams.item(r),
         )?;
         let w = 1.0 / samples as Scalar;
         for (t, &i) in rows.iter().enumerate() {

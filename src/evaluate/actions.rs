@@ -16,7 +16,7 @@ use crate::nn::Precision;
 use crate::ope::PreparedFqeData;
 use crate::ope::fqe::next_action_draws;
 use crate::policy::{ContinuousPolicy, Policy, PolicyScratch};
-use crate::seed::{Rng, Streams};
+use crate::seed::Streams;
 use crate::states::{QuerySet, States};
 use crate::{Error, Result, Scalar};
 
@@ -236,22 +236,15 @@ fn draw_actions(
     draws: ActionDraws<'_>,
 ) -> Result<States> {
     let k = draws.samples.max(1);
-    let rows: Vec<usize> = (0..states.len())
-        .flat_map(|i| std::iter::repeat_n(i, k))
-        .collect();
-    let repeated = states.select(&rows);
     let streams = Streams::new(draws.seed, draws.label);
-    let mut rngs: Vec<Rng> = (0..rows.len())
-        .map(|r| streams.item(ids[r / k] * k + r % k))
-        .collect();
-    let mut out = States::zeros(policy.action_dim(), rows.len());
-    policy.act(
-        repeated.view(),
-        &mut rngs,
-        &mut PolicyScratch::default(),
-        out.as_mut_slice(),
-    )?;
-    Ok(out)
+    let shape = (states.len(), states.width());
+    crate::policy::draw_actions(
+        policy,
+        shape,
+        |i| states.row(i),
+        k,
+        |r| streams.item(ids[r / k] * k + r % k),
+    )
 }
 
 impl EvaluatedActions for States {

@@ -712,10 +712,10 @@ fn action_samples(config: &EvaluateConfig, policy: &EvalPolicy) -> usize {
 }
 
 /// An empty query set of the kind and widths of `like`.
-fn empty_like<C: QueryColumn>(like: &QuerySet<C>) -> QuerySet<C> {
+fn empty_like<C: ActionColumn>(like: &QuerySet<C>) -> QuerySet<C> {
     QuerySet {
         states: crate::states::States::new(like.states.width()),
-        actions: C::select(like.actions.rows(), &[]),
+        actions: like.actions.empty_like(),
     }
 }
 

@@ -820,16 +820,6 @@ pub fn next_action_draws(
             policy.action_dim(),
         ));
     }
-    let rows = data.len() * samples;
-    let mut out = crate::states::States::zeros(k, rows);
-    let mut scratch = PolicyScratch::default();
-    const BLOCK: usize = 4096;
-    for start in (0..rows).step_by(BLOCK) {
-        let len = BLOCK.min(rows - start);
-        let states = Mat::from_fn(len, d, |r, c| data.next_state((start + r) / samples)[c]);
-        let mut rngs: Vec<Rng> = (start..start + len).map(|r| streams.item(r)).collect();
-        let block = &mut out.as_mut_slice()[start * k..(start + len) * k];
-        policy.act(states.as_ref(), &mut rngs, &mut scratch, block)?;
-    }
-    Ok(out)
+    let state = |i| data.next_state(i);
+    crate::policy::draw_actions(policy, (data.len(), d), state, samples, |r| streams.item(r))
 }

@@ -52,6 +52,38 @@ pub trait ContinuousPolicy: Send + Sync + std::fmt::Debug {
     fn is_deterministic(&self) -> bool;
 }
 
+/// Rows asked of a policy at once by [`draw_actions`].
+const DRAW_BLOCK: usize = 4096;
+
+/// `samples` draws of `policy`'s action at each of `n` states of `d` features
+/// (`state(i)` is state `i`): row `i * samples + j` of the result is state `i`'s draw
+/// `j`, drawn from `rng(i * samples + j)`. The policy is asked in blocks of 4096 rows,
+/// so a row's batch (and so the last bits of a Gaussian actor's action) depends only on
+/// its index.
+///
+/// # Errors
+/// If the policy fails.
+pub fn draw_actions<'s>(
+    policy: &dyn ContinuousPolicy,
+    (n, d): (usize, usize),
+    state: impl Fn(usize) -> &'s [Scalar],
+    samples: usize,
+    mut rng: impl FnMut(usize) -> Rng,
+) -> Result<crate::states::States> {
+    let k = policy.action_dim();
+    let rows = n * samples;
+    let mut out = crate::states::States::zeros(k, rows);
+    let mut scratch = PolicyScratch::default();
+    for start in (0..rows).step_by(DRAW_BLOCK) {
+        let len = DRAW_BLOCK.min(rows - start);
+        let states = faer::Mat::from_fn(len, d, |r, c| state((start + r) / samples)[c]);
+        let mut rngs: Vec<Rng> = (start..start + len).map(&mut rng).collect();
+        let block = &mut out.as_mut_slice()[start * k..(start + len) * k];
+        policy.act(states.as_ref(), &mut rngs, &mut scratch, block)?;
+    }
+    Ok(out)
+}
+
 /// How an actor's raw output becomes a value within the action bounds.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
