@@ -109,7 +109,10 @@ pub mod predictions;
 pub mod progress;
 pub mod scaling;
 pub mod seed;
+pub mod sha256;
 pub mod states;
+#[cfg(feature = "json")]
+mod svg;
 
 pub use error::{Error, Result};
 

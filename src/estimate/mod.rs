@@ -23,11 +23,13 @@
 pub mod bvft;
 pub mod combination;
 pub mod document;
+pub mod interval;
 pub mod method;
 pub mod model_predictions;
 pub mod opera;
 pub mod partial_rollouts;
 pub mod rollout_index;
+pub mod selection;
 pub mod sets;
 
 pub use bvft::{BvftChoice, BvftQueries, Candidate, bvft_choice, candidate_name};

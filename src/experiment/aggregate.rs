@@ -9,10 +9,10 @@ use std::fmt::Write as _;
 use super::analysis::{PairEstimates, estimates, summarize};
 use super::interval::{Interval, interval};
 use super::results::SeedRuns;
-use super::svg::{Panel, document, legend};
 use super::table::Table;
 use crate::Scalar;
 use crate::estimate::Method;
+use crate::svg::{Panel, document, legend};
 
 /// Per run (seed), every pair's estimates.
 pub(super) fn per_seed(runs: &SeedRuns) -> Vec<Vec<PairEstimates>> {

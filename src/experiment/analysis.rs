@@ -238,38 +238,6 @@ pub fn agreement(p: &PairResult, e: &PairEstimates) -> Agreement {
     }
 }
 
-/// Spearman rank correlation (average ranks for ties); NaN when either side is constant.
-pub fn spearman(a: &[Scalar], b: &[Scalar]) -> Scalar {
-    fn ranks(v: &[Scalar]) -> Vec<Scalar> {
-        let mut idx: Vec<usize> = (0..v.len()).collect();
-        idx.sort_by(|&i, &j| v[i].total_cmp(&v[j]));
-        let mut r = vec![0.0; v.len()];
-        let mut i = 0;
-        while i < idx.len() {
-            let mut j = i;
-            while j + 1 < idx.len() && v[idx[j + 1]] == v[idx[i]] {
-                j += 1;
-            }
-            for &k in &idx[i..=j] {
-                r[k] = (i + j) as Scalar / 2.0 + 1.0;
-            }
-            i = j + 1;
-        }
-        r
-    }
-    let (ra, rb) = (ranks(a), ranks(b));
-    let n = ra.len() as Scalar;
-    let (ma, mb) = (ra.iter().sum::<Scalar>() / n, rb.iter().sum::<Scalar>() / n);
-    let cov: Scalar = ra.iter().zip(&rb).map(|(x, y)| (x - ma) * (y - mb)).sum();
-    let va: Scalar = ra.iter().map(|x| (x - ma).powi(2)).sum();
-    let vb: Scalar = rb.iter().map(|y| (y - mb).powi(2)).sum();
-    if va == 0.0 || vb == 0.0 {
-        Scalar::NAN
-    } else {
-        cov / (va * vb).sqrt()
-    }
-}
-
 /// The paper's three claims about SSW and SSWPR, checked on one environment's summaries
 /// (docs/method.md §11).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]

@@ -7,19 +7,13 @@
 use super::analysis::estimates;
 use super::pair::PairResult;
 use super::results::EnvRun;
-use super::svg::{Panel, document, legend, range};
 use crate::Scalar;
 use crate::env::EnvId;
 use crate::env::two_d_world::PENALTY;
 use crate::estimate::Method;
 use crate::policy::Role;
 use crate::states::States;
-
-/// Colours of the methods, in [`Method::ALL`] order (colour-blind safe Okabe-Ito palette).
-const COLORS: [&str; 9] = [
-    "#0072B2", "#D55E00", "#009E73", "#CC79A7", "#E69F00", "#56B4E9", "#000000", "#999999",
-    "#F0E442",
-];
+use crate::svg::{COLORS, Panel, document, legend, method_color as color, range};
 
 /// The 2DWorld penalty grid as a light background (darker = larger penalty; the goal green).
 fn two_d_world_background(p: &Panel, out: &mut String) {
@@ -36,11 +30,6 @@ fn two_d_world_background(p: &Panel, out: &mut String) {
             p.rect(out, (x0, y0), (x0 + cell, y0 + cell), fill);
         }
     }
-}
-
-/// A method's colour.
-fn color(m: Method) -> &'static str {
-    COLORS[m.index()]
 }
 
 /// The methods whose per-tuple predictions the figures draw.

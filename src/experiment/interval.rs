@@ -2,88 +2,12 @@
 //! verdict an interval gives on a claim: the statistics of every table over seeds.
 
 use crate::Scalar;
+use crate::estimate::interval::t_quantile;
 
 /// The 0.975 quantile of Student's t with `df` degrees of freedom (the half-width factor
-/// of a two-sided 95% interval), by bisection on the distribution function.
+/// of a two-sided 95% interval).
 pub fn t_975(df: usize) -> Scalar {
-    let df = df.max(1) as Scalar;
-    let (mut lo, mut hi) = (0.0, 1000.0);
-    for _ in 0..200 {
-        let mid = 0.5 * (lo + hi);
-        if t_cdf(mid, df) < 0.975 {
-            lo = mid;
-        } else {
-            hi = mid;
-        }
-    }
-    0.5 * (lo + hi)
-}
-
-/// Student's t distribution function at `t >= 0`: `1 - I_x(df/2, 1/2) / 2` with
-/// `x = df / (df + t^2)`.
-fn t_cdf(t: Scalar, df: Scalar) -> Scalar {
-    1.0 - 0.5 * incomplete_beta(df / (df + t * t), 0.5 * df, 0.5)
-}
-
-/// The regularized incomplete beta function `I_x(a, b)` (continued fraction, Lentz).
-fn incomplete_beta(x: Scalar, a: Scalar, b: Scalar) -> Scalar {
-    if x <= 0.0 {
-        return 0.0;
-    }
-    if x >= 1.0 {
-        return 1.0;
-    }
-    let ln_front = ln_gamma(a + b) - ln_gamma(a) - ln_gamma(b) + a * x.ln() + b * (1.0 - x).ln();
-    if x > (a + 1.0) / (a + b + 2.0) {
-        return 1.0 - incomplete_beta(1.0 - x, b, a);
-    }
-    let tiny = 1e-300;
-    let (mut c, mut d) = (1.0, 1.0 - (a + b) * x / (a + 1.0));
-    d = 1.0 / if d.abs() < tiny { tiny } else { d };
-    let mut f = d;
-    for m in 1..300 {
-        let m = m as Scalar;
-        for num in [
-            m * (b - m) * x / ((a + 2.0 * m - 1.0) * (a + 2.0 * m)),
-            -(a + m) * (a + b + m) * x / ((a + 2.0 * m) * (a + 2.0 * m + 1.0)),
-        ] {
-            d = 1.0 + num * d;
-            d = 1.0 / if d.abs() < tiny { tiny } else { d };
-            c = 1.0 + num / c;
-            c = if c.abs() < tiny { tiny } else { c };
-            f *= c * d;
-        }
-        if (c * d - 1.0).abs() < 1e-15 {
-            break;
-        }
-    }
-    ln_front.exp() * f / a
-}
-
-/// `ln Gamma(x)` for `x > 0` (Lanczos, g = 7, 9 terms).
-fn ln_gamma(x: Scalar) -> Scalar {
-    const G: [Scalar; 9] = [
-        0.999_999_999_999_809_9,
-        676.520_368_121_885_1,
-        -1_259.139_216_722_402_8,
-        771.323_428_777_653_1,
-        -176.615_029_162_140_6,
-        12.507_343_278_686_905,
-        -0.138_571_095_265_720_12,
-        9.984_369_578_019_572e-6,
-        1.505_632_735_149_311_6e-7,
-    ];
-    if x < 0.5 {
-        let pi = std::f64::consts::PI;
-        return (pi / (pi * x).sin()).ln() - ln_gamma(1.0 - x);
-    }
-    let x = x - 1.0;
-    let mut a = G[0];
-    let t = x + 7.5;
-    for (i, g) in G.iter().enumerate().skip(1) {
-        a += g / (x + i as Scalar);
-    }
-    0.5 * (2.0 * std::f64::consts::PI).ln() + (x + 0.5) * t.ln() - t + a.ln()
+    t_quantile(0.975, df)
 }
 
 /// A mean over seeds with its two-sided 95% Student-t interval (`n - 1` degrees of

@@ -24,7 +24,6 @@ pub mod report;
 pub mod report_files;
 pub mod results;
 pub mod seeds;
-mod svg;
 pub mod table;
 pub mod trajectories;
 

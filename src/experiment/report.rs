@@ -7,7 +7,7 @@
 use std::fmt::Write as _;
 
 use super::analysis::{
-    PairEstimates, agreement, claims, estimates, partitions, spearman, summarize, variant_estimates,
+    PairEstimates, agreement, claims, estimates, partitions, summarize, variant_estimates,
 };
 use super::bvft::BvftPick;
 use super::pair::{ERROR_METHODS, PolicyValues, VALUE_METHODS};
@@ -15,6 +15,7 @@ use super::results::EnvRun;
 use super::table::Table;
 use crate::Scalar;
 use crate::env::EnvId;
+use crate::estimate::selection::{regret_at, spearman};
 use crate::estimate::{Method, MethodMap};
 use crate::ope::{RewardModel, RolloutDiagnostics, StopReason};
 use crate::policy::Role;
@@ -103,6 +104,7 @@ pub fn tables(run: &EnvRun) -> Vec<Table> {
         sswpr_weight_table(run),
         value_table(run),
         rank_correlation_table(run),
+        regret_table(run),
         diagnostics_table(run),
         data_table(run),
     ]
@@ -240,17 +242,41 @@ fn value_table(run: &EnvRun) -> Table {
 /// Per data set, Spearman's rank correlation of each method's policy values with the
 /// true ones.
 fn rank_correlation_table(run: &EnvRun) -> Table {
-    let mut t = Table::new(
+    let t = Table::new(
         "rank_correlation",
         "Rank correlation (Spearman) of each data set's four estimated policy values with the true ones",
         &["data", "FQE", "MB", "AVG", "SSW"],
     );
+    per_data_set(run, t, spearman)
+}
+
+/// Per data set, the normalised regret@1 of each method's pick among the evaluation
+/// policies (docs/method.md §19): the best true value less the true value of the policy
+/// the method ranks first, over the range of the true values.
+fn regret_table(run: &EnvRun) -> Table {
+    let t = Table::new(
+        "regret_at_1",
+        "Normalised regret@1 (DOPE, docs/method.md §19) of each data set's pick among its policies by each method: (best true value - true value of the pick) / range of true values",
+        &["data", "FQE", "MB", "AVG", "SSW"],
+    );
+    per_data_set(run, t, |v, truth| {
+        regret_at(v, truth, 1).unwrap_or(Scalar::NAN)
+    })
+}
+
+/// `t` with a row per data set: `metric(estimates, true values)` over its pairs, per
+/// method of [`VALUE_METHODS`].
+fn per_data_set(
+    run: &EnvRun,
+    mut t: Table,
+    metric: impl Fn(&[Scalar], &[Scalar]) -> Scalar,
+) -> Table {
     for b in Role::BEHAVIORS {
         let ps: Vec<_> = run.pairs.iter().filter(|p| p.behavior == b).collect();
         let truth: Vec<Scalar> = ps.iter().map(|p| p.estimates.values.truth).collect();
         let col = |m: Method| {
             let v: Vec<Scalar> = ps.iter().map(|p| p.estimates.values.methods[m]).collect();
-            f(spearman(&v, &truth))
+            f(metric(&v, &truth))
         };
         let mut row = vec![b.to_string()];
         row.extend(VALUE_METHODS.map(col));

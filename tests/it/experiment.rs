@@ -282,7 +282,7 @@ fn tiny_run_resumes_and_never_reuses_stale_artifacts() {
 /// against b = (1, 2, 3, 4): cov 4.5, var_a 4.5, var_b 5, rho = 4.5 / sqrt(22.5) = 0.9487.
 #[test]
 fn spearman_by_hand() {
-    use ssw::experiment::analysis::spearman;
+    use ssw::estimate::selection::spearman;
     assert!((spearman(&[1.0, 2.0, 3.0, 4.0], &[10.0, 20.0, 30.0, 40.0]) - 1.0).abs() < 1e-12);
     assert!((spearman(&[4.0, 3.0, 2.0, 1.0], &[10.0, 20.0, 30.0, 40.0]) + 1.0).abs() < 1e-12);
     let rho = spearman(&[1.0, 1.0, 2.0, 3.0], &[1.0, 2.0, 3.0, 4.0]);

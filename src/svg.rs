@@ -1,29 +1,41 @@
 //! SVG primitives for the report's figures: a plotting panel mapping data to pixels
 //! with axes, ticks and labels, points, lines and rectangles, legends and the document
-//! frame. Figure content lives in [`super::figures`].
+//! frame. Figures live in `experiment::figures` (the reproduction) and `evaluate::figure` (candidate policies).
 
 use std::fmt::Write as _;
 
 use crate::Scalar;
+use crate::estimate::Method;
 
-/// A plotting area inside an SVG document, mapping data to pixels.
-pub(super) struct Panel {
-    pub(super) x: Scalar,
-    pub(super) y: Scalar,
-    pub(super) w: Scalar,
-    pub(super) h: Scalar,
-    pub(super) xr: (Scalar, Scalar),
-    pub(super) yr: (Scalar, Scalar),
+/// Colours of the methods, in [`Method::ALL`] order (colour-blind safe Okabe-Ito palette).
+pub(crate) const COLORS: [&str; 9] = [
+    "#0072B2", "#D55E00", "#009E73", "#CC79A7", "#E69F00", "#56B4E9", "#000000", "#999999",
+    "#F0E442",
+];
+
+/// A method's colour in every figure.
+pub(crate) fn method_color(m: Method) -> &'static str {
+    COLORS[m.index()]
 }
 
-pub(super) fn esc(s: &str) -> String {
+/// A plotting area inside an SVG document, mapping data to pixels.
+pub(crate) struct Panel {
+    pub(crate) x: Scalar,
+    pub(crate) y: Scalar,
+    pub(crate) w: Scalar,
+    pub(crate) h: Scalar,
+    pub(crate) xr: (Scalar, Scalar),
+    pub(crate) yr: (Scalar, Scalar),
+}
+
+pub(crate) fn esc(s: &str) -> String {
     s.replace('&', "&amp;")
         .replace('<', "&lt;")
         .replace('>', "&gt;")
 }
 
 /// Round tick positions covering `(lo, hi)`: about five at 1, 2 or 5 times a power of 10.
-pub(super) fn ticks(lo: Scalar, hi: Scalar) -> Vec<Scalar> {
+pub(crate) fn ticks(lo: Scalar, hi: Scalar) -> Vec<Scalar> {
     let span = (hi - lo).abs().max(1e-12);
     let raw = span / 5.0;
     let mag = 10f64.powf(raw.log10().floor());
@@ -41,14 +53,14 @@ pub(super) fn ticks(lo: Scalar, hi: Scalar) -> Vec<Scalar> {
     out
 }
 
-pub(super) fn tick_label(v: Scalar) -> String {
+pub(crate) fn tick_label(v: Scalar) -> String {
     let s = format!("{v:.3}");
     let s = s.trim_end_matches('0').trim_end_matches('.');
     if s == "-0" { "0".into() } else { s.to_string() }
 }
 
 /// A padded range of finite values (a unit range around a constant).
-pub(super) fn range(values: impl Iterator<Item = Scalar>) -> (Scalar, Scalar) {
+pub(crate) fn range(values: impl Iterator<Item = Scalar>) -> (Scalar, Scalar) {
     let (lo, hi) = values
         .filter(|v| v.is_finite())
         .fold((Scalar::INFINITY, Scalar::NEG_INFINITY), |(l, h), v| {
@@ -65,15 +77,15 @@ pub(super) fn range(values: impl Iterator<Item = Scalar>) -> (Scalar, Scalar) {
 }
 
 impl Panel {
-    pub(super) fn px(&self, v: Scalar) -> Scalar {
+    pub(crate) fn px(&self, v: Scalar) -> Scalar {
         self.x + (v - self.xr.0) / (self.xr.1 - self.xr.0) * self.w
     }
-    pub(super) fn py(&self, v: Scalar) -> Scalar {
+    pub(crate) fn py(&self, v: Scalar) -> Scalar {
         self.y + self.h - (v - self.yr.0) / (self.yr.1 - self.yr.0) * self.h
     }
 
     /// Frame, ticks, tick labels, axis labels and the panel's title.
-    pub(super) fn axes(&self, out: &mut String, title: &str, xlabel: &str, ylabel: &str) {
+    pub(crate) fn axes(&self, out: &mut String, title: &str, xlabel: &str, ylabel: &str) {
         let _ = writeln!(
             out,
             r##"<rect x="{:.1}" y="{:.1}" width="{:.1}" height="{:.1}" fill="none" stroke="#333"/>"##,
@@ -86,7 +98,7 @@ impl Panel {
     }
 
     /// Frame, one labelled tick per category at `x = 0, 1, ...`, the y axis and the title.
-    pub(super) fn category_axes(
+    pub(crate) fn category_axes(
         &self,
         out: &mut String,
         title: &str,
@@ -151,7 +163,7 @@ impl Panel {
         );
     }
 
-    pub(super) fn points(&self, out: &mut String, pts: &[(Scalar, Scalar)], color: &str) {
+    pub(crate) fn points(&self, out: &mut String, pts: &[(Scalar, Scalar)], color: &str) {
         let _ = write!(out, r##"<g fill="{color}" fill-opacity="0.55">"##);
         for &(x, y) in pts {
             if x.is_finite() && y.is_finite() {
@@ -166,7 +178,7 @@ impl Panel {
         let _ = writeln!(out, "</g>");
     }
 
-    pub(super) fn polyline(
+    pub(crate) fn polyline(
         &self,
         out: &mut String,
         pts: &[(Scalar, Scalar)],
@@ -189,7 +201,7 @@ impl Panel {
         );
     }
 
-    pub(super) fn rect(
+    pub(crate) fn rect(
         &self,
         out: &mut String,
         (x0, y0): (Scalar, Scalar),
@@ -208,7 +220,7 @@ impl Panel {
 }
 
 /// A legend box at `(x, y)`: a swatch and a label per entry (`line` draws a line swatch).
-pub(super) fn legend(out: &mut String, x: Scalar, y: Scalar, entries: &[(String, &str, bool)]) {
+pub(crate) fn legend(out: &mut String, x: Scalar, y: Scalar, entries: &[(String, &str, bool)]) {
     for (i, (label, color, line)) in entries.iter().enumerate() {
         let yy = y + 16.0 * i as Scalar;
         if *line {
@@ -234,7 +246,7 @@ pub(super) fn legend(out: &mut String, x: Scalar, y: Scalar, entries: &[(String,
     }
 }
 
-pub(super) fn document(w: Scalar, h: Scalar, title: &str, body: &str) -> String {
+pub(crate) fn document(w: Scalar, h: Scalar, title: &str, body: &str) -> String {
     format!(
         "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"{w}\" height=\"{h}\" viewBox=\"0 0 {w} {h}\" font-family=\"sans-serif\">\n<title>{}</title>\n<rect width=\"100%\" height=\"100%\" fill=\"white\"/>\n<text x=\"{:.1}\" y=\"22\" font-size=\"15\" text-anchor=\"middle\" font-weight=\"bold\">{}</text>\n{body}</svg>\n",
         esc(title),
