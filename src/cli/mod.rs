@@ -4,6 +4,8 @@
 pub mod collect;
 pub mod combine;
 pub mod evaluate;
+mod evaluate_args;
+mod evaluate_many;
 pub mod fit_estimators;
 pub mod progress;
 pub mod report;

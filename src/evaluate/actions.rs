@@ -17,7 +17,7 @@ use crate::ope::PreparedFqeData;
 use crate::ope::fqe::next_action_draws;
 use crate::policy::{ContinuousPolicy, Policy, PolicyScratch};
 use crate::seed::Streams;
-use crate::states::{QuerySet, States};
+use crate::states::{QueryColumn, QuerySet, States};
 use crate::{Error, Result, Scalar};
 
 /// Where an evaluation draws a stochastic continuous policy's actions: `samples` draws
@@ -67,6 +67,18 @@ impl std::fmt::Display for QueryAction {
     }
 }
 
+/// The queries a policy's value is over: each of some episodes' initial states with the
+/// actions the policy takes there, each query's weight (its action's probability, or
+/// `1 / K` for one of `K` draws) and the position of its episode among them.
+pub struct InitialQueries<C: QueryColumn> {
+    /// The queries, each episode's together.
+    pub queries: QuerySet<C>,
+    /// Per query, its weight; an episode's weights sum to 1.
+    pub weights: Vec<Scalar>,
+    /// Per query, its episode's position in the episodes asked for.
+    pub starts: Vec<usize>,
+}
+
 /// The kind-specific steps of an evaluation: implemented for `Vec<usize>` (discrete
 /// actions: every action the policy can take, weighted by its probability) and
 /// [`States`] (a box: `K` draws of the policy's action, each of weight `1 / K`), and only
@@ -82,7 +94,7 @@ pub trait EvaluatedActions: LogActions {
         policy: &EvalPolicy,
         episodes: &[usize],
         draws: ActionDraws<'_>,
-    ) -> Result<(QuerySet<Self>, Vec<Scalar>)>;
+    ) -> Result<InitialQueries<Self>>;
 
     /// FQE's view of `part` under `policy`: the policy's action probabilities (or a
     /// table's action, or `K` action draws) at the next states.
@@ -129,12 +141,12 @@ impl EvaluatedActions for Vec<usize> {
         policy: &EvalPolicy,
         episodes: &[usize],
         _: ActionDraws<'_>,
-    ) -> Result<(QuerySet, Vec<Scalar>)> {
+    ) -> Result<InitialQueries<Self>> {
         let n_act = task.n_actions();
         let rows: Vec<usize> = episodes.iter().map(|&e| log.initial_rows[e]).collect();
         let starts = log.data.states.select(&rows);
         let mut queries = QuerySet::new(task.state_dim());
-        let mut weights = Vec::new();
+        let (mut weights, mut at) = (Vec::new(), Vec::new());
         match policy.acting() {
             Some(p) => {
                 let mut probs = vec![0.0; starts.len() * n_act];
@@ -144,6 +156,7 @@ impl EvaluatedActions for Vec<usize> {
                         if probs[i * n_act + a] > 0.0 {
                             queries.push(s, a);
                             weights.push(probs[i * n_act + a]);
+                            at.push(i);
                         }
                     }
                 }
@@ -152,13 +165,18 @@ impl EvaluatedActions for Vec<usize> {
                 let t = policy
                     .table()
                     .ok_or_else(|| Error::input("policy", "neither acts nor is an action table"))?;
-                for (&e, s) in episodes.iter().zip(starts.rows()) {
+                for (i, (&e, s)) in episodes.iter().zip(starts.rows()).enumerate() {
                     queries.push(s, t.require(log.original[e], 0, "an initial state")?);
                     weights.push(1.0);
+                    at.push(i);
                 }
             }
         }
-        Ok((queries, weights))
+        Ok(InitialQueries {
+            queries,
+            weights,
+            starts: at,
+        })
     }
 
     fn fqe_data(
@@ -258,7 +276,7 @@ impl EvaluatedActions for States {
         policy: &EvalPolicy,
         episodes: &[usize],
         draws: ActionDraws<'_>,
-    ) -> Result<(QuerySet<States>, Vec<Scalar>)> {
+    ) -> Result<InitialQueries<Self>> {
         let p = continuous(policy)?;
         let k = draws.samples.max(1);
         let rows: Vec<usize> = episodes.iter().map(|&e| log.initial_rows[e]).collect();
@@ -268,7 +286,11 @@ impl EvaluatedActions for States {
         for (r, a) in actions.rows().enumerate() {
             queries.push_box(starts.row(r / k), a);
         }
-        Ok((queries, vec![1.0 / k as Scalar; actions.len()]))
+        Ok(InitialQueries {
+            queries,
+            weights: vec![1.0 / k as Scalar; actions.len()],
+            starts: (0..actions.len()).map(|r| r / k).collect(),
+        })
     }
 
     fn fqe_data(

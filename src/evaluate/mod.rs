@@ -15,16 +15,21 @@
 //! do the two differ (`src/evaluate/actions.rs`).
 
 mod actions;
+pub mod candidates;
 mod checks;
+pub mod figure;
+mod intervals;
 mod prepared_log;
+pub mod selection;
 pub mod summary;
 
 use serde::{Deserialize, Serialize};
 
 use self::actions::ActionDraws;
-pub use self::actions::{EvaluatedActions, QueryAction};
+pub use self::actions::{EvaluatedActions, InitialQueries, QueryAction};
 use self::checks::CheckInputs;
 pub use self::checks::{Warning, WarningKind};
+pub use self::intervals::ValueIntervals;
 use self::prepared_log::PreparedLog;
 use crate::checked::Checked;
 pub use crate::data::action_table::ActionTable;
@@ -110,6 +115,24 @@ pub struct EvaluateConfig {
     /// deterministic policy takes one. Recorded (as used) only for a box.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub action_samples: Option<usize>,
+    /// The two-sided level of the value's intervals (docs/method.md §18), computed under
+    /// `perturbation` bootstrap; recorded when not the default 0.9.
+    #[serde(
+        default = "default_interval_level",
+        skip_serializing_if = "is_default_interval_level"
+    )]
+    pub interval_level: Scalar,
+}
+
+/// The default of [`EvaluateConfig::interval_level`]: a nominal 90% interval.
+pub const DEFAULT_INTERVAL_LEVEL: Scalar = 0.9;
+
+fn default_interval_level() -> Scalar {
+    DEFAULT_INTERVAL_LEVEL
+}
+
+fn is_default_interval_level(level: &Scalar) -> bool {
+    *level == DEFAULT_INTERVAL_LEVEL
 }
 
 /// The default of [`EvaluateConfig::action_samples`]: one draw per state. FQE's targets
@@ -150,6 +173,7 @@ impl Default for EvaluateConfig {
             perturbation: Perturbation::Init,
             value_states: DEFAULT_VALUE_STATES,
             action_samples: None,
+            interval_level: DEFAULT_INTERVAL_LEVEL,
         }
     }
 }
@@ -185,6 +209,9 @@ impl EvaluateConfig {
         }
         if self.action_samples == Some(0) {
             return Err(Error::config("action_samples", "must be at least 1"));
+        }
+        if !(self.interval_level > 0.0 && self.interval_level < 1.0) {
+            return Err(Error::config("interval_level", "must lie in (0, 1)"));
         }
         Ok(Checked::after_check(self.clone()))
     }
@@ -266,6 +293,10 @@ pub struct Evaluation {
     pub value: Estimates,
     /// Mean member standard deviation over the initial-state queries, FQE and MB.
     pub value_spread: (Scalar, Option<Scalar>),
+    /// Each method's interval for the value from the members' bootstrap refits
+    /// (docs/method.md §18), under `perturbation` bootstrap.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub value_intervals: Option<ValueIntervals>,
     /// SSW's model-based weight over the initial-state queries.
     pub value_weights: Option<WeightDistribution>,
     /// Per initial-state query (a state repeats once per action the policy can take).
@@ -300,6 +331,62 @@ pub struct Evaluation {
     /// [`EvaluateConfig::value_states`] (absent: all of them).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub value_states: Option<ValueStates>,
+    /// The inputs the evaluation read, each with its SHA-256 (filled by the caller that
+    /// read them; empty from [`evaluate`] itself).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub inputs: Vec<InputRecord>,
+}
+
+/// What part an input plays in an evaluation.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum InputRole {
+    /// The logged transitions.
+    Log,
+    /// The task spec.
+    Spec,
+    /// The (state, action) queries.
+    Queries,
+    /// A policy file (network, archive, actor or action table).
+    Policy,
+    /// A policy served by a program: the command line.
+    PolicyCommand,
+    /// The policies' true values.
+    Truth,
+}
+
+/// One input of an evaluation, named by its path (or command line) and its SHA-256.
+#[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub struct InputRecord {
+    /// What it is.
+    pub role: InputRole,
+    /// The path as given, or the command line.
+    pub source: String,
+    /// SHA-256 of the file's bytes, or of the command line's UTF-8.
+    pub sha256: String,
+}
+
+impl InputRecord {
+    /// The file at `path` in `role`, with its digest.
+    ///
+    /// # Errors
+    /// [`Error::Io`] if the file cannot be read.
+    pub fn file(role: InputRole, path: &std::path::Path) -> Result<Self> {
+        Ok(InputRecord {
+            role,
+            source: path.display().to_string(),
+            sha256: crate::sha256::file_hex(path)?,
+        })
+    }
+
+    /// A policy command line, with the digest of its text.
+    pub fn command(command: &str) -> Self {
+        InputRecord {
+            role: InputRole::PolicyCommand,
+            source: command.to_string(),
+            sha256: crate::sha256::hex(command.as_bytes()),
+        }
+    }
 }
 
 /// The initial states a policy's value is computed over, when they are a subsample of
@@ -428,7 +515,6 @@ fn reward_scale<A: ActionColumn>(data: &Dataset<A>) -> Scalar {
 /// What the model-based side of an evaluation starts from.
 struct ModelBasedInputs<'a, C: EvaluatedActions> {
     task: &'a UserTask,
-    log: &'a PreparedLog<C>,
     policy: &'a C::Policy,
     /// Every query: the initial-state ones, then the user's.
     queries: &'a QuerySet<C>,
@@ -437,38 +523,24 @@ struct ModelBasedInputs<'a, C: EvaluatedActions> {
     /// The fitted FQE members and their predictions on `queries`.
     fqe: (&'a FittedFqe, &'a Predictions),
     config: &'a EvaluateConfig,
-    /// How the rollouts end.
-    termination: Termination,
     /// BVFT's queries, if it runs.
     bvft: Option<&'a BvftQueries<C>>,
     progress: &'a dyn Progress,
 }
 
-/// The model-based side of an evaluation: fit the members, roll them out (recording
+/// The model-based side of an evaluation: roll the fitted members `mbe` out (recording
 /// SSWPR's partial rollouts) and combine with FQE's predictions on the queries.
-fn model_based<C: EvaluatedActions>(inputs: &ModelBasedInputs<'_, C>) -> Result<ModelBased> {
+fn model_based<C: EvaluatedActions>(
+    inputs: &ModelBasedInputs<'_, C>,
+    mbe: &FittedMbe,
+) -> Result<ModelBased> {
     let (task, config, progress) = (inputs.task, inputs.config, inputs.progress);
     let gamma = task.spec().gamma;
-    let (mtrain, mval) = mbe_split(&inputs.log.data, config.mbe.val_fraction, config.seed)?;
-    let mbe_config = MbeConfig {
-        termination: inputs.termination,
-        ..config.mbe.clone()
-    }
-    .check()?;
-    let fit = MbeFit {
-        train: &mtrain,
-        val: &mval,
-        task,
-        config: &mbe_config,
-        seed: config.seed,
-        identity: "evaluate/mbe",
-    };
-    let mbe = model_based_fits(&fit, (inputs.termination, config), progress)?;
     progress.stage("model rollouts (members)", config.members);
     let no_values = empty_like(inputs.queries);
     let set = mb_prediction_set(&ModelPredictionRequest {
         task,
-        ensemble: &mbe,
+        ensemble: mbe,
         policy: inputs.policy,
         sets: QuerySets {
             tuples: inputs.queries.queries(),
@@ -499,7 +571,7 @@ fn model_based<C: EvaluatedActions>(inputs: &ModelBasedInputs<'_, C>) -> Result<
         gamma,
     })?;
     let (median, std) = query_summaries(&set.tuples);
-    let on_bvft = mb_on_bvft(inputs, &mbe)?;
+    let on_bvft = mb_on_bvft(inputs, mbe)?;
     Ok(ModelBased {
         tuples: set.tuples.clone(),
         on_bvft,
@@ -583,6 +655,106 @@ fn mb_on_bvft<C: EvaluatedActions>(
     .tuples)
 }
 
+/// The model-based members of an evaluation, fitted on the log's model split with the
+/// rollouts' termination rule `rule`: they depend on the log alone, not on the policy.
+fn fit_models<C: EvaluatedActions>(
+    task: &UserTask,
+    log: &PreparedLog<C>,
+    rule: Termination,
+    config: &EvaluateConfig,
+    progress: &dyn Progress,
+) -> Result<FittedMbe> {
+    let (mtrain, mval) = mbe_split(&log.data, config.mbe.val_fraction, config.seed)?;
+    let mbe_config = MbeConfig {
+        termination: rule,
+        ..config.mbe.clone()
+    }
+    .check()?;
+    let fit = MbeFit {
+        train: &mtrain,
+        val: &mval,
+        task,
+        config: &mbe_config,
+        seed: config.seed,
+        identity: "evaluate/mbe",
+    };
+    model_based_fits(&fit, (rule, config), progress)
+}
+
+/// What every policy's evaluation on one log shares: the prepared log, the rollouts'
+/// termination rule, SSW's reference set and (when asked for) the fitted model-based
+/// members. Fitted once by [`SharedFits::fit`], it serves any number of policies
+/// through [`evaluate_policy`], each evaluation equal to [`evaluate`]'s of that policy
+/// alone (same seed, same settings): no stream depends on which policies share it.
+pub struct SharedFits<C: EvaluatedActions = Vec<usize>> {
+    log: PreparedLog<C>,
+    log_ends: EpisodeEnds,
+    /// Episodes of the log that terminated.
+    terminated: usize,
+    /// The rule and why.
+    termination: (Termination, String),
+    reference: QuerySet<C>,
+    mbe: Option<FittedMbe>,
+}
+
+impl<C: EvaluatedActions> std::fmt::Debug for SharedFits<C> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("SharedFits")
+            .field("transitions", &self.log.data.len())
+            .field("episodes", &self.log.episodes())
+            .field("termination", &self.termination.0)
+            .field("models", &self.mbe.as_ref().map(|m| m.members().len()))
+            .finish()
+    }
+}
+
+impl<C: EvaluatedActions> SharedFits<C> {
+    /// Prepares `log` (already [checked](Log::check) against `task`), chooses the
+    /// termination rule and, with `models`, fits the model-based members (needed by any
+    /// policy that acts in any state; an action table alone does not need them).
+    ///
+    /// # Errors
+    /// If the log is too small to split, the asked-for termination rule does not apply,
+    /// or a fit fails (naming the member and the step).
+    pub fn fit(
+        task: &UserTask,
+        log: Log<C>,
+        (config, models): (&Checked<EvaluateConfig>, bool),
+        progress: &dyn Progress,
+    ) -> Result<Self> {
+        let config: &EvaluateConfig = config;
+        let log_ends = log.ends.clone();
+        let log = PreparedLog::new(log, config)?;
+        let terminated = terminated_episodes(task, &log.data);
+        let termination =
+            choose_termination(config.termination, task, (terminated, log.episodes()))?;
+        let reference = log
+            .train
+            .draw(config.reference, config.seed, "evaluate/reference");
+        let mbe = models
+            .then(|| fit_models(task, &log, termination.0, config, progress))
+            .transpose()?;
+        Ok(SharedFits {
+            log,
+            log_ends,
+            terminated,
+            termination,
+            reference,
+            mbe,
+        })
+    }
+
+    /// Whether the model-based members were fitted.
+    pub fn has_models(&self) -> bool {
+        self.mbe.is_some()
+    }
+
+    /// The prepared log's transitions.
+    pub fn transitions(&self) -> usize {
+        self.log.data.len()
+    }
+}
+
 /// What [`evaluate`] evaluates.
 #[derive(Debug)]
 pub struct EvaluateInputs<'a, C: QueryColumn = Vec<usize>> {
@@ -598,8 +770,19 @@ pub struct EvaluateInputs<'a, C: QueryColumn = Vec<usize>> {
     pub warnings: Vec<String>,
 }
 
+/// One policy of [`evaluate_policy`], with its queries and the inputs' warnings.
+#[derive(Debug)]
+pub struct PolicyInputs<'a, C: QueryColumn = Vec<usize>> {
+    /// The policy to evaluate.
+    pub policy: &'a EvalPolicy,
+    /// The (state, action) queries to estimate besides the policy's value (may be empty).
+    pub queries: &'a QuerySet<C>,
+    /// Warnings from reading the inputs, carried into the result.
+    pub warnings: Vec<String>,
+}
+
 /// Evaluates the policy of `inputs` on its log at the log's initial states and at its
-/// queries.
+/// queries: [`SharedFits::fit`] then [`evaluate_policy`].
 ///
 /// # Errors
 /// If the log is too small to split, the policy does not fit the task, or a fit fails
@@ -616,34 +799,60 @@ pub fn evaluate<C: EvaluatedActions>(
         queries,
         warnings,
     } = inputs;
+    check_policy::<C>(config, policy)?;
+    let models = C::acting(policy).is_some();
+    let shared = SharedFits::fit(task, log, (config, models), progress)?;
+    let inputs = PolicyInputs {
+        policy,
+        queries,
+        warnings,
+    };
+    evaluate_policy(task, &shared, inputs, config, progress)
+}
+
+/// Evaluates one policy on the log of `shared` (fitted with the same `config` and
+/// `task`) at the log's initial states and at its queries.
+///
+/// # Errors
+/// If the policy does not fit the task or cannot be evaluated under `config` (see
+/// [`check_policy`]), it acts in any state but `shared` holds no model-based members,
+/// or an FQE fit fails.
+pub fn evaluate_policy<C: EvaluatedActions>(
+    task: &UserTask,
+    shared: &SharedFits<C>,
+    inputs: PolicyInputs<'_, C>,
+    config: &Checked<EvaluateConfig>,
+    progress: &dyn Progress,
+) -> Result<Evaluation> {
+    let PolicyInputs {
+        policy,
+        queries,
+        warnings,
+    } = inputs;
     let config: &EvaluateConfig = config;
-    check_perturbation::<C>(config, policy)?;
-    let log_ends = log.ends.clone();
-    let log = PreparedLog::new(log, config)?;
-    let terminated = terminated_episodes(task, &log.data);
-    let (termination, reason) =
-        choose_termination(config.termination, task, (terminated, log.episodes()))?;
-    let starts = ValueQueries::new(&log, task, policy, config)?;
+    check_policy::<C>(config, policy)?;
+    let (log, terminated) = (&shared.log, shared.terminated);
+    let (termination, reason) = shared.termination.clone();
+    let starts = ValueQueries::new(log, task, policy, config)?;
     let (n_init, used) = (starts.queries.len(), starts.episodes);
     let all = starts.followed_by(queries);
 
     let every = starts.every.as_ref().map(|(q, _)| q);
-    let est = estimates(
-        task,
-        &log,
-        (policy, termination),
-        (&all, every),
-        config,
-        progress,
-    )?;
+    let est = estimates(task, shared, policy, (&all, every), config, progress)?;
     let init_w = &starts.weights[..];
-    let bvft = bvft_report(&est, (n_init, init_w), used, &log, task)?;
+    let bvft = bvft_report(&est, (n_init, init_w), used, log, task)?;
     let (q_fqe, mb, skipped) = (est.q_fqe, est.mb, est.skipped);
     let results = query_results(&all, &q_fqe, mb.as_ref());
     let (initial, user) = results.split_at(n_init);
     let (value, value_spread) = policy_value(initial, init_w, used);
     let value_states = starts.report(&value, est.fqe_every.as_ref(), log.episodes());
     let opera = opera_of(config, (&q_fqe, mb.as_ref()), &value, (user, init_w, used))?;
+    let intervals = intervals::value_intervals(
+        config,
+        &starts.refit_inputs(),
+        (&q_fqe, mb.as_ref().map(|m| (&m.tuples, &m.alpha[..]))),
+        (&value, opera.as_ref()),
+    );
     let termination = TerminationReport {
         rule: termination,
         reason,
@@ -667,6 +876,7 @@ pub fn evaluate<C: EvaluatedActions>(
         episodes: log.episodes(),
         value,
         value_spread,
+        value_intervals: intervals,
         value_weights: weight_distribution(initial),
         initial: initial.to_vec(),
         query_weights: weight_distribution(user),
@@ -674,12 +884,13 @@ pub fn evaluate<C: EvaluatedActions>(
         fqe_stops: est.fqe_stops,
         mb_diagnostics: mb.map_or_else(Vec::new, |m| m.diagnostics),
         skipped,
-        log_ends,
+        log_ends: shared.log_ends.clone(),
         termination,
         warnings,
         bvft,
         opera,
         value_states,
+        inputs: Vec::new(),
     })
 }
 
@@ -725,6 +936,8 @@ fn empty_like<C: ActionColumn>(like: &QuerySet<C>) -> QuerySet<C> {
 struct ValueQueries<C: QueryColumn> {
     queries: QuerySet<C>,
     weights: Vec<Scalar>,
+    /// Per query, its initial state's position among those used.
+    starts: Vec<usize>,
     /// Initial states used.
     episodes: usize,
     /// Every episode's queries and weights, when `queries` are a subsample.
@@ -744,19 +957,30 @@ impl<C: EvaluatedActions> ValueQueries<C> {
             seed: config.seed,
             label: "evaluate/initial-actions",
         };
-        let (queries, weights) = C::initial_queries(log, task, policy, &used, draws)?;
+        let initial = C::initial_queries(log, task, policy, &used, draws)?;
         let every = if used.len() < log.episodes() {
             let all: Vec<usize> = (0..log.episodes()).collect();
-            Some(C::initial_queries(log, task, policy, &all, draws)?)
+            let every = C::initial_queries(log, task, policy, &all, draws)?;
+            Some((every.queries, every.weights))
         } else {
             None
         };
         Ok(ValueQueries {
-            queries,
-            weights,
+            queries: initial.queries,
+            weights: initial.weights,
+            starts: initial.starts,
             episodes: used.len(),
             every,
         })
+    }
+
+    /// What the value's refits read of these queries.
+    fn refit_inputs(&self) -> intervals::ValueQueryWeights<'_> {
+        intervals::ValueQueryWeights {
+            weights: &self.weights,
+            starts: &self.starts,
+            episodes: self.episodes,
+        }
     }
 
     /// These queries followed by the user's `queries`: every query the estimators answer.
@@ -786,9 +1010,14 @@ impl<C: EvaluatedActions> ValueQueries<C> {
     }
 }
 
-/// A bootstrap needs a policy that acts in any state: an action table's actions are
-/// keyed by the log's own episodes, which a resample repeats and renumbers.
-fn check_perturbation<C: EvaluatedActions>(
+/// Whether `policy` can be evaluated under `config`: a bootstrap needs a policy that acts
+/// in any state (an action table's actions are keyed by the log's own episodes, which a
+/// resample repeats and renumbers). [`evaluate_policy`] checks it; a caller evaluating
+/// several policies can check them all before fitting anything.
+///
+/// # Errors
+/// [`Error::InvalidConfig`] naming `perturbation` for an action table under a bootstrap.
+pub fn check_policy<C: EvaluatedActions>(
     config: &EvaluateConfig,
     policy: &EvalPolicy,
 ) -> Result<()> {
@@ -1019,23 +1248,29 @@ struct EstimatorOutputs<C: QueryColumn> {
 /// Fits both ensembles (networks in `config.precision`) and predicts at every query.
 fn estimates<C: EvaluatedActions>(
     task: &UserTask,
-    log: &PreparedLog<C>,
-    (policy, termination): (&EvalPolicy, Termination),
+    shared: &SharedFits<C>,
+    policy: &EvalPolicy,
     (all, every): (&QuerySet<C>, Option<&QuerySet<C>>),
     config: &EvaluateConfig,
     progress: &dyn Progress,
 ) -> Result<EstimatorOutputs<C>> {
+    let log = &shared.log;
+    let acting = C::acting(policy);
+    if acting.is_some() && shared.mbe.is_none() {
+        return Err(Error::config(
+            "models",
+            "the policy acts in any state but the shared fits hold no model-based members \
+             (fit them with `models` set)",
+        ));
+    }
     let fqe = fit_fqe(task, log, policy, config, progress)?;
     let space = task.action_space();
-    let reference = log
-        .train
-        .draw(config.reference, config.seed, "evaluate/reference");
     let q_fqe = fqe.predict_in(all.queries(), space)?;
     let fqe_every = every
         .map(|q| fqe.predict_in(q.queries(), space))
         .transpose()?;
     // BVFT's queries and FQE's members on them.
-    let bvft = match C::acting(policy) {
+    let bvft = match acting {
         Some(p) if config.bvft_transitions > 0 => {
             let draws = ActionDraws {
                 samples: action_samples(config, policy),
@@ -1048,8 +1283,21 @@ fn estimates<C: EvaluatedActions>(
         }
         _ => None,
     };
-    let (mb, skipped) = match C::acting(policy) {
-        None => (
+    let (mb, skipped) = match (acting, &shared.mbe) {
+        (Some(p), Some(mbe)) => {
+            let inputs = ModelBasedInputs {
+                task,
+                policy: p,
+                queries: all,
+                reference: &shared.reference,
+                fqe: (&fqe, &q_fqe),
+                config,
+                bvft: bvft.as_ref().map(|(queries, _)| queries),
+                progress,
+            };
+            (Some(model_based(&inputs, mbe)?), None)
+        }
+        _ => (
             None,
             Some(
                 "the policy is an action table: model-based rollouts visit states outside the \
@@ -1057,21 +1305,6 @@ fn estimates<C: EvaluatedActions>(
                  network policy"
                     .to_string(),
             ),
-        ),
-        Some(p) => (
-            Some(model_based(&ModelBasedInputs {
-                task,
-                log,
-                policy: p,
-                queries: all,
-                reference: &reference,
-                fqe: (&fqe, &q_fqe),
-                config,
-                termination,
-                bvft: bvft.as_ref().map(|(queries, _)| queries),
-                progress,
-            })?),
-            None,
         ),
     };
     let fqe_stops = fqe.stops();

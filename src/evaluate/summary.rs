@@ -49,11 +49,29 @@ fn write_summary(out: &mut String, r: &Evaluation) {
         "\npolicy value over {over} ({} transitions, {} members per method):",
         r.transitions, r.config.members
     );
-    let _ = writeln!(out, "method   estimate");
+    match &r.value_intervals {
+        None => {
+            let _ = writeln!(out, "method   estimate");
+        }
+        Some(v) => {
+            let _ = writeln!(
+                out,
+                "method   estimate  {:.0}% interval ({} bootstrap refits, docs/method.md §18)",
+                v.level * 100.0,
+                v.refits
+            );
+        }
+    }
     let fqe = r.value[Method::Fqe].unwrap_or(f64::NAN);
-    let _ = writeln!(out, "FQE      {fqe:>8.3}");
+    let _ = writeln!(out, "FQE      {fqe:>8.3}{}", interval_cell(r, Method::Fqe));
     for m in METHODS.into_iter().filter(|&m| m != Method::Fqe) {
-        let _ = writeln!(out, "{:<8} {:>8}", m.name(), opt(r.value[m]));
+        let _ = writeln!(
+            out,
+            "{:<8} {:>8}{}",
+            m.name(),
+            opt(r.value[m]),
+            interval_cell(r, m)
+        );
     }
     write_peers(out, r);
     let _ = writeln!(
@@ -95,13 +113,22 @@ fn write_summary(out: &mut String, r: &Evaluation) {
     }
 }
 
+/// `  [lo, hi]` of method `m`'s value interval, or nothing without one.
+fn interval_cell(r: &Evaluation, m: Method) -> String {
+    r.value_intervals
+        .as_ref()
+        .and_then(|v| v.methods.get(m))
+        .map_or_else(String::new, |i| format!("  [{:.3}, {:.3}]", i.lo, i.hi))
+}
+
 /// OPERA's and BVFT's policy values, where they ran.
 fn write_peers(out: &mut String, r: &Evaluation) {
     if let Some(o) = &r.opera {
         let _ = writeln!(
             out,
-            "OPERA    {:>8.3}  (weights FQE {:.3}, MB {:.3} from {} bootstrap members; estimated RMSE {:.3})",
+            "OPERA    {:>8.3}{}  (weights FQE {:.3}, MB {:.3} from {} bootstrap members; estimated RMSE {:.3})",
             o.weighting.value,
+            interval_cell(r, Method::Opera),
             o.weighting.alpha.0,
             o.weighting.alpha.1,
             r.config.members,

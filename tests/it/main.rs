@@ -7,6 +7,7 @@ mod common;
 
 mod actors;
 mod bootstrap;
+mod candidates;
 mod cli_combine;
 mod cli_policies;
 mod cli_reproduce;

@@ -1,0 +1,253 @@
+//! Several candidate policies on one log: the shared model-based fits give each policy
+//! the evaluation it gets alone; the CLI keeps a failing policy's neighbours, resumes,
+//! and writes the selection table with intervals, rankings, picks and, given the true
+//! values, DOPE's metrics; every evaluation names its inputs by SHA-256.
+#![cfg(feature = "cli")]
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+use ssw::data::log::Log;
+use ssw::env::{TaskSpec, UserTask};
+use ssw::evaluate::{
+    EvaluateConfig, EvaluateInputs, PolicyInputs, SharedFits, evaluate, evaluate_policy,
+    load_policy,
+};
+use ssw::ope::{FqeConfig, MbeConfig, Perturbation};
+use ssw::progress::Silent;
+use ssw::states::QuerySet;
+
+fn root(rel: &str) -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join(rel)
+}
+
+fn tiny(perturbation: Perturbation) -> EvaluateConfig {
+    EvaluateConfig {
+        members: 3,
+        fqe: FqeConfig {
+            max_steps: 600,
+            ..FqeConfig::default()
+        },
+        mbe: MbeConfig {
+            max_steps: 300,
+            ..MbeConfig::default()
+        },
+        bvft_transitions: 40,
+        reference: 200,
+        perturbation,
+        ..EvaluateConfig::default()
+    }
+}
+
+/// Two policies (a network and an action table) through one [`SharedFits`] give, byte
+/// for byte, the evaluations each gets from [`evaluate`] alone; under a bootstrap the
+/// value's intervals hold the estimates, from one refit per member.
+#[test]
+fn shared_fits_give_each_policy_its_own_evaluation() {
+    let spec = TaskSpec::load(&root("fixtures/evaluate/mountaincar-spec.json")).unwrap();
+    let task = UserTask::new(spec, "spec").unwrap();
+    let load_log = || {
+        let mut log = Log::load(&root("fixtures/evaluate/mountaincar-b1-log.csv"), 3).unwrap();
+        log.check(&task, false).unwrap();
+        log
+    };
+    let policies = [
+        load_policy(&root("fixtures/policies/mountaincar/e1.json"), &task).unwrap(),
+        load_policy(&root("fixtures/evaluate/mountaincar-e1-actions.csv"), &task).unwrap(),
+        load_policy(&root("fixtures/policies/mountaincar/e2.json"), &task).unwrap(),
+    ];
+    let queries = QuerySet::new(3);
+    let config = tiny(Perturbation::Init).check().unwrap();
+    let shared = SharedFits::fit(&task, load_log(), (&config, true), &Silent).unwrap();
+    for policy in &policies[..2] {
+        let inputs = PolicyInputs {
+            policy,
+            queries: &queries,
+            warnings: vec!["read".into()],
+        };
+        let together = evaluate_policy(&task, &shared, inputs, &config, &Silent).unwrap();
+        let alone = evaluate(
+            EvaluateInputs {
+                task: &task,
+                log: load_log(),
+                policy,
+                queries: &queries,
+                warnings: vec!["read".into()],
+            },
+            &config,
+            &Silent,
+        )
+        .unwrap();
+        let json = |e| serde_json::to_string(e).unwrap();
+        assert_eq!(json(&together), json(&alone));
+        assert!(
+            together.value_intervals.is_none(),
+            "no refits without a bootstrap"
+        );
+    }
+    let boot = tiny(Perturbation::Bootstrap).check().unwrap();
+    let shared = SharedFits::fit(&task, load_log(), (&boot, true), &Silent).unwrap();
+    let inputs = PolicyInputs {
+        policy: &policies[2],
+        queries: &queries,
+        warnings: Vec::new(),
+    };
+    let e = evaluate_policy(&task, &shared, inputs, &boot, &Silent).unwrap();
+    let iv = e
+        .value_intervals
+        .as_ref()
+        .expect("a bootstrap gives intervals");
+    assert_eq!((iv.refits, iv.level), (3, 0.9));
+    for (m, i) in iv.methods.iter() {
+        let v = match m {
+            ssw::estimate::Method::Opera => e.opera.as_ref().unwrap().weighting.value,
+            m => e.value[m].unwrap(),
+        };
+        assert!(
+            i.lo < v && v < i.hi,
+            "{m:?}: {v} outside [{}, {}]",
+            i.lo,
+            i.hi
+        );
+        let half = ssw::estimate::interval::t_quantile(0.95, 2) * i.se;
+        assert!(((i.hi - i.lo) / 2.0 - half).abs() < 1e-9 * (1.0 + half));
+        assert_eq!(i.refits.len(), 3);
+    }
+    let names: Vec<_> = iv.methods.methods().collect();
+    use ssw::estimate::Method::*;
+    assert_eq!(names, vec![Fqe, Mb, Avg, Ssw, Opera]);
+}
+
+fn ssw() -> Command {
+    let mut c = Command::new(env!("CARGO_BIN_EXE_ssw"));
+    c.current_dir(env!("CARGO_MANIFEST_DIR"));
+    c
+}
+
+/// A failing program stops only its own evaluation (named); the others are written; the
+/// same output directory with the program replaced resumes, evaluating only it; the
+/// selection table then ranks all three, picks by SSW's estimate and lower bound, and
+/// with the true values reports DOPE's metrics.
+#[test]
+fn the_cli_keeps_finished_policies_resumes_and_writes_the_selection_table() {
+    let dir = std::env::temp_dir().join(format!("ssw-candidates-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    let list = dir.join("policies.txt");
+    let policies = root("fixtures/policies/mountaincar");
+    let write_list = |third: &str| {
+        let text = format!(
+            "# candidates\npolicy e1={p}/e1.json\npolicy b2={p}/b2.json\n{third}\n",
+            p = policies.display()
+        );
+        std::fs::write(&list, text).unwrap();
+    };
+    let out = dir.join("out");
+    let run = |extra: &[&str]| {
+        ssw()
+            .args([
+                "evaluate",
+                "--data",
+                "fixtures/evaluate/mountaincar-b1-log.csv",
+            ])
+            .args(["--spec", "fixtures/evaluate/mountaincar-spec.json"])
+            .args(["--members", "3", "--fqe-steps", "600", "--mbe-steps", "300"])
+            .args(["--bvft-transitions", "0", "--reference", "200"])
+            .args(["--perturbation", "bootstrap", "--policies"])
+            .arg(&list)
+            .arg("--out")
+            .arg(&out)
+            .args(extra)
+            .output()
+            .unwrap()
+    };
+    write_list("policy-command broken=python3 -c \"import sys; sys.exit(3)\"");
+    let o = run(&[]);
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success());
+    assert!(
+        stderr.contains("policy broken") && stderr.contains("1 of 3 policies failed"),
+        "{stderr}"
+    );
+    for name in ["e1", "b2"] {
+        assert!(
+            out.join("policies")
+                .join(name)
+                .join("evaluation.json")
+                .exists()
+        );
+    }
+    assert!(!out.join("selection.json").exists());
+    let e1_before = std::fs::read(out.join("policies/e1/evaluation.json")).unwrap();
+
+    write_list(&format!("policy broken={}/e2.json", policies.display()));
+    let truth = dir.join("truth.json");
+    std::fs::write(&truth, r#"{"e1": -40.0, "b2": -60.0, "broken": -35.0}"#).unwrap();
+    let o = run(&["--truth", truth.to_str().unwrap(), "--top-k", "2"]);
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "{stderr}");
+    assert!(
+        stderr.contains("2 of 3 policies already evaluated"),
+        "{stderr}"
+    );
+    assert_eq!(
+        std::fs::read(out.join("policies/e1/evaluation.json")).unwrap(),
+        e1_before
+    );
+
+    let table: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("selection.json")).unwrap()).unwrap();
+    let rows = table["policies"].as_array().unwrap();
+    assert_eq!(rows.len(), 3);
+    let ssw_of = |r: &serde_json::Value| r["values"]["ssw"].as_f64().unwrap();
+    let best = rows
+        .iter()
+        .max_by(|a, b| ssw_of(a).total_cmp(&ssw_of(b)))
+        .unwrap();
+    assert_eq!(table["pick"], best["name"]);
+    assert_eq!(table["rankings"]["ssw"][0], best["name"]);
+    let lower = |r: &serde_json::Value| r["intervals"]["ssw"][0].as_f64().unwrap();
+    let safest = rows
+        .iter()
+        .max_by(|a, b| lower(a).total_cmp(&lower(b)))
+        .unwrap();
+    assert_eq!(table["pick_by_lower_bound"], safest["name"]);
+    for r in rows {
+        let (lo, hi) = (lower(r), r["intervals"]["ssw"][1].as_f64().unwrap());
+        assert!(lo < ssw_of(r) && ssw_of(r) < hi, "{r}");
+        let roles: Vec<&str> = r["inputs"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|i| i["role"].as_str().unwrap())
+            .collect();
+        assert_eq!(roles, ["log", "spec", "policy"]);
+    }
+    // The log's digest is its SHA-256.
+    let log_bytes = std::fs::read(root("fixtures/evaluate/mountaincar-b1-log.csv")).unwrap();
+    assert_eq!(
+        rows[0]["inputs"][0]["sha256"],
+        ssw::sha256::hex(&log_bytes).as_str()
+    );
+    assert_eq!(table["truth_input"]["role"], "truth");
+    let metrics = &table["metrics"]["ssw"];
+    assert_eq!(metrics["k"], 2);
+    let truth_order = [-40.0, -60.0, -35.0];
+    let est: Vec<f64> = rows.iter().map(ssw_of).collect();
+    let want = ssw::estimate::selection::spearman(&est, &truth_order);
+    assert!((metrics["spearman"]["value"].as_f64().unwrap() - want).abs() < 1e-12);
+    let csv = std::fs::read_to_string(out.join("selection.csv")).unwrap();
+    assert!(
+        csv.starts_with("policy,truth,fqe,fqe_lo,fqe_hi,fqe_rank,mb,"),
+        "{csv}"
+    );
+    assert_eq!(csv.lines().count(), 4);
+    let svg = std::fs::read_to_string(out.join("selection.svg")).unwrap();
+    assert!(svg.starts_with("<svg") && svg.contains(">broken<") && svg.contains("true value"));
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        stdout.contains("pick by SSW") && stdout.contains("regret@2"),
+        "{stdout}"
+    );
+    std::fs::remove_dir_all(&dir).unwrap();
+}
