@@ -97,7 +97,13 @@ pub(super) fn run(args: &EvaluateArgs, candidates: &[NamedPolicy]) -> Result<Exi
         Some(path) => Some(InputRecord::file(InputRole::Truth, path)?),
         None => None,
     };
-    write_selection(args, candidates, &done, (truth.as_deref(), truth_record))?;
+    let written = Written {
+        candidates,
+        done: &done,
+        truth: (truth.as_deref(), truth_record),
+        config: record.config,
+    };
+    write_selection(args, written)?;
     Ok(ExitCode::SUCCESS)
 }
 
@@ -255,13 +261,23 @@ impl Missing<'_> {
     }
 }
 
+/// What the selection table is made of.
+struct Written<'a> {
+    candidates: &'a [NamedPolicy],
+    done: &'a [Option<Evaluation>],
+    /// The true values and the file they came from.
+    truth: (Option<&'a [f64]>, Option<InputRecord>),
+    config: EvaluateConfig,
+}
+
 /// Writes `selection.json`, `selection.csv` and `selection.svg` and prints the table.
-fn write_selection(
-    args: &EvaluateArgs,
-    candidates: &[NamedPolicy],
-    done: &[Option<Evaluation>],
-    (truth, truth_record): (Option<&[f64]>, Option<InputRecord>),
-) -> Result<(), Error> {
+fn write_selection(args: &EvaluateArgs, written: Written<'_>) -> Result<(), Error> {
+    let Written {
+        candidates,
+        done,
+        truth: (truth, truth_record),
+        config,
+    } = written;
     let rows: Vec<Candidate<'_>> = candidates
         .iter()
         .zip(done)
@@ -282,6 +298,7 @@ fn write_selection(
     };
     let mut table = selection_table(&rows, truth, args.top_k, resampling);
     table.truth_input = truth_record;
+    table.config = Some(config);
     let out = &args.out;
     ssw::artifact::save_json(&out.join("selection.json"), &table)?;
     ssw::artifact::write_atomic(&out.join("selection.csv"), table.to_csv().as_bytes())?;

@@ -8,7 +8,7 @@ use std::fmt::Write as _;
 
 use serde::{Deserialize, Serialize};
 
-use super::{Evaluation, InputRecord};
+use super::{EvaluateConfig, Evaluation, InputRecord};
 use crate::Scalar;
 use crate::estimate::selection::{PolicyResampling, SelectionMetrics, ranking, selection_metrics};
 use crate::estimate::{Method, MethodMap};
@@ -66,6 +66,9 @@ pub struct SelectionTable {
     /// it).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub truth_input: Option<InputRecord>,
+    /// The settings every policy was evaluated with (budgets, seed; set by the caller).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub config: Option<EvaluateConfig>,
 }
 
 /// Every method's policy value in `e`: FQE, MB, AVG, SSW, SSWPR, and OPERA and BVFT
@@ -159,6 +162,7 @@ pub fn selection_table(
         interval_level,
         metrics,
         truth_input: None,
+        config: None,
     }
 }
 

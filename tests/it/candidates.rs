@@ -230,6 +230,10 @@ fn the_cli_keeps_finished_policies_resumes_and_writes_the_selection_table() {
         ssw::sha256::hex(&log_bytes).as_str()
     );
     assert_eq!(table["truth_input"]["role"], "truth");
+    assert_eq!(
+        (&table["config"]["members"], &table["config"]["seed"]),
+        (&3.into(), &0.into())
+    );
     let metrics = &table["metrics"]["ssw"];
     assert_eq!(metrics["k"], 2);
     let truth_order = [-40.0, -60.0, -35.0];
