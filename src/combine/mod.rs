@@ -24,4 +24,4 @@ pub use ssw::{
     Combined, MethodPredictions, MethodSummary, SpreadQuantiles, SswConfig, combine,
     softmax_weights, two_method_alpha,
 };
-pub use sswpr::{PartialRollout, SswprEstimate, sswpr};
+pub use sswpr::{PartialRollout, SswprEstimate, sswpr, sswpr_refit};

@@ -113,6 +113,44 @@ pub fn sswpr(
     })
 }
 
+/// One refit's SSWPR of a query (docs/method.md §18): rollout `b` with FQE/model pair
+/// `b` alone in place of the medians over every (rollout, pair), `sum_t w_t v_t^{b,b}`
+/// with the full estimate's step weights `weights` (its horizon is their count). Inputs
+/// as [`sswpr`] validated them.
+///
+/// # Panics
+/// If `b` is not a rollout and a pair, or `weights` is longer than a rollout.
+#[track_caller]
+pub fn sswpr_refit(
+    rollouts: &[PartialRollout],
+    pairs: usize,
+    gamma: Scalar,
+    weights: &[Scalar],
+    b: usize,
+) -> Scalar {
+    assert!(
+        b < rollouts.len() && b < pairs,
+        "refit {b} of {pairs} pairs"
+    );
+    let r = &rollouts[b];
+    let mut discount = 1.0;
+    let mut total = 0.0;
+    for (t, w) in (1..=weights.len()).zip(weights) {
+        discount *= gamma;
+        let v = match r.ended_at {
+            Some(tau) if tau <= t => r.discounted_rewards[tau - 1],
+            _ => {
+                let alpha = r.alpha[t - 1];
+                let at = (t - 1) * pairs + b;
+                let ssw = (1.0 - alpha) * r.fqe[at] + alpha * r.mb[at];
+                r.discounted_rewards[t - 1] + discount * ssw
+            }
+        };
+        total += w * v;
+    }
+    total
+}
+
 /// `softmax(-x)`, shifted by `min x` so no term overflows.
 fn softmax_neg(x: &[Scalar]) -> Vec<Scalar> {
     let min = x.iter().copied().fold(Scalar::INFINITY, Scalar::min);

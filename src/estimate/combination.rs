@@ -29,6 +29,9 @@ pub struct Combination {
     pub sswpr: Vec<Vec<Scalar>>,
     /// SSWPR's step weights averaged over the tuples, per requested horizon.
     pub sswpr_weights: Vec<Vec<Scalar>>,
+    /// Per requested horizon, each refit's SSWPR per tuple (`members x tuples`; refit `b`
+    /// from model `b`'s rollout and FQE/model pair `b` alone, docs/method.md §18).
+    pub sswpr_refits: Vec<Predictions>,
 }
 
 /// What to combine: both methods' predictions on every set, the model-based partial
@@ -128,5 +131,6 @@ pub fn combination<C: QueryColumn>(request: &CombinationRequest<'_, C>) -> Resul
         value_ssw,
         sswpr: sswpr.estimates,
         sswpr_weights: sswpr.mean_weights,
+        sswpr_refits: sswpr.refits,
     })
 }

@@ -6,7 +6,7 @@
 //! at `offset .. offset + recorded`), so `alpha` and every member's predictions are
 //! computed once for all of them.
 
-use crate::combine::{PartialRollout, sswpr};
+use crate::combine::{PartialRollout, sswpr, sswpr_refit};
 use crate::predictions::Predictions;
 use crate::{Error, Result, Scalar};
 
@@ -46,6 +46,9 @@ pub struct SswprSet {
     pub estimates: Vec<Vec<Scalar>>,
     /// Per horizon, the step weights `w_t` averaged over the queries.
     pub mean_weights: Vec<Vec<Scalar>>,
+    /// Per horizon, each refit's estimate of every query (`members x queries`, refit `b`
+    /// from rollout and pair `b` alone: [`crate::combine::sswpr_refit`]).
+    pub refits: Vec<Predictions>,
 }
 
 impl SswprRequest<'_> {
@@ -111,12 +114,17 @@ pub fn sswpr_set(request: &SswprRequest<'_>, ks: &[usize]) -> Result<SswprSet> {
     let n = request.spans.len();
     let mut estimates = vec![Vec::with_capacity(n); ks.len()];
     let mut weight_sums: Vec<Vec<Scalar>> = ks.iter().map(|&k| vec![0.0; k]).collect();
+    let mut refits: Vec<Predictions> = ks.iter().map(|_| Predictions::zeros(pairs, n)).collect();
     for q in 0..n {
         let rollouts = request.rollouts(q)?;
         for (h, &k) in ks.iter().enumerate() {
             let e = sswpr(&rollouts, pairs, request.gamma, k)
                 .map_err(|e| Error::input(format!("SSWPR, query {q}"), e.to_string()))?;
             estimates[h].push(e.estimate);
+            for b in 0..pairs.min(rollouts.len()) {
+                let v = sswpr_refit(&rollouts, pairs, request.gamma, &e.weights, b);
+                refits[h].set(b, q, v);
+            }
             for (s, w) in weight_sums[h].iter_mut().zip(&e.weights) {
                 *s += w;
             }
@@ -128,5 +136,6 @@ pub fn sswpr_set(request: &SswprRequest<'_>, ks: &[usize]) -> Result<SswprSet> {
     Ok(SswprSet {
         estimates,
         mean_weights: weight_sums,
+        refits,
     })
 }

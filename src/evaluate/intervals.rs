@@ -2,7 +2,8 @@
 //! (docs/method.md §18). Under `perturbation` bootstrap every FQE and model-based member
 //! is one refit on a resample of the training split's episodes; refit `b`'s value of a
 //! method is that method's value with member `b` of each ensemble in place of the
-//! medians (SSW and OPERA keep the weights the full ensembles gave), over a resample of
+//! medians (SSW and OPERA keep the weights the full ensembles gave, SSWPR its step
+//! weights on model `b`'s rollout and pair `b`), over a resample of
 //! the initial states the value is over (drawn for refit `b` from its own stream). The
 //! interval is the estimate plus or minus Student's t quantile times the refits' spread
 //! ([`bootstrap_interval`]).
@@ -26,7 +27,7 @@ pub struct ValueIntervals {
     pub level: Scalar,
     /// Refits: the members of each ensemble.
     pub refits: usize,
-    /// Per method that ran (FQE, MB, AVG, SSW, OPERA).
+    /// Per method that ran (FQE, MB, AVG, SSW, SSWPR, OPERA).
     pub methods: MethodMap<ValueInterval>,
 }
 
@@ -38,6 +39,16 @@ pub(super) struct ValueQueryWeights<'a> {
     pub(super) starts: &'a [usize],
     /// Initial states the value is over.
     pub(super) episodes: usize,
+}
+
+/// The model-based side's predictions a refit reads, on every query.
+pub(super) struct ModelRefits<'a> {
+    /// The model-based members' predictions.
+    pub(super) members: &'a Predictions,
+    /// SSW's model-based weight per query.
+    pub(super) alpha: &'a [Scalar],
+    /// Each refit's SSWPR per query.
+    pub(super) sswpr: &'a Predictions,
 }
 
 /// How often refit `b` counts each of `episodes` initial states: a resample of as many
@@ -53,13 +64,14 @@ fn multiplicities(episodes: usize, seed: u64, b: usize) -> Vec<Scalar> {
 
 /// Every method's interval under a bootstrap perturbation (`None` otherwise, or with
 /// fewer than two members): from FQE's member predictions `q_fqe` and the model-based
-/// side's (`mb`: its member predictions and SSW's model-based weight per query), both
+/// side's (`mb`: its member predictions, SSW's model-based weight per query and each
+/// refit's SSWPR per query), all
 /// on every query with the initial-state ones first (`at`), around the reported `value`
 /// (and OPERA's).
 pub(super) fn value_intervals(
     config: &EvaluateConfig,
     at: &ValueQueryWeights<'_>,
-    (q_fqe, mb): (&Predictions, Option<(&Predictions, &[Scalar])>),
+    (q_fqe, mb): (&Predictions, Option<ModelRefits<'_>>),
     (value, opera): (&MethodMap<Option<Scalar>>, Option<&OperaReport>),
 ) -> Option<ValueIntervals> {
     let refits = q_fqe.members();
@@ -91,7 +103,12 @@ pub(super) fn value_intervals(
         value[Method::Fqe],
         refit_values(&|b, q| q_fqe.get(b, q)),
     );
-    if let Some((q_mb, alpha)) = mb {
+    if let Some(ModelRefits {
+        members: q_mb,
+        alpha,
+        sswpr,
+    }) = mb
+    {
         let f = |b, q| q_fqe.get(b, q);
         let m = |b, q| q_mb.get(b, q);
         add(Method::Mb, value[Method::Mb], refit_values(&m));
@@ -104,6 +121,11 @@ pub(super) fn value_intervals(
             Method::Ssw,
             value[Method::Ssw],
             refit_values(&|b, q| (1.0 - alpha[q]) * f(b, q) + alpha[q] * m(b, q)),
+        );
+        add(
+            Method::Sswpr,
+            value[Method::Sswpr],
+            refit_values(&|b, q| sswpr.get(b, q)),
         );
         if let Some(o) = opera {
             let (a_f, a_m) = o.weighting.alpha;

@@ -434,7 +434,20 @@ struct ModelBased {
     std: Vec<Scalar>,
     ssw: Vec<Scalar>,
     sswpr: Vec<Scalar>,
+    /// Each refit's SSWPR per tuple (docs/method.md §18).
+    sswpr_refits: Predictions,
     alpha: Vec<Scalar>,
+}
+
+impl ModelBased {
+    /// What the value's refits read of it.
+    fn refits(&self) -> intervals::ModelRefits<'_> {
+        intervals::ModelRefits {
+            members: &self.tuples,
+            alpha: &self.alpha,
+            sswpr: &self.sswpr_refits,
+        }
+    }
 }
 
 /// Fits the FQE members on the log's training split, checking TD on its validation split.
@@ -581,6 +594,11 @@ fn model_based<C: EvaluatedActions>(
         steps: set.tuple_steps,
         diagnostics: set.diagnostics,
         sswpr: comb.sswpr.into_iter().next().unwrap_or_default(),
+        sswpr_refits: comb
+            .sswpr_refits
+            .into_iter()
+            .next()
+            .unwrap_or_else(|| Predictions::zeros(config.members, 0)),
         ssw: comb.ssw,
         alpha: comb.alpha,
     })
@@ -850,7 +868,7 @@ pub fn evaluate_policy<C: EvaluatedActions>(
     let intervals = intervals::value_intervals(
         config,
         &starts.refit_inputs(),
-        (&q_fqe, mb.as_ref().map(|m| (&m.tuples, &m.alpha[..]))),
+        (&q_fqe, mb.as_ref().map(ModelBased::refits)),
         (&value, opera.as_ref()),
     );
     let termination = TerminationReport {

@@ -498,8 +498,28 @@ fn prop_sswpr_translation(c: RolloutCase, b: i16, unit: bool) -> bool {
     close(e1.estimate, e0.estimate + b, 1e-9)
 }
 
+/// When every rollout and pair agree, each refit's SSWPR (one rollout, one pair, the
+/// full estimate's step weights) is the estimate itself.
+fn prop_sswpr_refits_of_agreeing_members_are_the_estimate(c: RolloutCase) -> bool {
+    let mut one = c.rollouts[0].clone();
+    for t in 0..one.steps() {
+        let (f, m) = (one.fqe[t * c.pairs], one.mb[t * c.pairs]);
+        one.fqe[t * c.pairs..(t + 1) * c.pairs].fill(f);
+        one.mb[t * c.pairs..(t + 1) * c.pairs].fill(m);
+    }
+    let rollouts = vec![one; c.pairs];
+    let e = sswpr(&rollouts, c.pairs, 0.95, c.k).unwrap();
+    (0..c.pairs).all(|b| {
+        let refit = ssw::combine::sswpr_refit(&rollouts, c.pairs, 0.95, &e.weights, b);
+        close(refit, e.estimate, 1e-9)
+    })
+}
+
 #[test]
 fn sswpr_properties() {
+    common::qc(300).quickcheck(
+        prop_sswpr_refits_of_agreeing_members_are_the_estimate as fn(RolloutCase) -> bool,
+    );
     common::qc(300).quickcheck(prop_sswpr_weights_and_bounds as fn(RolloutCase, u8) -> bool);
     common::qc(300).quickcheck(prop_sswpr_prefix_horizons as fn(RolloutCase) -> bool);
     common::qc(300).quickcheck(prop_sswpr_order_is_irrelevant as fn(RolloutCase) -> bool);
