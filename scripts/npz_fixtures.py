@@ -46,7 +46,10 @@ def write_npz(path, members, compression):
     tmp = path + ".tmp"
     with zipfile.ZipFile(tmp, "w", compression=compression) as z:
         for name, data in members:
-            z.writestr(name + ".npy", data)
+            # A fixed date: the same arrays give the same bytes.
+            info = zipfile.ZipInfo(name + ".npy", date_time=(1980, 1, 1, 0, 0, 0))
+            info.compress_type = compression
+            z.writestr(info, data)
     os.replace(tmp, path)
 
 
