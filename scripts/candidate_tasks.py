@@ -38,7 +38,7 @@ import zipfile
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 from npz_fixtures import npy, write_npz  # noqa: E402
-from scale_tasks import Pole  # noqa: E402
+from scale_tasks import Pole, write_log  # noqa: E402
 
 GAMMA = 0.99
 TRUTH_STATES = 4000
@@ -182,23 +182,6 @@ def log_episodes(task, episodes, seed):
     return rows
 
 
-def write_log(task, rows, path):
-    n, d = len(rows), len(rows[0][0])
-    continuous = isinstance(rows[0][1], float)
-    actions = (
-        npy("<f8", (n, 1), [r[1] for r in rows]) if continuous else npy("<i8", (n,), [r[1] for r in rows])
-    )
-    members = [
-        ("observations", npy("<f8", (n, d), [x for r in rows for x in r[0]])),
-        ("next_observations", npy("<f8", (n, d), [x for r in rows for x in r[3]])),
-        ("actions", actions),
-        ("rewards", npy("<f8", (n,), [r[2] for r in rows])),
-        ("terminals", npy("|b1", (n,), [r[4] for r in rows])),
-        ("timeouts", npy("|b1", (n,), [r[5] for r in rows])),
-    ]
-    write_npz(path, members, zipfile.ZIP_STORED)
-
-
 def option(name, default):
     if name in sys.argv:
         return int(sys.argv[sys.argv.index(name) + 1])
@@ -213,7 +196,7 @@ def main():
     seed, episodes = option("--seed", 1), option("--episodes", 100)
     os.makedirs(os.path.join(out, "candidates"), exist_ok=True)
     rows = log_episodes(task, episodes, seed)
-    write_log(task, rows, os.path.join(out, "log.npz"))
+    write_log(rows, os.path.join(out, "log.npz"))
     spec = {"name": f"{sys.argv[1]}-seed{seed}", "gamma": GAMMA, "horizon": task.horizon, **task.spec()}
     with open(os.path.join(out, "spec.json"), "w") as f:
         json.dump(spec, f, indent=2)

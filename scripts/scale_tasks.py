@@ -186,6 +186,25 @@ def network_policy(task, lo, hi):
     }
 
 
+def write_log(rows, path):
+    """Transitions `(s, a, r, s2, terminated, truncated)` as a .npz of D4RL's arrays
+    (integer actions, or float actions of shape n x 1)."""
+    n, d = len(rows), len(rows[0][0])
+    continuous = isinstance(rows[0][1], float)
+    actions = (
+        npy("<f8", (n, 1), [r[1] for r in rows]) if continuous else npy("<i8", (n,), [r[1] for r in rows])
+    )
+    members = [
+        ("observations", npy("<f8", (n, d), [x for r in rows for x in r[0]])),
+        ("next_observations", npy("<f8", (n, d), [x for r in rows for x in r[3]])),
+        ("actions", actions),
+        ("rewards", npy("<f8", (n,), [r[2] for r in rows])),
+        ("terminals", npy("|b1", (n,), [r[4] for r in rows])),
+        ("timeouts", npy("|b1", (n,), [r[5] for r in rows])),
+    ]
+    write_npz(path, members, zipfile.ZIP_STORED)
+
+
 def main():
     if len(sys.argv) < 4:
         sys.exit(__doc__)
@@ -193,16 +212,8 @@ def main():
     task = {"pole": Pole, "springs": Springs}[name]()
     os.makedirs(out, exist_ok=True)
     rows, starts = log_episodes(task, transitions, seed=1)
-    n, d = len(rows), len(rows[0][0])
-    members = [
-        ("observations", npy("<f8", (n, d), [x for r in rows for x in r[0]])),
-        ("next_observations", npy("<f8", (n, d), [x for r in rows for x in r[3]])),
-        ("actions", npy("<i8", (n,), [r[1] for r in rows])),
-        ("rewards", npy("<f8", (n,), [r[2] for r in rows])),
-        ("terminals", npy("|b1", (n,), [r[4] for r in rows])),
-        ("timeouts", npy("|b1", (n,), [r[5] for r in rows])),
-    ]
-    write_npz(os.path.join(out, "log.npz"), members, zipfile.ZIP_STORED)
+    n = len(rows)
+    write_log(rows, os.path.join(out, "log.npz"))
     spec = {
         "name": f"{name}-{n}",
         "gamma": GAMMA,

@@ -259,8 +259,6 @@ pub(super) struct ReadInputs {
     pub(super) task: UserTask,
     pub(super) log: KindOfLog,
     pub(super) warnings: Vec<String>,
-    /// The log, the spec and the queries, each with its SHA-256.
-    pub(super) records: Vec<InputRecord>,
 }
 
 /// Reads and checks the spec, the log (its warnings and notes on standard error) and
@@ -310,7 +308,6 @@ pub(super) fn read_inputs(args: &EvaluateArgs) -> Result<ReadInputs, Error> {
         task,
         log,
         warnings: report.warnings,
-        records: common_records(args)?,
     })
 }
 

@@ -63,9 +63,22 @@ pub(super) fn run(args: &EvaluateArgs, candidates: &[NamedPolicy]) -> Result<Exi
         inputs: common_records(args)?,
     };
     let resume = prepare_out(&args.out, args.force, &record)?;
+    // Each policy's inputs as its evaluation records them: the shared ones, then its own.
+    let inputs: Vec<Vec<InputRecord>> = candidates
+        .iter()
+        .map(|c| {
+            let mut own = record.inputs.clone();
+            own.push(policy_record(c)?);
+            Ok(own)
+        })
+        .collect::<Result<_, Error>>()?;
     let mut done: Vec<Option<Evaluation>> = candidates
         .iter()
-        .map(|c| finished(&args.out, c, &record.inputs).map(|e| e.filter(|_| resume)))
+        .zip(&inputs)
+        .map(|(c, own)| match resume {
+            true => finished(&args.out, c, own),
+            false => Ok(None),
+        })
         .collect::<Result<_, Error>>()?;
     let skipped = done.iter().filter(|d| d.is_some()).count();
     if skipped > 0 {
@@ -76,7 +89,7 @@ pub(super) fn run(args: &EvaluateArgs, candidates: &[NamedPolicy]) -> Result<Exi
         );
     }
     let failed = if skipped < candidates.len() {
-        evaluate_missing(args, candidates, &config, &mut done)?
+        evaluate_missing(args, (candidates, &inputs), &config, &mut done)?
     } else {
         Vec::new()
     };
@@ -108,20 +121,18 @@ pub(super) fn run(args: &EvaluateArgs, candidates: &[NamedPolicy]) -> Result<Exi
 }
 
 /// A policy's evaluation from an earlier run into `out`, if there is one of this policy
-/// on these inputs (`common` then the policy's own record, as it recorded them).
+/// on these `inputs` (as it records them).
 fn finished(
     out: &Path,
     candidate: &NamedPolicy,
-    common: &[InputRecord],
+    inputs: &[InputRecord],
 ) -> Result<Option<Evaluation>, Error> {
     let path = evaluation_path(out, &candidate.name);
     if !path.exists() {
         return Ok(None);
     }
     let e: Evaluation = ssw::artifact::load_json(&path)?;
-    let mut expected = common.to_vec();
-    expected.push(policy_record(candidate)?);
-    Ok((e.inputs == expected).then_some(e))
+    Ok((e.inputs == inputs).then_some(e))
 }
 
 /// Reads a small text file.
@@ -162,7 +173,7 @@ fn prepare_out(out: &Path, force: bool, record: &RunRecord) -> Result<bool, Erro
 /// failed (each reported on standard error).
 fn evaluate_missing(
     args: &EvaluateArgs,
-    candidates: &[NamedPolicy],
+    (candidates, inputs): (&[NamedPolicy], &[Vec<InputRecord>]),
     config: &ssw::checked::Checked<EvaluateConfig>,
     done: &mut [Option<Evaluation>],
 ) -> Result<Vec<String>, Error> {
@@ -180,6 +191,7 @@ fn evaluate_missing(
     let run = Missing {
         args,
         candidates,
+        inputs,
         config,
         bars: &bars,
         progress: &progress,
@@ -188,15 +200,12 @@ fn evaluate_missing(
         task,
         log,
         warnings,
-        records,
     } = read;
     let failed = match log {
         KindOfLog::Discrete(log, queries) => {
-            run.evaluate(&task, (log, &queries), (warnings, &records), done)?
+            run.evaluate(&task, (log, &queries), warnings, done)?
         }
-        KindOfLog::Box(log, queries) => {
-            run.evaluate(&task, (log, &queries), (warnings, &records), done)?
-        }
+        KindOfLog::Box(log, queries) => run.evaluate(&task, (log, &queries), warnings, done)?,
     };
     bars.finish();
     Ok(failed)
@@ -206,6 +215,8 @@ fn evaluate_missing(
 struct Missing<'a> {
     args: &'a EvaluateArgs,
     candidates: &'a [NamedPolicy],
+    /// Per candidate, the inputs its evaluation records.
+    inputs: &'a [Vec<InputRecord>],
     config: &'a ssw::checked::Checked<EvaluateConfig>,
     bars: &'a Bars<'a>,
     progress: &'a Progress,
@@ -216,7 +227,7 @@ impl Missing<'_> {
         &self,
         task: &UserTask,
         (log, queries): (Log<C>, &QuerySet<C>),
-        (warnings, records): (Vec<String>, &[InputRecord]),
+        warnings: Vec<String>,
         done: &mut [Option<Evaluation>],
     ) -> Result<Vec<String>, Error> {
         let todo: Vec<usize> = (0..done.len()).filter(|&i| done[i].is_none()).collect();
@@ -243,8 +254,7 @@ impl Missing<'_> {
             };
             match evaluate_policy(task, &shared, inputs, self.config, self.bars) {
                 Ok(mut e) => {
-                    e.inputs = records.to_vec();
-                    e.inputs.push(policy_record(c)?);
+                    e.inputs = self.inputs[i].clone();
                     let path = evaluation_path(&self.args.out, &c.name);
                     ssw::artifact::save_json(&path, &e)?;
                     let text = path.with_file_name("summary.txt");
