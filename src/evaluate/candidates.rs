@@ -97,7 +97,7 @@ pub fn policy_command_arg(arg: &str, index: usize) -> NamedPolicy {
 /// taken from `base` (the list's directory). `origin` names the list in errors.
 ///
 /// # Errors
-/// [`Error::Input`] naming the line for any other line, or a missing or invalid name.
+/// [`Error::InvalidInput`] naming the line for any other line, or a missing or invalid name.
 pub fn parse_policy_list(text: &str, base: &Path, origin: &str) -> Result<Vec<NamedPolicy>> {
     let mut out = Vec::new();
     for (i, line) in text.lines().enumerate() {
@@ -169,7 +169,7 @@ pub fn check_names(candidates: &[NamedPolicy]) -> Result<()> {
 /// candidate in their order.
 ///
 /// # Errors
-/// [`Error::Input`] naming the file if it is not such an object, a value is not a finite
+/// [`Error::InvalidInput`] naming the file if it is not such an object, a value is not a finite
 /// number, or a candidate has no value.
 pub fn truth_values(text: &str, origin: &str, candidates: &[NamedPolicy]) -> Result<Vec<Scalar>> {
     let values: BTreeMap<String, serde_json::Value> = serde_json::from_str(text).map_err(|e| {
