@@ -24,7 +24,8 @@ enum Command {
     /// Merge the seeds' units that shards finished into reports and the aggregate.
     Report(cli::report::ReportArgs),
     /// Evaluate a policy on your own logged data: FQE, MB, AVG, SSW and SSWPR estimates.
-    Evaluate(cli::evaluate::EvaluateArgs),
+    // Boxed: its many options make it several times the size of the other commands.
+    Evaluate(Box<cli::evaluate::EvaluateArgs>),
     /// Combine ensemble predictions of two or more methods by soft stability weighting.
     Combine(cli::combine::CombineArgs),
     /// Train DQN, pick two behavior and three evaluation policies, write fixtures.
@@ -41,7 +42,7 @@ fn main() -> ExitCode {
         Command::Reproduce(a) => cli::reproduce::run(a),
         Command::Report(a) => cli::report::run(a),
         Command::Combine(a) => cli::combine::run(a),
-        Command::Evaluate(a) => cli::evaluate::run(a),
+        Command::Evaluate(a) => cli::evaluate::run(*a),
         Command::TrainPolicies(a) => cli::train_policies::run(a),
         Command::Collect(a) => cli::collect::run(a),
         Command::FitEstimators(a) => cli::fit_estimators::run(a),

@@ -227,6 +227,15 @@ pub struct EvaluateArgs {
     /// measures what a larger number costs and how far the subsample's value moves.
     #[arg(long, default_value_t = ssw::evaluate::DEFAULT_VALUE_STATES)]
     pub(super) value_states: usize,
+    /// The most held-out transitions the model-based nets' early stopping reads.
+    ///
+    /// Each model net checks its validation loss every 1000 steps over the model split's
+    /// validation episodes (a tenth of the log); a split holding more is checked on a
+    /// seeded subsample of its episodes this large, recorded as `model_checks` in
+    /// evaluation.json. docs/performance.md measures what it saves on a million
+    /// transitions and how far the values move.
+    #[arg(long, default_value_t = ssw::evaluate::DEFAULT_MODEL_CHECK_TRANSITIONS)]
+    pub(super) model_check_transitions: usize,
     /// Worker threads (default: all cores).
     #[arg(long)]
     pub(super) threads: Option<usize>,
@@ -396,6 +405,7 @@ pub(super) fn config_of(args: &EvaluateArgs) -> EvaluateConfig {
         value_states: args.value_states,
         action_samples: args.action_samples,
         interval_level: args.interval_level,
+        model_check_transitions: args.model_check_transitions,
         ..EvaluateConfig::default()
     }
 }

@@ -330,6 +330,37 @@ impl<A: ActionColumn> Dataset<A> {
         out
     }
 
+    /// At most `max_rows` transitions of whole episodes, for checks whose cost grows with
+    /// the data: `None` when the data hold no more than that (use them all), else the
+    /// episodes taken in an order shuffled by `rng` while they fit (always at least one),
+    /// kept in the data's order with their ids. Episodes must be contiguous.
+    pub fn episode_subsample(&self, max_rows: usize, rng: &mut Rng) -> Option<Self> {
+        if self.len() <= max_rows {
+            return None;
+        }
+        let mut starts: Vec<usize> = self.episode_starts().collect();
+        starts.push(self.len());
+        let mut order: Vec<usize> = (0..starts.len() - 1).collect();
+        order.shuffle(rng);
+        let mut keep = vec![false; order.len()];
+        let mut rows = 0;
+        for &e in &order {
+            let len = starts[e + 1] - starts[e];
+            if rows > 0 && rows + len > max_rows {
+                continue;
+            }
+            keep[e] = true;
+            rows += len;
+        }
+        let mut out = self.empty_like();
+        for (e, _) in keep.iter().enumerate().filter(|(_, k)| **k) {
+            for i in starts[e]..starts[e + 1] {
+                out.push_copy(self, i);
+            }
+        }
+        Some(out)
+    }
+
     /// An episode-level bootstrap resample: as many episodes as the data hold, each drawn
     /// uniformly with replacement from `rng` and copied whole, renumbered `0, 1, ...` in
     /// draw order (a copy drawn twice is two episodes). The data's episodes must be

@@ -30,6 +30,7 @@ pub use self::actions::{EvaluatedActions, InitialQueries, QueryAction};
 use self::checks::CheckInputs;
 pub use self::checks::{Warning, WarningKind};
 pub use self::intervals::ValueIntervals;
+pub use self::prepared_log::CheckSubsample;
 use self::prepared_log::PreparedLog;
 use crate::checked::Checked;
 pub use crate::data::action_table::ActionTable;
@@ -122,6 +123,28 @@ pub struct EvaluateConfig {
         skip_serializing_if = "is_default_interval_level"
     )]
     pub interval_level: Scalar,
+    /// The most held-out transitions the model-based nets' early-stopping checks read: a
+    /// model validation split holding more is checked on a seeded subsample of its
+    /// episodes this large (docs/method.md §14), recorded in [`Evaluation::model_checks`].
+    /// Each check is a forward pass over them every `mbe.check_every` steps, so on a
+    /// long log the checks cost more than the training, and past some thousands of
+    /// transitions their verdict does not sharpen. FQE's TD checks read their whole split.
+    #[serde(
+        default = "default_model_check_transitions",
+        skip_serializing_if = "is_default_model_check_transitions"
+    )]
+    pub model_check_transitions: usize,
+}
+
+/// The default of [`EvaluateConfig::model_check_transitions`].
+pub const DEFAULT_MODEL_CHECK_TRANSITIONS: usize = 10_000;
+
+fn default_model_check_transitions() -> usize {
+    DEFAULT_MODEL_CHECK_TRANSITIONS
+}
+
+fn is_default_model_check_transitions(n: &usize) -> bool {
+    *n == DEFAULT_MODEL_CHECK_TRANSITIONS
 }
 
 /// The default of [`EvaluateConfig::interval_level`]: a nominal 90% interval.
@@ -174,6 +197,7 @@ impl Default for EvaluateConfig {
             value_states: DEFAULT_VALUE_STATES,
             action_samples: None,
             interval_level: DEFAULT_INTERVAL_LEVEL,
+            model_check_transitions: DEFAULT_MODEL_CHECK_TRANSITIONS,
         }
     }
 }
@@ -212,6 +236,12 @@ impl EvaluateConfig {
         }
         if !(self.interval_level > 0.0 && self.interval_level < 1.0) {
             return Err(Error::config("interval_level", "must lie in (0, 1)"));
+        }
+        if self.model_check_transitions == 0 {
+            return Err(Error::config(
+                "model_check_transitions",
+                "must be at least 1",
+            ));
         }
         Ok(Checked::after_check(self.clone()))
     }
@@ -331,6 +361,11 @@ pub struct Evaluation {
     /// [`EvaluateConfig::value_states`] (absent: all of them).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub value_states: Option<ValueStates>,
+    /// How many held-out transitions the model-based nets' checks read, when the model
+    /// split's validation episodes held more than
+    /// [`EvaluateConfig::model_check_transitions`] (absent: all of them).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub model_checks: Option<CheckSubsample>,
     /// The inputs the evaluation read, each with its SHA-256 (filled by the caller that
     /// read them; empty from [`evaluate`] itself).
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
@@ -681,8 +716,9 @@ fn fit_models<C: EvaluatedActions>(
     rule: Termination,
     config: &EvaluateConfig,
     progress: &dyn Progress,
-) -> Result<FittedMbe> {
+) -> Result<(FittedMbe, Option<CheckSubsample>)> {
     let (mtrain, mval) = mbe_split(&log.data, config.mbe.val_fraction, config.seed)?;
+    let (mval, checks) = CheckSubsample::of(mval, config, "evaluate/mbe/checks");
     let mbe_config = MbeConfig {
         termination: rule,
         ..config.mbe.clone()
@@ -696,7 +732,7 @@ fn fit_models<C: EvaluatedActions>(
         seed: config.seed,
         identity: "evaluate/mbe",
     };
-    model_based_fits(&fit, (rule, config), progress)
+    Ok((model_based_fits(&fit, (rule, config), progress)?, checks))
 }
 
 /// What every policy's evaluation on one log shares: the prepared log, the rollouts'
@@ -713,6 +749,8 @@ pub struct SharedFits<C: EvaluatedActions = Vec<usize>> {
     termination: (Termination, String),
     reference: QuerySet<C>,
     mbe: Option<FittedMbe>,
+    /// The model fits' held-out checks, when a subsample.
+    mbe_checks: Option<CheckSubsample>,
 }
 
 impl<C: EvaluatedActions> std::fmt::Debug for SharedFits<C> {
@@ -749,9 +787,10 @@ impl<C: EvaluatedActions> SharedFits<C> {
         let reference = log
             .train
             .draw(config.reference, config.seed, "evaluate/reference");
-        let mbe = models
+        let fitted = models
             .then(|| fit_models(task, &log, termination.0, config, progress))
             .transpose()?;
+        let (mbe, mbe_checks) = fitted.map_or((None, None), |(m, c)| (Some(m), c));
         Ok(SharedFits {
             log,
             log_ends,
@@ -759,6 +798,7 @@ impl<C: EvaluatedActions> SharedFits<C> {
             termination,
             reference,
             mbe,
+            mbe_checks,
         })
     }
 
@@ -908,6 +948,7 @@ pub fn evaluate_policy<C: EvaluatedActions>(
         bvft,
         opera,
         value_states,
+        model_checks: shared.mbe_checks,
         inputs: Vec::new(),
     })
 }

@@ -2,12 +2,47 @@
 //! validation split, the initial states the policy's value is computed over (all of
 //! them, or a seeded subsample of a log with many episodes).
 
+use serde::{Deserialize, Serialize};
+
 use super::EvaluateConfig;
 use crate::data::log::{Log, LogActions};
 use crate::data::{ActionColumn, Dataset};
 use crate::ope::fqe_split;
 use crate::seed::stream;
 use crate::{Error, Result, Scalar};
+
+/// The held-out transitions the model-based nets' validation checks read when they are a
+/// seeded subsample of the model split's validation episodes (docs/method.md §14): whole
+/// episodes, at most [`EvaluateConfig::model_check_transitions`] transitions.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub struct CheckSubsample {
+    /// Transitions the checks read.
+    pub used: usize,
+    /// Transitions of the validation split they are drawn from.
+    pub of: usize,
+}
+
+impl CheckSubsample {
+    /// `val` itself when it holds at most `config.model_check_transitions` transitions, else
+    /// its subsample drawn from the stream `(config.seed, label)`, with what was kept.
+    pub(super) fn of<A: ActionColumn>(
+        val: Dataset<A>,
+        config: &EvaluateConfig,
+        label: &str,
+    ) -> (Dataset<A>, Option<Self>) {
+        let mut rng = stream(config.seed, label);
+        match val.episode_subsample(config.model_check_transitions, &mut rng) {
+            None => (val, None),
+            Some(sub) => {
+                let kept = CheckSubsample {
+                    used: sub.len(),
+                    of: val.len(),
+                };
+                (sub, Some(kept))
+            }
+        }
+    }
+}
 
 /// A checked log ready for fitting: episodes renumbered `0, 1, ...`, FQE's split.
 pub struct PreparedLog<A: ActionColumn = Vec<usize>> {

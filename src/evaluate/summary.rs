@@ -203,6 +203,14 @@ fn write_rollouts(out: &mut String, r: &Evaluation) {
             100.0 * mean(&|d| d.clamped_share),
         );
     }
+    if let Some(c) = &r.model_checks {
+        let _ = writeln!(
+            out,
+            "model fits: early stopping checked on {} of the {} held-out transitions (a seeded \
+             subsample of whole episodes; --model-check-transitions)",
+            c.used, c.of
+        );
+    }
 }
 
 /// The warning kind as written in evaluation.json.

@@ -81,6 +81,48 @@ fn a_resample_is_a_multiset_of_whole_training_episodes() {
     );
 }
 
+/// A check subsample (`Dataset::episode_subsample`): whole episodes of the data, in the
+/// data's order with their ids, at most the asked-for transitions, seeded; none when the
+/// data already fit.
+#[test]
+fn an_episode_subsample_keeps_whole_episodes_in_order_within_its_size() {
+    let env = EnvId::TwoDWorld.env();
+    let data = collect(env, &UniformRandom { n_actions: 9 }, 40, 3, "test/sub").unwrap();
+    let rng = || ssw::seed::stream(3, "test/sub/checks");
+    assert!(data.episode_subsample(data.len(), &mut rng()).is_none());
+    let cap = data.len() / 3;
+    let sub = data
+        .episode_subsample(cap, &mut rng())
+        .expect("a third of the data");
+    assert!(
+        !sub.is_empty() && sub.len() <= cap,
+        "{} of {cap}",
+        sub.len()
+    );
+    let all = episodes(&data);
+    let kept = episodes(&sub);
+    let mut at = 0;
+    for e in &kept {
+        let found = all[at..]
+            .iter()
+            .position(|a| a == e)
+            .expect("a whole episode, in order");
+        at += found + 1;
+    }
+    let mut ids = sub.episode.clone();
+    ids.dedup();
+    assert!(
+        ids.windows(2).all(|w| w[0] < w[1]),
+        "the data's ids, in order"
+    );
+    assert_eq!(data.episode_subsample(cap, &mut rng()), Some(sub.clone()));
+    // One episode at least, even when it alone is longer than asked for.
+    let one = data
+        .episode_subsample(1, &mut rng())
+        .expect("over 1 transition");
+    assert_eq!(one.episode_count(), 1);
+}
+
 #[test]
 fn bootstrap_runs_are_thread_independent_and_init_is_the_default() {
     let fixtures = Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/fixtures/policies"));

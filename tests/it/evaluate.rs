@@ -887,6 +887,26 @@ fn bootstrap_evaluations_weigh_fqe_and_mb_by_opera() {
     std::fs::remove_dir_all(&dir).unwrap();
 }
 
+/// Two members, a few hundred steps each, no BVFT: an evaluation of the Mountain Car
+/// fixture in a second or two.
+fn tiny_mc_config() -> EvaluateConfig {
+    EvaluateConfig {
+        members: 2,
+        fqe: FqeConfig {
+            max_steps: 200,
+            check_every: 100,
+            ..FqeConfig::default()
+        },
+        mbe: MbeConfig {
+            max_steps: 100,
+            check_every: 50,
+            ..MbeConfig::default()
+        },
+        bvft_transitions: 0,
+        ..EvaluateConfig::default()
+    }
+}
+
 /// `value_states`: a log with more episodes than it has its value computed over a seeded
 /// subsample of that many initial states, says so in `value_states`, and reports FQE's
 /// value over every initial state, which is FQE's value of the run that uses them all
@@ -901,20 +921,8 @@ fn a_value_state_subsample_is_seeded_reported_and_leaves_the_fits_alone() {
     let run = |value_states: usize| {
         let log = Log::load(&fixture("evaluate/mountaincar-b1-log.csv"), 3).unwrap();
         let cfg = EvaluateConfig {
-            members: 2,
-            fqe: FqeConfig {
-                max_steps: 200,
-                check_every: 100,
-                ..FqeConfig::default()
-            },
-            mbe: MbeConfig {
-                max_steps: 100,
-                check_every: 50,
-                ..MbeConfig::default()
-            },
-            bvft_transitions: 0,
             value_states,
-            ..EvaluateConfig::default()
+            ..tiny_mc_config()
         };
         evaluate_mc(log, &policy, &cfg).unwrap()
     };
@@ -940,6 +948,74 @@ fn a_value_state_subsample_is_seeded_reported_and_leaves_the_fits_alone() {
     assert!(
         EvaluateConfig {
             value_states: 0,
+            ..EvaluateConfig::default()
+        }
+        .check()
+        .is_err()
+    );
+}
+
+/// `model_check_transitions`: a model validation split larger than it is checked on a
+/// seeded subsample of whole episodes, at most that many transitions, reported in
+/// `model_checks`; the model-based members then differ from those checked on the whole
+/// split and FQE does not. A cap above the split changes nothing and reports nothing.
+#[test]
+fn model_checks_over_a_cap_read_a_seeded_subsample_and_say_so() {
+    let task = mc_task();
+    let policy =
+        ssw::data::policy_file::load_policy(&fixture("policies/mountaincar/e1.json"), &task)
+            .unwrap();
+    let run = |model_check_transitions: usize| {
+        let log = Log::load(&fixture("evaluate/mountaincar-b1-log.csv"), 3).unwrap();
+        let cfg = EvaluateConfig {
+            // A high learning rate makes the validation loss jump from check to check,
+            // so which weights are kept depends on the transitions it is measured on.
+            mbe: MbeConfig {
+                max_steps: 400,
+                check_every: 10,
+                lr: 2e-2,
+                ..MbeConfig::default()
+            },
+            model_check_transitions,
+            ..tiny_mc_config()
+        };
+        evaluate_mc(log, &policy, &cfg).unwrap()
+    };
+    let whole = run(100_000);
+    assert!(
+        whole.model_checks.is_none(),
+        "3407 transitions, all checked"
+    );
+    let default = run(ssw::evaluate::DEFAULT_MODEL_CHECK_TRANSITIONS);
+    assert_eq!(
+        default.value, whole.value,
+        "the default cap is above this log"
+    );
+    // Every episode of this log is 143 to 232 transitions long: a cap of 240 keeps one
+    // of the model split's two validation episodes.
+    let capped = run(240);
+    let checks = capped.model_checks.expect("a subsample is reported");
+    assert!(checks.used >= 143 && checks.used <= 240, "{checks:?}");
+    assert!(checks.of > checks.used, "{checks:?}");
+    let said = format!("checked on {} of the {} held-out", checks.used, checks.of);
+    assert!(ssw::evaluate::summary::summary(&capped).contains(&said));
+    assert!(!ssw::evaluate::summary::summary(&whole).contains("held-out transitions"));
+    use ssw::estimate::Method;
+    assert_eq!(
+        capped.value[Method::Fqe],
+        whole.value[Method::Fqe],
+        "FQE's checks are whole"
+    );
+    assert_ne!(
+        capped.value[Method::Mb],
+        whole.value[Method::Mb],
+        "other checks, other kept nets"
+    );
+    // Seeded: the same subsample again.
+    assert_eq!(run(240).value, capped.value);
+    assert!(
+        EvaluateConfig {
+            model_check_transitions: 0,
             ..EvaluateConfig::default()
         }
         .check()
