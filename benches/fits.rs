@@ -104,9 +104,19 @@ fn fits(c: &mut Criterion) {
         gamma: 0.99,
         streams: Streams::new(0, "bench/q"),
         record: 0,
+        chunk: 0,
     };
     g.bench_function("mbe_q_1500_states_5_members", |b| {
         b.iter(|| black_box(ens.predict(&request).unwrap().q.get(0, 0)))
+    });
+    // The same rollouts in chunks of 500 queries (`RolloutRequest::chunk`, as `evaluate`
+    // does above 4096): 15 units for the thread pool instead of 5 members.
+    let chunked = RolloutRequest {
+        chunk: 500,
+        ..request
+    };
+    g.bench_function("mbe_q_1500_states_5_members_chunks_of_500", |b| {
+        b.iter(|| black_box(ens.predict(&chunked).unwrap().q.get(0, 0)))
     });
     g.finish();
 }

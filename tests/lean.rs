@@ -109,6 +109,7 @@ fn a_small_run_through_every_layer_is_pinned() {
         k_max: 3,
         streams: Streams::new(6, "lean/mb"),
         progress: &Silent,
+        chunk: 0,
     })
     .unwrap();
     let index = RolloutIndex::new(&mb.paths, env.state_dim());

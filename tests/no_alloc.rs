@@ -201,6 +201,7 @@ fn model_rollout_steps_allocate_nothing() {
                 gamma: 0.99,
                 streams: Streams::new(0, "alloc"),
                 record,
+                chunk: 0,
             };
             let before = allocations();
             let out = member.rollouts(&request).unwrap();

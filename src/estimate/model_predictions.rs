@@ -71,6 +71,8 @@ pub struct ModelPredictionRequest<'a, C: ActionColumn = Vec<usize>> {
     pub streams: Streams<'a>,
     /// Advanced once per member after the tuples' rollouts.
     pub progress: &'a dyn Progress,
+    /// Queries per lockstep batch ([`RolloutRequest::chunk`]; 0: one batch).
+    pub chunk: usize,
 }
 
 impl<C: ActionColumn> Clone for ModelPredictionRequest<'_, C> {
@@ -99,6 +101,7 @@ impl<'a, C: ActionColumn> ModelPredictionRequest<'a, C> {
             gamma: self.gamma,
             streams: Streams::new(self.streams.seed, label),
             record,
+            chunk: self.chunk,
         }
     }
 }
@@ -113,6 +116,7 @@ impl<C: ActionColumn> std::fmt::Debug for ModelPredictionRequest<'_, C> {
             .field("gamma", &self.gamma)
             .field("k_max", &self.k_max)
             .field("streams", &self.streams)
+            .field("chunk", &self.chunk)
             .finish_non_exhaustive()
     }
 }

@@ -136,6 +136,15 @@ pub struct EvaluateConfig {
     pub model_check_transitions: usize,
 }
 
+/// Queries per lockstep batch of `evaluate`'s model rollouts ([`RolloutRequest::chunk`]):
+/// a request of more (the first `k` rollout states of every other member, 20,000 of them
+/// per member for 1000 initial states) rolls out in equal chunks side by side, so that
+/// every core is busy however few members there are. Requests this small or smaller (the
+/// README's example, whose results it leaves as they were) roll out in one batch.
+///
+/// [`RolloutRequest::chunk`]: crate::ope::RolloutRequest::chunk
+pub const EVALUATE_ROLLOUT_CHUNK: usize = 4096;
+
 /// The default of [`EvaluateConfig::model_check_transitions`].
 pub const DEFAULT_MODEL_CHECK_TRANSITIONS: usize = 10_000;
 
@@ -599,6 +608,7 @@ fn model_based<C: EvaluatedActions>(
         k_max: config.k,
         streams: Streams::new(config.seed, "evaluate/mb"),
         progress,
+        chunk: EVALUATE_ROLLOUT_CHUNK,
     })?;
     let index = RolloutIndex::with_actions(&set.paths, task.state_dim(), no_values.actions);
     let (fqe, q_fqe) = inputs.fqe;
@@ -704,6 +714,7 @@ fn mb_on_bvft<C: EvaluatedActions>(
         k_max: 0,
         streams: Streams::new(config.seed, "evaluate/bvft-mb"),
         progress,
+        chunk: EVALUATE_ROLLOUT_CHUNK,
     })?
     .tuples)
 }

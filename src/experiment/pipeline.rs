@@ -487,6 +487,8 @@ impl<'a> EnvContext<'a> {
                     k_max: config.k_max(),
                     streams: Streams::new(self.seed, &label),
                     progress: self.progress,
+                    // The paper's run rolls out each request in one batch (its recorded outputs).
+                    chunk: 0,
                 })
             })?;
             self.progress.advance();
@@ -781,6 +783,8 @@ impl<'a> EnvContext<'a> {
                     k_max: self.config.k_max(),
                     streams: Streams::new(self.seed, &label),
                     progress: self.progress,
+                    // The paper's run rolls out each request in one batch (its recorded outputs).
+                    chunk: 0,
                 },
                 &variants,
             )?;
@@ -849,6 +853,8 @@ impl<'a> EnvContext<'a> {
                         k_max: 0,
                         streams: Streams::new(self.seed, &format!("mb-{label}")),
                         progress: self.progress,
+                        // The paper's run rolls out each request in one batch (its recorded outputs).
+                        chunk: 0,
                     })?;
                     self.store.save(&name, &key, [set.tuples, set.reference])?
                 }

@@ -31,6 +31,7 @@ fn predict(
         gamma,
         streams: Streams::new(seed, label),
         record,
+        chunk: 0,
     })
 }
 
@@ -344,6 +345,7 @@ fn recorded_partial_rollouts_agree_with_fresh_rollouts() {
                         gamma,
                         streams: Streams::new(0, "fresh"),
                         record: 0,
+                        chunk: 0,
                     })
                     .unwrap()
                     .q[0];
@@ -431,6 +433,7 @@ fn shared_rollouts_give_each_reward_models_own_predictions() {
         gamma: 0.99,
         streams: Streams::new(3, "shared"),
         record: 4,
+        chunk: 0,
     };
     let both = aware.predict_shared(&[&literal], &request).unwrap();
     assert_eq!(both.len(), 2);
@@ -460,6 +463,7 @@ fn shared_rollouts_give_each_reward_models_own_predictions() {
         k_max: 3,
         streams: Streams::new(4, "shared/sets"),
         progress: &Silent,
+        chunk: 0,
     };
     for variant in [&literal, &other] {
         let sets = mb_prediction_sets(&model_request(&aware), &[variant]).unwrap();
@@ -516,5 +520,77 @@ fn a_member_fitted_net_by_net_equals_the_member_fitted_in_one_go() {
             FittedNet::fit(MemberNet::Transition, Precision::F64, mf).unwrap()
         })];
         assert!(FittedMbeMember::from_nets(transition_only, rule, &train, env).is_err());
+    }
+}
+
+/// A request with a `chunk` rolls out in chunks of equal size side by side: each query's
+/// return, steps and recorded path are bit for bit those of the same query in a request
+/// of just its chunk's queries in one batch, and the counts add up. (The evaluation
+/// policy e1 is greedy: its rollouts draw nothing, so a query's result does not depend
+/// on its stream's number.)
+#[test]
+fn rollouts_in_chunks_equal_their_chunks_rolled_out_alone() {
+    let env = EnvId::TwoDWorld.env();
+    let b2 = fixture(EnvId::TwoDWorld, "b2");
+    let e1 = fixture(EnvId::TwoDWorld, "e1");
+    let data = collect(env, &b2.policy, 30, 5, "test/mbe-chunks").unwrap();
+    let (train, val) = mbe_split(&data, 0.2, 5).unwrap();
+    let cfg = MbeConfig {
+        max_steps: 300,
+        check_every: 100,
+        ..MbeConfig::default()
+    };
+    let fit = MbeFit {
+        train: &train,
+        val: &val,
+        task: env,
+        config: &cfg.check().unwrap(),
+        seed: 6,
+        identity: "mbe-chunks",
+    };
+    let ensemble = MbeEnsemble::fit(&fit, 2).unwrap();
+    let member = &ensemble.members[0];
+    // 21 chunks: 20 of 100 queries and one of 85.
+    let n = 2085;
+    let rows: Vec<usize> = (0..n).map(|i| (i * 13) % data.len()).collect();
+    let states = data.states.select(&rows);
+    let actions: Vec<usize> = (0..n).map(|i| i % 9).collect();
+    let run = |states: &States, actions: &[usize], chunk: usize| {
+        member
+            .rollouts(&RolloutRequest {
+                task: env,
+                policy: &e1.policy as &dyn Policy,
+                queries: Queries::new(states, actions).unwrap(),
+                gamma: 0.99,
+                streams: Streams::new(0, "chunks"),
+                record: 3,
+                chunk,
+            })
+            .unwrap()
+    };
+    let all = run(&states, &actions, 100);
+    assert_eq!(all.q.len(), n);
+    let (mut predicted, mut horizon_ends) = (0, 0);
+    for lo in (0..n).step_by(100) {
+        let part: Vec<usize> = (lo..n.min(lo + 100)).collect();
+        let acts: Vec<usize> = part.iter().map(|&i| actions[i]).collect();
+        let one = run(&states.select(&part), &acts, 0);
+        for (j, &i) in part.iter().enumerate() {
+            assert_eq!(all.q[i].to_bits(), one.q[j].to_bits(), "query {i}");
+            assert_eq!(all.steps[i], one.steps[j], "query {i}");
+            assert_eq!(all.paths[i], one.paths[j], "query {i}");
+        }
+        predicted += one.predicted_rewards;
+        horizon_ends += one.horizon_ends;
+    }
+    assert_eq!(
+        (all.predicted_rewards, all.horizon_ends),
+        (predicted, horizon_ends)
+    );
+    // The same request without chunks: the same returns up to rounding.
+    let whole = run(&states, &actions, 0);
+    assert_eq!(whole.steps, all.steps);
+    for (a, b) in whole.q.iter().zip(&all.q) {
+        assert!((a - b).abs() <= 1e-9 * (1.0 + a.abs()), "{a} vs {b}");
     }
 }

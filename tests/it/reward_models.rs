@@ -104,6 +104,7 @@ fn rollouts(m: &MbeMember, starts: &[[Scalar; 2]], record: usize) -> ssw::ope::M
         gamma: GAMMA,
         streams: Streams::new(0, "corridor"),
         record,
+        chunk: 0,
     })
     .unwrap()
 }

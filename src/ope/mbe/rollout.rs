@@ -13,6 +13,7 @@ use super::transition::TransitionModel;
 use crate::data::ActionColumn;
 use crate::env::Task;
 use crate::nn::{Float, Predictor};
+use crate::parallel;
 use crate::policy::PolicyScratch;
 use crate::policy::rollout::retain_by;
 use crate::scaling::FeatureScaler;
@@ -37,6 +38,14 @@ pub struct RolloutRequest<'a, C: ActionColumn = Vec<usize>> {
     pub streams: Streams<'a>,
     /// Steps of each rollout to record for SSWPR (0: record nothing).
     pub record: usize,
+    /// Queries per lockstep batch: a request of more rolls out in chunks of consecutive
+    /// queries, as few as this allows and of equal size (to one query), side by side on
+    /// the thread pool (0: one batch, however many). A query's result can differ in its
+    /// last bits with the batch it rides in (a batched product sums in an order that
+    /// depends on its size), so the chunk is part of the request, never of the thread
+    /// count: the reproduction rolls out in one batch, `evaluate` in chunks of
+    /// [`EVALUATE_ROLLOUT_CHUNK`](crate::evaluate::EVALUATE_ROLLOUT_CHUNK).
+    pub chunk: usize,
 }
 
 impl<C: ActionColumn> Clone for RolloutRequest<'_, C> {
@@ -56,6 +65,7 @@ impl<C: ActionColumn> std::fmt::Debug for RolloutRequest<'_, C> {
             .field("gamma", &self.gamma)
             .field("streams", &self.streams)
             .field("record", &self.record)
+            .field("chunk", &self.chunk)
             .finish()
     }
 }
@@ -170,7 +180,13 @@ struct RolloutBatch<T: Float, C: ActionColumn> {
 impl<T: Float, C: ActionColumn> RolloutBatch<T, C> {
     /// The queries whose own state is not terminal under `rule`, with their first
     /// actions.
-    fn start(request: &RolloutRequest<'_, C>, reward_models: usize, rule: &RolloutEnds<T>) -> Self {
+    /// Query `i` draws from the streams' item `first_query + i`.
+    fn start(
+        request: &RolloutRequest<'_, C>,
+        reward_models: usize,
+        rule: &RolloutEnds<T>,
+        first_query: usize,
+    ) -> Self {
         let (task, q) = (request.task, request.queries);
         let ids: Vec<usize> = (0..q.len())
             .filter(|&i| !rule.starts_terminal(task, q.states.row(i)))
@@ -179,7 +195,7 @@ impl<T: Float, C: ActionColumn> RolloutBatch<T, C> {
             RolloutEnds::Learned(LearnedTermination::Net(_)) => {
                 let label = request.streams.sub_label("termination");
                 let streams = Streams::new(request.streams.seed, &label);
-                ids.iter().map(|&i| streams.item(i)).collect()
+                ids.iter().map(|&i| streams.item(first_query + i)).collect()
             }
             _ => Vec::new(),
         };
@@ -189,7 +205,10 @@ impl<T: Float, C: ActionColumn> RolloutBatch<T, C> {
             cur: q.states.select(&ids),
             next: States::zeros(d, m),
             actions: C::select(q.actions, &ids),
-            rngs: ids.iter().map(|&i| request.streams.item(i)).collect(),
+            rngs: ids
+                .iter()
+                .map(|&i| request.streams.item(first_query + i))
+                .collect(),
             rewards: vec![vec![0.0; m]; reward_models],
             keep: Vec::with_capacity(m),
             inputs: Vec::with_capacity(m * (d + task.action_width())),
@@ -432,6 +451,8 @@ fn settle_step<T: Float, C: ActionColumn>(
 /// rollouts visit the same states with the same actions;
 /// the transition net and the policy run once per step and each reward model pays along
 /// the shared paths. Each member's result is bit for bit its own [`MbeMember::rollouts`].
+/// A request of more than `request.chunk` queries (when not 0) rolls out in chunks in
+/// parallel, each query on the streams' item of its place in the whole request.
 ///
 /// # Errors
 /// If `members` is empty, the members' transition models differ, or a model fails.
@@ -455,6 +476,58 @@ pub fn shared_rollouts<T: Float, C: ActionColumn>(
     request
         .queries
         .check_in("model queries", task.state_dim(), task.action_space())?;
+    let n = request.queries.len();
+    if request.chunk == 0 || n <= request.chunk {
+        return rollout_chunk(members, request, 0);
+    }
+    // Chunks of equal size (to one query), none above the request's.
+    let size = n.div_ceil(n.div_ceil(request.chunk));
+    let chunks = parallel::try_map_range(n.div_ceil(size), |c| {
+        let rows: Vec<usize> = (c * size..n.min((c + 1) * size)).collect();
+        let states = request.queries.states.select(&rows);
+        let actions = C::select(request.queries.actions, &rows);
+        let part = RolloutRequest {
+            queries: Queries {
+                states: &states,
+                actions: actions.rows(),
+            },
+            ..*request
+        };
+        rollout_chunk(members, &part, rows[0])
+    })?;
+    let mut outs: Vec<ModelRollouts<C>> = members.iter().map(|_| ModelRollouts::empty(0)).collect();
+    for chunk in chunks {
+        for (out, part) in outs.iter_mut().zip(chunk) {
+            out.append(part);
+        }
+    }
+    Ok(outs)
+}
+
+impl<C: ActionColumn> ModelRollouts<C> {
+    /// Appends the rollouts of the queries after this set's.
+    fn append(&mut self, next: ModelRollouts<C>) {
+        self.q.extend(next.q);
+        self.clamped_rewards += next.clamped_rewards;
+        self.predicted_rewards += next.predicted_rewards;
+        self.bonus_without_termination += next.bonus_without_termination;
+        self.horizon_ends += next.horizon_ends;
+        self.steps.extend(next.steps);
+        self.paths.extend(next.paths);
+    }
+}
+
+/// [`shared_rollouts`] of the (checked) queries of `request` in one lockstep batch:
+/// the whole request's queries from `first_query` on, so that query `i` draws from the
+/// streams' item `first_query + i`.
+fn rollout_chunk<T: Float, C: ActionColumn>(
+    members: &[&MbeMember<T>],
+    request: &RolloutRequest<'_, C>,
+    first_query: usize,
+) -> Result<Vec<ModelRollouts<C>>> {
+    // Invariant: shared_rollouts checked that there is at least one member.
+    let first = members[0];
+    let task = request.task;
     let scaler = task.scaler()?;
     let mut pred = Predictor::<T>::new();
     let mut scratch = PolicyScratch::default();
@@ -464,7 +537,7 @@ pub fn shared_rollouts<T: Float, C: ActionColumn>(
         .iter()
         .map(|_| PathRecorder::new(request, &first.ends))
         .collect();
-    let mut batch = RolloutBatch::start(request, members.len(), &first.ends);
+    let mut batch = RolloutBatch::start(request, members.len(), &first.ends, first_query);
     let (mut discount, mut step) = (1.0, 0);
     while !batch.ids.is_empty() {
         transition_step(&first.transition, task, &scaler, &mut batch, &mut pred)?;
