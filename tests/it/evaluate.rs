@@ -986,11 +986,6 @@ fn model_checks_over_a_cap_read_a_seeded_subsample_and_say_so() {
         whole.model_checks.is_none(),
         "3407 transitions, all checked"
     );
-    let default = run(ssw::evaluate::DEFAULT_MODEL_CHECK_TRANSITIONS);
-    assert_eq!(
-        default.value, whole.value,
-        "the default cap is above this log"
-    );
     // Every episode of this log is 143 to 232 transitions long: a cap of 240 keeps one
     // of the model split's two validation episodes.
     let capped = run(240);

@@ -525,9 +525,10 @@ fn a_member_fitted_net_by_net_equals_the_member_fitted_in_one_go() {
 
 /// A request with a `chunk` rolls out in chunks of equal size side by side: each query's
 /// return, steps and recorded path are bit for bit those of the same query in a request
-/// of just its chunk's queries in one batch, and the counts add up. (The evaluation
-/// policy e1 is greedy: its rollouts draw nothing, so a query's result does not depend
-/// on its stream's number.)
+/// of just its chunk's queries in one batch, and the counts add up (under the greedy
+/// e1, whose rollouts draw nothing, so a query's result does not depend on its stream's
+/// number); against the whole request in one batch, the same up to rounding under e1 and
+/// under the epsilon-greedy b1.
 #[test]
 fn rollouts_in_chunks_equal_their_chunks_rolled_out_alone() {
     let env = EnvId::TwoDWorld.env();
@@ -550,16 +551,18 @@ fn rollouts_in_chunks_equal_their_chunks_rolled_out_alone() {
     };
     let ensemble = MbeEnsemble::fit(&fit, 2).unwrap();
     let member = &ensemble.members[0];
-    // 21 chunks: 20 of 100 queries and one of 85.
-    let n = 2085;
+    // At most 100 queries a chunk, of equal size: 11 chunks, 10 of 99 queries and one
+    // of 95.
+    let (n, size) = (1085, 99);
     let rows: Vec<usize> = (0..n).map(|i| (i * 13) % data.len()).collect();
     let states = data.states.select(&rows);
     let actions: Vec<usize> = (0..n).map(|i| i % 9).collect();
-    let run = |states: &States, actions: &[usize], chunk: usize| {
+    let b1 = fixture(EnvId::TwoDWorld, "b1");
+    let run_under = |policy: &(dyn Policy + 'static), states: &States, actions: &[usize], chunk| {
         member
             .rollouts(&RolloutRequest {
                 task: env,
-                policy: &e1.policy as &dyn Policy,
+                policy,
                 queries: Queries::new(states, actions).unwrap(),
                 gamma: 0.99,
                 streams: Streams::new(0, "chunks"),
@@ -568,11 +571,13 @@ fn rollouts_in_chunks_equal_their_chunks_rolled_out_alone() {
             })
             .unwrap()
     };
+    let run =
+        |states: &States, actions: &[usize], chunk| run_under(&e1.policy, states, actions, chunk);
     let all = run(&states, &actions, 100);
     assert_eq!(all.q.len(), n);
     let (mut predicted, mut horizon_ends) = (0, 0);
-    for lo in (0..n).step_by(100) {
-        let part: Vec<usize> = (lo..n.min(lo + 100)).collect();
+    for lo in (0..n).step_by(size) {
+        let part: Vec<usize> = (lo..n.min(lo + size)).collect();
         let acts: Vec<usize> = part.iter().map(|&i| actions[i]).collect();
         let one = run(&states.select(&part), &acts, 0);
         for (j, &i) in part.iter().enumerate() {
@@ -587,10 +592,20 @@ fn rollouts_in_chunks_equal_their_chunks_rolled_out_alone() {
         (all.predicted_rewards, all.horizon_ends),
         (predicted, horizon_ends)
     );
-    // The same request without chunks: the same returns up to rounding.
-    let whole = run(&states, &actions, 0);
-    assert_eq!(whole.steps, all.steps);
-    for (a, b) in whole.q.iter().zip(&all.q) {
-        assert!((a - b).abs() <= 1e-9 * (1.0 + a.abs()), "{a} vs {b}");
+    // The same request without chunks: the same returns up to rounding; and so under b1,
+    // whose epsilon-greedy actions draw from each query's stream, which a chunk must
+    // number by the query's place in the whole request.
+    let few: Vec<usize> = (0..300).collect();
+    let (few_states, few_actions) = (states.select(&few), &actions[..300]);
+    for (policy, states, actions) in [
+        (&e1.policy, &states, &actions[..]),
+        (&b1.policy, &few_states, few_actions),
+    ] {
+        let whole = run_under(policy, states, actions, 0);
+        let chunked = run_under(policy, states, actions, 100);
+        assert_eq!(whole.steps, chunked.steps);
+        for (a, b) in whole.q.iter().zip(&chunked.q) {
+            assert!((a - b).abs() <= 1e-9 * (1.0 + a.abs()), "{a} vs {b}");
+        }
     }
 }
