@@ -52,6 +52,11 @@ use crate::{Error, Result, Scalar};
 /// indexed in this order).
 const BEHAVIORS: [Role; 2] = Role::BEHAVIORS;
 
+/// Queries per lockstep batch of the run's model rollouts (`RolloutRequest::chunk`): 0,
+/// each request in one batch, as the recorded outputs were computed (a chunked request
+/// can differ in its last bits).
+const ONE_BATCH: usize = 0;
+
 /// A stage's wall time, recorded when the stage ends.
 struct Stages<'a> {
     progress: &'a dyn Progress,
@@ -487,8 +492,7 @@ impl<'a> EnvContext<'a> {
                     k_max: config.k_max(),
                     streams: Streams::new(self.seed, &label),
                     progress: self.progress,
-                    // The paper's run rolls out each request in one batch (its recorded outputs).
-                    chunk: 0,
+                    chunk: ONE_BATCH,
                 })
             })?;
             self.progress.advance();
@@ -783,8 +787,7 @@ impl<'a> EnvContext<'a> {
                     k_max: self.config.k_max(),
                     streams: Streams::new(self.seed, &label),
                     progress: self.progress,
-                    // The paper's run rolls out each request in one batch (its recorded outputs).
-                    chunk: 0,
+                    chunk: ONE_BATCH,
                 },
                 &variants,
             )?;
@@ -853,8 +856,7 @@ impl<'a> EnvContext<'a> {
                         k_max: 0,
                         streams: Streams::new(self.seed, &format!("mb-{label}")),
                         progress: self.progress,
-                        // The paper's run rolls out each request in one batch (its recorded outputs).
-                        chunk: 0,
+                        chunk: ONE_BATCH,
                     })?;
                     self.store.save(&name, &key, [set.tuples, set.reference])?
                 }
