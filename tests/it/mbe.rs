@@ -603,6 +603,13 @@ fn rollouts_in_chunks_equal_their_chunks_rolled_out_alone() {
     ] {
         let whole = run_under(policy, states, actions, 0);
         let chunked = run_under(policy, states, actions, 100);
+        // The chunks are the request's, not the pool's: one thread gives the same bits.
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(1)
+            .build()
+            .unwrap();
+        let alone = pool.install(|| run_under(policy, states, actions, 100));
+        assert_eq!(alone, chunked);
         assert_eq!(whole.steps, chunked.steps);
         for (a, b) in whole.q.iter().zip(&chunked.q) {
             assert!((a - b).abs() <= 1e-9 * (1.0 + a.abs()), "{a} vs {b}");
