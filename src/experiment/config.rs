@@ -176,10 +176,10 @@ impl ExperimentConfig {
                     ..full.mbe
                 },
                 tuple_episodes: 5,
-                tuples: 20,
-                reference: 30,
+                tuples: 10,
+                reference: 15,
                 truth_repeats: 3,
-                bvft_transitions: 20,
+                bvft_transitions: 10,
                 ..full
             },
         }

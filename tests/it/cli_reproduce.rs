@@ -118,7 +118,12 @@ fn tiny_reproduce_writes_the_report_and_resumes() {
         serde_json::from_str(&std::fs::read_to_string(out.join("results.json")).unwrap()).unwrap();
     let pairs = results["runs"][0]["pairs"].as_array().unwrap();
     assert_eq!(pairs.len(), 8);
-    assert_eq!(pairs[0]["sswpr"].as_array().unwrap().len(), 20);
+    // One SSWPR estimate per tuple of the tiny preset.
+    let tiny = ssw::experiment::ExperimentConfig::new(
+        ssw::experiment::Preset::Tiny,
+        ssw::env::EnvId::MountainCar,
+    );
+    assert_eq!(pairs[0]["sswpr"].as_array().unwrap().len(), tiny.tuples);
     assert_eq!(results["threads"], 2);
     assert!(results["wall_seconds"].as_f64().unwrap() > 0.0);
     assert!(results["runs"][0]["timings"].as_array().unwrap().len() >= 6);

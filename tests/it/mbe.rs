@@ -70,7 +70,9 @@ fn one_step_predictions_beat_trivial_baselines_on_held_out_data() {
         reward_model: RewardModel::StateAction,
         ..small()
     };
-    let ens = MbeEnsemble::fit(
+    // One member: a member's fit depends only on its own streams, so a second one would
+    // check the same bounds on another draw at the cost of another fit.
+    let literal_member = MbeEnsemble::fit_member(
         &MbeFit {
             train: &train,
             val: &val,
@@ -79,9 +81,10 @@ fn one_step_predictions_beat_trivial_baselines_on_held_out_data() {
             seed: 1,
             identity: "mbe-test",
         },
-        2,
+        0,
     )
     .unwrap();
+    let members = [literal_member];
     let scaler = env.scaler().unwrap();
     let mut baseline_t = 0.0;
     for i in 0..val.len() {
@@ -98,7 +101,7 @@ fn one_step_predictions_beat_trivial_baselines_on_held_out_data() {
         .map(|r| (r - mean_r).powi(2))
         .sum::<Scalar>()
         / val.len() as Scalar;
-    for m in &ens.members {
+    for m in &members {
         let RewardNets::StateAction(RewardFit::Net(net)) = &m.reward else {
             panic!("the state_action model fits one net")
         };
@@ -133,7 +136,7 @@ fn one_step_predictions_beat_trivial_baselines_on_held_out_data() {
         0,
     )
     .unwrap();
-    for (a, l) in [aware].iter().zip(&ens.members) {
+    for (a, l) in [aware].iter().zip(&members) {
         assert_eq!(a.transition, l.transition, "transition nets are shared");
         let RewardNets::TerminationAware {
             step: RewardFit::Net(step),
