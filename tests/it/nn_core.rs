@@ -279,3 +279,63 @@ fn feature_scaler_maps_bounds_to_unit_interval() {
     assert!(FeatureScaler::new(vec![0.0], vec![Scalar::INFINITY]).is_err());
     assert!(FeatureScaler::new(vec![0.0, 1.0], vec![1.0]).is_err());
 }
+
+/// A probe of faer's sequential products on the machine it runs on, not a contract of
+/// this crate: does a row's prediction depend on the batch it rides in? Each of 1200 rows
+/// is predicted first beside one other row, then inside 300 batches of random size and
+/// random rows (repeats allowed). Rows in blocks of at least 2 rows must give the same
+/// bits; rows in a one-row block (a batch of 1, or the last row of a batch of 256 j + 1
+/// under [`PREDICT_BLOCK_ROWS`](ssw::nn::PREDICT_BLOCK_ROWS)) take faer's matrix-vector
+/// path and are only counted. docs/performance.md says what this means for sharing
+/// rollouts between passes.
+#[test]
+#[ignore = "a probe of the matrix kernels on this machine: cargo test --test it batch_probe -- --ignored --nocapture"]
+fn batch_probe_a_rows_prediction_depends_on_its_batch_only_through_one_row_blocks() {
+    use ssw::nn::{PREDICT_BLOCK_ROWS, Predictor};
+    for (spec, name) in [
+        (NetSpec::mbe(14, 4), "MBE 14 -> 4"),
+        (NetSpec::mbe(20, 17), "MBE 20 -> 17"),
+        (NetSpec::fqe(5, 9), "FQE 5 -> 9"),
+        (NetSpec::dqn(4, 2), "DQN 4 -> 2"),
+    ] {
+        let mut rng = Rng::seed_from_u64(1);
+        let net = Network::init(spec, &mut rng).unwrap();
+        let (n, d, outs) = (1200, net.inputs(), net.outputs());
+        let x = Mat::from_fn(n, d, |i, j| ((i * d + j) as Scalar * 0.37).sin());
+        let mut pred = Predictor::new();
+        let bits = |o: faer::MatRef<'_, Scalar>, r: usize| -> Vec<u64> {
+            (0..outs).map(|j| o[(r, j)].to_bits()).collect()
+        };
+        let alone: Vec<Vec<u64>> = (0..n)
+            .map(|i| {
+                let pair = Mat::from_fn(2, d, |r, j| x[(if r == 0 { i } else { 0 }, j)]);
+                bits(pred.predict(&net, pair.as_ref()).unwrap(), 0)
+            })
+            .collect();
+        let (mut single, mut single_differ, mut rows) = (0, 0, 0);
+        for trial in 0..300 {
+            let m: usize = if trial < 20 {
+                trial + 1
+            } else {
+                rng.random_range(2..=n)
+            };
+            let pick: Vec<usize> = (0..m).map(|_| rng.random_range(0..n)).collect();
+            let batch = Mat::from_fn(m, d, |r, j| x[(pick[r], j)]);
+            let o = pred.predict(&net, batch.as_ref()).unwrap();
+            for (r, &i) in pick.iter().enumerate() {
+                let one_row_block = m % PREDICT_BLOCK_ROWS == 1 && r == m - 1;
+                if one_row_block {
+                    single += 1;
+                    single_differ += usize::from(bits(o, r) != alone[i]);
+                } else {
+                    rows += 1;
+                    assert_eq!(bits(o, r), alone[i], "{name}: row {i} in a batch of {m}");
+                }
+            }
+        }
+        eprintln!(
+            "{name}: {rows} rows in blocks of 2 or more, all equal bit for bit; \
+             {single_differ} of {single} rows in one-row blocks differ"
+        );
+    }
+}
