@@ -66,25 +66,26 @@ fn one_step_predictions_beat_trivial_baselines_on_held_out_data() {
     let data = collect(env, &b2.policy, 100, 4, "test/mbe-data").unwrap();
     let (train, val) = mbe_split(&data, 0.1, 4).unwrap();
     assert_eq!(val.episode_count(), 10);
-    let literal = MbeConfig {
+    // Member 0 of each reward model: a member's fit depends only on its own streams, so
+    // a second member would check the same bounds on another draw at the cost of a fit.
+    let first_member = |config: &MbeConfig| {
+        MbeEnsemble::fit_member(
+            &MbeFit {
+                train: &train,
+                val: &val,
+                task: env,
+                config: &config.check().unwrap(),
+                seed: 1,
+                identity: "mbe-test",
+            },
+            0,
+        )
+        .unwrap()
+    };
+    let literal = first_member(&MbeConfig {
         reward_model: RewardModel::StateAction,
         ..small()
-    };
-    // One member: a member's fit depends only on its own streams, so a second one would
-    // check the same bounds on another draw at the cost of another fit.
-    let literal_member = MbeEnsemble::fit_member(
-        &MbeFit {
-            train: &train,
-            val: &val,
-            task: env,
-            config: &literal.check().unwrap(),
-            seed: 1,
-            identity: "mbe-test",
-        },
-        0,
-    )
-    .unwrap();
-    let members = [literal_member];
+    });
     let scaler = env.scaler().unwrap();
     let mut baseline_t = 0.0;
     for i in 0..val.len() {
@@ -101,55 +102,42 @@ fn one_step_predictions_beat_trivial_baselines_on_held_out_data() {
         .map(|r| (r - mean_r).powi(2))
         .sum::<Scalar>()
         / val.len() as Scalar;
-    for m in &members {
-        let RewardNets::StateAction(RewardFit::Net(net)) = &m.reward else {
-            panic!("the state_action model fits one net")
-        };
-        // The transition record is in standardized units: convert back to scaled ones.
-        let r = net.record.best_val;
-        let tr = &m.transition;
-        let t = tr.record.best_val * tr.delta_scale.iter().map(|s| s * s).sum::<Scalar>() / 4.0;
-        eprintln!(
-            "transition MSE {t:.3e} (baseline {baseline_t:.3e}), reward MSE {r:.4} (baseline {baseline_r:.4})"
-        );
-        assert!(
-            t < 0.2 * baseline_t,
-            "transition {t} vs baseline {baseline_t}"
-        );
-        assert!(r < 0.5 * baseline_r, "reward {r} vs baseline {baseline_r}");
-        assert_eq!((net.min, net.max), (-2.0, 10.0));
-        assert_eq!(m.step_reward_max, -1.0);
-    }
+    let RewardNets::StateAction(RewardFit::Net(net)) = &literal.reward else {
+        panic!("the state_action model fits one net")
+    };
+    // The transition record is in standardized units: convert back to scaled ones.
+    let r = net.record.best_val;
+    let tr = &literal.transition;
+    let t = tr.record.best_val * tr.delta_scale.iter().map(|s| s * s).sum::<Scalar>() / 4.0;
+    eprintln!(
+        "transition MSE {t:.3e} (baseline {baseline_t:.3e}), reward MSE {r:.4} (baseline {baseline_r:.4})"
+    );
+    assert!(
+        t < 0.2 * baseline_t,
+        "transition {t} vs baseline {baseline_t}"
+    );
+    assert!(r < 0.5 * baseline_r, "reward {r} vs baseline {baseline_r}");
+    assert_eq!((net.min, net.max), (-2.0, 10.0));
+    assert_eq!(literal.step_reward_max, -1.0);
     // The termination-aware model on the same data: the same transition nets (the
     // reward model has its own stream), a step net clamped to the non-goal rewards, and
-    // for the goal entries, which all pay +10, that value (no net). Its first member
-    // shows it (a member's fit depends only on its own streams).
-    let aware = MbeEnsemble::fit_member(
-        &MbeFit {
-            train: &train,
-            val: &val,
-            task: env,
-            config: &small().check().unwrap(),
-            seed: 1,
-            identity: "mbe-test",
-        },
-        0,
-    )
-    .unwrap();
-    for (a, l) in [aware].iter().zip(&members) {
-        assert_eq!(a.transition, l.transition, "transition nets are shared");
-        let RewardNets::TerminationAware {
-            step: RewardFit::Net(step),
-            goal,
-        } = &a.reward
-        else {
-            panic!("the default model is termination-aware, with a step net")
-        };
-        assert_eq!((step.min, step.max), (-2.0, -1.0));
-        match goal {
-            Some(RewardFit::Fixed { value, count }) => assert!(*value == 10.0 && *count > 32),
-            other => panic!("the goal entries all pay +10: {other:?}"),
-        }
+    // for the goal entries, which all pay +10, that value (no net).
+    let aware = first_member(&small());
+    assert_eq!(
+        aware.transition, literal.transition,
+        "transition nets are shared"
+    );
+    let RewardNets::TerminationAware {
+        step: RewardFit::Net(step),
+        goal,
+    } = &aware.reward
+    else {
+        panic!("the default model is termination-aware, with a step net")
+    };
+    assert_eq!((step.min, step.max), (-2.0, -1.0));
+    match goal {
+        Some(RewardFit::Fixed { value, count }) => assert!(*value == 10.0 && *count > 32),
+        other => panic!("the goal entries all pay +10: {other:?}"),
     }
 }
 
