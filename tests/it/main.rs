@@ -6,6 +6,7 @@
 mod common;
 
 mod actors;
+mod benchmark;
 mod bootstrap;
 mod candidates;
 mod cli_combine;

@@ -1,0 +1,193 @@
+"""Writes the benchmark's report (docs/benchmark.md) from finished task directories
+(standard library only). Every number comes from a task's `task.json` (what was logged,
+the true values) and `eval/selection.json` (what `ssw evaluate` estimated).
+"""
+
+import json
+import math
+import os
+
+METHODS = ["fqe", "mb", "avg", "ssw", "sswpr", "opera", "bvft", "d3rlpy-fqe"]
+PEER = "d3rlpy-fqe"
+WITHIN = 0.10
+
+
+def load(out, task, eval_name):
+    d = os.path.join(out, task)
+    try:
+        with open(os.path.join(d, "task.json")) as f:
+            meta = json.load(f)
+        with open(os.path.join(d, eval_name, "selection.json")) as f:
+            selection = json.load(f)
+    except (OSError, ValueError):
+        return None
+    timing = {}
+    if os.path.exists(os.path.join(d, eval_name, "timing.json")):
+        with open(os.path.join(d, eval_name, "timing.json")) as f:
+            timing = json.load(f)
+    peer = None
+    if os.path.exists(os.path.join(d, "d3rlpy-fqe.json")):
+        with open(os.path.join(d, "d3rlpy-fqe.json")) as f:
+            peer = json.load(f)
+        # The peer's values join the table as one more method (no interval).
+        for p in selection["policies"]:
+            p["values"][PEER] = peer["values"][p["name"]]["value"]
+        selection.setdefault("metrics", {})[PEER] = dope_metrics(
+            [p["values"][PEER] for p in selection["policies"]], [p["truth"] for p in selection["policies"]])
+    return {"meta": meta, "selection": selection, "timing": timing, "peer": peer}
+
+
+def ranks(xs):
+    """Ranks from 1 (the lowest), ties sharing their mean rank."""
+    order = sorted(range(len(xs)), key=lambda i: xs[i])
+    r = [0.0] * len(xs)
+    i = 0
+    while i < len(order):
+        j = i
+        while j + 1 < len(order) and xs[order[j + 1]] == xs[order[i]]:
+            j += 1
+        for k in range(i, j + 1):
+            r[order[k]] = (i + j) / 2 + 1
+        i = j + 1
+    return r
+
+
+def dope_metrics(values, truths):
+    """DOPE's normalised absolute error, Spearman and regret@1, as `ssw evaluate
+    --truth` computes them, for a method ssw does not run (the d3rlpy peer)."""
+    span = max(truths) - min(truths)
+    nae = sum(abs(v - t) for v, t in zip(values, truths)) / len(truths) / span
+    rv, rt = ranks(values), ranks(truths)
+    mv, mt = sum(rv) / len(rv), sum(rt) / len(rt)
+    cov = sum((a - mv) * (b - mt) for a, b in zip(rv, rt))
+    den = math.sqrt(sum((a - mv) ** 2 for a in rv) * sum((b - mt) ** 2 for b in rt))
+    pick = max(range(len(values)), key=lambda i: values[i])
+    return {"normalized_abs_error": {"value": nae}, "spearman": {"value": cov / den if den else None},
+            "regret_at_1": {"value": (max(truths) - truths[pick]) / span}}
+
+
+def covers(interval, truth):
+    tol = 1e-9 * max(1.0, abs(truth))
+    return interval[0] - tol <= truth <= interval[1] + tol
+
+
+def task_rows(selection):
+    """Per method: NAE, Spearman, regret@1, (within 10%, n), (covered, n with interval)."""
+    rows = {}
+    for m in METHODS:
+        pairs = [(p["values"].get(m), (p.get("intervals") or {}).get(m), p["truth"]) for p in selection["policies"]]
+        pairs = [x for x in pairs if x[0] is not None]
+        if not pairs:
+            continue
+        metric = selection.get("metrics", {}).get(m, {})
+        value = lambda k: (metric.get(k) or {}).get("value")  # noqa: E731
+        within = sum(1 for v, _, t in pairs if abs(v - t) <= WITHIN * abs(t))
+        with_interval = [(i, t) for _, i, t in pairs if i is not None]
+        rows[m] = {
+            "nae": value("normalized_abs_error"),
+            "spearman": value("spearman"),
+            "regret": value("regret_at_1"),
+            "within": (within, len(pairs)),
+            "covered": (sum(1 for i, t in with_interval if covers(i, t)), len(with_interval)),
+        }
+    return rows
+
+
+def fmt(x, digits=3):
+    return "—" if x is None or (isinstance(x, float) and math.isnan(x)) else f"{x:.{digits}f}"
+
+
+def share(pair):
+    k, n = pair
+    return "—" if n == 0 else f"{k}/{n}"
+
+
+def totals(results):
+    lines = ["| method | mean normalised abs error | mean Spearman | tasks with Spearman >= 0.8 | mean regret@1 "
+             "| within 10% | 90% interval holds the truth |", "|---|---|---|---|---|---|---|"]
+    for m in METHODS:
+        rows = [r["rows"][m] for r in results if m in r["rows"]]
+        if not rows:
+            continue
+        mean = lambda xs: sum(xs) / len(xs) if xs else None  # noqa: E731
+        nae = mean([r["nae"] for r in rows if r["nae"] is not None])
+        rho = [r["spearman"] for r in rows if r["spearman"] is not None]
+        regret = mean([r["regret"] for r in rows if r["regret"] is not None])
+        within = (sum(r["within"][0] for r in rows), sum(r["within"][1] for r in rows))
+        covered = (sum(r["covered"][0] for r in rows), sum(r["covered"][1] for r in rows))
+        good = sum(1 for x in rho if x >= 0.8)
+        lines.append(f"| {m.upper()} | {fmt(nae)} | {fmt(mean(rho))} | {good}/{len(rho)} | {fmt(regret)} "
+                     f"| {share(within)} ({100 * within[0] / max(within[1], 1):.0f}%) | {share(covered)} |")
+    return lines
+
+
+def task_table(result):
+    lines = ["| method | normalised abs error | Spearman | regret@1 | within 10% | 90% interval holds |",
+             "|---|---|---|---|---|---|"]
+    for m, r in result["rows"].items():
+        lines.append(f"| {m.upper()} | {fmt(r['nae'])} | {fmt(r['spearman'])} | {fmt(r['regret'])} "
+                     f"| {share(r['within'])} | {share(r['covered'])} |")
+    return lines
+
+
+def candidate_table(result):
+    methods = [m for m in METHODS if m in result["rows"]]
+    lines = ["| candidate | form | truth | " + " | ".join(m.upper() for m in methods) + " |",
+             "|---|---|---|" + "---|" * len(methods)]
+    forms = result["meta"].get("candidates", {})
+    for p in result["selection"]["policies"]:
+        t = p["truth"]
+        cells = []
+        for m in methods:
+            v = p["values"].get(m)
+            cells.append("—" if v is None else f"{v:.3f} ({100 * (v - t) / abs(t):+.0f}%)" if t else f"{v:.3f}")
+        lines.append(f"| {p['name']} | {forms.get(p['name'], '')} | {t:.3f} | " + " | ".join(cells) + " |")
+    return lines
+
+
+def write_report(out, tasks, doc, machine, extra, eval_name="eval"):
+    results = []
+    for task in tasks:
+        r = load(out, task, eval_name)
+        if r is not None:
+            r["rows"] = task_rows(r["selection"])
+            r["task"] = task
+            results.append(r)
+    missing = [t for t in tasks if t not in {r["task"] for r in results}]
+    wall = sum(r["timing"].get("evaluate_seconds", 0.0) for r in results)
+    text = [
+        "# Benchmark: tasks no estimator was tuned on",
+        "",
+        "Written by `python3 benchmarks/run.py` (the tasks, candidates and how the truths are",
+        "computed: [benchmarks/README.md](../benchmarks/README.md)). Each task is one",
+        "`ssw evaluate --policies policies.txt --truth truth.json --perturbation bootstrap`",
+        "at the default budgets" + (f", plus `{' '.join(extra)}`" if extra else "") + ". A candidate is",
+        f"*within 10%* when |estimate - truth| <= {WITHIN} |truth|; the normalised absolute error,",
+        "Spearman and regret@1 are DOPE's (normalised by the range of the task's true values),",
+        "as `selection.json` gives them; an interval is the method's nominal 90% interval.",
+        "BVFT selects a candidate Q-function and has no interval. D3RLPY-FQE, where present, is",
+        "d3rlpy 2.8.1's continuous FQE with ssw's FQE settings (`benchmarks/d3rlpy_fqe.py`), the peer.",
+        "",
+        f"Machine: {machine}. Evaluations took {wall / 60:.1f} min of wall time in all "
+        f"({len(results)} of {len(tasks)} tasks finished" + (f"; missing: {', '.join(missing)}" if missing else "")
+        + ").",
+        "",
+        "## Tasks",
+        "",
+        "| task | kind | log | behavior | evaluate wall time | ssw at |",
+        "|---|---|---|---|---|---|",
+    ]
+    for r in results:
+        m = r["meta"]
+        secs = r["timing"].get("evaluate_seconds")
+        text.append(f"| {r['task']} | {m['kind']} | {m['episodes']} episodes, {m['transitions']} transitions, "
+                    f"{m['terminated']} terminated | {m['behavior']} | {fmt(secs, 0)} s "
+                    f"| {r['timing'].get('source', 'unknown')} |")
+    text += ["", "## Totals over the tasks", ""] + totals(results)
+    text += ["", "## Per task", ""]
+    for r in results:
+        text += [f"### {r['task']}", ""] + task_table(r) + [""] + candidate_table(r) + [""]
+    os.makedirs(os.path.dirname(os.path.abspath(doc)), exist_ok=True)
+    with open(doc, "w") as f:
+        f.write("\n".join(text).rstrip() + "\n")
+    return results
