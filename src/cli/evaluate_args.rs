@@ -15,7 +15,7 @@ use ssw::evaluate::{
     EvalPolicy, EvaluateConfig, InputRecord, InputRole, load_box_queries, load_policy, load_queries,
 };
 use ssw::nn::Precision;
-use ssw::ope::{FqeConfig, KeepRule, MbeConfig, Perturbation, RewardModel, Termination};
+use ssw::ope::{FqeConfig, FqeFloor, KeepRule, MbeConfig, Perturbation, RewardModel, Termination};
 use ssw::policy::process::ProcessPolicy;
 use ssw::states::{QuerySet, States};
 
@@ -171,6 +171,15 @@ pub struct EvaluateArgs {
     /// network from before the divergence, whatever the rule (docs/method.md §6, §14).
     #[arg(long, default_value = "relative_within:1.15", value_parser = parse_from_str::<KeepRule>)]
     pub(super) fqe_keep: KeepRule,
+    /// FQE's propagation floor (docs/method.md §14.23).
+    ///
+    /// horizon (the default): no member stops, or keeps a network, before its target net
+    /// has been synced once per step of the effective horizon, min(horizon, log 0.01 /
+    /// log gamma) syncs (459 at gamma 0.99: 45,900 steps), capped at --fqe-steps; a Q
+    /// stopped earlier misses the rewards beyond that many steps. off: the paper's
+    /// stopping and keep rules alone.
+    #[arg(long, default_value = "horizon", value_parser = parse_from_str::<FqeFloor>)]
+    pub(super) fqe_floor: FqeFloor,
     /// Model-based step budget per net (the paper's: 50000).
     #[arg(long, default_value_t = 50_000)]
     pub(super) mbe_steps: usize,
@@ -406,6 +415,7 @@ pub(super) fn config_of(args: &EvaluateArgs) -> EvaluateConfig {
         action_samples: args.action_samples,
         interval_level: args.interval_level,
         model_check_transitions: args.model_check_transitions,
+        fqe_floor: args.fqe_floor,
         ..EvaluateConfig::default()
     }
 }

@@ -8,7 +8,7 @@
 use super::checks::Warning;
 use super::prepared_log::PreparedLog;
 use crate::data::log::LogActions;
-use crate::data::{ContinuousDataset, Dataset};
+use crate::data::{ActionColumn, ContinuousDataset, Dataset};
 use crate::env::{Task, UserTask};
 use crate::estimate::bvft::BvftQueries;
 use crate::evaluate::EvalPolicy;
@@ -19,6 +19,20 @@ use crate::policy::{ContinuousPolicy, Policy, PolicyScratch};
 use crate::seed::Streams;
 use crate::states::{QueryColumn, QuerySet, States};
 use crate::{Error, Result, Scalar};
+
+/// Which transitions of `part` end at the horizon by the task's time feature: their next
+/// state is terminal by the task's own rule ([`Task::is_terminal`]) whatever the log's
+/// flags say, as a Gymnasium log flags a time limit's cut `truncated` (docs/method.md
+/// §14.22). All `false` for a task without a time feature.
+pub(super) fn time_up<A: ActionColumn>(task: &dyn Task, part: &Dataset<A>) -> Vec<bool> {
+    let horizon = task.horizon() as Scalar;
+    match task.time_feature() {
+        Some(t) => (0..part.len())
+            .map(|i| part.next_state(i)[t] >= horizon)
+            .collect(),
+        None => vec![false; part.len()],
+    }
+}
 
 /// Where an evaluation draws a stochastic continuous policy's actions: `samples` draws
 /// per state from the streams `(seed, label/...)`.

@@ -52,9 +52,9 @@ use crate::estimate::{
 };
 use crate::nn::Precision;
 use crate::ope::{
-    FittedFqe, FittedMbe, FittedMbeMember, FittedNet, FqeConfig, FqeFitIn, MbeConfig, MbeFit,
-    MemberNet, Perturbation, RolloutDiagnostics, StopReason, Termination, TerminationRecord,
-    logged_termination, mbe_split,
+    FittedFqe, FittedMbe, FittedMbeMember, FittedNet, FqeConfig, FqeFitIn, FqeFloor, MbeConfig,
+    MbeFit, MemberNet, Perturbation, RolloutDiagnostics, StopReason, Termination,
+    TerminationRecord, logged_termination, mbe_split,
 };
 use crate::parallel;
 use crate::predictions::Predictions;
@@ -134,6 +134,11 @@ pub struct EvaluateConfig {
         skip_serializing_if = "is_default_model_check_transitions"
     )]
     pub model_check_transitions: usize,
+    /// FQE's propagation floor when `fqe.min_steps` is 0 (docs/method.md §14.23):
+    /// [`FqeFloor::Horizon`] by default; a configuration written without the field
+    /// reads as [`FqeFloor::Off`], the rule it was run with.
+    #[serde(default = "FqeFloor::off", skip_serializing_if = "FqeFloor::is_off")]
+    pub fqe_floor: FqeFloor,
 }
 
 /// Queries per lockstep batch of `evaluate`'s model rollouts ([`RolloutRequest::chunk`]):
@@ -207,6 +212,7 @@ impl Default for EvaluateConfig {
             action_samples: None,
             interval_level: DEFAULT_INTERVAL_LEVEL,
             model_check_transitions: DEFAULT_MODEL_CHECK_TRANSITIONS,
+            fqe_floor: FqeFloor::default(),
         }
     }
 }
@@ -509,15 +515,21 @@ fn fit_fqe<C: EvaluatedActions>(
         label,
     };
     let fqe_data = |part: &Dataset<C>, draws: ActionDraws<'_>| {
-        C::fqe_data(log, part, (task, policy), config.precision, draws)
+        let mut data = C::fqe_data(log, part, (task, policy), config.precision, draws)?;
+        data.end_bootstrap_at(&actions::time_up(task, part))?;
+        Ok::<_, Error>(data)
     };
     // The stopping tolerance is per unit of the log's rewards (docs/method.md §14 item 5).
-    let fqe_config = FqeConfig {
+    let mut fqe_config = FqeConfig {
         gamma: task.spec().gamma,
         tol: config.fqe.tol * reward_scale(&log.data),
         ..config.fqe.clone()
+    };
+    // The propagation floor (docs/method.md §14.23), unless the configuration sets one.
+    if fqe_config.min_steps == 0 {
+        fqe_config.min_steps = fqe_config.floor_steps(config.fqe_floor, task.horizon());
     }
-    .check()?;
+    let fqe_config = fqe_config.check()?;
     progress.stage("FQE data (the policy at every logged next state)", 2);
     let train = fqe_data(&log.train, draws("evaluate/fqe/train/next-actions"))?;
     progress.advance();

@@ -175,6 +175,17 @@ impl PreparedFqeData {
         })
     }
 
+    /// [`FqeData::end_bootstrap_at`] in whichever precision the data is.
+    ///
+    /// # Errors
+    /// As [`FqeData::end_bootstrap_at`].
+    pub fn end_bootstrap_at(&mut self, ended: &[bool]) -> Result<()> {
+        match self {
+            InPrecision::F64(d) => d.end_bootstrap_at(ended),
+            InPrecision::F32(d) => d.end_bootstrap_at(ended),
+        }
+    }
+
     /// [`FqeData::with_next_probabilities_in`] in `precision`.
     ///
     /// # Errors

@@ -11,6 +11,7 @@ use faer::{Mat, MatRef};
 use rand::RngExt;
 use serde::{Deserialize, Serialize};
 
+pub use super::fqe_rules::{FqeFloor, KeepRule};
 use super::stopping::{Decision, StopReason, StopRule, StoppingRule};
 use crate::checked::Checked;
 use crate::data::Dataset;
@@ -53,6 +54,15 @@ pub struct FqeConfig {
     /// The lowest TD used in that test (reward units): noise around a near-perfect fit
     /// is not divergence.
     pub diverge_floor: Scalar,
+    /// Steps before which a member neither converges nor keeps a network (docs/method.md
+    /// §14.23): the checks before it still count for divergence and its fallback. 0 (the
+    /// paper's rule, and what a configuration without the field means) imposes nothing.
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub min_steps: usize,
+}
+
+fn is_zero(v: &usize) -> bool {
+    *v == 0
 }
 
 impl Default for FqeConfig {
@@ -69,11 +79,31 @@ impl Default for FqeConfig {
             keep: KeepRule::default(),
             diverge_factor: 100.0,
             diverge_floor: 0.01,
+            min_steps: 0,
         }
     }
 }
 
 impl FqeConfig {
+    /// [`FqeFloor`] `floor` in steps for a task of `horizon` steps under this
+    /// configuration's discount, target interval and budget (docs/method.md §14.23).
+    pub fn floor_steps(&self, floor: FqeFloor, horizon: usize) -> usize {
+        match floor {
+            FqeFloor::Off => 0,
+            FqeFloor::Horizon => {
+                let tail = if self.gamma < 1.0 {
+                    (0.01f64.ln() / self.gamma.ln()).ceil() as usize
+                } else {
+                    horizon
+                };
+                // The last check within the budget: a floor past it would leave no
+                // check to keep a network from.
+                let last_check = self.max_steps / self.check_every * self.check_every;
+                (tail.min(horizon) * self.target_every).min(last_check)
+            }
+        }
+    }
+
     /// Validates every field; fits take the result.
     ///
     /// # Errors
@@ -101,6 +131,15 @@ impl FqeConfig {
                 "must be finite and >= 0",
             ));
         }
+        if self.min_steps > self.max_steps {
+            return Err(Error::config(
+                "fqe.min_steps",
+                format!(
+                    "{} exceeds the step budget fqe.max_steps = {}",
+                    self.min_steps, self.max_steps
+                ),
+            ));
+        }
         if self.diverge_factor.is_nan() || self.diverge_factor <= 1.0 {
             return Err(Error::config("fqe.diverge_factor", "must exceed 1"));
         }
@@ -114,105 +153,6 @@ impl FqeConfig {
         }
         AdamConfig::with_lr(self.lr).check()?;
         Ok(Checked::after_check(self.clone()))
-    }
-}
-
-/// Which of its checked networks an FQE member keeps (docs/method.md §6, §14). Whatever the
-/// rule, a member whose TD diverged keeps its lowest-TD network from before the
-/// divergence. The default is `relative_within:1.15`.
-#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum KeepRule {
-    /// The network at the check with the lowest held-out TD (the rule before the option
-    /// existed).
-    LowestTd,
-    /// The network at the last check before training stopped.
-    Last,
-    /// The latest check whose TD is at most `factor` times the lowest TD so far.
-    Within {
-        /// How far above the lowest TD a later network may be.
-        factor: Scalar,
-    },
-    /// The lowest held-out TD relative to the mean `|Q(s, a)|` the network predicts on
-    /// the same validation transitions.
-    RelativeTd,
-    /// The latest check whose relative TD (as for [`KeepRule::RelativeTd`]) is at most
-    /// `factor` times the lowest relative TD so far.
-    RelativeWithin {
-        /// How far above the lowest relative TD a later network may be.
-        factor: Scalar,
-    },
-}
-
-impl Default for KeepRule {
-    /// `relative_within:1.15` (docs/method.md §14 item 5).
-    fn default() -> Self {
-        KeepRule::RelativeWithin { factor: 1.15 }
-    }
-}
-
-impl KeepRule {
-    /// [`KeepRule::LowestTd`] (what a configuration without the field means).
-    pub fn lowest_td() -> Self {
-        KeepRule::LowestTd
-    }
-
-    /// Whether this is [`KeepRule::LowestTd`].
-    pub fn is_lowest_td(&self) -> bool {
-        *self == KeepRule::LowestTd
-    }
-
-    /// The name used on the command line and in reports: `lowest_td`, `last`,
-    /// `within:<factor>`, `relative_td`.
-    pub fn name(self) -> String {
-        match self {
-            KeepRule::LowestTd => "lowest_td".into(),
-            KeepRule::Last => "last".into(),
-            KeepRule::Within { factor } => format!("within:{factor}"),
-            KeepRule::RelativeTd => "relative_td".into(),
-            KeepRule::RelativeWithin { factor } => format!("relative_within:{factor}"),
-        }
-    }
-}
-
-impl std::fmt::Display for KeepRule {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.write_str(&self.name())
-    }
-}
-
-impl std::str::FromStr for KeepRule {
-    type Err = Error;
-    fn from_str(s: &str) -> Result<Self> {
-        let bad = || {
-            Error::config(
-                "fqe.keep",
-                format!(
-                    "`{s}` is not a keep rule (expected lowest_td, last, relative_td, \
-                     within:<factor> or relative_within:<factor>, a factor at least 1)"
-                ),
-            )
-        };
-        match s {
-            "lowest_td" => Ok(KeepRule::LowestTd),
-            "last" => Ok(KeepRule::Last),
-            "relative_td" => Ok(KeepRule::RelativeTd),
-            _ => {
-                let (relative, factor) = match s.strip_prefix("relative_within:") {
-                    Some(f) => (true, f),
-                    None => (false, s.strip_prefix("within:").ok_or_else(bad)?),
-                };
-                let factor: Scalar = factor.parse().map_err(|_| bad())?;
-                if !(factor.is_finite() && factor >= 1.0) {
-                    return Err(bad());
-                }
-                Ok(if relative {
-                    KeepRule::RelativeWithin { factor }
-                } else {
-                    KeepRule::Within { factor }
-                })
-            }
-        }
     }
 }
 
@@ -253,6 +193,29 @@ pub struct FqeData<T: Float = f64> {
     samples: usize,
     /// `pi(a | s')`, row-major `len x n_actions` (empty for continuous actions).
     next_probs: Vec<Scalar>,
+}
+
+impl<T: Float> FqeData<T> {
+    /// Ends the bootstrap at the transitions `ended` marks, as at a termination: their
+    /// target is the reward alone. For a task whose state counts steps, a next state at
+    /// the horizon has no value left even where the log flags the episode as cut
+    /// (docs/method.md §14.22).
+    ///
+    /// # Errors
+    /// If `ended` does not hold one flag per transition.
+    pub fn end_bootstrap_at(&mut self, ended: &[bool]) -> Result<()> {
+        if ended.len() != self.live.len() {
+            return Err(Error::shape(
+                "FQE ended flags",
+                self.live.len(),
+                ended.len(),
+            ));
+        }
+        for (live, _) in self.live.iter_mut().zip(ended).filter(|(_, e)| **e) {
+            *live = 0.0;
+        }
+        Ok(())
+    }
 }
 
 impl FqeData<f64> {
@@ -580,8 +543,12 @@ struct RuleTrack<T: Float> {
     lowest: Option<(Network<T>, usize)>,
     /// The keep rule's network, and its step.
     kept: Option<(Network<T>, usize)>,
-    /// The lowest relative TD so far ([`KeepRule::RelativeTd`]).
+    /// The lowest TD and relative TD among the checks a network may be kept from (at
+    /// or after `min_steps`).
+    best_td: Scalar,
     best_relative: Scalar,
+    /// Checks before this step neither converge nor keep a network.
+    min_steps: usize,
     stopped: Option<(StopReason, usize)>,
 }
 
@@ -608,7 +575,9 @@ impl<T: Float> RuleTrack<T> {
             keep: rule.keep,
             lowest: None,
             kept: None,
+            best_td: Scalar::INFINITY,
             best_relative: Scalar::INFINITY,
+            min_steps: config.min_steps,
             stopped: None,
         }
     }
@@ -616,29 +585,42 @@ impl<T: Float> RuleTrack<T> {
     /// The TD check at `step` of the network `net`: keeps `net` when it is the lowest
     /// so far or this keep rule's choice, and stops when the stopping rule says so (a
     /// diverged check's network is never kept).
+    ///
+    /// Before `min_steps` a check neither converges nor keeps a network: it only counts
+    /// for divergence and for the lowest-TD fallback a diverged member keeps.
     fn observe(&mut self, check: TdCheck, net: &Network<T>, step: usize) {
-        let decision = self.rule.observe(check.td);
+        let early = step < self.min_steps;
+        let decision = match self.rule.observe(check.td) {
+            Decision::Stop(StopReason::Converged) if early => Decision::Continue,
+            d => d,
+        };
         if decision != Decision::Stop(StopReason::Diverged) {
             let is_lowest = self.rule.best_check() == Some(self.rule.history().len() - 1);
             if is_lowest {
                 keep_copy(&mut self.lowest, net, step);
             }
-            let relative = check.td / check.scale.max(Scalar::MIN_POSITIVE);
-            let lowest_relative = relative < self.best_relative;
-            self.best_relative = self.best_relative.min(relative);
-            let keep = match self.keep {
-                KeepRule::LowestTd => is_lowest,
-                KeepRule::Last => true,
-                KeepRule::Within { factor } => check.td <= factor * self.rule.best_td(),
-                KeepRule::RelativeTd => lowest_relative,
-                KeepRule::RelativeWithin { factor } => relative <= factor * self.best_relative,
-            };
-            if keep {
+            if !early && self.keeps(check) {
                 keep_copy(&mut self.kept, net, step);
             }
         }
         if let Decision::Stop(r) = decision {
             self.stopped = Some((r, step));
+        }
+    }
+
+    /// Whether the keep rule takes the network of `check` (one a network may be kept
+    /// from), updating the lowest TD and relative TD among those checks.
+    fn keeps(&mut self, check: TdCheck) -> bool {
+        let relative = check.td / check.scale.max(Scalar::MIN_POSITIVE);
+        let (lowest, lowest_relative) = (check.td < self.best_td, relative < self.best_relative);
+        self.best_td = self.best_td.min(check.td);
+        self.best_relative = self.best_relative.min(relative);
+        match self.keep {
+            KeepRule::LowestTd => lowest,
+            KeepRule::Last => true,
+            KeepRule::Within { factor } => check.td <= factor * self.best_td,
+            KeepRule::RelativeTd => lowest_relative,
+            KeepRule::RelativeWithin { factor } => relative <= factor * self.best_relative,
         }
     }
 

@@ -7,6 +7,7 @@
 pub mod ensemble;
 pub mod fitted;
 pub mod fqe;
+pub mod fqe_rules;
 pub mod mbe;
 pub mod stopping;
 
@@ -18,7 +19,7 @@ pub use fitted::{
     FittedFqe, FittedFqeMember, FittedFqeRules, FittedMbe, FittedMbeMember, FittedNet,
     FittedReward, FittedTermination, FittedTransition, FqeFitIn, MemberNet, PreparedFqeData,
 };
-pub use fqe::{FqeConfig, FqeData, FqeMember, FqeRule, KeepRule};
+pub use fqe::{FqeConfig, FqeData, FqeFloor, FqeMember, FqeRule, KeepRule};
 pub use mbe::{
     LearnedTermination, MbeConfig, MbeMember, MemberFit, ModelPath, ModelRollouts, ModelStreams,
     RewardModel, RolloutDiagnostics, RolloutEnds, RolloutRequest, Termination, TerminationRecord,

@@ -23,6 +23,7 @@ mod env;
 mod evaluate;
 mod experiment;
 mod fqe;
+mod fqe_floor;
 mod gradients;
 mod mbe;
 mod nn_core;
