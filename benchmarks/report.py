@@ -145,7 +145,7 @@ def candidate_table(result):
     return lines
 
 
-def write_report(out, tasks, doc, machine, extra, eval_name="eval"):
+def load_all(out, tasks, eval_name):
     results = []
     for task in tasks:
         r = load(out, task, eval_name)
@@ -153,6 +153,29 @@ def write_report(out, tasks, doc, machine, extra, eval_name="eval"):
             r["rows"] = task_rows(r["selection"])
             r["task"] = task
             results.append(r)
+    return results
+
+
+def other_totals(out, tasks, names):
+    """The totals of other evaluations of the same tasks (another commit, other
+    arguments), each headed by what ran it."""
+    text = []
+    for name in names:
+        results = load_all(out, tasks, name)
+        if not results:
+            continue
+        timing = results[0]["timing"]
+        args = timing.get("command", [])
+        args = args[args.index("eval") + 1:] if "eval" in args else args[args.index(name) + 1:] if name in args else []
+        sources = sorted({r["timing"].get("source", "unknown") for r in results})
+        text += [f"### `{name}`: ssw at {', '.join(sources)}" + (f", `{' '.join(args)}`" if args else ""),
+                 "", f"{len(results)} tasks: {', '.join(r['task'] for r in results)}.", ""]
+        text += totals(results) + [""]
+    return text
+
+
+def write_report(out, tasks, doc, machine, extra, eval_name="eval", others=()):
+    results = load_all(out, tasks, eval_name)
     missing = [t for t in tasks if t not in {r["task"] for r in results}]
     wall = sum(r["timing"].get("evaluate_seconds", 0.0) for r in results)
     text = [
@@ -166,7 +189,11 @@ def write_report(out, tasks, doc, machine, extra, eval_name="eval"):
         "Spearman and regret@1 are DOPE's (normalised by the range of the task's true values),",
         "as `selection.json` gives them; an interval is the method's nominal 90% interval.",
         "BVFT selects a candidate Q-function and has no interval. D3RLPY-FQE, where present, is",
-        "d3rlpy 2.8.1's continuous FQE with ssw's FQE settings (`benchmarks/d3rlpy_fqe.py`), the peer.",
+        "d3rlpy 2.8.1's continuous FQE with ssw's FQE settings, the peer, run on each continuous",
+        "task's directory by `python benchmarks/d3rlpy_fqe.py DIR` in a virtual environment with",
+        "d3rlpy and torch (its discrete FQE takes only deterministic policies, so not the",
+        "epsilon-greedy candidates of pole and acrobot, and was not run). What the numbers show,",
+        "and why some tasks defeat every method: [benchmarks/README.md](../benchmarks/README.md#what-it-found).",
         "",
         f"Machine: {machine}. Evaluations took {wall / 60:.1f} min of wall time in all "
         f"({len(results)} of {len(tasks)} tasks finished" + (f"; missing: {', '.join(missing)}" if missing else "")
@@ -184,6 +211,11 @@ def write_report(out, tasks, doc, machine, extra, eval_name="eval"):
                     f"{m['terminated']} terminated | {m['behavior']} | {fmt(secs, 0)} s "
                     f"| {r['timing'].get('source', 'unknown')} |")
     text += ["", "## Totals over the tasks", ""] + totals(results)
+    if others:
+        text += ["", "## The same tasks under other settings", "",
+                 "Each evaluation of the same logs and candidates, by the commit it ran and its",
+                 "arguments beyond the defaults (`python3 benchmarks/run.py --eval NAME ...`).", ""]
+        text += other_totals(out, tasks, others)
     text += ["", "## Per task", ""]
     for r in results:
         text += [f"### {r['task']}", ""] + task_table(r) + [""] + candidate_table(r) + [""]

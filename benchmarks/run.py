@@ -12,10 +12,12 @@ Gymnasium and MuJoCo into its own virtual environment from PyPI):
   truth, `eval/` and `eval.log`, the evaluation's printout) and `venv/`.
 - Resumable: a task whose files exist is not built again; one whose `eval/selection.json`
   exists is not evaluated again; an interrupted evaluation resumes as `ssw evaluate` does.
-- `--report` runs nothing and writes the report from what is finished.
+- `--report` runs nothing and writes the report from what is finished; `--help` prints
+  this. A task that fails is named and the others go on; the command then exits
+  non-zero, and running it again resumes.
 - `--eval NAME` (default `eval`): the evaluations' directory inside each task, so a
-  variant (another binary, other arguments after `--`) is reported beside the default
-  from the same logs.
+  variant (another binary, other arguments after `--`) is evaluated on the same logs;
+  `--also NAME` (repeatable) adds such a variant's totals to the report.
 - `--tiny`: the test suite's run: the reach task on 20 episodes at tiny budgets (no
   Gymnasium), reported to `--doc` (required with it).
 - Arguments after `--` go to every `ssw evaluate` (they change its budgets: the report
@@ -134,6 +136,18 @@ def main():
     if "--" in args:
         extra = args[args.index("--") + 1:]
         args = args[:args.index("--")]
+    if "-h" in args or "--help" in args:
+        print(__doc__)
+        return
+    valued = {"--out", "--ssw", "--doc", "--tasks", "--eval", "--also"}
+    i = 0
+    while i < len(args):
+        if args[i] in valued:
+            i += 2
+        elif args[i] in ("--tiny", "--report"):
+            i += 1
+        else:
+            sys.exit(f"run.py: unknown argument {args[i]!r} (arguments for ssw evaluate go after `--`; see --help)")
     tiny = "--tiny" in args
     eval_name = option(args, "--eval", "eval")
     out = os.path.abspath(option(args, "--out", "benchmark-runs"))
@@ -149,16 +163,27 @@ def main():
     if not os.path.exists(binary) and "--report" not in args:
         sys.exit(f"run.py: no ssw binary at {binary}: run `cargo build --release` or pass --ssw")
     os.makedirs(out, exist_ok=True)
+    failed = []
     if "--report" not in args:
         for i, task in enumerate(tasks, 1):
             print(f"[{i}/{len(tasks)}] {task}: building", flush=True)
-            d, built = build(task, out, tiny)
+            try:
+                d, _ = build(task, out, tiny)
+            except subprocess.CalledProcessError as e:
+                print(f"  building {task} failed (exit {e.returncode}); the others go on", flush=True)
+                failed.append(task)
+                continue
             print(f"[{i}/{len(tasks)}] {task}: evaluating", flush=True)
             wall = evaluate(d, binary, extra, eval_name)
             if wall is not None:
                 print(f"[{i}/{len(tasks)}] {task}: evaluated in {wall:.0f} s", flush=True)
-    write_report(out, tasks, doc, machine(), extra, eval_name)
+            elif not os.path.exists(os.path.join(d, eval_name, "selection.json")):
+                failed.append(task)
+    others = [args[i + 1] for i, a in enumerate(args) if a == "--also" and i + 1 < len(args)]
+    write_report(out, tasks, doc, machine(), extra, eval_name, others)
     print("wrote", doc)
+    if failed:
+        sys.exit(f"run.py: {', '.join(failed)} did not finish; the same command resumes them")
 
 
 def machine():
