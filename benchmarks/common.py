@@ -20,6 +20,7 @@ truth simulations.
 import json
 import math
 import os
+import random
 import sys
 import zipfile
 
@@ -49,6 +50,28 @@ def act(c, s, rng, low=None, high=None):
 
 def is_stochastic(c):
     return c["kind"] == "greedy" and c["epsilon"] > 0
+
+
+STOCHASTIC_ROLLOUTS = 10
+
+
+def true_values(label, candidates, firsts, rollout):
+    """Each candidate's true value over the log's first states: the mean discounted return
+    of `rollout(c, i, first, rng)` (which returns `(return, steps)` from first state `i`),
+    once per state for a deterministic candidate, `STOCHASTIC_ROLLOUTS` times with the
+    streams `label/NAME/i/k` for an epsilon-greedy one; with the mean episode length."""
+    truth = {}
+    for name, c in candidates.items():
+        runs = STOCHASTIC_ROLLOUTS if is_stochastic(c) else 1
+        values, lengths = [], []
+        for i, first in enumerate(firsts):
+            for k in range(runs):
+                ret, steps = rollout(c, i, first, random.Random(f"{label}/{name}/{i}/{k}"))
+                values.append(ret)
+                lengths.append(steps)
+        truth[name] = {"value": sum(values) / len(values), "mean_steps": sum(lengths) / len(lengths),
+                       "rollouts_per_state": runs}
+    return truth
 
 
 def write_candidate(name, c, directory, lower, upper):

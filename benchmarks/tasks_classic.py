@@ -30,11 +30,10 @@ import sys
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "scripts"))
 from candidate_tasks import PoleTask, ReachTask  # noqa: E402
-from common import GAMMA, act, is_stochastic, write_task  # noqa: E402
+from common import GAMMA, act, true_values, write_task  # noqa: E402
 from scale_tasks import Springs  # noqa: E402
 
 SEED = 1
-STOCHASTIC_ROLLOUTS = 10
 
 
 def greedy(w, epsilon, b=None):
@@ -115,18 +114,11 @@ def build(name, out, episodes):
         firsts.append(list(s))
         rows += episode(task, s, behave, rng)
     spec = {"name": name, "gamma": GAMMA, "horizon": task.horizon, **spec}
-    truth = {}
-    for cname, c in cands.items():
-        runs = STOCHASTIC_ROLLOUTS if is_stochastic(c) else 1
-        values, lengths = [], []
-        for i, first in enumerate(firsts):
-            for k in range(runs):
-                crng = random.Random(f"{SEED}/{name}/{cname}/{i}/{k}")
-                ep = episode(task, list(first), lambda s, r: act(c, s, r, low, high), crng)
-                values.append(sum(GAMMA ** j * row[2] for j, row in enumerate(ep)))
-                lengths.append(len(ep))
-        truth[cname] = {"value": sum(values) / len(values), "mean_steps": sum(lengths) / len(lengths),
-                        "rollouts_per_state": runs}
+    def rollout(c, i, first, rng):
+        ep = episode(task, list(first), lambda s, r: act(c, s, r, low, high), rng)
+        return sum(GAMMA ** j * row[2] for j, row in enumerate(ep)), len(ep)
+
+    truth = true_values(f"{SEED}/{name}", cands, firsts, rollout)
     meta = {"name": name, "env": f"scripts' {name}", "kind": kind, "behavior": behavior_text,
             "horizon": task.horizon, "time_feature": "time_feature" in spec,
             "candidates": {k: ("linear actor (clip), .npz" if c["kind"] == "actor"

@@ -23,10 +23,9 @@ import gymnasium as gym
 import numpy as np
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from common import GAMMA, act, is_stochastic, widened_bounds, write_task  # noqa: E402
+from common import GAMMA, act, true_values, widened_bounds, write_task  # noqa: E402
 
 SEED = 1
-STOCHASTIC_ROLLOUTS = 10
 
 
 def program(controller, **params):
@@ -257,18 +256,11 @@ def build(name, out):
     if t["time_feature"]:
         spec["time_feature"] = len(lower) - 1
     candidates = t["candidates"]() if callable(t["candidates"]) else t["candidates"]
-    truth = {}
-    for cname, c in candidates.items():
-        runs = STOCHASTIC_ROLLOUTS if is_stochastic(c) else 1
-        values, lengths = [], []
-        for i, first in enumerate(firsts):
-            for k in range(runs):
-                crng = random.Random(f"{SEED}/{name}/{cname}/{i}/{k}")
-                ret, steps, _ = rollout(env, c, SEED * 100000 + i, crng, low, high, t["time_feature"], first)
-                values.append(ret)
-                lengths.append(steps)
-        truth[cname] = {"value": sum(values) / len(values), "mean_steps": sum(lengths) / len(lengths),
-                        "rollouts_per_state": runs}
+    def run(c, i, first, rng):
+        ret, steps, _ = rollout(env, c, SEED * 100000 + i, rng, low, high, t["time_feature"], first)
+        return ret, steps
+
+    truth = true_values(f"{SEED}/{name}", candidates, firsts, run)
     meta = {"name": name, "env": t["env"], "kind": t["kind"], "behavior": t["behavior_text"],
             "horizon": horizon, "time_feature": t["time_feature"],
             "candidates": {k: describe(v) for k, v in candidates.items()}}

@@ -15,7 +15,7 @@ use ssw::states::States;
 
 /// A one-step task: state `s` in `[-1, 1]`, action `a` in `[-2, 2]`, reward
 /// `-(a / 2 - s)^2`, every episode ending after its step.
-fn one_step(n: usize, seed: u64) -> ContinuousDataset {
+pub(super) fn one_step(n: usize, seed: u64) -> ContinuousDataset {
     use rand::RngExt;
     let mut rng = stream(seed, "one-step");
     let mut data = ContinuousDataset::new_continuous(1, 1);
@@ -35,11 +35,20 @@ fn one_step(n: usize, seed: u64) -> ContinuousDataset {
     data
 }
 
-fn unit() -> (FeatureScaler, ActionBox) {
+pub(super) fn unit() -> (FeatureScaler, ActionBox) {
     (
         FeatureScaler::new(vec![-1.0], vec![1.0]).unwrap(),
         ActionBox::new(vec![-2.0], vec![2.0]).unwrap(),
     )
+}
+
+/// The linear network `Q(s, a) = scaled a` (weight 1 on the action input, 0 on the state).
+pub(super) fn action_net() -> Network {
+    let spec = NetSpec::plain(2, &[], 1);
+    let probe = Network::init(spec.clone(), &mut stream(0, "linear")).unwrap();
+    let mut params = Params::zeros(probe.params().layout().clone());
+    params.slice_mut(ParamId(0)).copy_from_slice(&[0.0, 1.0]);
+    Network::from_parts(spec, params).unwrap()
 }
 
 /// `Q(s, a) = scaled a` (weight 1 on the action input, 0 on the state): the TD error is
@@ -50,11 +59,7 @@ fn the_target_averages_q_over_the_policys_draws() {
     let (scaler, bounds) = unit();
     let draws = States::from_flat(1, (0..21).map(|r| -2.0 + 0.19 * r as Scalar).collect()).unwrap();
     let fqe = FqeData::<f64>::continuous_in(&data, &scaler, &bounds, &draws, 3).unwrap();
-    let spec = NetSpec::plain(2, &[], 1);
-    let probe = Network::init(spec.clone(), &mut stream(0, "linear")).unwrap();
-    let mut params = Params::zeros(probe.params().layout().clone());
-    params.slice_mut(ParamId(0)).copy_from_slice(&[0.0, 1.0]);
-    let net = Network::from_parts(spec, params).unwrap();
+    let net = action_net();
     let gamma = 0.9;
     let want: Scalar = (0..7)
         .map(|i| {

@@ -6,42 +6,20 @@
 use std::process::Command;
 
 use ssw::Scalar;
-use ssw::data::{ContinuousDataset, Transition};
-use ssw::env::ActionBox;
-use ssw::nn::{NetSpec, Network, ParamId, Params, Predictor};
+use ssw::data::ContinuousDataset;
+use ssw::nn::Predictor;
 use ssw::ope::fqe::{FqeData, fit, td_error};
 use ssw::ope::{FqeConfig, FqeFloor, StopReason};
-use ssw::scaling::FeatureScaler;
 use ssw::seed::stream;
 use ssw::states::States;
 
-/// One-step transitions: state `s` in `[-1, 1]`, action `a` in `[-2, 2]`, reward
-/// `-(a / 2 - s)^2`, none terminated.
-fn one_step(n: usize) -> ContinuousDataset {
-    use rand::RngExt;
-    let mut rng = stream(7, "fqe-floor");
-    let mut data = ContinuousDataset::new_continuous(1, 1);
-    for e in 0..n {
-        let s: Scalar = rng.random_range(-1.0..1.0);
-        let a: Scalar = rng.random_range(-2.0..2.0);
-        data.push(Transition {
-            episode: e,
-            t: 0,
-            state: &[s],
-            action: &[a],
-            reward: -(a / 2.0 - s).powi(2),
-            next_state: &[s],
-            terminated: false,
-        });
-    }
-    data
-}
+use super::continuous_fqe::{action_net, unit};
 
-fn unit() -> (FeatureScaler, ActionBox) {
-    (
-        FeatureScaler::new(vec![-1.0], vec![1.0]).unwrap(),
-        ActionBox::new(vec![-2.0], vec![2.0]).unwrap(),
-    )
+/// The one-step transitions of `continuous_fqe`, none terminated.
+fn one_step(n: usize) -> ContinuousDataset {
+    let mut data = super::continuous_fqe::one_step(n, 7);
+    data.terminated.iter_mut().for_each(|t| *t = false);
+    data
 }
 
 /// With `Q(s, a)` = the scaled action, the TD error is `|a/2 - r - gamma live a'/2|`:
@@ -54,11 +32,7 @@ fn ended_transitions_bootstrap_nothing() {
     let mut fqe = FqeData::<f64>::continuous_in(&data, &scaler, &bounds, &draws, 1).unwrap();
     let ended: Vec<bool> = (0..9).map(|i| i % 3 == 0).collect();
     fqe.end_bootstrap_at(&ended).unwrap();
-    let spec = NetSpec::plain(2, &[], 1);
-    let probe = Network::init(spec.clone(), &mut stream(0, "linear")).unwrap();
-    let mut params = Params::zeros(probe.params().layout().clone());
-    params.slice_mut(ParamId(0)).copy_from_slice(&[0.0, 1.0]);
-    let net = Network::from_parts(spec, params).unwrap();
+    let net = action_net();
     let gamma = 0.9;
     let want = (0..9)
         .map(|i| {
