@@ -188,6 +188,7 @@ def write_report(out, tasks, doc, machine, extra, eval_name="eval", others=()):
         f"*within 10%* when |estimate - truth| <= {WITHIN} |truth|; the normalised absolute error,",
         "Spearman and regret@1 are DOPE's (normalised by the range of the task's true values),",
         "as `selection.json` gives them; an interval is the method's nominal 90% interval.",
+        "A candidate's row gives each estimate with (estimate - truth) / |truth| in brackets.",
         "BVFT selects a candidate Q-function and has no interval. D3RLPY-FQE, where present, is",
         "d3rlpy 2.8.1's continuous FQE with ssw's FQE settings, the peer, run on each continuous",
         "task's directory by `python benchmarks/d3rlpy_fqe.py DIR` in a virtual environment with",
