@@ -57,12 +57,8 @@ pub struct FqeConfig {
     /// Steps before which a member neither converges nor keeps a network (docs/method.md
     /// §14.23): the checks before it still count for divergence and its fallback. 0 (the
     /// paper's rule, and what a configuration without the field means) imposes nothing.
-    #[serde(default, skip_serializing_if = "is_zero")]
+    #[serde(default, skip_serializing_if = "super::fqe_rules::is_zero")]
     pub min_steps: usize,
-}
-
-fn is_zero(v: &usize) -> bool {
-    *v == 0
 }
 
 impl Default for FqeConfig {
@@ -132,13 +128,9 @@ impl FqeConfig {
             ));
         }
         if self.min_steps > self.max_steps {
-            return Err(Error::config(
-                "fqe.min_steps",
-                format!(
-                    "{} exceeds the step budget fqe.max_steps = {}",
-                    self.min_steps, self.max_steps
-                ),
-            ));
+            let (n, max) = (self.min_steps, self.max_steps);
+            let why = format!("{n} exceeds fqe.max_steps = {max}");
+            return Err(Error::config("fqe.min_steps", why));
         }
         if self.diverge_factor.is_nan() || self.diverge_factor <= 1.0 {
             return Err(Error::config("fqe.diverge_factor", "must exceed 1"));
@@ -197,9 +189,8 @@ pub struct FqeData<T: Float = f64> {
 
 impl<T: Float> FqeData<T> {
     /// Ends the bootstrap at the transitions `ended` marks, as at a termination: their
-    /// target is the reward alone. For a task whose state counts steps, a next state at
-    /// the horizon has no value left even where the log flags the episode as cut
-    /// (docs/method.md §14.22).
+    /// target is the reward alone (a next state at the horizon by the time feature,
+    /// docs/method.md §14.22).
     ///
     /// # Errors
     /// If `ended` does not hold one flag per transition.

@@ -158,3 +158,8 @@ impl std::str::FromStr for KeepRule {
         }
     }
 }
+
+/// Whether a step count is 0 (a field serde leaves out then, so older outputs keep their bytes).
+pub(crate) fn is_zero(v: &usize) -> bool {
+    *v == 0
+}
