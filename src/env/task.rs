@@ -43,10 +43,13 @@ pub trait Task: Send + Sync + std::fmt::Debug {
 
     /// Whether a state is terminal: a goal, or the horizon reached by the time feature.
     fn is_terminal(&self, state: &[Scalar]) -> bool {
-        self.is_goal(state)
-            || self
-                .time_feature()
-                .is_some_and(|t| state[t] >= self.horizon() as Scalar)
+        self.is_goal(state) || self.is_time_up(state)
+    }
+
+    /// Whether the state's time feature has reached the horizon (never, without one).
+    fn is_time_up(&self, state: &[Scalar]) -> bool {
+        self.time_feature()
+            .is_some_and(|t| state[t] >= self.horizon() as Scalar)
     }
 
     /// The fixed map of every feature from its declared bounds onto `[-1, 1]`

@@ -20,18 +20,14 @@ use crate::seed::Streams;
 use crate::states::{QueryColumn, QuerySet, States};
 use crate::{Error, Result, Scalar};
 
-/// Which transitions of `part` end at the horizon by the task's time feature: their next
-/// state is terminal by the task's own rule ([`Task::is_terminal`]) whatever the log's
-/// flags say, as a Gymnasium log flags a time limit's cut `truncated` (docs/method.md
-/// §14.22). All `false` for a task without a time feature.
+/// Which transitions of `part` end at the horizon by the task's time feature
+/// ([`Task::is_time_up`] of the next state): terminal by the task's own rule whatever the
+/// log's flags say, as a Gymnasium log flags a time limit's cut `truncated`
+/// (docs/method.md §14.22). All `false` for a task without a time feature.
 pub(super) fn time_up<A: ActionColumn>(task: &dyn Task, part: &Dataset<A>) -> Vec<bool> {
-    let horizon = task.horizon() as Scalar;
-    match task.time_feature() {
-        Some(t) => (0..part.len())
-            .map(|i| part.next_state(i)[t] >= horizon)
-            .collect(),
-        None => vec![false; part.len()],
-    }
+    (0..part.len())
+        .map(|i| task.is_time_up(part.next_state(i)))
+        .collect()
 }
 
 /// Where an evaluation draws a stochastic continuous policy's actions: `samples` draws
