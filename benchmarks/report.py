@@ -7,7 +7,7 @@ import json
 import math
 import os
 
-METHODS = ["fqe", "mb", "avg", "ssw", "sswpr", "opera", "bvft", "d3rlpy-fqe"]
+METHODS = ["fqe", "mb", "avg", "ssw", "sswpr", "pssw", "opera", "bvft", "d3rlpy-fqe"]
 PEER = "d3rlpy-fqe"
 WITHIN = 0.10
 

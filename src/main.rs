@@ -23,7 +23,7 @@ enum Command {
     Reproduce(cli::reproduce::ReproduceArgs),
     /// Merge the seeds' units that shards finished into reports and the aggregate.
     Report(cli::report::ReportArgs),
-    /// Evaluate a policy on your own logged data: FQE, MB, AVG, SSW and SSWPR estimates.
+    /// Evaluate a policy on your own logged data: FQE, MB, AVG, SSW, SSWPR and PSSW estimates.
     // Boxed: its many options make it several times the size of the other commands.
     Evaluate(Box<cli::evaluate::EvaluateArgs>),
     /// Combine ensemble predictions of two or more methods by soft stability weighting.

@@ -7,10 +7,11 @@ use std::fmt::Write as _;
 use crate::Scalar;
 use crate::estimate::Method;
 
-/// Colours of the methods, in [`Method::ALL`] order (colour-blind safe Okabe-Ito palette).
-pub(crate) const COLORS: [&str; 9] = [
+/// Colours of the methods, in [`Method::ALL`] order (colour-blind safe Okabe-Ito palette,
+/// then Tol's wine for PSSW).
+pub(crate) const COLORS: [&str; Method::COUNT] = [
     "#0072B2", "#D55E00", "#009E73", "#CC79A7", "#E69F00", "#56B4E9", "#000000", "#999999",
-    "#F0E442",
+    "#F0E442", "#882255",
 ];
 
 /// A method's colour in every figure.

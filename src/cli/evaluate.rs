@@ -1,5 +1,5 @@
 //! `ssw evaluate`: a policy's value (and any query's Q) from a user's own logged data,
-//! by FQE, model-based, AVG, SSW and SSWPR, for discrete actions or a box of continuous
+//! by FQE, model-based, AVG, SSW, SSWPR and PSSW, for discrete actions or a box of continuous
 //! ones (the spec says which; the log, queries and policy are read accordingly); with
 //! several candidate policies, each one's evaluation and the table to choose among them
 //! (`evaluate_many`).

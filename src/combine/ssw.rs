@@ -9,6 +9,11 @@
 //! `alpha = sigmoid(log(u_1 / u_2)) = u_1 / (u_1 + u_2)` (1/2 when both are 0);
 //! M methods by `softmax(-log u)`, i.e. proportional to `1 / u_m`, where methods with
 //! `u = 0` share all the weight. The estimate is the weighted sum of medians.
+//!
+//! [`SpreadReference::Pooled`] is a variant beyond the paper (docs/method.md §9.1, PSSW):
+//! every method's `lo, hi` are the quantiles of all methods' reference spreads pooled, so
+//! instabilities share one scale and a method whose spread is far above the others' is
+//! unstable even where it is as unstable as usual for itself.
 
 use super::ensemble::Ensemble;
 use super::stats::{quantile_sorted, sort, summarize};
@@ -42,6 +47,16 @@ impl SswConfig {
         }
         Ok(Checked::after_check(*self))
     }
+}
+
+/// Whose reference spreads a method's instability is measured against.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum SpreadReference {
+    /// Its own reference spreads: the paper's SSW.
+    #[default]
+    Own,
+    /// Every method's reference spreads pooled (PSSW, docs/method.md §9.1).
+    Pooled,
 }
 
 /// One method's ensemble predictions on the reference set and on the query tuples.
@@ -88,10 +103,22 @@ impl SpreadQuantiles {
     /// If `reference` has no tuples (callers check) or `c` is outside `[0, 1]`.
     #[track_caller]
     pub fn of(reference: &Ensemble, c: Scalar) -> Self {
-        let mut buf = vec![0.0; reference.members()];
-        let mut spreads: Vec<Scalar> = (0..reference.tuples())
-            .map(|i| summarize(reference.tuple(i), &mut buf).1)
-            .collect();
+        Self::pooled(&[reference], c)
+    }
+
+    /// The quantiles at `c` and `1 - c` of every tuple's spread in all of `references`
+    /// pooled (one reference: [`of`](Self::of)).
+    ///
+    /// # Panics
+    /// If the references have no tuples (callers check) or `c` is outside `[0, 1]`.
+    #[track_caller]
+    pub fn pooled(references: &[&Ensemble], c: Scalar) -> Self {
+        let mut spreads = Vec::new();
+        for reference in references {
+            let mut buf = vec![0.0; reference.members()];
+            spreads
+                .extend((0..reference.tuples()).map(|i| summarize(reference.tuple(i), &mut buf).1));
+        }
         sort(&mut spreads);
         SpreadQuantiles {
             lo: quantile_sorted(&spreads, c),
@@ -205,11 +232,57 @@ pub struct Combined {
 /// assert_eq!(out.estimate, vec![2.05]);
 /// ```
 pub fn combine(methods: &[MethodPredictions], config: &Checked<SswConfig>) -> Result<Combined> {
+    combine_with(methods, config, SpreadReference::Own)
+}
+
+/// [`combine`] with each method's instability measured against `reference`'s spreads:
+/// [`SpreadReference::Own`] is the paper's SSW, [`SpreadReference::Pooled`] PSSW
+/// (docs/method.md §9.1).
+///
+/// # Errors
+/// As [`combine`].
+///
+/// ```
+/// use ssw::combine::{MethodPredictions, SpreadReference, SswConfig, combine_with};
+/// // FQE's spreads are ten times MB's everywhere, and each query spread is its method's
+/// // median reference spread: against their own references both are as unstable as
+/// // usual (u = 1/2, even weights); against the pooled one FQE is unstable, MB stable.
+/// let fqe = MethodPredictions::from_rows(
+///     "fqe",
+///     &[vec![0.0, 1.0], vec![0.0, 2.0], vec![0.0, 3.0]],
+///     &[vec![0.0, 2.0]],
+/// ).unwrap();
+/// let mb = MethodPredictions::from_rows(
+///     "mb",
+///     &[vec![0.0, 0.1], vec![0.0, 0.2], vec![0.0, 0.3]],
+///     &[vec![1.0, 1.2]],
+/// ).unwrap();
+/// let config = SswConfig::default().check().unwrap();
+/// let own = combine_with(&[fqe.clone(), mb.clone()], &config, SpreadReference::Own).unwrap();
+/// let pooled = combine_with(&[fqe, mb], &config, SpreadReference::Pooled).unwrap();
+/// assert!((own.methods[1].weight[0] - 0.5).abs() < 1e-12);
+/// assert!(pooled.methods[1].weight[0] > 0.8);
+/// ```
+pub fn combine_with(
+    methods: &[MethodPredictions],
+    config: &Checked<SswConfig>,
+    reference: SpreadReference,
+) -> Result<Combined> {
     check_methods(methods)?;
     let queries = methods[0].query.tuples();
+    let pooled = match reference {
+        SpreadReference::Own => None,
+        SpreadReference::Pooled => {
+            let all: Vec<&Ensemble> = methods.iter().map(|m| &m.reference).collect();
+            Some(SpreadQuantiles::pooled(&all, config.c))
+        }
+    };
     let mut summaries: Vec<MethodSummary> = methods
         .iter()
-        .map(|m| MethodSummary::of(m, config.c))
+        .map(|m| {
+            let quantiles = pooled.unwrap_or_else(|| SpreadQuantiles::of(&m.reference, config.c));
+            MethodSummary::of(m, quantiles)
+        })
         .collect();
     let mut estimate = Vec::with_capacity(queries);
     let mut u = vec![0.0; methods.len()];
@@ -284,11 +357,10 @@ fn check_methods(methods: &[MethodPredictions]) -> Result<()> {
 }
 
 impl MethodSummary {
-    /// A method's quantiles and per-query median, spread and instability (weights are
-    /// filled in by [`combine`]).
-    fn of(m: &MethodPredictions, c: Scalar) -> Self {
+    /// A method's per-query median, spread and instability against `quantiles` (weights
+    /// are filled in by [`combine_with`]).
+    fn of(m: &MethodPredictions, quantiles: SpreadQuantiles) -> Self {
         let queries = m.query.tuples();
-        let quantiles = SpreadQuantiles::of(&m.reference, c);
         let mut buf = vec![0.0; m.query.members()];
         let mut median = Vec::with_capacity(queries);
         let mut std = Vec::with_capacity(queries);

@@ -1,12 +1,14 @@
 //! One evaluation's combination of member predictions: SSW (docs/method.md §9) on the
 //! tuples and the value queries, and SSWPR (§10) from the model-based members' partial
 //! rollouts, for any quantile level `c` and horizons `k` (ablations re-run it on the
-//! same predictions).
+//! same predictions); beside them PSSW (§9.1), SSW against the pooled reference spreads.
 
 use super::partial_rollouts::{SswprRequest, sswpr_set};
 use super::rollout_index::RolloutIndex;
 use super::sets::MethodSets;
-use crate::combine::{Combined, Ensemble, MethodPredictions, SswConfig, combine};
+use crate::combine::{
+    Combined, Ensemble, MethodPredictions, SpreadReference, SswConfig, combine_with,
+};
 use crate::ope::ModelPath;
 use crate::predictions::Predictions;
 use crate::states::QueryColumn;
@@ -32,6 +34,10 @@ pub struct Combination {
     /// Per requested horizon, each refit's SSWPR per tuple (`members x tuples`; refit `b`
     /// from model `b`'s rollout and FQE/model pair `b` alone, docs/method.md §18).
     pub sswpr_refits: Vec<Predictions>,
+    /// PSSW (docs/method.md §9.1) per tuple.
+    pub pssw: Vec<Scalar>,
+    /// PSSW's weight on the model-based median per tuple.
+    pub pssw_alpha: Vec<Scalar>,
 }
 
 /// What to combine: both methods' predictions on every set, the model-based partial
@@ -60,6 +66,19 @@ pub struct CombinationRequest<'a, C: QueryColumn = Vec<usize>> {
 /// # Errors
 /// As [`crate::combine::combine`].
 pub fn ssw_of(methods: &[(&str, &Predictions, &Predictions)], c: Scalar) -> Result<Combined> {
+    ssw_against(methods, c, SpreadReference::Own)
+}
+
+/// [`ssw_of`] with the instabilities measured against `reference` (PSSW with
+/// [`SpreadReference::Pooled`]).
+///
+/// # Errors
+/// As [`crate::combine::combine`].
+pub fn ssw_against(
+    methods: &[(&str, &Predictions, &Predictions)],
+    c: Scalar,
+    reference: SpreadReference,
+) -> Result<Combined> {
     let methods = methods
         .iter()
         .map(|&(name, reference, query)| {
@@ -73,7 +92,7 @@ pub fn ssw_of(methods: &[(&str, &Predictions, &Predictions)], c: Scalar) -> Resu
             })
         })
         .collect::<Result<Vec<_>>>()?;
-    combine(&methods, &SswConfig { c }.check()?)
+    combine_with(&methods, &SswConfig { c }.check()?, reference)
 }
 
 /// SSW and SSWPR of one evaluation (see [`CombinationRequest`]). FQE member `j` pairs
@@ -99,6 +118,15 @@ pub fn combination<C: QueryColumn>(request: &CombinationRequest<'_, C>) -> Resul
         )
     };
     let on_tuples = pair(fqe.tuples, mb.tuples)?;
+    let pooled = ssw_against(
+        &[
+            ("fqe", fqe.reference, fqe.tuples),
+            ("mb", mb.reference, mb.tuples),
+        ],
+        request.c,
+        SpreadReference::Pooled,
+    )?;
+    let pssw_alpha = pooled.methods[1].weight.clone();
     let value_ssw = if fqe.values.queries() == 0 {
         Vec::new()
     } else {
@@ -132,5 +160,7 @@ pub fn combination<C: QueryColumn>(request: &CombinationRequest<'_, C>) -> Resul
         sswpr: sswpr.estimates,
         sswpr_weights: sswpr.mean_weights,
         sswpr_refits: sswpr.refits,
+        pssw: pooled.estimate,
+        pssw_alpha,
     })
 }

@@ -4,7 +4,9 @@
 //! The paper's five estimates (FQE, MB and the combinations AVG, SSW, SSWPR) compete in
 //! its best / worst counts; its two skylines (ORACLE per tuple, PICK per pair) need the
 //! truth; the two peers beyond the paper (OPERA's global weights, docs/method.md §15, and
-//! BVFT's pick, §16) are reported beside them and count in neither.
+//! BVFT's pick, §16) are reported beside them and count in neither; so does PSSW, our
+//! variant of SSW beyond the paper (§9.1), which the reproduction reports in its own table
+//! ([`Method::PAPER`] are the methods of the paper's tables).
 //!
 //! ```
 //! use ssw::estimate::{Method, MethodMap};
@@ -53,6 +55,9 @@ pub enum Method {
     Opera,
     /// Peer: BVFT's pick among the members and medians (docs/method.md §16).
     Bvft,
+    /// Variant beyond the paper: SSW against the methods' pooled reference spreads
+    /// (docs/method.md §9.1).
+    Pssw,
 }
 
 /// What part a method plays in the tables.
@@ -66,14 +71,17 @@ pub enum MethodKind {
     Skyline,
     /// A published peer of SSW (OPERA, BVFT).
     Peer,
+    /// Our variant of a combination, beyond the paper (PSSW).
+    Variant,
 }
 
 impl Method {
     /// How many methods there are.
-    pub const COUNT: usize = 9;
+    pub const COUNT: usize = 10;
 
-    /// Every method, in table order.
-    pub const ALL: [Method; Method::COUNT] = [
+    /// The methods of the reproduction's paper tables, in table order: all but the
+    /// variant, which has a table of its own (so the paper's tables read as before).
+    pub const PAPER: [Method; 9] = [
         Method::Fqe,
         Method::Mb,
         Method::Avg,
@@ -84,6 +92,17 @@ impl Method {
         Method::Opera,
         Method::Bvft,
     ];
+
+    /// Every method, in table order: the paper tables' then the variant.
+    pub const ALL: [Method; Method::COUNT] = {
+        let mut all = [Method::Pssw; Method::COUNT];
+        let mut i = 0;
+        while i < Method::PAPER.len() {
+            all[i] = Method::PAPER[i];
+            i += 1;
+        }
+        all
+    };
 
     /// The methods of the paper's best / worst counts (estimators and combinations).
     pub const COMPETING: [Method; 5] = [
@@ -106,6 +125,7 @@ impl Method {
             Method::Pick => "PICK",
             Method::Opera => "OPERA",
             Method::Bvft => "BVFT",
+            Method::Pssw => "PSSW",
         }
     }
 
@@ -121,6 +141,7 @@ impl Method {
             Method::Pick => "pick",
             Method::Opera => "opera",
             Method::Bvft => "bvft",
+            Method::Pssw => "pssw",
         }
     }
 
@@ -131,6 +152,7 @@ impl Method {
             Method::Avg | Method::Ssw | Method::Sswpr => MethodKind::Combination,
             Method::Oracle | Method::Pick => MethodKind::Skyline,
             Method::Opera | Method::Bvft => MethodKind::Peer,
+            Method::Pssw => MethodKind::Variant,
         }
     }
 
@@ -205,7 +227,7 @@ impl<'de> Deserialize<'de> for Method {
 
 /// The serialized keys, for error messages.
 const KEYS: [&str; Method::COUNT] = [
-    "fqe", "mb", "avg", "ssw", "sswpr", "oracle", "pick", "opera", "bvft",
+    "fqe", "mb", "avg", "ssw", "sswpr", "oracle", "pick", "opera", "bvft", "pssw",
 ];
 
 /// One value per method, for some of the methods (see the [module

@@ -2,7 +2,7 @@
 //! (docs/method.md §18). Under `perturbation` bootstrap every FQE and model-based member
 //! is one refit on a resample of the training split's episodes; refit `b`'s value of a
 //! method is that method's value with member `b` of each ensemble in place of the
-//! medians (SSW and OPERA keep the weights the full ensembles gave, SSWPR its step
+//! medians (SSW, PSSW and OPERA keep the weights the full ensembles gave, SSWPR its step
 //! weights on model `b`'s rollout and pair `b`), over a resample of
 //! the initial states the value is over (drawn for refit `b` from its own stream). The
 //! interval is the estimate plus or minus Student's t quantile times the refits' spread
@@ -27,7 +27,7 @@ pub struct ValueIntervals {
     pub level: Scalar,
     /// Refits: the members of each ensemble.
     pub refits: usize,
-    /// Per method that ran (FQE, MB, AVG, SSW, SSWPR, OPERA).
+    /// Per method that ran (FQE, MB, AVG, SSW, SSWPR, PSSW, OPERA).
     pub methods: MethodMap<ValueInterval>,
 }
 
@@ -47,6 +47,8 @@ pub(super) struct ModelRefits<'a> {
     pub(super) members: &'a Predictions,
     /// SSW's model-based weight per query.
     pub(super) alpha: &'a [Scalar],
+    /// PSSW's model-based weight per query.
+    pub(super) pssw_alpha: &'a [Scalar],
     /// Each refit's SSWPR per query.
     pub(super) sswpr: &'a Predictions,
 }
@@ -106,6 +108,7 @@ pub(super) fn value_intervals(
     if let Some(ModelRefits {
         members: q_mb,
         alpha,
+        pssw_alpha,
         sswpr,
     }) = mb
     {
@@ -121,6 +124,11 @@ pub(super) fn value_intervals(
             Method::Ssw,
             value[Method::Ssw],
             refit_values(&|b, q| (1.0 - alpha[q]) * f(b, q) + alpha[q] * m(b, q)),
+        );
+        add(
+            Method::Pssw,
+            value[Method::Pssw],
+            refit_values(&|b, q| (1.0 - pssw_alpha[q]) * f(b, q) + pssw_alpha[q] * m(b, q)),
         );
         add(
             Method::Sswpr,

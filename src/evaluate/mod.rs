@@ -262,9 +262,16 @@ impl EvaluateConfig {
     }
 }
 
-/// The methods an evaluation estimates every quantity by: FQE, MB and the combinations
-/// AVG, SSW, SSWPR (OPERA and BVFT report apart, where they run).
-pub const METHODS: [Method; 5] = Method::COMPETING;
+/// The methods an evaluation estimates every quantity by: FQE, MB, the combinations
+/// AVG, SSW, SSWPR and the variant PSSW (OPERA and BVFT report apart, where they run).
+pub const METHODS: [Method; 6] = [
+    Method::Fqe,
+    Method::Mb,
+    Method::Avg,
+    Method::Ssw,
+    Method::Sswpr,
+    Method::Pssw,
+];
 
 /// Estimates of one quantity by each of [`METHODS`]: FQE always, the others `None` where
 /// the model-based method was skipped.
@@ -285,6 +292,9 @@ pub struct QueryResult {
     pub mb_std: Option<Scalar>,
     /// SSW's weight on the model-based median (`alpha`).
     pub alpha: Option<Scalar>,
+    /// PSSW's weight on the model-based median (docs/method.md §9.1).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub pssw_alpha: Option<Scalar>,
 }
 
 /// Quantiles of SSW's model-based weight `alpha` over the queries of a set.
@@ -487,6 +497,8 @@ struct ModelBased {
     /// Each refit's SSWPR per tuple (docs/method.md §18).
     sswpr_refits: Predictions,
     alpha: Vec<Scalar>,
+    pssw: Vec<Scalar>,
+    pssw_alpha: Vec<Scalar>,
 }
 
 impl ModelBased {
@@ -495,6 +507,7 @@ impl ModelBased {
         intervals::ModelRefits {
             members: &self.tuples,
             alpha: &self.alpha,
+            pssw_alpha: &self.pssw_alpha,
             sswpr: &self.sswpr_refits,
         }
     }
@@ -658,6 +671,8 @@ fn model_based<C: EvaluatedActions>(
             .unwrap_or_else(|| Predictions::zeros(config.members, 0)),
         ssw: comb.ssw,
         alpha: comb.alpha,
+        pssw: comb.pssw,
+        pssw_alpha: comb.pssw_alpha,
     })
 }
 
@@ -1383,7 +1398,7 @@ fn estimates<C: EvaluatedActions>(
             None,
             Some(
                 "the policy is an action table: model-based rollouts visit states outside the \
-                 log, where only a network policy can act; MB, AVG, SSW and SSWPR need a \
+                 log, where only a network policy can act; MB, AVG, SSW, SSWPR and PSSW need a \
                  network policy"
                     .to_string(),
             ),
@@ -1420,10 +1435,12 @@ fn query_results<C: EvaluatedActions>(
                     (Method::Avg, mb_avg.as_deref().map(at)),
                     (Method::Ssw, mb.map(|m| at(&m.ssw))),
                     (Method::Sswpr, mb.map(|m| at(&m.sswpr))),
+                    (Method::Pssw, mb.map(|m| at(&m.pssw))),
                 ]),
                 fqe_std: fqe_std[i],
                 mb_std: mb.map(|m| at(&m.std)),
                 alpha: mb.map(|m| at(&m.alpha)),
+                pssw_alpha: mb.map(|m| at(&m.pssw_alpha)),
             }
         })
         .collect()

@@ -8,21 +8,23 @@ use std::fmt::Write as _;
 
 use serde::{Deserialize, Serialize};
 
-use super::{EvaluateConfig, Evaluation, InputRecord};
+use super::{EvaluateConfig, Evaluation, InputRecord, METHODS};
 use crate::Scalar;
 use crate::estimate::selection::{PolicyResampling, SelectionMetrics, ranking, selection_metrics};
 use crate::estimate::{Method, MethodMap};
 
-/// The methods a selection table reports, in column order, where they ran.
-pub const SELECTION_METHODS: [Method; 7] = [
-    Method::Fqe,
-    Method::Mb,
-    Method::Avg,
-    Method::Ssw,
-    Method::Sswpr,
-    Method::Opera,
-    Method::Bvft,
-];
+/// The methods a selection table reports, in column order, where they ran: those of
+/// [`METHODS`], then the peers OPERA and BVFT.
+pub const SELECTION_METHODS: [Method; 8] = {
+    let mut all = [Method::Bvft; 8];
+    let mut i = 0;
+    while i < METHODS.len() {
+        all[i] = METHODS[i];
+        i += 1;
+    }
+    all[METHODS.len()] = Method::Opera;
+    all
+};
 
 /// One candidate policy's row.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]

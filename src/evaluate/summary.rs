@@ -69,7 +69,7 @@ fn write_summary(out: &mut String, r: &Evaluation) {
             out,
             "{:<8} {:>8}{}",
             m.name(),
-            opt(r.value[m]),
+            opt(r.value.get(m).copied().flatten()),
             interval_cell(r, m)
         );
     }
@@ -161,20 +161,21 @@ fn write_queries(out: &mut String, r: &Evaluation) {
             .max(6);
         let _ = writeln!(
             out,
-            "#   {:>w$}      FQE       MB      AVG      SSW    SSWPR",
+            "#   {:>w$}      FQE       MB      AVG      SSW    SSWPR     PSSW",
             "action"
         );
         for (i, q) in r.queries.iter().enumerate() {
             let e = &q.estimates;
             let _ = writeln!(
                 out,
-                "{i:<3} {:>w$} {:>8.3} {:>8} {:>8} {:>8} {:>8}",
+                "{i:<3} {:>w$} {:>8.3} {:>8} {:>8} {:>8} {:>8} {:>8}",
                 q.action,
                 e[Method::Fqe].unwrap_or(f64::NAN),
                 opt(e[Method::Mb]),
                 opt(e[Method::Avg]),
                 opt(e[Method::Ssw]),
-                opt(e[Method::Sswpr])
+                opt(e[Method::Sswpr]),
+                opt(e.get(Method::Pssw).copied().flatten())
             );
         }
     }

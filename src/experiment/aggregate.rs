@@ -2,7 +2,8 @@
 //! its 95% interval, the paired differences SSW - AVG, SSWPR - AVG, SSW - min(FQE, MB)
 //! and against the peers, each of the paper's claims as "holds in k of n seeds" beside
 //! the interval on the quantity it is about and the verdict that interval gives, the
-//! long per-seed table and the strip figures.
+//! long per-seed table and the strip figures; last, PSSW beside SSW (the variant beyond
+//! the paper, docs/method.md §9.1).
 
 use std::fmt::Write as _;
 
@@ -10,6 +11,7 @@ use super::analysis::{PairEstimates, estimates, summarize};
 use super::interval::{Interval, interval};
 use super::results::SeedRuns;
 use super::table::Table;
+use super::variants::seeds_variant_table;
 use crate::Scalar;
 use crate::estimate::Method;
 use crate::svg::{Panel, document, legend};
@@ -84,7 +86,7 @@ const DIFFERENCES: [Difference; 5] = [
 /// pairs.
 fn mae_table(seeds: &[Vec<PairEstimates>]) -> Table {
     let mut header = vec!["pair"];
-    header.extend(Method::ALL.map(Method::name));
+    header.extend(Method::PAPER.map(Method::name));
     let mut t = Table::new(
         "seeds_mae",
         "MAE per pair over seeds: mean [95% interval]",
@@ -95,14 +97,14 @@ fn mae_table(seeds: &[Vec<PairEstimates>]) -> Table {
     };
     for (i, p) in first.iter().enumerate() {
         let mut row = vec![p.pair.clone()];
-        for m in Method::ALL {
+        for m in Method::PAPER {
             let v: Vec<Scalar> = seeds.iter().map(|s| s[i].mae[m]).collect();
             row.push(interval(&v).cell());
         }
         t.rows.push(row);
     }
     let mut row = vec!["mean over pairs".to_string()];
-    for m in Method::ALL {
+    for m in Method::PAPER {
         let v: Vec<Scalar> = seeds.iter().map(|s| pair_mean(s, |p| p.mae[m])).collect();
         row.push(interval(&v).cell());
     }
@@ -348,6 +350,7 @@ pub fn aggregate_tables(runs: &SeedRuns) -> Vec<Table> {
         mae_table(&seeds),
         difference_table(&seeds),
         claims_table(&seeds),
+        seeds_variant_table(runs),
     ]
 }
 

@@ -18,7 +18,7 @@ use crate::predictions::Predictions;
 pub struct PairEstimates {
     /// `behavior/policy`.
     pub pair: String,
-    /// Estimates per method (every one of [`Method::ALL`]), per tuple.
+    /// Estimates per method (every one of [`Method::PAPER`]), per tuple.
     pub estimates: MethodMap<Vec<Scalar>>,
     /// Mean absolute error per method.
     pub mae: MethodMap<Scalar>,
@@ -117,7 +117,7 @@ pub struct Summary {
 
 /// Summaries of every method over the pairs of one environment.
 pub fn summarize(pairs: &[PairEstimates]) -> MethodMap<Summary> {
-    MethodMap::from_fn(&Method::ALL, |m| {
+    MethodMap::from_fn(&Method::PAPER, |m| {
         let mean_mae =
             pairs.iter().map(|p| p.mae[m]).sum::<Scalar>() / pairs.len().max(1) as Scalar;
         let rank = |p: &PairEstimates, better: bool| {

@@ -300,7 +300,7 @@ pub fn ssw_vs_sswpr(run: &EnvRun) -> String {
 /// method the run computed (BVFT's only where it ran).
 pub fn mae_per_pair(run: &EnvRun) -> String {
     let est: Vec<_> = run.pairs.iter().map(estimates).collect();
-    let shown: Vec<Method> = Method::ALL
+    let shown: Vec<Method> = Method::PAPER
         .into_iter()
         .filter(|&m| est.iter().any(|e| e.mae[m].is_finite()))
         .collect();

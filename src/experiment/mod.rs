@@ -26,6 +26,7 @@ pub mod results;
 pub mod seeds;
 pub mod table;
 pub mod trajectories;
+pub mod variants;
 
 pub use ablation::AblationKind;
 pub use config::{ExperimentConfig, Preset};

@@ -1,5 +1,5 @@
 //! Every estimate of one (behavior data, evaluation policy) pair from its members'
-//! predictions: FQE, MB, AVG, SSW and SSWPR on the tuples, their errors, the ablations
+//! predictions: FQE, MB, AVG, SSW, SSWPR (and PSSW, §9.1) on the tuples, their errors, the ablations
 //! of docs/method.md §11 and the policy value.
 
 use serde::{Deserialize, Serialize};
@@ -158,6 +158,10 @@ pub struct MethodEstimates {
     /// in a run whose members are bootstrap refits (`perturbation` bootstrap) only.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub opera: Option<OperaWeighting>,
+    /// PSSW per tuple (docs/method.md §9.1), our variant beyond the paper, reported in
+    /// its own table (`variants.csv`); absent in results from before it.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub pssw: Option<Vec<Scalar>>,
 }
 
 impl MethodEstimates {
@@ -405,6 +409,7 @@ pub fn pair_result(inputs: &PairInputs<'_>) -> Result<PairResult> {
             values,
             bvft,
             opera,
+            pssw: Some(main.pssw),
         },
         diagnostics: PairDiagnostics {
             fqe_stops: fqe.stops(),

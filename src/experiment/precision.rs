@@ -57,7 +57,7 @@ fn rows(f64_runs: &SeedRuns, f32_runs: &SeedRuns) -> (Vec<u64>, Vec<Row>) {
             per_seed.push((method_means(a), method_means(b)));
         }
     }
-    let rows = Method::ALL
+    let rows = Method::PAPER
         .into_iter()
         .map(|m| Row {
             method: m,

@@ -113,11 +113,11 @@ pub fn tables(run: &EnvRun) -> Vec<Table> {
 /// Tables 1, 9: every method's MAE per pair.
 fn mae_table(est: &[PairEstimates]) -> Table {
     let mut header = vec!["pair"];
-    header.extend(Method::ALL.map(Method::name));
+    header.extend(Method::PAPER.map(Method::name));
     let mut t = Table::new("mae", "MAE per pair (Tables 1, 9)", &header);
     for e in est {
         let mut row = vec![e.pair.clone()];
-        row.extend(Method::ALL.map(|m| f(e.mae[m])));
+        row.extend(Method::PAPER.map(|m| f(e.mae[m])));
         t.rows.push(row);
     }
     t

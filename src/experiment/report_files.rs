@@ -1,6 +1,7 @@
 //! A run's report files: the figures (simulating the policies' trajectories),
 //! `report.md` and one CSV per table, written into one directory, as `ssw reproduce`
-//! writes them for one run and for each seed of a run over seeds.
+//! writes them for one run and for each seed of a run over seeds; beside them
+//! `variants.md` and `variants.csv`, the variants beyond the paper.
 
 use std::path::Path;
 
@@ -8,6 +9,7 @@ use super::figures::figure_set;
 use super::report::{csv_tables, markdown};
 use super::results::EnvRun;
 use super::trajectories::policy_trajectories;
+use super::variants::{variant_table, variants_markdown};
 use crate::Result;
 use crate::artifact::write_atomic;
 
@@ -46,6 +48,18 @@ pub fn write_report_to(out: &Path, policies: &Path, runs: &[EnvRun]) -> Result<W
         write_atomic(&out.join(format!("{name}.csv")), text.as_bytes())?;
         csv.push(format!("{name}.csv"));
     }
+    // The variants beyond the paper, in files of their own.
+    write_atomic(&out.join("variants.md"), variants_markdown(runs).as_bytes())?;
+    let mut text = String::new();
+    for run in runs {
+        let t = variant_table(run);
+        if text.is_empty() {
+            text = t.csv_header(&["env"]);
+        }
+        t.csv_rows(&[run.env.name()], &mut text);
+    }
+    write_atomic(&out.join("variants.csv"), text.as_bytes())?;
+    csv.push("variants.csv".to_string());
     Ok(Written {
         csv,
         figures: figure_files.iter().map(|(_, f)| f.len()).sum(),

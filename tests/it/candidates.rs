@@ -115,7 +115,7 @@ fn shared_fits_give_each_policy_its_own_evaluation() {
     }
     let names: Vec<_> = iv.methods.methods().collect();
     use ssw::estimate::Method::*;
-    assert_eq!(names, vec![Fqe, Mb, Avg, Ssw, Sswpr, Opera]);
+    assert_eq!(names, vec![Fqe, Mb, Avg, Ssw, Sswpr, Opera, Pssw]);
 }
 
 fn ssw() -> Command {

@@ -32,6 +32,7 @@ mod peers;
 mod policy_command;
 mod policy_data;
 mod precision;
+mod pssw;
 mod reward_models;
 mod seeds;
 mod termination;
