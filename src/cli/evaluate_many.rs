@@ -3,8 +3,10 @@
 //! (`OUT/policies/NAME/evaluation.json`, with its printed summary in `summary.txt`), a
 //! failing policy reported by name while the others go on, and the selection table
 //! (`selection.json`, `selection.csv`, `selection.svg`) once every policy has an
-//! evaluation. `OUT/run.json` records the settings and every input's SHA-256: the same
-//! command again resumes, evaluating only what is missing.
+//! evaluation. `OUT/run.json` records the settings and every input's SHA-256, written
+//! once every input and policy has passed its checks (a refused run leaves nothing that
+//! blocks the corrected one): the same command again resumes, evaluating only what is
+//! missing.
 
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
@@ -89,7 +91,7 @@ pub(super) fn run(args: &EvaluateArgs, candidates: &[NamedPolicy]) -> Result<Exi
         );
     }
     let failed = if skipped < candidates.len() {
-        evaluate_missing(args, (candidates, &inputs), &config, &mut done)?
+        evaluate_missing(args, (candidates, &inputs), (&config, &record), &mut done)?
     } else {
         Vec::new()
     };
@@ -147,9 +149,10 @@ fn evaluation_path(out: &Path, name: &str) -> PathBuf {
     out.join("policies").join(name).join("evaluation.json")
 }
 
-/// Creates the output directory, or finds it to resume: an existing one resumes when its
-/// `run.json` is `record`, is replaced with `force`, and is refused otherwise. Returns
-/// whether the run resumes.
+/// Whether the run resumes into `out`: an existing directory resumes when its `run.json`
+/// is `record`, is replaced with `force`, and is refused otherwise. Writes nothing: the
+/// run claims the directory ([`claim_out`]) only once its inputs have passed their
+/// checks, so a refused run leaves nothing that blocks the corrected one.
 fn prepare_out(out: &Path, force: bool, record: &RunRecord) -> Result<bool, Error> {
     let path = out.join("run.json");
     let resume = !force
@@ -164,8 +167,13 @@ fn prepare_out(out: &Path, force: bool, record: &RunRecord) -> Result<bool, Erro
              another --out",
         ));
     }
-    ssw::artifact::save_json(&path, record)?;
     Ok(resume)
+}
+
+/// Records `record` as the run of `out` (`out/run.json`, creating the directory): once
+/// every input and policy has been read and checked, before anything is fitted.
+fn claim_out(out: &Path, record: &RunRecord) -> Result<(), Error> {
+    ssw::artifact::save_json(&out.join("run.json"), record)
 }
 
 /// Reads the inputs, fits what the policies share and evaluates each policy without an
@@ -174,7 +182,7 @@ fn prepare_out(out: &Path, force: bool, record: &RunRecord) -> Result<bool, Erro
 fn evaluate_missing(
     args: &EvaluateArgs,
     (candidates, inputs): (&[NamedPolicy], &[Vec<InputRecord>]),
-    config: &ssw::checked::Checked<EvaluateConfig>,
+    (config, record): (&ssw::checked::Checked<EvaluateConfig>, &RunRecord),
     done: &mut [Option<Evaluation>],
 ) -> Result<Vec<String>, Error> {
     let progress = Progress::new();
@@ -193,6 +201,7 @@ fn evaluate_missing(
         candidates,
         inputs,
         config,
+        record,
         bars: &bars,
         progress: &progress,
     };
@@ -218,6 +227,8 @@ struct Missing<'a> {
     /// Per candidate, the inputs its evaluation records.
     inputs: &'a [Vec<InputRecord>],
     config: &'a ssw::checked::Checked<EvaluateConfig>,
+    /// What `run.json` records once the inputs have passed their checks.
+    record: &'a RunRecord,
     bars: &'a Bars<'a>,
     progress: &'a Progress,
 }
@@ -240,6 +251,7 @@ impl Missing<'_> {
             check_policy::<C>(self.config, &p).map_err(named)?;
             policies.push(p);
         }
+        claim_out(&self.args.out, self.record)?;
         let models = policies.iter().any(|p| C::acting(p).is_some());
         let shared = SharedFits::fit(task, log, (self.config, models), self.bars)?;
         let mut failed = Vec::new();

@@ -255,3 +255,86 @@ fn the_cli_keeps_finished_policies_resumes_and_writes_the_selection_table() {
     );
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+/// A run refused before anything is fitted (a spec whose bounds exclude logged states,
+/// then a policy file that does not exist) leaves nothing in the output directory that
+/// blocks the corrected run, which then runs in it.
+#[test]
+fn a_refused_run_leaves_nothing_that_blocks_the_corrected_one() {
+    let dir = std::env::temp_dir().join(format!("ssw-refused-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    let spec = dir.join("spec.json");
+    let good = std::fs::read_to_string(root("fixtures/evaluate/mountaincar-spec.json")).unwrap();
+    let narrow = good.replace("\"lower\": [-1.2, -0.07, 0]", "\"lower\": [-0.5, -0.07, 0]");
+    assert_ne!(
+        narrow, good,
+        "the fixture's bounds changed: update this test"
+    );
+    let list = dir.join("policies.txt");
+    let policies = root("fixtures/policies/mountaincar");
+    let out = dir.join("out");
+    let run = || {
+        ssw()
+            .args([
+                "evaluate",
+                "--data",
+                "fixtures/evaluate/mountaincar-b1-log.csv",
+            ])
+            .arg("--spec")
+            .arg(&spec)
+            .args(["--members", "2", "--fqe-steps", "300", "--mbe-steps", "200"])
+            .args([
+                "--bvft-transitions",
+                "0",
+                "--reference",
+                "100",
+                "--policies",
+            ])
+            .arg(&list)
+            .arg("--out")
+            .arg(&out)
+            .output()
+            .unwrap()
+    };
+    let write_list = |second: &str| {
+        let text = format!(
+            "policy e1={}/e1.json\npolicy {second}\n",
+            policies.display()
+        );
+        std::fs::write(&list, text).unwrap();
+    };
+    write_list(&format!("b2={}/b2.json", policies.display()));
+    std::fs::write(&spec, &narrow).unwrap();
+    let o = run();
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        !o.status.success() && stderr.contains("declared bounds"),
+        "{stderr}"
+    );
+    assert!(
+        !out.exists(),
+        "a run refused on its spec left {}",
+        out.display()
+    );
+
+    std::fs::write(&spec, &good).unwrap();
+    write_list(&format!("b2={}/missing.json", policies.display()));
+    let o = run();
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        !o.status.success() && stderr.contains("missing.json"),
+        "{stderr}"
+    );
+    assert!(
+        !out.exists(),
+        "a run refused on a policy left {}",
+        out.display()
+    );
+
+    write_list(&format!("b2={}/b2.json", policies.display()));
+    let o = run();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(out.join("selection.json").exists() && out.join("run.json").exists());
+    let _ = std::fs::remove_dir_all(&dir);
+}
