@@ -11,6 +11,7 @@ use super::pair::PairResult;
 use super::results::{EnvRun, SeedRuns};
 use super::table::Table;
 use crate::Scalar;
+use crate::estimate::Method;
 
 /// A pair's MAE of SSW, AVG and PSSW (PSSW NaN in results from before it).
 fn pair_maes(p: &PairResult) -> [Scalar; 3] {
@@ -19,11 +20,7 @@ fn pair_maes(p: &PairResult) -> [Scalar; 3] {
         .pssw
         .as_deref()
         .map_or(Scalar::NAN, |v| mae(v, &p.truth.q));
-    [
-        e.mae[crate::estimate::Method::Ssw],
-        e.mae[crate::estimate::Method::Avg],
-        pssw,
-    ]
+    [e.mae[Method::Ssw], e.mae[Method::Avg], pssw]
 }
 
 fn cell(v: Scalar) -> String {

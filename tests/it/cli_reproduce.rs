@@ -129,6 +129,34 @@ fn tiny_reproduce_writes_the_report_and_resumes() {
     assert!(results["runs"][0]["timings"].as_array().unwrap().len() >= 6);
     // The stage lines go to stderr when it is not a terminal.
     assert!(String::from_utf8_lossy(&first.stderr).contains("stage: mountaincar: FQE fits"));
+    // PSSW in its own table: each pair's MAE from the per-tuple estimates results.json
+    // records, SSW's as in mae.csv.
+    let variants = std::fs::read_to_string(out.join("variants.csv")).unwrap();
+    let rows: Vec<Vec<&str>> = variants.lines().map(|l| l.split(',').collect()).collect();
+    assert_eq!(rows[0], ["env", "pair", "SSW", "AVG", "PSSW", "PSSW - SSW"]);
+    assert_eq!(rows.len(), 1 + 8 + 1, "header, 8 pairs, their mean");
+    let mae_rows: Vec<Vec<&str>> = csv
+        .lines()
+        .skip(1)
+        .map(|l| l.split(',').collect())
+        .collect();
+    for (i, p) in pairs.iter().enumerate() {
+        let est: Vec<f64> = serde_json::from_value(p["pssw"].clone()).unwrap();
+        let truth: Vec<f64> = serde_json::from_value(p["truth"].clone()).unwrap();
+        let mae = est
+            .iter()
+            .zip(&truth)
+            .map(|(e, t)| (e - t).abs())
+            .sum::<f64>()
+            / est.len() as f64;
+        assert_eq!(rows[i + 1][4], format!("{mae:.3}"), "PSSW of pair {i}");
+        assert_eq!(rows[i + 1][2], mae_rows[i][5], "SSW of pair {i}");
+    }
+    assert!(
+        std::fs::read_to_string(out.join("variants.md"))
+            .unwrap()
+            .contains("PSSW beside SSW")
+    );
     let second = reproduce(&out).output().expect("ssw runs");
     assert!(second.status.success());
     // 71 artifacts as on 2DWorld (tests/experiment.rs) but for the literal reward model's
