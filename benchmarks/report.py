@@ -145,6 +145,50 @@ def candidate_table(result):
     return lines
 
 
+def off(value, truth):
+    return abs(value - truth) > WITHIN * abs(truth)
+
+
+def warning_tables(results):
+    """The warnings as a classifier of wrong estimates: per kind how often it fired and,
+    over the estimates it concerns, how many were more than 10% off (it was right) or
+    within 10% (a false alarm); per method the recall (estimates more than 10% off that
+    carry a warning concerning the method) and the false alarms (estimates within 10%
+    that carry one). Read from each candidate's `warnings` in selection.json."""
+    rows = [p for r in results for p in r["selection"]["policies"]]
+    if not any("warnings" in p for p in rows):
+        return ["(this run's selection.json names no warnings' methods)"]
+    kinds = {}
+    for p in rows:
+        for w in p.get("warnings", []):
+            k = kinds.setdefault(w["kind"], {"fired": 0, "right": 0, "wrong": 0})
+            k["fired"] += 1
+            for m in w["methods"]:
+                if m in p["values"]:
+                    k["right" if off(p["values"][m], p["truth"]) else "wrong"] += 1
+    lines = ["| warning | fired on candidates | concerned estimates more than 10% off (right) "
+             "| concerned estimates within 10% (false alarms) |", "|---|---|---|---|"]
+    for kind, k in sorted(kinds.items()):
+        lines.append(f"| `{kind}` | {k['fired']} | {k['right']} | {k['wrong']} |")
+    if not kinds:
+        lines.append("| (none fired) | 0 | 0 | 0 |")
+    lines += ["", "| method | estimates more than 10% off | of those warned (recall) "
+              "| estimates within 10% | of those warned (false alarms) |", "|---|---|---|---|---|"]
+    for m in METHODS:
+        if m == PEER:
+            continue
+        est = [(off(p["values"][m], p["truth"]), any(m in w["methods"] for w in p.get("warnings", [])))
+               for p in rows if m in p["values"]]
+        if not est:
+            continue
+        bad = [w for o, w in est if o]
+        good = [w for o, w in est if not o]
+        pct = lambda k, n: f"{k}/{n} ({100 * k / n:.0f}%)" if n else "—"  # noqa: E731
+        lines.append(f"| {m.upper()} | {len(bad)} | {pct(sum(bad), len(bad))} | {len(good)} "
+                     f"| {pct(sum(good), len(good))} |")
+    return lines
+
+
 def load_all(out, tasks, eval_name):
     results = []
     for task in tasks:
@@ -212,6 +256,9 @@ def write_report(out, tasks, doc, machine, extra, eval_name="eval", others=()):
                     f"{m['terminated']} terminated | {m['behavior']} | {fmt(secs, 0)} s "
                     f"| {r['timing'].get('source', 'unknown')} |")
     text += ["", "## Totals over the tasks", ""] + totals(results)
+    text += ["", "## The warnings as a classifier", "",
+             "Does a warning concerning a method's estimate (its `methods`) say that the estimate",
+             "is more than 10% off? Over every candidate of every task:", ""] + warning_tables(results)
     if others:
         text += ["", "## The same tasks under other settings", "",
                  "Each evaluation of the same logs and candidates, by the commit it ran and its",

@@ -6,6 +6,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::Scalar;
 use crate::env::{ActionBox, TaskSpec};
+use crate::estimate::Method;
 use crate::ope::{Termination, TerminationRecord};
 use crate::states::States;
 
@@ -36,11 +37,67 @@ pub enum WarningKind {
     SaturatedActions,
 }
 
+/// Every method an evaluation reports.
+const EVERY: [Method; 8] = [
+    Method::Fqe,
+    Method::Mb,
+    Method::Avg,
+    Method::Ssw,
+    Method::Sswpr,
+    Method::Pssw,
+    Method::Opera,
+    Method::Bvft,
+];
+
+/// The model-based estimate and every method built on it (all but FQE).
+const MODEL_BASED: [Method; 7] = [
+    Method::Mb,
+    Method::Avg,
+    Method::Ssw,
+    Method::Sswpr,
+    Method::Pssw,
+    Method::Opera,
+    Method::Bvft,
+];
+
+/// The methods weighted by the ensembles' spreads.
+const SPREAD_WEIGHTED: [Method; 3] = [Method::Ssw, Method::Sswpr, Method::Pssw];
+
+impl WarningKind {
+    /// Its name as `evaluation.json` writes it (`rollout_length`, ...).
+    pub fn key(self) -> String {
+        serde_json::to_value(self)
+            .ok()
+            .and_then(|v| v.as_str().map(str::to_string))
+            .unwrap_or_default()
+    }
+
+    /// The methods whose estimates a warning of this kind concerns (docs/evaluate.md):
+    /// changed inputs and the policy's actions every method; the model rollouts' ending
+    /// MB and every method built on it; a degenerate spread the spread-weighted ones.
+    pub fn methods(self) -> Vec<Method> {
+        match self {
+            WarningKind::Input | WarningKind::ActionsOutsideLog | WarningKind::SaturatedActions => {
+                EVERY.to_vec()
+            }
+            WarningKind::RolloutsCannotEnd
+            | WarningKind::RolloutLength
+            | WarningKind::PoorTerminationModel
+            | WarningKind::UnreachableTermination => MODEL_BASED.to_vec(),
+            WarningKind::DegenerateSpread => SPREAD_WEIGHTED.to_vec(),
+        }
+    }
+}
+
 /// One warning.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Warning {
     /// What it is about.
     pub kind: WarningKind,
+    /// The methods whose estimates it concerns ([`WarningKind::methods`]; empty in
+    /// evaluations written before warnings named them).
+    #[serde(default)]
+    pub methods: Vec<Method>,
     /// The cause and its numbers.
     pub message: String,
     /// What addresses it (an option, a spec field).
@@ -52,6 +109,7 @@ impl Warning {
     pub fn input(message: String) -> Self {
         Warning {
             kind: WarningKind::Input,
+            methods: WarningKind::Input.methods(),
             message,
             remedy: "check the log against the spec (bounds, flags)".into(),
         }
@@ -97,6 +155,7 @@ pub fn unreachable_termination(spec: &TaskSpec, rule: Termination) -> Option<War
     }
     (!sides.is_empty()).then(|| Warning {
         kind: WarningKind::UnreachableTermination,
+        methods: WarningKind::UnreachableTermination.methods(),
         message: format!(
             "model predictions are clamped to the declared bounds, so rollouts can never \
              leave the termination region where it reaches them: {}",
@@ -171,6 +230,7 @@ fn cannot_end(c: &CheckInputs<'_>) -> Option<Warning> {
     };
     Some(Warning {
         kind: WarningKind::RolloutsCannotEnd,
+        methods: WarningKind::RolloutsCannotEnd.methods(),
         message: format!(
             "{terminated} of {episodes} logged episodes terminated, but model rollouts cannot \
              end: {why}; every rollout runs to the horizon ({} steps), so MB, AVG, SSW and \
@@ -197,6 +257,7 @@ fn degenerate_spreads(c: &CheckInputs<'_>) -> Vec<Warning> {
             let share = zero as Scalar / n.max(1) as Scalar;
             (n > 0 && share > DEGENERATE_SHARE).then(|| Warning {
                 kind: WarningKind::DegenerateSpread,
+                methods: WarningKind::DegenerateSpread.methods(),
                 message: format!(
                     "the {method} members agree (spread <= {ZERO_SPREAD:e} x (1 + |Q|)) at \
                      {zero} of {n} initial-state queries ({:.0}%): SSW reads a zero spread as \
@@ -244,6 +305,7 @@ fn rollout_length(c: &CheckInputs<'_>) -> Option<Warning> {
     };
     Some(Warning {
         kind: WarningKind::RolloutLength,
+        methods: WarningKind::RolloutLength.methods(),
         message: format!(
             "model rollouts from the log's initial states last {model:.1} steps on average \
              (mean over members), the logged episodes {:.1} ({ratio:.2}x, {longer} than \
@@ -278,6 +340,7 @@ fn poor_termination(c: &CheckInputs<'_>) -> Option<Warning> {
     }
     (!poor.is_empty()).then(|| Warning {
         kind: WarningKind::PoorTerminationModel,
+        methods: WarningKind::PoorTerminationModel.methods(),
         message: format!(
             "the learned termination model is poor on its validation split for {} of {} \
              members ({}): model rollouts end at the wrong steps",
@@ -319,6 +382,7 @@ pub(super) fn continuous_action_warnings(
         if outside as Scalar / n > OUTSIDE_LOG_SHARE {
             warnings.push(Warning {
                 kind: WarningKind::ActionsOutsideLog,
+                methods: WarningKind::ActionsOutsideLog.methods(),
                 message: format!(
                     "at {outside} of {} logged states the policy's a{j} lies outside the \
                      range the log's actions cover, [{lo}, {hi}]: the models and FQE \
@@ -344,6 +408,7 @@ pub(super) fn continuous_action_warnings(
     if at_bound as Scalar / n > SATURATED_SHARE {
         warnings.push(Warning {
             kind: WarningKind::SaturatedActions,
+            methods: WarningKind::SaturatedActions.methods(),
             message: format!(
                 "at {at_bound} of {} logged states the policy's action sits at a bound of \
                  the box on some dimension: a saturated actor, or one whose output is \

@@ -8,7 +8,7 @@ use std::fmt::Write as _;
 
 use serde::{Deserialize, Serialize};
 
-use super::{EvaluateConfig, Evaluation, InputRecord, METHODS};
+use super::{EvaluateConfig, Evaluation, InputRecord, METHODS, WarningKind};
 use crate::Scalar;
 use crate::estimate::selection::{PolicyResampling, SelectionMetrics, ranking, selection_metrics};
 use crate::estimate::{Method, MethodMap};
@@ -40,6 +40,19 @@ pub struct CandidateRow {
     pub truth: Option<Scalar>,
     /// The inputs its evaluation read, each with its SHA-256.
     pub inputs: Vec<InputRecord>,
+    /// Its evaluation's warnings: each one's kind and the methods it concerns (the
+    /// messages are in the evaluation).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub warnings: Vec<WarningNote>,
+}
+
+/// A warning as the selection table names it.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct WarningNote {
+    /// Its kind.
+    pub kind: WarningKind,
+    /// The methods whose estimates it concerns.
+    pub methods: Vec<Method>,
 }
 
 /// The candidates compared.
@@ -122,6 +135,15 @@ pub fn selection_table(
                 .map_or_else(MethodMap::new, |v| v.methods.map(|_, i| (i.lo, i.hi))),
             truth: truth.map(|t| t[i]),
             inputs: c.inputs.to_vec(),
+            warnings: c
+                .evaluation
+                .warnings
+                .iter()
+                .map(|w| WarningNote {
+                    kind: w.kind,
+                    methods: w.methods.clone(),
+                })
+                .collect(),
         })
         .collect();
     let methods: Vec<Method> = SELECTION_METHODS
@@ -170,14 +192,15 @@ pub fn selection_table(
 
 impl SelectionTable {
     /// The table as CSV: one row per policy, `policy,truth,` then per method its
-    /// value, lower and upper bound and rank (1 the highest); empty cells where absent.
+    /// value, lower and upper bound and rank (1 the highest), then its warnings' kinds
+    /// (`;`-separated); empty cells where absent.
     pub fn to_csv(&self) -> String {
         let mut out = String::from("policy,truth");
         for m in &self.methods {
             let k = m.key();
             let _ = write!(out, ",{k},{k}_lo,{k}_hi,{k}_rank");
         }
-        out.push('\n');
+        out.push_str(",warnings\n");
         let cell = |v: Option<Scalar>| v.map_or_else(String::new, |v| format!("{v}"));
         for p in &self.policies {
             let _ = write!(out, "{},{}", p.name, cell(p.truth));
@@ -193,7 +216,8 @@ impl SelectionTable {
                     rank.map_or_else(String::new, |r| (r + 1).to_string()),
                 );
             }
-            out.push('\n');
+            let kinds: Vec<String> = p.warnings.iter().map(|w| w.kind.key()).collect();
+            let _ = writeln!(out, ",{}", kinds.join(";"));
         }
         out
     }

@@ -105,7 +105,11 @@ fn write_summary(out: &mut String, r: &Evaluation) {
             r.warnings.len()
         );
         for w in &r.warnings {
-            let _ = writeln!(out, "- [{}] {}", kind_name(w.kind), w.message);
+            let _ = writeln!(out, "- [{}] {}", w.kind.key(), w.message);
+            if !w.methods.is_empty() {
+                let names: Vec<&str> = w.methods.iter().map(|m| m.name()).collect();
+                let _ = writeln!(out, "  concerns: {}", names.join(", "));
+            }
             if !w.remedy.is_empty() {
                 let _ = writeln!(out, "  what to do: {}", w.remedy);
             }
@@ -212,14 +216,6 @@ fn write_rollouts(out: &mut String, r: &Evaluation) {
             c.used, c.of
         );
     }
-}
-
-/// The warning kind as written in evaluation.json.
-fn kind_name(kind: super::WarningKind) -> String {
-    serde_json::to_value(kind)
-        .ok()
-        .and_then(|v| v.as_str().map(str::to_string))
-        .unwrap_or_default()
 }
 
 /// The log's episode ends and the rollouts' termination rule, with the learned

@@ -471,6 +471,25 @@ fn rollouts_that_cannot_end_are_warned_about_with_their_numbers() {
         length.message.contains("200.0 steps") && length.message.contains("62.1"),
         "{length:?}"
     );
+    // Each names the methods it concerns: the rollouts' MB and what is built on it, not
+    // FQE; a degenerate spread the spread-weighted combinations.
+    use ssw::estimate::Method;
+    assert!(cannot.methods.contains(&Method::Mb) && cannot.methods.contains(&Method::Ssw));
+    assert!(
+        !cannot.methods.contains(&Method::Fqe),
+        "{:?}",
+        cannot.methods
+    );
+    let degenerate = e
+        .warnings
+        .iter()
+        .find(|w| w.kind == WarningKind::DegenerateSpread)
+        .unwrap();
+    assert_eq!(
+        degenerate.methods,
+        [Method::Ssw, Method::Sswpr, Method::Pssw]
+    );
+    assert!(ssw::evaluate::summary::summary(&e).contains("concerns: MB, AVG, SSW"));
     // Asking for a rule the inputs cannot give is an error, not a silent fallback.
     let spec = TaskSpec::load(&fixture("evaluate/balance-spec.json")).unwrap();
     let task = UserTask::new(spec, "spec").unwrap();
