@@ -53,7 +53,11 @@ SSWPR (optional, exactly 2 methods): add partial rollouts of the same query tupl
   The output gains "sswpr": {"k": ..., "estimate": [...], "weights": [[w_1..w_k], ...],
   "medians": [[...], ...], "stds": [[...], ...]} (per query).
 
-OTHER RULES (--rule; each reads only the fields it needs, "reference" is SSW's alone):
+OTHER RULES (--rule; each reads only the fields it needs, "reference" is SSW's and PSSW's):
+  pssw   SSW with every method's instability measured against all methods' reference
+         spreads pooled (docs/method.md §9.1), so a method whose members disagree far
+         more than the others' weighs less. Same input (no partial_rollouts) and output
+         as SSW's; "lo" and "hi" are the pooled quantiles.
   avg    the mean of the methods' medians per query tuple (at least 2 methods).
          Output: {"rule": "avg", "estimate": [...], "methods": [{"name", "median",
          "weight"}, ...]}.

@@ -34,7 +34,9 @@ use super::combination::ssw_of;
 use super::opera::{weigh, weighted_medians};
 use super::partial_rollouts::{RolloutSpan, SswprRequest};
 use crate::combine::stats::query_medians;
-use crate::combine::{Ensemble, MethodPredictions, OperaSolve, SswConfig, combine, sswpr};
+use crate::combine::{
+    Ensemble, MethodPredictions, OperaSolve, SpreadReference, SswConfig, combine_with, sswpr,
+};
 use crate::predictions::Predictions;
 use crate::{Error, Result, Scalar};
 
@@ -64,6 +66,12 @@ pub enum CombineRule {
         value(help = "BVFT's selection of one member or median from the logged transitions")
     )]
     Bvft,
+    /// SSW against the methods' pooled reference spreads (PSSW, docs/method.md §9.1).
+    #[cfg_attr(
+        feature = "cli",
+        value(help = "SSW against the methods' pooled reference spreads (PSSW)")
+    )]
+    Pssw,
 }
 
 /// One rule's output.
@@ -91,7 +99,8 @@ pub fn combine_document(
     c: Option<Scalar>,
 ) -> Result<CombineOutput> {
     Ok(match rule {
-        CombineRule::Ssw => CombineOutput::Ssw(ssw_rule(input, c)?),
+        CombineRule::Ssw => CombineOutput::Ssw(ssw_rule(input, c, SpreadReference::Own)?),
+        CombineRule::Pssw => CombineOutput::Ssw(ssw_rule(input, c, SpreadReference::Pooled)?),
         CombineRule::Avg => CombineOutput::Avg(avg(input)?),
         CombineRule::Opera => CombineOutput::Opera(opera(input)?),
         CombineRule::Bvft => CombineOutput::Bvft(bvft_rule(input)?),
@@ -173,7 +182,8 @@ pub struct InputMethod {
     pub next_value: Option<Vec<Vec<Scalar>>>,
 }
 
-/// SSW's output (and SSWPR's, with partial rollouts).
+/// SSW's output (and SSWPR's, with partial rollouts); PSSW's has the same shape, its
+/// `lo` and `hi` the pooled quantiles.
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct SswOutput {
     /// Per query tuple, `sum over methods of weight * median`.
@@ -219,8 +229,20 @@ pub struct OutputMethod {
     pub weight: Vec<Scalar>,
 }
 
-/// SSW (and SSWPR with partial rollouts) of the input's methods.
-fn ssw_rule(input: &CombineInput, c: Option<Scalar>) -> Result<SswOutput> {
+/// SSW (and SSWPR with partial rollouts) of the input's methods, or PSSW with the pooled
+/// `reference`.
+fn ssw_rule(
+    input: &CombineInput,
+    c: Option<Scalar>,
+    reference: SpreadReference,
+) -> Result<SswOutput> {
+    if reference == SpreadReference::Pooled && input.partial_rollouts.is_some() {
+        return Err(Error::input(
+            "partial_rollouts",
+            "SSWPR weighs its steps by SSW's own-reference rule; PSSW has no partial-rollout \
+             form: drop partial_rollouts, or use --rule ssw",
+        ));
+    }
     let c = c.or(input.c).unwrap_or(SswConfig::default().c);
     let methods = input
         .methods
@@ -235,7 +257,7 @@ fn ssw_rule(input: &CombineInput, c: Option<Scalar>) -> Result<SswOutput> {
             MethodPredictions::from_rows(&m.name, reference, &m.query)
         })
         .collect::<Result<Vec<_>>>()?;
-    let combined = combine(&methods, &SswConfig { c }.check()?)?;
+    let combined = combine_with(&methods, &SswConfig { c }.check()?, reference)?;
     let sswpr = match &input.partial_rollouts {
         Some(r) => Some(partial_rollouts(&methods, r, c)?),
         None => None,

@@ -224,3 +224,31 @@ fn sswpr_from_partial_rollouts_matches_the_library() {
     assert_eq!(numbers(&v["sswpr"]["medians"][0])[0], 10.0);
     assert_eq!(v["sswpr"]["k"], 2);
 }
+
+/// `--rule pssw` on the worked example gives the pooled example hand-computed in
+/// `tests/it/pssw.rs` (both methods' `lo`, `hi` the pooled 1 and 3), and refuses partial
+/// rollouts, which only SSW's rule reads.
+#[test]
+fn pssw_rule_on_the_fixture_and_without_partial_rollouts() {
+    let out = ssw(&["combine", &fixture(), "--rule", "pssw"], None);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).expect("JSON output");
+    let est = numbers(&v["estimate"]);
+    let want = [11.0, 11.6, 12.0, 11.0, 11.0];
+    for (a, b) in est.iter().zip(want) {
+        assert!((a - b).abs() < 1e-12, "{est:?}");
+    }
+    for m in v["methods"].as_array().unwrap() {
+        assert_eq!((m["lo"].as_f64(), m["hi"].as_f64()), (Some(1.0), Some(3.0)));
+    }
+    let out = ssw(&["combine", &sswpr_fixture(), "--rule", "pssw"], None);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        !out.status.success() && stderr.contains("partial_rollouts"),
+        "{stderr}"
+    );
+}
