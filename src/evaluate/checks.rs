@@ -4,6 +4,7 @@
 
 use serde::{Deserialize, Serialize};
 
+use super::selection::SELECTION_METHODS;
 use crate::Scalar;
 use crate::env::{ActionBox, TaskSpec};
 use crate::estimate::Method;
@@ -37,28 +38,8 @@ pub enum WarningKind {
     SaturatedActions,
 }
 
-/// Every method an evaluation reports.
-const EVERY: [Method; 8] = [
-    Method::Fqe,
-    Method::Mb,
-    Method::Avg,
-    Method::Ssw,
-    Method::Sswpr,
-    Method::Pssw,
-    Method::Opera,
-    Method::Bvft,
-];
-
-/// The model-based estimate and every method built on it (all but FQE).
-const MODEL_BASED: [Method; 7] = [
-    Method::Mb,
-    Method::Avg,
-    Method::Ssw,
-    Method::Sswpr,
-    Method::Pssw,
-    Method::Opera,
-    Method::Bvft,
-];
+// The model-based methods are SELECTION_METHODS without its first, FQE.
+const _: () = assert!(matches!(SELECTION_METHODS[0], Method::Fqe));
 
 /// The methods weighted by the ensembles' spreads.
 const SPREAD_WEIGHTED: [Method; 3] = [Method::Ssw, Method::Sswpr, Method::Pssw];
@@ -78,12 +59,13 @@ impl WarningKind {
     pub fn methods(self) -> Vec<Method> {
         match self {
             WarningKind::Input | WarningKind::ActionsOutsideLog | WarningKind::SaturatedActions => {
-                EVERY.to_vec()
+                SELECTION_METHODS.to_vec()
             }
+            // Every method but FQE (the first) is the model-based one or built on it.
             WarningKind::RolloutsCannotEnd
             | WarningKind::RolloutLength
             | WarningKind::PoorTerminationModel
-            | WarningKind::UnreachableTermination => MODEL_BASED.to_vec(),
+            | WarningKind::UnreachableTermination => SELECTION_METHODS[1..].to_vec(),
             WarningKind::DegenerateSpread => SPREAD_WEIGHTED.to_vec(),
         }
     }
