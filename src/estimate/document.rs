@@ -229,8 +229,7 @@ pub struct OutputMethod {
     pub weight: Vec<Scalar>,
 }
 
-/// SSW (and SSWPR with partial rollouts) of the input's methods, or PSSW with the pooled
-/// `reference`.
+/// SSW (and SSWPR with partial rollouts) of the input's methods; PSSW when pooled.
 fn ssw_rule(
     input: &CombineInput,
     c: Option<Scalar>,
@@ -258,12 +257,10 @@ fn ssw_rule(
         })
         .collect::<Result<Vec<_>>>()?;
     let combined = combine_with(&methods, &SswConfig { c }.check()?, reference)?;
-    let sswpr = match &input.partial_rollouts {
-        Some(r) => Some(partial_rollouts(&methods, r, c)?),
-        None => None,
-    };
     let out = SswOutput {
-        sswpr,
+        sswpr: (input.partial_rollouts.as_ref())
+            .map(|r| partial_rollouts(&methods, r, c))
+            .transpose()?,
         estimate: combined.estimate,
         methods: combined
             .methods

@@ -98,21 +98,27 @@ fn write_summary(out: &mut String, r: &Evaluation) {
         let _ = writeln!(out, "\nmodel-based estimates skipped: {why}");
     }
     write_termination(out, r);
-    if !r.warnings.is_empty() {
-        let _ = writeln!(
-            out,
-            "\nWARNINGS ({}): the result is likely wrong where they say so",
-            r.warnings.len()
-        );
-        for w in &r.warnings {
-            let _ = writeln!(out, "- [{}] {}", w.kind.key(), w.message);
-            if !w.methods.is_empty() {
-                let names: Vec<&str> = w.methods.iter().map(|m| m.name()).collect();
-                let _ = writeln!(out, "  concerns: {}", names.join(", "));
-            }
-            if !w.remedy.is_empty() {
-                let _ = writeln!(out, "  what to do: {}", w.remedy);
-            }
+    write_warnings(out, r);
+}
+
+/// Every warning with the methods it concerns and its remedy.
+fn write_warnings(out: &mut String, r: &Evaluation) {
+    if r.warnings.is_empty() {
+        return;
+    }
+    let _ = writeln!(
+        out,
+        "\nWARNINGS ({}): the result is likely wrong where they say so",
+        r.warnings.len()
+    );
+    for w in &r.warnings {
+        let _ = writeln!(out, "- [{}] {}", w.kind.key(), w.message);
+        if !w.methods.is_empty() {
+            let names: Vec<&str> = w.methods.iter().map(|m| m.name()).collect();
+            let _ = writeln!(out, "  concerns: {}", names.join(", "));
+        }
+        if !w.remedy.is_empty() {
+            let _ = writeln!(out, "  what to do: {}", w.remedy);
         }
     }
 }

@@ -41,10 +41,13 @@ fn numbers(v: &serde_json::Value) -> Vec<f64> {
         .collect()
 }
 
-/// The worked example of `tests/combine.rs` (hand-computed there), through the binary.
-#[test]
-fn combines_the_fixture() {
-    let out = ssw(&["combine", &fixture()], None);
+/// `ssw combine` of the fixture with `extra` arguments: its output, after checking that
+/// its five estimates are `want`.
+fn combined_estimates(extra: &[&str], want: [f64; 5]) -> serde_json::Value {
+    let fixture = fixture();
+    let mut args = vec!["combine", fixture.as_str()];
+    args.extend_from_slice(extra);
+    let out = ssw(&args, None);
     assert!(
         out.status.success(),
         "{}",
@@ -52,11 +55,17 @@ fn combines_the_fixture() {
     );
     let v: serde_json::Value = serde_json::from_slice(&out.stdout).expect("JSON output");
     let est = numbers(&v["estimate"]);
-    let want = [10.0, 10.75, 12.0, 11.0, 11.0];
     assert_eq!(est.len(), 5);
     for (a, b) in est.iter().zip(want) {
         assert!((a - b).abs() < 1e-12, "{est:?}");
     }
+    v
+}
+
+/// The worked example of `tests/combine.rs` (hand-computed there), through the binary.
+#[test]
+fn combines_the_fixture() {
+    let v = combined_estimates(&[], [10.0, 10.75, 12.0, 11.0, 11.0]);
     let methods = v["methods"].as_array().unwrap();
     assert_eq!(methods[0]["name"], "fqe");
     assert_eq!(methods[1]["name"], "mb");
@@ -230,18 +239,7 @@ fn sswpr_from_partial_rollouts_matches_the_library() {
 /// rollouts, which only SSW's rule reads.
 #[test]
 fn pssw_rule_on_the_fixture_and_without_partial_rollouts() {
-    let out = ssw(&["combine", &fixture(), "--rule", "pssw"], None);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let v: serde_json::Value = serde_json::from_slice(&out.stdout).expect("JSON output");
-    let est = numbers(&v["estimate"]);
-    let want = [11.0, 11.6, 12.0, 11.0, 11.0];
-    for (a, b) in est.iter().zip(want) {
-        assert!((a - b).abs() < 1e-12, "{est:?}");
-    }
+    let v = combined_estimates(&["--rule", "pssw"], [11.0, 11.6, 12.0, 11.0, 11.0]);
     for m in v["methods"].as_array().unwrap() {
         assert_eq!((m["lo"].as_f64(), m["hi"].as_f64()), (Some(1.0), Some(3.0)));
     }
