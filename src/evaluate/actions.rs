@@ -354,10 +354,11 @@ impl EvaluatedActions for States {
                 ..draws
             },
         )?;
+        let support = super::support::action_support(&data.states, &data.actions, &rows, &actions);
+        let pre_squash = p.pre_squash(states.view(), &mut PolicyScratch::default());
         Ok(super::checks::continuous_action_warnings(
-            &data.actions,
-            &actions,
-            bounds,
+            support.as_ref(),
+            (pre_squash.as_deref(), bounds.dim()),
         ))
     }
 }

@@ -5,11 +5,11 @@
 use serde::{Deserialize, Serialize};
 
 use super::selection::SELECTION_METHODS;
+use super::support::ActionSupport;
 use crate::Scalar;
-use crate::env::{ActionBox, TaskSpec};
+use crate::env::TaskSpec;
 use crate::estimate::Method;
 use crate::ope::{Termination, TerminationRecord};
-use crate::states::States;
 
 /// What a warning is about.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
@@ -30,12 +30,17 @@ pub enum WarningKind {
     /// A side of the spec's `terminate_outside` region lies at or beyond the declared
     /// bounds, so clamped model predictions can never leave the region there.
     UnreachableTermination,
-    /// The policy's actions at logged states fall outside the range the log's actions
-    /// cover on some dimension: the models and FQE extrapolate there.
+    /// The policy's actions at logged states lie outside the log's action density
+    /// there: the models and FQE extrapolate.
     ActionsOutsideLog,
-    /// The policy's actions sit at the box's bounds at most logged states: a saturated
-    /// or mis-scaled actor.
+    /// The actor's output before its squash lies far beyond the bounds at most logged
+    /// states: its actions are pinned there (a mis-scaled actor).
     SaturatedActions,
+    /// FQE and MB differ by more than two estimates within 10% can and by more than
+    /// their members explain.
+    MethodsDisagree,
+    /// FQE's members stopped before their target syncs covered the policy's horizon.
+    FqeUnderPropagated,
 }
 
 // The model-based methods are SELECTION_METHODS without its first, FQE.
@@ -55,12 +60,20 @@ impl WarningKind {
 
     /// The methods whose estimates a warning of this kind concerns (docs/evaluate.md):
     /// changed inputs and the policy's actions every method; the model rollouts' ending
-    /// MB and every method built on it; a degenerate spread the spread-weighted ones.
+    /// MB and every method built on it; a degenerate spread the spread-weighted ones;
+    /// FQE's propagation every method but MB; a disagreement every method but the side
+    /// it favours (its own `methods`, this list when it favours neither).
     pub fn methods(self) -> Vec<Method> {
         match self {
-            WarningKind::Input | WarningKind::ActionsOutsideLog | WarningKind::SaturatedActions => {
-                SELECTION_METHODS.to_vec()
-            }
+            WarningKind::Input
+            | WarningKind::ActionsOutsideLog
+            | WarningKind::SaturatedActions
+            | WarningKind::MethodsDisagree => SELECTION_METHODS.to_vec(),
+            // MB alone does not read FQE.
+            WarningKind::FqeUnderPropagated => SELECTION_METHODS
+                .into_iter()
+                .filter(|&m| m != Method::Mb)
+                .collect(),
             // Every method but FQE (the first) is the model-based one or built on it.
             WarningKind::RolloutsCannotEnd
             | WarningKind::RolloutLength
@@ -149,7 +162,8 @@ pub fn unreachable_termination(spec: &TaskSpec, rule: Termination) -> Option<War
     })
 }
 
-/// Rollouts last "far" longer or shorter than the logged episodes beyond this factor.
+/// Members' rollouts of a policy disagree "far" on its episodes' length beyond this
+/// factor.
 pub const LENGTH_FACTOR: Scalar = 3.0;
 /// A spread at most this, relative to `1 + |median|`, counts as (near) zero.
 pub const ZERO_SPREAD: Scalar = 1e-6;
@@ -260,41 +274,38 @@ fn degenerate_spreads(c: &CheckInputs<'_>) -> Vec<Warning> {
         .collect()
 }
 
-/// Rollouts from the initial states far longer or shorter than the logged episodes.
+/// The members' rollouts of this policy from the initial states disagree on how long its
+/// episodes last: the longest member's mean length more than [`LENGTH_FACTOR`] times the
+/// shortest's. A policy may well last longer or shorter than the behavior did, so the
+/// logged episodes' length is no yardstick; members fitted to resamples of the same log
+/// that disagree this much about the policy's own episodes say the model does not know
+/// when they end.
 fn rollout_length(c: &CheckInputs<'_>) -> Option<Warning> {
-    if c.rollout_mean_steps.is_empty() || c.logged_mean_steps <= 0.0 {
+    let steps = c.rollout_mean_steps;
+    let lo = steps.iter().copied().fold(Scalar::INFINITY, Scalar::min);
+    let hi = steps
+        .iter()
+        .copied()
+        .fold(Scalar::NEG_INFINITY, Scalar::max);
+    if steps.len() < 2 || lo.is_nan() || lo <= 0.0 || hi <= LENGTH_FACTOR * lo {
         return None;
     }
-    let model = c.rollout_mean_steps.iter().sum::<Scalar>() / c.rollout_mean_steps.len() as Scalar;
-    let ratio = model / c.logged_mean_steps;
-    if (1.0 / LENGTH_FACTOR..=LENGTH_FACTOR).contains(&ratio) {
-        return None;
-    }
-    let (longer, fix) = if ratio > 1.0 {
-        (
-            "longer",
-            "if the evaluated policy is not expected to last that much longer than the \
-             behavior policy, the model misses terminations: declare the rule in the spec or \
-             learn it (--termination learned)",
-        )
-    } else {
-        (
-            "shorter",
-            "if the evaluated policy is not expected to end that much sooner, the rule ends \
-             rollouts too early: check the spec's goal and termination regions, or compare \
-             --termination learned and --termination none",
-        )
-    };
     Some(Warning {
         kind: WarningKind::RolloutLength,
         methods: WarningKind::RolloutLength.methods(),
         message: format!(
-            "model rollouts from the log's initial states last {model:.1} steps on average \
-             (mean over members), the logged episodes {:.1} ({ratio:.2}x, {longer} than \
-             {LENGTH_FACTOR}x allows) under the {} termination rule",
-            c.logged_mean_steps, c.termination
+            "the model-based members' rollouts of this policy from the log's initial states \
+             last {lo:.1} to {hi:.1} steps on average by member ({:.1}x apart, more than \
+             {LENGTH_FACTOR}x) under the {} termination rule (the logged episodes last \
+             {:.1}): the members disagree about when the policy's episodes end",
+            hi / lo,
+            c.termination,
+            c.logged_mean_steps
         ),
-        remedy: fix.into(),
+        remedy: "declare the rule in the spec (goal, terminate_outside, terminate_inside), or \
+                 log more episodes that end where this policy goes; compare --termination \
+                 learned and --termination none"
+            .into(),
     })
 }
 
@@ -337,70 +348,75 @@ fn poor_termination(c: &CheckInputs<'_>) -> Option<Warning> {
 }
 
 /// Share of the checked states beyond which the policy's actions outside the log's
-/// range make a warning.
-const OUTSIDE_LOG_SHARE: Scalar = 0.1;
+/// action density make a warning: twice the 5% a policy acting as the behavior did
+/// scores by construction ([`support`](super::support)).
+pub const OUTSIDE_LOG_SHARE: Scalar = 0.1;
 
-/// Share of the checked states beyond which actions at the bounds make a warning.
-const SATURATED_SHARE: Scalar = 0.5;
+/// Share of the checked states beyond which a pinned actor makes a warning.
+pub const SATURATED_SHARE: Scalar = 0.5;
 
-/// The warnings about a continuous policy's `actions` at logged states, against the
-/// log's own `logged` actions and the box `bounds`: a dimension on which more than 10%
-/// of them lie outside the logged range, and more than half of them at a bound (within
-/// 0.1% of its width) on some dimension.
+/// A pre-squash output beyond this (tanh's input, or half-widths from the box's centre
+/// for a clip) pins the action at a bound: tanh(3) = 0.995, its slope there 1% of its
+/// slope at 0; a clipped actor asks for three times the box's half-width.
+pub const PINNED_DRIVE: Scalar = 3.0;
+
+/// The warnings about a continuous policy's actions at logged states: outside the log's
+/// action density at more than [`OUTSIDE_LOG_SHARE`] of the checked states (`support`),
+/// and, for an actor that shows its output before the squash (`pre_squash`, row-major
+/// `states x dim`), pinned beyond [`PINNED_DRIVE`] on some dimension at more than
+/// [`SATURATED_SHARE`] of them. A controller that only reaches the bounds (a clip by
+/// design, or a program, which shows actions only) raises no saturation warning: the
+/// support warning says whether the log holds such actions.
 pub(super) fn continuous_action_warnings(
-    logged: &States,
-    actions: &States,
-    bounds: &ActionBox,
+    support: Option<&ActionSupport>,
+    (pre_squash, dim): (Option<&[Scalar]>, usize),
 ) -> Vec<Warning> {
-    let n = actions.len().max(1) as Scalar;
     let mut warnings = Vec::new();
-    for j in 0..bounds.dim() {
-        let (lo, hi) = logged
-            .rows()
-            .fold((Scalar::INFINITY, Scalar::NEG_INFINITY), |(lo, hi), r| {
-                (lo.min(r[j]), hi.max(r[j]))
-            });
-        let outside = actions.rows().filter(|a| a[j] < lo || a[j] > hi).count();
-        if outside as Scalar / n > OUTSIDE_LOG_SHARE {
+    if let Some(s) = support.filter(|s| s.share() > OUTSIDE_LOG_SHARE) {
+        warnings.push(Warning {
+            kind: WarningKind::ActionsOutsideLog,
+            methods: WarningKind::ActionsOutsideLog.methods(),
+            message: format!(
+                "at {} of {} checked logged states ({:.0}%) the policy's action is farther \
+                 from the actions logged at the {} nearest states than {:.0}% of the logged \
+                 actions are ({:.3} of the log's standard deviations; a policy acting as \
+                 the behavior did is outside at about {:.0}% of states): there the models \
+                 and FQE extrapolate to actions the log does not hold",
+                s.outside,
+                s.checked,
+                100.0 * s.share(),
+                super::support::NEIGHBOURS,
+                100.0 * super::support::REFERENCE_QUANTILE,
+                s.threshold,
+                100.0 * (1.0 - super::support::REFERENCE_QUANTILE),
+            ),
+            remedy: "log data whose actions cover the policy's (e.g. a noisier behavior \
+                     policy), or read MB and FQE there as extrapolations"
+                .into(),
+        });
+    }
+    if let Some(raw) = pre_squash.filter(|_| dim > 0) {
+        let n = raw.len() / dim;
+        let pinned = raw
+            .chunks_exact(dim)
+            .filter(|row| row.iter().any(|x| x.abs() > PINNED_DRIVE))
+            .count();
+        if n > 0 && pinned as Scalar / n as Scalar > SATURATED_SHARE {
             warnings.push(Warning {
-                kind: WarningKind::ActionsOutsideLog,
-                methods: WarningKind::ActionsOutsideLog.methods(),
+                kind: WarningKind::SaturatedActions,
+                methods: WarningKind::SaturatedActions.methods(),
                 message: format!(
-                    "at {outside} of {} logged states the policy's a{j} lies outside the \
-                     range the log's actions cover, [{lo}, {hi}]: the models and FQE \
-                     extrapolate to actions they never saw",
-                    actions.len()
+                    "at {pinned} of {n} checked logged states the actor's output before its \
+                     squash lies beyond {PINNED_DRIVE} on some dimension (tanh's input, or \
+                     half-widths of the box for a clip), so its action is pinned at a bound \
+                     whatever the state: an actor scaled to other bounds than the spec's, \
+                     or one trained to saturate"
                 ),
-                remedy: "log data whose actions cover the policy's (e.g. a noisier \
-                         behavior policy), or read MB and FQE there as extrapolations"
+                remedy: "check the actor's output (tanh scaled to the bounds, or clipped) \
+                         against the spec's action_low and action_high"
                     .into(),
             });
         }
-    }
-    let at_bound = actions
-        .rows()
-        .filter(|a| {
-            (0..bounds.dim()).any(|j| {
-                let (lo, hi) = (bounds.low()[j], bounds.high()[j]);
-                let tol = 1e-3 * (hi - lo);
-                a[j] <= lo + tol || a[j] >= hi - tol
-            })
-        })
-        .count();
-    if at_bound as Scalar / n > SATURATED_SHARE {
-        warnings.push(Warning {
-            kind: WarningKind::SaturatedActions,
-            methods: WarningKind::SaturatedActions.methods(),
-            message: format!(
-                "at {at_bound} of {} logged states the policy's action sits at a bound of \
-                 the box on some dimension: a saturated actor, or one whose output is \
-                 scaled to other bounds than the spec's",
-                actions.len()
-            ),
-            remedy: "check the actor's output (tanh scaled to the bounds, or clipped) \
-                     against the spec's action_low and action_high"
-                .into(),
-        });
     }
     warnings
 }
@@ -499,11 +515,13 @@ mod tests {
         let w = warnings(&inputs(&[], &[], &[("FQE", all_zero)]));
         assert_eq!(w.len(), 1);
         assert_eq!(w[0].kind, WarningKind::DegenerateSpread);
+        // The members' lengths against each other, whatever the log's 50 steps.
         for (lengths, fires) in [
             (&[150.0][..], false),
-            (&[151.0], true),
-            (&[16.0], true),
-            (&[17.0], false),
+            (&[150.0, 50.0], false),
+            (&[151.0, 50.0, 60.0], true),
+            (&[5.0, 16.0], true),
+            (&[180.0, 190.0], false),
         ] {
             let w = warnings(&inputs(&[], lengths, &[]));
             assert_eq!(
@@ -536,30 +554,28 @@ mod tests {
         assert!(warnings(&c).is_empty());
     }
 
-    fn column(values: &[f64]) -> States {
-        let rows: Vec<[f64; 1]> = values.iter().map(|&v| [v]).collect();
-        States::from_rows(1, &rows).unwrap()
-    }
-
     #[test]
-    fn actions_beyond_the_logged_range_or_at_the_bounds_warn_and_covered_ones_do_not() {
-        let bounds = ActionBox::new(vec![-2.0], vec![2.0]).unwrap();
-        let logged = column(&[-0.5, 0.0, 0.5]);
-        // Covered and inside: no warning.
-        let inside = column(&[-0.4, 0.1, 0.3, 0.45]);
-        assert!(continuous_action_warnings(&logged, &inside, &bounds).is_empty());
-        // Two of four outside [-0.5, 0.5] (but far from the bounds).
-        let beyond = column(&[-1.0, 0.1, 0.3, 1.5]);
-        let w = continuous_action_warnings(&logged, &beyond, &bounds);
+    fn actions_outside_the_density_or_pinned_before_the_squash_warn_and_others_do_not() {
+        let support = |outside| ActionSupport {
+            checked: 100,
+            outside,
+            threshold: 0.2,
+        };
+        // 10% outside is what the threshold allows; no pre-squash output (a program).
+        assert!(continuous_action_warnings(Some(&support(10)), (None, 1)).is_empty());
+        let w = continuous_action_warnings(Some(&support(11)), (None, 1));
         assert_eq!(w.len(), 1);
         assert_eq!(w[0].kind, WarningKind::ActionsOutsideLog);
-        assert!(w[0].message.contains("2 of 4") && w[0].message.contains("a0"));
-        // Three of four at a bound, all within the logged range of a wide log.
-        let wide = column(&[-2.0, 2.0]);
-        let saturated = column(&[-2.0, 2.0, 1.9999, 0.0]);
-        let w = continuous_action_warnings(&wide, &saturated, &bounds);
+        assert!(w[0].message.contains("11 of 100"), "{}", w[0].message);
+        // Two dimensions, four states: three pinned on some dimension, one saturating
+        // gently (2.9 < 3), so 3 of 4 > half.
+        let raw = [0.0, 3.5, -4.0, 0.0, 2.9, 2.9, 10.0, 10.0];
+        let w = continuous_action_warnings(None, (Some(&raw[..]), 2));
         assert_eq!(w.len(), 1);
         assert_eq!(w[0].kind, WarningKind::SaturatedActions);
-        assert!(w[0].message.contains("3 of 4"));
+        assert!(w[0].message.contains("3 of 4"), "{}", w[0].message);
+        // Half pinned is not more than half.
+        let raw = [0.0, 3.5, -3.5, 0.0];
+        assert!(continuous_action_warnings(None, (Some(&raw[..]), 1)).is_empty());
     }
 }

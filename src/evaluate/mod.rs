@@ -15,6 +15,7 @@
 //! do the two differ (`src/evaluate/actions.rs`).
 
 mod actions;
+mod agreement;
 pub mod candidates;
 mod checks;
 pub mod figure;
@@ -22,6 +23,7 @@ mod intervals;
 mod prepared_log;
 pub mod selection;
 pub mod summary;
+mod support;
 
 use serde::{Deserialize, Serialize};
 
@@ -949,14 +951,7 @@ pub fn evaluate_policy<C: EvaluatedActions>(
         (&q_fqe, mb.as_ref().map(ModelBased::refits)),
         (&value, opera.as_ref()),
     );
-    let termination = TerminationReport {
-        rule: termination,
-        reason,
-        members: mb.as_ref().map_or_else(Vec::new, |m| m.termination.clone()),
-        rollout_mean_steps: mb
-            .as_ref()
-            .map_or_else(Vec::new, |m| mean_steps(&m.steps, n_init)),
-    };
+    let termination = termination_report((termination, reason), mb.as_ref(), n_init);
     let mut warnings = all_warnings(
         warnings,
         task,
@@ -965,6 +960,15 @@ pub fn evaluate_policy<C: EvaluatedActions>(
     );
     let checks = ActionDraws::checks(config.seed);
     warnings.extend(C::action_warnings(&log.data, task, policy, checks)?);
+    let from_values = agreement::value_warnings(
+        (task, config),
+        (&value, value_spread),
+        (&q_fqe, mb.as_ref().map(|m| &m.tuples)),
+        (init_w, used),
+        (&est.fqe_stops, &termination),
+        &warnings,
+    );
+    warnings.extend(from_values);
     Ok(Evaluation {
         task: task.spec().clone(),
         config: recorded_config(config, task, (termination.rule, policy)),
@@ -1279,6 +1283,21 @@ fn terminated_episodes<A: ActionColumn>(task: &UserTask, data: &Dataset<A>) -> u
     (0..data.len())
         .filter(|&i| logged_termination(&data.step(i), task))
         .count()
+}
+
+/// What the rollouts' ending is recorded as: the rule and its reason, each member's
+/// learned classifier and the mean steps of its rollouts from the `n_init` initial states.
+fn termination_report(
+    (rule, reason): (Termination, String),
+    mb: Option<&ModelBased>,
+    n_init: usize,
+) -> TerminationReport {
+    TerminationReport {
+        rule,
+        reason,
+        members: mb.map_or_else(Vec::new, |m| m.termination.clone()),
+        rollout_mean_steps: mb.map_or_else(Vec::new, |m| mean_steps(&m.steps, n_init)),
+    }
 }
 
 /// Per member, the mean of its rollouts' steps over the first `n` tuples.

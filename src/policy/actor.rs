@@ -50,6 +50,18 @@ pub trait ContinuousPolicy: Send + Sync + std::fmt::Debug {
 
     /// Whether the policy never draws random numbers.
     fn is_deterministic(&self) -> bool;
+
+    /// Its mean output before the squash into the box, row-major (`rows x action_dim`),
+    /// in units where the squash saturates gently: tanh's input for [`Squash::Tanh`],
+    /// the distance from the box's centre in half-widths for [`Squash::Clip`]. `None`
+    /// where the policy does not show it (a program answers with actions only).
+    fn pre_squash(
+        &self,
+        _states: MatRef<'_, Scalar>,
+        _scratch: &mut PolicyScratch,
+    ) -> Option<Vec<Scalar>> {
+        None
+    }
 }
 
 /// Rows asked of a policy at once by [`draw_actions`].
@@ -324,5 +336,30 @@ impl ContinuousPolicy for Actor {
 
     fn is_deterministic(&self) -> bool {
         self.spec.log_std == LogStd::Deterministic
+    }
+
+    fn pre_squash(
+        &self,
+        states: MatRef<'_, Scalar>,
+        scratch: &mut PolicyScratch,
+    ) -> Option<Vec<Scalar>> {
+        let (rows, k) = (states.nrows(), self.bounds.dim());
+        let mut raw = Vec::new();
+        self.raw(states, scratch, &mut raw);
+        let cols = raw.len().checked_div(rows).unwrap_or(0);
+        let mut out = vec![0.0; rows * k];
+        for i in 0..rows {
+            for j in 0..k {
+                let x = raw[i * cols + j];
+                out[i * k + j] = match self.spec.squash {
+                    Squash::Tanh => x,
+                    Squash::Clip => {
+                        let (lo, hi) = (self.bounds.low()[j], self.bounds.high()[j]);
+                        (x - 0.5 * (lo + hi)) / (0.5 * (hi - lo))
+                    }
+                };
+            }
+        }
+        Some(out)
     }
 }

@@ -422,7 +422,7 @@ fn the_learned_rule_ends_model_rollouts_near_the_true_episode_lengths() {
     assert!(e.termination.members.iter().all(Option::is_some));
     let mb = e.value[Method::Mb].unwrap();
     assert!((mb - value).abs() < 0.15 * value, "MB {mb} vs {value}");
-    assert!(e.warnings.is_empty(), "{:?}", e.warnings);
+    budget_warnings_only(&e);
     // The declared rule gives the same kind of answer, chosen because the spec has it.
     let d = balance("evaluate/balance-spec-declared.json", None);
     assert_eq!(d.termination.rule, Termination::Declared);
@@ -432,7 +432,31 @@ fn the_learned_rule_ends_model_rollouts_near_the_true_episode_lengths() {
         (mb - value).abs() < 0.15 * value,
         "declared MB {mb} vs {value}"
     );
-    assert!(d.warnings.is_empty(), "{:?}", d.warnings);
+    budget_warnings_only(&d);
+}
+
+/// At these tests' budgets (4,000 FQE steps, 40 target syncs, against episodes of about
+/// 60 steps) FQE stops before it propagates: the warnings say so, and say that FQE and MB
+/// then disagree without favouring FQE, whose members agree on a shrunk value; no
+/// warning about the rollouts' ending fires.
+fn budget_warnings_only(e: &Evaluation) {
+    let k = kinds(e);
+    assert!(
+        k.contains(&WarningKind::FqeUnderPropagated),
+        "{:?}",
+        e.warnings
+    );
+    for w in &e.warnings {
+        match w.kind {
+            WarningKind::FqeUnderPropagated => {
+                assert!(w.message.contains("40 target syncs"), "{}", w.message)
+            }
+            WarningKind::MethodsDisagree => {
+                assert!(w.methods.contains(&Method::Fqe), "{w:?}")
+            }
+            other => panic!("{other:?}: {w:?}"),
+        }
+    }
 }
 
 #[test]
@@ -453,7 +477,6 @@ fn rollouts_that_cannot_end_are_warned_about_with_their_numbers() {
     for want in [
         WarningKind::RolloutsCannotEnd,
         WarningKind::DegenerateSpread,
-        WarningKind::RolloutLength,
     ] {
         assert!(k.contains(&want), "{want:?} missing from {:?}", e.warnings);
     }
@@ -462,15 +485,10 @@ fn rollouts_that_cannot_end_are_warned_about_with_their_numbers() {
         cannot.message.contains("457 of 500") && cannot.remedy.contains("--termination learned"),
         "{cannot:?}"
     );
-    let length = e
-        .warnings
-        .iter()
-        .find(|w| w.kind == WarningKind::RolloutLength)
-        .unwrap();
-    assert!(
-        length.message.contains("200.0 steps") && length.message.contains("62.1"),
-        "{length:?}"
-    );
+    // Every member's rollouts run the whole horizon, so they agree on the policy's
+    // episode length: `rollout_length` reads the members against each other, not
+    // against the logged episodes, and the cause is named by `rollouts_cannot_end`.
+    assert!(!k.contains(&WarningKind::RolloutLength), "{:?}", e.warnings);
     // Each names the methods it concerns: the rollouts' MB and what is built on it, not
     // FQE; a degenerate spread the spread-weighted combinations.
     use ssw::estimate::Method;
@@ -513,7 +531,7 @@ fn rollouts_that_cannot_end_are_warned_about_with_their_numbers() {
 }
 
 #[test]
-fn no_warning_fires_on_the_readme_example() {
+fn only_the_budget_warning_fires_on_the_readme_example() {
     let config = EvaluateConfig {
         members: 3,
         fqe: FqeConfig {
@@ -535,7 +553,23 @@ fn no_warning_fires_on_the_readme_example() {
         &config,
     );
     assert_eq!(e.termination.rule, Termination::Declared);
-    assert!(e.warnings.is_empty(), "{:?}", e.warnings);
+    // Its small budget (10,000 FQE steps, 100 syncs) against episodes of 117 steps: the
+    // one warning, and it says to train longer.
+    assert_eq!(
+        kinds(&e),
+        [WarningKind::FqeUnderPropagated],
+        "{:?}",
+        e.warnings
+    );
+    assert!(
+        e.warnings[0].message.contains("100 target syncs")
+            && e.warnings[0].message.contains("117 steps")
+            && e.warnings[0]
+                .remedy
+                .contains("at least 11700 steps (--fqe-steps"),
+        "{:?}",
+        e.warnings[0]
+    );
     // The README's numbers (its FQE and MB at these budgets).
     assert!(
         (e.value[Method::Fqe].unwrap() - -62.517).abs() < 5e-4,

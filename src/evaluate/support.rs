@@ -1,0 +1,170 @@
+//! Whether a continuous policy's actions at logged states lie where the log holds
+//! actions, read by density rather than by per-dimension range (docs/evaluate.md,
+//! "Warnings"). At a checked logged state the log's actions at its
+//! [`NEIGHBOURS`] nearest other logged states (features scaled by the log's standard
+//! deviations) are a local sample of the behavior policy's actions there. The policy's
+//! action is *outside* when it is farther from all of them than the
+//! [`REFERENCE_QUANTILE`] quantile of the same distance for the logged action itself;
+//! so a policy that acts as the behavior did is outside at about 5% of the states,
+//! whatever the task.
+
+use crate::Scalar;
+use crate::parallel;
+use crate::states::States;
+
+/// Logged states whose actions stand for the behavior's actions at a state.
+pub const NEIGHBOURS: usize = 10;
+/// Quantile of the logged actions' own distances beyond which an action is outside.
+pub const REFERENCE_QUANTILE: Scalar = 0.95;
+
+/// How a policy's actions at checked logged states sit against the log's actions.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ActionSupport {
+    /// Checked states.
+    pub checked: usize,
+    /// Checked states where the policy's action is outside.
+    pub outside: usize,
+    /// The distance (in the log's standard deviations) beyond which an action is outside.
+    pub threshold: Scalar,
+}
+
+impl ActionSupport {
+    /// Share of the checked states where the policy's action is outside.
+    pub fn share(&self) -> Scalar {
+        self.outside as Scalar / self.checked.max(1) as Scalar
+    }
+}
+
+/// Per column of `m`, its standard deviation (1 where it is zero or not finite).
+fn column_scales(m: &States) -> Vec<Scalar> {
+    let (n, w) = (m.len().max(1) as Scalar, m.width());
+    (0..w)
+        .map(|j| {
+            let mean = m.rows().map(|r| r[j]).sum::<Scalar>() / n;
+            let var = m.rows().map(|r| (r[j] - mean).powi(2)).sum::<Scalar>() / n;
+            let s = var.sqrt();
+            if s.is_finite() && s > 0.0 { s } else { 1.0 }
+        })
+        .collect()
+}
+
+/// Squared distance between `a` and `b` with per-feature `scales`.
+fn scaled_sq(a: &[Scalar], b: &[Scalar], scales: &[Scalar]) -> Scalar {
+    a.iter()
+        .zip(b)
+        .zip(scales)
+        .map(|((x, y), s)| ((x - y) / s).powi(2))
+        .sum()
+}
+
+/// The `k` logged rows nearest to row `r` of `states` (itself excluded), nearest first
+/// (ties by row).
+fn nearest(states: &States, r: usize, k: usize, scales: &[Scalar]) -> Vec<usize> {
+    let me = states.row(r);
+    let mut best: Vec<(Scalar, usize)> = Vec::with_capacity(k + 1);
+    for (j, s) in states.rows().enumerate() {
+        if j == r {
+            continue;
+        }
+        let d = scaled_sq(me, s, scales);
+        if best.len() == k && d >= best[k - 1].0 {
+            continue;
+        }
+        let at = best.partition_point(|&(e, _)| e <= d);
+        best.insert(at, (d, j));
+        best.truncate(k);
+    }
+    best.into_iter().map(|(_, j)| j).collect()
+}
+
+/// The policy's `actions` (one per row of `rows`, in order) against the log's actions
+/// near each checked logged state `rows[i]` of `states` (the log's states, `logged` its
+/// actions). `None` when the log has too few rows to hold `NEIGHBOURS` others.
+pub fn action_support(
+    states: &States,
+    logged: &States,
+    rows: &[usize],
+    actions: &States,
+) -> Option<ActionSupport> {
+    if states.len() <= NEIGHBOURS || rows.is_empty() {
+        return None;
+    }
+    let (s_scale, a_scale) = (column_scales(states), column_scales(logged));
+    let min_dist = |a: &[Scalar], near: &[usize]| {
+        near.iter()
+            .map(|&j| scaled_sq(a, logged.row(j), &a_scale))
+            .fold(Scalar::INFINITY, Scalar::min)
+            .sqrt()
+    };
+    // Per checked state: (the logged action's distance, the policy's distance).
+    let pairs: Vec<(Scalar, Scalar)> = parallel::map_range(rows.len(), |i| {
+        let near = nearest(states, rows[i], NEIGHBOURS, &s_scale);
+        (
+            min_dist(logged.row(rows[i]), &near),
+            min_dist(actions.row(i), &near),
+        )
+    });
+    let mut reference: Vec<Scalar> = pairs.iter().map(|p| p.0).collect();
+    reference.sort_by(Scalar::total_cmp);
+    let at = ((reference.len() - 1) as Scalar * REFERENCE_QUANTILE).round() as usize;
+    let threshold = reference[at];
+    Some(ActionSupport {
+        checked: rows.len(),
+        outside: pairs.iter().filter(|p| p.1 > threshold).count(),
+        threshold,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::{RngExt, SeedableRng};
+
+    /// A log on a line: states x in [0, 1], actions x + N(0, 0.1)-ish uniform noise.
+    fn log(n: usize) -> (States, States) {
+        let mut rng = rand::rngs::StdRng::seed_from_u64(7);
+        let (mut s, mut a) = (States::new(1), States::new(1));
+        for i in 0..n {
+            let x = i as Scalar / n as Scalar;
+            s.push(&[x]);
+            a.push(&[x + 0.2 * (rng.random::<Scalar>() - 0.5)]);
+        }
+        (s, a)
+    }
+
+    #[test]
+    fn nearest_is_the_naive_sort() {
+        let (s, _) = log(50);
+        let scales = column_scales(&s);
+        let mut naive: Vec<(Scalar, usize)> = (0..50)
+            .filter(|&j| j != 20)
+            .map(|j| (scaled_sq(s.row(20), s.row(j), &scales), j))
+            .collect();
+        naive.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+        let want: Vec<usize> = naive.iter().take(NEIGHBOURS).map(|p| p.1).collect();
+        assert_eq!(nearest(&s, 20, NEIGHBOURS, &scales), want);
+    }
+
+    #[test]
+    fn the_behavior_is_inside_and_an_action_beyond_the_local_ones_is_outside() {
+        let (s, a) = log(2000);
+        let rows: Vec<usize> = (0..2000).step_by(4).collect();
+        // The behavior's own mean: inside nearly everywhere.
+        let mean =
+            States::from_rows(1, &rows.iter().map(|&r| [s.row(r)[0]]).collect::<Vec<_>>()).unwrap();
+        let inside = action_support(&s, &a, &rows, &mean).unwrap();
+        assert!(inside.share() < 0.05, "{inside:?}");
+        // Within the logged actions' overall range, but far from the actions logged at
+        // each state: x + 0.5 is inside [min a, max a] for most x, yet outside here.
+        let shifted = States::from_rows(
+            1,
+            &rows
+                .iter()
+                .map(|&r| [s.row(r)[0] + 0.5])
+                .collect::<Vec<_>>(),
+        )
+        .unwrap();
+        let outside = action_support(&s, &a, &rows, &shifted).unwrap();
+        assert!(outside.share() > 0.95, "{outside:?}");
+    }
+}
