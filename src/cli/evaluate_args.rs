@@ -98,6 +98,16 @@ pub struct EvaluateArgs {
     /// The K of regret@K with --truth.
     #[arg(long, default_value_t = 3, value_name = "K")]
     pub(super) top_k: usize,
+    /// The method the pick and the recommended interval are by (FQE, MB, AVG, SSW, SSWPR,
+    /// PSSW, OPERA or BVFT).
+    ///
+    /// By default the first of OPERA, PSSW, SSW and FQE with a value for every policy,
+    /// the order the benchmark's errors and regrets gave (docs/benchmark.md). The
+    /// recommended interval is that method's interval widened to hold FQE's and MB's. A
+    /// method without a value for every policy (OPERA without --perturbation bootstrap)
+    /// falls back to the default order, and the selection says so.
+    #[arg(long, value_name = "METHOD", value_parser = parse_from_str::<ssw::estimate::Method>)]
+    pub(super) pick_method: Option<ssw::estimate::Method>,
     /// The nominal two-sided level of the value intervals.
     ///
     /// With --perturbation bootstrap each member is a refit on a resample of the log's

@@ -318,7 +318,7 @@ fn write_selection(args: &EvaluateArgs, written: Written<'_>) -> Result<(), Erro
         seed: args.seed,
         label: "evaluate/selection/policies",
     };
-    let mut table = selection_table(&rows, truth, args.top_k, resampling);
+    let mut table = selection_table(&rows, truth, (args.top_k, args.pick_method), resampling);
     table.truth_input = truth_record;
     table.config = Some(config);
     let out = &args.out;

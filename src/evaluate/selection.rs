@@ -26,6 +26,47 @@ pub const SELECTION_METHODS: [Method; 8] = {
     all
 };
 
+/// The methods the picks are by, in order of preference, where no method is asked for:
+/// the first with a value for every policy. Chosen on the benchmark (docs/benchmark.md):
+/// OPERA had the lowest mean normalised absolute error of the methods with intervals and
+/// the lowest regret@1 (tied); PSSW was next, and runs where OPERA does not (OPERA needs
+/// bootstrap members); then SSW, then FQE, which always runs.
+pub const PICK_ORDER: [Method; 4] = [Method::Opera, Method::Pssw, Method::Ssw, Method::Fqe];
+
+/// The interval recommended for the pick method's value: its own interval widened to
+/// hold FQE's and MB's (those the row has), so it widens by how far the two disagree;
+/// `None` without the pick method's own interval.
+pub fn recommended_interval(row: &CandidateRow, pick: Method) -> Option<(Scalar, Scalar)> {
+    let own = *row.intervals.get(pick)?;
+    Some(
+        [Method::Fqe, Method::Mb]
+            .iter()
+            .filter_map(|&m| row.intervals.get(m))
+            .fold(own, |(lo, hi), &(l, h)| (lo.min(l), hi.max(h))),
+    )
+}
+
+/// The pick method: `asked` when it has a value for every policy, else the first of
+/// [`PICK_ORDER`] that does, with a note saying why `asked` was passed over.
+fn choose_pick(methods: &[Method], asked: Option<Method>) -> (Option<Method>, Option<String>) {
+    let default = PICK_ORDER.into_iter().find(|m| methods.contains(m));
+    match asked {
+        Some(m) if methods.contains(&m) => (Some(m), None),
+        Some(m) => (
+            default,
+            Some(format!(
+                "--pick-method {}: {} has no value for every policy (OPERA needs \
+                 --perturbation bootstrap, BVFT --bvft-transitions above 0 and the model \
+                 side); picked by {}",
+                m.key(),
+                m.name(),
+                default.map_or("no method", Method::name)
+            )),
+        ),
+        None => (default, None),
+    }
+}
+
 /// One candidate policy's row.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct CandidateRow {
@@ -44,6 +85,10 @@ pub struct CandidateRow {
     /// messages are in the evaluation).
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub warnings: Vec<WarningNote>,
+    /// The recommended interval: the pick method's interval widened to hold FQE's and
+    /// MB's ([`recommended_interval`]), where the pick method has one.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub recommended_interval: Option<(Scalar, Scalar)>,
 }
 
 /// A warning as the selection table names it.
@@ -64,13 +109,17 @@ pub struct SelectionTable {
     pub policies: Vec<CandidateRow>,
     /// Per method, the policies' names from the highest value to the lowest.
     pub rankings: MethodMap<Vec<String>>,
-    /// The policy with SSW's highest value (FQE's where SSW did not run).
+    /// The policy with the pick method's highest value.
     pub pick: Option<String>,
-    /// The policy with the highest lower bound of that method's interval (where every
+    /// The policy with the highest lower bound of its recommended interval (where every
     /// policy has one).
     pub pick_by_lower_bound: Option<String>,
-    /// The method the picks are by.
+    /// The method the picks are by: the one asked for (`--pick-method`), else the first
+    /// of [`PICK_ORDER`] with a value for every policy.
     pub pick_method: Option<Method>,
+    /// Why the pick is not by the method asked for, when it is not.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub pick_note: Option<String>,
     /// The nominal level of the intervals, when there are any.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub interval_level: Option<Scalar>,
@@ -114,15 +163,15 @@ pub struct Candidate<'a> {
 }
 
 /// The selection table of `candidates`, with DOPE's metrics when `truth` holds a true
-/// value per candidate (same order); `k` for regret@k, and `resampling` for the metrics'
-/// intervals.
+/// value per candidate (same order); `k` for regret@k, `resampling` for the metrics'
+/// intervals, and the pick by the method `asked` for (else by [`PICK_ORDER`]).
 pub fn selection_table(
     candidates: &[Candidate<'_>],
     truth: Option<&[Scalar]>,
-    k: usize,
+    (k, asked): (usize, Option<Method>),
     resampling: PolicyResampling<'_>,
 ) -> SelectionTable {
-    let policies: Vec<CandidateRow> = candidates
+    let mut policies: Vec<CandidateRow> = candidates
         .iter()
         .enumerate()
         .map(|(i, c)| CandidateRow {
@@ -144,12 +193,19 @@ pub fn selection_table(
                     methods: w.methods.clone(),
                 })
                 .collect(),
+            recommended_interval: None,
         })
         .collect();
     let methods: Vec<Method> = SELECTION_METHODS
         .into_iter()
         .filter(|&m| !policies.is_empty() && policies.iter().all(|p| p.values.contains(m)))
         .collect();
+    let (pick_method, pick_note) = choose_pick(&methods, asked);
+    if let Some(m) = pick_method {
+        for p in &mut policies {
+            p.recommended_interval = recommended_interval(p, m);
+        }
+    }
     let column = |m: Method| -> Vec<Scalar> { policies.iter().map(|p| p.values[m]).collect() };
     let rankings: MethodMap<Vec<String>> = MethodMap::from_fn(&methods, |m| {
         ranking(&column(m))
@@ -157,17 +213,13 @@ pub fn selection_table(
             .map(|i| policies[i].name.clone())
             .collect()
     });
-    let pick_method = [Method::Ssw, Method::Fqe]
-        .into_iter()
-        .find(|m| methods.contains(m));
     let pick = pick_method.and_then(|m| rankings[m].first().cloned());
-    let pick_by_lower_bound = pick_method.and_then(|m| {
-        let lower: Option<Vec<Scalar>> = policies
-            .iter()
-            .map(|p| p.intervals.get(m).map(|i| i.0))
-            .collect();
-        lower.and_then(|l| ranking(&l).first().map(|&i| policies[i].name.clone()))
-    });
+    let lower: Option<Vec<Scalar>> = policies
+        .iter()
+        .map(|p| p.recommended_interval.map(|i| i.0))
+        .collect();
+    let pick_by_lower_bound =
+        lower.and_then(|l| ranking(&l).first().map(|&i| policies[i].name.clone()));
     let metrics = truth.map(|t| {
         MethodMap::from_fn(&methods, |m| {
             selection_metrics(&column(m), t, k, resampling)
@@ -183,6 +235,7 @@ pub fn selection_table(
         pick,
         pick_by_lower_bound,
         pick_method,
+        pick_note,
         interval_level,
         metrics,
         truth_input: None,
@@ -192,7 +245,8 @@ pub fn selection_table(
 
 impl SelectionTable {
     /// The table as CSV: one row per policy, `policy,truth,` then per method its
-    /// value, lower and upper bound and rank (1 the highest), then its warnings' kinds
+    /// value, lower and upper bound and rank (1 the highest), then the recommended
+    /// interval (`recommended_lo,recommended_hi`) and its warnings' kinds
     /// (`;`-separated); empty cells where absent.
     pub fn to_csv(&self) -> String {
         let mut out = String::from("policy,truth");
@@ -200,7 +254,7 @@ impl SelectionTable {
             let k = m.key();
             let _ = write!(out, ",{k},{k}_lo,{k}_hi,{k}_rank");
         }
-        out.push_str(",warnings\n");
+        out.push_str(",recommended_lo,recommended_hi,warnings\n");
         let cell = |v: Option<Scalar>| v.map_or_else(String::new, |v| format!("{v}"));
         for p in &self.policies {
             let _ = write!(out, "{},{}", p.name, cell(p.truth));
@@ -216,14 +270,16 @@ impl SelectionTable {
                     rank.map_or_else(String::new, |r| (r + 1).to_string()),
                 );
             }
+            let r = p.recommended_interval;
+            let _ = write!(out, ",{},{}", cell(r.map(|i| i.0)), cell(r.map(|i| i.1)));
             let kinds: Vec<String> = p.warnings.iter().map(|w| w.kind.key()).collect();
             let _ = writeln!(out, ",{}", kinds.join(";"));
         }
         out
     }
 
-    /// The table as printed: every policy's value per method (with SSW's interval), the
-    /// picks and, with true values, each method's metrics.
+    /// The table as printed: every policy's value per method (with the recommended
+    /// interval), the picks and, with true values, each method's metrics.
     pub fn render(&self) -> String {
         let mut out = String::new();
         let _ = write!(out, "{:<16}", "policy");
@@ -235,7 +291,11 @@ impl SelectionTable {
         }
         if let Some(m) = self.pick_method.filter(|_| self.interval_level.is_some()) {
             let level = self.interval_level.unwrap_or_default() * 100.0;
-            let _ = write!(out, "  {} {level:.0}% interval", m.name());
+            let _ = write!(
+                out,
+                "  {} {level:.0}% interval widened to FQE's and MB's",
+                m.name()
+            );
         }
         out.push('\n');
         for p in &self.policies {
@@ -246,16 +306,23 @@ impl SelectionTable {
             for m in &self.methods {
                 let _ = write!(out, " {:>10.3}", p.values[*m]);
             }
-            if let Some((lo, hi)) = self.pick_method.and_then(|m| p.intervals.get(m)) {
+            if let Some((lo, hi)) = p.recommended_interval {
                 let _ = write!(out, "  [{lo:.3}, {hi:.3}]");
             }
             out.push('\n');
+        }
+        if let Some(note) = &self.pick_note {
+            let _ = writeln!(out, "\n{note}");
         }
         if let (Some(m), Some(pick)) = (self.pick_method, &self.pick) {
             let _ = writeln!(out, "\npick by {}: {pick}", m.name());
         }
         if let (Some(m), Some(pick)) = (self.pick_method, &self.pick_by_lower_bound) {
-            let _ = writeln!(out, "pick by {}'s lower bound: {pick}", m.name());
+            let _ = writeln!(
+                out,
+                "pick by the lower bound of {}'s widened interval: {pick}",
+                m.name()
+            );
         }
         if let Some(metrics) = &self.metrics {
             out.push_str(&render_metrics(metrics));

@@ -183,7 +183,14 @@ fn the_cli_keeps_finished_policies_resumes_and_writes_the_selection_table() {
     write_list(&format!("policy broken={}/e2.json", policies.display()));
     let truth = dir.join("truth.json");
     std::fs::write(&truth, r#"{"e1": -40.0, "b2": -60.0, "broken": -35.0}"#).unwrap();
-    let o = run(&["--truth", truth.to_str().unwrap(), "--top-k", "2"]);
+    let o = run(&[
+        "--truth",
+        truth.to_str().unwrap(),
+        "--top-k",
+        "2",
+        "--pick-method",
+        "ssw",
+    ]);
     let stderr = String::from_utf8_lossy(&o.stderr);
     assert!(o.status.success(), "{stderr}");
     assert!(
@@ -206,15 +213,23 @@ fn the_cli_keeps_finished_policies_resumes_and_writes_the_selection_table() {
         .unwrap();
     assert_eq!(table["pick"], best["name"]);
     assert_eq!(table["rankings"]["ssw"][0], best["name"]);
-    let lower = |r: &serde_json::Value| r["intervals"]["ssw"][0].as_f64().unwrap();
+    // The recommended interval is SSW's widened to hold FQE's and MB's; the safe pick
+    // is by its lower bound.
+    let lower = |r: &serde_json::Value| r["recommended_interval"][0].as_f64().unwrap();
     let safest = rows
         .iter()
         .max_by(|a, b| lower(a).total_cmp(&lower(b)))
         .unwrap();
     assert_eq!(table["pick_by_lower_bound"], safest["name"]);
     for r in rows {
-        let (lo, hi) = (lower(r), r["intervals"]["ssw"][1].as_f64().unwrap());
+        let end = |m: &str, i: usize| r["intervals"][m][i].as_f64().unwrap();
+        let (lo, hi) = (end("ssw", 0), end("ssw", 1));
         assert!(lo < ssw_of(r) && ssw_of(r) < hi, "{r}");
+        let widened = (lower(r), r["recommended_interval"][1].as_f64().unwrap());
+        for m in ["ssw", "fqe", "mb"] {
+            assert!(widened.0 <= end(m, 0) && end(m, 1) <= widened.1, "{m}: {r}");
+        }
+        assert!(widened.0 == lo.min(end("fqe", 0)).min(end("mb", 0)), "{r}");
         let roles: Vec<&str> = r["inputs"]
             .as_array()
             .unwrap()
@@ -246,11 +261,28 @@ fn the_cli_keeps_finished_policies_resumes_and_writes_the_selection_table() {
         "{csv}"
     );
     assert_eq!(csv.lines().count(), 4);
-    let svg = std::fs::read_to_string(out.join("selection.svg")).unwrap();
-    assert!(svg.starts_with("<svg") && svg.contains(">broken<") && svg.contains("true value"));
+    // Run again without --pick-method: every policy resumes, and the selection is
+    // rewritten with the default pick, OPERA's (it ran: bootstrap members).
+    let o = run(&["--truth", truth.to_str().unwrap(), "--top-k", "2"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let table: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("selection.json")).unwrap()).unwrap();
+    assert_eq!(table["pick_method"], "opera");
+    assert_eq!(table["pick"], table["rankings"]["opera"][0]);
+    assert!(String::from_utf8_lossy(&o.stdout).contains("pick by OPERA"));
+    // A method that did not run for every policy falls back, saying so.
+    let o = run(&["--truth", truth.to_str().unwrap(), "--pick-method", "bvft"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let stdout = String::from_utf8_lossy(&o.stdout);
     assert!(
-        stdout.contains("pick by SSW") && stdout.contains("regret@2"),
+        stdout.contains("--pick-method bvft: BVFT has no value for every policy")
+            && stdout.contains("pick by OPERA"),
+        "{stdout}"
+    );
+    let svg = std::fs::read_to_string(out.join("selection.svg")).unwrap();
+    assert!(svg.starts_with("<svg") && svg.contains(">broken<") && svg.contains("true value"));
+    assert!(
+        stdout.contains("pick by OPERA") && stdout.contains("regret@"),
         "{stdout}"
     );
     std::fs::remove_dir_all(&dir).unwrap();
