@@ -167,11 +167,13 @@ def warning_tables(results):
                 if m in p["values"]:
                     k["right" if off(p["values"][m], p["truth"]) else "wrong"] += 1
     lines = ["| warning | fired on candidates | concerned estimates more than 10% off (right) "
-             "| concerned estimates within 10% (false alarms) |", "|---|---|---|---|"]
+             "| concerned estimates within 10% (false alarms) | precision |", "|---|---|---|---|---|"]
     for kind, k in sorted(kinds.items()):
-        lines.append(f"| `{kind}` | {k['fired']} | {k['right']} | {k['wrong']} |")
+        n = k["right"] + k["wrong"]
+        precision = f"{100 * k['right'] / n:.0f}%" if n else "—"
+        lines.append(f"| `{kind}` | {k['fired']} | {k['right']} | {k['wrong']} | {precision} |")
     if not kinds:
-        lines.append("| (none fired) | 0 | 0 | 0 |")
+        lines.append("| (none fired) | 0 | 0 | 0 | — |")
     lines += ["", "| method | estimates more than 10% off | of those warned (recall) "
               "| estimates within 10% | of those warned (false alarms) |", "|---|---|---|---|---|"]
     for m in METHODS:
@@ -186,6 +188,46 @@ def warning_tables(results):
         pct = lambda k, n: f"{k}/{n} ({100 * k / n:.0f}%)" if n else "—"  # noqa: E731
         lines.append(f"| {m.upper()} | {len(bad)} | {pct(sum(bad), len(bad))} | {len(good)} "
                      f"| {pct(sum(good), len(good))} |")
+    return lines
+
+
+def recommended_table(results):
+    """The recommended value per task: the pick method's value (`pick_method` in
+    selection.json) with its recommended interval (the pick method's interval widened to
+    hold FQE's and MB's), how often that interval holds the truth, and the warnings
+    concerning the pick method as a classifier of its errors."""
+    lines = ["| task | pick method | within 10% | recommended interval holds the truth "
+             "| its own interval holds | wrong estimates warned (recall) | right ones warned (false alarms) |",
+             "|---|---|---|---|---|---|---|"]
+    total = {"within": [0, 0], "covered": [0, 0], "own": [0, 0], "recall": [0, 0], "false": [0, 0]}
+    for r in results:
+        sel = r["selection"]
+        m = sel.get("pick_method")
+        if m is None:
+            continue
+        row = {k: [0, 0] for k in total}
+        for p in sel["policies"]:
+            v, t = p["values"].get(m), p["truth"]
+            if v is None:
+                continue
+            wrong = off(v, t)
+            warned = any(m in w["methods"] for w in p.get("warnings", []))
+            row["within"][0] += not wrong
+            row["within"][1] += 1
+            key = "recall" if wrong else "false"
+            row[key][0] += warned
+            row[key][1] += 1
+            for name, interval in (("covered", p.get("recommended_interval")), ("own", p["intervals"].get(m))):
+                if interval is not None:
+                    row[name][0] += covers(interval, t)
+                    row[name][1] += 1
+        for k in total:
+            total[k][0] += row[k][0]
+            total[k][1] += row[k][1]
+        lines.append(f"| {r['task']} | {m.upper()} | {share(row['within'])} | {share(row['covered'])} "
+                     f"| {share(row['own'])} | {share(row['recall'])} | {share(row['false'])} |")
+    lines.append(f"| **all** | | {share(total['within'])} | {share(total['covered'])} | {share(total['own'])} "
+                 f"| {share(total['recall'])} | {share(total['false'])} |")
     return lines
 
 
@@ -237,7 +279,8 @@ def write_report(out, tasks, doc, machine, extra, eval_name="eval", others=()):
         "d3rlpy 2.8.1's continuous FQE with ssw's FQE settings, the peer, run on each continuous",
         "task's directory by `python benchmarks/d3rlpy_fqe.py DIR` in a virtual environment with",
         "d3rlpy and torch (its discrete FQE takes only deterministic policies, so not the",
-        "epsilon-greedy candidates of pole and acrobot, and was not run). What the numbers show,",
+        "epsilon-greedy candidates of pole and acrobot, and was not run); its values on every",
+        "continuous task are also in [benchmark-history.md](benchmark-history.md). What the numbers show,",
         "and why some tasks defeat every method: [benchmarks/README.md](../benchmarks/README.md#what-it-found).",
         "",
         f"Machine: {machine}. Evaluations took {wall / 60:.1f} min of wall time in all "
@@ -256,9 +299,16 @@ def write_report(out, tasks, doc, machine, extra, eval_name="eval", others=()):
                     f"{m['terminated']} terminated | {m['behavior']} | {fmt(secs, 0)} s "
                     f"| {r['timing'].get('source', 'unknown')} |")
     text += ["", "## Totals over the tasks", ""] + totals(results)
+    text += ["", "## The recommended value", "",
+             "What `ssw evaluate` recommends: the pick method's value (OPERA by default where it",
+             "runs, `--pick-method` to choose; docs/selection.md) with the recommended interval,",
+             "the pick method's 90% interval widened to hold FQE's and MB's, and the warnings",
+             "concerning the pick method:", ""] + recommended_table(results)
     text += ["", "## The warnings as a classifier", "",
              "Does a warning concerning a method's estimate (its `methods`) say that the estimate",
              "is more than 10% off? Over every candidate of every task:", ""] + warning_tables(results)
+    text += ["", "Earlier runs of the same tasks (other commits, other arguments, the warnings before",
+             "their rework): [benchmark-history.md](benchmark-history.md)."]
     if others:
         text += ["", "## The same tasks under other settings", "",
                  "Each evaluation of the same logs and candidates, by the commit it ran and its",

@@ -2,9 +2,11 @@
 """The benchmark's standard-library tasks (no Gymnasium needed), the dynamics of
 scripts/candidate_tasks.py and scripts/scale_tasks.py:
 
-    python3 benchmarks/tasks_classic.py TASK OUT_DIR [--episodes N]
+    python3 benchmarks/tasks_classic.py TASK OUT_DIR [--episodes N] [--seed S]
 
-writes OUT_DIR as common.write_task describes. A candidate's true value is the mean over
+writes OUT_DIR as common.write_task describes. The benchmark's log is seed 1 (the
+default); another seed draws an independent log of the same task, with its own first
+states and so its own true values (scripts/coverage.py measures coverage over them). A candidate's true value is the mean over
 the log's first states of its discounted return (gamma 0.99) to the task's time limit:
 one rollout per state for a deterministic candidate (exact), the mean of 10 seeded
 rollouts for an epsilon-greedy one.
@@ -130,6 +132,8 @@ def main():
     if len(sys.argv) < 3 or sys.argv[1] not in TASKS:
         sys.exit(__doc__)
     episodes = int(sys.argv[sys.argv.index("--episodes") + 1]) if "--episodes" in sys.argv else 100
+    global SEED
+    SEED = int(sys.argv[sys.argv.index("--seed") + 1]) if "--seed" in sys.argv else SEED
     meta = build(sys.argv[1], sys.argv[2], episodes)
     print(f"{meta['name']}: {meta['episodes']} episodes, {meta['transitions']} transitions, "
           f"{meta['terminated']} terminated; truth " +

@@ -5,7 +5,9 @@ independent logs (docs/selection.md). Standard library only:
     python3 scripts/coverage.py TASK ROOT [--logs 20] [--episodes 100] [--ssw BIN] [--report] [-- ARGS...]
 
 For each log i = 1..LOGS it writes ROOT/TASK-i with scripts/candidate_tasks.py (seed i,
-the same behavior policy and candidates; TASK is pole or reach), runs
+the same behavior policy and candidates; TASK is pole or reach), or, for a benchmark
+task (`bench-pole`, `bench-reach`, `bench-springs`: benchmarks/README.md), with
+benchmarks/tasks_classic.py at seed 1 + i (seed 1 is the benchmark's own log), runs
 
     BIN evaluate --data log.npz --spec spec.json --policies policies.txt \\
         --truth truth.json --perturbation bootstrap --out eval ARGS...
@@ -13,7 +15,9 @@ the same behavior policy and candidates; TASK is pole or reach), runs
 there (BIN defaults to target/release/ssw), and then reports, per method, the share of
 (log, candidate) pairs whose interval holds the candidate's true value, the intervals'
 mean width, the estimates' mean error and root mean squared error, and, over the logs,
-the mean Spearman correlation and normalised regret@1 of each method's ranking. It
+the mean Spearman correlation and normalised regret@1 of each method's ranking; then the
+same for the recommended value (RECOMMENDED: the pick method's value with its
+`recommended_interval`, the pick method's interval widened to hold FQE's and MB's). It
 resumes: a log whose evaluation is finished is read, not run again (an unfinished one
 resumes where it stopped, as `ssw evaluate` does). The report goes to standard output and
 ROOT/TASK-coverage.json. `--report` runs nothing and reports the logs finished so far.
@@ -27,7 +31,8 @@ import subprocess
 import sys
 
 HERE = os.path.dirname(os.path.abspath(__file__))
-METHODS = ["FQE", "MB", "AVG", "SSW", "OPERA"]
+METHODS = ["FQE", "MB", "AVG", "SSW", "PSSW", "OPERA", "RECOMMENDED"]
+BENCH = {"bench-pole": "pole", "bench-reach": "reach", "bench-springs": "springs"}
 
 
 def option(args, name, default):
@@ -39,8 +44,13 @@ def option(args, name, default):
 def run_log(task, root, i, episodes, binary, extra):
     d = os.path.join(root, f"{task}-{i}")
     if not os.path.exists(os.path.join(d, "log.npz")):
-        subprocess.run([sys.executable, os.path.join(HERE, "candidate_tasks.py"), task, d,
-                        "--seed", str(i), "--episodes", str(episodes)], check=True)
+        if task in BENCH:
+            build = [os.path.join(HERE, "..", "benchmarks", "tasks_classic.py"), BENCH[task], d,
+                     "--seed", str(1 + i), "--episodes", str(episodes)]
+        else:
+            build = [os.path.join(HERE, "candidate_tasks.py"), task, d,
+                     "--seed", str(i), "--episodes", str(episodes)]
+        subprocess.run([sys.executable] + build, check=True)
     selection = os.path.join(d, "eval", "selection.json")
     if not os.path.exists(selection):
         cmd = [binary, "evaluate", "--data", "log.npz", "--spec", "spec.json",
@@ -60,12 +70,20 @@ def covers(interval, truth):
     return interval[0] - tol <= truth <= interval[1] + tol
 
 
+def value_and_interval(table, p, key):
+    """A candidate's value and interval of method `key`; for "recommended", the pick
+    method's value with the recommended interval."""
+    if key == "recommended":
+        pick = table.get("pick_method")
+        return (p["values"].get(pick), p.get("recommended_interval")) if pick else (None, None)
+    return p["values"].get(key), p["intervals"].get(key)
+
+
 def report(tables, level):
     rows = {}
     for m in METHODS:
         key = m.lower()
-        pairs = [(p["values"].get(key), p["intervals"].get(key), p["truth"])
-                 for t in tables for p in t["policies"]]
+        pairs = [value_and_interval(t, p, key) + (p["truth"],) for t in tables for p in t["policies"]]
         pairs = [(v, i, t) for v, i, t in pairs if v is not None and i is not None]
         if not pairs:
             continue
@@ -73,7 +91,8 @@ def report(tables, level):
         width = sum(i[1] - i[0] for _, i, _ in pairs) / len(pairs)
         err = sum(v - t for v, _, t in pairs) / len(pairs)
         rmse = math.sqrt(sum((v - t) ** 2 for v, _, t in pairs) / len(pairs))
-        metrics = [t["metrics"][key] for t in tables if key in t.get("metrics", {})]
+        metric_key = tables[0].get("pick_method") if key == "recommended" else key
+        metrics = [t["metrics"][metric_key] for t in tables if metric_key in t.get("metrics", {})]
         mean = lambda xs: sum(xs) / len(xs) if xs else float("nan")  # noqa: E731
         rho = mean([x["spearman"]["value"] for x in metrics if x["spearman"]["value"] is not None])
         regret = mean([x["regret_at_1"]["value"] for x in metrics if x["regret_at_1"]["value"] is not None])
@@ -110,7 +129,7 @@ def main():
     if "--" in args:
         extra = args[args.index("--") + 1:]
         args = args[:args.index("--")]
-    if len(args) < 2 or args[0] not in ("pole", "reach"):
+    if len(args) < 2 or args[0] not in ("pole", "reach", *BENCH):
         sys.exit(__doc__)
     task, root = args[0], args[1]
     logs = int(option(args, "--logs", 20))
