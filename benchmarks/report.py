@@ -303,7 +303,10 @@ def write_report(out, tasks, doc, machine, extra, eval_name="eval", others=()):
              "What `ssw evaluate` recommends: the pick method's value (OPERA by default where it",
              "runs, `--pick-method` to choose; docs/selection.md) with the recommended interval,",
              "the pick method's 90% interval widened to hold FQE's and MB's, and the warnings",
-             "concerning the pick method:", ""] + recommended_table(results)
+             "concerning the pick method:", ""] + recommended_table(results) + [
+                 "", "The same over fresh logs of three of these tasks (pole, reach, springs; five logs",
+                 "each, `python3 scripts/coverage.py bench-TASK DIR --logs 5`): "
+                 "[selection.md](selection.md#coverage-on-the-benchmarks-tasks-over-fresh-logs)."]
     text += ["", "## The warnings as a classifier", "",
              "Does a warning concerning a method's estimate (its `methods`) say that the estimate",
              "is more than 10% off? Over every candidate of every task:", ""] + warning_tables(results)
