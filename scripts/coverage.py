@@ -102,21 +102,24 @@ def report(tables, level):
 
 
 def by_candidate(tables, method="ssw"):
-    """Per candidate: the share of logs whose interval of `method` held its true value,
+    """Per candidate: the mean of its true values over the logs (each log's first states
+    give their own), the share of logs whose interval of `method` held its true value,
     the mean error and the mean width."""
     rows = {}
     for t in tables:
         for p in t["policies"]:
-            i, v = p["intervals"].get(method), p["values"].get(method)
+            v, i = value_and_interval(t, p, method)
             if i is None or v is None:
                 continue
-            r = rows.setdefault(p["name"], {"truth": p["truth"], "logs": 0, "covered": 0,
+            r = rows.setdefault(p["name"], {"truth": 0.0, "logs": 0, "covered": 0,
                                             "error": 0.0, "width": 0.0})
+            r["truth"] += p["truth"]
             r["logs"] += 1
             r["covered"] += covers(i, p["truth"])
             r["error"] += v - p["truth"]
             r["width"] += i[1] - i[0]
     for r in rows.values():
+        r["truth"] /= r["logs"]
         r["coverage"] = r.pop("covered") / r["logs"]
         r["mean_error"] = r.pop("error") / r["logs"]
         r["mean_width"] = r.pop("width") / r["logs"]
@@ -152,8 +155,10 @@ def main():
     level = tables[0].get("interval_level", 0.9)
     rows = report(tables, level)
     candidates = by_candidate(tables)
+    recommended = by_candidate(tables, "recommended")
     out = {"task": task, "logs": logs, "episodes": episodes, "level": level,
-           "evaluate_args": extra, "methods": rows, "ssw_by_candidate": candidates}
+           "evaluate_args": extra, "methods": rows, "ssw_by_candidate": candidates,
+           "recommended_by_candidate": recommended}
     with open(os.path.join(root, f"{task}-coverage.json"), "w") as f:
         json.dump(out, f, indent=2)
     print(f"{task}: {logs} logs of {episodes} episodes, nominal {level:.0%} intervals")
@@ -162,11 +167,13 @@ def main():
     for m, r in rows.items():
         print(f"| {m} | {r['pairs']} | {r['coverage']:.0%} | {r['mean_width']:.3f} | {r['mean_error']:+.3f} "
               f"| {r['rmse']:.3f} | {r['mean_spearman']:.3f} | {r['mean_regret_at_1']:.3f} |")
-    print("\nSSW by candidate:")
-    print("| candidate | true value | coverage | mean error | mean width |")
-    print("|---|---|---|---|---|")
-    for name, r in candidates.items():
-        print(f"| {name} | {r['truth']:.3f} | {r['coverage']:.0%} | {r['mean_error']:+.3f} | {r['mean_width']:.3f} |")
+    for title, table in (("SSW", candidates), ("The recommended value", recommended)):
+        print(f"\n{title} by candidate (true value: the mean over the logs):")
+        print("| candidate | true value | coverage | mean error | mean width |")
+        print("|---|---|---|---|---|")
+        for name, r in table.items():
+            print(f"| {name} | {r['truth']:.3f} | {r['coverage']:.0%} | {r['mean_error']:+.3f} "
+                  f"| {r['mean_width']:.3f} |")
 
 
 if __name__ == "__main__":
