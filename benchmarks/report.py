@@ -279,8 +279,7 @@ def write_report(out, tasks, doc, machine, extra, eval_name="eval", others=()):
         "d3rlpy 2.8.1's continuous FQE with ssw's FQE settings, the peer, run on each continuous",
         "task's directory by `python benchmarks/d3rlpy_fqe.py DIR` in a virtual environment with",
         "d3rlpy and torch (its discrete FQE takes only deterministic policies, so not the",
-        "epsilon-greedy candidates of pole and acrobot, and was not run); its values on every",
-        "continuous task are also in [benchmark-history.md](benchmark-history.md). What the numbers show,",
+        "epsilon-greedy candidates of pole and acrobot, and was not run). What the numbers show,",
         "and why some tasks defeat every method: [benchmarks/README.md](../benchmarks/README.md#what-it-found).",
         "",
         f"Machine: {machine}. Evaluations took {wall / 60:.1f} min of wall time in all "
