@@ -6,8 +6,11 @@ use serde::{Deserialize, Serialize};
 
 use super::selection::SELECTION_METHODS;
 use super::support::ActionSupport;
+use super::{QueryResult, TerminationReport};
 use crate::Scalar;
+use crate::data::{ActionColumn, Dataset};
 use crate::env::TaskSpec;
+use crate::env::{Task, UserTask};
 use crate::estimate::Method;
 use crate::ope::{Termination, TerminationRecord};
 
@@ -159,6 +162,57 @@ pub fn unreachable_termination(spec: &TaskSpec, rule: Termination) -> Option<War
         remedy: "widen the spec's lower / upper bounds beyond the region (to the largest \
                  values a terminating step logs)"
             .into(),
+    })
+}
+
+/// The inputs' warnings, then those of the termination rule and of the result.
+pub(super) fn all_warnings<A: ActionColumn>(
+    inputs: Vec<String>,
+    task: &UserTask,
+    (data, terminated): (&Dataset<A>, usize),
+    (termination, initial): (&TerminationReport, &[QueryResult]),
+) -> Vec<Warning> {
+    let mut warnings: Vec<Warning> = inputs.into_iter().map(Warning::input).collect();
+    warnings.extend(unreachable_termination(task.spec(), termination.rule));
+    warnings.extend(result_warnings(
+        task,
+        (data, terminated),
+        termination,
+        initial,
+    ));
+    warnings
+}
+
+/// The warnings about the result ([`warnings`]).
+fn result_warnings<A: ActionColumn>(
+    task: &UserTask,
+    (data, terminated): (&Dataset<A>, usize),
+    termination: &TerminationReport,
+    initial: &[QueryResult],
+) -> Vec<Warning> {
+    let episodes = data.episode_count();
+    let mut spreads = vec![(
+        "FQE",
+        initial
+            .iter()
+            .map(|q| (q.estimates[Method::Fqe].unwrap_or(Scalar::NAN), q.fqe_std))
+            .collect(),
+    )];
+    let mb: Option<Vec<(Scalar, Scalar)>> = initial
+        .iter()
+        .map(|q| Some((q.estimates[Method::Mb]?, q.mb_std?)))
+        .collect();
+    if let Some(mb) = mb {
+        spreads.push(("MB", mb));
+    }
+    warnings(&CheckInputs {
+        episodes: (episodes, terminated),
+        logged_mean_steps: data.len() as Scalar / episodes.max(1) as Scalar,
+        termination: termination.rule,
+        termination_records: &termination.members,
+        rollout_mean_steps: &termination.rollout_mean_steps,
+        horizon: task.horizon(),
+        spreads: &spreads,
     })
 }
 

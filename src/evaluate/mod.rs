@@ -29,7 +29,6 @@ use serde::{Deserialize, Serialize};
 
 use self::actions::ActionDraws;
 pub use self::actions::{EvaluatedActions, InitialQueries, QueryAction};
-use self::checks::CheckInputs;
 pub use self::checks::{Warning, WarningKind};
 pub use self::intervals::ValueIntervals;
 pub use self::prepared_log::CheckSubsample;
@@ -952,7 +951,7 @@ pub fn evaluate_policy<C: EvaluatedActions>(
         (&value, opera.as_ref()),
     );
     let termination = termination_report((termination, reason), mb.as_ref(), n_init);
-    let mut warnings = all_warnings(
+    let mut warnings = checks::all_warnings(
         warnings,
         task,
         (&log.data, terminated),
@@ -1133,27 +1132,6 @@ pub fn check_policy<C: EvaluatedActions>(
     Ok(())
 }
 
-/// The inputs' warnings, then those of the termination rule and of the result.
-fn all_warnings<A: ActionColumn>(
-    inputs: Vec<String>,
-    task: &UserTask,
-    (data, terminated): (&Dataset<A>, usize),
-    (termination, initial): (&TerminationReport, &[QueryResult]),
-) -> Vec<Warning> {
-    let mut warnings: Vec<Warning> = inputs.into_iter().map(Warning::input).collect();
-    warnings.extend(checks::unreachable_termination(
-        task.spec(),
-        termination.rule,
-    ));
-    warnings.extend(result_warnings(
-        task,
-        (data, terminated),
-        termination,
-        initial,
-    ));
-    warnings
-}
-
 /// OPERA over FQE and MB (docs/method.md §15), with bootstrap members and the
 /// model-based side run: from the members' predictions on every query (`q_fqe`, `mb`),
 /// the medians' policy `value` and, at the `user` queries, their medians; the first
@@ -1309,39 +1287,6 @@ fn mean_steps(steps: &[Vec<usize>], n: usize) -> Vec<Scalar> {
             s.iter().sum::<usize>() as Scalar / s.len().max(1) as Scalar
         })
         .collect()
-}
-
-/// The warnings about the result (see [`checks`]).
-fn result_warnings<A: ActionColumn>(
-    task: &UserTask,
-    (data, terminated): (&Dataset<A>, usize),
-    termination: &TerminationReport,
-    initial: &[QueryResult],
-) -> Vec<Warning> {
-    let episodes = data.episode_count();
-    let mut spreads = vec![(
-        "FQE",
-        initial
-            .iter()
-            .map(|q| (q.estimates[Method::Fqe].unwrap_or(Scalar::NAN), q.fqe_std))
-            .collect(),
-    )];
-    let mb: Option<Vec<(Scalar, Scalar)>> = initial
-        .iter()
-        .map(|q| Some((q.estimates[Method::Mb]?, q.mb_std?)))
-        .collect();
-    if let Some(mb) = mb {
-        spreads.push(("MB", mb));
-    }
-    checks::warnings(&CheckInputs {
-        episodes: (episodes, terminated),
-        logged_mean_steps: data.len() as Scalar / episodes.max(1) as Scalar,
-        termination: termination.rule,
-        termination_records: &termination.members,
-        rollout_mean_steps: &termination.rollout_mean_steps,
-        horizon: task.horizon(),
-        spreads: &spreads,
-    })
 }
 
 /// What the estimators give an evaluation, whatever their precision.
