@@ -4,11 +4,10 @@
 //! target networks could carry rewards over the candidate's horizon.
 
 use super::checks::{Warning, WarningKind};
-use super::{Estimates, EvaluateConfig, TerminationReport};
-use crate::env::{Task, UserTask};
-
 use super::selection::SELECTION_METHODS;
+use super::{Estimates, EvaluateConfig, TerminationReport};
 use crate::Scalar;
+use crate::env::{Task, UserTask};
 use crate::estimate::Method;
 use crate::ope::StopReason;
 use crate::predictions::Predictions;
