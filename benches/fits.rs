@@ -105,6 +105,7 @@ fn fits(c: &mut Criterion) {
         streams: Streams::new(0, "bench/q"),
         record: 0,
         chunk: 0,
+        visit_every: 0,
     };
     g.bench_function("mbe_q_1500_states_5_members", |b| {
         b.iter(|| black_box(ens.predict(&request).unwrap().q.get(0, 0)))
@@ -113,6 +114,7 @@ fn fits(c: &mut Criterion) {
     // does above 4096): 15 units for the thread pool instead of 5 members.
     let chunked = RolloutRequest {
         chunk: 500,
+        visit_every: 0,
         ..request
     };
     g.bench_function("mbe_q_1500_states_5_members_chunks_of_500", |b| {

@@ -110,6 +110,7 @@ fn a_small_run_through_every_layer_is_pinned() {
         streams: Streams::new(6, "lean/mb"),
         progress: &Silent,
         chunk: 0,
+        visit_every: 0,
     })
     .unwrap();
     let index = RolloutIndex::new(&mb.paths, env.state_dim());

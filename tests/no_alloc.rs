@@ -202,6 +202,7 @@ fn model_rollout_steps_allocate_nothing() {
                 streams: Streams::new(0, "alloc"),
                 record,
                 chunk: 0,
+                visit_every: 0,
             };
             let before = allocations();
             let out = member.rollouts(&request).unwrap();

@@ -15,7 +15,7 @@ use crate::parallel;
 use crate::predictions::Predictions;
 use crate::progress::Progress;
 use crate::seed::Streams;
-use crate::states::Queries;
+use crate::states::{Queries, States};
 use crate::{Result, Scalar};
 
 /// Model-based member predictions on one evaluation's query sets: the expensive
@@ -39,6 +39,11 @@ pub struct MbPredictionSet<C: ActionColumn = Vec<usize>> {
     /// saved (the paper's run does not read it): empty in a set loaded from disk.
     #[serde(skip)]
     pub tuple_steps: Vec<Vec<usize>>,
+    /// Per member: its rollouts' states from the tuples every
+    /// [`ModelPredictionRequest::visit_every`] steps. Not saved: empty in a set loaded
+    /// from disk.
+    #[serde(skip)]
+    pub visited: Vec<States>,
 }
 
 impl<C: ActionColumn> MbPredictionSet<C> {
@@ -73,6 +78,9 @@ pub struct ModelPredictionRequest<'a, C: ActionColumn = Vec<usize>> {
     pub progress: &'a dyn Progress,
     /// Queries per lockstep batch ([`RolloutRequest::chunk`]; 0: one batch).
     pub chunk: usize,
+    /// Every how many steps the tuples' rollouts keep their states
+    /// ([`RolloutRequest::visit_every`]; 0: none).
+    pub visit_every: usize,
 }
 
 impl<C: ActionColumn> Clone for ModelPredictionRequest<'_, C> {
@@ -89,7 +97,7 @@ impl<'a, C: ActionColumn> ModelPredictionRequest<'a, C> {
         &self,
         queries: Queries<'b, C>,
         label: &'b str,
-        record: usize,
+        (record, visit_every): (usize, usize),
     ) -> RolloutRequest<'b, C>
     where
         'a: 'b,
@@ -102,6 +110,7 @@ impl<'a, C: ActionColumn> ModelPredictionRequest<'a, C> {
             streams: Streams::new(self.streams.seed, label),
             record,
             chunk: self.chunk,
+            visit_every,
         }
     }
 }
@@ -117,6 +126,7 @@ impl<C: ActionColumn> std::fmt::Debug for ModelPredictionRequest<'_, C> {
             .field("k_max", &self.k_max)
             .field("streams", &self.streams)
             .field("chunk", &self.chunk)
+            .field("visit_every", &self.visit_every)
             .finish_non_exhaustive()
     }
 }
@@ -168,9 +178,9 @@ pub fn mb_prediction_sets<C: ActionColumn>(
     let shared = |queries, label, record| {
         mbe.predict_shared(variants, &request.rollouts(queries, label, record))
     };
-    let on_tuples = shared(sets.tuples, label, request.k_max)?;
-    let on_ref = shared(sets.reference, &ref_label, 0)?;
-    let on_values = shared(sets.values, &values_label, 0)?;
+    let on_tuples = shared(sets.tuples, label, (request.k_max, request.visit_every))?;
+    let on_ref = shared(sets.reference, &ref_label, (0, 0))?;
+    let on_values = shared(sets.values, &values_label, (0, 0))?;
     // The rollout states are the same for every ensemble (shared paths).
     let empty = C::select(sets.tuples.actions, &[]);
     let index = RolloutIndex::with_actions(&on_tuples[0].paths, request.task.state_dim(), empty);
@@ -201,6 +211,7 @@ pub fn mb_prediction_sets<C: ActionColumn>(
                 values: values.q,
                 paths: tuples.paths,
                 tuple_steps: tuples.steps,
+                visited: tuples.visited,
                 rollout: Predictions::from_member_rows(&rows)?,
             })
         })
@@ -227,7 +238,7 @@ fn rollout_state_rows<C: ActionColumn>(
     let runs = request.ensemble.member_rollouts_shared(
         variants,
         j,
-        &request.rollouts(queries, &member_label, 0),
+        &request.rollouts(queries, &member_label, (0, 0)),
     )?;
     let rows = runs
         .into_iter()

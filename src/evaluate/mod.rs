@@ -33,6 +33,7 @@ pub use self::checks::{Warning, WarningKind};
 pub use self::intervals::ValueIntervals;
 pub use self::prepared_log::CheckSubsample;
 use self::prepared_log::PreparedLog;
+pub use self::support::StateSupport;
 use crate::checked::Checked;
 pub use crate::data::action_table::ActionTable;
 use crate::data::log::{EpisodeEnds, Log};
@@ -61,7 +62,7 @@ use crate::parallel;
 use crate::predictions::Predictions;
 use crate::progress::Progress;
 use crate::seed::Streams;
-use crate::states::{QueryColumn, QuerySet};
+use crate::states::{QueryColumn, QuerySet, States};
 use crate::{Error, Result, Scalar};
 
 /// Settings of an evaluation; `Default` is the paper's (docs/method.md §6-10) with 5 members.
@@ -392,6 +393,11 @@ pub struct Evaluation {
     /// [`EvaluateConfig::model_check_transitions`] (absent: all of them).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub model_checks: Option<CheckSubsample>,
+    /// How the model rollouts' states from the queries sit against the log's states
+    /// (docs/method.md §7, "Rollout states against the log's"): a diagnostic, not a
+    /// warning. `None` without model rollouts, and in evaluations written before it.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub rollout_states: Option<StateSupport>,
     /// The inputs the evaluation read, each with its SHA-256 (filled by the caller that
     /// read them; empty from [`evaluate`] itself).
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
@@ -484,6 +490,9 @@ pub struct TerminationReport {
 struct ModelBased {
     /// Member predictions on every query.
     tuples: Predictions,
+    /// The members' rollout states from the queries, every
+    /// [`support::visit_every`] steps, member after member.
+    visited: States,
     /// Member predictions on BVFT's queries (empty without BVFT).
     on_bvft: Predictions,
     median: Vec<Scalar>,
@@ -635,6 +644,7 @@ fn model_based<C: EvaluatedActions>(
         streams: Streams::new(config.seed, "evaluate/mb"),
         progress,
         chunk: EVALUATE_ROLLOUT_CHUNK,
+        visit_every: support::visit_every(task.horizon()),
     })?;
     let index = RolloutIndex::with_actions(&set.paths, task.state_dim(), no_values.actions);
     let (fqe, q_fqe) = inputs.fqe;
@@ -656,8 +666,13 @@ fn model_based<C: EvaluatedActions>(
     })?;
     let (median, std) = query_summaries(&set.tuples);
     let on_bvft = mb_on_bvft(inputs, mbe)?;
+    let mut visited = States::new(task.state_dim());
+    for states in &set.visited {
+        visited.extend_from(states);
+    }
     Ok(ModelBased {
         tuples: set.tuples.clone(),
+        visited,
         on_bvft,
         median,
         std,
@@ -743,6 +758,7 @@ fn mb_on_bvft<C: EvaluatedActions>(
         streams: Streams::new(config.seed, "evaluate/bvft-mb"),
         progress,
         chunk: EVALUATE_ROLLOUT_CHUNK,
+        visit_every: 0,
     })?
     .tuples)
 }
@@ -959,6 +975,9 @@ pub fn evaluate_policy<C: EvaluatedActions>(
     );
     let checks = ActionDraws::checks(config.seed);
     warnings.extend(C::action_warnings(&log.data, task, policy, checks)?);
+    let rollout_states = mb
+        .as_ref()
+        .and_then(|m| support::state_support(&log.data.states, &log.data.episode, &m.visited));
     let from_values = agreement::value_warnings(
         (task, config),
         (&value, value_spread),
@@ -990,6 +1009,7 @@ pub fn evaluate_policy<C: EvaluatedActions>(
         opera,
         value_states,
         model_checks: shared.mbe_checks,
+        rollout_states,
         inputs: Vec::new(),
     })
 }

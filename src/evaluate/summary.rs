@@ -214,6 +214,18 @@ fn write_rollouts(out: &mut String, r: &Evaluation) {
             100.0 * mean(&|d| d.clamped_share),
         );
     }
+    if let Some(s) = &r.rollout_states {
+        let _ = writeln!(
+            out,
+            "model rollout states: {} of {} checked ({:.0}%) lie farther from every logged \
+             state than 95% of the logged states lie from another episode's ({:.3} of the \
+             log's standard deviations)",
+            s.outside,
+            s.checked,
+            100.0 * s.share(),
+            s.threshold
+        );
+    }
     if let Some(c) = &r.model_checks {
         let _ = writeln!(
             out,

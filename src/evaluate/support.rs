@@ -60,13 +60,24 @@ fn scaled_sq(a: &[Scalar], b: &[Scalar], scales: &[Scalar]) -> Scalar {
 /// The `k` logged rows nearest to row `r` of `states` (itself excluded), nearest first
 /// (ties by row).
 fn nearest(states: &States, r: usize, k: usize, scales: &[Scalar]) -> Vec<usize> {
-    let me = states.row(r);
+    nearest_to(states, states.row(r), Some(r), k, scales)
+}
+
+/// The `k` rows of `states` nearest to `point` (row `skip` excluded), nearest first (ties
+/// by row).
+fn nearest_to(
+    states: &States,
+    point: &[Scalar],
+    skip: Option<usize>,
+    k: usize,
+    scales: &[Scalar],
+) -> Vec<usize> {
     let mut best: Vec<(Scalar, usize)> = Vec::with_capacity(k + 1);
     for (j, s) in states.rows().enumerate() {
-        if j == r {
+        if Some(j) == skip {
             continue;
         }
-        let d = scaled_sq(me, s, scales);
+        let d = scaled_sq(point, s, scales);
         if best.len() == k && d >= best[k - 1].0 {
             continue;
         }
@@ -75,6 +86,22 @@ fn nearest(states: &States, r: usize, k: usize, scales: &[Scalar]) -> Vec<usize>
         best.truncate(k);
     }
     best.into_iter().map(|(_, j)| j).collect()
+}
+
+/// The distance beyond which an action is outside: the [`REFERENCE_QUANTILE`] quantile
+/// (nearest rank) of the logged actions' own distances.
+fn threshold_of(mut reference: Vec<Scalar>) -> Scalar {
+    reference.sort_by(Scalar::total_cmp);
+    let at = ((reference.len() - 1) as Scalar * REFERENCE_QUANTILE).round() as usize;
+    reference[at]
+}
+
+/// Distance from `a` to the nearest of the `logged` actions of rows `near`.
+fn min_dist(a: &[Scalar], logged: &States, near: &[usize], scales: &[Scalar]) -> Scalar {
+    near.iter()
+        .map(|&j| scaled_sq(a, logged.row(j), scales))
+        .fold(Scalar::INFINITY, Scalar::min)
+        .sqrt()
 }
 
 /// The policy's `actions` (one per row of `rows`, in order) against the log's actions
@@ -90,27 +117,105 @@ pub fn action_support(
         return None;
     }
     let (s_scale, a_scale) = (column_scales(states), column_scales(logged));
-    let min_dist = |a: &[Scalar], near: &[usize]| {
-        near.iter()
-            .map(|&j| scaled_sq(a, logged.row(j), &a_scale))
-            .fold(Scalar::INFINITY, Scalar::min)
-            .sqrt()
-    };
     // Per checked state: (the logged action's distance, the policy's distance).
     let pairs: Vec<(Scalar, Scalar)> = parallel::map_range(rows.len(), |i| {
         let near = nearest(states, rows[i], NEIGHBOURS, &s_scale);
         (
-            min_dist(logged.row(rows[i]), &near),
-            min_dist(actions.row(i), &near),
+            min_dist(logged.row(rows[i]), logged, &near, &a_scale),
+            min_dist(actions.row(i), logged, &near, &a_scale),
         )
     });
-    let mut reference: Vec<Scalar> = pairs.iter().map(|p| p.0).collect();
-    reference.sort_by(Scalar::total_cmp);
-    let at = ((reference.len() - 1) as Scalar * REFERENCE_QUANTILE).round() as usize;
-    let threshold = reference[at];
+    let threshold = threshold_of(pairs.iter().map(|p| p.0).collect());
     Some(ActionSupport {
         checked: rows.len(),
         outside: pairs.iter().filter(|p| p.1 > threshold).count(),
+        threshold,
+    })
+}
+
+/// Rollout states the state-support check keeps per rollout of the task's horizon
+/// ([`visit_every`]).
+pub const VISITS_PER_ROLLOUT: usize = 16;
+/// The most logged states and rollout states the state-support check reads (evenly
+/// spaced among them).
+pub const STATE_CHECK_ROWS: usize = 2000;
+
+/// Steps between the rollout states the state-support check keeps, for a task of
+/// `horizon` steps: about [`VISITS_PER_ROLLOUT`] per rollout that lasts the horizon.
+pub fn visit_every(horizon: usize) -> usize {
+    (horizon / VISITS_PER_ROLLOUT).max(1)
+}
+
+/// How the model rollouts' states sit against the log's states (docs/method.md §7,
+/// "Rollout states against the log's").
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct StateSupport {
+    /// Rollout states checked.
+    pub checked: usize,
+    /// Rollout states farther from every logged state than the threshold.
+    pub outside: usize,
+    /// The distance (in the log's standard deviations) beyond which a state is outside.
+    pub threshold: Scalar,
+}
+
+impl StateSupport {
+    /// Share of the checked rollout states that are outside.
+    pub fn share(&self) -> Scalar {
+        self.outside as Scalar / self.checked.max(1) as Scalar
+    }
+}
+
+/// At most `cap` of `len` rows, evenly spaced (every row when there are fewer).
+fn spaced(len: usize, cap: usize) -> Vec<usize> {
+    let n = len.min(cap);
+    (0..n).map(|i| i * len / n).collect()
+}
+
+/// Distance from `point` to the nearest row of `states` that `skip` does not exclude.
+fn nearest_distance(
+    states: &States,
+    point: &[Scalar],
+    scales: &[Scalar],
+    skip: impl Fn(usize) -> bool,
+) -> Scalar {
+    states
+        .rows()
+        .enumerate()
+        .filter(|&(j, _)| !skip(j))
+        .map(|(_, s)| scaled_sq(point, s, scales))
+        .fold(Scalar::INFINITY, Scalar::min)
+        .sqrt()
+}
+
+/// The model rollouts' `visited` states against the log's `states` (their `episode`
+/// ids alongside): a rollout state is *outside* when it lies farther from every logged
+/// state than the [`REFERENCE_QUANTILE`] quantile of a logged state's distance to the
+/// nearest state of *another* episode (a rollout state belongs to no logged episode, so
+/// a state's own episode, whose neighbouring steps lie close by construction, is no
+/// yardstick). Features are scaled by the log's standard deviations; at most
+/// [`STATE_CHECK_ROWS`] of each, evenly spaced. `None` for a log of one episode or
+/// without rollout states.
+pub fn state_support(states: &States, episode: &[usize], visited: &States) -> Option<StateSupport> {
+    let episodes_differ = episode
+        .first()
+        .is_some_and(|e| episode.iter().any(|f| f != e));
+    if visited.is_empty() || !episodes_differ || visited.width() != states.width() {
+        return None;
+    }
+    let scales = column_scales(states);
+    let rows = spaced(states.len(), STATE_CHECK_ROWS);
+    let reference = parallel::map_range(rows.len(), |i| {
+        let own = episode[rows[i]];
+        nearest_distance(states, states.row(rows[i]), &scales, |j| episode[j] == own)
+    });
+    let threshold = threshold_of(reference);
+    let checked = spaced(visited.len(), STATE_CHECK_ROWS);
+    let outside = parallel::map_range(checked.len(), |i| {
+        nearest_distance(states, visited.row(checked[i]), &scales, |_| false) > threshold
+    });
+    Some(StateSupport {
+        checked: checked.len(),
+        outside: outside.into_iter().filter(|&o| o).count(),
         threshold,
     })
 }
@@ -130,6 +235,31 @@ mod tests {
             a.push(&[x + 0.2 * (rng.random::<Scalar>() - 0.5)]);
         }
         (s, a)
+    }
+
+    #[test]
+    fn rollout_states_beyond_the_logged_episodes_are_outside() {
+        // Ten episodes along the line [0, 1], each at its own offset.
+        let mut states = States::new(1);
+        let mut episode = Vec::new();
+        for e in 0..10 {
+            for t in 0..100 {
+                states.push(&[t as Scalar / 100.0 + e as Scalar * 0.001]);
+                episode.push(e);
+            }
+        }
+        let on = |xs: &[Scalar]| {
+            States::from_rows(1, &xs.iter().map(|&x| [x]).collect::<Vec<_>>()).unwrap()
+        };
+        let inside: Vec<Scalar> = (0..200).map(|i| i as Scalar / 200.0).collect();
+        let s = state_support(&states, &episode, &on(&inside)).unwrap();
+        assert_eq!(s.outside, 0, "{s:?}");
+        // Half the rollout states beyond the logged range.
+        let half: Vec<Scalar> = (0..200).map(|i| i as Scalar / 100.0).collect();
+        let s = state_support(&states, &episode, &on(&half)).unwrap();
+        assert!((s.share() - 0.5).abs() < 0.05, "{s:?}");
+        // One episode: no other episode to measure against.
+        assert!(state_support(&states.select(&[0, 1, 2]), &[0, 0, 0], &on(&half)).is_none());
     }
 
     #[test]

@@ -493,6 +493,7 @@ impl<'a> EnvContext<'a> {
                     streams: Streams::new(self.seed, &label),
                     progress: self.progress,
                     chunk: ONE_BATCH,
+                    visit_every: 0,
                 })
             })?;
             self.progress.advance();
@@ -788,6 +789,7 @@ impl<'a> EnvContext<'a> {
                     streams: Streams::new(self.seed, &label),
                     progress: self.progress,
                     chunk: ONE_BATCH,
+                    visit_every: 0,
                 },
                 &variants,
             )?;
@@ -857,6 +859,7 @@ impl<'a> EnvContext<'a> {
                         streams: Streams::new(self.seed, &format!("mb-{label}")),
                         progress: self.progress,
                         chunk: ONE_BATCH,
+                        visit_every: 0,
                     })?;
                     self.store.save(&name, &key, [set.tuples, set.reference])?
                 }

@@ -18,7 +18,7 @@ use crate::parallel;
 use crate::predictions::Predictions;
 use crate::scaling::FeatureScaler;
 use crate::seed::{Rng, Streams, stream};
-use crate::states::{Queries, QueryColumn};
+use crate::states::{Queries, QueryColumn, States};
 use crate::{Error, Result};
 
 /// An FQE ensemble for one (behavior data, evaluation policy) pair.
@@ -292,6 +292,9 @@ pub struct MbePredictions<C: ActionColumn = Vec<usize>> {
     pub paths: Vec<Vec<ModelPath<C>>>,
     /// Per member, per query: the steps its rollout took (0 for a terminal query state).
     pub steps: Vec<Vec<usize>>,
+    /// Per member: its rollouts' states every [`RolloutRequest::visit_every`] steps
+    /// (empty unless asked for).
+    pub visited: Vec<States>,
 }
 
 /// What every member of one model-based fit shares: the data, the task, the checked
@@ -491,6 +494,7 @@ impl<T: Float> MbeEnsemble<T> {
                 diagnostics: Vec::with_capacity(self.members.len()),
                 paths: Vec::with_capacity(if request.record > 0 { per.len() } else { 0 }),
                 steps: Vec::with_capacity(per.len()),
+                visited: Vec::with_capacity(per.len()),
             })
             .collect();
         for (k, member) in per.into_iter().enumerate() {
@@ -498,6 +502,7 @@ impl<T: Float> MbeEnsemble<T> {
                 set.q.set_member(k, &r.q);
                 set.diagnostics.push(r.diagnostics());
                 set.steps.push(r.steps.clone());
+                set.visited.push(r.visited.clone());
                 if request.record > 0 {
                     set.paths.push(r.paths);
                 }

@@ -32,6 +32,7 @@ fn predict(
         streams: Streams::new(seed, label),
         record,
         chunk: 0,
+        visit_every: 0,
     })
 }
 
@@ -337,6 +338,7 @@ fn recorded_partial_rollouts_agree_with_fresh_rollouts() {
                         streams: Streams::new(0, "fresh"),
                         record: 0,
                         chunk: 0,
+                        visit_every: 0,
                     })
                     .unwrap()
                     .q[0];
@@ -425,6 +427,7 @@ fn shared_rollouts_give_each_reward_models_own_predictions() {
         streams: Streams::new(3, "shared"),
         record: 4,
         chunk: 0,
+        visit_every: 0,
     };
     let both = aware.predict_shared(&[&literal], &request).unwrap();
     assert_eq!(both.len(), 2);
@@ -435,6 +438,22 @@ fn shared_rollouts_give_each_reward_models_own_predictions() {
         "the reward models differ on these rollouts"
     );
     assert!(aware.predict_shared(&[&other], &request).is_err());
+    // Keeping the rollouts' states every 3 steps changes nothing else, and keeps each
+    // live rollout's state at steps 3, 6, ...: at most one per query per visit.
+    let visiting = RolloutRequest {
+        visit_every: 3,
+        ..request
+    };
+    let seen = aware.predict(&visiting).unwrap();
+    let plain = aware.predict(&request).unwrap();
+    assert_eq!(seen.q, plain.q);
+    assert_eq!(seen.steps, plain.steps);
+    assert!(plain.visited.iter().all(|v| v.is_empty()));
+    for (v, steps) in seen.visited.iter().zip(&seen.steps) {
+        // A rollout that took `n` steps is live after steps 3, 6, ... below `n`.
+        let want: usize = steps.iter().map(|&n| n.saturating_sub(1) / 3).sum();
+        assert_eq!(v.len(), want);
+    }
 
     let (aware, literal, other) = (
         FittedMbe::F64(aware),
@@ -455,6 +474,7 @@ fn shared_rollouts_give_each_reward_models_own_predictions() {
         streams: Streams::new(4, "shared/sets"),
         progress: &Silent,
         chunk: 0,
+        visit_every: 0,
     };
     for variant in [&literal, &other] {
         let sets = mb_prediction_sets(&model_request(&aware), &[variant]).unwrap();
@@ -559,6 +579,7 @@ fn rollouts_in_chunks_equal_their_chunks_rolled_out_alone() {
                 streams: Streams::new(0, "chunks"),
                 record: 3,
                 chunk,
+                visit_every: 0,
             })
             .unwrap()
     };

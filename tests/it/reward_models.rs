@@ -105,6 +105,7 @@ fn rollouts(m: &MbeMember, starts: &[[Scalar; 2]], record: usize) -> ssw::ope::M
         streams: Streams::new(0, "corridor"),
         record,
         chunk: 0,
+        visit_every: 0,
     })
     .unwrap()
 }

@@ -553,6 +553,12 @@ fn only_the_budget_warning_fires_on_the_readme_example() {
         &config,
     );
     assert_eq!(e.termination.rule, Termination::Declared);
+    // The rollouts' states against the log's: a diagnostic on every evaluation with
+    // models, over up to 2000 of the kept states.
+    let states = e.rollout_states.as_ref().unwrap();
+    assert!(states.checked > 0 && states.checked <= 2000, "{states:?}");
+    assert!(states.outside <= states.checked && states.threshold > 0.0);
+    assert!(ssw::evaluate::summary::summary(&e).contains("model rollout states:"));
     // Its small budget (10,000 FQE steps, 100 syncs) against episodes of 117 steps: the
     // one warning, and it says to train longer.
     assert_eq!(

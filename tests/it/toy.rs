@@ -141,6 +141,7 @@ fn both_estimators_recover_closed_form_q() {
         streams: Streams::new(0, "toy/q"),
         record: 0,
         chunk: 0,
+        visit_every: 0,
     };
     let dir = std::env::temp_dir().join(format!("ssw-toy-{}", std::process::id()));
 

@@ -46,6 +46,9 @@ pub struct RolloutRequest<'a, C: ActionColumn = Vec<usize>> {
     /// count: the reproduction rolls out in one batch, `evaluate` in chunks of
     /// [`EVALUATE_ROLLOUT_CHUNK`](crate::evaluate::EVALUATE_ROLLOUT_CHUNK).
     pub chunk: usize,
+    /// Every how many steps the rollouts' live states are kept in
+    /// [`ModelRollouts::visited`] (0: none). Keeping them changes no result.
+    pub visit_every: usize,
 }
 
 impl<C: ActionColumn> Clone for RolloutRequest<'_, C> {
@@ -66,6 +69,7 @@ impl<C: ActionColumn> std::fmt::Debug for RolloutRequest<'_, C> {
             .field("streams", &self.streams)
             .field("record", &self.record)
             .field("chunk", &self.chunk)
+            .field("visit_every", &self.visit_every)
             .finish()
     }
 }
@@ -88,6 +92,9 @@ pub struct ModelRollouts<C: ActionColumn = Vec<usize>> {
     pub steps: Vec<usize>,
     /// Per query, the first steps of its rollout (empty unless recording was asked for).
     pub paths: Vec<ModelPath<C>>,
+    /// The live rollouts' states after every [`RolloutRequest::visit_every`] steps (empty
+    /// unless asked for), step by step.
+    pub visited: States,
 }
 
 /// A member's rollout statistics on a query set (the failure modes of docs/method.md §7).
@@ -114,6 +121,7 @@ impl<C: ActionColumn> ModelRollouts<C> {
             horizon_ends: 0,
             steps: vec![0; n],
             paths: Vec::new(),
+            visited: States::new(0),
         }
     }
 
@@ -514,6 +522,11 @@ impl<C: ActionColumn> ModelRollouts<C> {
         self.horizon_ends += next.horizon_ends;
         self.steps.extend(next.steps);
         self.paths.extend(next.paths);
+        if self.visited.is_empty() {
+            self.visited = next.visited;
+        } else {
+            self.visited.extend_from(&next.visited);
+        }
     }
 }
 
@@ -560,6 +573,14 @@ fn rollout_chunk<T: Float, C: ActionColumn>(
         batch.advance();
         if batch.ids.is_empty() {
             break;
+        }
+        if request.visit_every > 0 && step % request.visit_every == 0 {
+            for out in &mut outs {
+                if out.visited.width() != batch.cur.width() {
+                    out.visited = States::new(batch.cur.width());
+                }
+                out.visited.extend_from(&batch.cur);
+            }
         }
         C::act(
             request.policy,
