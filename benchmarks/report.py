@@ -34,6 +34,13 @@ def load(out, task, eval_name):
             p["values"][PEER] = peer["values"][p["name"]]["value"]
         selection.setdefault("metrics", {})[PEER] = dope_metrics(
             [p["values"][PEER] for p in selection["policies"]], [p["truth"] for p in selection["policies"]])
+    # Each policy's diagnostic of its model rollouts' states (evaluation.json).
+    for p in selection["policies"]:
+        try:
+            with open(os.path.join(d, eval_name, "policies", p["name"], "evaluation.json")) as f:
+                p["rollout_states"] = json.load(f).get("rollout_states")
+        except (OSError, ValueError):
+            p["rollout_states"] = None
     return {"meta": meta, "selection": selection, "timing": timing, "peer": peer}
 
 
@@ -191,6 +198,35 @@ def warning_tables(results):
     return lines
 
 
+STATE_SHARE = 0.10
+
+
+def rollout_state_table(results):
+    """Each candidate's share of model rollout states outside the log's states
+    (`rollout_states` in evaluation.json), most outside first, beside its errors; then
+    that share above 10% read as a warning concerning every method."""
+    rows = [(r["task"], dict(p, pick=r["selection"].get("pick_method") or "opera"))
+            for r in results for p in r["selection"]["policies"] if p.get("rollout_states")]
+    if not rows:
+        return ["(this run's evaluations hold no rollout_states)"]
+    share = lambda s: s["outside"] / max(s["checked"], 1)  # noqa: E731
+    rows.sort(key=lambda tp: -share(tp[1]["rollout_states"]))
+    pct = lambda v, t: f"{100 * (v - t) / abs(t):+.0f}%" if v is not None else "—"  # noqa: E731
+    lines = ["| task | candidate | rollout states outside | FQE off | MB off | SSW off | recommended off |",
+             "|---|---|---|---|---|---|---|"]
+    for task, p in rows:
+        s, v, t = p["rollout_states"], p["values"], p["truth"]
+        pick = v.get(p["pick"])
+        lines.append(f"| {task} | {p['name']} | {100 * share(s):.1f}% of {s['checked']} "
+                     f"| {pct(v.get('fqe'), t)} | {pct(v.get('mb'), t)} | {pct(v.get('ssw'), t)} | {pct(pick, t)} |")
+    fired = [p for _, p in rows if share(p["rollout_states"]) > STATE_SHARE]
+    est = [off(v, p["truth"]) for p in fired for m, v in p["values"].items() if m != PEER and v is not None]
+    lines += ["", f"Read as a warning at more than {100 * STATE_SHARE:.0f}% outside, concerning every method: "
+              f"it fires on {len(fired)} of {len(rows)} candidates; of the {len(est)} estimates it concerns, "
+              f"{sum(est)} are more than 10% off and {len(est) - sum(est)} within 10%."]
+    return lines
+
+
 def recommended_table(results):
     """The recommended value per task: the pick method's value (`pick_method` in
     selection.json) with its recommended interval (the pick method's interval widened to
@@ -309,6 +345,10 @@ def write_report(out, tasks, doc, machine, extra, eval_name="eval", others=()):
     text += ["", "## The warnings as a classifier", "",
              "Does a warning concerning a method's estimate (its `methods`) say that the estimate",
              "is more than 10% off? Over every candidate of every task:", ""] + warning_tables(results)
+    text += ["", "## The model rollouts' states against the log's", "",
+             "`rollout_states` (docs/method.md §7): the share of the model rollouts' kept states",
+             "farther from every logged state than 95% of the logged states lie from another",
+             "episode's. A diagnostic, not a warning:", ""] + rollout_state_table(results)
     text += ["", "Earlier runs of the same tasks (other commits, other arguments, the warnings before",
              "their rework): [benchmark-history.md](benchmark-history.md)."]
     if others:

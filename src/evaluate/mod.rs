@@ -512,6 +512,11 @@ struct ModelBased {
 }
 
 impl ModelBased {
+    /// How its rollouts' kept states sit against the states of `log`.
+    fn rollout_states<A: ActionColumn>(&self, log: &Dataset<A>) -> Option<StateSupport> {
+        support::state_support(&log.states, &log.episode, &self.visited)
+    }
+
     /// What the value's refits read of it.
     fn refits(&self) -> intervals::ModelRefits<'_> {
         intervals::ModelRefits {
@@ -975,9 +980,6 @@ pub fn evaluate_policy<C: EvaluatedActions>(
     );
     let checks = ActionDraws::checks(config.seed);
     warnings.extend(C::action_warnings(&log.data, task, policy, checks)?);
-    let rollout_states = mb
-        .as_ref()
-        .and_then(|m| support::state_support(&log.data.states, &log.data.episode, &m.visited));
     let from_values = agreement::value_warnings(
         (task, config),
         (&value, value_spread),
@@ -1000,6 +1002,7 @@ pub fn evaluate_policy<C: EvaluatedActions>(
         query_weights: weight_distribution(user),
         queries: user.to_vec(),
         fqe_stops: est.fqe_stops,
+        rollout_states: mb.as_ref().and_then(|m| m.rollout_states(&log.data)),
         mb_diagnostics: mb.map_or_else(Vec::new, |m| m.diagnostics),
         skipped,
         log_ends: shared.log_ends.clone(),
@@ -1009,7 +1012,6 @@ pub fn evaluate_policy<C: EvaluatedActions>(
         opera,
         value_states,
         model_checks: shared.mbe_checks,
-        rollout_states,
         inputs: Vec::new(),
     })
 }
