@@ -25,6 +25,7 @@ mod experiment;
 mod fqe;
 mod fqe_floor;
 mod gradients;
+mod importance;
 mod mbe;
 mod nn_core;
 mod npz;
