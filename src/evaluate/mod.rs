@@ -513,8 +513,9 @@ struct ModelBased {
 
 impl ModelBased {
     /// How its rollouts' kept states sit against the states of `log`.
-    fn rollout_states<A: ActionColumn>(&self, log: &Dataset<A>) -> Option<StateSupport> {
-        support::state_support(&log.states, &log.episode, &self.visited)
+    fn rollout_states<A: ActionColumn>(&self, log: &PreparedLog<A>) -> Option<StateSupport> {
+        log.state_reference()?
+            .support(&log.data.states, &self.visited)
     }
 
     /// What the value's refits read of it.
@@ -1002,7 +1003,7 @@ pub fn evaluate_policy<C: EvaluatedActions>(
         query_weights: weight_distribution(user),
         queries: user.to_vec(),
         fqe_stops: est.fqe_stops,
-        rollout_states: mb.as_ref().and_then(|m| m.rollout_states(&log.data)),
+        rollout_states: mb.as_ref().and_then(|m| m.rollout_states(log)),
         mb_diagnostics: mb.map_or_else(Vec::new, |m| m.diagnostics),
         skipped,
         log_ends: shared.log_ends.clone(),

@@ -5,6 +5,7 @@
 use serde::{Deserialize, Serialize};
 
 use super::EvaluateConfig;
+use super::support::StateReference;
 use crate::data::log::{Log, LogActions};
 use crate::data::{ActionColumn, Dataset};
 use crate::ope::fqe_split;
@@ -56,6 +57,8 @@ pub struct PreparedLog<A: ActionColumn = Vec<usize>> {
     pub(super) train: Dataset<A>,
     /// FQE's validation episodes (the last ones).
     pub(super) val: Dataset<A>,
+    /// What the model rollouts' states are measured against, built when first asked for.
+    state_reference: std::sync::OnceLock<Option<StateReference>>,
 }
 
 impl<A: LogActions> PreparedLog<A> {
@@ -86,11 +89,20 @@ impl<A: LogActions> PreparedLog<A> {
             initial_rows,
             train,
             val,
+            state_reference: std::sync::OnceLock::new(),
         })
     }
 }
 
 impl<A: ActionColumn> PreparedLog<A> {
+    /// What the model rollouts' states are measured against (`None` for a log of one
+    /// episode), built on first use and shared by every candidate.
+    pub(super) fn state_reference(&self) -> Option<&StateReference> {
+        self.state_reference
+            .get_or_init(|| StateReference::new(&self.data.states, &self.data.episode))
+            .as_ref()
+    }
+
     pub(super) fn episodes(&self) -> usize {
         self.initial_rows.len()
     }

@@ -187,43 +187,69 @@ fn nearest_distance(
         .sqrt()
 }
 
-/// The model rollouts' `visited` states against the log's `states` (their `episode`
-/// ids alongside): a rollout state is *outside* when it lies farther from every logged
-/// state than the [`REFERENCE_QUANTILE`] quantile of a logged state's distance to the
-/// nearest state of *another* episode (a rollout state belongs to no logged episode, so
-/// a state's own episode, whose neighbouring steps lie close by construction, is no
-/// yardstick). Features are scaled by the log's standard deviations; at most
-/// [`STATE_CHECK_ROWS`] of each, evenly spaced. `None` for a log of one episode or
-/// without rollout states.
-pub fn state_support(states: &States, episode: &[usize], visited: &States) -> Option<StateSupport> {
-    let episodes_differ = episode
-        .first()
-        .is_some_and(|e| episode.iter().any(|f| f != e));
-    if visited.is_empty() || !episodes_differ || visited.width() != states.width() {
-        return None;
+/// What the model rollouts' states are measured against: the log's feature scales and the
+/// distance beyond which a state is outside. A rollout state is *outside* when it lies
+/// farther from every logged state than the [`REFERENCE_QUANTILE`] quantile of a logged
+/// state's distance to the nearest state of *another* episode (a rollout state belongs to
+/// no logged episode, so a state's own episode, whose neighbouring steps lie close by
+/// construction, is no yardstick). Features are scaled by the log's standard deviations;
+/// at most [`STATE_CHECK_ROWS`] logged and rollout states, evenly spaced. The same for
+/// every candidate, so built once per log.
+#[derive(Clone, Debug, PartialEq)]
+pub struct StateReference {
+    scales: Vec<Scalar>,
+    threshold: Scalar,
+}
+
+impl StateReference {
+    /// The reference of the log's `states` (their `episode` ids alongside); `None` for a
+    /// log of one episode.
+    pub fn new(states: &States, episode: &[usize]) -> Option<Self> {
+        let episodes_differ = episode
+            .first()
+            .is_some_and(|e| episode.iter().any(|f| f != e));
+        if !episodes_differ {
+            return None;
+        }
+        let scales = column_scales(states);
+        let rows = spaced(states.len(), STATE_CHECK_ROWS);
+        let reference = parallel::map_range(rows.len(), |i| {
+            let own = episode[rows[i]];
+            nearest_distance(states, states.row(rows[i]), &scales, |j| episode[j] == own)
+        });
+        Some(StateReference {
+            scales,
+            threshold: threshold_of(reference),
+        })
     }
-    let scales = column_scales(states);
-    let rows = spaced(states.len(), STATE_CHECK_ROWS);
-    let reference = parallel::map_range(rows.len(), |i| {
-        let own = episode[rows[i]];
-        nearest_distance(states, states.row(rows[i]), &scales, |j| episode[j] == own)
-    });
-    let threshold = threshold_of(reference);
-    let checked = spaced(visited.len(), STATE_CHECK_ROWS);
-    let outside = parallel::map_range(checked.len(), |i| {
-        nearest_distance(states, visited.row(checked[i]), &scales, |_| false) > threshold
-    });
-    Some(StateSupport {
-        checked: checked.len(),
-        outside: outside.into_iter().filter(|&o| o).count(),
-        threshold,
-    })
+
+    /// The `visited` rollout states against the log's `states` (the ones this reference
+    /// was built from); `None` without rollout states.
+    pub fn support(&self, states: &States, visited: &States) -> Option<StateSupport> {
+        if visited.is_empty() || visited.width() != states.width() {
+            return None;
+        }
+        let checked = spaced(visited.len(), STATE_CHECK_ROWS);
+        let outside = parallel::map_range(checked.len(), |i| {
+            nearest_distance(states, visited.row(checked[i]), &self.scales, |_| false)
+                > self.threshold
+        });
+        Some(StateSupport {
+            checked: checked.len(),
+            outside: outside.into_iter().filter(|&o| o).count(),
+            threshold: self.threshold,
+        })
+    }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
     use rand::{RngExt, SeedableRng};
+
+    fn state_support(states: &States, episode: &[usize], visited: &States) -> Option<StateSupport> {
+        StateReference::new(states, episode)?.support(states, visited)
+    }
 
     /// A log on a line: states x in [0, 1], actions x + N(0, 0.1)-ish uniform noise.
     fn log(n: usize) -> (States, States) {
