@@ -343,7 +343,7 @@ impl EvaluatedActions for States {
         let Some(bounds) = task.action_space().as_box() else {
             return Ok(Vec::new());
         };
-        let rows = sample_rows(data.len(), ACTION_CHECK_STATES);
+        let rows = super::support::spaced(data.len(), ACTION_CHECK_STATES);
         let states = data.states.select(&rows);
         let actions = draw_actions(
             p,
@@ -365,11 +365,3 @@ impl EvaluatedActions for States {
 
 /// The most logged states the policy's actions are checked at.
 const ACTION_CHECK_STATES: usize = 2000;
-
-/// At most `cap` of `len` rows, evenly spaced (every row when there are fewer).
-fn sample_rows(len: usize, cap: usize) -> Vec<usize> {
-    if len <= cap {
-        return (0..len).collect();
-    }
-    (0..cap).map(|i| i * len / cap).collect()
-}

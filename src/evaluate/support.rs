@@ -166,7 +166,7 @@ impl StateSupport {
 }
 
 /// At most `cap` of `len` rows, evenly spaced (every row when there are fewer).
-fn spaced(len: usize, cap: usize) -> Vec<usize> {
+pub(super) fn spaced(len: usize, cap: usize) -> Vec<usize> {
     let n = len.min(cap);
     (0..n).map(|i| i * len / n).collect()
 }

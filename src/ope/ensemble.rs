@@ -502,7 +502,7 @@ impl<T: Float> MbeEnsemble<T> {
                 set.q.set_member(k, &r.q);
                 set.diagnostics.push(r.diagnostics());
                 set.steps.push(r.steps.clone());
-                set.visited.push(r.visited.clone());
+                set.visited.push(r.visited);
                 if request.record > 0 {
                     set.paths.push(r.paths);
                 }

@@ -259,19 +259,18 @@ impl IsLog {
             .unwrap_or(0);
         // Per episode its weight before the current step (rho_{i,t-1}).
         let mut before = vec![1.0; episodes];
+        let mut now = vec![0.0; episodes];
         let mut total_before = episodes as Scalar;
         let (mut value, mut disc) = (0.0, 1.0);
         for t in 0..longest {
-            let now: Vec<Scalar> = (0..episodes)
-                .map(|i| {
-                    let r = self.bounds[i] + t;
-                    if r < self.bounds[i + 1] {
-                        rho[r]
-                    } else {
-                        before[i]
-                    }
-                })
-                .collect();
+            for i in 0..episodes {
+                let r = self.bounds[i] + t;
+                now[i] = if r < self.bounds[i + 1] {
+                    rho[r]
+                } else {
+                    before[i]
+                };
+            }
             let total_now: Scalar = now.iter().sum();
             let norm_now = if weighted {
                 total_now
@@ -301,7 +300,7 @@ impl IsLog {
             }
             value += disc * step;
             disc *= self.gamma;
-            before = now;
+            std::mem::swap(&mut before, &mut now);
             total_before = total_now;
         }
         Ok(value)
