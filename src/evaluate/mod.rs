@@ -20,6 +20,8 @@ pub mod candidates;
 mod checks;
 pub mod figure;
 mod intervals;
+mod models;
+use models::{ModelBased, ModelBasedInputs, fit_models, model_based};
 mod prepared_log;
 pub mod selection;
 pub mod summary;
@@ -47,22 +49,16 @@ use crate::estimate::bvft::MethodCandidates;
 pub use crate::estimate::bvft::{BvftReport, CandidateScore};
 pub use crate::estimate::opera::OperaReport;
 use crate::estimate::stats::{median_sorted, quantile_sorted, sort};
-use crate::estimate::{
-    BvftQueries, CombinationRequest, Method, MethodMap, ModelPredictionRequest, PredictionSets,
-    QuerySets, RolloutIndex, average, combination, mb_prediction_set, query_medians,
-    query_summaries,
-};
+use crate::estimate::{BvftQueries, Method, MethodMap, average, query_medians, query_summaries};
 use crate::nn::Precision;
 use crate::ope::{
-    FittedFqe, FittedMbe, FittedMbeMember, FittedNet, FqeConfig, FqeFitIn, FqeFloor, MbeConfig,
-    MbeFit, MemberNet, Perturbation, RolloutDiagnostics, StopReason, Termination,
-    TerminationRecord, logged_termination, mbe_split,
+    FittedFqe, FittedMbe, FqeConfig, FqeFitIn, FqeFloor, MbeConfig, Perturbation,
+    RolloutDiagnostics, StopReason, Termination, TerminationRecord, logged_termination,
 };
 use crate::parallel;
 use crate::predictions::Predictions;
 use crate::progress::Progress;
-use crate::seed::Streams;
-use crate::states::{QueryColumn, QuerySet, States};
+use crate::states::{QueryColumn, QuerySet};
 use crate::{Error, Result, Scalar};
 
 /// Settings of an evaluation; `Default` is the paper's (docs/method.md §6-10) with 5 members.
@@ -486,49 +482,6 @@ pub struct TerminationReport {
     pub rollout_mean_steps: Vec<Scalar>,
 }
 
-/// The model-based side of an evaluation, per query.
-struct ModelBased {
-    /// Member predictions on every query.
-    tuples: Predictions,
-    /// The members' rollout states from the queries, every
-    /// [`support::visit_every`] steps, member after member.
-    visited: States,
-    /// Member predictions on BVFT's queries (empty without BVFT).
-    on_bvft: Predictions,
-    median: Vec<Scalar>,
-    diagnostics: Vec<RolloutDiagnostics>,
-    /// Per member, its learned termination classifier's record.
-    termination: Vec<Option<TerminationRecord>>,
-    /// Per member, per tuple: the steps of its rollout.
-    steps: Vec<Vec<usize>>,
-    std: Vec<Scalar>,
-    ssw: Vec<Scalar>,
-    sswpr: Vec<Scalar>,
-    /// Each refit's SSWPR per tuple (docs/method.md §18).
-    sswpr_refits: Predictions,
-    alpha: Vec<Scalar>,
-    pssw: Vec<Scalar>,
-    pssw_alpha: Vec<Scalar>,
-}
-
-impl ModelBased {
-    /// How its rollouts' kept states sit against the states of `log`.
-    fn rollout_states<A: ActionColumn>(&self, log: &PreparedLog<A>) -> Option<StateSupport> {
-        log.state_reference()?
-            .support(&log.data.states, &self.visited)
-    }
-
-    /// What the value's refits read of it.
-    fn refits(&self) -> intervals::ModelRefits<'_> {
-        intervals::ModelRefits {
-            members: &self.tuples,
-            alpha: &self.alpha,
-            pssw_alpha: &self.pssw_alpha,
-            sswpr: &self.sswpr_refits,
-        }
-    }
-}
-
 /// Fits the FQE members on the log's training split, checking TD on its validation split.
 fn fit_fqe<C: EvaluatedActions>(
     task: &UserTask,
@@ -608,192 +561,6 @@ fn reward_scale<A: ActionColumn>(data: &Dataset<A>) -> Scalar {
     } else {
         1.0
     }
-}
-
-/// What the model-based side of an evaluation starts from.
-struct ModelBasedInputs<'a, C: EvaluatedActions> {
-    task: &'a UserTask,
-    policy: &'a C::Policy,
-    /// Every query: the initial-state ones, then the user's.
-    queries: &'a QuerySet<C>,
-    /// SSW's reference set.
-    reference: &'a QuerySet<C>,
-    /// The fitted FQE members and their predictions on `queries`.
-    fqe: (&'a FittedFqe, &'a Predictions),
-    config: &'a EvaluateConfig,
-    /// BVFT's queries, if it runs.
-    bvft: Option<&'a BvftQueries<C>>,
-    progress: &'a dyn Progress,
-}
-
-/// The model-based side of an evaluation: roll the fitted members `mbe` out (recording
-/// SSWPR's partial rollouts) and combine with FQE's predictions on the queries.
-fn model_based<C: EvaluatedActions>(
-    inputs: &ModelBasedInputs<'_, C>,
-    mbe: &FittedMbe,
-) -> Result<ModelBased> {
-    let (task, config, progress) = (inputs.task, inputs.config, inputs.progress);
-    let gamma = task.spec().gamma;
-    progress.stage("model rollouts (members)", config.members);
-    let no_values = empty_like(inputs.queries);
-    let set = mb_prediction_set(&ModelPredictionRequest {
-        task,
-        ensemble: mbe,
-        policy: inputs.policy,
-        sets: QuerySets {
-            tuples: inputs.queries.queries(),
-            reference: inputs.reference.queries(),
-            values: no_values.queries(),
-        },
-        gamma,
-        k_max: config.k,
-        streams: Streams::new(config.seed, "evaluate/mb"),
-        progress,
-        chunk: EVALUATE_ROLLOUT_CHUNK,
-        visit_every: support::visit_every(task.horizon()),
-    })?;
-    let index = RolloutIndex::with_actions(&set.paths, task.state_dim(), no_values.actions);
-    let (fqe, q_fqe) = inputs.fqe;
-    let space = task.action_space();
-    let fqe_sets = PredictionSets {
-        tuples: q_fqe.clone(),
-        reference: fqe.predict_in(inputs.reference.queries(), space)?,
-        values: Predictions::zeros(config.members, 0),
-        rollout: fqe.predict_in(index.queries(), space)?,
-    };
-    let comb = combination(&CombinationRequest {
-        fqe: fqe_sets.as_sets(),
-        mb: set.as_sets(),
-        paths: &set.paths,
-        index: &index,
-        c: config.c,
-        ks: &[config.k],
-        gamma,
-    })?;
-    let (median, std) = query_summaries(&set.tuples);
-    let on_bvft = mb_on_bvft(inputs, mbe)?;
-    let mut visited = States::new(task.state_dim());
-    for states in &set.visited {
-        visited.extend_from(states);
-    }
-    Ok(ModelBased {
-        tuples: set.tuples.clone(),
-        visited,
-        on_bvft,
-        median,
-        std,
-        termination: mbe.termination_records(),
-        steps: set.tuple_steps,
-        diagnostics: set.diagnostics,
-        sswpr: comb.sswpr.into_iter().next().unwrap_or_default(),
-        sswpr_refits: comb
-            .sswpr_refits
-            .into_iter()
-            .next()
-            .unwrap_or_else(|| Predictions::zeros(config.members, 0)),
-        ssw: comb.ssw,
-        alpha: comb.alpha,
-        pssw: comb.pssw,
-        pssw_alpha: comb.pssw_alpha,
-    })
-}
-
-/// Every member of the model-based fit `fit`, each of its networks fitted as its own
-/// parallel unit (a member's transition model, reward model and classifier train at once
-/// on different cores: bit for bit the member fitted in one go), each member on its own
-/// resample of the training split under a bootstrap perturbation.
-fn model_based_fits<A: ActionColumn>(
-    fit: &MbeFit<'_, A>,
-    (rule, config): (Termination, &EvaluateConfig),
-    progress: &dyn Progress,
-) -> Result<FittedMbe> {
-    let nets = MemberNet::of(config.mbe.reward_model, rule);
-    let resample = |m: usize| {
-        config
-            .perturbation
-            .member_data(fit.train, (config.seed, fit.identity, m))
-    };
-    progress.stage(
-        "model-based fits (member x network)",
-        config.members * nets.len(),
-    );
-    let fitted = parallel::try_map_range(config.members * nets.len(), |u| {
-        let (m, net) = (u / nets.len(), nets[u % nets.len()]);
-        let train = resample(m);
-        let member_fit = MbeFit {
-            train: &train,
-            ..*fit
-        };
-        let f = member_fit.with_member(m, |mf| FittedNet::fit(net, config.precision, mf));
-        progress.advance();
-        f
-    })?;
-    let mut fitted = fitted.into_iter();
-    let members = (0..config.members)
-        .map(|m| {
-            let member_nets = fitted.by_ref().take(nets.len()).collect();
-            FittedMbeMember::from_nets(member_nets, rule, &resample(m), fit.task)
-        })
-        .collect::<Result<_>>()?;
-    FittedMbe::from_members(members)
-}
-
-/// The model-based members' predictions on BVFT's queries (none without BVFT): plain
-/// rollouts from their own streams, no partial rollouts recorded.
-fn mb_on_bvft<C: EvaluatedActions>(
-    inputs: &ModelBasedInputs<'_, C>,
-    mbe: &FittedMbe,
-) -> Result<Predictions> {
-    let (config, progress) = (inputs.config, inputs.progress);
-    let Some(b) = inputs.bvft else {
-        return Ok(Predictions::zeros(config.members, 0));
-    };
-    progress.stage("model rollouts for BVFT (members)", config.members);
-    let none = empty_like(inputs.queries);
-    Ok(mb_prediction_set(&ModelPredictionRequest {
-        task: inputs.task,
-        ensemble: mbe,
-        policy: inputs.policy,
-        sets: QuerySets {
-            tuples: b.queries().queries(),
-            reference: none.queries(),
-            values: none.queries(),
-        },
-        gamma: inputs.task.spec().gamma,
-        k_max: 0,
-        streams: Streams::new(config.seed, "evaluate/bvft-mb"),
-        progress,
-        chunk: EVALUATE_ROLLOUT_CHUNK,
-        visit_every: 0,
-    })?
-    .tuples)
-}
-
-/// The model-based members of an evaluation, fitted on the log's model split with the
-/// rollouts' termination rule `rule`: they depend on the log alone, not on the policy.
-fn fit_models<C: EvaluatedActions>(
-    task: &UserTask,
-    log: &PreparedLog<C>,
-    rule: Termination,
-    config: &EvaluateConfig,
-    progress: &dyn Progress,
-) -> Result<(FittedMbe, Option<CheckSubsample>)> {
-    let (mtrain, mval) = mbe_split(&log.data, config.mbe.val_fraction, config.seed)?;
-    let (mval, checks) = CheckSubsample::of(mval, config, "evaluate/mbe/checks");
-    let mbe_config = MbeConfig {
-        termination: rule,
-        ..config.mbe.clone()
-    }
-    .check()?;
-    let fit = MbeFit {
-        train: &mtrain,
-        val: &mval,
-        task,
-        config: &mbe_config,
-        seed: config.seed,
-        identity: "evaluate/mbe",
-    };
-    Ok((model_based_fits(&fit, (rule, config), progress)?, checks))
 }
 
 /// What every policy's evaluation on one log shares: the prepared log, the rollouts'
