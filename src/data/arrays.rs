@@ -20,6 +20,7 @@
 //!   observations followed by its final one, so `observations` has one row more per
 //!   episode than there are transitions. Every next state is known.
 
+use super::behavior::Propensities;
 use super::log::{EpisodeEnds, Log, LogOrigin};
 use super::{Dataset, EndFlags, Transition};
 use crate::states::States;
@@ -75,6 +76,9 @@ pub struct LogArrays<A = Vec<usize>> {
     pub truncations: Vec<bool>,
     /// The names the arrays came with (for messages).
     pub names: ArrayNames,
+    /// The behavior's propensity of each transition's action, when given (an array
+    /// named as [`super::behavior`] says).
+    pub behavior: Option<Propensities>,
 }
 
 /// Where each transition's states sit in the arrays.
@@ -128,7 +132,11 @@ impl<A: super::log::LogActions> LogArrays<A> {
             (self.names.terminations(), self.terminations.len()),
             (self.names.truncations(), self.truncations.len()),
         ];
-        for (name, len) in lengths {
+        let propensities = self
+            .behavior
+            .as_ref()
+            .map(|b| (b.column.name(), b.values.len()));
+        for (name, len) in lengths.into_iter().chain(propensities) {
             if len != n {
                 return Err(self.err(
                     source,
@@ -273,7 +281,9 @@ impl<A: super::log::LogActions> LogArrays<A> {
                 rows.dropped
             ));
         }
+        let behavior = self.behavior.as_ref().map(|b| b.select(&rows.lines));
         Ok(Log {
+            behavior,
             data: rows.data,
             lines: rows.lines,
             source: source.to_string(),

@@ -90,12 +90,7 @@ fn csv_rows(text: &str, source: &str, k: usize) -> Result<CsvRows<States>> {
     let mut lines = text.lines().enumerate();
     let head = super::csv_header_line(&mut lines, source)?;
     let (expected, flags, d) = header(head, k).map_err(|reason| parse_err(source, 1, reason))?;
-    let mut rows = CsvRows {
-        data: ContinuousDataset::new_continuous(d, k),
-        lines: Vec::new(),
-        flags,
-        truncated: Vec::new(),
-    };
+    let mut rows = CsvRows::new(ContinuousDataset::new_continuous(d, k), flags, &expected);
     let (mut state, mut action, mut next) = (vec![0.0; d], vec![0.0; k], vec![0.0; d]);
     for (ln, line) in lines {
         let Some(row) = CsvLine::read(line, ln + 1, &expected, source)? else {
@@ -114,6 +109,7 @@ fn csv_rows(text: &str, source: &str, k: usize) -> Result<CsvRows<States>> {
         if flags == EndFlags::TerminatedTruncated {
             rows.truncated.push(row.flag(4 + 2 * d + k)?);
         }
+        rows.push_propensity(&row)?;
         rows.data.push(Transition {
             episode: row.int(0)?,
             t: row.int(1)?,
@@ -132,6 +128,7 @@ fn csv_rows(text: &str, source: &str, k: usize) -> Result<CsvRows<States>> {
 fn jsonl_rows(text: &str, source: &str, k: usize) -> Result<CsvRows<States>> {
     let mut data: Option<ContinuousDataset> = None;
     let (mut lines, mut ends) = (Vec::new(), super::log::RecordEnds::default());
+    let mut behavior = super::behavior::RecordPropensities::default();
     for (ln, line) in text.lines().enumerate() {
         let line_no = ln + 1;
         if line.trim().is_empty() {
@@ -152,6 +149,9 @@ fn jsonl_rows(text: &str, source: &str, k: usize) -> Result<CsvRows<States>> {
             ));
         }
         let terminated = ends.read(&r, source, line_no)?;
+        behavior
+            .push(r.propensity())
+            .map_err(|why| parse_err(source, line_no, why))?;
         data.get_or_insert_with(|| ContinuousDataset::new_continuous(d, k))
             .push(Transition {
                 episode: r.episode,
@@ -169,6 +169,7 @@ fn jsonl_rows(text: &str, source: &str, k: usize) -> Result<CsvRows<States>> {
         lines,
         flags: ends.form.unwrap_or_default(),
         truncated: ends.truncated,
+        behavior: behavior.finish(),
     })
 }
 
@@ -208,6 +209,7 @@ impl Log<States> {
             ends: EpisodeEnds::default(),
             origin: LogOrigin::Lines,
             read_warnings: Vec::new(),
+            behavior: rows.behavior,
         })
     }
 }

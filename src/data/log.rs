@@ -37,6 +37,7 @@ use super::Dataset;
 pub use super::EndFlags;
 #[cfg(feature = "json")]
 use super::Transition;
+use super::behavior::Propensities;
 #[cfg(feature = "json")]
 use crate::Scalar;
 use crate::env::Task;
@@ -65,6 +66,9 @@ pub struct Log<A = Vec<usize>> {
     /// Warnings from reading (e.g. transitions the arrays could not complete), passed on
     /// by [`check`](Self::check).
     pub read_warnings: Vec<String>,
+    /// The behavior policy's propensity of each row's action, when the log carries them
+    /// ([`super::behavior`]); checked by [`check`](Self::check).
+    pub behavior: Option<Propensities>,
 }
 
 /// Where a log's rows came from, so that messages point at them.
@@ -210,6 +214,7 @@ impl Log {
             lines,
             flags,
             truncated,
+            behavior,
         } = rows;
         if data.is_empty() {
             return Err(parse_err(
@@ -227,6 +232,7 @@ impl Log {
             ends: EpisodeEnds::default(),
             origin: LogOrigin::Lines,
             read_warnings: Vec::new(),
+            behavior,
         })
     }
 }
@@ -308,6 +314,7 @@ impl<A: LogActions> Log<A> {
             ));
         }
         self.check_episodes()?;
+        self.check_propensities(task)?;
         self.ends = self.read_ends(task);
         let mut report = LogReport {
             ends: self.ends.clone(),
@@ -351,6 +358,27 @@ impl<A: LogActions> Log<A> {
             ));
         }
         Ok(report)
+    }
+
+    /// The propensities, if any, each valid for the task's kind of actions
+    /// ([`super::behavior`]).
+    fn check_propensities(&self, task: &dyn Task) -> Result<()> {
+        let Some(b) = &self.behavior else {
+            return Ok(());
+        };
+        let discrete = task.action_space().as_box().is_none();
+        match b.first_invalid(discrete) {
+            None => Ok(()),
+            Some((row, why)) => {
+                let field = match self.origin {
+                    LogOrigin::Lines => format!("field {}", b.column.name()),
+                    LogOrigin::Arrays { .. } => {
+                        format!("{}[{}]", b.column.name(), self.lines[row])
+                    }
+                };
+                Err(self.at(row, format!("{field}: {why}")))
+            }
+        }
     }
 
     /// Row `row`'s state and next state against the task's bounds: an error for a value
@@ -521,6 +549,20 @@ pub(super) struct Record<A = usize> {
     pub(super) terminated: Option<bool>,
     #[serde(default)]
     pub(super) truncated: Option<bool>,
+    #[serde(default)]
+    pub(super) behavior_prob: Option<Scalar>,
+    #[serde(default)]
+    pub(super) behavior_log_prob: Option<Scalar>,
+    #[serde(default)]
+    pub(super) pscore: Option<Scalar>,
+}
+
+#[cfg(feature = "json")]
+impl<A> Record<A> {
+    /// The record's propensity fields, in the order [`RecordPropensities::push`] reads.
+    pub(super) fn propensity(&self) -> (Option<Scalar>, Option<Scalar>, Option<Scalar>) {
+        (self.behavior_prob, self.behavior_log_prob, self.pscore)
+    }
 }
 
 #[cfg(feature = "json")]
@@ -611,6 +653,7 @@ fn parse_jsonl(text: &str, source: &str, n_actions: usize) -> Result<super::CsvR
     let mut data: Option<Dataset> = None;
     let mut lines = Vec::new();
     let mut ends = RecordEnds::default();
+    let mut behavior = super::behavior::RecordPropensities::default();
     for (ln, line) in text.lines().enumerate() {
         let line_no = ln + 1;
         if line.trim().is_empty() {
@@ -635,6 +678,9 @@ fn parse_jsonl(text: &str, source: &str, n_actions: usize) -> Result<super::CsvR
             ));
         }
         let terminated = ends.read(&r, source, line_no)?;
+        behavior
+            .push(r.propensity())
+            .map_err(|why| parse_err(source, line_no, why))?;
         let data = data.get_or_insert_with(|| Dataset::new(d));
         data.push(Transition {
             episode: r.episode,
@@ -652,6 +698,7 @@ fn parse_jsonl(text: &str, source: &str, n_actions: usize) -> Result<super::CsvR
         lines,
         flags: ends.form.unwrap_or_default(),
         truncated: ends.truncated,
+        behavior: behavior.finish(),
     })
 }
 

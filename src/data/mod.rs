@@ -33,6 +33,7 @@ use crate::policy::{ContinuousPolicy, Policy, PolicyScratch};
 use crate::seed::{Rng, Streams, stream};
 use crate::states::{QueryColumn, QuerySet, States};
 use crate::{Error, Result, Scalar};
+use behavior::{Propensities, PropensityColumn};
 use faer::MatRef;
 
 /// What a data set stores as its actions, one per transition: indices (`Vec<usize>`,
@@ -539,12 +540,7 @@ impl Dataset {
         let (expected, flags) =
             csv_header(header).map_err(|reason| log::parse_err(source, 1, reason))?;
         let d = (expected.len() - 4 - flags.columns()) / 2;
-        let mut rows = CsvRows {
-            data: Dataset::new(d),
-            lines: Vec::new(),
-            flags,
-            truncated: Vec::new(),
-        };
+        let mut rows = CsvRows::new(Dataset::new(d), flags, &expected);
         let mut state = vec![0.0; d];
         let mut next = vec![0.0; d];
         for (ln, line) in lines {
@@ -556,6 +552,7 @@ impl Dataset {
             if flags == EndFlags::TerminatedTruncated {
                 rows.truncated.push(row.flag(5 + 2 * d)?);
             }
+            rows.push_propensity(&row)?;
             rows.data.push(Transition {
                 episode,
                 t,
@@ -620,7 +617,8 @@ pub(crate) fn csv_header_with(
     actions: &[String],
     shown: &str,
 ) -> std::result::Result<(Vec<String>, EndFlags, usize), String> {
-    let cols: Vec<&str> = header.split(',').map(str::trim).collect();
+    let all: Vec<&str> = header.split(',').map(str::trim).collect();
+    let (cols, propensity) = behavior::split_header(&all);
     let flags = if cols.last() == Some(&"truncated") {
         EndFlags::TerminatedTruncated
     } else {
@@ -634,8 +632,9 @@ pub(crate) fn csv_header_with(
     if cols.len() < fixed + 2 || !(cols.len() - fixed).is_multiple_of(2) {
         return Err(format!(
             "header has {} fields; expected episode,t,s0..,{shown},reward,next_s0..,done \
-             (or ..,terminated,truncated)",
-            cols.len()
+             (or ..,terminated,truncated), optionally followed by behavior_prob, \
+             behavior_log_prob or pscore",
+            all.len()
         ));
     }
     let d = (cols.len() - fixed) / 2;
@@ -645,8 +644,10 @@ pub(crate) fn csv_header_with(
     expected.push("reward".into());
     expected.extend((0..d).map(|j| format!("next_s{j}")));
     expected.extend(flag_names.iter().map(|f| f.to_string()));
+    expected.extend(propensity.map(|c| c.name().to_string()));
     if let Some((j, (got, want))) = cols
         .iter()
+        .chain(propensity.map(|c| c.name()).iter())
         .zip(&expected)
         .enumerate()
         .find(|(_, (g, w))| *g != w)
@@ -782,10 +783,42 @@ pub(crate) struct CsvRows<A = Vec<usize>> {
     pub(crate) lines: Vec<usize>,
     pub(crate) flags: EndFlags,
     pub(crate) truncated: Vec<bool>,
+    /// The behavior's propensities, when the log has a column of them.
+    pub(crate) behavior: Option<Propensities>,
+}
+
+impl<A> CsvRows<A> {
+    /// Empty rows of `data`'s kind with `flags`, reading propensities from the header
+    /// `expected` if its last field names them.
+    pub(crate) fn new(data: Dataset<A>, flags: EndFlags, expected: &[String]) -> Self {
+        let behavior = expected
+            .last()
+            .and_then(|f| PropensityColumn::of_name(f))
+            .map(|column| Propensities {
+                column,
+                values: Vec::new(),
+            });
+        CsvRows {
+            data,
+            lines: Vec::new(),
+            flags,
+            truncated: Vec::new(),
+            behavior,
+        }
+    }
+
+    /// Reads `row`'s propensity (its last field) when the log has them.
+    pub(crate) fn push_propensity(&mut self, row: &CsvLine<'_>) -> Result<()> {
+        if let Some(b) = &mut self.behavior {
+            b.values.push(row.num(row.fields.len() - 1)?);
+        }
+        Ok(())
+    }
 }
 
 pub mod action_table;
 pub mod arrays;
+pub mod behavior;
 pub mod continuous_log;
 pub mod log;
 mod log_file;

@@ -396,6 +396,17 @@ impl Npz {
         }
         let truncations = flags.pop().unwrap_or_default();
         let terminations = flags.pop().unwrap_or_default();
+        let behavior = match super::behavior::array_column(self.arrays.keys().map(String::as_str))
+            .map_err(|why| Self::archive_err(&self.source, why))?
+        {
+            Some(column) => {
+                let array = &self.arrays[column.name()];
+                self.check_rows(column.name(), array, n, Rows::Vector)?;
+                let values = self.numbers(column.name(), array)?;
+                Some(super::behavior::Propensities { column, values })
+            }
+            None => None,
+        };
         Ok(LogArrays {
             state_dim,
             observations: self.numbers("observations", observations)?,
@@ -405,6 +416,7 @@ impl Npz {
             terminations,
             truncations,
             names,
+            behavior,
         })
     }
 }

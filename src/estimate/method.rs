@@ -58,6 +58,18 @@ pub enum Method {
     /// Variant beyond the paper: SSW against the methods' pooled reference spreads
     /// (docs/method.md §9.1).
     Pssw,
+    /// Trajectory-wise importance sampling (docs/method.md §20).
+    Is,
+    /// Weighted trajectory-wise importance sampling.
+    Wis,
+    /// Per-decision importance sampling.
+    Pdis,
+    /// Weighted per-decision importance sampling.
+    Wpdis,
+    /// Per-decision doubly robust with FQE's Q.
+    Dr,
+    /// Weighted doubly robust with FQE's Q.
+    Wdr,
 }
 
 /// What part a method plays in the tables.
@@ -73,11 +85,14 @@ pub enum MethodKind {
     Peer,
     /// Our variant of a combination, beyond the paper (PSSW).
     Variant,
+    /// An estimator weighing the logged returns by the policies' probability ratios
+    /// (IS, WIS, PDIS, WPDIS, DR, WDR): only with the behavior's propensities.
+    Importance,
 }
 
 impl Method {
     /// How many methods there are.
-    pub const COUNT: usize = 10;
+    pub const COUNT: usize = 16;
 
     /// The methods of the reproduction's paper tables, in table order: all but the
     /// variant, which has a table of its own (so the paper's tables read as before).
@@ -93,13 +108,29 @@ impl Method {
         Method::Bvft,
     ];
 
-    /// Every method, in table order: the paper tables' then the variant.
+    /// The importance-sampling family, in table order.
+    pub const IMPORTANCE: [Method; 6] = [
+        Method::Is,
+        Method::Wis,
+        Method::Pdis,
+        Method::Wpdis,
+        Method::Dr,
+        Method::Wdr,
+    ];
+
+    /// Every method, in table order: the paper tables', the variant, then the
+    /// importance-sampling family.
     pub const ALL: [Method; Method::COUNT] = {
         let mut all = [Method::Pssw; Method::COUNT];
         let mut i = 0;
         while i < Method::PAPER.len() {
             all[i] = Method::PAPER[i];
             i += 1;
+        }
+        let mut j = 0;
+        while j < Method::IMPORTANCE.len() {
+            all[Method::PAPER.len() + 1 + j] = Method::IMPORTANCE[j];
+            j += 1;
         }
         all
     };
@@ -126,6 +157,12 @@ impl Method {
             Method::Opera => "OPERA",
             Method::Bvft => "BVFT",
             Method::Pssw => "PSSW",
+            Method::Is => "IS",
+            Method::Wis => "WIS",
+            Method::Pdis => "PDIS",
+            Method::Wpdis => "WPDIS",
+            Method::Dr => "DR",
+            Method::Wdr => "WDR",
         }
     }
 
@@ -142,6 +179,12 @@ impl Method {
             Method::Opera => "opera",
             Method::Bvft => "bvft",
             Method::Pssw => "pssw",
+            Method::Is => "is",
+            Method::Wis => "wis",
+            Method::Pdis => "pdis",
+            Method::Wpdis => "wpdis",
+            Method::Dr => "dr",
+            Method::Wdr => "wdr",
         }
     }
 
@@ -153,6 +196,9 @@ impl Method {
             Method::Oracle | Method::Pick => MethodKind::Skyline,
             Method::Opera | Method::Bvft => MethodKind::Peer,
             Method::Pssw => MethodKind::Variant,
+            Method::Is | Method::Wis | Method::Pdis | Method::Wpdis | Method::Dr | Method::Wdr => {
+                MethodKind::Importance
+            }
         }
     }
 
@@ -175,6 +221,20 @@ impl Method {
     /// both").
     pub fn is_combination(self) -> bool {
         self.kind() == MethodKind::Combination
+    }
+
+    /// The importance-sampling estimator this method is, if it is one.
+    pub fn importance(self) -> Option<crate::ope::importance::IsEstimator> {
+        use crate::ope::importance::IsEstimator;
+        match self {
+            Method::Is => Some(IsEstimator::Is),
+            Method::Wis => Some(IsEstimator::Wis),
+            Method::Pdis => Some(IsEstimator::Pdis),
+            Method::Wpdis => Some(IsEstimator::Wpdis),
+            Method::Dr => Some(IsEstimator::Dr),
+            Method::Wdr => Some(IsEstimator::Wdr),
+            _ => None,
+        }
     }
 
     /// Its position in [`Method::ALL`].
@@ -227,7 +287,8 @@ impl<'de> Deserialize<'de> for Method {
 
 /// The serialized keys, for error messages.
 const KEYS: [&str; Method::COUNT] = [
-    "fqe", "mb", "avg", "ssw", "sswpr", "oracle", "pick", "opera", "bvft", "pssw",
+    "fqe", "mb", "avg", "ssw", "sswpr", "oracle", "pick", "opera", "bvft", "pssw", "is", "wis",
+    "pdis", "wpdis", "dr", "wdr",
 ];
 
 /// One value per method, for some of the methods (see the [module

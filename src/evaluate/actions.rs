@@ -15,7 +15,7 @@ use crate::evaluate::EvalPolicy;
 use crate::nn::Precision;
 use crate::ope::PreparedFqeData;
 use crate::ope::fqe::next_action_draws;
-use crate::policy::{ContinuousPolicy, Policy, PolicyScratch};
+use crate::policy::{ActionDensity, ContinuousPolicy, Policy, PolicyScratch};
 use crate::seed::Streams;
 use crate::states::{QueryColumn, QuerySet, States};
 use crate::{Error, Result, Scalar};
@@ -127,6 +127,31 @@ pub trait EvaluatedActions: LogActions {
     /// Query `i`'s action as reported.
     fn query_action(set: &QuerySet<Self>, i: usize) -> QueryAction;
 
+    /// The policy's log-probability (for a box, log-density) of each logged action of
+    /// `data` at its state, or why the policy has none (an action table, a deterministic
+    /// actor, a program answering with actions).
+    ///
+    /// # Errors
+    /// If the policy fails.
+    fn logged_log_probs(
+        data: &Dataset<Self>,
+        policy: &EvalPolicy,
+    ) -> Result<std::result::Result<Vec<Scalar>, String>>;
+
+    /// The queries at rows `rows` of `data`: each state with the policy's actions there
+    /// and their weights, as [`initial_queries`](Self::initial_queries) forms them (a
+    /// box's draws from the streams `draws.label/<row * samples + j>`).
+    ///
+    /// # Errors
+    /// If the policy does not act in any state, or fails.
+    fn state_queries(
+        data: &Dataset<Self>,
+        task: &dyn Task,
+        policy: &EvalPolicy,
+        rows: &[usize],
+        draws: ActionDraws<'_>,
+    ) -> Result<InitialQueries<Self>>;
+
     /// The warnings about the policy's actions at the logged states (none for discrete
     /// actions).
     ///
@@ -158,19 +183,7 @@ impl EvaluatedActions for Vec<usize> {
         let mut queries = QuerySet::new(task.state_dim());
         let (mut weights, mut at) = (Vec::new(), Vec::new());
         match policy.acting() {
-            Some(p) => {
-                let mut probs = vec![0.0; starts.len() * n_act];
-                p.probabilities(starts.view(), &mut PolicyScratch::default(), &mut probs)?;
-                for (i, s) in starts.rows().enumerate() {
-                    for a in 0..n_act {
-                        if probs[i * n_act + a] > 0.0 {
-                            queries.push(s, a);
-                            weights.push(probs[i * n_act + a]);
-                            at.push(i);
-                        }
-                    }
-                }
-            }
+            Some(p) => return discrete_queries(&starts, p, n_act),
             None => {
                 let t = policy
                     .table()
@@ -234,6 +247,43 @@ impl EvaluatedActions for Vec<usize> {
         QueryAction::Index(set.actions[i])
     }
 
+    fn logged_log_probs(
+        data: &Dataset,
+        policy: &EvalPolicy,
+    ) -> Result<std::result::Result<Vec<Scalar>, String>> {
+        let Some(p) = policy.acting() else {
+            return Ok(Err(NO_TABLE_PROBABILITIES.into()));
+        };
+        let k = p.n_actions();
+        let (mut out, mut probs) = (Vec::with_capacity(data.len()), Vec::new());
+        let mut scratch = PolicyScratch::default();
+        for start in (0..data.len()).step_by(DENSITY_BLOCK) {
+            let rows: Vec<usize> = (start..data.len().min(start + DENSITY_BLOCK)).collect();
+            let states = data.states.select(&rows);
+            probs.resize(rows.len() * k, 0.0);
+            p.probabilities(states.view(), &mut scratch, &mut probs)?;
+            out.extend(
+                rows.iter()
+                    .enumerate()
+                    .map(|(i, &r)| probs[i * k + data.actions[r]].ln()),
+            );
+        }
+        Ok(Ok(out))
+    }
+
+    fn state_queries(
+        data: &Dataset,
+        task: &dyn Task,
+        policy: &EvalPolicy,
+        rows: &[usize],
+        _: ActionDraws<'_>,
+    ) -> Result<InitialQueries<Self>> {
+        let p = policy
+            .acting()
+            .ok_or_else(|| Error::input("policy", NO_TABLE_PROBABILITIES))?;
+        discrete_queries(&data.states.select(rows), p, task.n_actions())
+    }
+
     fn action_warnings(
         _: &Dataset,
         _: &dyn Task,
@@ -242,6 +292,62 @@ impl EvaluatedActions for Vec<usize> {
     ) -> Result<Vec<Warning>> {
         Ok(Vec::new())
     }
+}
+
+/// Why an action table gives the importance-sampling family nothing.
+const NO_TABLE_PROBABILITIES: &str = "an action table names one action per logged state, not \
+     the policy's probabilities: the importance-sampling family needs a network or a policy \
+     command";
+
+/// Logged rows asked of a policy at once for their probabilities or densities.
+const DENSITY_BLOCK: usize = 4096;
+
+/// Each of `states` with every action `p` takes there (probability above 0), weighted by
+/// that probability.
+fn discrete_queries(
+    states: &States,
+    p: &dyn Policy,
+    n_act: usize,
+) -> Result<InitialQueries<Vec<usize>>> {
+    let mut queries = QuerySet::new(states.width());
+    let (mut weights, mut at) = (Vec::new(), Vec::new());
+    let mut probs = vec![0.0; states.len() * n_act];
+    p.probabilities(states.view(), &mut PolicyScratch::default(), &mut probs)?;
+    for (i, s) in states.rows().enumerate() {
+        for a in 0..n_act {
+            if probs[i * n_act + a] > 0.0 {
+                queries.push(s, a);
+                weights.push(probs[i * n_act + a]);
+                at.push(i);
+            }
+        }
+    }
+    Ok(InitialQueries {
+        queries,
+        weights,
+        starts: at,
+    })
+}
+
+/// Each of `states` with `draws.samples` of `p`'s actions there, each of weight `1 / K`
+/// (state `i`'s draws from the streams of `ids[i]`).
+fn box_queries(
+    p: &dyn ContinuousPolicy,
+    states: &States,
+    ids: &[usize],
+    draws: ActionDraws<'_>,
+) -> Result<InitialQueries<States>> {
+    let k = draws.samples.max(1);
+    let actions = draw_actions(p, states, ids, draws)?;
+    let mut queries = QuerySet::new_box(states.width(), p.action_dim());
+    for (r, a) in actions.rows().enumerate() {
+        queries.push_box(states.row(r / k), a);
+    }
+    Ok(InitialQueries {
+        queries,
+        weights: vec![1.0 / k as Scalar; actions.len()],
+        starts: (0..actions.len()).map(|r| r / k).collect(),
+    })
 }
 
 /// The continuous policy of `policy`, or an error saying the task needs one.
@@ -288,19 +394,10 @@ impl EvaluatedActions for States {
         draws: ActionDraws<'_>,
     ) -> Result<InitialQueries<Self>> {
         let p = continuous(policy)?;
-        let k = draws.samples.max(1);
         let rows: Vec<usize> = episodes.iter().map(|&e| log.initial_rows[e]).collect();
         let starts = log.data.states.select(&rows);
-        let actions = draw_actions(p, &starts, episodes, draws)?;
-        let mut queries = QuerySet::new_box(task.state_dim(), p.action_dim());
-        for (r, a) in actions.rows().enumerate() {
-            queries.push_box(starts.row(r / k), a);
-        }
-        Ok(InitialQueries {
-            queries,
-            weights: vec![1.0 / k as Scalar; actions.len()],
-            starts: (0..actions.len()).map(|r| r / k).collect(),
-        })
+        debug_assert_eq!(starts.width(), task.state_dim());
+        box_queries(p, &starts, episodes, draws)
     }
 
     fn fqe_data(
@@ -331,6 +428,37 @@ impl EvaluatedActions for States {
 
     fn query_action(set: &QuerySet<States>, i: usize) -> QueryAction {
         QueryAction::Values(set.actions.row(i).to_vec())
+    }
+
+    fn logged_log_probs(
+        data: &ContinuousDataset,
+        policy: &EvalPolicy,
+    ) -> Result<std::result::Result<Vec<Scalar>, String>> {
+        let p = continuous(policy)?;
+        let k = p.action_dim();
+        let mut out = Vec::with_capacity(data.len());
+        let mut scratch = PolicyScratch::default();
+        for start in (0..data.len()).step_by(DENSITY_BLOCK) {
+            let end = data.len().min(start + DENSITY_BLOCK);
+            let rows: Vec<usize> = (start..end).collect();
+            let states = data.states.select(&rows);
+            let actions = &data.actions.as_slice()[start * k..end * k];
+            match p.log_density(states.view(), actions, &mut scratch)? {
+                ActionDensity::Values(v) => out.extend(v),
+                ActionDensity::Unavailable(why) => return Ok(Err(why)),
+            }
+        }
+        Ok(Ok(out))
+    }
+
+    fn state_queries(
+        data: &ContinuousDataset,
+        _: &dyn Task,
+        policy: &EvalPolicy,
+        rows: &[usize],
+        draws: ActionDraws<'_>,
+    ) -> Result<InitialQueries<Self>> {
+        box_queries(continuous(policy)?, &data.states.select(rows), rows, draws)
     }
 
     fn action_warnings(

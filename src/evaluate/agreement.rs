@@ -4,7 +4,7 @@
 //! target networks could carry rewards over the candidate's horizon.
 
 use super::checks::{Warning, WarningKind};
-use super::selection::SELECTION_METHODS;
+use super::selection::DIRECT_METHODS;
 use super::{Estimates, EvaluateConfig, TerminationReport};
 use crate::Scalar;
 use crate::env::{Task, UserTask};
@@ -89,7 +89,7 @@ pub fn disagreement(fqe: SideValue, mb: SideValue, suspect: Suspect) -> Option<W
     } else {
         None
     };
-    let methods: Vec<Method> = SELECTION_METHODS
+    let methods: Vec<Method> = DIRECT_METHODS
         .into_iter()
         .filter(|&m| Some(m) != favoured)
         .collect();
@@ -329,7 +329,7 @@ mod tests {
             Suspect::default(),
         )
         .unwrap();
-        assert_eq!(w.methods, SELECTION_METHODS.to_vec());
+        assert_eq!(w.methods, DIRECT_METHODS.to_vec());
         // FQE's members spread a tenth of MB's: FQE favoured, unless they stopped short.
         let w = disagreement(
             side(100.0, 2.0, 0.1),
@@ -343,7 +343,7 @@ mod tests {
             mb: false,
         };
         let w = disagreement(side(100.0, 2.0, 0.1), side(70.0, 2.0, 1.0), fqe_short).unwrap();
-        assert_eq!(w.methods, SELECTION_METHODS.to_vec());
+        assert_eq!(w.methods, DIRECT_METHODS.to_vec());
         assert!(w.message.contains("stopped before"), "{}", w.message);
         // MB's members agree exactly (rollouts that cannot end): not favoured either.
         let in_doubt = Suspect {
@@ -351,7 +351,7 @@ mod tests {
             mb: true,
         };
         let w = disagreement(side(33.0, 1.0, 2.0), side(99.0, 0.0, 0.0), in_doubt).unwrap();
-        assert_eq!(w.methods, SELECTION_METHODS.to_vec());
+        assert_eq!(w.methods, DIRECT_METHODS.to_vec());
     }
 
     #[test]

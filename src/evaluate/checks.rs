@@ -4,7 +4,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use super::selection::SELECTION_METHODS;
+use super::selection::DIRECT_METHODS;
 use super::support::ActionSupport;
 use super::{QueryResult, TerminationReport};
 use crate::Scalar;
@@ -44,10 +44,12 @@ pub enum WarningKind {
     MethodsDisagree,
     /// FQE's members stopped before their target syncs covered the policy's horizon.
     FqeUnderPropagated,
+    /// The importance weights' effective sample size is a small share of the episodes.
+    LowEffectiveSampleSize,
 }
 
-// The model-based methods are SELECTION_METHODS without its first, FQE.
-const _: () = assert!(matches!(SELECTION_METHODS[0], Method::Fqe));
+// The model-based methods are DIRECT_METHODS without its first, FQE.
+const _: () = assert!(matches!(DIRECT_METHODS[0], Method::Fqe));
 
 /// The methods weighted by the ensembles' spreads.
 const SPREAD_WEIGHTED: [Method; 3] = [Method::Ssw, Method::Sswpr, Method::Pssw];
@@ -71,9 +73,9 @@ impl WarningKind {
             WarningKind::Input
             | WarningKind::ActionsOutsideLog
             | WarningKind::SaturatedActions
-            | WarningKind::MethodsDisagree => SELECTION_METHODS.to_vec(),
+            | WarningKind::MethodsDisagree => DIRECT_METHODS.to_vec(),
             // MB alone does not read FQE.
-            WarningKind::FqeUnderPropagated => SELECTION_METHODS
+            WarningKind::FqeUnderPropagated => DIRECT_METHODS
                 .into_iter()
                 .filter(|&m| m != Method::Mb)
                 .collect(),
@@ -81,8 +83,9 @@ impl WarningKind {
             WarningKind::RolloutsCannotEnd
             | WarningKind::RolloutLength
             | WarningKind::PoorTerminationModel
-            | WarningKind::UnreachableTermination => SELECTION_METHODS[1..].to_vec(),
+            | WarningKind::UnreachableTermination => DIRECT_METHODS[1..].to_vec(),
             WarningKind::DegenerateSpread => SPREAD_WEIGHTED.to_vec(),
+            WarningKind::LowEffectiveSampleSize => Method::IMPORTANCE.to_vec(),
         }
     }
 }

@@ -31,6 +31,23 @@ pub struct ValueIntervals {
     pub methods: MethodMap<ValueInterval>,
 }
 
+impl ValueIntervals {
+    /// Adds the interval of each method of `refits` from its values on the refits, around
+    /// its estimate in `value` (none where the estimate or a refit is not finite).
+    pub(super) fn add_refits(
+        &mut self,
+        value: &MethodMap<Option<Scalar>>,
+        refits: Vec<(Method, Vec<Scalar>)>,
+    ) {
+        for (m, r) in refits {
+            let estimate = value.get(m).copied().flatten();
+            if let Some(i) = estimate.and_then(|e| bootstrap_interval(e, r, self.level)) {
+                self.methods.insert(m, i);
+            }
+        }
+    }
+}
+
 /// What a refit's value reads of the initial-state queries.
 pub(super) struct ValueQueryWeights<'a> {
     /// Per query, its weight (its action's probability or share of draws).

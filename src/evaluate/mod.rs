@@ -19,6 +19,7 @@ mod agreement;
 pub mod candidates;
 mod checks;
 pub mod figure;
+pub mod importance;
 mod intervals;
 mod models;
 use models::{ModelBased, ModelBasedInputs, fit_models, model_based};
@@ -394,6 +395,10 @@ pub struct Evaluation {
     /// warning. `None` without model rollouts, and in evaluations written before it.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub rollout_states: Option<StateSupport>,
+    /// The importance-sampling family's weights (docs/method.md §20), when the log
+    /// carries the behavior's propensities; its values are in `value`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub importance: Option<importance::ImportanceReport>,
     /// The inputs the evaluation read, each with its SHA-256 (filled by the caller that
     /// read them; empty from [`evaluate`] itself).
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
@@ -710,19 +715,12 @@ pub fn evaluate_policy<C: EvaluatedActions>(
     config: &Checked<EvaluateConfig>,
     progress: &dyn Progress,
 ) -> Result<Evaluation> {
-    let PolicyInputs {
-        policy,
-        queries,
-        warnings,
-    } = inputs;
-    let config: &EvaluateConfig = config;
+    let (policy, config) = (inputs.policy, &**config);
     check_policy::<C>(config, policy)?;
     let (log, terminated) = (&shared.log, shared.terminated);
-    let (termination, reason) = shared.termination.clone();
     let starts = ValueQueries::new(log, task, policy, config)?;
     let (n_init, used) = (starts.queries.len(), starts.episodes);
-    let all = starts.followed_by(queries);
-
+    let all = starts.followed_by(inputs.queries);
     let every = starts.every.as_ref().map(|(q, _)| q);
     let est = estimates(task, shared, policy, (&all, every), config, progress)?;
     let init_w = &starts.weights[..];
@@ -730,18 +728,22 @@ pub fn evaluate_policy<C: EvaluatedActions>(
     let (q_fqe, mb, skipped) = (est.q_fqe, est.mb, est.skipped);
     let results = query_results(&all, &q_fqe, mb.as_ref());
     let (initial, user) = results.split_at(n_init);
-    let (value, value_spread) = policy_value(initial, init_w, used);
+    let (mut value, value_spread) = policy_value(initial, init_w, used);
+    let (importance, importance_refits) = importance::merge(est.importance, &mut value);
     let value_states = starts.report(&value, est.fqe_every.as_ref(), log.episodes());
     let opera = opera_of(config, (&q_fqe, mb.as_ref()), &value, (user, init_w, used))?;
-    let intervals = intervals::value_intervals(
+    let mut intervals = intervals::value_intervals(
         config,
         &starts.refit_inputs(),
         (&q_fqe, mb.as_ref().map(ModelBased::refits)),
         (&value, opera.as_ref()),
     );
-    let termination = termination_report((termination, reason), mb.as_ref(), n_init);
+    if let Some(iv) = intervals.as_mut() {
+        iv.add_refits(&value, importance_refits);
+    }
+    let termination = termination_report(shared.termination.clone(), mb.as_ref(), n_init);
     let mut warnings = checks::all_warnings(
-        warnings,
+        inputs.warnings,
         task,
         (&log.data, terminated),
         (&termination, initial),
@@ -757,6 +759,7 @@ pub fn evaluate_policy<C: EvaluatedActions>(
         &warnings,
     );
     warnings.extend(from_values);
+    warnings.extend(importance.as_ref().and_then(importance::ess_warning));
     Ok(Evaluation {
         task: task.spec().clone(),
         config: recorded_config(config, task, (termination.rule, policy)),
@@ -780,6 +783,7 @@ pub fn evaluate_policy<C: EvaluatedActions>(
         opera,
         value_states,
         model_checks: shared.mbe_checks,
+        importance,
         inputs: Vec::new(),
     })
 }
@@ -1094,6 +1098,8 @@ struct EstimatorOutputs<C: QueryColumn> {
     skipped: Option<String>,
     /// BVFT's queries and FQE's member predictions on them, if BVFT runs.
     bvft: Option<(BvftQueries<C>, Predictions)>,
+    /// The importance-sampling family, when the log carries the behavior's propensities.
+    importance: Option<importance::ImportanceOutputs>,
 }
 
 /// Fits both ensembles (networks in `config.precision`) and predicts at every query.
@@ -1159,6 +1165,7 @@ fn estimates<C: EvaluatedActions>(
         ),
     };
     let fqe_stops = fqe.stops();
+    let importance = importance::importance((task, log), policy, &fqe, config)?;
     Ok(EstimatorOutputs {
         q_fqe,
         fqe_every,
@@ -1166,6 +1173,7 @@ fn estimates<C: EvaluatedActions>(
         mb,
         skipped,
         bvft,
+        importance,
     })
 }
 

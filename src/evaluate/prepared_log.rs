@@ -6,6 +6,7 @@ use serde::{Deserialize, Serialize};
 
 use super::EvaluateConfig;
 use super::support::StateReference;
+use crate::data::behavior::PropensityColumn;
 use crate::data::log::{Log, LogActions};
 use crate::data::{ActionColumn, Dataset};
 use crate::ope::fqe_split;
@@ -59,6 +60,9 @@ pub struct PreparedLog<A: ActionColumn = Vec<usize>> {
     pub(super) val: Dataset<A>,
     /// What the model rollouts' states are measured against, built when first asked for.
     state_reference: std::sync::OnceLock<Option<StateReference>>,
+    /// The behavior's log-propensity of each row's action and the column it came from,
+    /// when the log carries them.
+    pub(super) behavior: Option<(PropensityColumn, Vec<Scalar>)>,
 }
 
 impl<A: LogActions> PreparedLog<A> {
@@ -83,7 +87,9 @@ impl<A: LogActions> PreparedLog<A> {
         let val_episodes = ((episodes as Scalar * config.fqe_val_fraction).round() as usize)
             .clamp(1, episodes - 1);
         let (train, val) = fqe_split(&log.data, val_episodes)?;
+        let behavior = log.behavior.as_ref().map(|b| (b.column, b.log_values()));
         Ok(PreparedLog {
+            behavior,
             original,
             data: log.data,
             initial_rows,

@@ -13,9 +13,9 @@ use crate::Scalar;
 use crate::estimate::selection::{PolicyResampling, SelectionMetrics, ranking, selection_metrics};
 use crate::estimate::{Method, MethodMap};
 
-/// The methods a selection table reports, in column order, where they ran: those of
-/// [`METHODS`], then the peers OPERA and BVFT.
-pub const SELECTION_METHODS: [Method; 8] = {
+/// The methods that read FQE's or the models' estimates: those of [`METHODS`], then the
+/// peers OPERA and BVFT (what the warnings about fits and rollouts concern).
+pub const DIRECT_METHODS: [Method; 8] = {
     let mut all = [Method::Bvft; 8];
     let mut i = 0;
     while i < METHODS.len() {
@@ -23,6 +23,24 @@ pub const SELECTION_METHODS: [Method; 8] = {
         i += 1;
     }
     all[METHODS.len()] = Method::Opera;
+    all
+};
+
+/// The methods a selection table reports, in column order, where they ran: the
+/// [`DIRECT_METHODS`], then the importance-sampling family (with propensities in the
+/// log).
+pub const SELECTION_METHODS: [Method; 14] = {
+    let mut all = [Method::Wdr; 14];
+    let mut i = 0;
+    while i < DIRECT_METHODS.len() {
+        all[i] = DIRECT_METHODS[i];
+        i += 1;
+    }
+    let mut j = 0;
+    while j < Method::IMPORTANCE.len() {
+        all[DIRECT_METHODS.len() + j] = Method::IMPORTANCE[j];
+        j += 1;
+    }
     all
 };
 

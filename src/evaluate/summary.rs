@@ -5,6 +5,36 @@ use std::fmt::Write as _;
 use super::{EvalPolicy, Evaluation, METHODS};
 use crate::estimate::Method;
 
+/// The importance-sampling family's values and weights, when the log carried
+/// propensities.
+fn write_importance(out: &mut String, r: &Evaluation) {
+    let Some(i) = &r.importance else {
+        return;
+    };
+    if let Some(why) = &i.skipped {
+        let _ = writeln!(out, "importance sampling skipped: {why}");
+        return;
+    }
+    for m in Method::IMPORTANCE {
+        if let Some(v) = r.value.get(m).copied().flatten() {
+            let _ = writeln!(out, "{:<8} {v:>8.3}", m.name());
+        }
+    }
+    let _ = writeln!(
+        out,
+        "importance weights (behavior from {}): effective sample size {:.1} of {} episodes, \
+         largest weight {:.1}% of their sum, {} episode(s) of weight 0",
+        i.behavior,
+        i.effective_sample_size.unwrap_or(0.0),
+        i.episodes,
+        100.0 * i.max_weight_share.unwrap_or(0.0),
+        i.zero_weight_episodes.unwrap_or(0)
+    );
+    for (m, why) in &i.failed {
+        let _ = writeln!(out, "{m}: no value ({why})");
+    }
+}
+
 /// A policy program's batches and the time its answers took (`None` for a policy that is
 /// not a program).
 pub fn traffic(policy: &EvalPolicy) -> Option<String> {
@@ -74,6 +104,7 @@ fn write_summary(out: &mut String, r: &Evaluation) {
         );
     }
     write_peers(out, r);
+    write_importance(out, r);
     let _ = writeln!(
         out,
         "ensemble spread (mean member std at the initial states): FQE {:.3}, MB {}",

@@ -1,5 +1,5 @@
 //! Importance-sampling estimators of a policy's value from logged episodes
-//! (docs/method.md §19): trajectory-wise IS, weighted IS, per-decision IS, weighted
+//! (docs/method.md §20): trajectory-wise IS, weighted IS, per-decision IS, weighted
 //! per-decision IS, per-decision doubly robust and its weighted form (Thomas and Brunskill
 //! 2016). They read, per logged step, the reward and the ratio `pi_e(a | s) / pi_b(a | s)`
 //! of the logged action's probability (or density) under the evaluated and the behavior
@@ -21,7 +21,7 @@
 
 use crate::{Error, Result, Scalar};
 
-/// Which importance-sampling estimator (docs/method.md §19).
+/// Which importance-sampling estimator (docs/method.md §20).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum IsEstimator {
@@ -135,6 +135,43 @@ impl IsLog {
             bounds,
             gamma,
         })
+    }
+
+    /// The log of a resample of its episodes, episode `i` taken `counts[i]` times (in
+    /// order), with the step of this log each of its steps came from (to select per-step
+    /// [`DrTerms`] alike).
+    ///
+    /// # Errors
+    /// [`Error::InvalidInput`] if `counts` does not have one count per episode, or takes
+    /// no episode.
+    pub fn resample(&self, counts: &[usize]) -> Result<(IsLog, Vec<usize>)> {
+        if counts.len() != self.episodes() {
+            return Err(Error::input(
+                "importance sampling",
+                format!("{} counts for {} episodes", counts.len(), self.episodes()),
+            ));
+        }
+        let (mut rows, mut bounds) = (Vec::new(), Vec::new());
+        for (i, &c) in counts.iter().enumerate() {
+            for _ in 0..c {
+                bounds.push(rows.len());
+                rows.extend(self.steps(i));
+            }
+        }
+        if rows.is_empty() {
+            return Err(Error::input(
+                "importance sampling",
+                "a resample of no episode",
+            ));
+        }
+        bounds.push(rows.len());
+        let log = IsLog {
+            rewards: rows.iter().map(|&r| self.rewards[r]).collect(),
+            ratios: rows.iter().map(|&r| self.ratios[r]).collect(),
+            bounds,
+            gamma: self.gamma,
+        };
+        Ok((log, rows))
     }
 
     /// Number of episodes.

@@ -62,6 +62,43 @@ pub trait ContinuousPolicy: Send + Sync + std::fmt::Debug {
     ) -> Option<Vec<Scalar>> {
         None
     }
+
+    /// The policy's log-density of each row of `actions` (row-major, `rows x
+    /// action_dim`) at the same row of `states`, what importance sampling weighs a
+    /// logged action by; [`ActionDensity::Unavailable`] with the reason where the policy
+    /// has none (a deterministic policy; a program, which answers with actions only).
+    ///
+    /// # Errors
+    /// If the policy fails.
+    fn log_density(
+        &self,
+        _states: MatRef<'_, Scalar>,
+        _actions: &[Scalar],
+        _scratch: &mut PolicyScratch,
+    ) -> Result<ActionDensity> {
+        Ok(ActionDensity::Unavailable(
+            "the policy answers with actions only, not their densities".into(),
+        ))
+    }
+}
+
+/// A continuous policy's log-densities of given actions, or why it has none.
+#[derive(Clone, Debug, PartialEq)]
+pub enum ActionDensity {
+    /// One log-density per row.
+    Values(Vec<Scalar>),
+    /// Why the policy has no density at these actions.
+    Unavailable(String),
+}
+
+/// How far inside `[-1, 1]` a logged action is moved before `atanh`, so that an action on
+/// the box's edge (float rounding of `tanh` at large inputs) has a finite density.
+const TANH_EDGE: Scalar = 1e-6;
+
+/// `ln N(x; mean, exp(log_std)^2)`.
+fn normal_log_density(x: Scalar, mean: Scalar, log_std: Scalar) -> Scalar {
+    let z = (x - mean) / log_std.exp();
+    -0.5 * z * z - log_std - 0.5 * (2.0 * std::f64::consts::PI as Scalar).ln()
 }
 
 /// Rows asked of a policy at once by [`draw_actions`].
@@ -361,5 +398,66 @@ impl ContinuousPolicy for Actor {
             }
         }
         Some(out)
+    }
+
+    /// The Gaussian's density of each action, through the squash: for `tanh`, the
+    /// density of `x = atanh(u)` (`u` the action scaled onto `[-1, 1]`, kept within
+    /// `1e-6` of the edges) times the Jacobian `1 / ((1 - u^2) (high - low) / 2)`; for a
+    /// clip, the Gaussian's density inside the box, and no density at all when an action
+    /// lies on a bound (a clipped Gaussian has an atom there).
+    fn log_density(
+        &self,
+        states: MatRef<'_, Scalar>,
+        actions: &[Scalar],
+        scratch: &mut PolicyScratch,
+    ) -> Result<ActionDensity> {
+        let (rows, k) = (states.nrows(), self.bounds.dim());
+        if self.is_deterministic() {
+            return Ok(ActionDensity::Unavailable(
+                "a deterministic actor has no density: importance sampling needs a                  stochastic policy"
+                    .into(),
+            ));
+        }
+        let (lo, hi) = (self.bounds.low(), self.bounds.high());
+        if self.spec.squash == Squash::Clip {
+            let on_bound = actions
+                .chunks_exact(k)
+                .filter(|a| a.iter().enumerate().any(|(j, &v)| v <= lo[j] || v >= hi[j]))
+                .count();
+            if on_bound > 0 {
+                return Ok(ActionDensity::Unavailable(format!(
+                    "{on_bound} logged action(s) lie on a bound of the box, where the                      clipped Gaussian actor has an atom, not a density"
+                )));
+            }
+        }
+        let mut raw = Vec::new();
+        self.raw(states, scratch, &mut raw);
+        let cols = raw.len().checked_div(rows).unwrap_or(0);
+        let mut out = vec![0.0; rows];
+        for (i, total) in out.iter_mut().enumerate() {
+            for j in 0..k {
+                let mean = raw[i * cols + j];
+                let log_std = match &self.spec.log_std {
+                    LogStd::Fixed(s) => s[j],
+                    LogStd::FromNetwork { min, max } => raw[i * cols + k + j].clamp(*min, *max),
+                    // Handled above: a deterministic actor has no density.
+                    LogStd::Deterministic => unreachable!("deterministic actors return early"),
+                };
+                let a = actions[i * k + j];
+                *total += match self.spec.squash {
+                    Squash::Clip => normal_log_density(a, mean, log_std),
+                    Squash::Tanh => {
+                        let u = self
+                            .bounds
+                            .scale(j, a)
+                            .clamp(-1.0 + TANH_EDGE, 1.0 - TANH_EDGE);
+                        normal_log_density(u.atanh(), mean, log_std)
+                            - (1.0 - u * u).ln()
+                            - (0.5 * (hi[j] - lo[j])).ln()
+                    }
+                };
+            }
+        }
+        Ok(ActionDensity::Values(out))
     }
 }

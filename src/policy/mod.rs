@@ -24,7 +24,7 @@ pub mod process;
 pub mod roles;
 pub mod rollout;
 
-pub use actor::{Actor, ActorSpec, ContinuousPolicy, LogStd, Squash, draw_actions};
+pub use actor::{ActionDensity, Actor, ActorSpec, ContinuousPolicy, LogStd, Squash, draw_actions};
 pub use roles::Role;
 
 /// Reusable buffers for a policy's forward passes.

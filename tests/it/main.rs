@@ -33,6 +33,7 @@ mod peers;
 mod policy_command;
 mod policy_data;
 mod precision;
+mod propensities;
 mod pssw;
 mod reward_models;
 mod seeds;

@@ -198,6 +198,7 @@ fn arrays(terminations: [bool; 4], truncations: [bool; 4]) -> LogArrays {
         terminations: terminations.to_vec(),
         truncations: truncations.to_vec(),
         names: ArrayNames::Minari,
+        behavior: None,
     }
 }
 

@@ -1,0 +1,283 @@
+//! The importance-sampling family in an evaluation (docs/method.md §20): where the log
+//! carries the behavior's propensities, the candidate's probability (or density) of each
+//! logged action gives the ratios [`crate::ope::importance`] weighs the logged rewards by,
+//! and FQE's Q gives the doubly robust pair their `Q(s_t, a_t)` and `V(s_t)`. This module
+//! gathers those inputs, runs the six estimators, and reports the weights' effective
+//! sample size with its warning.
+
+use serde::{Deserialize, Serialize};
+
+use super::actions::{ActionDraws, EvaluatedActions};
+use super::checks::Warning;
+use super::prepared_log::PreparedLog;
+use super::{EvalPolicy, EvaluateConfig, WarningKind, action_samples};
+use crate::combine::stats::query_medians;
+use crate::env::{Task, UserTask};
+use crate::estimate::{Method, MethodMap};
+use crate::ope::FittedFqe;
+use crate::ope::Perturbation;
+use crate::ope::importance::{DrTerms, IsLog};
+use crate::seed::Streams;
+use crate::states::Queries;
+use crate::{Result, Scalar};
+use rand::RngExt;
+
+/// The effective sample size, as a share of the log's episodes, below which an evaluation
+/// warns that the importance weights rest on few episodes (docs/method.md §20).
+pub const ESS_WARN_SHARE: Scalar = 0.1;
+
+/// What the importance-sampling family saw of one candidate on the log.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ImportanceReport {
+    /// The log's column the behavior's propensities came from (`behavior_prob`, ...).
+    pub behavior: String,
+    /// Episodes the estimates are over (every episode of the log).
+    pub episodes: usize,
+    /// Why the family has no estimate for this candidate, if it has none.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub skipped: Option<String>,
+    /// The trajectory weights' effective sample size, `(sum rho)^2 / sum rho^2`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub effective_sample_size: Option<Scalar>,
+    /// The largest trajectory weight's share of their sum.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub max_weight_share: Option<Scalar>,
+    /// Episodes whose weight is 0 (the candidate never takes one of its logged actions).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub zero_weight_episodes: Option<usize>,
+    /// Estimators of the family that gave no value, each with why.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub failed: Vec<(Method, String)>,
+}
+
+/// The family's values and report for one candidate.
+pub(super) struct ImportanceOutputs {
+    /// Each estimator's value, where it has one.
+    pub(super) values: Vec<(Method, Scalar)>,
+    /// Each estimator's values on the bootstrap refits (empty without a bootstrap
+    /// perturbation): what its interval is from.
+    pub(super) refits: Vec<(Method, Vec<Scalar>)>,
+    /// What the evaluation reports.
+    pub(super) report: ImportanceReport,
+}
+
+/// The family's values written into `value`, and its report and refits apart (none
+/// without propensities).
+pub(super) fn merge(
+    outputs: Option<ImportanceOutputs>,
+    value: &mut MethodMap<Option<Scalar>>,
+) -> (Option<ImportanceReport>, Vec<(Method, Vec<Scalar>)>) {
+    let Some(o) = outputs else {
+        return (None, Vec::new());
+    };
+    for (m, v) in o.values {
+        value.insert(m, Some(v));
+    }
+    (Some(o.report), o.refits)
+}
+
+/// The importance-sampling family for `policy` on `log`, when the log carries
+/// propensities (`None` otherwise); `fqe` gives the doubly robust estimators their Q.
+///
+/// # Errors
+/// If the policy or FQE's prediction fails.
+pub(super) fn importance<C: EvaluatedActions>(
+    (task, log): (&UserTask, &PreparedLog<C>),
+    policy: &EvalPolicy,
+    fqe: &FittedFqe,
+    config: &EvaluateConfig,
+) -> Result<Option<ImportanceOutputs>> {
+    let Some((column, behavior)) = &log.behavior else {
+        return Ok(None);
+    };
+    let mut report = ImportanceReport {
+        behavior: column.name().to_string(),
+        episodes: log.episodes(),
+        skipped: None,
+        effective_sample_size: None,
+        max_weight_share: None,
+        zero_weight_episodes: None,
+        failed: Vec::new(),
+    };
+    let skip = |mut report: ImportanceReport, why: String| {
+        report.skipped = Some(why);
+        Ok(Some(ImportanceOutputs {
+            values: Vec::new(),
+            refits: Vec::new(),
+            report,
+        }))
+    };
+    let target = match C::logged_log_probs(&log.data, policy)? {
+        Ok(t) => t,
+        Err(why) => return skip(report, why),
+    };
+    let ratios: Vec<Scalar> = target
+        .iter()
+        .zip(behavior)
+        .map(|(e, b)| (e - b).exp())
+        .collect();
+    if let Some(i) = ratios.iter().position(|w| !w.is_finite()) {
+        let why = format!(
+            "the ratio of the candidate's to the behavior's probability overflows at \
+             logged row {i} (log-ratio {:.1})",
+            target[i] - behavior[i]
+        );
+        return skip(report, why);
+    }
+    let is_log = IsLog::new(
+        log.data.rewards.clone(),
+        ratios,
+        &log.initial_rows,
+        task.spec().gamma,
+    )?;
+    let finals = is_log.final_weights();
+    let total: Scalar = finals.iter().sum();
+    report.effective_sample_size = Some(is_log.effective_sample_size());
+    report.max_weight_share =
+        (total > 0.0).then(|| finals.iter().copied().fold(0.0, Scalar::max) / total);
+    report.zero_weight_episodes = Some(finals.iter().filter(|&&w| w == 0.0).count());
+    let dr = dr_terms((task, log), policy, fqe, config)?;
+    let mut values = Vec::new();
+    for m in Method::IMPORTANCE {
+        match estimate(&is_log, m, (&dr.q, &dr.v)) {
+            Ok(x) => values.push((m, x)),
+            Err(e) => report.failed.push((m, e.to_string())),
+        }
+    }
+    let refits = if config.perturbation == Perturbation::Bootstrap && dr.members.len() > 1 {
+        refit_values(&is_log, &dr, &values, config.seed)?
+    } else {
+        Vec::new()
+    };
+    Ok(Some(ImportanceOutputs {
+        values,
+        refits,
+        report,
+    }))
+}
+
+/// Method `m`'s value on `log` with FQE's `Q(s_t, a_t)` and `V(s_t)` per step `(q, v)`
+/// (read only by the doubly robust pair).
+fn estimate(log: &IsLog, m: Method, (q, v): (&[Scalar], &[Scalar])) -> Result<Scalar> {
+    let which = m
+        .importance()
+        .ok_or_else(|| crate::Error::input("importance sampling", format!("{m} is not one")))?;
+    log.estimate(which, which.needs_q().then_some(DrTerms { q, v }))
+}
+
+/// Each estimator's values on the refits: refit `b` reads a resample of the log's
+/// episodes (as many, with replacement, from the stream `(seed,
+/// "evaluate/interval/importance-episodes")`, item `b`) and, for the doubly robust pair,
+/// FQE member `b`'s Q in place of the median (under a bootstrap perturbation member `b`
+/// is itself a refit). An estimator without a value on some refit gets no refits.
+fn refit_values(
+    log: &IsLog,
+    dr: &DrInputs,
+    values: &[(Method, Scalar)],
+    seed: u64,
+) -> Result<Vec<(Method, Vec<Scalar>)>> {
+    let streams = Streams::new(seed, "evaluate/interval/importance-episodes");
+    let n = log.episodes();
+    let mut out: Vec<(Method, Option<Vec<Scalar>>)> =
+        values.iter().map(|&(m, _)| (m, Some(Vec::new()))).collect();
+    for (b, member) in dr.members.iter().enumerate() {
+        let mut rng = streams.item(b);
+        let mut counts = vec![0; n];
+        for _ in 0..n {
+            counts[rng.random_range(0..n)] += 1;
+        }
+        let (resampled, rows) = log.resample(&counts)?;
+        let q: Vec<Scalar> = rows.iter().map(|&r| member.0[r]).collect();
+        let v: Vec<Scalar> = rows.iter().map(|&r| member.1[r]).collect();
+        for (m, refits) in &mut out {
+            match (refits.as_mut(), estimate(&resampled, *m, (&q, &v))) {
+                (Some(r), Ok(x)) => r.push(x),
+                _ => *refits = None,
+            }
+        }
+    }
+    Ok(out
+        .into_iter()
+        .filter_map(|(m, r)| r.map(|r| (m, r)))
+        .collect())
+}
+
+/// What the doubly robust pair read of FQE at every logged step: the medians' `Q(s_t,
+/// a_t)` and `V(s_t)`, and each member's.
+struct DrInputs {
+    q: Vec<Scalar>,
+    v: Vec<Scalar>,
+    /// Per member, its `(Q, V)` per step.
+    members: Vec<(Vec<Scalar>, Vec<Scalar>)>,
+}
+
+/// FQE's `Q(s_t, a_t)` at every logged step and `V(s_t)`, its mean over the policy's
+/// actions at `s_t` (every action weighted by its probability, or `K` draws from the
+/// streams `(seed, "evaluate/dr-actions/...")`), for the median and each member.
+fn dr_terms<C: EvaluatedActions>(
+    (task, log): (&UserTask, &PreparedLog<C>),
+    policy: &EvalPolicy,
+    fqe: &FittedFqe,
+    config: &EvaluateConfig,
+) -> Result<DrInputs> {
+    let space = task.action_space();
+    let logged: Queries<'_, C> = Queries {
+        states: &log.data.states,
+        actions: log.data.actions.rows(),
+    };
+    let q_all = fqe.predict_in(logged, space)?;
+    let rows: Vec<usize> = (0..log.data.len()).collect();
+    let draws = ActionDraws {
+        samples: action_samples(config, policy),
+        seed: config.seed,
+        label: "evaluate/dr-actions",
+    };
+    let at = C::state_queries(&log.data, task as &dyn Task, policy, &rows, draws)?;
+    let on = fqe.predict_in(at.queries.queries(), space)?;
+    let mean_over_actions = |value: &dyn Fn(usize) -> Scalar| {
+        let mut v = vec![0.0; rows.len()];
+        for (i, (&s, w)) in at.starts.iter().zip(&at.weights).enumerate() {
+            v[s] += w * value(i);
+        }
+        v
+    };
+    let medians = query_medians(&on);
+    let members = (0..on.members())
+        .map(|b| {
+            let q = (0..rows.len()).map(|r| q_all.get(b, r)).collect();
+            (q, mean_over_actions(&|i| on.get(b, i)))
+        })
+        .collect();
+    Ok(DrInputs {
+        q: query_medians(&q_all),
+        v: mean_over_actions(&|i| medians[i]),
+        members,
+    })
+}
+
+/// The warning when the trajectory weights' effective sample size is below
+/// [`ESS_WARN_SHARE`] of the episodes.
+pub(super) fn ess_warning(report: &ImportanceReport) -> Option<Warning> {
+    let ess = report.effective_sample_size?;
+    let n = report.episodes as Scalar;
+    if ess >= ESS_WARN_SHARE * n {
+        return None;
+    }
+    Some(Warning {
+        kind: WarningKind::LowEffectiveSampleSize,
+        methods: WarningKind::LowEffectiveSampleSize.methods(),
+        message: format!(
+            "the importance weights rest on few episodes: effective sample size {ess:.1} of \
+             {} episodes ({:.1}%, below {:.0}%), the largest weight {:.0}% of their sum; \
+             the importance-sampling family's values are likely far off",
+            report.episodes,
+            100.0 * ess / n.max(1.0),
+            100.0 * ESS_WARN_SHARE,
+            100.0 * report.max_weight_share.unwrap_or(0.0)
+        ),
+        remedy: "read FQE, MB or their combinations instead; a candidate closer to the \
+                 behavior, or a log from a behavior that explores more, gives the family \
+                 more episodes"
+            .into(),
+    })
+}
