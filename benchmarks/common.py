@@ -38,14 +38,26 @@ def act(c, s, rng, low=None, high=None):
     if c["kind"] == "greedy":
         if c["epsilon"] > 0 and rng.random() < c["epsilon"]:
             return rng.randrange(len(c["weight"]))
-        q = [sum(w * x for w, x in zip(row, s)) + b for row, b in zip(c["weight"], c["bias"])]
-        return max(range(len(q)), key=lambda a: (q[a], -a))
+        return greedy_action(c, s)
     if c["kind"] == "actor":
         raw = [sum(w * x for w, x in zip(row, s)) + b for row, b in zip(c["weight"], c["bias"])]
         if c["squash"] == "tanh":
             return [lo + (math.tanh(x) + 1.0) / 2.0 * (hi - lo) for x, lo, hi in zip(raw, low, high)]
         return [max(lo, min(hi, x)) for x, lo, hi in zip(raw, low, high)]
     return controller_act(c["controller"], c["params"], list(s))
+
+
+def greedy_action(c, s):
+    """A greedy candidate's action at `s` without its random share: `argmax_a W[a] . s +
+    b[a]`, ties to the lowest index."""
+    q = [sum(w * x for w, x in zip(row, s)) + b for row, b in zip(c["weight"], c["bias"])]
+    return max(range(len(q)), key=lambda a: (q[a], -a))
+
+
+def eps_greedy_prob(greedy, epsilon, k, a):
+    """The probability an epsilon-greedy policy over `k` actions whose greedy action is
+    `greedy` takes action `a`."""
+    return (1.0 - epsilon) * (a == greedy) + epsilon / k
 
 
 def is_stochastic(c):
@@ -112,9 +124,10 @@ def write_candidate(name, c, directory, lower, upper):
     return f"policy-command {name}={sys.executable} {serve} {c['controller']} {params}".rstrip()
 
 
-def write_log(rows, path):
+def write_log(rows, path, propensity=None):
     """Transitions `(s, a, r, s2, terminated, truncated)` as D4RL's arrays: integer
-    actions, or float action vectors (n x k)."""
+    actions, or float action vectors (n x k); with `propensity(s, a)` (the behavior's
+    probability of `a` at `s`), its value per transition as the array `behavior_prob`."""
     n, d = len(rows), len(rows[0][0])
     if isinstance(rows[0][1], int):
         actions = npy("<i8", (n,), [r[1] for r in rows])
@@ -129,6 +142,8 @@ def write_log(rows, path):
         ("terminals", npy("|b1", (n,), [bool(r[4]) for r in rows])),
         ("timeouts", npy("|b1", (n,), [bool(r[5]) for r in rows])),
     ]
+    if propensity is not None:
+        members.append(("behavior_prob", npy("<f8", (n,), [float(propensity(r[0], r[1])) for r in rows])))
     write_npz(path, members, zipfile.ZIP_STORED)
 
 
@@ -150,11 +165,13 @@ def widened_bounds(rows, margin=0.25, fixed=None):
     return lower, upper
 
 
-def write_task(out, meta, rows, spec, candidates, truth):
-    """Writes a task's directory: log.npz, spec.json, policies.txt, candidates/,
-    truth.json (name to true value) and task.json (what the task is)."""
+def write_task(out, meta, rows, spec, candidates, truth, propensity=None):
+    """Writes a task's directory: log.npz (with the behavior's `propensity` of each
+    logged action when given), spec.json, policies.txt, candidates/, truth.json (name to
+    true value) and task.json (what the task is)."""
     os.makedirs(out, exist_ok=True)
-    write_log(rows, os.path.join(out, "log.npz"))
+    write_log(rows, os.path.join(out, "log.npz"), propensity)
+    meta = dict(meta, behavior_prob=propensity is not None)
     with open(os.path.join(out, "spec.json"), "w") as f:
         json.dump(spec, f, indent=2)
     lines = [f"# {meta['name']}'s candidates (benchmarks/)"]

@@ -7,7 +7,8 @@ import json
 import math
 import os
 
-METHODS = ["fqe", "mb", "avg", "ssw", "sswpr", "pssw", "opera", "bvft", "d3rlpy-fqe"]
+METHODS = ["fqe", "mb", "avg", "ssw", "sswpr", "pssw", "opera", "bvft", "is", "wis", "pdis", "wpdis", "dr", "wdr",
+           "d3rlpy-fqe"]
 PEER = "d3rlpy-fqe"
 WITHIN = 0.10
 
@@ -110,8 +111,8 @@ def share(pair):
 
 
 def totals(results):
-    lines = ["| method | mean normalised abs error | mean Spearman | tasks with Spearman >= 0.8 | mean regret@1 "
-             "| within 10% | 90% interval holds the truth |", "|---|---|---|---|---|---|---|"]
+    lines = ["| method | tasks | mean normalised abs error | mean Spearman | tasks with Spearman >= 0.8 "
+             "| mean regret@1 | within 10% | 90% interval holds the truth |", "|---|---|---|---|---|---|---|---|"]
     for m in METHODS:
         rows = [r["rows"][m] for r in results if m in r["rows"]]
         if not rows:
@@ -123,7 +124,7 @@ def totals(results):
         within = (sum(r["within"][0] for r in rows), sum(r["within"][1] for r in rows))
         covered = (sum(r["covered"][0] for r in rows), sum(r["covered"][1] for r in rows))
         good = sum(1 for x in rho if x >= 0.8)
-        lines.append(f"| {m.upper()} | {fmt(nae)} | {fmt(mean(rho))} | {good}/{len(rho)} | {fmt(regret)} "
+        lines.append(f"| {m.upper()} | {len(rows)} | {fmt(nae)} | {fmt(mean(rho))} | {good}/{len(rho)} | {fmt(regret)} "
                      f"| {share(within)} ({100 * within[0] / max(within[1], 1):.0f}%) | {share(covered)} |")
     return lines
 
@@ -315,7 +316,13 @@ def write_report(out, tasks, doc, machine, extra, eval_name="eval", others=()):
         "d3rlpy 2.8.1's continuous FQE with ssw's FQE settings, the peer, run on each continuous",
         "task's directory by `python benchmarks/d3rlpy_fqe.py DIR` in a virtual environment with",
         "d3rlpy and torch (its discrete FQE takes only deterministic policies, so not the",
-        "epsilon-greedy candidates of pole and acrobot, and was not run). What the numbers show,",
+        "epsilon-greedy candidates of pole and acrobot, and was not run). IS, WIS, PDIS, WPDIS,",
+        "DR and WDR (docs/method.md §20) run where the log carries the behavior's propensities",
+        "(`behavior_prob`) and the candidate has a probability of each logged action: on the",
+        "discrete tasks (pole, springs, acrobot), whose behaviors are epsilon-greedy; the",
+        "continuous tasks' candidates are deterministic, which have no density. A weighted one",
+        "has no value where every episode's weight reaches 0 (the table counts the candidates",
+        "that have one). What the numbers show,",
         "and why some tasks defeat every method: [benchmarks/README.md](../benchmarks/README.md#what-it-found).",
         "",
         f"Machine: {machine}. Evaluations took {wall / 60:.1f} min of wall time in all "

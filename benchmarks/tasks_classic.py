@@ -32,7 +32,7 @@ import sys
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "scripts"))
 from candidate_tasks import PoleTask, ReachTask  # noqa: E402
-from common import GAMMA, act, true_values, write_task  # noqa: E402
+from common import GAMMA, act, eps_greedy_prob, true_values, write_task  # noqa: E402
 from scale_tasks import Springs  # noqa: E402
 
 SEED = 1
@@ -55,7 +55,13 @@ def pole():
     }
     spec = {"n_actions": 2, "lower": [-h for h in t.hi], "upper": list(t.hi)}
     kind = "classic, 4 features, 2 actions, 500-step limit, terminates (learned)"
-    return t, cands, spec, kind, "the balancing law with 40% random actions", lambda s, rng: t.behave(s, rng)
+
+    def prob(s, a):
+        greedy = 1 if sum(wi * si for wi, si in zip(t.balance, s)) > 0 else 0
+        return eps_greedy_prob(greedy, t.behavior_epsilon, 2, a)
+
+    return (t, cands, spec, kind, "the balancing law with 40% random actions",
+            lambda s, rng: t.behave(s, rng), prob)
 
 
 def reach():
@@ -63,7 +69,10 @@ def reach():
     cands = {f"k{k}": {"kind": "actor", "weight": [[-k, -k, 0.0]], "bias": [0.0], "squash": "clip"}
              for k in (0.1, 0.5, 1.0, 2.0)}
     kind = "classic, 2 features + step, 1 force, 100-step limit, no termination"
-    return t, cands, t.spec(), kind, "-(x + v) plus N(0, 0.7), clipped", lambda s, rng: [t.behave(s, rng)]
+    # A clipped Gaussian has atoms at the bounds, and the candidates are deterministic: no
+    # propensities (the importance-sampling family needs a stochastic candidate).
+    return (t, cands, t.spec(), kind, "-(x + v) plus N(0, 0.7), clipped",
+            lambda s, rng: [t.behave(s, rng)], None)
 
 
 def springs():
@@ -87,8 +96,12 @@ def springs():
     def behave(s, rng):
         return rng.randrange(3) if rng.random() < t.behavior_epsilon else t.behavior(s)
 
+    def prob(s, a):
+        return eps_greedy_prob(t.behavior(s), t.behavior_epsilon, 3, a)
+
     kind = "classic, 16 features + step, 3 actions, 200-step limit, no termination"
-    return t, cands, {"n_actions": 3, **t.spec()}, kind, "a threshold damping law with 30% random actions", behave
+    return (t, cands, {"n_actions": 3, **t.spec()}, kind,
+            "a threshold damping law with 30% random actions", behave, prob)
 
 
 TASKS = {"pole": pole, "reach": reach, "springs": springs}
@@ -107,7 +120,7 @@ def episode(task, s, policy, rng):
 
 
 def build(name, out, episodes):
-    task, cands, spec, kind, behavior_text, behave = TASKS[name]()
+    task, cands, spec, kind, behavior_text, behave, prob = TASKS[name]()
     low, high = spec.get("action_low"), spec.get("action_high")
     rng = random.Random(f"{SEED}/{name}")
     rows, firsts = [], []
@@ -125,7 +138,7 @@ def build(name, out, episodes):
             "horizon": task.horizon, "time_feature": "time_feature" in spec,
             "candidates": {k: ("linear actor (clip), .npz" if c["kind"] == "actor"
                                else f"linear greedy network, epsilon {c['epsilon']}") for k, c in cands.items()}}
-    return write_task(out, meta, rows, spec, cands, truth)
+    return write_task(out, meta, rows, spec, cands, truth, prob)
 
 
 def main():

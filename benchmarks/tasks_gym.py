@@ -23,7 +23,7 @@ import gymnasium as gym
 import numpy as np
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from common import GAMMA, act, true_values, widened_bounds, write_task  # noqa: E402
+from common import GAMMA, act, eps_greedy_prob, greedy_action, true_values, widened_bounds, write_task  # noqa: E402
 
 SEED = 1
 
@@ -51,6 +51,12 @@ def noisy(c, sd, low, high):
 
 def eps_greedy(c):
     return lambda o, rng: act(c, o, rng)
+
+
+def greedy_propensity(c):
+    """The probability greedy candidate `c` (with its epsilon) takes `a` at `s`."""
+    k = len(c["weight"])
+    return lambda s, a: eps_greedy_prob(greedy_action(c, s), c["epsilon"], k, a)
 
 
 def lqr_double_pendulum():
@@ -183,6 +189,7 @@ def tasks():
             env="Acrobot-v1", episodes=300, box=None, time_feature=False,
             kind="classic, 6 features, 3 actions, 500-step limit, terminates at the goal (learned)",
             behavior=lambda low, high: eps_greedy(greedy(acro(1.0, -1.0), 0.3)),
+            propensity=greedy_propensity(greedy(acro(1.0, -1.0), 0.3)),
             behavior_text="torque against joint 1's velocity and with joint 2's, 30% random actions",
             candidates={
                 "j1j2-0": greedy(acro(1.0, -1.0), 0.0),
@@ -264,7 +271,7 @@ def build(name, out):
     meta = {"name": name, "env": t["env"], "kind": t["kind"], "behavior": t["behavior_text"],
             "horizon": horizon, "time_feature": t["time_feature"],
             "candidates": {k: describe(v) for k, v in candidates.items()}}
-    return write_task(out, meta, rows, spec, candidates, truth)
+    return write_task(out, meta, rows, spec, candidates, truth, t.get("propensity"))
 
 
 def describe(c):
