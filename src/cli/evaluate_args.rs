@@ -16,6 +16,7 @@ use ssw::evaluate::{
 };
 use ssw::nn::Precision;
 use ssw::ope::{FqeConfig, FqeFloor, KeepRule, MbeConfig, Perturbation, RewardModel, Termination};
+use ssw::policy::behavior::BehaviorSource;
 use ssw::policy::process::ProcessPolicy;
 use ssw::states::{QuerySet, States};
 
@@ -190,6 +191,16 @@ pub struct EvaluateArgs {
     /// stopping and keep rules alone.
     #[arg(long, default_value = "horizon", value_parser = parse_from_str::<FqeFloor>)]
     pub(super) fqe_floor: FqeFloor,
+    /// Where importance sampling's behavior propensities come from (docs/method.md §20).
+    ///
+    /// A log may carry them (a behavior_prob, behavior_log_prob or pscore column;
+    /// docs/inputs.md). estimate (the default): otherwise fit a behavior model to the log
+    /// (a softmax network over discrete actions, a Gaussian with a state-dependent mean
+    /// and spread for a box) once, shared by every candidate, its held-out likelihood
+    /// in evaluation.json. log-only: without propensities in the log, no importance
+    /// sampling.
+    #[arg(long, value_enum, default_value_t = BehaviorSource::Estimate)]
+    pub(super) behavior: BehaviorSource,
     /// Model-based step budget per net (the paper's: 50000).
     #[arg(long, default_value_t = 50_000)]
     pub(super) mbe_steps: usize,
@@ -426,6 +437,7 @@ pub(super) fn config_of(args: &EvaluateArgs) -> EvaluateConfig {
         interval_level: args.interval_level,
         model_check_transitions: args.model_check_transitions,
         fqe_floor: args.fqe_floor,
+        behavior: args.behavior,
         ..EvaluateConfig::default()
     }
 }

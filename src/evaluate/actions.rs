@@ -15,6 +15,7 @@ use crate::evaluate::EvalPolicy;
 use crate::nn::Precision;
 use crate::ope::PreparedFqeData;
 use crate::ope::fqe::next_action_draws;
+use crate::policy::behavior::LoggedActions;
 use crate::policy::{ActionDensity, ContinuousPolicy, Policy, PolicyScratch};
 use crate::seed::Streams;
 use crate::states::{QueryColumn, QuerySet, States};
@@ -126,6 +127,10 @@ pub trait EvaluatedActions: LogActions {
 
     /// Query `i`'s action as reported.
     fn query_action(set: &QuerySet<Self>, i: usize) -> QueryAction;
+
+    /// The actions of `data` as a behavior model reads them (`n_actions` for discrete
+    /// ones).
+    fn logged(data: &Dataset<Self>, n_actions: usize) -> LoggedActions<'_>;
 
     /// The policy's log-probability (for a box, log-density) of each logged action of
     /// `data` at its state, or why the policy has none (an action table, a deterministic
@@ -245,6 +250,10 @@ impl EvaluatedActions for Vec<usize> {
 
     fn query_action(set: &QuerySet, i: usize) -> QueryAction {
         QueryAction::Index(set.actions[i])
+    }
+
+    fn logged(data: &Dataset, n_actions: usize) -> LoggedActions<'_> {
+        LoggedActions::Indices(&data.actions, n_actions)
     }
 
     fn logged_log_probs(
@@ -428,6 +437,10 @@ impl EvaluatedActions for States {
 
     fn query_action(set: &QuerySet<States>, i: usize) -> QueryAction {
         QueryAction::Values(set.actions.row(i).to_vec())
+    }
+
+    fn logged(data: &ContinuousDataset, _: usize) -> LoggedActions<'_> {
+        LoggedActions::Vectors(&data.actions)
     }
 
     fn logged_log_probs(

@@ -17,10 +17,15 @@ use crate::estimate::{Method, MethodMap};
 use crate::ope::FittedFqe;
 use crate::ope::Perturbation;
 use crate::ope::importance::{DrTerms, IsLog};
+use crate::policy::behavior::{BehaviorReport, BehaviorSource};
+use crate::progress::Progress;
 use crate::seed::Streams;
 use crate::states::Queries;
 use crate::{Result, Scalar};
 use rand::RngExt;
+
+/// [`ImportanceReport::behavior`] for propensities from a fitted behavior model.
+pub const ESTIMATED: &str = "estimated";
 
 /// The effective sample size, as a share of the log's episodes, below which an evaluation
 /// warns that the importance weights rest on few episodes (docs/method.md §20).
@@ -29,8 +34,12 @@ pub const ESS_WARN_SHARE: Scalar = 0.1;
 /// What the importance-sampling family saw of one candidate on the log.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct ImportanceReport {
-    /// The log's column the behavior's propensities came from (`behavior_prob`, ...).
+    /// The log's column the behavior's propensities came from (`behavior_prob`, ...), or
+    /// `estimated` for a behavior model fitted to the log.
     pub behavior: String,
+    /// The fitted behavior model's held-out likelihood and calibration, when estimated.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub behavior_model: Option<BehaviorReport>,
     /// Episodes the estimates are over (every episode of the log).
     pub episodes: usize,
     /// Why the family has no estimate for this candidate, if it has none.
@@ -85,13 +94,15 @@ pub(super) fn importance<C: EvaluatedActions>(
     (task, log): (&UserTask, &PreparedLog<C>),
     policy: &EvalPolicy,
     fqe: &FittedFqe,
-    config: &EvaluateConfig,
+    (config, progress): (&EvaluateConfig, &dyn Progress),
 ) -> Result<Option<ImportanceOutputs>> {
-    let Some((column, behavior)) = &log.behavior else {
+    let given = log.behavior.as_ref();
+    if given.is_none() && config.behavior == BehaviorSource::LogOnly {
         return Ok(None);
-    };
+    }
     let mut report = ImportanceReport {
-        behavior: column.name().to_string(),
+        behavior: given.map_or(ESTIMATED, |(c, _)| c.name()).to_string(),
+        behavior_model: None,
         episodes: log.episodes(),
         skipped: None,
         effective_sample_size: None,
@@ -111,31 +122,27 @@ pub(super) fn importance<C: EvaluatedActions>(
         Ok(t) => t,
         Err(why) => return skip(report, why),
     };
-    let ratios: Vec<Scalar> = target
-        .iter()
-        .zip(behavior)
-        .map(|(e, b)| (e - b).exp())
-        .collect();
-    if let Some(i) = ratios.iter().position(|w| !w.is_finite()) {
-        let why = format!(
-            "the ratio of the candidate's to the behavior's probability overflows at \
-             logged row {i} (log-ratio {:.1})",
-            target[i] - behavior[i]
-        );
-        return skip(report, why);
-    }
+    let behavior: &[Scalar] = match given {
+        Some((_, b)) => b,
+        None => match log.estimated_behavior(task, config.seed, progress) {
+            Ok(e) => {
+                report.behavior_model = Some(e.report.clone());
+                &e.log_probs
+            }
+            Err(why) => return skip(report, format!("the behavior model failed: {why}")),
+        },
+    };
+    let ratios = match ratios(&target, behavior) {
+        Ok(r) => r,
+        Err(why) => return skip(report, why),
+    };
     let is_log = IsLog::new(
         log.data.rewards.clone(),
         ratios,
         &log.initial_rows,
         task.spec().gamma,
     )?;
-    let finals = is_log.final_weights();
-    let total: Scalar = finals.iter().sum();
-    report.effective_sample_size = Some(is_log.effective_sample_size());
-    report.max_weight_share =
-        (total > 0.0).then(|| finals.iter().copied().fold(0.0, Scalar::max) / total);
-    report.zero_weight_episodes = Some(finals.iter().filter(|&&w| w == 0.0).count());
+    describe_weights(&is_log, &mut report);
     let dr = dr_terms((task, log), policy, fqe, config)?;
     let mut values = Vec::new();
     for m in Method::IMPORTANCE {
@@ -154,6 +161,34 @@ pub(super) fn importance<C: EvaluatedActions>(
         refits,
         report,
     }))
+}
+
+/// Each step's ratio `exp(log pi_e - log pi_b)`, or why one is not finite.
+fn ratios(target: &[Scalar], behavior: &[Scalar]) -> std::result::Result<Vec<Scalar>, String> {
+    let ratios: Vec<Scalar> = target
+        .iter()
+        .zip(behavior)
+        .map(|(e, b)| (e - b).exp())
+        .collect();
+    match ratios.iter().position(|w| !w.is_finite()) {
+        None => Ok(ratios),
+        Some(i) => Err(format!(
+            "the ratio of the candidate's to the behavior's probability overflows at \
+             logged row {i} (log-ratio {:.1})",
+            target[i] - behavior[i]
+        )),
+    }
+}
+
+/// The trajectory weights' effective sample size, largest share and zero count, into
+/// `report`.
+fn describe_weights(is_log: &IsLog, report: &mut ImportanceReport) {
+    let finals = is_log.final_weights();
+    let total: Scalar = finals.iter().sum();
+    report.effective_sample_size = Some(is_log.effective_sample_size());
+    report.max_weight_share =
+        (total > 0.0).then(|| finals.iter().copied().fold(0.0, Scalar::max) / total);
+    report.zero_weight_episodes = Some(finals.iter().filter(|&&w| w == 0.0).count());
 }
 
 /// Method `m`'s value on `log` with FQE's `Q(s_t, a_t)` and `V(s_t)` per step `(q, v)`

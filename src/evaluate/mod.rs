@@ -57,6 +57,7 @@ use crate::ope::{
     RolloutDiagnostics, StopReason, Termination, TerminationRecord, logged_termination,
 };
 use crate::parallel;
+use crate::policy::behavior::BehaviorSource;
 use crate::predictions::Predictions;
 use crate::progress::Progress;
 use crate::states::{QueryColumn, QuerySet};
@@ -138,6 +139,14 @@ pub struct EvaluateConfig {
     /// reads as [`FqeFloor::Off`], the rule it was run with.
     #[serde(default = "FqeFloor::off", skip_serializing_if = "FqeFloor::is_off")]
     pub fqe_floor: FqeFloor,
+    /// Where the importance-sampling family's behavior propensities come from when the
+    /// log has none (docs/method.md §20): [`BehaviorSource::Estimate`] by default; a
+    /// configuration written without the field reads as [`BehaviorSource::LogOnly`].
+    #[serde(
+        default = "BehaviorSource::log_only",
+        skip_serializing_if = "BehaviorSource::is_log_only"
+    )]
+    pub behavior: BehaviorSource,
 }
 
 /// Queries per lockstep batch of `evaluate`'s model rollouts ([`RolloutRequest::chunk`]):
@@ -212,6 +221,7 @@ impl Default for EvaluateConfig {
             interval_level: DEFAULT_INTERVAL_LEVEL,
             model_check_transitions: DEFAULT_MODEL_CHECK_TRANSITIONS,
             fqe_floor: FqeFloor::default(),
+            behavior: BehaviorSource::default(),
         }
     }
 }
@@ -1165,7 +1175,7 @@ fn estimates<C: EvaluatedActions>(
         ),
     };
     let fqe_stops = fqe.stops();
-    let importance = importance::importance((task, log), policy, &fqe, config)?;
+    let importance = importance::importance((task, log), policy, &fqe, (config, progress))?;
     Ok(EstimatorOutputs {
         q_fqe,
         fqe_every,

@@ -5,11 +5,15 @@
 use serde::{Deserialize, Serialize};
 
 use super::EvaluateConfig;
+use super::actions::EvaluatedActions;
 use super::support::StateReference;
 use crate::data::behavior::PropensityColumn;
 use crate::data::log::{Log, LogActions};
 use crate::data::{ActionColumn, Dataset};
+use crate::env::Task;
 use crate::ope::fqe_split;
+use crate::policy::behavior::{BehaviorConfig, BehaviorModel, BehaviorReport};
+use crate::progress::Progress;
 use crate::seed::stream;
 use crate::{Error, Result, Scalar};
 
@@ -63,6 +67,16 @@ pub struct PreparedLog<A: ActionColumn = Vec<usize>> {
     /// The behavior's log-propensity of each row's action and the column it came from,
     /// when the log carries them.
     pub(super) behavior: Option<(PropensityColumn, Vec<Scalar>)>,
+    /// The behavior model fitted to the log when the log carries no propensities, built
+    /// when a candidate first needs it (or why it could not be).
+    estimated: std::sync::OnceLock<std::result::Result<EstimatedBehavior, String>>,
+}
+
+/// A behavior model's log-probability of every logged action, and its report.
+#[derive(Clone, Debug)]
+pub(super) struct EstimatedBehavior {
+    pub(super) log_probs: Vec<Scalar>,
+    pub(super) report: BehaviorReport,
 }
 
 impl<A: LogActions> PreparedLog<A> {
@@ -90,6 +104,7 @@ impl<A: LogActions> PreparedLog<A> {
         let behavior = log.behavior.as_ref().map(|b| (b.column, b.log_values()));
         Ok(PreparedLog {
             behavior,
+            estimated: std::sync::OnceLock::new(),
             original,
             data: log.data,
             initial_rows,
@@ -107,6 +122,44 @@ impl<A: ActionColumn> PreparedLog<A> {
         self.state_reference
             .get_or_init(|| StateReference::new(&self.data.states, &self.data.episode))
             .as_ref()
+    }
+
+    /// The behavior model fitted to FQE's training split (validated on its validation
+    /// split) from the stream `(seed, "evaluate/behavior")`, with its log-probability of
+    /// every logged action: fitted on first use and shared by every candidate; `Err`
+    /// with why it could not be fitted.
+    pub(super) fn estimated_behavior(
+        &self,
+        task: &dyn Task,
+        seed: u64,
+        progress: &dyn Progress,
+    ) -> &std::result::Result<EstimatedBehavior, String>
+    where
+        A: EvaluatedActions,
+    {
+        self.estimated.get_or_init(|| {
+            progress.stage("behavior model (for importance sampling)", 1);
+            let fit = || -> Result<EstimatedBehavior> {
+                let n = task.n_actions();
+                let model = BehaviorModel::fit(
+                    task.scaler()?,
+                    (
+                        (&self.train.states, A::logged(&self.train, n)),
+                        (&self.val.states, A::logged(&self.val, n)),
+                    ),
+                    &BehaviorConfig::default(),
+                    &mut stream(seed, "evaluate/behavior"),
+                )?;
+                let log_probs = model.log_probs(&self.data.states, A::logged(&self.data, n))?;
+                Ok(EstimatedBehavior {
+                    log_probs,
+                    report: model.report().clone(),
+                })
+            };
+            let out = fit().map_err(|e| e.to_string());
+            progress.advance();
+            out
+        })
     }
 
     pub(super) fn episodes(&self) -> usize {

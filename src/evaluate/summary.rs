@@ -22,14 +22,35 @@ fn write_importance(out: &mut String, r: &Evaluation) {
     }
     let _ = writeln!(
         out,
-        "importance weights (behavior from {}): effective sample size {:.1} of {} episodes, \
-         largest weight {:.1}% of their sum, {} episode(s) of weight 0",
-        i.behavior,
+        "importance weights (the behavior's propensities {}): effective sample size {:.1} of \
+         {} episodes, largest weight {} of their sum, {} episode(s) of weight 0",
+        if i.behavior == super::importance::ESTIMATED {
+            "estimated by the model below".to_string()
+        } else {
+            format!("from the log's {}", i.behavior)
+        },
         i.effective_sample_size.unwrap_or(0.0),
         i.episodes,
-        100.0 * i.max_weight_share.unwrap_or(0.0),
+        i.max_weight_share
+            .map_or("n/a".to_string(), |s| format!("{:.1}%", 100.0 * s)),
         i.zero_weight_episodes.unwrap_or(0)
     );
+    if let Some(b) = &i.behavior_model {
+        let _ = writeln!(
+            out,
+            "behavior model ({}, fitted to the log's {} training transitions): held-out \
+             log-likelihood {:.3} per transition against {:.3} for a state-independent one{}",
+            match b.model {
+                crate::policy::behavior::BehaviorKind::Softmax => "a softmax network",
+                crate::policy::behavior::BehaviorKind::Gaussian => "a Gaussian network",
+            },
+            b.transitions.0,
+            b.val_log_likelihood,
+            b.baseline_log_likelihood,
+            b.calibration_error
+                .map_or(String::new(), |c| format!(", calibration error {c:.3}"))
+        );
+    }
     for (m, why) in &i.failed {
         let _ = writeln!(out, "{m}: no value ({why})");
     }

@@ -2,10 +2,12 @@
 //! first step.
 //!
 //! A [`Trainer`] owns the tape, the gradient buffer and the optimizer state of one
-//! network. Three losses cover the project: regression of every output (model-based nets),
+//! network. These losses cover the project: regression of every output (model-based nets),
 //! regression of the output picked per row by an action index (Q-networks: FQE and DQN),
 //! with a mean squared or Huber loss, and the binary cross-entropy of one logit (learned
-//! termination). A non-finite loss is reported as an error and
+//! termination); and two likelihoods of a behavior model: the softmax cross-entropy of
+//! logits against logged actions and the Gaussian negative log-likelihood of logged
+//! action vectors. A non-finite loss is reported as an error and
 //! the parameters are left untouched.
 
 use faer::MatRef;
@@ -100,6 +102,60 @@ impl<T: Float> Trainer<T> {
             ));
         }
         self.output_step(net, (x, y), |rec, out, yv| rec.bce_logits(out, yv))
+    }
+
+    /// One step of the softmax cross-entropy of `net`'s outputs, read as logits, against
+    /// one action per row of `x` (a discrete policy's likelihood). Returns the loss
+    /// before the update.
+    ///
+    /// # Errors
+    /// If the shapes do not fit `net`, an action is out of range, or the loss or a
+    /// gradient is not finite ([`Error::NonFinite`]).
+    pub fn softmax_step(
+        &mut self,
+        net: &mut Network<T>,
+        x: MatRef<'_, T>,
+        actions: &[usize],
+    ) -> Result<T> {
+        check_batch(net, x, actions.len())?;
+        if let Some(&a) = actions.iter().find(|&&a| a >= net.outputs()) {
+            return Err(Error::input(
+                "actions",
+                format!("action {a} out of range for {} outputs", net.outputs()),
+            ));
+        }
+        let dummy = MatRef::from_column_major_slice(&[], 0, 0);
+        self.output_step(net, (x, dummy), |rec, out, _| {
+            rec.softmax_xent(out, actions)
+        })
+    }
+
+    /// One step of the Gaussian negative log-likelihood of `y` (`rows x k`) under
+    /// `net`'s `2k` outputs, the means then the log standard deviations clamped to
+    /// `log_std` (a density model of a box's actions). Returns the loss before the
+    /// update.
+    ///
+    /// # Errors
+    /// If the shapes do not fit `net` (`2k` outputs), or the loss or a gradient is not
+    /// finite ([`Error::NonFinite`]).
+    pub fn gaussian_step(
+        &mut self,
+        net: &mut Network<T>,
+        x: MatRef<'_, T>,
+        y: MatRef<'_, T>,
+        log_std: (T, T),
+    ) -> Result<T> {
+        check_batch(net, x, y.nrows())?;
+        if net.outputs() != 2 * y.ncols() {
+            return Err(Error::shape(
+                "Gaussian outputs",
+                format!("{} (a mean and a log-std per target column)", 2 * y.ncols()),
+                net.outputs(),
+            ));
+        }
+        self.output_step(net, (x, y), |rec, out, yv| {
+            rec.gaussian_nll(out, yv, log_std)
+        })
     }
 
     /// One step of `loss(outputs, targets)` on `net`'s whole output (the shapes checked by

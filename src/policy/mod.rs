@@ -16,6 +16,7 @@ use crate::seed::Rng;
 use crate::{Error, Result, Scalar};
 
 pub mod actor;
+pub mod behavior;
 pub mod continuous_rollout;
 pub mod dqn;
 pub mod fixtures;

@@ -103,8 +103,10 @@ fn shared_fits_give_each_policy_its_own_evaluation() {
             ssw::estimate::Method::Opera => e.opera.as_ref().unwrap().weighting.value,
             m => e.value[m].unwrap(),
         };
+        // The importance-sampling family's refits may all agree (every weight 0).
+        let importance = m.kind() == ssw::estimate::MethodKind::Importance;
         assert!(
-            i.lo < v && v < i.hi,
+            (i.lo < v && v < i.hi) || (importance && i.lo <= v && v <= i.hi),
             "{m:?}: {v} outside [{}, {}]",
             i.lo,
             i.hi
@@ -115,7 +117,12 @@ fn shared_fits_give_each_policy_its_own_evaluation() {
     }
     let names: Vec<_> = iv.methods.methods().collect();
     use ssw::estimate::Method::*;
-    assert_eq!(names, vec![Fqe, Mb, Avg, Ssw, Sswpr, Opera, Pssw]);
+    assert_eq!(
+        names[..7],
+        [Fqe, Mb, Avg, Ssw, Sswpr, Opera, Pssw],
+        "then the importance-sampling family, its behavior estimated"
+    );
+    assert!(names[7..].iter().all(|m| m.importance().is_some()) && names.len() > 7);
 }
 
 fn ssw() -> Command {

@@ -648,3 +648,90 @@ fn bce_logits_value_and_gradient() {
     let v = rec.value(l)[(0, 0)];
     assert!(v.is_finite(), "{v}");
 }
+
+/// The softmax cross-entropy of logits matches its definition, stays finite for large
+/// logits and has the gradient `(softmax(z) - onehot(a)) / m` by finite differences.
+#[test]
+fn softmax_xent_value_and_gradient() {
+    let mut rng = Rng::seed_from_u64(11);
+    let (mut p, ids) = normal_params(&[(6, 3)], &mut rng);
+    let actions = [0, 2, 1, 1, 0, 2];
+    let z = p.slice(ids[0]).to_vec();
+    let want: Scalar = actions
+        .iter()
+        .enumerate()
+        .map(|(r, &a)| {
+            let row: Vec<Scalar> = (0..3).map(|j| z[r + j * 6]).collect();
+            let norm: Scalar = row.iter().map(|v| v.exp()).sum();
+            -(row[a].exp() / norm).ln()
+        })
+        .sum::<Scalar>()
+        / 6.0;
+    let mut tape = Tape::new();
+    let got = {
+        let mut rec = tape.record(&p);
+        let zv = rec.param(ids[0]);
+        let l = rec.softmax_xent(zv, &actions);
+        rec.value(l)[(0, 0)]
+    };
+    assert!((got - want).abs() < 1e-12, "{got} vs {want}");
+    let build = |rec: &mut Recorder<'_>| {
+        let zv = rec.param(ids[0]);
+        rec.softmax_xent(zv, &actions)
+    };
+    let err = max_grad_error(&p, build, None).expect("no relu");
+    assert!(err < TOL, "softmax cross-entropy gradient: {err}");
+    p.slice_mut(ids[0]).iter_mut().for_each(|v| *v *= 1000.0);
+    let mut rec = tape.record(&p);
+    let zv = rec.param(ids[0]);
+    let l = rec.softmax_xent(zv, &actions);
+    assert!(rec.value(l)[(0, 0)].is_finite());
+}
+
+/// The Gaussian negative log-likelihood matches its definition, has the gradients in
+/// the means, the log-stds and the targets by finite differences, and none through a
+/// log-std the clamp holds.
+#[test]
+fn gaussian_nll_value_and_gradient() {
+    let mut rng = Rng::seed_from_u64(12);
+    let (mut p, ids) = normal_params(&[(5, 4), (5, 2)], &mut rng);
+    let (lo, hi) = (-3.0, 1.5);
+    let out = p.slice(ids[0]).to_vec();
+    let y = p.slice(ids[1]).to_vec();
+    let want: Scalar = (0..5)
+        .map(|r| {
+            (0..2)
+                .map(|j| {
+                    let (mean, ls) = (out[r + j * 5], out[r + (2 + j) * 5].clamp(lo, hi));
+                    let sd = ls.exp();
+                    0.5 * ((y[r + j * 5] - mean) / sd).powi(2)
+                        + ls
+                        + 0.5 * (2.0 * std::f64::consts::PI).ln()
+                })
+                .sum::<Scalar>()
+        })
+        .sum::<Scalar>()
+        / 5.0;
+    let mut tape = Tape::new();
+    let got = {
+        let mut rec = tape.record(&p);
+        let (o, t) = (rec.param(ids[0]), rec.param(ids[1]));
+        let l = rec.gaussian_nll(o, t, (lo, hi));
+        rec.value(l)[(0, 0)]
+    };
+    assert!((got - want).abs() < 1e-12, "{got} vs {want}");
+    let build = |rec: &mut Recorder<'_>| {
+        let (o, t) = (rec.param(ids[0]), rec.param(ids[1]));
+        rec.gaussian_nll(o, t, (lo, hi))
+    };
+    let err = max_grad_error(&p, build, None).expect("no relu");
+    assert!(err < TOL, "Gaussian NLL gradient: {err}");
+    // A log-std beyond the clamp gets no gradient.
+    p.slice_mut(ids[0])[2 * 5] = 4.0;
+    let mut grads = p.zeros_like();
+    let mut rec = tape.record(&p);
+    let (o, t) = (rec.param(ids[0]), rec.param(ids[1]));
+    let l = rec.gaussian_nll(o, t, (lo, hi));
+    rec.backward(l, &mut grads);
+    assert_eq!(grads.slice(ids[0])[2 * 5], 0.0);
+}

@@ -297,3 +297,90 @@ fn the_weights_identities_hold() {
         prop_weighting_ignores_a_common_scale as fn(Vec<(u8, i8, u8)>, u8) -> TestResult,
     );
 }
+
+/// The behavior estimated instead of given (docs/method.md §20): a softmax behavior model
+/// fitted to the fixed log's states (one-hot) and actions recovers the empirical action
+/// frequencies, and the estimates with its propensities move from those with the true
+/// ones by the amounts printed (`--nocapture`) and bounded here.
+#[test]
+fn an_estimated_behavior_moves_the_estimates_by_a_measured_amount() {
+    use ssw::policy::behavior::{BehaviorConfig, BehaviorModel, LoggedActions};
+    use ssw::states::States;
+    let episodes = log(60, 1);
+    let steps: Vec<Step> = episodes.iter().flatten().copied().collect();
+    let onehot = |s: usize| {
+        [
+            Scalar::from(u8::from(s == 0)),
+            Scalar::from(u8::from(s == 1)),
+        ]
+    };
+    let states = States::from_flat(
+        2,
+        steps.iter().flat_map(|&(_, s, _, _)| onehot(s)).collect(),
+    )
+    .unwrap();
+    let actions: Vec<usize> = steps.iter().map(|&(_, _, a, _)| a).collect();
+    let scaler = ssw::scaling::FeatureScaler::new(vec![0.0; 2], vec![1.0; 2]).unwrap();
+    let model = BehaviorModel::fit(
+        scaler,
+        (
+            (&states, LoggedActions::Indices(&actions, 2)),
+            (&states, LoggedActions::Indices(&actions, 2)),
+        ),
+        &BehaviorConfig::default(),
+        &mut <ssw::seed::Rng as rand::SeedableRng>::seed_from_u64(3),
+    )
+    .unwrap();
+    let lp = model
+        .log_probs(&states, LoggedActions::Indices(&actions, 2))
+        .unwrap();
+    // The model's pi(a = 1 | s) against the log's frequency of a = 1 in s.
+    for s in 0..TERMINAL {
+        let rows: Vec<usize> = (0..steps.len()).filter(|&i| steps[i].1 == s).collect();
+        let freq =
+            rows.iter().filter(|&&i| actions[i] == 1).count() as Scalar / rows.len() as Scalar;
+        let i = rows[0];
+        let p1 = if actions[i] == 1 {
+            lp[i].exp()
+        } else {
+            1.0 - lp[i].exp()
+        };
+        assert!(
+            (p1 - freq).abs() < 0.02,
+            "state {s}: model {p1} against frequency {freq}"
+        );
+    }
+    let report = model.report();
+    assert!(
+        report.val_log_likelihood > report.baseline_log_likelihood - 1e-9,
+        "{report:?}"
+    );
+    let (mut rewards, mut ratios, mut starts) = (Vec::new(), Vec::new(), Vec::new());
+    let mut row = 0;
+    for e in &episodes {
+        starts.push(rewards.len());
+        for &(_, s, a, r) in e {
+            rewards.push(r);
+            ratios.push(prob(&TARGET, s, a) / lp[row].exp());
+            row += 1;
+        }
+    }
+    let estimated = IsLog::new(rewards, ratios, &starts, GAMMA).unwrap();
+    let given = is_log(&episodes);
+    let (q, v) = exact_terms(&episodes);
+    let terms = Some(DrTerms { q: &q, v: &v });
+    for which in IsEstimator::ALL {
+        let (a, b) = (
+            given.estimate(which, terms).unwrap(),
+            estimated.estimate(which, terms).unwrap(),
+        );
+        println!(
+            "{which:?}: given {a:.4}, estimated {b:.4}, moved {:+.4}",
+            b - a
+        );
+        assert!(
+            (a - b).abs() < 0.25 * (1.0 + a.abs()),
+            "{which:?}: {a} against {b}"
+        );
+    }
+}

@@ -337,10 +337,30 @@ fn a_discrete_candidate_that_is_the_behavior_has_unit_ratios() {
     let off = run(&task, log, &e1);
     let mut plain_log = plain;
     plain_log.check(&task, false).unwrap();
-    let without = run(&task, plain_log, &e1);
+    let log_only = EvaluateConfig {
+        behavior: ssw::policy::behavior::BehaviorSource::LogOnly,
+        ..tiny_config()
+    };
+    let without = run_with(&task, plain_log.clone(), &e1, log_only);
     assert!(without.importance.is_none());
     assert!(!without.value.contains(Method::Is));
     assert_eq!(off.value[Method::Fqe], without.value[Method::Fqe]);
+    // By default a log without propensities gets a fitted behavior model, which beats
+    // the state-independent one on held-out transitions; FQE is the same.
+    let estimated = run(&task, plain_log, &e1);
+    let report = estimated
+        .importance
+        .clone()
+        .expect("the behavior is estimated");
+    assert_eq!(report.behavior, "estimated");
+    let model = report.behavior_model.expect("the model's report");
+    assert!(
+        model.val_log_likelihood > model.baseline_log_likelihood,
+        "{model:?}"
+    );
+    assert!(model.calibration_error.unwrap() < 0.2, "{model:?}");
+    assert_eq!(estimated.value[Method::Fqe], without.value[Method::Fqe]);
+    assert!(estimated.value.contains(Method::Pdis));
     let report = off.importance.clone().unwrap();
     let ess = report.effective_sample_size.unwrap();
     assert!(ess < episodes as Scalar);
@@ -396,8 +416,24 @@ fn a_gaussian_actor_that_is_the_behavior_has_unit_ratios() {
     );
     let episodes = log.data.episode_count();
     let want = mean_return(&log.data, task.spec().gamma);
-    let e = run(&task, log, &EvalPolicy::Actor(sac));
+    let sac = EvalPolicy::Actor(sac);
+    let e = run(&task, log, &sac);
     assert_on_policy(&e, want, episodes);
+    // Without the column a Gaussian behavior model is fitted to the log's actions.
+    let mut plain = plain;
+    plain.check(&task, false).unwrap();
+    let e = run(&task, plain, &sac);
+    let report = e.importance.expect("estimated");
+    let model = report.behavior_model.expect("the model's report");
+    assert_eq!(model.model, ssw::policy::behavior::BehaviorKind::Gaussian);
+    assert!(model.val_log_likelihood.is_finite() && model.calibration_error.is_none());
+    assert!(
+        e.value
+            .get(Method::Pdis)
+            .copied()
+            .flatten()
+            .is_some_and(Scalar::is_finite)
+    );
 }
 
 /// Under a bootstrap perturbation each of the family gets an interval from the refits

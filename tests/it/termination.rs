@@ -454,6 +454,10 @@ fn budget_warnings_only(e: &Evaluation) {
             WarningKind::MethodsDisagree => {
                 assert!(w.methods.contains(&Method::Fqe), "{w:?}")
             }
+            // The estimated behavior's weights: about the importance-sampling family only.
+            WarningKind::LowEffectiveSampleSize => {
+                assert_eq!(w.methods, Method::IMPORTANCE.to_vec(), "{w:?}")
+            }
             other => panic!("{other:?}: {w:?}"),
         }
     }
@@ -560,13 +564,22 @@ fn only_the_budget_warning_fires_on_the_readme_example() {
     assert!(states.outside <= states.checked && states.threshold > 0.0);
     assert!(ssw::evaluate::summary::summary(&e).contains("model rollout states:"));
     // Its small budget (10,000 FQE steps, 100 syncs) against episodes of 117 steps: the
-    // one warning, and it says to train longer.
+    // one warning about FQE and MB, and it says to train longer. The importance weights
+    // (the behavior estimated: the log has no propensities) rest on no episode: in every
+    // episode e1 (greedy) differs from the logged action within the first two steps, and
+    // that warning concerns the importance-sampling family alone.
     assert_eq!(
         kinds(&e),
-        [WarningKind::FqeUnderPropagated],
+        [
+            WarningKind::FqeUnderPropagated,
+            WarningKind::LowEffectiveSampleSize
+        ],
         "{:?}",
         e.warnings
     );
+    assert_eq!(e.warnings[1].methods, Method::IMPORTANCE.to_vec());
+    let importance = e.importance.as_ref().unwrap();
+    assert_eq!(importance.zero_weight_episodes, Some(20));
     assert!(
         e.warnings[0].message.contains("100 target syncs")
             && e.warnings[0].message.contains("117 steps")

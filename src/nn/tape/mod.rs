@@ -50,6 +50,7 @@ use super::simd::widest;
 mod affine;
 mod elementwise;
 mod gather;
+mod likelihood;
 mod loss;
 mod matmul;
 mod reduce;
@@ -128,6 +129,10 @@ ops! {
     Huber(loss::Huber<T>),
     /// Mean binary cross-entropy of logits.
     Bce(loss::Bce),
+    /// Mean softmax cross-entropy of logits against one action per row.
+    SoftmaxXent(likelihood::SoftmaxXent),
+    /// Mean Gaussian negative log-likelihood.
+    GaussianNll(likelihood::GaussianNll<T>),
     /// Sum of all entries.
     Sum(reduce::Sum),
     /// Mean of all entries.
