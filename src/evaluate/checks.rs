@@ -85,7 +85,8 @@ impl WarningKind {
             | WarningKind::PoorTerminationModel
             | WarningKind::UnreachableTermination => DIRECT_METHODS[1..].to_vec(),
             WarningKind::DegenerateSpread => SPREAD_WEIGHTED.to_vec(),
-            WarningKind::LowEffectiveSampleSize => Method::IMPORTANCE.to_vec(),
+            // DR and WDR fall back on FQE's Q where the weights vanish.
+            WarningKind::LowEffectiveSampleSize => Method::IMPORTANCE[..4].to_vec(),
         }
     }
 }

@@ -303,12 +303,15 @@ pub(super) fn ess_warning(report: &ImportanceReport) -> Option<Warning> {
         methods: WarningKind::LowEffectiveSampleSize.methods(),
         message: format!(
             "the importance weights rest on few episodes: effective sample size {ess:.1} of \
-             {} episodes ({:.1}%, below {:.0}%), the largest weight {:.0}% of their sum; \
-             the importance-sampling family's values are likely far off",
+             {} episodes ({:.1}%, below {:.0}%){}; IS, WIS, PDIS and WPDIS are likely far \
+             off (DR and WDR lean on FQE's Q where the weights vanish)",
             report.episodes,
             100.0 * ess / n.max(1.0),
             100.0 * ESS_WARN_SHARE,
-            100.0 * report.max_weight_share.unwrap_or(0.0)
+            report.max_weight_share.map_or_else(
+                || ", every weight 0".to_string(),
+                |s| format!(", the largest weight {:.0}% of their sum", 100.0 * s)
+            )
         ),
         remedy: "read FQE, MB or their combinations instead; a candidate closer to the \
                  behavior, or a log from a behavior that explores more, gives the family \

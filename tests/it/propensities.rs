@@ -371,7 +371,7 @@ fn a_discrete_candidate_that_is_the_behavior_has_unit_ratios() {
         .find(|w| w.kind == ssw::evaluate::WarningKind::LowEffectiveSampleSize);
     assert_eq!(warned.is_some(), ess < 0.1 * episodes as Scalar, "{ess}");
     if let Some(w) = warned {
-        assert_eq!(w.methods, Method::IMPORTANCE.to_vec());
+        assert_eq!(w.methods, Method::IMPORTANCE[..4].to_vec());
     }
     assert!(Method::IMPORTANCE.iter().all(|&m| {
         off.value

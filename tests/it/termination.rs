@@ -456,7 +456,7 @@ fn budget_warnings_only(e: &Evaluation) {
             }
             // The estimated behavior's weights: about the importance-sampling family only.
             WarningKind::LowEffectiveSampleSize => {
-                assert_eq!(w.methods, Method::IMPORTANCE.to_vec(), "{w:?}")
+                assert_eq!(w.methods, Method::IMPORTANCE[..4].to_vec(), "{w:?}")
             }
             other => panic!("{other:?}: {w:?}"),
         }
@@ -577,7 +577,7 @@ fn only_the_budget_warning_fires_on_the_readme_example() {
         "{:?}",
         e.warnings
     );
-    assert_eq!(e.warnings[1].methods, Method::IMPORTANCE.to_vec());
+    assert_eq!(e.warnings[1].methods, Method::IMPORTANCE[..4].to_vec());
     let importance = e.importance.as_ref().unwrap();
     assert_eq!(importance.zero_weight_episodes, Some(20));
     assert!(
