@@ -201,6 +201,12 @@ pub struct EvaluateArgs {
     /// sampling.
     #[arg(long, value_enum, default_value_t = BehaviorSource::Estimate)]
     pub(super) behavior: BehaviorSource,
+    /// Clip every per-step importance ratio at this value (default: no clipping).
+    ///
+    /// Trades the importance-sampling family's bias for variance where a few logged
+    /// steps carry huge ratios; evaluation.json's importance.clipped_steps counts them.
+    #[arg(long)]
+    pub(super) is_clip: Option<f64>,
     /// Model-based step budget per net (the paper's: 50000).
     #[arg(long, default_value_t = 50_000)]
     pub(super) mbe_steps: usize,
@@ -438,6 +444,7 @@ pub(super) fn config_of(args: &EvaluateArgs) -> EvaluateConfig {
         model_check_transitions: args.model_check_transitions,
         fqe_floor: args.fqe_floor,
         behavior: args.behavior,
+        importance_clip: args.is_clip,
         ..EvaluateConfig::default()
     }
 }

@@ -54,6 +54,9 @@ pub struct ImportanceReport {
     /// Episodes whose weight is 0 (the candidate never takes one of its logged actions).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub zero_weight_episodes: Option<usize>,
+    /// With `importance_clip`, the logged steps whose ratio was clipped.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub clipped_steps: Option<usize>,
     /// Estimators of the family that gave no value, each with why.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub failed: Vec<(Method, String)>,
@@ -108,6 +111,7 @@ pub(super) fn importance<C: EvaluatedActions>(
         effective_sample_size: None,
         max_weight_share: None,
         zero_weight_episodes: None,
+        clipped_steps: None,
         failed: Vec::new(),
     };
     let skip = |mut report: ImportanceReport, why: String| {
@@ -132,10 +136,14 @@ pub(super) fn importance<C: EvaluatedActions>(
             Err(why) => return skip(report, format!("the behavior model failed: {why}")),
         },
     };
-    let ratios = match ratios(&target, behavior) {
+    let mut ratios = match ratios(&target, behavior) {
         Ok(r) => r,
         Err(why) => return skip(report, why),
     };
+    if let Some(c) = config.importance_clip {
+        report.clipped_steps = Some(ratios.iter().filter(|&&w| w > c).count());
+        ratios.iter_mut().for_each(|w| *w = w.min(c));
+    }
     let is_log = IsLog::new(
         log.data.rewards.clone(),
         ratios,

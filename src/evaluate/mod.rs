@@ -147,6 +147,10 @@ pub struct EvaluateConfig {
         skip_serializing_if = "BehaviorSource::is_log_only"
     )]
     pub behavior: BehaviorSource,
+    /// The largest per-step importance ratio the family uses: ratios above it are
+    /// clipped to it (docs/method.md §20), trading bias for variance; `None` clips none.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub importance_clip: Option<Scalar>,
 }
 
 /// Queries per lockstep batch of `evaluate`'s model rollouts ([`RolloutRequest::chunk`]):
@@ -222,6 +226,7 @@ impl Default for EvaluateConfig {
             model_check_transitions: DEFAULT_MODEL_CHECK_TRANSITIONS,
             fqe_floor: FqeFloor::default(),
             behavior: BehaviorSource::default(),
+            importance_clip: None,
         }
     }
 }
@@ -265,6 +270,14 @@ impl EvaluateConfig {
             return Err(Error::config(
                 "model_check_transitions",
                 "must be at least 1",
+            ));
+        }
+        if let Some(c) = self.importance_clip
+            && !(c.is_finite() && c > 0.0)
+        {
+            return Err(Error::config(
+                "importance_clip",
+                format!("must be a finite ratio above 0, got {c}"),
             ));
         }
         Ok(Checked::after_check(self.clone()))

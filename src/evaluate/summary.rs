@@ -51,8 +51,14 @@ fn write_importance(out: &mut String, r: &Evaluation) {
                 .map_or(String::new(), |c| format!(", calibration error {c:.3}"))
         );
     }
-    for (m, why) in &i.failed {
-        let _ = writeln!(out, "{m}: no value ({why})");
+    if !i.failed.is_empty() {
+        let names: Vec<&str> = i.failed.iter().map(|(m, _)| m.name()).collect();
+        let _ = writeln!(
+            out,
+            "{}: no value (at some step every episode's weight is 0; evaluation.json's \
+             importance.failed says where)",
+            names.join(", ")
+        );
     }
 }
 

@@ -473,3 +473,36 @@ fn bootstrap_refits_give_the_family_intervals() {
     let again = run_with(&task, log, &e1, config);
     assert_eq!(again.value_intervals, e.value_intervals);
 }
+
+/// `importance_clip` caps every ratio: with a cap of 1 the steps above it are counted and
+/// the estimates move; a cap that is not a positive ratio is refused.
+#[test]
+fn clipping_caps_the_ratios_and_counts_them() {
+    let task = mc_task();
+    let (log, _) = mc_log_with_b1_propensities(&task);
+    let e2 = ssw::data::policy_file::load_policy(&fixture("policies/mountaincar/e2.json"), &task)
+        .unwrap();
+    let clipped = EvaluateConfig {
+        importance_clip: Some(1.0),
+        ..tiny_config()
+    };
+    let a = run_with(&task, log.clone(), &e2, tiny_config());
+    let b = run_with(&task, log, &e2, clipped);
+    let (ra, rb) = (a.importance.unwrap(), b.importance.unwrap());
+    assert!(ra.clipped_steps.is_none());
+    assert!(rb.clipped_steps.unwrap() > 0, "{rb:?}");
+    // Clipped ratios change the per-decision estimate.
+    let (is_a, is_b) = (
+        a.value[Method::Pdis].unwrap(),
+        b.value[Method::Pdis].unwrap(),
+    );
+    assert_ne!(is_a, is_b);
+    for bad in [0.0, -1.0, Scalar::NAN, Scalar::INFINITY] {
+        let cfg = EvaluateConfig {
+            importance_clip: Some(bad),
+            ..tiny_config()
+        };
+        let e = cfg.check().unwrap_err().to_string();
+        assert!(e.contains("importance_clip"), "{e}");
+    }
+}
