@@ -85,7 +85,7 @@ impl WarningKind {
             | WarningKind::PoorTerminationModel
             | WarningKind::UnreachableTermination => DIRECT_METHODS[1..].to_vec(),
             WarningKind::DegenerateSpread => SPREAD_WEIGHTED.to_vec(),
-            // DR and WDR fall back on FQE's Q where the weights vanish.
+            // DR and WDR where the few weights move them off FQE (the warning adds them).
             WarningKind::LowEffectiveSampleSize => Method::IMPORTANCE[..4].to_vec(),
         }
     }

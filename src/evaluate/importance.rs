@@ -298,21 +298,50 @@ fn dr_terms<C: EvaluatedActions>(
     })
 }
 
+/// How far (a share of FQE's value) a doubly robust estimate may sit from FQE's, whose
+/// `V(s_0)` it corrects, before a low effective sample size concerns it too: the 10% an
+/// estimate is judged by (docs/method.md §20).
+pub const DR_CORRECTION_SHARE: Scalar = 0.1;
+
 /// The warning when the trajectory weights' effective sample size is below
-/// [`ESS_WARN_SHARE`] of the episodes.
-pub(super) fn ess_warning(report: &ImportanceReport) -> Option<Warning> {
+/// [`ESS_WARN_SHARE`] of the episodes. It concerns IS, WIS, PDIS and WPDIS, and DR or WDR
+/// where the weights' correction moves it more than [`DR_CORRECTION_SHARE`] of FQE's
+/// value (`value`) away from it: a correction carried by so few episodes is their noise.
+pub(super) fn ess_warning(
+    report: &ImportanceReport,
+    value: &MethodMap<Option<Scalar>>,
+) -> Option<Warning> {
     let ess = report.effective_sample_size?;
     let n = report.episodes as Scalar;
     if ess >= ESS_WARN_SHARE * n {
         return None;
     }
+    let mut methods = WarningKind::LowEffectiveSampleSize.methods();
+    let fqe = value.get(Method::Fqe).copied().flatten();
+    let mut moved = Vec::new();
+    for m in [Method::Dr, Method::Wdr] {
+        if let (Some(dr), Some(f)) = (value.get(m).copied().flatten(), fqe)
+            && (dr - f).abs() > DR_CORRECTION_SHARE * f.abs()
+        {
+            methods.push(m);
+            moved.push(format!("{m} {dr:.3} against FQE's {f:.3}"));
+        }
+    }
+    let dr_note = if moved.is_empty() {
+        "DR and WDR stay near FQE's value, which they correct".to_string()
+    } else {
+        format!(
+            "so are the doubly robust ones the few weights move off FQE's value ({})",
+            moved.join(", ")
+        )
+    };
     Some(Warning {
         kind: WarningKind::LowEffectiveSampleSize,
-        methods: WarningKind::LowEffectiveSampleSize.methods(),
+        methods,
         message: format!(
             "the importance weights rest on few episodes: effective sample size {ess:.1} of \
              {} episodes ({:.1}%, below {:.0}%){}; IS, WIS, PDIS and WPDIS are likely far \
-             off (DR and WDR lean on FQE's Q where the weights vanish)",
+             off, {dr_note}",
             report.episodes,
             100.0 * ess / n.max(1.0),
             100.0 * ESS_WARN_SHARE,
@@ -326,4 +355,42 @@ pub(super) fn ess_warning(report: &ImportanceReport) -> Option<Warning> {
                  more episodes"
             .into(),
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn report(ess: Scalar, episodes: usize) -> ImportanceReport {
+        ImportanceReport {
+            behavior: ESTIMATED.into(),
+            behavior_model: None,
+            episodes,
+            skipped: None,
+            effective_sample_size: Some(ess),
+            max_weight_share: Some(0.9),
+            zero_weight_episodes: Some(0),
+            clipped_steps: None,
+            failed: Vec::new(),
+        }
+    }
+
+    /// Below 10% of the episodes the warning concerns the four weighted estimators, and
+    /// the doubly robust ones only where they sit more than 10% off FQE's value.
+    #[test]
+    fn the_ess_warning_concerns_dr_only_where_its_correction_moves_it() {
+        let value: MethodMap<Option<Scalar>> = [
+            (Method::Fqe, Some(10.0)),
+            (Method::Dr, Some(30.0)),
+            (Method::Wdr, Some(10.5)),
+        ]
+        .into_iter()
+        .collect();
+        let w = ess_warning(&report(5.0, 100), &value).expect("5 of 100 episodes");
+        let mut want = Method::IMPORTANCE[..4].to_vec();
+        want.push(Method::Dr);
+        assert_eq!(w.methods, want);
+        assert!(w.message.contains("DR 30.000 against FQE's 10.000"), "{}", w.message);
+        assert!(ess_warning(&report(10.0, 100), &value).is_none());
+    }
 }

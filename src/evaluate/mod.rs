@@ -782,7 +782,11 @@ pub fn evaluate_policy<C: EvaluatedActions>(
         &warnings,
     );
     warnings.extend(from_values);
-    warnings.extend(importance.as_ref().and_then(importance::ess_warning));
+    warnings.extend(
+        importance
+            .as_ref()
+            .and_then(|i| importance::ess_warning(i, &value)),
+    );
     Ok(Evaluation {
         task: task.spec().clone(),
         config: recorded_config(config, task, (termination.rule, policy)),
