@@ -390,7 +390,11 @@ mod tests {
         let mut want = Method::IMPORTANCE[..4].to_vec();
         want.push(Method::Dr);
         assert_eq!(w.methods, want);
-        assert!(w.message.contains("DR 30.000 against FQE's 10.000"), "{}", w.message);
+        assert!(
+            w.message.contains("DR 30.000 against FQE's 10.000"),
+            "{}",
+            w.message
+        );
         assert!(ess_warning(&report(10.0, 100), &value).is_none());
     }
 }

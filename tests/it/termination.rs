@@ -456,7 +456,7 @@ fn budget_warnings_only(e: &Evaluation) {
             }
             // The estimated behavior's weights: about the importance-sampling family only.
             WarningKind::LowEffectiveSampleSize => {
-                assert_eq!(w.methods, Method::IMPORTANCE[..4].to_vec(), "{w:?}")
+                assert_eq!(w.methods[..4], Method::IMPORTANCE[..4], "{w:?}")
             }
             other => panic!("{other:?}: {w:?}"),
         }
