@@ -128,7 +128,7 @@ pub(super) fn importance<C: EvaluatedActions>(
     };
     let behavior: &[Scalar] = match given {
         Some((_, b)) => b,
-        None => match log.estimated_behavior(task, config.seed, progress) {
+        None => match log.estimated_behavior((task, C::logged), config.seed, progress) {
             Ok(e) => {
                 report.behavior_model = Some(e.report.clone());
                 &e.log_probs

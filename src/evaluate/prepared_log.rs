@@ -5,14 +5,13 @@
 use serde::{Deserialize, Serialize};
 
 use super::EvaluateConfig;
-use super::actions::EvaluatedActions;
 use super::support::StateReference;
 use crate::data::behavior::PropensityColumn;
 use crate::data::log::{Log, LogActions};
 use crate::data::{ActionColumn, Dataset};
 use crate::env::Task;
 use crate::ope::fqe_split;
-use crate::policy::behavior::{BehaviorConfig, BehaviorModel, BehaviorReport};
+use crate::policy::behavior::{BehaviorConfig, BehaviorModel, BehaviorReport, LoggedActions};
 use crate::progress::Progress;
 use crate::seed::stream;
 use crate::{Error, Result, Scalar};
@@ -72,6 +71,10 @@ pub struct PreparedLog<A: ActionColumn = Vec<usize>> {
     estimated: std::sync::OnceLock<std::result::Result<EstimatedBehavior, String>>,
 }
 
+/// How a behavior model reads a part's actions (with the task's number of discrete
+/// actions): `EvaluatedActions::logged`.
+pub(super) type LoggedOf<A> = for<'d> fn(&'d Dataset<A>, usize) -> LoggedActions<'d>;
+
 /// A behavior model's log-probability of every logged action, and its report.
 #[derive(Clone, Debug)]
 pub(super) struct EstimatedBehavior {
@@ -130,13 +133,10 @@ impl<A: ActionColumn> PreparedLog<A> {
     /// with why it could not be fitted.
     pub(super) fn estimated_behavior(
         &self,
-        task: &dyn Task,
+        (task, logged): (&dyn Task, LoggedOf<A>),
         seed: u64,
         progress: &dyn Progress,
-    ) -> &std::result::Result<EstimatedBehavior, String>
-    where
-        A: EvaluatedActions,
-    {
+    ) -> &std::result::Result<EstimatedBehavior, String> {
         self.estimated.get_or_init(|| {
             progress.stage("behavior model (for importance sampling)", 1);
             let fit = || -> Result<EstimatedBehavior> {
@@ -144,13 +144,13 @@ impl<A: ActionColumn> PreparedLog<A> {
                 let model = BehaviorModel::fit(
                     task.scaler()?,
                     (
-                        (&self.train.states, A::logged(&self.train, n)),
-                        (&self.val.states, A::logged(&self.val, n)),
+                        (&self.train.states, logged(&self.train, n)),
+                        (&self.val.states, logged(&self.val, n)),
                     ),
                     &BehaviorConfig::default(),
                     &mut stream(seed, "evaluate/behavior"),
                 )?;
-                let log_probs = model.log_probs(&self.data.states, A::logged(&self.data, n))?;
+                let log_probs = model.log_probs(&self.data.states, logged(&self.data, n))?;
                 Ok(EstimatedBehavior {
                     log_probs,
                     report: model.report().clone(),
