@@ -414,7 +414,8 @@ impl ContinuousPolicy for Actor {
         let (rows, k) = (states.nrows(), self.bounds.dim());
         if self.is_deterministic() {
             return Ok(ActionDensity::Unavailable(
-                "a deterministic actor has no density: importance sampling needs a                  stochastic policy"
+                "a deterministic actor has no density: importance sampling needs a \
+                 stochastic policy"
                     .into(),
             ));
         }
@@ -426,7 +427,8 @@ impl ContinuousPolicy for Actor {
                 .count();
             if on_bound > 0 {
                 return Ok(ActionDensity::Unavailable(format!(
-                    "{on_bound} logged action(s) lie on a bound of the box, where the                      clipped Gaussian actor has an atom, not a density"
+                    "{on_bound} logged action(s) lie on a bound of the box, where the \
+                     clipped Gaussian actor has an atom, not a density"
                 )));
             }
         }

@@ -203,11 +203,15 @@ fn actor_densities_integrate_through_the_squash() {
     let at_bound = ppo
         .log_density(x, &[2.0], &mut PolicyScratch::default())
         .unwrap();
-    assert!(matches!(at_bound, ActionDensity::Unavailable(ref w) if w.contains("atom")));
+    assert!(
+        matches!(at_bound, ActionDensity::Unavailable(ref w) if w.contains("atom") && !w.contains("  "))
+    );
     let det = td3
         .log_density(x, &[0.5], &mut PolicyScratch::default())
         .unwrap();
-    assert!(matches!(det, ActionDensity::Unavailable(ref w) if w.contains("deterministic")));
+    assert!(
+        matches!(det, ActionDensity::Unavailable(ref w) if w.contains("deterministic") && !w.contains("  "))
+    );
 }
 
 fn tiny_config() -> EvaluateConfig {
