@@ -304,13 +304,14 @@ fn dr_terms<C: EvaluatedActions>(
 pub const DR_CORRECTION_SHARE: Scalar = 0.1;
 
 /// The warning when the trajectory weights' effective sample size is below
-/// [`ESS_WARN_SHARE`] of the episodes. It concerns IS, WIS, PDIS and WPDIS, and DR or WDR
+/// [`ESS_WARN_SHARE`] of the episodes (none without the family's `report`). It concerns IS, WIS, PDIS and WPDIS, and DR or WDR
 /// where the weights' correction moves it more than [`DR_CORRECTION_SHARE`] of FQE's
 /// value (`value`) away from it: a correction carried by so few episodes is their noise.
 pub(super) fn ess_warning(
-    report: &ImportanceReport,
+    report: Option<&ImportanceReport>,
     value: &MethodMap<Option<Scalar>>,
 ) -> Option<Warning> {
+    let report = report?;
     let ess = report.effective_sample_size?;
     let n = report.episodes as Scalar;
     if ess >= ESS_WARN_SHARE * n {
@@ -386,7 +387,7 @@ mod tests {
         ]
         .into_iter()
         .collect();
-        let w = ess_warning(&report(5.0, 100), &value).expect("5 of 100 episodes");
+        let w = ess_warning(Some(&report(5.0, 100)), &value).expect("5 of 100 episodes");
         let mut want = Method::IMPORTANCE[..4].to_vec();
         want.push(Method::Dr);
         assert_eq!(w.methods, want);
@@ -395,6 +396,7 @@ mod tests {
             "{}",
             w.message
         );
-        assert!(ess_warning(&report(10.0, 100), &value).is_none());
+        assert!(ess_warning(Some(&report(10.0, 100)), &value).is_none());
+        assert!(ess_warning(None, &value).is_none());
     }
 }

@@ -782,11 +782,7 @@ pub fn evaluate_policy<C: EvaluatedActions>(
         &warnings,
     );
     warnings.extend(from_values);
-    warnings.extend(
-        importance
-            .as_ref()
-            .and_then(|i| importance::ess_warning(i, &value)),
-    );
+    warnings.extend(importance::ess_warning(importance.as_ref(), &value));
     Ok(Evaluation {
         task: task.spec().clone(),
         config: recorded_config(config, task, (termination.rule, policy)),
