@@ -134,12 +134,14 @@ pub(crate) fn split_header<'h>(fields: &[&'h str]) -> (Vec<&'h str>, Option<Prop
 
 /// The propensities of JSON-lines records as they are read: one column for every record
 /// (or none for every record).
+#[cfg(feature = "json")]
 #[derive(Debug, Default)]
 pub(crate) struct RecordPropensities {
     column: Option<Option<PropensityColumn>>,
     values: Vec<Scalar>,
 }
 
+#[cfg(feature = "json")]
 impl RecordPropensities {
     /// Reads one record's fields (`prob`, `log_prob`, `pscore`: which it has); `Err` with
     /// why when it has several, or a different one from the first record.
