@@ -65,3 +65,37 @@ pub fn pendulum_spec() -> ssw::env::UserTask {
     let spec = ssw::env::TaskSpec::parse(text.as_bytes(), "spec").unwrap();
     ssw::env::UserTask::new(spec, "spec").unwrap()
 }
+
+/// The path of `rel` under the repository's `fixtures/`.
+pub fn fixture(rel: &str) -> std::path::PathBuf {
+    std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("fixtures")
+        .join(rel)
+}
+
+/// Mountain Car declared as a user's task (`fixtures/evaluate/mountaincar-spec.json`).
+pub fn mountaincar_task() -> ssw::env::UserTask {
+    let spec = ssw::env::TaskSpec::load(&fixture("evaluate/mountaincar-spec.json")).unwrap();
+    ssw::env::UserTask::new(spec, "spec").unwrap()
+}
+
+/// Two members, a few hundred steps each, no BVFT: an evaluation of the Mountain Car
+/// fixture in a second or two.
+#[cfg(feature = "json")]
+pub fn tiny_evaluate_config() -> ssw::evaluate::EvaluateConfig {
+    ssw::evaluate::EvaluateConfig {
+        members: 2,
+        fqe: ssw::ope::FqeConfig {
+            max_steps: 200,
+            check_every: 100,
+            ..ssw::ope::FqeConfig::default()
+        },
+        mbe: ssw::ope::MbeConfig {
+            max_steps: 100,
+            check_every: 50,
+            ..ssw::ope::MbeConfig::default()
+        },
+        bvft_transitions: 0,
+        ..ssw::evaluate::EvaluateConfig::default()
+    }
+}

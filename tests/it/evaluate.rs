@@ -5,6 +5,7 @@
 #![cfg(feature = "cli")]
 
 use crate::common;
+use crate::common::tiny_evaluate_config;
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -887,26 +888,6 @@ fn bootstrap_evaluations_weigh_fqe_and_mb_by_opera() {
     std::fs::remove_dir_all(&dir).unwrap();
 }
 
-/// Two members, a few hundred steps each, no BVFT: an evaluation of the Mountain Car
-/// fixture in a second or two.
-fn tiny_mc_config() -> EvaluateConfig {
-    EvaluateConfig {
-        members: 2,
-        fqe: FqeConfig {
-            max_steps: 200,
-            check_every: 100,
-            ..FqeConfig::default()
-        },
-        mbe: MbeConfig {
-            max_steps: 100,
-            check_every: 50,
-            ..MbeConfig::default()
-        },
-        bvft_transitions: 0,
-        ..EvaluateConfig::default()
-    }
-}
-
 /// `value_states`: a log with more episodes than it has its value computed over a seeded
 /// subsample of that many initial states, says so in `value_states`, and reports FQE's
 /// value over every initial state, which is FQE's value of the run that uses them all
@@ -922,7 +903,7 @@ fn a_value_state_subsample_is_seeded_reported_and_leaves_the_fits_alone() {
         let log = Log::load(&fixture("evaluate/mountaincar-b1-log.csv"), 3).unwrap();
         let cfg = EvaluateConfig {
             value_states,
-            ..tiny_mc_config()
+            ..tiny_evaluate_config()
         };
         evaluate_mc(log, &policy, &cfg).unwrap()
     };
@@ -977,7 +958,7 @@ fn model_checks_over_a_cap_read_a_seeded_subsample_and_say_so() {
                 ..MbeConfig::default()
             },
             model_check_transitions,
-            ..tiny_mc_config()
+            ..tiny_evaluate_config()
         };
         evaluate_mc(log, &policy, &cfg).unwrap()
     };

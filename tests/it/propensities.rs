@@ -5,30 +5,19 @@
 //! the logged episodes' mean discounted return and the effective sample size is the
 //! number of episodes.
 
-use std::path::{Path, PathBuf};
-
 use faer::MatRef;
 use ssw::Scalar;
 use ssw::data::behavior::PropensityColumn;
 use ssw::data::log::Log;
-use ssw::env::{Task, TaskSpec, UserTask};
+use ssw::env::{Task, UserTask};
 use ssw::estimate::Method;
 use ssw::evaluate::{EvalPolicy, EvaluateConfig, EvaluateInputs, Evaluation, evaluate};
-use ssw::ope::{FqeConfig, MbeConfig};
 use ssw::policy::{ActionDensity, ContinuousPolicy, PolicyScratch};
 use ssw::progress::Silent;
 use ssw::states::QuerySet;
 
-fn fixture(rel: &str) -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("fixtures")
-        .join(rel)
-}
-
-fn mc_task() -> UserTask {
-    let spec = TaskSpec::load(&fixture("evaluate/mountaincar-spec.json")).unwrap();
-    UserTask::new(spec, "spec").unwrap()
-}
+use crate::common::tiny_evaluate_config;
+use crate::common::{fixture, mountaincar_task as mc_task};
 
 const HEADER: &str = "episode,t,s0,s1,s2,action,reward,next_s0,next_s1,next_s2,done";
 
@@ -214,30 +203,12 @@ fn actor_densities_integrate_through_the_squash() {
     );
 }
 
-fn tiny_config() -> EvaluateConfig {
-    EvaluateConfig {
-        members: 2,
-        fqe: FqeConfig {
-            max_steps: 200,
-            check_every: 100,
-            ..FqeConfig::default()
-        },
-        mbe: MbeConfig {
-            max_steps: 100,
-            check_every: 50,
-            ..MbeConfig::default()
-        },
-        bvft_transitions: 0,
-        ..EvaluateConfig::default()
-    }
-}
-
 fn run<C: ssw::evaluate::EvaluatedActions>(
     task: &UserTask,
     log: Log<C>,
     policy: &EvalPolicy,
 ) -> Evaluation {
-    run_with(task, log, policy, tiny_config())
+    run_with(task, log, policy, tiny_evaluate_config())
 }
 
 fn run_with<C: ssw::evaluate::EvaluatedActions>(
@@ -343,7 +314,7 @@ fn a_discrete_candidate_that_is_the_behavior_has_unit_ratios() {
     plain_log.check(&task, false).unwrap();
     let log_only = EvaluateConfig {
         behavior: ssw::policy::behavior::BehaviorSource::LogOnly,
-        ..tiny_config()
+        ..tiny_evaluate_config()
     };
     let without = run_with(&task, plain_log.clone(), &e1, log_only);
     assert!(without.importance.is_none());
@@ -458,7 +429,7 @@ fn bootstrap_refits_give_the_family_intervals() {
     let config = EvaluateConfig {
         members: 3,
         perturbation: ssw::ope::Perturbation::Bootstrap,
-        ..tiny_config()
+        ..tiny_evaluate_config()
     };
     let e = run_with(&task, log.clone(), &e1, config.clone());
     let intervals = e.value_intervals.as_ref().expect("bootstrap intervals");
@@ -494,9 +465,9 @@ fn clipping_caps_the_ratios_and_counts_them() {
         .unwrap();
     let clipped = EvaluateConfig {
         importance_clip: Some(1.0),
-        ..tiny_config()
+        ..tiny_evaluate_config()
     };
-    let a = run_with(&task, log.clone(), &e2, tiny_config());
+    let a = run_with(&task, log.clone(), &e2, tiny_evaluate_config());
     let b = run_with(&task, log, &e2, clipped);
     let (ra, rb) = (a.importance.unwrap(), b.importance.unwrap());
     assert!(ra.clipped_steps.is_none());
@@ -510,7 +481,7 @@ fn clipping_caps_the_ratios_and_counts_them() {
     for bad in [0.0, -1.0, Scalar::NAN, Scalar::INFINITY] {
         let cfg = EvaluateConfig {
             importance_clip: Some(bad),
-            ..tiny_config()
+            ..tiny_evaluate_config()
         };
         let e = cfg.check().unwrap_err().to_string();
         assert!(e.contains("importance_clip"), "{e}");
