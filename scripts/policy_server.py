@@ -1,7 +1,8 @@
 #!/usr/bin/env python3
 """A policy served to `ssw evaluate --policy-command`, in plain Python (standard library
 only): reads an ssw network policy JSON (a fixture as in fixtures/policies/, or its bare
-`policy` object) and answers each batch of states with the network's greedy actions.
+`policy` object) and answers each batch of states with the network's greedy actions (or,
+for a policy with `epsilon` > 0, each state's epsilon-greedy probabilities).
 
     ssw evaluate --policy-command "python3 scripts/policy_server.py fixtures/policies/mountaincar/e1.json" ...
 
@@ -9,6 +10,11 @@ The framing (one JSON line each way per batch) is the README's: ssw writes
 `{"batch": N, "states": [[...], ...]}` and this program answers `{"actions": [...]}`.
 It is also a template: replace `act` with a call into your own model (a PyTorch module,
 a JAX function) and keep the loop.
+
+It answers the probability request too (`"request": "log_probs"` with the logged
+`"actions"`, for importance sampling): `{"log_probs": [...]}`, each `ln pi(a | s)`, `null`
+for an action the policy never takes. --no-log-probs answers it as an ordinary batch
+instead, as a program written before the request does.
 
 --numpy computes each batch as matrix products in NumPy (needs `pip install numpy`; the
 sums run in another order, so a near-tie may pick another action): the cost of serving a
@@ -21,6 +27,7 @@ JSON).
 """
 
 import json
+import math
 import operator
 import sys
 import time
@@ -31,8 +38,6 @@ def load(path):
         doc = json.load(f)
     policy = doc.get("policy", doc)
     net, scaler = policy["net"], policy["scaler"]
-    if policy.get("epsilon", 0.0) != 0.0:
-        sys.exit("policy_server.py serves greedy policies only (epsilon 0)")
     shapes = net["params"]["layout"]["shapes"]
     data = net["params"]["data"]
     # Parameters are column-major matrices, one after the other, in layout order.
@@ -54,7 +59,7 @@ def load(path):
             k += 2
         else:
             sys.exit(f"policy_server.py does not know the layer {layer}")
-    return layers, scaler["lo"], scaler["hi"]
+    return layers, scaler["lo"], scaler["hi"], policy.get("epsilon", 0.0)
 
 
 def forward(layers, x):
@@ -69,7 +74,7 @@ def forward(layers, x):
 
 
 def act(model, state):
-    layers, lo, hi = model
+    layers, lo, hi, _ = model
     z = [2.0 * (v - l) / (h - l) - 1.0 for v, l, h in zip(state, lo, hi)]
     q = forward(layers, z)
     best = 0
@@ -82,7 +87,7 @@ def act(model, state):
 def numpy_actor(model):
     import numpy as np
 
-    layers, lo, hi = model
+    layers, lo, hi, _ = model
     lo, hi = np.array(lo), np.array(hi)
     # None for a ReLU, (weights inputs x outputs, bias) for an affine layer.
     mats = [None if layer[0] == "relu" else (np.array(layer[1]), np.array(layer[2]))
@@ -123,10 +128,18 @@ def main():
             actions = actions[:-1] or [0, 0]
         if "--bad-action" in flags:
             actions[0] = n
+        epsilon = model[3]
+        # As ssw's network policy: epsilon / n on every action, plus 1 - epsilon on the
+        # greedy one.
+        rows = [[epsilon / n + (1.0 - epsilon if b == a else 0.0) for b in range(n)]
+                for a in actions]
         if "--garbage" in flags:
             print("not json", flush=True)
-        elif "--probabilities" in flags:
-            rows = [[1.0 if b == a else 0.0 for b in range(n)] for a in actions]
+        elif request.get("request") == "log_probs" and "--no-log-probs" not in flags:
+            logs = [math.log(r[a]) if r[a] > 0.0 else None
+                    for r, a in zip(rows, request["actions"])]
+            print(json.dumps({"log_probs": logs}), flush=True)
+        elif "--probabilities" in flags or epsilon > 0.0:
             print(json.dumps({"probabilities": rows}), flush=True)
         else:
             print(json.dumps({"actions": actions}), flush=True)

@@ -263,19 +263,16 @@ impl EvaluatedActions for Vec<usize> {
         let Some(p) = policy.acting() else {
             return Ok(Err(NO_TABLE_PROBABILITIES.into()));
         };
-        let k = p.n_actions();
-        let (mut out, mut probs) = (Vec::with_capacity(data.len()), Vec::new());
+        let mut out = Vec::with_capacity(data.len());
         let mut scratch = PolicyScratch::default();
         for start in (0..data.len()).step_by(DENSITY_BLOCK) {
-            let rows: Vec<usize> = (start..data.len().min(start + DENSITY_BLOCK)).collect();
+            let end = data.len().min(start + DENSITY_BLOCK);
+            let rows: Vec<usize> = (start..end).collect();
             let states = data.states.select(&rows);
-            probs.resize(rows.len() * k, 0.0);
-            p.probabilities(states.view(), &mut scratch, &mut probs)?;
-            out.extend(
-                rows.iter()
-                    .enumerate()
-                    .map(|(i, &r)| probs[i * k + data.actions[r]].ln()),
-            );
+            match p.action_log_probs(states.view(), &data.actions[start..end], &mut scratch)? {
+                ActionDensity::Values(v) => out.extend(v),
+                ActionDensity::Unavailable(why) => return Ok(Err(why)),
+            }
         }
         Ok(Ok(out))
     }

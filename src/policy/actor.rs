@@ -22,6 +22,7 @@ use rand_distr::{Distribution, StandardNormal};
 use serde::{Deserialize, Serialize};
 
 use super::PolicyScratch;
+use super::density::ActionDensity;
 use crate::env::ActionBox;
 use crate::nn::Network;
 use crate::scaling::FeatureScaler;
@@ -66,7 +67,8 @@ pub trait ContinuousPolicy: Send + Sync + std::fmt::Debug {
     /// The policy's log-density of each row of `actions` (row-major, `rows x
     /// action_dim`) at the same row of `states`, what importance sampling weighs a
     /// logged action by; [`ActionDensity::Unavailable`] with the reason where the policy
-    /// has none (a deterministic policy; a program, which answers with actions only).
+    /// has none (a deterministic policy; a program that declines the probability
+    /// request).
     ///
     /// # Errors
     /// If the policy fails.
@@ -80,15 +82,6 @@ pub trait ContinuousPolicy: Send + Sync + std::fmt::Debug {
             "the policy answers with actions only, not their densities".into(),
         ))
     }
-}
-
-/// A continuous policy's log-densities of given actions, or why it has none.
-#[derive(Clone, Debug, PartialEq)]
-pub enum ActionDensity {
-    /// One log-density per row.
-    Values(Vec<Scalar>),
-    /// Why the policy has no density at these actions.
-    Unavailable(String),
 }
 
 /// How far inside `[-1, 1]` a logged action is moved before `atanh`, so that an action on

@@ -18,6 +18,7 @@ use crate::{Error, Result, Scalar};
 pub mod actor;
 pub mod behavior;
 pub mod continuous_rollout;
+pub mod density;
 pub mod dqn;
 pub mod fixtures;
 #[cfg(feature = "json")]
@@ -25,7 +26,8 @@ pub mod process;
 pub mod roles;
 pub mod rollout;
 
-pub use actor::{ActionDensity, Actor, ActorSpec, ContinuousPolicy, LogStd, Squash, draw_actions};
+pub use actor::{Actor, ActorSpec, ContinuousPolicy, LogStd, Squash, draw_actions};
+pub use density::ActionDensity;
 pub use roles::Role;
 
 /// Reusable buffers for a policy's forward passes.
@@ -73,6 +75,32 @@ pub trait Policy: Send + Sync + std::fmt::Debug {
         scratch: &mut PolicyScratch,
         out: &mut [Scalar],
     ) -> Result<()>;
+
+    /// `ln pi(actions[i] | states[i])` per row: what importance sampling weighs a logged
+    /// action by. By default from [`probabilities`](Self::probabilities); a program
+    /// (`--policy-command`) is asked by the protocol's probability request.
+    ///
+    /// # Errors
+    /// As [`act`](Self::act).
+    ///
+    /// # Panics
+    /// If an action is not below [`n_actions`](Self::n_actions).
+    fn action_log_probs(
+        &self,
+        states: MatRef<'_, Scalar>,
+        actions: &[usize],
+        scratch: &mut PolicyScratch,
+    ) -> Result<ActionDensity> {
+        let k = self.n_actions();
+        let mut probs = vec![0.0; states.nrows() * k];
+        self.probabilities(states, scratch, &mut probs)?;
+        let logs = actions
+            .iter()
+            .enumerate()
+            .map(|(i, &a)| probs[i * k + a].ln())
+            .collect();
+        Ok(ActionDensity::Values(logs))
+    }
 }
 
 /// The uniformly random policy.

@@ -33,6 +33,7 @@ mod peers;
 mod policy_command;
 mod policy_data;
 mod precision;
+mod probability_request;
 mod propensities;
 mod pssw;
 mod reward_models;

@@ -57,6 +57,14 @@
 //! state's seed (e.g. `numpy.random.default_rng(seed)`), so its actions, and every
 //! estimate, depend only on ssw's seed, never on batching or threads; a deterministic
 //! one ignores the seeds.
+//!
+//! ## Probabilities of given actions
+//!
+//! Importance sampling asks once per block of logged steps for the policy's
+//! log-probability of each logged action: the [`density`] module describes the request
+//! and its answers; a program that ignores it still serves FQE and MB.
+
+pub mod density;
 
 use std::io::{BufRead, BufReader, Write};
 use std::process::{Child, ChildStdin, Command, Stdio};
@@ -67,7 +75,9 @@ use std::time::Duration;
 use faer::MatRef;
 use rand::RngExt;
 
+use self::density::Requested;
 use super::actor::ContinuousPolicy;
+use super::density::ActionDensity;
 use super::{Policy, PolicyScratch};
 use crate::env::{ActionBox, ActionSpace};
 use crate::seed::Rng;
@@ -272,6 +282,21 @@ impl ProcessPolicy {
     /// One round trip: the states (and, for continuous actions, their seeds) out, the
     /// answer checked and back.
     fn ask(&self, states: MatRef<'_, Scalar>, seeds: &[u64]) -> Result<Answer> {
+        let rows = states.nrows();
+        self.exchange(states, &seeds_field(seeds), |reply, batch| {
+            self.parse(reply, batch, rows)
+        })
+    }
+
+    /// One round trip of any request: `states` and the further JSON `fields` out, the
+    /// answer line read by `read`. The first failure (of the program, or of `read`)
+    /// fails every later request.
+    fn exchange<T>(
+        &self,
+        states: MatRef<'_, Scalar>,
+        fields: &str,
+        read: impl FnOnce(&str, u64) -> Result<T>,
+    ) -> Result<T> {
         // A poisoned lock means another thread panicked mid-request; the conversation
         // cannot be trusted then, so it is an error like any other failure.
         let mut ch = self
@@ -284,7 +309,9 @@ impl ProcessPolicy {
             return Err(self.error(batch, format!("the program failed earlier: {why}")));
         }
         let started = std::time::Instant::now();
-        let result = self.round_trip(&mut ch, batch, states, seeds);
+        let result = self
+            .round_trip(&mut ch, batch, states, fields)
+            .and_then(|reply| read(&reply, batch));
         ch.waiting += started.elapsed();
         ch.states += states.nrows() as u64;
         if let Err(e) = &result {
@@ -293,30 +320,22 @@ impl ProcessPolicy {
         result
     }
 
+    /// Writes the request and reads the answer line.
     fn round_trip(
         &self,
         ch: &mut Channel,
         batch: u64,
         states: MatRef<'_, Scalar>,
-        seeds: &[u64],
-    ) -> Result<Answer> {
-        let rows = states.nrows();
+        fields: &str,
+    ) -> Result<String> {
         let mut line = format!("{{\"batch\": {batch}, \"states\": [");
-        for i in 0..rows {
+        for i in 0..states.nrows() {
             line.push_str(if i == 0 { "[" } else { ", [" });
-            for j in 0..states.ncols() {
-                if j > 0 {
-                    line.push_str(", ");
-                }
-                line.push_str(&format!("{}", states[(i, j)]));
-            }
+            push_numbers(&mut line, (0..states.ncols()).map(|j| states[(i, j)]));
             line.push(']');
         }
         line.push(']');
-        if !seeds.is_empty() {
-            let seeds: Vec<String> = seeds.iter().map(u64::to_string).collect();
-            line.push_str(&format!(", \"seeds\": [{}]", seeds.join(", ")));
-        }
+        line.push_str(fields);
         line.push_str("}\n");
         let stdin = ch
             .stdin
@@ -335,24 +354,21 @@ impl ProcessPolicy {
                 ),
             ));
         }
-        let reply = match ch.lines.recv_timeout(self.timeout) {
-            Ok(Ok(reply)) => reply,
-            Ok(Err(e)) => return Err(self.error(batch, format!("cannot read its answer: {e}"))),
-            Err(RecvTimeoutError::Timeout) => {
-                return Err(self.error(
-                    batch,
-                    format!(
-                        "no answer within {:.1} s (--policy-timeout)",
-                        self.timeout.as_secs_f64()
-                    ),
-                ));
-            }
+        match ch.lines.recv_timeout(self.timeout) {
+            Ok(Ok(reply)) => Ok(reply),
+            Ok(Err(e)) => Err(self.error(batch, format!("cannot read its answer: {e}"))),
+            Err(RecvTimeoutError::Timeout) => Err(self.error(
+                batch,
+                format!(
+                    "no answer within {:.1} s (--policy-timeout)",
+                    self.timeout.as_secs_f64()
+                ),
+            )),
             Err(RecvTimeoutError::Disconnected) => {
                 let status = ch.child.wait().ok();
-                return Err(self.error(batch, format!("no answer: the program {}", exited(status))));
+                Err(self.error(batch, format!("no answer: the program {}", exited(status))))
             }
-        };
-        self.parse(&reply, batch, rows)
+        }
     }
 
     /// The program's answer line for `rows` states, checked.
@@ -498,6 +514,26 @@ fn exited(status: Option<std::process::ExitStatus>) -> String {
     }
 }
 
+/// `, "seeds": [...]` for a continuous request, nothing without seeds.
+fn seeds_field(seeds: &[u64]) -> String {
+    if seeds.is_empty() {
+        return String::new();
+    }
+    let seeds: Vec<String> = seeds.iter().map(u64::to_string).collect();
+    format!(", \"seeds\": [{}]", seeds.join(", "))
+}
+
+/// Appends `values` to `line`, comma-separated, each as Rust prints it (the shortest
+/// text that reads back as the same `f64`).
+fn push_numbers(line: &mut String, values: impl Iterator<Item = Scalar>) {
+    for (j, v) in values.enumerate() {
+        if j > 0 {
+            line.push_str(", ");
+        }
+        line.push_str(&format!("{v}"));
+    }
+}
+
 /// The first 200 characters of a line, for messages.
 fn clip(s: &str) -> String {
     let mut out: String = s.chars().take(200).collect();
@@ -594,6 +630,15 @@ impl Policy for ProcessPolicy {
         }
         Ok(())
     }
+
+    fn action_log_probs(
+        &self,
+        states: MatRef<'_, Scalar>,
+        actions: &[usize],
+        _: &mut PolicyScratch,
+    ) -> Result<ActionDensity> {
+        self.density(states, Requested::Indices(actions))
+    }
 }
 
 impl ContinuousPolicy for ProcessPolicy {
@@ -627,5 +672,14 @@ impl ContinuousPolicy for ProcessPolicy {
 
     fn is_deterministic(&self) -> bool {
         false
+    }
+
+    fn log_density(
+        &self,
+        states: MatRef<'_, Scalar>,
+        actions: &[Scalar],
+        _: &mut PolicyScratch,
+    ) -> Result<ActionDensity> {
+        self.density(states, Requested::Vectors(actions))
     }
 }
