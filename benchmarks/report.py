@@ -8,7 +8,7 @@ import math
 import os
 
 METHODS = ["fqe", "mb", "avg", "ssw", "sswpr", "pssw", "opera", "bvft", "is", "wis", "pdis", "wpdis", "dr", "wdr",
-           "d3rlpy-fqe"]
+           "avg_all", "opera_all", "d3rlpy-fqe"]
 PEER = "d3rlpy-fqe"
 WITHIN = 0.10
 
@@ -322,7 +322,8 @@ def write_report(out, tasks, doc, machine, extra, eval_name="eval", others=()):
         "discrete tasks (pole, springs, acrobot), whose behaviors are epsilon-greedy; the",
         "continuous tasks' candidates are deterministic, which have no density. A weighted one",
         "has no value where every episode's weight reaches 0 (the table counts the candidates",
-        "that have one). What the numbers show,",
+        "that have one). AVG_ALL and OPERA_ALL are the mean and OPERA's weights over every value",
+        "estimator (FQE, MB and the family), beside the family. What the numbers show,",
         "and why some tasks defeat every method: [benchmarks/README.md](../benchmarks/README.md#what-it-found).",
         "",
         f"Machine: {machine}. Evaluations took {wall / 60:.1f} min of wall time in all "

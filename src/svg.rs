@@ -12,6 +12,7 @@ use crate::estimate::Method;
 pub(crate) const COLORS: [&str; Method::COUNT] = [
     "#0072B2", "#D55E00", "#009E73", "#CC79A7", "#E69F00", "#56B4E9", "#000000", "#999999",
     "#F0E442", "#882255", "#44AA99", "#117733", "#332288", "#DDCC77", "#AA4499", "#661100",
+    "#6699CC", "#888833",
 ];
 
 /// A method's colour in every figure.

@@ -140,8 +140,66 @@ pub fn opera_weights(
     resample_fraction: Scalar,
 ) -> Result<OperaWeights> {
     let a = mse_matrix(full, bootstrap, resample_fraction)?;
-    let (alpha, solve) = solve_weights(&a, full.len())?;
-    let k = full.len();
+    weights_of(a, full.len())
+}
+
+/// [`opera_weights`] with the MSE matrix shrunk towards its diagonal, for more
+/// estimators than resamples can determine the off-diagonal of (docs/method.md §20):
+/// `A* = (1 - lambda) A + lambda diag(A)`, with the intensity of Schafer and Strimmer
+/// (2005, target D), `lambda = sum_{i != j} Var(A_ij) / sum_{i != j} A_ij^2` clipped to
+/// `[0, 1]`, `Var(A_ij)` the variance of the mean of the resamples' products. Returns the
+/// weights (their `mse` the shrunk matrix) and `lambda`.
+///
+/// # Errors
+/// As [`opera_weights`], and with fewer than two resamples.
+pub fn shrunk_opera_weights(
+    full: &[Scalar],
+    bootstrap: &[Vec<Scalar>],
+    resample_fraction: Scalar,
+) -> Result<(OperaWeights, Scalar)> {
+    let mut a = mse_matrix(full, bootstrap, resample_fraction)?;
+    let (k, b) = (full.len(), bootstrap[0].len());
+    if b < 2 {
+        return Err(Error::input(
+            "opera",
+            "shrinkage needs two resamples or more",
+        ));
+    }
+    let (mut var_sum, mut square_sum) = (0.0, 0.0);
+    for i in 0..k {
+        for j in 0..k {
+            if i == j {
+                continue;
+            }
+            let products: Vec<Scalar> = (0..b)
+                .map(|r| {
+                    resample_fraction * (bootstrap[i][r] - full[i]) * (bootstrap[j][r] - full[j])
+                })
+                .collect();
+            let mean = a[i * k + j];
+            let spread: Scalar = products.iter().map(|p| (p - mean).powi(2)).sum();
+            var_sum += spread / (b * (b - 1)) as Scalar;
+            square_sum += mean * mean;
+        }
+    }
+    let lambda = if square_sum > 0.0 {
+        (var_sum / square_sum).clamp(0.0, 1.0)
+    } else {
+        0.0
+    };
+    for i in 0..k {
+        for j in 0..k {
+            if i != j {
+                a[i * k + j] *= 1.0 - lambda;
+            }
+        }
+    }
+    Ok((weights_of(a, k)?, lambda))
+}
+
+/// The weights of the `k x k` MSE matrix `a`, with the combined estimate's MSE.
+fn weights_of(a: Vec<Scalar>, k: usize) -> Result<OperaWeights> {
+    let (alpha, solve) = solve_weights(&a, k)?;
     let combined_mse = (0..k)
         .map(|i| {
             (0..k)
@@ -223,4 +281,68 @@ pub fn solve_weights(a: &[Scalar], k: usize) -> Result<(Vec<Scalar>, OperaSolve)
     };
     let total: Scalar = raw.iter().sum();
     Ok((raw.iter().map(|x| x / total).collect(), solve))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The shrinkage intensity and matrix against a direct computation on a small case.
+    #[test]
+    fn shrinkage_matches_a_direct_computation() {
+        let full = [0.0, 1.0, 2.0];
+        let boot = vec![
+            vec![1.0, -1.0, 0.5],
+            vec![1.5, 0.0, 1.0],
+            vec![2.0, 2.5, 1.0],
+        ];
+        let (w, lambda) = shrunk_opera_weights(&full, &boot, 1.0).unwrap();
+        let x: Vec<Vec<f64>> = (0..3)
+            .map(|r| (0..3).map(|i| boot[i][r] - full[i]).collect())
+            .collect();
+        let s = |i: usize, j: usize| x.iter().map(|x| x[i] * x[j]).sum::<f64>() / 3.0;
+        let (mut var, mut sq) = (0.0, 0.0);
+        for i in 0..3 {
+            for j in 0..3 {
+                if i != j {
+                    let m = s(i, j);
+                    var += x.iter().map(|x| (x[i] * x[j] - m).powi(2)).sum::<f64>() / 6.0;
+                    sq += m * m;
+                }
+            }
+        }
+        let want = (var / sq).clamp(0.0, 1.0);
+        assert!(
+            (lambda - want).abs() < 1e-12 && lambda > 0.0,
+            "{lambda} {want}"
+        );
+        for i in 0..3 {
+            for j in 0..3 {
+                let f = if i == j { 1.0 } else { 1.0 - want };
+                assert!((w.mse[i * 3 + j] - f * s(i, j)).abs() < 1e-12);
+            }
+        }
+        assert!((w.alpha.iter().sum::<f64>() - 1.0).abs() < 1e-12);
+    }
+
+    /// Eight estimators on five resamples: the raw matrix is singular (weights of zero
+    /// estimated MSE), the shrunk one invertible.
+    #[test]
+    fn more_estimators_than_resamples_solve_by_inverse_once_shrunk() {
+        let full: Vec<f64> = (0..8).map(|k| k as f64).collect();
+        let boot: Vec<Vec<f64>> = (0..8)
+            .map(|k| {
+                (0..5)
+                    .map(|b| k as f64 + ((k * 7 + b * 3) % 5) as f64 - 2.0 + 0.1 * b as f64)
+                    .collect()
+            })
+            .collect();
+        assert_ne!(
+            opera_weights(&full, &boot, 1.0).unwrap().solve,
+            OperaSolve::Inverse
+        );
+        let (w, lambda) = shrunk_opera_weights(&full, &boot, 1.0).unwrap();
+        assert!(lambda > 0.0 && lambda <= 1.0);
+        assert_eq!(w.solve, OperaSolve::Inverse);
+    }
 }

@@ -70,6 +70,11 @@ pub enum Method {
     Dr,
     /// Weighted doubly robust with FQE's Q.
     Wdr,
+    /// The mean of every value estimator's value (FQE, MB and the importance-sampling
+    /// family; docs/method.md §20).
+    AvgAll,
+    /// OPERA's weights over every value estimator (docs/method.md §20).
+    OperaAll,
 }
 
 /// What part a method plays in the tables.
@@ -88,11 +93,14 @@ pub enum MethodKind {
     /// An estimator weighing the logged returns by the policies' probability ratios
     /// (IS, WIS, PDIS, WPDIS, DR, WDR): only with the behavior's propensities.
     Importance,
+    /// An aggregate over every value estimator, FQE, MB and the importance-sampling
+    /// family (AVG-ALL, OPERA-ALL): only beside the family.
+    Aggregate,
 }
 
 impl Method {
     /// How many methods there are.
-    pub const COUNT: usize = 16;
+    pub const COUNT: usize = 18;
 
     /// The methods of the reproduction's paper tables, in table order: all but the
     /// variant, which has a table of its own (so the paper's tables read as before).
@@ -118,8 +126,11 @@ impl Method {
         Method::Wdr,
     ];
 
-    /// Every method, in table order: the paper tables', the variant, then the
-    /// importance-sampling family.
+    /// The aggregates over every value estimator, in table order.
+    pub const AGGREGATES: [Method; 2] = [Method::AvgAll, Method::OperaAll];
+
+    /// Every method, in table order: the paper tables', the variant, the
+    /// importance-sampling family, then the aggregates over every value estimator.
     pub const ALL: [Method; Method::COUNT] = {
         let mut all = [Method::Pssw; Method::COUNT];
         let mut i = 0;
@@ -131,6 +142,11 @@ impl Method {
         while j < Method::IMPORTANCE.len() {
             all[Method::PAPER.len() + 1 + j] = Method::IMPORTANCE[j];
             j += 1;
+        }
+        let mut k = 0;
+        while k < Method::AGGREGATES.len() {
+            all[Method::PAPER.len() + 1 + Method::IMPORTANCE.len() + k] = Method::AGGREGATES[k];
+            k += 1;
         }
         all
     };
@@ -163,6 +179,8 @@ impl Method {
             Method::Wpdis => "WPDIS",
             Method::Dr => "DR",
             Method::Wdr => "WDR",
+            Method::AvgAll => "AVG-ALL",
+            Method::OperaAll => "OPERA-ALL",
         }
     }
 
@@ -185,6 +203,8 @@ impl Method {
             Method::Wpdis => "wpdis",
             Method::Dr => "dr",
             Method::Wdr => "wdr",
+            Method::AvgAll => "avg_all",
+            Method::OperaAll => "opera_all",
         }
     }
 
@@ -199,6 +219,7 @@ impl Method {
             Method::Is | Method::Wis | Method::Pdis | Method::Wpdis | Method::Dr | Method::Wdr => {
                 MethodKind::Importance
             }
+            Method::AvgAll | Method::OperaAll => MethodKind::Aggregate,
         }
     }
 
@@ -287,8 +308,24 @@ impl<'de> Deserialize<'de> for Method {
 
 /// The serialized keys, for error messages.
 const KEYS: [&str; Method::COUNT] = [
-    "fqe", "mb", "avg", "ssw", "sswpr", "oracle", "pick", "opera", "bvft", "pssw", "is", "wis",
-    "pdis", "wpdis", "dr", "wdr",
+    "fqe",
+    "mb",
+    "avg",
+    "ssw",
+    "sswpr",
+    "oracle",
+    "pick",
+    "opera",
+    "bvft",
+    "pssw",
+    "is",
+    "wis",
+    "pdis",
+    "wpdis",
+    "dr",
+    "wdr",
+    "avg_all",
+    "opera_all",
 ];
 
 /// One value per method, for some of the methods (see the [module
@@ -364,6 +401,15 @@ impl<T> MethodMap<T> {
     /// `f` of every value, keyed as here.
     pub fn map<U>(&self, mut f: impl FnMut(Method, &T) -> U) -> MethodMap<U> {
         self.iter().map(|(m, v)| (m, f(m, v))).collect()
+    }
+}
+
+impl<T> Extend<(Method, T)> for MethodMap<T> {
+    /// Sets each method's value, replacing any it had.
+    fn extend<I: IntoIterator<Item = (Method, T)>>(&mut self, iter: I) {
+        for (m, v) in iter {
+            self.insert(m, v);
+        }
     }
 }
 

@@ -86,16 +86,17 @@ fn multiplicities(episodes: usize, seed: u64, b: usize) -> Vec<Scalar> {
 /// side's (`mb`: its member predictions, SSW's model-based weight per query and each
 /// refit's SSWPR per query), all
 /// on every query with the initial-state ones first (`at`), around the reported `value`
-/// (and OPERA's).
+/// (and OPERA's); with each method's values on the refits, what its interval is from.
 pub(super) fn value_intervals(
     config: &EvaluateConfig,
     at: &ValueQueryWeights<'_>,
     (q_fqe, mb): (&Predictions, Option<ModelRefits<'_>>),
     (value, opera): (&MethodMap<Option<Scalar>>, Option<&OperaReport>),
-) -> Option<ValueIntervals> {
+) -> (Option<ValueIntervals>, MethodMap<Vec<Scalar>>) {
     let refits = q_fqe.members();
+    let mut on_refits = MethodMap::new();
     if config.perturbation != Perturbation::Bootstrap || refits < 2 {
-        return None;
+        return (None, on_refits);
     }
     let counts: Vec<Vec<Scalar>> = (0..refits)
         .map(|b| multiplicities(at.episodes, config.seed, b))
@@ -112,6 +113,7 @@ pub(super) fn value_intervals(
     };
     let mut methods = MethodMap::new();
     let mut add = |m: Method, estimate: Option<Scalar>, refits: Vec<Scalar>| {
+        on_refits.insert(m, refits.clone());
         if let Some(i) = estimate.and_then(|e| bootstrap_interval(e, refits, config.interval_level))
         {
             methods.insert(m, i);
@@ -158,9 +160,10 @@ pub(super) fn value_intervals(
             add(Method::Opera, Some(o.weighting.value), refits);
         }
     }
-    Some(ValueIntervals {
+    let intervals = ValueIntervals {
         level: config.interval_level,
         refits,
         methods,
-    })
+    };
+    (Some(intervals), on_refits)
 }

@@ -15,6 +15,7 @@
 //! do the two differ (`src/evaluate/actions.rs`).
 
 mod actions;
+pub mod aggregate;
 mod agreement;
 pub mod candidates;
 mod checks;
@@ -422,6 +423,10 @@ pub struct Evaluation {
     /// carries the behavior's propensities; its values are in `value`.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub importance: Option<importance::ImportanceReport>,
+    /// AVG-ALL's and OPERA-ALL's inputs and OPERA-ALL's weights (docs/method.md §20),
+    /// beside the importance-sampling family's values; theirs are in `value`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub aggregate: Option<aggregate::AggregateReport>,
     /// The inputs the evaluation read, each with its SHA-256 (filled by the caller that
     /// read them; empty from [`evaluate`] itself).
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
@@ -755,15 +760,17 @@ pub fn evaluate_policy<C: EvaluatedActions>(
     let (importance, importance_refits) = importance::merge(est.importance, &mut value);
     let value_states = starts.report(&value, est.fqe_every.as_ref(), log.episodes());
     let opera = opera_of(config, (&q_fqe, mb.as_ref()), &value, (user, init_w, used))?;
-    let mut intervals = intervals::value_intervals(
+    let (mut intervals, mut on_refits) = intervals::value_intervals(
         config,
         &starts.refit_inputs(),
         (&q_fqe, mb.as_ref().map(ModelBased::refits)),
         (&value, opera.as_ref()),
     );
     if let Some(iv) = intervals.as_mut() {
-        iv.add_refits(&value, importance_refits);
+        iv.add_refits(&value, importance_refits.clone());
     }
+    on_refits.extend(importance_refits);
+    let aggregate = aggregate::aggregate(&mut value, &on_refits, intervals.as_mut())?;
     let termination = termination_report(shared.termination.clone(), mb.as_ref(), n_init);
     let mut warnings = checks::all_warnings(
         inputs.warnings,
@@ -783,6 +790,7 @@ pub fn evaluate_policy<C: EvaluatedActions>(
     );
     warnings.extend(from_values);
     warnings.extend(importance::ess_warning(importance.as_ref(), &value));
+    aggregate::concern(&mut warnings, &value);
     Ok(Evaluation {
         task: task.spec().clone(),
         config: recorded_config(config, task, (termination.rule, policy)),
@@ -807,6 +815,7 @@ pub fn evaluate_policy<C: EvaluatedActions>(
         value_states,
         model_checks: shared.mbe_checks,
         importance,
+        aggregate,
         inputs: Vec::new(),
     })
 }

@@ -27,10 +27,10 @@ pub const DIRECT_METHODS: [Method; 8] = {
 };
 
 /// The methods a selection table reports, in column order, where they ran: the
-/// [`DIRECT_METHODS`], then the importance-sampling family (with propensities in the
-/// log).
-pub const SELECTION_METHODS: [Method; 14] = {
-    let mut all = [Method::Wdr; 14];
+/// [`DIRECT_METHODS`], then the importance-sampling family (where the candidate has
+/// probabilities) and the aggregates over every value estimator.
+pub const SELECTION_METHODS: [Method; 16] = {
+    let mut all = [Method::OperaAll; 16];
     let mut i = 0;
     while i < DIRECT_METHODS.len() {
         all[i] = DIRECT_METHODS[i];
@@ -40,6 +40,11 @@ pub const SELECTION_METHODS: [Method; 14] = {
     while j < Method::IMPORTANCE.len() {
         all[DIRECT_METHODS.len() + j] = Method::IMPORTANCE[j];
         j += 1;
+    }
+    let mut k = 0;
+    while k < Method::AGGREGATES.len() {
+        all[DIRECT_METHODS.len() + Method::IMPORTANCE.len() + k] = Method::AGGREGATES[k];
+        k += 1;
     }
     all
 };

@@ -15,9 +15,9 @@ fn write_importance(out: &mut String, r: &Evaluation) {
         let _ = writeln!(out, "importance sampling skipped: {why}");
         return;
     }
-    for m in Method::IMPORTANCE {
+    for m in Method::IMPORTANCE.into_iter().chain(Method::AGGREGATES) {
         if let Some(v) = r.value.get(m).copied().flatten() {
-            let _ = writeln!(out, "{:<8} {v:>8.3}", m.name());
+            let _ = writeln!(out, "{:<9}{v:>8.3}", m.name());
         }
     }
     let _ = writeln!(

@@ -103,8 +103,12 @@ fn shared_fits_give_each_policy_its_own_evaluation() {
             ssw::estimate::Method::Opera => e.opera.as_ref().unwrap().weighting.value,
             m => e.value[m].unwrap(),
         };
-        // The importance-sampling family's refits may all agree (every weight 0).
-        let importance = m.kind() == ssw::estimate::MethodKind::Importance;
+        // The importance-sampling family's refits may all agree (every weight 0), and
+        // so may OPERA-ALL's, which then weighs such an estimator alone.
+        let importance = matches!(
+            m.kind(),
+            ssw::estimate::MethodKind::Importance | ssw::estimate::MethodKind::Aggregate
+        );
         assert!(
             (i.lo < v && v < i.hi) || (importance && i.lo <= v && v <= i.hi),
             "{m:?}: {v} outside [{}, {}]",
@@ -120,9 +124,11 @@ fn shared_fits_give_each_policy_its_own_evaluation() {
     assert_eq!(
         names[..7],
         [Fqe, Mb, Avg, Ssw, Sswpr, Opera, Pssw],
-        "then the importance-sampling family, its behavior estimated"
+        "then the importance-sampling family, its behavior estimated, and the aggregates"
     );
-    assert!(names[7..].iter().all(|m| m.importance().is_some()) && names.len() > 7);
+    let (family, aggregates) = names[7..].split_at(names.len() - 9);
+    assert!(family.iter().all(|m| m.importance().is_some()) && !family.is_empty());
+    assert_eq!(aggregates, ssw::estimate::Method::AGGREGATES);
 }
 
 fn ssw() -> Command {

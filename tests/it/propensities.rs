@@ -346,12 +346,13 @@ fn a_discrete_candidate_that_is_the_behavior_has_unit_ratios() {
         .find(|w| w.kind == ssw::evaluate::WarningKind::LowEffectiveSampleSize);
     assert_eq!(warned.is_some(), ess < 0.1 * episodes as Scalar, "{ess}");
     if let Some(w) = warned {
-        // The four weighted ones, and the doubly robust ones the weights move off FQE.
+        // The four weighted ones, the doubly robust ones the weights move off FQE, and
+        // the aggregates over every estimator.
         assert_eq!(w.methods[..4], Method::IMPORTANCE[..4]);
         assert!(
             w.methods[4..]
                 .iter()
-                .all(|m| matches!(m, Method::Dr | Method::Wdr))
+                .all(|m| matches!(m, Method::Dr | Method::Wdr | Method::AvgAll | Method::OperaAll))
         );
     }
     assert!(Method::IMPORTANCE.iter().all(|&m| {

@@ -567,7 +567,7 @@ fn only_the_budget_warning_fires_on_the_readme_example() {
     // one warning about FQE and MB, and it says to train longer. The importance weights
     // (the behavior estimated: the log has no propensities) rest on no episode: in every
     // episode e1 (greedy) differs from the logged action within the first two steps, and
-    // that warning concerns the importance-sampling family alone.
+    // that warning concerns the importance-sampling family (with the aggregates).
     assert_eq!(
         kinds(&e),
         [
@@ -577,7 +577,11 @@ fn only_the_budget_warning_fires_on_the_readme_example() {
         "{:?}",
         e.warnings
     );
-    assert_eq!(e.warnings[1].methods, Method::IMPORTANCE[..4].to_vec());
+    // ... and AVG-ALL, the mean over every estimator, which takes the family in (no
+    // OPERA-ALL without bootstrap refits).
+    let mut family = Method::IMPORTANCE[..4].to_vec();
+    family.push(Method::AvgAll);
+    assert_eq!(e.warnings[1].methods, family);
     let importance = e.importance.as_ref().unwrap();
     assert_eq!(importance.zero_weight_episodes, Some(20));
     assert!(
