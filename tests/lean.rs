@@ -8,8 +8,8 @@ use ssw::Scalar;
 use ssw::data::collect;
 use ssw::env::{EnvId, Task};
 use ssw::estimate::{
-    CombinationRequest, ModelPredictionRequest, QuerySets, RolloutIndex, combination,
-    fqe_prediction_sets, mb_prediction_set,
+    CombinationRequest, ModelPredictionRequest, NamedSets, PartialRollouts, QuerySets,
+    RolloutIndex, combination, fqe_prediction_sets, mb_prediction_set,
 };
 use ssw::ope::{
     FqeConfig, FqeData, FqeEnsemble, KeepRule, MbeConfig, MbeEnsemble, fqe_split, mbe_split,
@@ -116,13 +116,26 @@ fn a_small_run_through_every_layer_is_pinned() {
     let index = RolloutIndex::new(&mb.paths, env.state_dim());
     let fqe = ssw::ope::FittedFqe::F64(fqe);
     let fqe_sets = fqe_prediction_sets(&fqe, sets, &index).unwrap();
+    let methods = [
+        NamedSets {
+            name: "fqe",
+            sets: fqe_sets.as_sets(),
+        },
+        NamedSets {
+            name: "mb",
+            sets: mb.as_sets(),
+        },
+    ];
     let comb = combination(&CombinationRequest {
-        fqe: fqe_sets.as_sets(),
-        mb: mb.as_sets(),
-        paths: &mb.paths,
-        index: &index,
+        methods: &methods,
+        rollouts: PartialRollouts {
+            model: 1,
+            q_function: 0,
+            paths: &mb.paths,
+            index: &index,
+            ks: &[1, 3],
+        },
         c: 0.2,
-        ks: &[1, 3],
         gamma: 0.99,
     })
     .unwrap();

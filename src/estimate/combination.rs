@@ -1,7 +1,8 @@
-//! One evaluation's combination of member predictions: SSW (docs/method.md §9) on the
-//! tuples and the value queries, and SSWPR (§10) from the model-based members' partial
-//! rollouts, for any quantile level `c` and horizons `k` (ablations re-run it on the
-//! same predictions); beside them PSSW (§9.1), SSW against the pooled reference spreads.
+//! One evaluation's combination of member predictions: SSW (docs/method.md §9) of any
+//! number of Q-estimators on the tuples and the value queries, and SSWPR (§10) from a
+//! model-based method's partial rollouts valued by a Q-function method, for any quantile
+//! level `c` and horizons `k` (ablations re-run it on the same predictions); beside them
+//! PSSW (§9.1), SSW against the pooled reference spreads.
 
 use super::partial_rollouts::{SswprRequest, sswpr_set};
 use super::rollout_index::RolloutIndex;
@@ -19,12 +20,10 @@ use crate::{Error, Result, Scalar};
 pub struct Combination {
     /// SSW per tuple.
     pub ssw: Vec<Scalar>,
-    /// FQE's instability per tuple.
-    pub u_fqe: Vec<Scalar>,
-    /// The model-based method's instability per tuple.
-    pub u_mb: Vec<Scalar>,
-    /// SSW's weight on the model-based median per tuple (`alpha`).
-    pub alpha: Vec<Scalar>,
+    /// Per method (in the request's order), its instability per tuple.
+    pub instability: Vec<Vec<Scalar>>,
+    /// Per method, SSW's weight on its median per tuple.
+    pub weights: Vec<Vec<Scalar>>,
     /// SSW per value query.
     pub value_ssw: Vec<Scalar>,
     /// SSWPR per tuple, one vector per requested horizon.
@@ -32,30 +31,50 @@ pub struct Combination {
     /// SSWPR's step weights averaged over the tuples, per requested horizon.
     pub sswpr_weights: Vec<Vec<Scalar>>,
     /// Per requested horizon, each refit's SSWPR per tuple (`members x tuples`; refit `b`
-    /// from model `b`'s rollout and FQE/model pair `b` alone, docs/method.md §18).
+    /// from model `b`'s rollout and Q-function/model pair `b` alone, docs/method.md §18).
     pub sswpr_refits: Vec<Predictions>,
     /// PSSW (docs/method.md §9.1) per tuple.
     pub pssw: Vec<Scalar>,
-    /// PSSW's weight on the model-based median per tuple.
-    pub pssw_alpha: Vec<Scalar>,
+    /// Per method, PSSW's weight on its median per tuple.
+    pub pssw_weights: Vec<Vec<Scalar>>,
 }
 
-/// What to combine: both methods' predictions on every set, the model-based partial
-/// rollouts from the tuples and their flattened states.
+/// One Q-estimator of a combination: its name and its members' predictions on every set.
+#[derive(Clone, Copy, Debug)]
+pub struct NamedSets<'a> {
+    /// Its name (in error messages).
+    pub name: &'a str,
+    /// Its members' predictions.
+    pub sets: MethodSets<'a>,
+}
+
+/// SSWPR's pair (docs/method.md §10): a model-based method whose members' partial
+/// rollouts were recorded from the tuples, and the Q-function method that values the
+/// states they reach; both indices into [`CombinationRequest::methods`].
 #[derive(Debug)]
-pub struct CombinationRequest<'a, C: QueryColumn = Vec<usize>> {
-    /// FQE's member predictions.
-    pub fqe: MethodSets<'a>,
-    /// The model-based members' predictions.
-    pub mb: MethodSets<'a>,
-    /// `members x tuples` partial rollouts.
+pub struct PartialRollouts<'a, C: QueryColumn = Vec<usize>> {
+    /// The model-based method.
+    pub model: usize,
+    /// The Q-function method.
+    pub q_function: usize,
+    /// `members x tuples` partial rollouts of the model's members.
     pub paths: &'a [Vec<ModelPath<C>>],
     /// Their flattened states (the `rollout` predictions' order).
     pub index: &'a RolloutIndex<C>,
-    /// SSW's quantile level.
-    pub c: Scalar,
     /// SSWPR horizons, each at most the recorded rollout length.
     pub ks: &'a [usize],
+}
+
+/// What to combine: every Q-estimator's predictions on every set (SSW and PSSW weigh
+/// them all), and SSWPR's pair.
+#[derive(Debug)]
+pub struct CombinationRequest<'a, C: QueryColumn = Vec<usize>> {
+    /// The Q-estimators, in order (the paper's FQE then MB).
+    pub methods: &'a [NamedSets<'a>],
+    /// SSWPR's pair and its rollouts.
+    pub rollouts: PartialRollouts<'a, C>,
+    /// SSW's quantile level.
+    pub c: Scalar,
     /// Discount.
     pub gamma: Scalar,
 }
@@ -95,72 +114,101 @@ pub fn ssw_against(
     combine_with(&methods, &SswConfig { c }.check()?, reference)
 }
 
-/// SSW and SSWPR of one evaluation (see [`CombinationRequest`]). FQE member `j` pairs
-/// with model `j` in SSWPR.
+/// SSW, PSSW and SSWPR of one evaluation (see [`CombinationRequest`]). In SSWPR, the
+/// Q-function's member `j` pairs with the model's member `j`.
 ///
 /// # Errors
-/// If the two methods' member counts differ, or as [`crate::combine::combine`] and
-/// [`super::sswpr_set`].
+/// If no method is given, the pair's indices are out of range or equal, the member
+/// counts differ, or as [`crate::combine::combine`] and [`super::sswpr_set`].
 pub fn combination<C: QueryColumn>(request: &CombinationRequest<'_, C>) -> Result<Combination> {
-    let (fqe, mb) = (request.fqe, request.mb);
-    let members = fqe.tuples.members();
-    if mb.tuples.members() != members || request.paths.len() != members {
-        return Err(Error::shape(
-            "SSWPR members (FQE, model-based, rollouts)",
-            members,
-            mb.tuples.members().min(request.paths.len()),
+    let methods = request.methods;
+    let r = &request.rollouts;
+    let (Some(first), Some(model), Some(q)) = (
+        methods.first(),
+        methods.get(r.model),
+        methods.get(r.q_function),
+    ) else {
+        return Err(Error::input(
+            "SSW",
+            format!(
+                "{} methods, SSWPR's pair ({}, {})",
+                methods.len(),
+                r.model,
+                r.q_function
+            ),
+        ));
+    };
+    if r.model == r.q_function {
+        return Err(Error::input(
+            "SSWPR",
+            "the model and the Q-function are one method",
         ));
     }
-    let pair = |f: &'_ Predictions, m: &'_ Predictions| -> Result<Combined> {
-        ssw_of(
-            &[("fqe", fqe.reference, f), ("mb", mb.reference, m)],
-            request.c,
-        )
-    };
-    let on_tuples = pair(fqe.tuples, mb.tuples)?;
-    let pooled = ssw_against(
-        &[
-            ("fqe", fqe.reference, fqe.tuples),
-            ("mb", mb.reference, mb.tuples),
-        ],
-        request.c,
-        SpreadReference::Pooled,
-    )?;
-    let pssw_alpha = pooled.methods[1].weight.clone();
-    let value_ssw = if fqe.values.queries() == 0 {
+    let members = first.sets.tuples.members();
+    if let Some(m) = methods.iter().find(|m| m.sets.tuples.members() != members) {
+        return Err(Error::shape(
+            format!("{} members", m.name),
+            members,
+            m.sets.tuples.members(),
+        ));
+    }
+    if r.paths.len() != members {
+        return Err(Error::shape("SSWPR rollouts", members, r.paths.len()));
+    }
+    let tuples = on(methods, |s| s.tuples);
+    let on_tuples = ssw_of(&tuples, request.c)?;
+    let pooled = ssw_against(&tuples, request.c, SpreadReference::Pooled)?;
+    let value_ssw = if first.sets.values.queries() == 0 {
         Vec::new()
     } else {
-        pair(fqe.values, mb.values)?.estimate
+        ssw_of(&on(methods, |s| s.values), request.c)?.estimate
     };
-    // alpha (the model-based weight) at every rollout state, from the full ensembles.
-    let alpha: Vec<Scalar> = if request.index.is_empty() {
+    // The model's weight at every rollout state, from SSW of the pair's full ensembles.
+    let pair = [
+        (q.name, q.sets.reference, q.sets.rollout),
+        (model.name, model.sets.reference, model.sets.rollout),
+    ];
+    let alpha: Vec<Scalar> = if r.index.is_empty() {
         Vec::new()
     } else {
-        pair(fqe.rollout, mb.rollout)?.methods[1].weight.clone()
+        ssw_of(&pair, request.c)?.methods[1].weight.clone()
     };
-    let spans = request.index.spans(request.paths);
+    let spans = r.index.spans(r.paths);
     let sswpr = sswpr_set(
         &SswprRequest {
             spans: &spans,
-            first: fqe.rollout,
-            second: mb.rollout,
+            first: q.sets.rollout,
+            second: model.sets.rollout,
             alpha: &alpha,
             gamma: request.gamma,
         },
-        request.ks,
+        r.ks,
     )?;
-    let [f, m] = <[_; 2]>::try_from(on_tuples.methods)
-        .map_err(|_| Error::input("SSW", "two methods in, two out"))?;
+    let (instability, weights) = on_tuples
+        .methods
+        .into_iter()
+        .map(|m| (m.instability, m.weight))
+        .unzip();
     Ok(Combination {
         ssw: on_tuples.estimate,
-        u_fqe: f.instability,
-        u_mb: m.instability,
-        alpha: m.weight,
+        instability,
+        weights,
         value_ssw,
         sswpr: sswpr.estimates,
         sswpr_weights: sswpr.mean_weights,
         sswpr_refits: sswpr.refits,
         pssw: pooled.estimate,
-        pssw_alpha,
+        pssw_weights: pooled.methods.into_iter().map(|m| m.weight).collect(),
     })
+}
+
+/// Each method as SSW reads it: its name, its reference predictions and those `pick` takes.
+fn on<'a>(
+    methods: &[NamedSets<'a>],
+    pick: fn(MethodSets<'a>) -> &'a Predictions,
+) -> Vec<(&'a str, &'a Predictions, &'a Predictions)> {
+    methods
+        .iter()
+        .map(|m| (m.name, m.sets.reference, pick(m.sets)))
+        .collect()
 }

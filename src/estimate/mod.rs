@@ -33,7 +33,9 @@ pub mod selection;
 pub mod sets;
 
 pub use bvft::{BvftChoice, BvftQueries, Candidate, bvft_choice, candidate_name};
-pub use combination::{Combination, CombinationRequest, combination, ssw_against, ssw_of};
+pub use combination::{
+    Combination, CombinationRequest, NamedSets, PartialRollouts, combination, ssw_against, ssw_of,
+};
 pub use method::{Method, MethodKind, MethodMap};
 pub use model_predictions::{
     MbPredictionSet, ModelPredictionRequest, mb_prediction_set, mb_prediction_sets,

@@ -10,8 +10,8 @@ use super::{EVALUATE_ROLLOUT_CHUNK, EvaluateConfig, empty_like, intervals};
 use crate::data::ActionColumn;
 use crate::env::{Task, UserTask};
 use crate::estimate::{
-    BvftQueries, CombinationRequest, ModelPredictionRequest, PredictionSets, QuerySets,
-    RolloutIndex, combination, mb_prediction_set, query_summaries,
+    BvftQueries, CombinationRequest, Method, ModelPredictionRequest, NamedSets, PartialRollouts,
+    PredictionSets, QuerySets, RolloutIndex, combination, mb_prediction_set, query_summaries,
 };
 use crate::ope::{
     FittedFqe, FittedMbe, FittedMbeMember, FittedNet, MbeConfig, MbeFit, MemberNet,
@@ -22,7 +22,7 @@ use crate::predictions::Predictions;
 use crate::progress::Progress;
 use crate::seed::Streams;
 use crate::states::{QuerySet, States};
-use crate::{Result, Scalar};
+use crate::{Error, Result, Scalar};
 
 /// The model-based side of an evaluation, per query.
 pub(super) struct ModelBased {
@@ -121,15 +121,30 @@ pub(super) fn model_based<C: EvaluatedActions>(
         values: Predictions::zeros(config.members, 0),
         rollout: fqe.predict_in(index.queries(), space)?,
     };
+    let methods = [
+        NamedSets {
+            name: Method::Fqe.key(),
+            sets: fqe_sets.as_sets(),
+        },
+        NamedSets {
+            name: Method::Mb.key(),
+            sets: set.as_sets(),
+        },
+    ];
     let comb = combination(&CombinationRequest {
-        fqe: fqe_sets.as_sets(),
-        mb: set.as_sets(),
-        paths: &set.paths,
-        index: &index,
+        methods: &methods,
+        rollouts: PartialRollouts {
+            model: 1,
+            q_function: 0,
+            paths: &set.paths,
+            index: &index,
+            ks: &[config.k],
+        },
         c: config.c,
-        ks: &[config.k],
         gamma,
     })?;
+    let [_, alpha] = weights_of_pair(comb.weights)?;
+    let [_, pssw_alpha] = weights_of_pair(comb.pssw_weights)?;
     let (median, std) = query_summaries(&set.tuples);
     let on_bvft = mb_on_bvft(inputs, mbe)?;
     let mut visited = States::new(task.state_dim());
@@ -152,10 +167,15 @@ pub(super) fn model_based<C: EvaluatedActions>(
             .next()
             .unwrap_or_else(|| Predictions::zeros(config.members, 0)),
         ssw: comb.ssw,
-        alpha: comb.alpha,
+        alpha,
         pssw: comb.pssw,
-        pssw_alpha: comb.pssw_alpha,
+        pssw_alpha,
     })
+}
+
+/// FQE's and MB's weights per query, from a combination of the two.
+fn weights_of_pair(weights: Vec<Vec<Scalar>>) -> Result<[Vec<Scalar>; 2]> {
+    <[_; 2]>::try_from(weights).map_err(|w| Error::shape("SSW weights", 2, w.len()))
 }
 
 /// Every member of the model-based fit `fit`, each of its networks fitted as its own

@@ -13,8 +13,9 @@ use crate::data::Dataset;
 use crate::env::Task;
 use crate::estimate::opera::{OperaWeighting, two_methods};
 use crate::estimate::{
-    Combination, CombinationRequest, MbPredictionSet, Method, MethodMap, PredictionSets, QuerySets,
-    RolloutIndex, average, combination, fqe_prediction_sets, query_medians,
+    Combination, CombinationRequest, MbPredictionSet, Method, MethodMap, NamedSets,
+    PartialRollouts, PredictionSets, QuerySets, RolloutIndex, average, combination,
+    fqe_prediction_sets, query_medians,
 };
 use crate::ope::{FittedFqe, Perturbation, RewardModel, RolloutDiagnostics, StopReason};
 use crate::policy::Role;
@@ -227,6 +228,34 @@ struct PairState<'a> {
     mb_med: Vec<Scalar>,
 }
 
+/// A combination of the paper's two methods, FQE then MB, by name.
+struct PairCombination {
+    ssw: Vec<Scalar>,
+    u_fqe: Vec<Scalar>,
+    u_mb: Vec<Scalar>,
+    value_ssw: Vec<Scalar>,
+    sswpr: Vec<Vec<Scalar>>,
+    sswpr_weights: Vec<Vec<Scalar>>,
+    pssw: Vec<Scalar>,
+}
+
+impl PairCombination {
+    /// The pair's combination from the generic one of `[FQE, MB]`.
+    fn of(c: Combination) -> Result<Self> {
+        let [u_fqe, u_mb] = <[_; 2]>::try_from(c.instability)
+            .map_err(|u| crate::Error::shape("the pair's instabilities", 2, u.len()))?;
+        Ok(PairCombination {
+            ssw: c.ssw,
+            u_fqe,
+            u_mb,
+            value_ssw: c.value_ssw,
+            sswpr: c.sswpr,
+            sswpr_weights: c.sswpr_weights,
+            pssw: c.pssw,
+        })
+    }
+}
+
 impl PairState<'_> {
     fn sets(&self) -> QuerySets<'_> {
         QuerySets {
@@ -237,16 +266,30 @@ impl PairState<'_> {
     }
 
     /// SSW at quantile level `c` and SSWPR for the horizons `ks`, from FQE's `fqe`.
-    fn combine(&self, fqe: &PredictionSets, c: Scalar, ks: &[usize]) -> Result<Combination> {
-        combination(&CombinationRequest {
-            fqe: fqe.as_sets(),
-            mb: self.mb.as_sets(),
-            paths: &self.mb.paths,
-            index: &self.index,
+    fn combine(&self, fqe: &PredictionSets, c: Scalar, ks: &[usize]) -> Result<PairCombination> {
+        let methods = [
+            NamedSets {
+                name: Method::Fqe.key(),
+                sets: fqe.as_sets(),
+            },
+            NamedSets {
+                name: Method::Mb.key(),
+                sets: self.mb.as_sets(),
+            },
+        ];
+        let c = combination(&CombinationRequest {
+            methods: &methods,
+            rollouts: PartialRollouts {
+                model: 1,
+                q_function: 0,
+                paths: &self.mb.paths,
+                index: &self.index,
+                ks,
+            },
             c,
-            ks,
             gamma: self.inputs.config.gamma,
-        })
+        })?;
+        PairCombination::of(c)
     }
 
     /// MAE of every method of [`ERROR_METHODS`] given FQE's medians, SSW and SSWPR
@@ -264,7 +307,11 @@ impl PairState<'_> {
 
     /// The `c` and `k` ablations (from the main combination and FQE ensemble), then each
     /// FQE ablation (everything downstream recomputed).
-    fn ablations(&self, fqe_main: &PredictionSets, main: &Combination) -> Result<Vec<Ablation>> {
+    fn ablations(
+        &self,
+        fqe_main: &PredictionSets,
+        main: &PairCombination,
+    ) -> Result<Vec<Ablation>> {
         let config = self.inputs.config;
         let fqe_med = query_medians(&fqe_main.tuples);
         let mut out = Vec::new();
@@ -302,7 +349,7 @@ impl PairState<'_> {
     }
 
     /// An ablation from its FQE medians and a combination at the main horizon.
-    fn ablation(&self, kind: AblationKind, fqe: Vec<Scalar>, a: Combination) -> Ablation {
+    fn ablation(&self, kind: AblationKind, fqe: Vec<Scalar>, a: PairCombination) -> Ablation {
         let sswpr = a.sswpr.into_iter().next().unwrap_or_default();
         Ablation {
             mae: self.errors(&fqe, &a.ssw, &sswpr),
@@ -315,7 +362,7 @@ impl PairState<'_> {
     }
 
     /// `v(pi_e)` per method over the reset states.
-    fn policy_values(&self, fqe_main: &PredictionSets, main: &Combination) -> PolicyValues {
+    fn policy_values(&self, fqe_main: &PredictionSets, main: &PairCombination) -> PolicyValues {
         let values = self.inputs.values;
         let v_fqe = query_medians(&fqe_main.values);
         let v_mb = query_medians(&self.mb.values);

@@ -349,11 +349,10 @@ fn a_discrete_candidate_that_is_the_behavior_has_unit_ratios() {
         // The four weighted ones, the doubly robust ones the weights move off FQE, and
         // the aggregates over every estimator.
         assert_eq!(w.methods[..4], Method::IMPORTANCE[..4]);
-        assert!(
-            w.methods[4..]
-                .iter()
-                .all(|m| matches!(m, Method::Dr | Method::Wdr | Method::AvgAll | Method::OperaAll))
-        );
+        assert!(w.methods[4..].iter().all(|m| matches!(
+            m,
+            Method::Dr | Method::Wdr | Method::AvgAll | Method::OperaAll
+        )));
     }
     assert!(Method::IMPORTANCE.iter().all(|&m| {
         off.value
