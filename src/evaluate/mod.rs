@@ -19,10 +19,17 @@ pub mod aggregate;
 mod agreement;
 pub mod candidates;
 mod checks;
+mod config;
 pub mod figure;
+mod fqe;
 pub mod importance;
 mod intervals;
 mod models;
+mod peers;
+mod termination;
+use self::fqe::fit_fqe;
+use self::peers::{bvft_report, opera_of};
+use self::termination::{choose_termination, terminated_episodes, termination_report};
 use models::{ModelBased, ModelBasedInputs, fit_models, model_based};
 mod prepared_log;
 pub mod selection;
@@ -34,256 +41,33 @@ use serde::{Deserialize, Serialize};
 use self::actions::ActionDraws;
 pub use self::actions::{EvaluatedActions, InitialQueries, QueryAction};
 pub use self::checks::{Warning, WarningKind};
+pub use self::config::{
+    DEFAULT_ACTION_SAMPLES, DEFAULT_INTERVAL_LEVEL, DEFAULT_MODEL_CHECK_TRANSITIONS,
+    DEFAULT_VALUE_STATES, EVALUATE_ROLLOUT_CHUNK, EvaluateConfig,
+};
 pub use self::intervals::ValueIntervals;
 pub use self::prepared_log::CheckSubsample;
 use self::prepared_log::PreparedLog;
 pub use self::support::StateSupport;
+pub use self::termination::TerminationReport;
 use crate::checked::Checked;
+use crate::data::ActionColumn;
 pub use crate::data::action_table::ActionTable;
 use crate::data::log::{EpisodeEnds, Log};
 pub use crate::data::policy_file::{EvalPolicy, load_policy, parse_policy};
 pub use crate::data::query_file::{
     load_box_queries, load_queries, parse_box_queries, parse_queries,
 };
-use crate::data::{ActionColumn, Dataset};
 use crate::env::{Task, TaskSpec, UserTask};
-use crate::estimate::bvft::MethodCandidates;
 pub use crate::estimate::bvft::{BvftReport, CandidateScore};
 pub use crate::estimate::opera::OperaReport;
 use crate::estimate::stats::{median_sorted, quantile_sorted, sort};
 use crate::estimate::{BvftQueries, Method, MethodMap, average, query_medians, query_summaries};
-use crate::nn::Precision;
-use crate::ope::{
-    FittedFqe, FittedMbe, FqeConfig, FqeFitIn, FqeFloor, MbeConfig, Perturbation,
-    RolloutDiagnostics, StopReason, Termination, TerminationRecord, logged_termination,
-};
-use crate::parallel;
-use crate::policy::behavior::BehaviorSource;
+use crate::ope::{FittedMbe, FqeConfig, Perturbation, RolloutDiagnostics, StopReason, Termination};
 use crate::predictions::Predictions;
 use crate::progress::Progress;
 use crate::states::{QueryColumn, QuerySet};
 use crate::{Error, Result, Scalar};
-
-/// Settings of an evaluation; `Default` is the paper's (docs/method.md §6-10) with 5 members.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-pub struct EvaluateConfig {
-    /// Members per ensemble.
-    pub members: usize,
-    /// Master seed.
-    pub seed: u64,
-    /// FQE settings (its `gamma` is replaced by the task's).
-    pub fqe: FqeConfig,
-    /// Model-based settings.
-    pub mbe: MbeConfig,
-    /// Share of episodes held out for FQE's TD checks (the last ones).
-    pub fqe_val_fraction: Scalar,
-    /// Size of SSW's reference set.
-    pub reference: usize,
-    /// SSW's quantile level.
-    pub c: Scalar,
-    /// SSWPR's horizon.
-    pub k: usize,
-    /// The precision the estimators' networks train and predict in (recorded when not
-    /// the default `f64`).
-    #[serde(default, skip_serializing_if = "Precision::is_default")]
-    pub precision: Precision,
-    /// How model rollouts end besides the horizon (docs/method.md §7a); `None` chooses:
-    /// the spec's declared rule if it has one, else a rule learned from the log's
-    /// terminations if it has any, else none. The evaluation records the choice.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub termination: Option<Termination>,
-    /// Logged transitions BVFT scores its candidates on (a seeded subsample; 0 leaves
-    /// BVFT out). Each costs every model-based member a rollout from it and from its
-    /// next state under each action the policy can take there.
-    #[serde(default = "default_bvft_transitions")]
-    pub bvft_transitions: usize,
-    /// What makes ensemble members differ (docs/method.md §8); with `bootstrap` each
-    /// member fits one resample of the log's episodes and OPERA runs (§15).
-    #[serde(default, skip_serializing_if = "Perturbation::is_init")]
-    pub perturbation: Perturbation,
-    /// The most initial states the policy's value is computed over (docs/method.md §14):
-    /// a log with more episodes has its value computed, by every method, over a seeded
-    /// subsample of this many of them; FQE's value over all of them is reported beside
-    /// it ([`Evaluation::value_states`]). Each costs every model-based member rollouts
-    /// from it and from its first `k` rollout states.
-    #[serde(
-        default = "default_value_states",
-        skip_serializing_if = "is_default_value_states"
-    )]
-    pub value_states: usize,
-    /// For a box of actions and a stochastic policy: the draws of the policy's action
-    /// per state that stand for its distribution (FQE's targets, the initial-state
-    /// queries, BVFT's next states); `None` is [`DEFAULT_ACTION_SAMPLES`]. A
-    /// deterministic policy takes one. Recorded (as used) only for a box.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub action_samples: Option<usize>,
-    /// The two-sided level of the value's intervals (docs/method.md §18), computed under
-    /// `perturbation` bootstrap; recorded when not the default 0.9.
-    #[serde(
-        default = "default_interval_level",
-        skip_serializing_if = "is_default_interval_level"
-    )]
-    pub interval_level: Scalar,
-    /// The most held-out transitions the model-based nets' early-stopping checks read: a
-    /// model validation split holding more is checked on a seeded subsample of its
-    /// episodes this large (docs/method.md §14), recorded in [`Evaluation::model_checks`].
-    /// Each check is a forward pass over them every `mbe.check_every` steps, so on a
-    /// long log the checks cost more than the training, and past some thousands of
-    /// transitions their verdict does not sharpen. FQE's TD checks read their whole split.
-    #[serde(
-        default = "default_model_check_transitions",
-        skip_serializing_if = "is_default_model_check_transitions"
-    )]
-    pub model_check_transitions: usize,
-    /// FQE's propagation floor when `fqe.min_steps` is 0 (docs/method.md §14.23):
-    /// [`FqeFloor::Horizon`] by default; a configuration written without the field
-    /// reads as [`FqeFloor::Off`], the rule it was run with.
-    #[serde(default = "FqeFloor::off", skip_serializing_if = "FqeFloor::is_off")]
-    pub fqe_floor: FqeFloor,
-    /// Where the importance-sampling family's behavior propensities come from when the
-    /// log has none (docs/method.md §20): [`BehaviorSource::Estimate`] by default; a
-    /// configuration written without the field reads as [`BehaviorSource::LogOnly`].
-    #[serde(
-        default = "BehaviorSource::log_only",
-        skip_serializing_if = "BehaviorSource::is_log_only"
-    )]
-    pub behavior: BehaviorSource,
-    /// The largest per-step importance ratio the family uses: ratios above it are
-    /// clipped to it (docs/method.md §20), trading bias for variance; `None` clips none.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub importance_clip: Option<Scalar>,
-}
-
-/// Queries per lockstep batch of `evaluate`'s model rollouts ([`RolloutRequest::chunk`]):
-/// a request of more (the first `k` rollout states of every other member, 20,000 of them
-/// per member for 1000 initial states) rolls out in equal chunks side by side, so that
-/// every core is busy however few members there are. Requests this small or smaller (the
-/// README's example, whose results it leaves as they were) roll out in one batch.
-///
-/// [`RolloutRequest::chunk`]: crate::ope::RolloutRequest::chunk
-pub const EVALUATE_ROLLOUT_CHUNK: usize = 4096;
-
-/// The default of [`EvaluateConfig::model_check_transitions`].
-pub const DEFAULT_MODEL_CHECK_TRANSITIONS: usize = 10_000;
-
-fn default_model_check_transitions() -> usize {
-    DEFAULT_MODEL_CHECK_TRANSITIONS
-}
-
-fn is_default_model_check_transitions(n: &usize) -> bool {
-    *n == DEFAULT_MODEL_CHECK_TRANSITIONS
-}
-
-/// The default of [`EvaluateConfig::interval_level`]: a nominal 90% interval.
-pub const DEFAULT_INTERVAL_LEVEL: Scalar = 0.9;
-
-fn default_interval_level() -> Scalar {
-    DEFAULT_INTERVAL_LEVEL
-}
-
-fn is_default_interval_level(level: &Scalar) -> bool {
-    *level == DEFAULT_INTERVAL_LEVEL
-}
-
-/// The default of [`EvaluateConfig::action_samples`]: one draw per state. FQE's targets
-/// and the value stay unbiased with one (each transition and initial state has its own
-/// draw, and the fits and the value average over them); more draws lower their variance
-/// at the cost of one more network evaluation (and policy call) per draw.
-pub const DEFAULT_ACTION_SAMPLES: usize = 1;
-
-fn default_bvft_transitions() -> usize {
-    500
-}
-
-/// The default of [`EvaluateConfig::value_states`].
-pub const DEFAULT_VALUE_STATES: usize = 1000;
-
-fn default_value_states() -> usize {
-    DEFAULT_VALUE_STATES
-}
-
-fn is_default_value_states(n: &usize) -> bool {
-    *n == DEFAULT_VALUE_STATES
-}
-
-impl Default for EvaluateConfig {
-    fn default() -> Self {
-        EvaluateConfig {
-            members: 5,
-            seed: 0,
-            fqe: FqeConfig::default(),
-            mbe: MbeConfig::default(),
-            fqe_val_fraction: 0.1,
-            reference: 1000,
-            c: 0.2,
-            k: 5,
-            precision: Precision::F64,
-            termination: None,
-            bvft_transitions: default_bvft_transitions(),
-            perturbation: Perturbation::Init,
-            value_states: DEFAULT_VALUE_STATES,
-            action_samples: None,
-            interval_level: DEFAULT_INTERVAL_LEVEL,
-            model_check_transitions: DEFAULT_MODEL_CHECK_TRANSITIONS,
-            fqe_floor: FqeFloor::default(),
-            behavior: BehaviorSource::default(),
-            importance_clip: None,
-        }
-    }
-}
-
-impl EvaluateConfig {
-    /// Validates every field; [`evaluate`] takes the result.
-    ///
-    /// # Errors
-    /// [`Error::InvalidConfig`] naming the first field out of range.
-    pub fn check(&self) -> Result<Checked<EvaluateConfig>> {
-        self.fqe.check()?;
-        self.mbe.check()?;
-        if self.members < 2 {
-            return Err(Error::config(
-                "members",
-                "an ensemble needs at least 2 members",
-            ));
-        }
-        if !(self.fqe_val_fraction > 0.0 && self.fqe_val_fraction < 1.0) {
-            return Err(Error::config("fqe_val_fraction", "must lie in (0, 1)"));
-        }
-        if self.reference == 0 {
-            return Err(Error::config("reference", "must be at least 1"));
-        }
-        if !(self.c > 0.0 && self.c < 0.5) {
-            return Err(Error::config("c", "must lie in (0, 0.5)"));
-        }
-        if self.k == 0 {
-            return Err(Error::config("k", "must be at least 1"));
-        }
-        if self.value_states == 0 {
-            return Err(Error::config("value_states", "must be at least 1"));
-        }
-        if self.action_samples == Some(0) {
-            return Err(Error::config("action_samples", "must be at least 1"));
-        }
-        if !(self.interval_level > 0.0 && self.interval_level < 1.0) {
-            return Err(Error::config("interval_level", "must lie in (0, 1)"));
-        }
-        if self.model_check_transitions == 0 {
-            return Err(Error::config(
-                "model_check_transitions",
-                "must be at least 1",
-            ));
-        }
-        if let Some(c) = self.importance_clip
-            && !(c.is_finite() && c > 0.0)
-        {
-            return Err(Error::config(
-                "importance_clip",
-                format!("must be a finite ratio above 0, got {c}"),
-            ));
-        }
-        Ok(Checked::after_check(self.clone()))
-    }
-}
 
 /// The methods an evaluation estimates every quantity by: FQE, MB, the combinations
 /// AVG, SSW, SSWPR and the variant PSSW (OPERA and BVFT report apart, where they run).
@@ -498,102 +282,6 @@ pub struct ValueStates {
     /// FQE's value over every initial state: how far the subsample's mean is from the
     /// whole log's, for the one method cheap to evaluate everywhere.
     pub fqe_all: Scalar,
-}
-
-/// The termination rule of an evaluation's model rollouts.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-pub struct TerminationReport {
-    /// The rule.
-    pub rule: Termination,
-    /// Why it was chosen.
-    pub reason: String,
-    /// Per model-based member, its learned classifier's fit and validation (`None`
-    /// without a classifier).
-    pub members: Vec<Option<TerminationRecord>>,
-    /// Per model-based member, the mean steps of its rollouts from the initial-state
-    /// queries (empty when the model-based side was skipped).
-    pub rollout_mean_steps: Vec<Scalar>,
-}
-
-/// Fits the FQE members on the log's training split, checking TD on its validation split.
-fn fit_fqe<C: EvaluatedActions>(
-    task: &UserTask,
-    log: &PreparedLog<C>,
-    policy: &EvalPolicy,
-    config: &EvaluateConfig,
-    progress: &dyn Progress,
-) -> Result<FittedFqe> {
-    let samples = action_samples(config, policy);
-    let draws = |label: &'static str| ActionDraws {
-        samples,
-        seed: config.seed,
-        label,
-    };
-    let fqe_data = |part: &Dataset<C>, draws: ActionDraws<'_>| {
-        let mut data = C::fqe_data(log, part, (task, policy), config.precision, draws)?;
-        data.end_bootstrap_at(&actions::time_up(task, part))?;
-        Ok::<_, Error>(data)
-    };
-    // The stopping tolerance is per unit of the log's rewards (docs/method.md §14 item 5).
-    let mut fqe_config = FqeConfig {
-        gamma: task.spec().gamma,
-        tol: config.fqe.tol * reward_scale(&log.data),
-        ..config.fqe.clone()
-    };
-    // The propagation floor (docs/method.md §14.23), unless the configuration sets one.
-    if fqe_config.min_steps == 0 {
-        fqe_config.min_steps = fqe_config.floor_steps(config.fqe_floor, task.horizon());
-    }
-    let fqe_config = fqe_config.check()?;
-    progress.stage("FQE data (the policy at every logged next state)", 2);
-    let train = fqe_data(&log.train, draws("evaluate/fqe/train/next-actions"))?;
-    progress.advance();
-    let val = fqe_data(&log.val, draws("evaluate/fqe/val/next-actions"))?;
-    progress.advance();
-    let fit = FqeFitIn {
-        train: &train,
-        val: &val,
-        config: &fqe_config,
-        seed: config.seed,
-        identity: "evaluate/fqe",
-    };
-    progress.stage("FQE fits (members)", config.members);
-    let members = parallel::try_map_range(config.members, |m| {
-        let f = match config.perturbation {
-            Perturbation::Init => fit.member(m),
-            p => {
-                let resample = p.member_data(&log.train, (config.seed, fit.identity, m));
-                let label = format!("evaluate/fqe/member{m}/next-actions");
-                let train = fqe_data(
-                    &resample,
-                    ActionDraws {
-                        label: &label,
-                        ..draws("")
-                    },
-                )?;
-                FqeFitIn {
-                    train: &train,
-                    ..fit
-                }
-                .member(m)
-            }
-        };
-        progress.advance();
-        f
-    })?;
-    FittedFqe::from_members(task.scaler()?, members)
-}
-
-/// The scale FQE's stopping tolerance is measured in: the mean `|reward|` of the log (1
-/// for a log without a nonzero reward).
-fn reward_scale<A: ActionColumn>(data: &Dataset<A>) -> Scalar {
-    let n = data.rewards.len().max(1) as Scalar;
-    let scale = data.rewards.iter().map(|r| r.abs()).sum::<Scalar>() / n;
-    if scale.is_finite() && scale > 0.0 {
-        scale
-    } else {
-        1.0
-    }
 }
 
 /// What every policy's evaluation on one log shares: the prepared log, the rollouts'
@@ -956,163 +644,6 @@ pub fn check_policy<C: EvaluatedActions>(
         ));
     }
     Ok(())
-}
-
-/// OPERA over FQE and MB (docs/method.md §15), with bootstrap members and the
-/// model-based side run: from the members' predictions on every query (`q_fqe`, `mb`),
-/// the medians' policy `value` and, at the `user` queries, their medians; the first
-/// `weights.len()` queries are the initial states, over `episodes`.
-fn opera_of(
-    config: &EvaluateConfig,
-    (q_fqe, mb): (&Predictions, Option<&ModelBased>),
-    value: &Estimates,
-    (user, weights, episodes): (&[QueryResult], &[Scalar], usize),
-) -> Result<Option<OperaReport>> {
-    let (Perturbation::Bootstrap, Some(mb), Some(v_mb)) =
-        (config.perturbation, mb, value[Method::Mb])
-    else {
-        return Ok(None);
-    };
-    let median = |m: Method| -> Vec<Scalar> {
-        user.iter()
-            .map(|q| q.estimates[m].unwrap_or(Scalar::NAN))
-            .collect()
-    };
-    let (fqe, mb_medians) = (median(Method::Fqe), median(Method::Mb));
-    crate::estimate::opera::evaluation_report(
-        (q_fqe, &mb.tuples),
-        (weights, episodes),
-        (value[Method::Fqe].unwrap_or(Scalar::NAN), v_mb),
-        (&fqe, &mb_medians),
-    )
-    .map(Some)
-}
-
-/// BVFT among both methods' members and medians, when it ran (a policy acting in any
-/// state, `bvft_transitions > 0`); values at the first `n_init` queries with weights `w`.
-fn bvft_report<C: EvaluatedActions>(
-    est: &EstimatorOutputs<C>,
-    (n_init, w): (usize, &[Scalar]),
-    used: usize,
-    log: &PreparedLog<C>,
-    task: &UserTask,
-) -> Result<Option<BvftReport>> {
-    let (Some((queries, fqe_on)), Some(mb)) = (&est.bvft, &est.mb) else {
-        return Ok(None);
-    };
-    let (fqe_init, mb_init) = (
-        first_queries(&est.q_fqe, n_init),
-        first_queries(&mb.tuples, n_init),
-    );
-    let methods = [
-        MethodCandidates {
-            name: Method::Fqe.name(),
-            on_queries: fqe_on,
-            initial: &fqe_init,
-        },
-        MethodCandidates {
-            name: Method::Mb.name(),
-            on_queries: &mb.on_bvft,
-            initial: &mb_init,
-        },
-    ];
-    let at = (w, used);
-    crate::estimate::bvft::evaluation_report(queries, &log.data, task.spec().gamma, &methods, at)
-        .map(Some)
-}
-
-/// The predictions on the first `n` queries.
-fn first_queries(p: &Predictions, n: usize) -> Predictions {
-    let rows: Vec<Vec<Scalar>> = p
-        .member_rows()
-        .into_iter()
-        .map(|mut r| {
-            r.truncate(n);
-            r
-        })
-        .collect();
-    // Invariant: rows cut from valid predictions are equal-length and non-empty.
-    Predictions::from_member_rows(&rows).expect("rows of equal length")
-}
-
-/// The termination rule of the model rollouts: `asked`, or (for `None`) the spec's
-/// declared rule if it has one, else a learned one if the log has terminations, else
-/// none; with the reason.
-///
-/// # Errors
-/// If the declared rule is asked for a spec without one, or a learned one for a log
-/// without terminations.
-fn choose_termination(
-    asked: Option<Termination>,
-    task: &UserTask,
-    (terminated, episodes): (usize, usize),
-) -> Result<(Termination, String)> {
-    let declared = task.spec().declares_termination();
-    match asked {
-        Some(Termination::Declared) if !declared => Err(Error::config(
-            "termination",
-            "declared: the spec declares no rule (goal, terminate_outside, terminate_inside)",
-        )),
-        Some(Termination::Learned) if terminated == 0 => Err(Error::config(
-            "termination",
-            format!(
-                "learned: none of the log's {episodes} episodes terminated (a `done` or \
-                 `terminated` before the horizon), so there is nothing to learn from"
-            ),
-        )),
-        Some(rule) => Ok((rule, format!("asked for with --termination {rule}"))),
-        None if declared => Ok((
-            Termination::Declared,
-            "the spec declares the rule (goal, terminate_outside or terminate_inside)".into(),
-        )),
-        None if terminated > 0 => Ok((
-            Termination::Learned,
-            format!(
-                "the spec declares no rule and {terminated} of the log's {episodes} episodes \
-                 terminated: each member learns when episodes end"
-            ),
-        )),
-        None => Ok((
-            Termination::None,
-            format!(
-                "the spec declares no rule and none of the log's {episodes} episodes \
-                 terminated: rollouts end at the horizon"
-            ),
-        )),
-    }
-}
-
-/// How many of the log's episodes terminated (a logged termination, not the horizon).
-fn terminated_episodes<A: ActionColumn>(task: &UserTask, data: &Dataset<A>) -> usize {
-    (0..data.len())
-        .filter(|&i| logged_termination(&data.step(i), task))
-        .count()
-}
-
-/// What the rollouts' ending is recorded as: the rule and its reason, each member's
-/// learned classifier and the mean steps of its rollouts from the `n_init` initial states.
-fn termination_report(
-    (rule, reason): (Termination, String),
-    mb: Option<&ModelBased>,
-    n_init: usize,
-) -> TerminationReport {
-    TerminationReport {
-        rule,
-        reason,
-        members: mb.map_or_else(Vec::new, |m| m.termination.clone()),
-        rollout_mean_steps: mb.map_or_else(Vec::new, |m| mean_steps(&m.steps, n_init)),
-    }
-}
-
-/// Per member, the mean of its rollouts' steps over the first `n` tuples.
-fn mean_steps(steps: &[Vec<usize>], n: usize) -> Vec<Scalar> {
-    steps
-        .iter()
-        .map(|s| {
-            let s = &s[..n.min(s.len())];
-            s.iter().sum::<usize>() as Scalar / s.len().max(1) as Scalar
-        })
-        .collect()
 }
 
 /// What the estimators give an evaluation, whatever their precision.
