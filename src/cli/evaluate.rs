@@ -22,7 +22,7 @@ use ssw::states::QuerySet;
 
 pub use super::evaluate_args::EvaluateArgs;
 use super::evaluate_args::{
-    KindOfLog, candidates_of, common_records, config_of, describe, load_candidate, policy_record,
+    KindOfLog, candidates_of, config_of, describe, input_files, load_candidate, policy_record,
     read_inputs,
 };
 use super::progress::{Bars, Progress};
@@ -59,7 +59,7 @@ fn run_single(args: &EvaluateArgs, candidate: &NamedPolicy) -> Result<ExitCode, 
     bars.stage("reading and checking the inputs", 1);
     let read = read_inputs(args)?;
     let policy = load_candidate(args, &read.task, candidate)?;
-    let mut inputs = common_records(args)?;
+    let mut inputs = input_files(args).records()?;
     inputs.push(policy_record(candidate)?);
     bars.advance();
     progress.stage(&format!(

@@ -6,19 +6,16 @@ use std::path::PathBuf;
 
 use clap::Args;
 use ssw::Error;
-use ssw::data::log::Log;
-use ssw::env::{ActionSpace, Task, TaskSpec, UserTask};
+use ssw::env::UserTask;
 use ssw::evaluate::candidates::{
-    NamedPolicy, PolicySource, check_names, parse_policy_list, policy_command_arg, policy_file_arg,
+    NamedPolicy, check_names, parse_policy_list, policy_command_arg, policy_file_arg,
 };
-use ssw::evaluate::{
-    EvalPolicy, EvaluateConfig, InputRecord, InputRole, load_box_queries, load_policy, load_queries,
-};
+use ssw::evaluate::inputs::InputFiles;
+pub(super) use ssw::evaluate::inputs::{KindOfLog, ReadInputs, describe, policy_record};
+use ssw::evaluate::{EvalPolicy, EvaluateConfig};
 use ssw::nn::Precision;
 use ssw::ope::{FqeConfig, FqeFloor, KeepRule, MbeConfig, Perturbation, RewardModel, Termination};
 use ssw::policy::behavior::BehaviorSource;
-use ssw::policy::process::ProcessPolicy;
-use ssw::states::{QuerySet, States};
 
 use super::parse_from_str;
 
@@ -282,98 +279,28 @@ pub struct EvaluateArgs {
     pub(super) precision: Precision,
 }
 
-/// The log and the queries, of the spec's kind of action.
-pub(super) enum KindOfLog {
-    /// Discrete actions.
-    Discrete(Log, QuerySet),
-    /// A box of continuous actions.
-    Box(Log<States>, QuerySet<States>),
-}
-
-impl KindOfLog {
-    pub(super) fn transitions(&self) -> usize {
-        match self {
-            KindOfLog::Discrete(log, _) => log.data.len(),
-            KindOfLog::Box(log, _) => log.data.len(),
-        }
+/// Where the arguments' inputs are, and how the log is read.
+pub(super) fn input_files(args: &EvaluateArgs) -> InputFiles {
+    InputFiles {
+        data: args.data.clone(),
+        spec: args.spec.clone(),
+        queries: args.queries.clone(),
+        clamp_states: args.clamp_states,
+        clamp_actions: args.clamp_actions,
     }
 }
 
-/// Everything `ssw evaluate` reads besides the policies, checked.
-pub(super) struct ReadInputs {
-    pub(super) task: UserTask,
-    pub(super) log: KindOfLog,
-    pub(super) warnings: Vec<String>,
-}
-
-/// Reads and checks the spec, the log (its warnings and notes on standard error) and
-/// the queries.
+/// Reads and checks the spec, the log and the queries, printing the log's warnings and
+/// notes on standard error.
 pub(super) fn read_inputs(args: &EvaluateArgs) -> Result<ReadInputs, Error> {
-    let spec = TaskSpec::load(&args.spec)?;
-    let task = UserTask::new(spec, &args.spec.display().to_string())?;
-    let (log, report) = match task.action_space() {
-        ActionSpace::Discrete(n_actions) => {
-            if args.clamp_actions {
-                return Err(Error::config(
-                    "clamp-actions",
-                    "the spec's actions are discrete (n_actions): there are no bounds to \
-                     clamp logged actions into",
-                ));
-            }
-            let mut log = Log::load(&args.data, *n_actions)?;
-            let report = log.check(&task, args.clamp_states)?;
-            let queries = match &args.queries {
-                Some(path) => load_queries(path, &task)?,
-                None => QuerySet::new(task.state_dim()),
-            };
-            (KindOfLog::Discrete(log, queries), report)
-        }
-        ActionSpace::Box(bounds) => {
-            let mut log = Log::load_continuous(&args.data, bounds.dim())?;
-            let report = log.check_clamping(&task, args.clamp_states, args.clamp_actions)?;
-            let queries = match &args.queries {
-                Some(path) => load_box_queries(path, &task)?,
-                None => QuerySet::new_box(task.state_dim(), bounds.dim()),
-            };
-            (KindOfLog::Box(log, queries), report)
-        }
-    };
-    for w in &report.warnings {
+    let read = input_files(args).read()?;
+    for w in &read.warnings {
         eprintln!("warning: {w}");
     }
-    let ends = &report.ends;
-    if ends.done_at_horizon_read_as_truncated > 0 {
-        eprintln!(
-            "note: {} episode(s) end with done at the horizon on a task without a time feature: \
-             read as the time limit's cut (truncated), not a termination",
-            ends.done_at_horizon_read_as_truncated
-        );
+    for n in &read.notes {
+        eprintln!("note: {n}");
     }
-    Ok(ReadInputs {
-        task,
-        log,
-        warnings: report.warnings,
-    })
-}
-
-/// The log, the spec and the queries (when given) with their digests.
-pub(super) fn common_records(args: &EvaluateArgs) -> Result<Vec<InputRecord>, Error> {
-    let mut records = vec![
-        InputRecord::file(InputRole::Log, &args.data)?,
-        InputRecord::file(InputRole::Spec, &args.spec)?,
-    ];
-    if let Some(q) = &args.queries {
-        records.push(InputRecord::file(InputRole::Queries, q)?);
-    }
-    Ok(records)
-}
-
-/// A candidate's source with its digest.
-pub(super) fn policy_record(candidate: &NamedPolicy) -> Result<InputRecord, Error> {
-    match &candidate.source {
-        PolicySource::File(path) => InputRecord::file(InputRole::Policy, path),
-        PolicySource::Command(command) => Ok(InputRecord::command(command)),
-    }
+    Ok(read)
 }
 
 /// Every candidate policy of the arguments, in order: --policy, --policy-command, then
@@ -402,18 +329,6 @@ pub(super) fn candidates_of(args: &EvaluateArgs) -> Result<Vec<NamedPolicy>, Err
     }
     check_names(&all)?;
     Ok(all)
-}
-
-/// How a candidate is named in messages.
-pub(super) fn describe(candidate: &NamedPolicy) -> String {
-    match &candidate.source {
-        PolicySource::File(path) if candidate.named => {
-            format!("{} ({})", candidate.name, path.display())
-        }
-        PolicySource::File(path) => path.display().to_string(),
-        PolicySource::Command(c) if candidate.named => format!("{} (`{c}`)", candidate.name),
-        PolicySource::Command(c) => format!("`{c}`"),
-    }
 }
 
 /// The evaluation's settings from the arguments.
@@ -449,29 +364,11 @@ pub(super) fn config_of(args: &EvaluateArgs) -> EvaluateConfig {
     }
 }
 
-/// A candidate policy loaded (a file) or started (a program).
+/// A candidate policy loaded (a file) or started (a program, with `--policy-timeout`).
 pub(super) fn load_candidate(
     args: &EvaluateArgs,
     task: &UserTask,
     candidate: &NamedPolicy,
 ) -> Result<EvalPolicy, Error> {
-    match &candidate.source {
-        PolicySource::File(path) => load_policy(path, task),
-        PolicySource::Command(command) => {
-            if !(args.policy_timeout.is_finite() && args.policy_timeout > 0.0) {
-                return Err(Error::config(
-                    "policy-timeout",
-                    "must be a positive number of seconds",
-                ));
-            }
-            let timeout = std::time::Duration::from_secs_f64(args.policy_timeout);
-            let program = match task.action_space() {
-                ActionSpace::Discrete(n) => ProcessPolicy::start(command, *n, timeout)?,
-                ActionSpace::Box(bounds) => {
-                    ProcessPolicy::start_continuous(command, bounds.clone(), timeout)?
-                }
-            };
-            Ok(EvalPolicy::Program(std::sync::Arc::new(program)))
-        }
-    }
+    ssw::evaluate::inputs::load_candidate(task, candidate, args.policy_timeout)
 }

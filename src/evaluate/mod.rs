@@ -23,6 +23,7 @@ mod config;
 pub mod figure;
 mod fqe;
 pub mod importance;
+pub mod inputs;
 mod intervals;
 mod models;
 mod peers;
@@ -35,6 +36,7 @@ mod prepared_log;
 pub mod selection;
 pub mod summary;
 mod support;
+pub mod workflow;
 
 use serde::{Deserialize, Serialize};
 

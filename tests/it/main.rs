@@ -40,3 +40,4 @@ mod reward_models;
 mod seeds;
 mod termination;
 mod toy;
+mod workflow;
