@@ -303,6 +303,35 @@ fn dr_terms<C: EvaluatedActions>(
 /// estimate is judged by (docs/method.md §20).
 pub const DR_CORRECTION_SHARE: Scalar = 0.1;
 
+/// Each warning that concerns FQE concerns DR and WDR too where they sit within
+/// [`DR_CORRECTION_SHARE`] of FQE's value (`value`): their correction then leaves FQE's
+/// `V(s_0)` nearly as it was, and with it FQE's error (docs/method.md §20).
+pub(super) fn near_fqe_concern(warnings: &mut [Warning], value: &MethodMap<Option<Scalar>>) {
+    let Some(f) = value.get(Method::Fqe).copied().flatten() else {
+        return;
+    };
+    let near: Vec<Method> = [Method::Dr, Method::Wdr]
+        .into_iter()
+        .filter(|&m| {
+            value
+                .get(m)
+                .copied()
+                .flatten()
+                .is_some_and(|dr| (dr - f).abs() <= DR_CORRECTION_SHARE * f.abs())
+        })
+        .collect();
+    for w in warnings
+        .iter_mut()
+        .filter(|w| w.methods.contains(&Method::Fqe))
+    {
+        for &m in &near {
+            if !w.methods.contains(&m) {
+                w.methods.push(m);
+            }
+        }
+    }
+}
+
 /// The warning when the trajectory weights' effective sample size is below
 /// [`ESS_WARN_SHARE`] of the episodes (none without the family's `report`). It concerns IS, WIS, PDIS and WPDIS, and DR or WDR
 /// where the weights' correction moves it more than [`DR_CORRECTION_SHARE`] of FQE's
@@ -374,6 +403,32 @@ mod tests {
             clipped_steps: None,
             failed: Vec::new(),
         }
+    }
+
+    /// A warning about FQE concerns the doubly robust estimates that stay near FQE's
+    /// value, and no other warning gains them.
+    #[test]
+    fn fqes_warnings_concern_the_doubly_robust_estimates_near_it() {
+        let value: MethodMap<Option<Scalar>> = [
+            (Method::Fqe, Some(10.0)),
+            (Method::Dr, Some(30.0)),
+            (Method::Wdr, Some(10.5)),
+        ]
+        .into_iter()
+        .collect();
+        let warning = |methods: Vec<Method>| Warning {
+            kind: WarningKind::FqeUnderPropagated,
+            methods,
+            message: String::new(),
+            remedy: String::new(),
+        };
+        let mut w = vec![
+            warning(vec![Method::Fqe, Method::Ssw]),
+            warning(vec![Method::Mb]),
+        ];
+        near_fqe_concern(&mut w, &value);
+        assert_eq!(w[0].methods, [Method::Fqe, Method::Ssw, Method::Wdr]);
+        assert_eq!(w[1].methods, [Method::Mb]);
     }
 
     /// Below 10% of the episodes the warning concerns the four weighted estimators, and

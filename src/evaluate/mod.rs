@@ -480,6 +480,7 @@ pub fn evaluate_policy<C: EvaluatedActions>(
     );
     warnings.extend(from_values);
     warnings.extend(importance::ess_warning(importance.as_ref(), &value));
+    importance::near_fqe_concern(&mut warnings, &value);
     aggregate::concern(&mut warnings, &value);
     Ok(Evaluation {
         task: task.spec().clone(),
