@@ -121,40 +121,8 @@ pub fn ssw_against(
 /// If no method is given, the pair's indices are out of range or equal, the member
 /// counts differ, or as [`crate::combine::combine`] and [`super::sswpr_set`].
 pub fn combination<C: QueryColumn>(request: &CombinationRequest<'_, C>) -> Result<Combination> {
-    let methods = request.methods;
-    let r = &request.rollouts;
-    let (Some(first), Some(model), Some(q)) = (
-        methods.first(),
-        methods.get(r.model),
-        methods.get(r.q_function),
-    ) else {
-        return Err(Error::input(
-            "SSW",
-            format!(
-                "{} methods, SSWPR's pair ({}, {})",
-                methods.len(),
-                r.model,
-                r.q_function
-            ),
-        ));
-    };
-    if r.model == r.q_function {
-        return Err(Error::input(
-            "SSWPR",
-            "the model and the Q-function are one method",
-        ));
-    }
-    let members = first.sets.tuples.members();
-    if let Some(m) = methods.iter().find(|m| m.sets.tuples.members() != members) {
-        return Err(Error::shape(
-            format!("{} members", m.name),
-            members,
-            m.sets.tuples.members(),
-        ));
-    }
-    if r.paths.len() != members {
-        return Err(Error::shape("SSWPR rollouts", members, r.paths.len()));
-    }
+    let (methods, r) = (request.methods, &request.rollouts);
+    let [first, model, q] = checked_methods(request)?;
     let tuples = on(methods, |s| s.tuples);
     let on_tuples = ssw_of(&tuples, request.c)?;
     let pooled = ssw_against(&tuples, request.c, SpreadReference::Pooled)?;
@@ -211,4 +179,46 @@ fn on<'a>(
         .iter()
         .map(|m| (m.name, m.sets.reference, pick(m.sets)))
         .collect()
+}
+
+/// The request's first method, SSWPR's model and its Q-function, checked: the pair's
+/// indices in range and distinct, every method and the rollouts of one member count.
+fn checked_methods<'a, C: QueryColumn>(
+    request: &CombinationRequest<'a, C>,
+) -> Result<[&'a NamedSets<'a>; 3]> {
+    let methods = request.methods;
+    let r = &request.rollouts;
+    let (Some(first), Some(model), Some(q)) = (
+        methods.first(),
+        methods.get(r.model),
+        methods.get(r.q_function),
+    ) else {
+        return Err(Error::input(
+            "SSW",
+            format!(
+                "{} methods, SSWPR's pair ({}, {})",
+                methods.len(),
+                r.model,
+                r.q_function
+            ),
+        ));
+    };
+    if r.model == r.q_function {
+        return Err(Error::input(
+            "SSWPR",
+            "the model and the Q-function are one method",
+        ));
+    }
+    let members = first.sets.tuples.members();
+    if let Some(m) = methods.iter().find(|m| m.sets.tuples.members() != members) {
+        return Err(Error::shape(
+            format!("{} members", m.name),
+            members,
+            m.sets.tuples.members(),
+        ));
+    }
+    if r.paths.len() != members {
+        return Err(Error::shape("SSWPR rollouts", members, r.paths.len()));
+    }
+    Ok([first, model, q])
 }

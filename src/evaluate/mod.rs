@@ -450,17 +450,12 @@ pub fn evaluate_policy<C: EvaluatedActions>(
     let (importance, importance_refits) = importance::merge(est.importance, &mut value);
     let value_states = starts.report(&value, est.fqe_every.as_ref(), log.episodes());
     let opera = opera_of(config, (&q_fqe, mb.as_ref()), &value, (user, init_w, used))?;
-    let (mut intervals, mut on_refits) = intervals::value_intervals(
-        config,
-        &starts.refit_inputs(),
-        (&q_fqe, mb.as_ref().map(ModelBased::refits)),
-        (&value, opera.as_ref()),
-    );
-    if let Some(iv) = intervals.as_mut() {
-        iv.add_refits(&value, importance_refits.clone());
-    }
-    on_refits.extend(importance_refits);
-    let aggregate = aggregate::aggregate(&mut value, &on_refits, intervals.as_mut())?;
+    let (intervals, aggregate) = intervals_and_aggregates(
+        (config, &starts),
+        (&q_fqe, mb.as_ref()),
+        (&mut value, opera.as_ref()),
+        importance_refits,
+    )?;
     let termination = termination_report(shared.termination.clone(), mb.as_ref(), n_init);
     let mut warnings = checks::all_warnings(
         inputs.warnings,
@@ -509,6 +504,29 @@ pub fn evaluate_policy<C: EvaluatedActions>(
         aggregate,
         inputs: Vec::new(),
     })
+}
+
+/// Every method's interval (FQE's and the model-based side's from their members, the
+/// importance-sampling family's from its `refits`) and the aggregates over every value
+/// estimator, whose values go into `value`.
+fn intervals_and_aggregates<C: EvaluatedActions>(
+    (config, starts): (&EvaluateConfig, &ValueQueries<C>),
+    (q_fqe, mb): (&Predictions, Option<&ModelBased>),
+    (value, opera): (&mut Estimates, Option<&OperaReport>),
+    refits: Vec<(Method, Vec<Scalar>)>,
+) -> Result<(Option<ValueIntervals>, Option<aggregate::AggregateReport>)> {
+    let (mut intervals, mut on_refits) = intervals::value_intervals(
+        config,
+        &starts.refit_inputs(),
+        (q_fqe, mb.map(ModelBased::refits)),
+        (value, opera),
+    );
+    if let Some(iv) = intervals.as_mut() {
+        iv.add_refits(value, refits.clone());
+    }
+    on_refits.extend(refits);
+    let aggregate = aggregate::aggregate(value, &on_refits, intervals.as_mut())?;
+    Ok((intervals, aggregate))
 }
 
 /// The configuration an evaluation records: `config` with the task's discount as FQE's

@@ -121,28 +121,7 @@ pub(super) fn model_based<C: EvaluatedActions>(
         values: Predictions::zeros(config.members, 0),
         rollout: fqe.predict_in(index.queries(), space)?,
     };
-    let methods = [
-        NamedSets {
-            name: Method::Fqe.key(),
-            sets: fqe_sets.as_sets(),
-        },
-        NamedSets {
-            name: Method::Mb.key(),
-            sets: set.as_sets(),
-        },
-    ];
-    let comb = combination(&CombinationRequest {
-        methods: &methods,
-        rollouts: PartialRollouts {
-            model: 1,
-            q_function: 0,
-            paths: &set.paths,
-            index: &index,
-            ks: &[config.k],
-        },
-        c: config.c,
-        gamma,
-    })?;
+    let comb = with_fqe(&fqe_sets, (&set, &index), config, gamma)?;
     let [_, alpha] = weights_of_pair(comb.weights)?;
     let [_, pssw_alpha] = weights_of_pair(comb.pssw_weights)?;
     let (median, std) = query_summaries(&set.tuples);
@@ -170,6 +149,38 @@ pub(super) fn model_based<C: EvaluatedActions>(
         alpha,
         pssw: comb.pssw,
         pssw_alpha,
+    })
+}
+
+/// SSW, PSSW and SSWPR of FQE's predictions `fqe` and the model-based members' `mb`
+/// (whose partial rollouts `index` orders).
+fn with_fqe<C: EvaluatedActions>(
+    fqe: &PredictionSets,
+    (mb, index): (&crate::estimate::MbPredictionSet<C>, &RolloutIndex<C>),
+    config: &EvaluateConfig,
+    gamma: Scalar,
+) -> Result<crate::estimate::Combination> {
+    let methods = [
+        NamedSets {
+            name: Method::Fqe.key(),
+            sets: fqe.as_sets(),
+        },
+        NamedSets {
+            name: Method::Mb.key(),
+            sets: mb.as_sets(),
+        },
+    ];
+    combination(&CombinationRequest {
+        methods: &methods,
+        rollouts: PartialRollouts {
+            model: 1,
+            q_function: 0,
+            paths: &mb.paths,
+            index,
+            ks: &[config.k],
+        },
+        c: config.c,
+        gamma,
     })
 }
 
