@@ -73,21 +73,6 @@ pub(super) struct ImportanceOutputs {
     pub(super) report: ImportanceReport,
 }
 
-/// The family's values written into `value`, and its report and refits apart (none
-/// without propensities).
-pub(super) fn merge(
-    outputs: Option<ImportanceOutputs>,
-    value: &mut MethodMap<Option<Scalar>>,
-) -> (Option<ImportanceReport>, Vec<(Method, Vec<Scalar>)>) {
-    let Some(o) = outputs else {
-        return (None, Vec::new());
-    };
-    for (m, v) in o.values {
-        value.insert(m, Some(v));
-    }
-    (Some(o.report), o.refits)
-}
-
 /// The importance-sampling family for `policy` on `log`, when the log carries
 /// propensities (`None` otherwise); `fqe` gives the doubly robust estimators their Q.
 ///

@@ -20,6 +20,7 @@ mod agreement;
 pub mod candidates;
 mod checks;
 mod config;
+mod family;
 pub mod figure;
 mod fqe;
 pub mod importance;
@@ -447,7 +448,8 @@ pub fn evaluate_policy<C: EvaluatedActions>(
     let results = query_results(&all, &q_fqe, mb.as_ref());
     let (initial, user) = results.split_at(n_init);
     let (mut value, value_spread) = policy_value(initial, init_w, used);
-    let (importance, importance_refits) = importance::merge(est.importance, &mut value);
+    let importance_refits = est.family.merge(&mut value);
+    let importance = est.family.importance();
     let value_states = starts.report(&value, est.fqe_every.as_ref(), log.episodes());
     let opera = opera_of(config, (&q_fqe, mb.as_ref()), &value, (user, init_w, used))?;
     let (intervals, aggregate) = intervals_and_aggregates(
@@ -474,8 +476,7 @@ pub fn evaluate_policy<C: EvaluatedActions>(
         &warnings,
     );
     warnings.extend(from_values);
-    warnings.extend(importance::ess_warning(importance.as_ref(), &value));
-    importance::near_fqe_concern(&mut warnings, &value);
+    est.family.warn(&value, &mut warnings);
     aggregate::concern(&mut warnings, &value);
     Ok(Evaluation {
         task: task.spec().clone(),
@@ -668,7 +669,7 @@ pub fn check_policy<C: EvaluatedActions>(
 }
 
 /// What the estimators give an evaluation, whatever their precision.
-struct EstimatorOutputs<C: QueryColumn> {
+struct EstimatorOutputs<C: EvaluatedActions> {
     /// FQE's member predictions on every query.
     q_fqe: Predictions,
     /// FQE's member predictions on every episode's initial-state queries, when the value
@@ -682,8 +683,8 @@ struct EstimatorOutputs<C: QueryColumn> {
     skipped: Option<String>,
     /// BVFT's queries and FQE's member predictions on them, if BVFT runs.
     bvft: Option<(BvftQueries<C>, Predictions)>,
-    /// The importance-sampling family, when the log carries the behavior's propensities.
-    importance: Option<importance::ImportanceOutputs>,
+    /// The value estimators beside FQE and MB (the importance-sampling family).
+    family: family::FamilyOutputs<C>,
 }
 
 /// Fits both ensembles (networks in `config.precision`) and predicts at every query.
@@ -749,7 +750,14 @@ fn estimates<C: EvaluatedActions>(
         ),
     };
     let fqe_stops = fqe.stops();
-    let importance = importance::importance((task, log), policy, &fqe, (config, progress))?;
+    let family = family::FamilyOutputs::estimate(&family::CandidateView {
+        task,
+        log,
+        policy,
+        fqe: &fqe,
+        config,
+        progress,
+    })?;
     Ok(EstimatorOutputs {
         q_fqe,
         fqe_every,
@@ -757,7 +765,7 @@ fn estimates<C: EvaluatedActions>(
         mb,
         skipped,
         bvft,
-        importance,
+        family,
     })
 }
 
