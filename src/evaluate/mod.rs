@@ -32,11 +32,13 @@ mod termination;
 use self::fqe::fit_fqe;
 use self::peers::{bvft_report, opera_of};
 use self::termination::{choose_termination, terminated_episodes, termination_report};
+use self::value_queries::ValueQueries;
 use models::{ModelBased, ModelBasedInputs, fit_models, model_based};
 mod prepared_log;
 pub mod selection;
 pub mod summary;
 mod support;
+mod value_queries;
 pub mod workflow;
 
 use serde::{Deserialize, Serialize};
@@ -65,7 +67,7 @@ use crate::env::{Task, TaskSpec, UserTask};
 pub use crate::estimate::bvft::{BvftReport, CandidateScore};
 pub use crate::estimate::opera::OperaReport;
 use crate::estimate::stats::{median_sorted, quantile_sorted, sort};
-use crate::estimate::{BvftQueries, Method, MethodMap, average, query_medians, query_summaries};
+use crate::estimate::{BvftQueries, Method, MethodMap, average, query_summaries};
 use crate::ope::{FittedMbe, FqeConfig, Perturbation, RolloutDiagnostics, StopReason, Termination};
 use crate::predictions::Predictions;
 use crate::progress::Progress;
@@ -563,86 +565,6 @@ fn empty_like<C: ActionColumn>(like: &QuerySet<C>) -> QuerySet<C> {
     QuerySet {
         states: crate::states::States::new(like.states.width()),
         actions: like.actions.empty_like(),
-    }
-}
-
-/// The initial-state queries the value is over: each used episode's initial state with
-/// every action the policy can take there and its probability; and, when those are a
-/// subsample, the same queries of every episode (for FQE's value over all of them).
-struct ValueQueries<C: QueryColumn> {
-    queries: QuerySet<C>,
-    weights: Vec<Scalar>,
-    /// Per query, its initial state's position among those used.
-    starts: Vec<usize>,
-    /// Initial states used.
-    episodes: usize,
-    /// Every episode's queries and weights, when `queries` are a subsample.
-    every: Option<(QuerySet<C>, Vec<Scalar>)>,
-}
-
-impl<C: EvaluatedActions> ValueQueries<C> {
-    fn new(
-        log: &PreparedLog<C>,
-        task: &UserTask,
-        policy: &EvalPolicy,
-        config: &EvaluateConfig,
-    ) -> Result<Self> {
-        let used = log.value_episodes(config.value_states, config.seed);
-        let draws = ActionDraws {
-            samples: action_samples(config, policy),
-            seed: config.seed,
-            label: "evaluate/initial-actions",
-        };
-        let initial = C::initial_queries(log, task, policy, &used, draws)?;
-        let every = if used.len() < log.episodes() {
-            let all: Vec<usize> = (0..log.episodes()).collect();
-            let every = C::initial_queries(log, task, policy, &all, draws)?;
-            Some((every.queries, every.weights))
-        } else {
-            None
-        };
-        Ok(ValueQueries {
-            queries: initial.queries,
-            weights: initial.weights,
-            starts: initial.starts,
-            episodes: used.len(),
-            every,
-        })
-    }
-
-    /// What the value's refits read of these queries.
-    fn refit_inputs(&self) -> intervals::ValueQueryWeights<'_> {
-        intervals::ValueQueryWeights {
-            weights: &self.weights,
-            starts: &self.starts,
-            episodes: self.episodes,
-        }
-    }
-
-    /// These queries followed by the user's `queries`: every query the estimators answer.
-    fn followed_by(&self, queries: &QuerySet<C>) -> QuerySet<C> {
-        let mut all = self.queries.clone();
-        all.extend_from(queries);
-        all
-    }
-
-    /// What the evaluation reports of a subsample: FQE's value over it (in `value`) and
-    /// over every initial state (from FQE's predictions there, `fqe_every`).
-    fn report(
-        &self,
-        value: &Estimates,
-        fqe_every: Option<&Predictions>,
-        episodes: usize,
-    ) -> Option<ValueStates> {
-        let ((_, weights), p) = (self.every.as_ref()?, fqe_every?);
-        let medians = query_medians(p);
-        let total: Scalar = medians.iter().zip(weights).map(|(q, w)| w * q).sum();
-        Some(ValueStates {
-            episodes,
-            used: self.episodes,
-            fqe_subsample: value[Method::Fqe].unwrap_or(Scalar::NAN),
-            fqe_all: total / episodes as Scalar,
-        })
     }
 }
 
