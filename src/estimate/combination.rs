@@ -170,6 +170,42 @@ pub fn combination<C: QueryColumn>(request: &CombinationRequest<'_, C>) -> Resul
     })
 }
 
+/// [`combination`] of the paper's pair, FQE then MB: SSW and PSSW of both, SSWPR from
+/// the model-based members' partial rollouts `paths` (flattened by `index`, horizons `ks`)
+/// valued by FQE.
+///
+/// # Errors
+/// As [`combination`].
+pub fn fqe_and_mb<C: QueryColumn>(
+    (fqe, mb): (MethodSets<'_>, MethodSets<'_>),
+    (paths, index): (&[Vec<ModelPath<C>>], &RolloutIndex<C>),
+    ks: &[usize],
+    (c, gamma): (Scalar, Scalar),
+) -> Result<Combination> {
+    let methods = [
+        NamedSets {
+            name: "fqe",
+            sets: fqe,
+        },
+        NamedSets {
+            name: "mb",
+            sets: mb,
+        },
+    ];
+    combination(&CombinationRequest {
+        methods: &methods,
+        rollouts: PartialRollouts {
+            model: 1,
+            q_function: 0,
+            paths,
+            index,
+            ks,
+        },
+        c,
+        gamma,
+    })
+}
+
 /// Each method as SSW reads it: its name, its reference predictions and those `pick` takes.
 fn on<'a>(
     methods: &[NamedSets<'a>],

@@ -9,9 +9,10 @@ use super::support::{self, StateSupport};
 use super::{EVALUATE_ROLLOUT_CHUNK, EvaluateConfig, empty_like, intervals};
 use crate::data::ActionColumn;
 use crate::env::{Task, UserTask};
+use crate::estimate::combination::fqe_and_mb;
 use crate::estimate::{
-    BvftQueries, CombinationRequest, Method, ModelPredictionRequest, NamedSets, PartialRollouts,
-    PredictionSets, QuerySets, RolloutIndex, combination, mb_prediction_set, query_summaries,
+    BvftQueries, ModelPredictionRequest, PredictionSets, QuerySets, RolloutIndex,
+    mb_prediction_set, query_summaries,
 };
 use crate::ope::{
     FittedFqe, FittedMbe, FittedMbeMember, FittedNet, MbeConfig, MbeFit, MemberNet,
@@ -121,7 +122,12 @@ pub(super) fn model_based<C: EvaluatedActions>(
         values: Predictions::zeros(config.members, 0),
         rollout: fqe.predict_in(index.queries(), space)?,
     };
-    let comb = with_fqe(&fqe_sets, (&set, &index), config, gamma)?;
+    let comb = fqe_and_mb(
+        (fqe_sets.as_sets(), set.as_sets()),
+        (&set.paths, &index),
+        &[config.k],
+        (config.c, gamma),
+    )?;
     let [_, alpha] = weights_of_pair(comb.weights)?;
     let [_, pssw_alpha] = weights_of_pair(comb.pssw_weights)?;
     let (median, std) = query_summaries(&set.tuples);
@@ -149,38 +155,6 @@ pub(super) fn model_based<C: EvaluatedActions>(
         alpha,
         pssw: comb.pssw,
         pssw_alpha,
-    })
-}
-
-/// SSW, PSSW and SSWPR of FQE's predictions `fqe` and the model-based members' `mb`
-/// (whose partial rollouts `index` orders).
-fn with_fqe<C: EvaluatedActions>(
-    fqe: &PredictionSets,
-    (mb, index): (&crate::estimate::MbPredictionSet<C>, &RolloutIndex<C>),
-    config: &EvaluateConfig,
-    gamma: Scalar,
-) -> Result<crate::estimate::Combination> {
-    let methods = [
-        NamedSets {
-            name: Method::Fqe.key(),
-            sets: fqe.as_sets(),
-        },
-        NamedSets {
-            name: Method::Mb.key(),
-            sets: mb.as_sets(),
-        },
-    ];
-    combination(&CombinationRequest {
-        methods: &methods,
-        rollouts: PartialRollouts {
-            model: 1,
-            q_function: 0,
-            paths: &mb.paths,
-            index,
-            ks: &[config.k],
-        },
-        c: config.c,
-        gamma,
     })
 }
 

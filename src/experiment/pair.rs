@@ -11,11 +11,11 @@ use super::metrics::mae;
 use super::queries::{TupleSet, ValueSet};
 use crate::data::Dataset;
 use crate::env::Task;
+use crate::estimate::combination::fqe_and_mb;
 use crate::estimate::opera::{OperaWeighting, two_methods};
 use crate::estimate::{
-    Combination, CombinationRequest, MbPredictionSet, Method, MethodMap, NamedSets,
-    PartialRollouts, PredictionSets, QuerySets, RolloutIndex, average, combination,
-    fqe_prediction_sets, query_medians,
+    Combination, MbPredictionSet, Method, MethodMap, PredictionSets, QuerySets, RolloutIndex,
+    average, fqe_prediction_sets, query_medians,
 };
 use crate::ope::{FittedFqe, Perturbation, RewardModel, RolloutDiagnostics, StopReason};
 use crate::policy::Role;
@@ -267,28 +267,12 @@ impl PairState<'_> {
 
     /// SSW at quantile level `c` and SSWPR for the horizons `ks`, from FQE's `fqe`.
     fn combine(&self, fqe: &PredictionSets, c: Scalar, ks: &[usize]) -> Result<PairCombination> {
-        let methods = [
-            NamedSets {
-                name: Method::Fqe.key(),
-                sets: fqe.as_sets(),
-            },
-            NamedSets {
-                name: Method::Mb.key(),
-                sets: self.mb.as_sets(),
-            },
-        ];
-        let c = combination(&CombinationRequest {
-            methods: &methods,
-            rollouts: PartialRollouts {
-                model: 1,
-                q_function: 0,
-                paths: &self.mb.paths,
-                index: &self.index,
-                ks,
-            },
-            c,
-            gamma: self.inputs.config.gamma,
-        })?;
+        let c = fqe_and_mb(
+            (fqe.as_sets(), self.mb.as_sets()),
+            (&self.mb.paths, &self.index),
+            ks,
+            (c, self.inputs.config.gamma),
+        )?;
         PairCombination::of(c)
     }
 
