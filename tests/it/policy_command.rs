@@ -14,11 +14,11 @@ use ssw::policy::process::ProcessPolicy;
 use ssw::policy::{Policy, PolicyScratch};
 use ssw::seed::Rng;
 
-fn root() -> &'static Path {
+pub(crate) fn root() -> &'static Path {
     Path::new(env!("CARGO_MANIFEST_DIR"))
 }
 
-fn server(flags: &str) -> String {
+pub(crate) fn server(flags: &str) -> String {
     format!(
         "python3 {} {} {flags}",
         root().join("scripts/policy_server.py").display(),
@@ -28,7 +28,7 @@ fn server(flags: &str) -> String {
     )
 }
 
-fn states() -> Mat<f64> {
+pub(crate) fn states() -> Mat<f64> {
     Mat::from_fn(4, 3, |i, j| match j {
         0 => -0.9 + 0.3 * i as f64,
         1 => 0.01 * i as f64 - 0.02,

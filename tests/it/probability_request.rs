@@ -9,32 +9,11 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::time::Duration;
 
-use faer::Mat;
 use ssw::env::ActionBox;
 use ssw::policy::process::ProcessPolicy;
 use ssw::policy::{ActionDensity, ContinuousPolicy, Policy, PolicyScratch};
 
-fn root() -> &'static Path {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-}
-
-fn server(flags: &str) -> String {
-    format!(
-        "python3 {} {} {flags}",
-        root().join("scripts/policy_server.py").display(),
-        root()
-            .join("fixtures/policies/mountaincar/e1.json")
-            .display()
-    )
-}
-
-fn states() -> Mat<f64> {
-    Mat::from_fn(4, 3, |i, j| match j {
-        0 => -0.9 + 0.3 * i as f64,
-        1 => 0.01 * i as f64 - 0.02,
-        _ => i as f64,
-    })
-}
+use super::policy_command::{root, server, states};
 
 fn scratch() -> PolicyScratch {
     PolicyScratch::default()
