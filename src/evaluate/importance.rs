@@ -390,17 +390,22 @@ mod tests {
         }
     }
 
-    /// A warning about FQE concerns the doubly robust estimates that stay near FQE's
-    /// value, and no other warning gains them.
-    #[test]
-    fn fqes_warnings_concern_the_doubly_robust_estimates_near_it() {
-        let value: MethodMap<Option<Scalar>> = [
+    /// FQE at 10, DR far from it (30), WDR near it (10.5).
+    fn dr_far_wdr_near() -> MethodMap<Option<Scalar>> {
+        [
             (Method::Fqe, Some(10.0)),
             (Method::Dr, Some(30.0)),
             (Method::Wdr, Some(10.5)),
         ]
         .into_iter()
-        .collect();
+        .collect()
+    }
+
+    /// A warning about FQE concerns the doubly robust estimates that stay near FQE's
+    /// value, and no other warning gains them.
+    #[test]
+    fn fqes_warnings_concern_the_doubly_robust_estimates_near_it() {
+        let value = dr_far_wdr_near();
         let warning = |methods: Vec<Method>| Warning {
             kind: WarningKind::FqeUnderPropagated,
             methods,
@@ -420,13 +425,7 @@ mod tests {
     /// the doubly robust ones only where they sit more than 10% off FQE's value.
     #[test]
     fn the_ess_warning_concerns_dr_only_where_its_correction_moves_it() {
-        let value: MethodMap<Option<Scalar>> = [
-            (Method::Fqe, Some(10.0)),
-            (Method::Dr, Some(30.0)),
-            (Method::Wdr, Some(10.5)),
-        ]
-        .into_iter()
-        .collect();
+        let value = dr_far_wdr_near();
         let w = ess_warning(Some(&report(5.0, 100)), &value).expect("5 of 100 episodes");
         let mut want = Method::IMPORTANCE[..4].to_vec();
         want.push(Method::Dr);
