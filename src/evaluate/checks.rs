@@ -195,20 +195,23 @@ fn result_warnings<A: ActionColumn>(
     initial: &[QueryResult],
 ) -> Vec<Warning> {
     let episodes = data.episode_count();
-    let mut spreads = vec![(
-        "FQE",
-        initial
-            .iter()
-            .map(|q| (q.estimates[Method::Fqe].unwrap_or(Scalar::NAN), q.fqe_std))
-            .collect(),
-    )];
-    let mb: Option<Vec<(Scalar, Scalar)>> = initial
-        .iter()
-        .map(|q| Some((q.estimates[Method::Mb]?, q.mb_std?)))
+    // Each Q-estimator's estimate and members' spread at the initial-state queries.
+    let spreads: Vec<(&str, Vec<(Scalar, Scalar)>)> = initial
+        .first()
+        .map_or_else(Vec::new, |q| q.spread.iter().map(|(m, _)| m).collect())
+        .into_iter()
+        .map(|m| {
+            let at = |q: &QueryResult| {
+                let estimate = q.estimates.get(m).copied().flatten();
+                let spread = q.spread.get(m).copied();
+                (
+                    estimate.unwrap_or(Scalar::NAN),
+                    spread.unwrap_or(Scalar::NAN),
+                )
+            };
+            (m.name(), initial.iter().map(at).collect())
+        })
         .collect();
-    if let Some(mb) = mb {
-        spreads.push(("MB", mb));
-    }
     warnings(&CheckInputs {
         episodes: (episodes, terminated),
         logged_mean_steps: data.len() as Scalar / episodes.max(1) as Scalar,

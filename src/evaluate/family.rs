@@ -112,6 +112,13 @@ impl<C: EvaluatedActions> FamilyOutputs<C> {
         Ok(FamilyOutputs { members })
     }
 
+    /// No member's estimates (without Q-networks for the doubly robust ones to correct).
+    pub(super) fn none() -> Self {
+        FamilyOutputs {
+            members: Vec::new(),
+        }
+    }
+
     /// Every member's values written into `value`; their refits.
     pub(super) fn merge(&self, value: &mut Estimates) -> Vec<(Method, Vec<Scalar>)> {
         let mut refits = Vec::new();

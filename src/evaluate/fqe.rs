@@ -1,16 +1,53 @@
-//! FQE in an evaluation: the members fitted on the log's training split for one
-//! candidate (each on its own resample under a bootstrap perturbation), their TD checked
-//! on the validation split, with the stopping tolerance in the log's reward units.
+//! FQE in an evaluation, the first Q-estimator ([`FqeEstimator`]): the members fitted
+//! on the log's training split for one candidate (each on its own resample under a
+//! bootstrap perturbation), their TD checked on the validation split, with the stopping
+//! tolerance in the log's reward units; their predictions on every query set.
 
 use super::actions::{self, ActionDraws, EvaluatedActions};
 use super::prepared_log::PreparedLog;
+use super::q_family::{LogFit, QEstimator, QOutputs, QReport, QResult, QView, Shared};
 use super::{EvalPolicy, EvaluateConfig, action_samples};
 use crate::data::{ActionColumn, Dataset};
 use crate::env::{Task, UserTask};
+use crate::estimate::Method;
 use crate::ope::{FittedFqe, FqeConfig, FqeFitIn, Perturbation};
 use crate::parallel;
 use crate::progress::Progress;
+use crate::states::QuerySet;
 use crate::{Error, Result, Scalar};
+
+/// FQE (docs/method.md §5): nothing shared, the members fitted per candidate.
+pub(super) struct FqeEstimator;
+
+impl<C: EvaluatedActions> QEstimator<C> for FqeEstimator {
+    fn fit_shared(&self, _: &LogFit<'_, C>) -> Result<Shared> {
+        Ok(None)
+    }
+
+    fn estimate(
+        &self,
+        _: Option<&(dyn std::any::Any + Send + Sync)>,
+        view: &QView<'_, C>,
+    ) -> Result<QResult<C>> {
+        let (task, config) = (view.task, view.config);
+        let fqe = fit_fqe(task, view.log, view.policy, config, view.progress)?;
+        let space = task.action_space();
+        let on = |q: &QuerySet<C>| fqe.predict_in(q.queries(), space);
+        Ok(QResult::Ran(Box::new(QOutputs {
+            method: Method::Fqe,
+            tuples: on(view.queries)?,
+            reference: on(view.reference)?,
+            every: view.every.map(on).transpose()?,
+            on_bvft: view
+                .bvft
+                .map(|b| fqe.predict_in(b.queries().queries(), space))
+                .transpose()?,
+            report: QReport::Fqe(fqe.stops()),
+            networks: Some(fqe),
+            rollouts: None,
+        })))
+    }
+}
 
 /// Fits the FQE members on the log's training split, checking TD on its validation split.
 pub(super) fn fit_fqe<C: EvaluatedActions>(

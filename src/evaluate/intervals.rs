@@ -58,15 +58,19 @@ pub(super) struct ValueQueryWeights<'a> {
     pub(super) episodes: usize,
 }
 
-/// The model-based side's predictions a refit reads, on every query.
-pub(super) struct ModelRefits<'a> {
-    /// The model-based members' predictions.
-    pub(super) members: &'a Predictions,
-    /// SSW's model-based weight per query.
-    pub(super) alpha: &'a [Scalar],
-    /// PSSW's model-based weight per query.
-    pub(super) pssw_alpha: &'a [Scalar],
-    /// Each refit's SSWPR per query.
+/// What a refit reads of the Q-estimators and their combinations, on every query.
+pub(super) struct QRefits<'a> {
+    /// Each Q-estimator that ran with its members' predictions.
+    pub(super) members: Vec<(Method, &'a Predictions)>,
+    /// The combinations' weights and SSWPR's refits, where they ran.
+    pub(super) combined: Option<CombinedRefits<'a>>,
+}
+
+/// The combinations' per-query weights (per Q-estimator, in `members`' order) and each
+/// refit's SSWPR.
+pub(super) struct CombinedRefits<'a> {
+    pub(super) weights: &'a [Vec<Scalar>],
+    pub(super) pssw_weights: &'a [Vec<Scalar>],
     pub(super) sswpr: &'a Predictions,
 }
 
@@ -82,19 +86,20 @@ fn multiplicities(episodes: usize, seed: u64, b: usize) -> Vec<Scalar> {
 }
 
 /// Every method's interval under a bootstrap perturbation (`None` otherwise, or with
-/// fewer than two members): from FQE's member predictions `q_fqe` and the model-based
-/// side's (`mb`: its member predictions, SSW's model-based weight per query and each
-/// refit's SSWPR per query), all
-/// on every query with the initial-state ones first (`at`), around the reported `value`
-/// (and OPERA's); with each method's values on the refits, what its interval is from.
+/// fewer than two members): from each Q-estimator's member predictions and the
+/// combinations' weights and SSWPR refits (`q`), all on every query with the
+/// initial-state ones first (`at`), around the reported `value` (and OPERA's); with each
+/// method's values on the refits, what its interval is from.
 pub(super) fn value_intervals(
     config: &EvaluateConfig,
     at: &ValueQueryWeights<'_>,
-    (q_fqe, mb): (&Predictions, Option<ModelRefits<'_>>),
+    q: &QRefits<'_>,
     (value, opera): (&MethodMap<Option<Scalar>>, Option<&OperaReport>),
 ) -> (Option<ValueIntervals>, MethodMap<Vec<Scalar>>) {
-    let refits = q_fqe.members();
     let mut on_refits = MethodMap::new();
+    let Some(refits) = q.members.first().map(|(_, p)| p.members()) else {
+        return (None, on_refits);
+    };
     if config.perturbation != Perturbation::Bootstrap || refits < 2 {
         return (None, on_refits);
     }
@@ -119,46 +124,31 @@ pub(super) fn value_intervals(
             methods.insert(m, i);
         }
     };
-    add(
-        Method::Fqe,
-        value[Method::Fqe],
-        refit_values(&|b, q| q_fqe.get(b, q)),
-    );
-    if let Some(ModelRefits {
-        members: q_mb,
-        alpha,
-        pssw_alpha,
-        sswpr,
-    }) = mb
-    {
-        let f = |b, q| q_fqe.get(b, q);
-        let m = |b, q| q_mb.get(b, q);
-        add(Method::Mb, value[Method::Mb], refit_values(&m));
-        add(
-            Method::Avg,
-            value[Method::Avg],
-            refit_values(&|b, q| 0.5 * (f(b, q) + m(b, q))),
-        );
-        add(
-            Method::Ssw,
-            value[Method::Ssw],
-            refit_values(&|b, q| (1.0 - alpha[q]) * f(b, q) + alpha[q] * m(b, q)),
-        );
-        add(
-            Method::Pssw,
-            value[Method::Pssw],
-            refit_values(&|b, q| (1.0 - pssw_alpha[q]) * f(b, q) + pssw_alpha[q] * m(b, q)),
-        );
-        add(
-            Method::Sswpr,
-            value[Method::Sswpr],
-            refit_values(&|b, q| sswpr.get(b, q)),
-        );
-        if let Some(o) = opera {
-            let (a_f, a_m) = o.weighting.alpha;
-            let refits = refit_values(&|b, q| a_f * f(b, q) + a_m * m(b, q));
-            add(Method::Opera, Some(o.weighting.value), refits);
-        }
+    let members = &q.members;
+    for &(m, p) in members {
+        add(m, value[m], refit_values(&|b, q| p.get(b, q)));
+    }
+    // A weighted sum of the estimators' members `b` at query `q`, weights per estimator.
+    let weighted = |w: &dyn Fn(usize, usize) -> Scalar, b: usize, q: usize| -> Scalar {
+        let terms = members.iter().enumerate();
+        terms.map(|(j, (_, p))| w(j, q) * p.get(b, q)).sum()
+    };
+    if let Some(c) = &q.combined {
+        let n = members.len() as Scalar;
+        let mean = |b, q| members.iter().map(|(_, p)| p.get(b, q)).sum::<Scalar>() / n;
+        add(Method::Avg, value[Method::Avg], refit_values(&mean));
+        let ssw = |b, q| weighted(&|j, q| c.weights[j][q], b, q);
+        add(Method::Ssw, value[Method::Ssw], refit_values(&ssw));
+        let pssw = |b, q| weighted(&|j, q| c.pssw_weights[j][q], b, q);
+        add(Method::Pssw, value[Method::Pssw], refit_values(&pssw));
+        let sswpr = |b, q| c.sswpr.get(b, q);
+        add(Method::Sswpr, value[Method::Sswpr], refit_values(&sswpr));
+    }
+    let of = |m: Method| members.iter().find(|(k, _)| *k == m).map(|(_, p)| *p);
+    if let (Some(o), Some(f), Some(mb)) = (opera, of(Method::Fqe), of(Method::Mb)) {
+        let (a_f, a_m) = o.weighting.alpha;
+        let refits = refit_values(&|b, q| a_f * f.get(b, q) + a_m * mb.get(b, q));
+        add(Method::Opera, Some(o.weighting.value), refits);
     }
     let intervals = ValueIntervals {
         level: config.interval_level,

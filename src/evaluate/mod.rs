@@ -1,6 +1,8 @@
-//! Evaluating a policy on a user's own logged data: FQE and model-based ensembles fitted
-//! on the log, combined by SSW and SSWPR through [`crate::estimate`], reported at the
-//! log's initial states (the policy's value) and at any given (state, action) queries.
+//! Evaluating a policy on a user's own logged data: the Q-estimators (FQE and the
+//! model-based ensemble, an open set in `q_family`) fitted on the log, combined by SSW
+//! and SSWPR through [`crate::estimate`], beside the value estimators (`family`),
+//! reported at the log's initial states (the policy's value) and at any given (state,
+//! action) queries.
 //!
 //! The task is a [`UserTask`] read from a spec; the log is a checked [`Log`]; the policy
 //! ([`EvalPolicy`]) is a network in the project's JSON format, or a table of the policy's
@@ -19,6 +21,7 @@ pub mod aggregate;
 mod agreement;
 pub mod candidates;
 mod checks;
+mod combined;
 mod config;
 mod family;
 pub mod figure;
@@ -29,12 +32,17 @@ mod intervals;
 mod models;
 mod peers;
 mod termination;
-use self::fqe::fit_fqe;
+use self::combined::Combined;
 use self::peers::{bvft_report, opera_of};
+use self::q_estimates::QEstimates;
+use self::q_family::{LogFit, QView, Shared};
 use self::termination::{choose_termination, terminated_episodes, termination_report};
 use self::value_queries::ValueQueries;
-use models::{ModelBased, ModelBasedInputs, fit_models, model_based};
 mod prepared_log;
+mod q_estimates;
+mod q_family;
+mod query_results;
+use self::query_results::{policy_value, query_results, weight_distributions};
 pub mod selection;
 pub mod summary;
 mod support;
@@ -67,9 +75,8 @@ use crate::env::{Task, TaskSpec, UserTask};
 pub use crate::estimate::bvft::{BvftReport, CandidateScore};
 pub use crate::estimate::opera::OperaReport;
 use crate::estimate::stats::{median_sorted, quantile_sorted, sort};
-use crate::estimate::{BvftQueries, Method, MethodMap, average, query_summaries};
-use crate::ope::{FittedMbe, FqeConfig, Perturbation, RolloutDiagnostics, StopReason, Termination};
-use crate::predictions::Predictions;
+use crate::estimate::{BvftQueries, Method, MethodMap};
+use crate::ope::{FqeConfig, Perturbation, RolloutDiagnostics, StopReason, Termination};
 use crate::progress::Progress;
 use crate::states::{QueryColumn, QuerySet};
 use crate::{Error, Result, Scalar};
@@ -89,7 +96,7 @@ pub const METHODS: [Method; 6] = [
 /// the model-based method was skipped.
 pub type Estimates = MethodMap<Option<Scalar>>;
 
-/// One query's estimates with the ensembles' spreads and SSW's model-based weight.
+/// One query's estimates with each Q-estimator's spread and SSW's weights on them.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct QueryResult {
     /// The state.
@@ -98,18 +105,18 @@ pub struct QueryResult {
     pub action: QueryAction,
     /// Per method.
     pub estimates: Estimates,
-    /// Standard deviation over the FQE members.
-    pub fqe_std: Scalar,
-    /// Standard deviation over the model-based members.
-    pub mb_std: Option<Scalar>,
-    /// SSW's weight on the model-based median (`alpha`).
-    pub alpha: Option<Scalar>,
-    /// PSSW's weight on the model-based median (docs/method.md §9.1).
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub pssw_alpha: Option<Scalar>,
+    /// Per Q-estimator that ran (FQE, MB), the standard deviation over its members.
+    pub spread: MethodMap<Scalar>,
+    /// Per Q-estimator, SSW's weight on its median (empty where nothing was combined;
+    /// with FQE and MB, MB's is the paper's `alpha`).
+    #[serde(default, skip_serializing_if = "MethodMap::is_empty")]
+    pub weights: MethodMap<Scalar>,
+    /// Per Q-estimator, PSSW's weight on its median (docs/method.md §9.1).
+    #[serde(default, skip_serializing_if = "MethodMap::is_empty")]
+    pub pssw_weights: MethodMap<Scalar>,
 }
 
-/// Quantiles of SSW's model-based weight `alpha` over the queries of a set.
+/// Quantiles of SSW's weight on one Q-estimator over the queries of a set.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct WeightDistribution {
     /// Smallest.
@@ -158,26 +165,30 @@ pub struct Evaluation {
     /// The policy's value: the mean over the episodes' initial states of
     /// `sum_a pi(a | s0) Q(s0, a)`, per method.
     pub value: Estimates,
-    /// Mean member standard deviation over the initial-state queries, FQE and MB.
-    pub value_spread: (Scalar, Option<Scalar>),
+    /// Mean member standard deviation over the initial-state queries, per Q-estimator
+    /// that ran.
+    pub value_spread: MethodMap<Scalar>,
     /// Each method's interval for the value from the members' bootstrap refits
     /// (docs/method.md §18), under `perturbation` bootstrap.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub value_intervals: Option<ValueIntervals>,
-    /// SSW's model-based weight over the initial-state queries.
-    pub value_weights: Option<WeightDistribution>,
+    /// SSW's weight on each Q-estimator over the initial-state queries (empty where
+    /// nothing was combined).
+    #[serde(default, skip_serializing_if = "MethodMap::is_empty")]
+    pub value_weights: MethodMap<WeightDistribution>,
     /// Per initial-state query (a state repeats once per action the policy can take).
     pub initial: Vec<QueryResult>,
     /// Per user query.
     pub queries: Vec<QueryResult>,
-    /// SSW's model-based weight over the user queries.
-    pub query_weights: Option<WeightDistribution>,
+    /// SSW's weight on each Q-estimator over the user queries.
+    #[serde(default, skip_serializing_if = "MethodMap::is_empty")]
+    pub query_weights: MethodMap<WeightDistribution>,
     /// Per FQE member: why and when it stopped.
     pub fqe_stops: Vec<(StopReason, usize)>,
     /// Per model-based member: clamped-reward share, horizon endings, bonuses without
     /// termination and rollout length at the queries.
     pub mb_diagnostics: Vec<RolloutDiagnostics>,
-    /// Why the model-based estimates are missing, if they are.
+    /// Why a Q-estimator's estimates (the model-based ones) are missing, if they are.
     pub skipped: Option<String>,
     /// How the log's episodes end.
     pub log_ends: EpisodeEnds,
@@ -290,8 +301,9 @@ pub struct ValueStates {
 }
 
 /// What every policy's evaluation on one log shares: the prepared log, the rollouts'
-/// termination rule, SSW's reference set and (when asked for) the fitted model-based
-/// members. Fitted once by [`SharedFits::fit`], it serves any number of policies
+/// termination rule, SSW's reference set and each Q-estimator's shared part (the fitted
+/// model-based members, when asked for). Fitted once by [`SharedFits::fit`], it serves
+/// any number of policies
 /// through [`evaluate_policy`], each evaluation equal to [`evaluate`]'s of that policy
 /// alone (same seed, same settings): no stream depends on which policies share it.
 pub struct SharedFits<C: EvaluatedActions = Vec<usize>> {
@@ -302,9 +314,8 @@ pub struct SharedFits<C: EvaluatedActions = Vec<usize>> {
     /// The rule and why.
     termination: (Termination, String),
     reference: QuerySet<C>,
-    mbe: Option<FittedMbe>,
-    /// The model fits' held-out checks, when a subsample.
-    mbe_checks: Option<CheckSubsample>,
+    /// Each Q-estimator's shared part, in their order.
+    q_shared: Vec<Shared>,
 }
 
 impl<C: EvaluatedActions> std::fmt::Debug for SharedFits<C> {
@@ -313,15 +324,16 @@ impl<C: EvaluatedActions> std::fmt::Debug for SharedFits<C> {
             .field("transitions", &self.log.data.len())
             .field("episodes", &self.log.episodes())
             .field("termination", &self.termination.0)
-            .field("models", &self.mbe.as_ref().map(|m| m.members().len()))
+            .field("shared", &self.q_shared.iter().flatten().count())
             .finish()
     }
 }
 
 impl<C: EvaluatedActions> SharedFits<C> {
     /// Prepares `log` (already [checked](Log::check) against `task`), chooses the
-    /// termination rule and, with `models`, fits the model-based members (needed by any
-    /// policy that acts in any state; an action table alone does not need them).
+    /// termination rule and fits each Q-estimator's shared part: with `models`, the
+    /// model-based members (needed by any policy that acts in any state; an action table
+    /// alone does not need them).
     ///
     /// # Errors
     /// If the log is too small to split, the asked-for termination rule does not apply,
@@ -341,24 +353,28 @@ impl<C: EvaluatedActions> SharedFits<C> {
         let reference = log
             .train
             .draw(config.reference, config.seed, "evaluate/reference");
-        let fitted = models
-            .then(|| fit_models(task, &log, termination.0, config, progress))
-            .transpose()?;
-        let (mbe, mbe_checks) = fitted.map_or((None, None), |(m, c)| (Some(m), c));
+        let q_shared = q_estimates::fit_shared(&LogFit {
+            task,
+            log: &log,
+            rule: termination.0,
+            config,
+            acting: models,
+            progress,
+        })?;
         Ok(SharedFits {
             log,
             log_ends,
             terminated,
             termination,
             reference,
-            mbe,
-            mbe_checks,
+            q_shared,
         })
     }
 
-    /// Whether the model-based members were fitted.
+    /// Whether a Q-estimator fitted a part every candidate shares (the model-based
+    /// members).
     pub fn has_models(&self) -> bool {
-        self.mbe.is_some()
+        self.q_shared.iter().any(Option::is_some)
     }
 
     /// The prepared log's transitions.
@@ -446,40 +462,27 @@ pub fn evaluate_policy<C: EvaluatedActions>(
     let est = estimates(task, shared, policy, (&all, every), config, progress)?;
     let init_w = &starts.weights[..];
     let bvft = bvft_report(&est, (n_init, init_w), used, log, task)?;
-    let (q_fqe, mb, skipped) = (est.q_fqe, est.mb, est.skipped);
-    let results = query_results(&all, &q_fqe, mb.as_ref());
+    let results = query_results(&all, &est.q, est.combined.as_ref());
     let (initial, user) = results.split_at(n_init);
     let (mut value, value_spread) = policy_value(initial, init_w, used);
     let importance_refits = est.family.merge(&mut value);
-    let importance = est.family.importance();
-    let value_states = starts.report(&value, est.fqe_every.as_ref(), log.episodes());
-    let opera = opera_of(config, (&q_fqe, mb.as_ref()), &value, (user, init_w, used))?;
+    let fqe_every = est.q.of(Method::Fqe).and_then(|o| o.every.as_ref());
+    let value_states = starts.report(&value, fqe_every, log.episodes());
+    let opera = opera_of(config, &est.q, &value, (user, init_w, used))?;
     let (intervals, aggregate) = intervals_and_aggregates(
         (config, &starts),
-        (&q_fqe, mb.as_ref()),
+        (&est.q, est.combined.as_ref()),
         (&mut value, opera.as_ref()),
         importance_refits,
     )?;
-    let termination = termination_report(shared.termination.clone(), mb.as_ref(), n_init);
-    let mut warnings = checks::all_warnings(
-        inputs.warnings,
-        task,
-        (&log.data, terminated),
-        (&termination, initial),
-    );
-    let checks = ActionDraws::checks(config.seed);
-    warnings.extend(C::action_warnings(&log.data, task, policy, checks)?);
-    let from_values = agreement::value_warnings(
-        (task, config),
-        (&value, value_spread),
-        (&q_fqe, mb.as_ref().map(|m| &m.tuples)),
-        (init_w, used),
-        (&est.fqe_stops, &termination),
-        &warnings,
-    );
-    warnings.extend(from_values);
-    est.family.warn(&value, &mut warnings);
-    aggregate::concern(&mut warnings, &value);
+    let model = est.q.model();
+    let termination = termination_report(shared.termination.clone(), model, n_init);
+    let warnings = evaluation_warnings(
+        (task, config, policy),
+        (log, terminated, inputs.warnings),
+        (&est, &value, &value_spread),
+        (&starts, initial, &termination),
+    )?;
     Ok(Evaluation {
         task: task.spec().clone(),
         config: recorded_config(config, task, (termination.rule, policy)),
@@ -488,42 +491,87 @@ pub fn evaluate_policy<C: EvaluatedActions>(
         value,
         value_spread,
         value_intervals: intervals,
-        value_weights: weight_distribution(initial),
+        value_weights: weight_distributions(initial),
         initial: initial.to_vec(),
-        query_weights: weight_distribution(user),
+        query_weights: weight_distributions(user),
         queries: user.to_vec(),
-        fqe_stops: est.fqe_stops,
-        rollout_states: mb.as_ref().and_then(|m| m.rollout_states(log)),
-        mb_diagnostics: mb.map_or_else(Vec::new, |m| m.diagnostics),
-        skipped,
+        fqe_stops: est.q.fqe_stops(),
+        rollout_states: model.and_then(|m| m.rollout_states(log)),
+        mb_diagnostics: model.map_or_else(Vec::new, |m| m.diagnostics.clone()),
+        skipped: (!est.q.skipped.is_empty()).then(|| est.q.skipped.join("; ")),
         log_ends: shared.log_ends.clone(),
         termination,
         warnings,
         bvft,
         opera,
         value_states,
-        model_checks: shared.mbe_checks,
-        importance,
+        model_checks: model.and_then(|m| m.checks),
+        importance: est.family.importance(),
         aggregate,
         inputs: Vec::new(),
     })
 }
 
-/// Every method's interval (FQE's and the model-based side's from their members, the
-/// importance-sampling family's from its `refits`) and the aggregates over every value
-/// estimator, whose values go into `value`.
+/// Every warning of an evaluation: the inputs' (`from_inputs`), the rollouts' and the
+/// results', the policy's actions', the values' (FQE against MB, FQE's propagation) and
+/// the value estimators', each naming the methods it concerns.
+///
+/// # Errors
+/// If the policy's actions for the checks fail.
+fn evaluation_warnings<C: EvaluatedActions>(
+    (task, config, policy): (&UserTask, &EvaluateConfig, &EvalPolicy),
+    (log, terminated, from_inputs): (&PreparedLog<C>, usize, Vec<String>),
+    (est, value, value_spread): (&EstimatorOutputs<C>, &Estimates, &MethodMap<Scalar>),
+    (starts, initial, termination): (&ValueQueries<C>, &[QueryResult], &TerminationReport),
+) -> Result<Vec<Warning>> {
+    let (init_w, used) = (&starts.weights[..], starts.episodes);
+    let mut warnings = checks::all_warnings(
+        from_inputs,
+        task,
+        (&log.data, terminated),
+        (termination, initial),
+    );
+    let checks = ActionDraws::checks(config.seed);
+    warnings.extend(C::action_warnings(&log.data, task, policy, checks)?);
+    if let Some(fqe) = est.q.of(Method::Fqe) {
+        let spreads = (
+            value_spread[Method::Fqe],
+            value_spread.get(Method::Mb).copied(),
+        );
+        let from_values = agreement::value_warnings(
+            (task, config),
+            (value, spreads),
+            (&fqe.tuples, est.q.of(Method::Mb).map(|m| &m.tuples)),
+            (init_w, used),
+            (&est.q.fqe_stops(), termination),
+            &warnings,
+        );
+        warnings.extend(from_values);
+    }
+    est.family.warn(value, &mut warnings);
+    aggregate::concern(&mut warnings, value);
+    Ok(warnings)
+}
+
+/// Every method's interval (the Q-estimators' and their combinations' from their
+/// members, the importance-sampling family's from its `refits`) and the aggregates over
+/// every value estimator, whose values go into `value`.
 fn intervals_and_aggregates<C: EvaluatedActions>(
     (config, starts): (&EvaluateConfig, &ValueQueries<C>),
-    (q_fqe, mb): (&Predictions, Option<&ModelBased>),
+    (q, combined): (&QEstimates<C>, Option<&Combined>),
     (value, opera): (&mut Estimates, Option<&OperaReport>),
     refits: Vec<(Method, Vec<Scalar>)>,
 ) -> Result<(Option<ValueIntervals>, Option<aggregate::AggregateReport>)> {
-    let (mut intervals, mut on_refits) = intervals::value_intervals(
-        config,
-        &starts.refit_inputs(),
-        (q_fqe, mb.map(ModelBased::refits)),
-        (value, opera),
-    );
+    let q_refits = intervals::QRefits {
+        members: q.members(),
+        combined: combined.map(|c| intervals::CombinedRefits {
+            weights: &c.weights,
+            pssw_weights: &c.pssw_weights,
+            sswpr: &c.sswpr_refits,
+        }),
+    };
+    let (mut intervals, mut on_refits) =
+        intervals::value_intervals(config, &starts.refit_inputs(), &q_refits, (value, opera));
     if let Some(iv) = intervals.as_mut() {
         iv.add_refits(value, refits.clone());
     }
@@ -592,24 +640,17 @@ pub fn check_policy<C: EvaluatedActions>(
 
 /// What the estimators give an evaluation, whatever their precision.
 struct EstimatorOutputs<C: EvaluatedActions> {
-    /// FQE's member predictions on every query.
-    q_fqe: Predictions,
-    /// FQE's member predictions on every episode's initial-state queries, when the value
-    /// is over a subsample of them.
-    fqe_every: Option<Predictions>,
-    /// Each FQE member's stop: why and when.
-    fqe_stops: Vec<(StopReason, usize)>,
-    /// The model-based side, if the policy allows it.
-    mb: Option<ModelBased>,
-    /// Why the model-based side was skipped, if it was.
-    skipped: Option<String>,
-    /// BVFT's queries and FQE's member predictions on them, if BVFT runs.
-    bvft: Option<(BvftQueries<C>, Predictions)>,
-    /// The value estimators beside FQE and MB (the importance-sampling family).
+    /// The Q-estimators' outputs.
+    q: QEstimates<C>,
+    /// Their combinations, where there are two to combine.
+    combined: Option<Combined>,
+    /// BVFT's queries, if BVFT runs.
+    bvft: Option<BvftQueries<C>>,
+    /// The value estimators beside them (the importance-sampling family).
     family: family::FamilyOutputs<C>,
 }
 
-/// Fits both ensembles (networks in `config.precision`) and predicts at every query.
+/// Runs every estimator for `policy` (networks in `config.precision`) at every query.
 fn estimates<C: EvaluatedActions>(
     task: &UserTask,
     shared: &SharedFits<C>,
@@ -619,132 +660,50 @@ fn estimates<C: EvaluatedActions>(
     progress: &dyn Progress,
 ) -> Result<EstimatorOutputs<C>> {
     let log = &shared.log;
-    let acting = C::acting(policy);
-    if acting.is_some() && shared.mbe.is_none() {
-        return Err(Error::config(
-            "models",
-            "the policy acts in any state but the shared fits hold no model-based members \
-             (fit them with `models` set)",
-        ));
-    }
-    let fqe = fit_fqe(task, log, policy, config, progress)?;
-    let space = task.action_space();
-    let q_fqe = fqe.predict_in(all.queries(), space)?;
-    let fqe_every = every
-        .map(|q| fqe.predict_in(q.queries(), space))
-        .transpose()?;
-    // BVFT's queries and FQE's members on them.
-    let bvft = match acting {
+    let bvft = match C::acting(policy) {
         Some(p) if config.bvft_transitions > 0 => {
             let draws = ActionDraws {
                 samples: action_samples(config, policy),
                 seed: config.seed,
                 label: "evaluate/bvft",
             };
-            let queries = C::bvft_queries(&log.data, p, config.bvft_transitions, draws)?;
-            let on = fqe.predict_in(queries.queries().queries(), space)?;
-            Some((queries, on))
+            Some(C::bvft_queries(
+                &log.data,
+                p,
+                config.bvft_transitions,
+                draws,
+            )?)
         }
         _ => None,
     };
-    let (mb, skipped) = match (acting, &shared.mbe) {
-        (Some(p), Some(mbe)) => {
-            let inputs = ModelBasedInputs {
-                task,
-                policy: p,
-                queries: all,
-                reference: &shared.reference,
-                fqe: (&fqe, &q_fqe),
-                config,
-                bvft: bvft.as_ref().map(|(queries, _)| queries),
-                progress,
-            };
-            (Some(model_based(&inputs, mbe)?), None)
-        }
-        _ => (
-            None,
-            Some(
-                "the policy is an action table: model-based rollouts visit states outside the \
-                 log, where only a network policy can act; MB, AVG, SSW, SSWPR and PSSW need a \
-                 network policy"
-                    .to_string(),
-            ),
-        ),
-    };
-    let fqe_stops = fqe.stops();
-    let family = family::FamilyOutputs::estimate(&family::CandidateView {
+    let view = QView {
         task,
         log,
         policy,
-        fqe: &fqe,
+        queries: all,
+        every,
+        reference: &shared.reference,
+        bvft: bvft.as_ref(),
         config,
         progress,
-    })?;
+    };
+    let q = QEstimates::estimate(&shared.q_shared, &view)?;
+    let combined = combined::combine(&q.ran, task, config)?;
+    let family = match q.networks() {
+        Some(fqe) => family::FamilyOutputs::estimate(&family::CandidateView {
+            task,
+            log,
+            policy,
+            fqe,
+            config,
+            progress,
+        })?,
+        None => family::FamilyOutputs::none(),
+    };
     Ok(EstimatorOutputs {
-        q_fqe,
-        fqe_every,
-        fqe_stops,
-        mb,
-        skipped,
+        q,
+        combined,
         bvft,
         family,
     })
-}
-
-/// Every query's estimates from FQE's member predictions and the model-based side.
-fn query_results<C: EvaluatedActions>(
-    all: &QuerySet<C>,
-    q_fqe: &Predictions,
-    mb: Option<&ModelBased>,
-) -> Vec<QueryResult> {
-    let (fqe_med, fqe_std) = query_summaries(q_fqe);
-    let mb_avg = mb.map(|m| average(&fqe_med, &m.median));
-    (0..all.len())
-        .map(|i| {
-            let at = |v: &[Scalar]| v[i];
-            QueryResult {
-                state: all.states.row(i).to_vec(),
-                action: C::query_action(all, i),
-                estimates: MethodMap::from_iter([
-                    (Method::Fqe, Some(fqe_med[i])),
-                    (Method::Mb, mb.map(|m| at(&m.median))),
-                    (Method::Avg, mb_avg.as_deref().map(at)),
-                    (Method::Ssw, mb.map(|m| at(&m.ssw))),
-                    (Method::Sswpr, mb.map(|m| at(&m.sswpr))),
-                    (Method::Pssw, mb.map(|m| at(&m.pssw))),
-                ]),
-                fqe_std: fqe_std[i],
-                mb_std: mb.map(|m| at(&m.std)),
-                alpha: mb.map(|m| at(&m.alpha)),
-                pssw_alpha: mb.map(|m| at(&m.pssw_alpha)),
-            }
-        })
-        .collect()
-}
-
-/// The policy's value per method, `sum_q w_q Q_q / episodes` over the initial-state
-/// queries, and the mean member spreads there (FQE, MB).
-fn policy_value(
-    initial: &[QueryResult],
-    weights: &[Scalar],
-    episodes: usize,
-) -> (Estimates, (Scalar, Option<Scalar>)) {
-    let weigh = |g: &dyn Fn(&QueryResult) -> Option<Scalar>| -> Option<Scalar> {
-        let mut total = 0.0;
-        for (q, w) in initial.iter().zip(weights) {
-            total += w * g(q)?;
-        }
-        Some(total / episodes as Scalar)
-    };
-    let value = MethodMap::from_fn(&METHODS, |m| weigh(&|q| q.estimates[m]));
-    let mean = |v: &[Scalar]| v.iter().sum::<Scalar>() / v.len().max(1) as Scalar;
-    let fqe_std: Vec<Scalar> = initial.iter().map(|q| q.fqe_std).collect();
-    let mb_std: Option<Vec<Scalar>> = initial.iter().map(|q| q.mb_std).collect();
-    (value, (mean(&fqe_std), mb_std.map(|v| mean(&v))))
-}
-
-/// The distribution of SSW's model-based weight over some queries (`None` without one).
-fn weight_distribution(queries: &[QueryResult]) -> Option<WeightDistribution> {
-    let alpha: Option<Vec<Scalar>> = queries.iter().map(|q| q.alpha).collect();
-    alpha.as_deref().and_then(WeightDistribution::of)
 }

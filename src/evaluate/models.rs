@@ -1,112 +1,98 @@
-//! The model-based side of one policy's evaluation: fitting the members on the log's
-//! model split (shared by every candidate), rolling them out from the queries, and
-//! combining their predictions with FQE's (SSW, SSWPR, PSSW), with what the warnings and
-//! the intervals read of them.
+//! The model-based ensemble in an evaluation, the second Q-estimator
+//! ([`ModelBasedEstimator`]): its members fitted on the log's model split once (shared by
+//! every candidate), rolled out from one candidate's queries (recording SSWPR's partial
+//! rollouts and the states they visit), with what the report and the warnings read of
+//! the rollouts.
+
+use std::any::Any;
 
 use super::actions::EvaluatedActions;
 use super::prepared_log::{CheckSubsample, PreparedLog};
-use super::support::{self, StateSupport};
-use super::{EVALUATE_ROLLOUT_CHUNK, EvaluateConfig, empty_like, intervals};
+use super::q_family::{
+    LogFit, ModelReport, QEstimator, QOutputs, QReport, QResult, QView, Rollouts, Shared,
+};
+use super::support;
+use super::{EVALUATE_ROLLOUT_CHUNK, EvaluateConfig, empty_like};
 use crate::data::ActionColumn;
 use crate::env::{Task, UserTask};
-use crate::estimate::combination::fqe_and_mb;
 use crate::estimate::{
-    BvftQueries, ModelPredictionRequest, PredictionSets, QuerySets, RolloutIndex,
-    mb_prediction_set, query_summaries,
+    BvftQueries, Method, ModelPredictionRequest, QuerySets, RolloutIndex, mb_prediction_set,
 };
 use crate::ope::{
-    FittedFqe, FittedMbe, FittedMbeMember, FittedNet, MbeConfig, MbeFit, MemberNet,
-    RolloutDiagnostics, Termination, TerminationRecord, mbe_split,
+    FittedMbe, FittedMbeMember, FittedNet, MbeConfig, MbeFit, MemberNet, Termination, mbe_split,
 };
 use crate::parallel;
 use crate::predictions::Predictions;
 use crate::progress::Progress;
 use crate::seed::Streams;
 use crate::states::{QuerySet, States};
-use crate::{Error, Result, Scalar};
+use crate::{Error, Result};
 
-/// The model-based side of an evaluation, per query.
-pub(super) struct ModelBased {
-    /// Member predictions on every query.
-    pub(super) tuples: Predictions,
-    /// The members' rollout states from the queries, every
-    /// [`support::visit_every`] steps, member after member.
-    pub(super) visited: States,
-    /// Member predictions on BVFT's queries (empty without BVFT).
-    pub(super) on_bvft: Predictions,
-    pub(super) median: Vec<Scalar>,
-    pub(super) diagnostics: Vec<RolloutDiagnostics>,
-    /// Per member, its learned termination classifier's record.
-    pub(super) termination: Vec<Option<TerminationRecord>>,
-    /// Per member, per tuple: the steps of its rollout.
-    pub(super) steps: Vec<Vec<usize>>,
-    pub(super) std: Vec<Scalar>,
-    pub(super) ssw: Vec<Scalar>,
-    pub(super) sswpr: Vec<Scalar>,
-    /// Each refit's SSWPR per tuple (docs/method.md §18).
-    pub(super) sswpr_refits: Predictions,
-    pub(super) alpha: Vec<Scalar>,
-    pub(super) pssw: Vec<Scalar>,
-    pub(super) pssw_alpha: Vec<Scalar>,
+/// Why the model-based side does not run for an action table.
+const NEEDS_ACTING: &str = "the policy is an action table: model-based rollouts visit states \
+     outside the log, where only a network policy can act; MB, AVG, SSW, SSWPR and PSSW need \
+     a network policy";
+
+/// The model-based members fitted on a log, shared by every candidate.
+struct ModelFit {
+    mbe: FittedMbe,
+    /// Their held-out checks, when a subsample.
+    checks: Option<CheckSubsample>,
 }
 
-impl ModelBased {
-    /// How its rollouts' kept states sit against the states of `log`.
-    pub(super) fn rollout_states<A: ActionColumn>(
-        &self,
-        log: &PreparedLog<A>,
-    ) -> Option<StateSupport> {
-        log.state_reference()?
-            .support(&log.data.states, &self.visited)
-    }
+/// The model-based ensemble (docs/method.md §6): the members fitted once per log where a
+/// candidate acts in any state, rolled out per candidate.
+pub(super) struct ModelBasedEstimator;
 
-    /// What the value's refits read of it.
-    pub(super) fn refits(&self) -> intervals::ModelRefits<'_> {
-        intervals::ModelRefits {
-            members: &self.tuples,
-            alpha: &self.alpha,
-            pssw_alpha: &self.pssw_alpha,
-            sswpr: &self.sswpr_refits,
+impl<C: EvaluatedActions> QEstimator<C> for ModelBasedEstimator {
+    fn fit_shared(&self, at: &LogFit<'_, C>) -> Result<Shared> {
+        if !at.acting {
+            return Ok(None);
         }
+        let (mbe, checks) = fit_models(at.task, at.log, at.rule, at.config, at.progress)?;
+        Ok(Some(Box::new(ModelFit { mbe, checks })))
+    }
+
+    fn estimate(
+        &self,
+        shared: Option<&(dyn Any + Send + Sync)>,
+        view: &QView<'_, C>,
+    ) -> Result<QResult<C>> {
+        let Some(policy) = C::acting(view.policy) else {
+            return Ok(QResult::Skipped(NEEDS_ACTING.to_string()));
+        };
+        let Some(fit) = shared.and_then(|s| s.downcast_ref::<ModelFit>()) else {
+            return Err(Error::config(
+                "models",
+                "the policy acts in any state but the shared fits hold no model-based \
+                 members (fit them with `models` set)",
+            ));
+        };
+        model_based(view, policy, fit).map(|o| QResult::Ran(Box::new(o)))
     }
 }
 
-/// What the model-based side of an evaluation starts from.
-pub(super) struct ModelBasedInputs<'a, C: EvaluatedActions> {
-    pub(super) task: &'a UserTask,
-    pub(super) policy: &'a C::Policy,
-    /// Every query: the initial-state ones, then the user's.
-    pub(super) queries: &'a QuerySet<C>,
-    /// SSW's reference set.
-    pub(super) reference: &'a QuerySet<C>,
-    /// The fitted FQE members and their predictions on `queries`.
-    pub(super) fqe: (&'a FittedFqe, &'a Predictions),
-    pub(super) config: &'a EvaluateConfig,
-    /// BVFT's queries, if it runs.
-    pub(super) bvft: Option<&'a BvftQueries<C>>,
-    pub(super) progress: &'a dyn Progress,
-}
-
-/// The model-based side of an evaluation: roll the fitted members `mbe` out (recording
-/// SSWPR's partial rollouts) and combine with FQE's predictions on the queries.
-pub(super) fn model_based<C: EvaluatedActions>(
-    inputs: &ModelBasedInputs<'_, C>,
-    mbe: &FittedMbe,
-) -> Result<ModelBased> {
-    let (task, config, progress) = (inputs.task, inputs.config, inputs.progress);
-    let gamma = task.spec().gamma;
+/// The model-based members of `fit` rolled out from the queries of `view` under
+/// `policy` (recording SSWPR's partial rollouts), and on BVFT's queries.
+fn model_based<C: EvaluatedActions>(
+    view: &QView<'_, C>,
+    policy: &C::Policy,
+    fit: &ModelFit,
+) -> Result<QOutputs<C>> {
+    let (task, config, progress) = (view.task, view.config, view.progress);
+    let mbe = &fit.mbe;
     progress.stage("model rollouts (members)", config.members);
-    let no_values = empty_like(inputs.queries);
+    let no_values = empty_like(view.queries);
     let set = mb_prediction_set(&ModelPredictionRequest {
         task,
         ensemble: mbe,
-        policy: inputs.policy,
+        policy,
         sets: QuerySets {
-            tuples: inputs.queries.queries(),
-            reference: inputs.reference.queries(),
+            tuples: view.queries.queries(),
+            reference: view.reference.queries(),
             values: no_values.queries(),
         },
-        gamma,
+        gamma: task.spec().gamma,
         k_max: config.k,
         streams: Streams::new(config.seed, "evaluate/mb"),
         progress,
@@ -114,53 +100,35 @@ pub(super) fn model_based<C: EvaluatedActions>(
         visit_every: support::visit_every(task.horizon()),
     })?;
     let index = RolloutIndex::with_actions(&set.paths, task.state_dim(), no_values.actions);
-    let (fqe, q_fqe) = inputs.fqe;
-    let space = task.action_space();
-    let fqe_sets = PredictionSets {
-        tuples: q_fqe.clone(),
-        reference: fqe.predict_in(inputs.reference.queries(), space)?,
-        values: Predictions::zeros(config.members, 0),
-        rollout: fqe.predict_in(index.queries(), space)?,
-    };
-    let comb = fqe_and_mb(
-        (fqe_sets.as_sets(), set.as_sets()),
-        (&set.paths, &index),
-        &[config.k],
-        (config.c, gamma),
-    )?;
-    let [_, alpha] = weights_of_pair(comb.weights)?;
-    let [_, pssw_alpha] = weights_of_pair(comb.pssw_weights)?;
-    let (median, std) = query_summaries(&set.tuples);
-    let on_bvft = mb_on_bvft(inputs, mbe)?;
+    let on_bvft = view
+        .bvft
+        .map(|b| mb_on_bvft((task, policy), (view.queries, b), config, mbe, progress))
+        .transpose()?;
     let mut visited = States::new(task.state_dim());
     for states in &set.visited {
         visited.extend_from(states);
     }
-    Ok(ModelBased {
-        tuples: set.tuples.clone(),
+    let report = ModelReport {
         visited,
-        on_bvft,
-        median,
-        std,
+        diagnostics: set.diagnostics,
         termination: mbe.termination_records(),
         steps: set.tuple_steps,
-        diagnostics: set.diagnostics,
-        sswpr: comb.sswpr.into_iter().next().unwrap_or_default(),
-        sswpr_refits: comb
-            .sswpr_refits
-            .into_iter()
-            .next()
-            .unwrap_or_else(|| Predictions::zeros(config.members, 0)),
-        ssw: comb.ssw,
-        alpha,
-        pssw: comb.pssw,
-        pssw_alpha,
+        checks: fit.checks,
+    };
+    Ok(QOutputs {
+        method: Method::Mb,
+        tuples: set.tuples,
+        reference: set.reference,
+        every: None,
+        on_bvft,
+        networks: None,
+        rollouts: Some(Rollouts {
+            paths: set.paths,
+            index,
+            values: set.rollout,
+        }),
+        report: QReport::Model(Box::new(report)),
     })
-}
-
-/// FQE's and MB's weights per query, from a combination of the two.
-fn weights_of_pair(weights: Vec<Vec<Scalar>>) -> Result<[Vec<Scalar>; 2]> {
-    <[_; 2]>::try_from(weights).map_err(|w| Error::shape("SSW weights", 2, w.len()))
 }
 
 /// Every member of the model-based fit `fit`, each of its networks fitted as its own
@@ -203,28 +171,27 @@ pub(super) fn model_based_fits<A: ActionColumn>(
     FittedMbe::from_members(members)
 }
 
-/// The model-based members' predictions on BVFT's queries (none without BVFT): plain
-/// rollouts from their own streams, no partial rollouts recorded.
-pub(super) fn mb_on_bvft<C: EvaluatedActions>(
-    inputs: &ModelBasedInputs<'_, C>,
+/// The model-based members' predictions on BVFT's queries `b`: plain rollouts from their
+/// own streams, no partial rollouts recorded.
+fn mb_on_bvft<C: EvaluatedActions>(
+    (task, policy): (&UserTask, &C::Policy),
+    (queries, b): (&QuerySet<C>, &BvftQueries<C>),
+    config: &EvaluateConfig,
     mbe: &FittedMbe,
+    progress: &dyn Progress,
 ) -> Result<Predictions> {
-    let (config, progress) = (inputs.config, inputs.progress);
-    let Some(b) = inputs.bvft else {
-        return Ok(Predictions::zeros(config.members, 0));
-    };
     progress.stage("model rollouts for BVFT (members)", config.members);
-    let none = empty_like(inputs.queries);
+    let none = empty_like(queries);
     Ok(mb_prediction_set(&ModelPredictionRequest {
-        task: inputs.task,
+        task,
         ensemble: mbe,
-        policy: inputs.policy,
+        policy,
         sets: QuerySets {
             tuples: b.queries().queries(),
             reference: none.queries(),
             values: none.queries(),
         },
-        gamma: inputs.task.spec().gamma,
+        gamma: task.spec().gamma,
         k_max: 0,
         streams: Streams::new(config.seed, "evaluate/bvft-mb"),
         progress,
@@ -236,7 +203,7 @@ pub(super) fn mb_on_bvft<C: EvaluatedActions>(
 
 /// The model-based members of an evaluation, fitted on the log's model split with the
 /// rollouts' termination rule `rule`: they depend on the log alone, not on the policy.
-pub(super) fn fit_models<C: EvaluatedActions>(
+fn fit_models<C: EvaluatedActions>(
     task: &UserTask,
     log: &PreparedLog<C>,
     rule: Termination,

@@ -132,21 +132,32 @@ fn write_summary(out: &mut String, r: &Evaluation) {
     }
     write_peers(out, r);
     write_importance(out, r);
+    let spreads: Vec<String> = r
+        .value_spread
+        .iter()
+        .map(|(m, s)| format!("{} {s:.3}", m.name()))
+        .collect();
     let _ = writeln!(
         out,
-        "ensemble spread (mean member std at the initial states): FQE {:.3}, MB {}",
-        r.value_spread.0,
-        opt(r.value_spread.1)
+        "ensemble spread (mean member std at the initial states): {}",
+        spreads.join(", ")
     );
-    for (what, w) in [
+    for (what, weights) in [
         ("initial states", &r.value_weights),
         ("queries", &r.query_weights),
     ] {
-        if let Some(w) = w {
+        // The first Q-estimator's weight is the others' complement with two.
+        for (m, w) in weights.iter().skip(1) {
             let _ = writeln!(
                 out,
-                "SSW weight on MB over the {what}: min {:.2}, q25 {:.2}, median {:.2}, q75 {:.2}, max {:.2} (mean {:.2})",
-                w.min, w.q25, w.median, w.q75, w.max, w.mean
+                "SSW weight on {} over the {what}: min {:.2}, q25 {:.2}, median {:.2}, q75 {:.2}, max {:.2} (mean {:.2})",
+                m.name(),
+                w.min,
+                w.q25,
+                w.median,
+                w.q75,
+                w.max,
+                w.mean
             );
         }
     }

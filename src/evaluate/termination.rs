@@ -4,7 +4,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use super::models::ModelBased;
+use super::q_family::ModelReport;
 use crate::data::{ActionColumn, Dataset};
 use crate::env::UserTask;
 use crate::ope::{Termination, TerminationRecord, logged_termination};
@@ -83,7 +83,7 @@ pub(super) fn terminated_episodes<A: ActionColumn>(task: &UserTask, data: &Datas
 /// learned classifier and the mean steps of its rollouts from the `n_init` initial states.
 pub(super) fn termination_report(
     (rule, reason): (Termination, String),
-    mb: Option<&ModelBased>,
+    mb: Option<&ModelReport>,
     n_init: usize,
 ) -> TerminationReport {
     TerminationReport {

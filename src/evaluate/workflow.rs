@@ -286,7 +286,7 @@ impl Run<'_> {
 }
 
 /// A policy's evaluation from an earlier run into `out`, if there is one of this policy
-/// on these `inputs` (as it records them).
+/// on these `inputs` (as it records them) that reads as this version's evaluation.
 fn finished(
     out: &Path,
     candidate: &NamedPolicy,
@@ -296,8 +296,13 @@ fn finished(
     if !path.exists() {
         return Ok(None);
     }
-    let e: Evaluation = crate::artifact::load_json(&path)?;
-    Ok((e.inputs == inputs).then_some(e))
+    // One that does not read as this version's evaluation (written by an earlier
+    // version's schema, or cut short) is evaluated again, and replaced.
+    match crate::artifact::load_json::<Evaluation>(&path) {
+        Ok(e) => Ok((e.inputs == inputs).then_some(e)),
+        Err(Error::Parse { .. }) => Ok(None),
+        Err(e) => Err(e),
+    }
 }
 
 /// Whether the run resumes into `out`: an existing directory resumes when its `run.json`

@@ -784,8 +784,9 @@ fn collect_then_evaluate_lands_near_the_monte_carlo_value() {
 /// `--perturbation bootstrap`: OPERA's weights over FQE and MB are those of the members'
 /// policy values (each member one resample) around the medians' values, recomputed here
 /// from the members' values BVFT reports; the OPERA value is the weighted sum of the two
-/// medians' values. An `init` run has no OPERA, and a bootstrap with an action table is
-/// refused (its actions are keyed by the episodes a resample renumbers).
+/// medians' values. Per query, SSW and PSSW are the weighted medians of the weights the
+/// evaluation reports. An `init` run has no OPERA, and a bootstrap with an action table
+/// is refused (its actions are keyed by the episodes a resample renumbers).
 #[test]
 fn bootstrap_evaluations_weigh_fqe_and_mb_by_opera() {
     let dir = temp("opera");
@@ -868,6 +869,30 @@ fn bootstrap_evaluations_weigh_fqe_and_mb_by_opera() {
         let e = |m: &str| q["estimates"][m].as_f64().unwrap();
         let want = alpha.0 * e("fqe") + alpha.1 * e("mb");
         assert!((o.as_f64().unwrap() - want).abs() < 1e-9);
+    }
+    // Per query: each Q-estimator's spread, SSW's and PSSW's weights on them summing to 1,
+    // SSW and PSSW their weighted medians (clamped between them), AVG their mean.
+    for q in v["initial"].as_array().unwrap().iter().chain(queries) {
+        let e = |m: &str| q["estimates"][m].as_f64().unwrap();
+        let (lo, hi) = (e("fqe").min(e("mb")), e("fqe").max(e("mb")));
+        for (weights, method) in [("weights", "ssw"), ("pssw_weights", "pssw")] {
+            let w = |m: &str| q[weights][m].as_f64().unwrap();
+            assert!((w("fqe") + w("mb") - 1.0).abs() < 1e-12, "{q}");
+            let want = (w("fqe") * e("fqe") + w("mb") * e("mb")).clamp(lo, hi);
+            assert!((e(method) - want).abs() < 1e-9, "{method}: {q}");
+        }
+        assert!((e("avg") - 0.5 * (e("fqe") + e("mb"))).abs() < 1e-12);
+        assert!(q["spread"]["fqe"].as_f64().unwrap() >= 0.0);
+        assert!(q["spread"]["mb"].as_f64().unwrap() >= 0.0);
+    }
+    let initial = v["initial"].as_array().unwrap();
+    for m in ["fqe", "mb"] {
+        let mean = initial
+            .iter()
+            .map(|q| q["spread"][m].as_f64().unwrap())
+            .sum::<f64>()
+            / initial.len() as f64;
+        assert!((v["value_spread"][m].as_f64().unwrap() - mean).abs() < 1e-12);
     }
     let o = run("init", "fixtures/policies/mountaincar/e1.json", "init");
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));

@@ -97,6 +97,20 @@ fn a_front_end_runs_resumes_and_is_refused_through_the_library() {
     assert_eq!(again.resumed, 2);
     assert!(loaded.borrow().is_empty());
     assert_eq!(again.table, first.table);
+    // An evaluation written by an earlier version's schema (here, its per-query spreads
+    // under their old names) is evaluated again, to the same result, and replaced.
+    let path = evaluation_path(&out, "two");
+    let text = std::fs::read_to_string(&path).unwrap();
+    assert!(text.contains("\"spread\""));
+    std::fs::write(&path, text.replace("\"spread\"", "\"fqe_std\"")).unwrap();
+    loaded.borrow_mut().clear();
+    let old = run.run(&Recorded::default()).unwrap();
+    assert_eq!(
+        (old.resumed, loaded.borrow().clone()),
+        (1, vec!["two".to_string()])
+    );
+    assert_eq!(old.table, first.table);
+    assert_eq!(std::fs::read_to_string(&path).unwrap(), text);
     // A loader failing for one policy, into a fresh directory: refused, naming it, and
     // nothing written.
     let fresh = out.join("fresh");
