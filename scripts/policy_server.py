@@ -89,8 +89,9 @@ def numpy_actor(model):
 
     layers, lo, hi, _ = model
     lo, hi = np.array(lo), np.array(hi)
-    # None for a ReLU, (weights inputs x outputs, bias) for an affine layer.
-    mats = [None if layer[0] == "relu" else (np.array(layer[1]), np.array(layer[2]))
+    # None for a ReLU, (weights inputs x outputs, bias) for an affine layer (`load`
+    # keeps an affine layer's weights per output: transposed here).
+    mats = [None if layer[0] == "relu" else (np.array(layer[1]).T, np.array(layer[2]))
             for layer in layers]
 
     def act_batch(states):

@@ -58,6 +58,12 @@ pub enum Error {
         /// What was wrong.
         reason: String,
     },
+    /// The run was stopped before it finished (Ctrl-C in a front end); what it wrote is
+    /// kept, and the same run again resumes.
+    Interrupted {
+        /// Where it stopped.
+        at: String,
+    },
 }
 
 impl Error {
@@ -113,6 +119,11 @@ impl fmt::Display for Error {
                 location,
                 reason,
             } => write!(f, "{path}: {location}: {reason}"),
+            Error::Interrupted { at } => write!(
+                f,
+                "interrupted at {at}: what was written is kept, and the same run again \
+                 resumes"
+            ),
         }
     }
 }

@@ -372,3 +372,75 @@ pub(super) fn load_candidate(
 ) -> Result<EvalPolicy, Error> {
     ssw::evaluate::inputs::load_candidate(task, candidate, args.policy_timeout)
 }
+
+#[cfg(test)]
+mod tests {
+    use clap::Parser;
+    use ssw::evaluate::options::EvaluateOptions;
+
+    use super::{EvaluateArgs, config_of};
+
+    #[derive(Parser)]
+    struct Wrapped {
+        #[command(flatten)]
+        args: EvaluateArgs,
+    }
+
+    fn parsed(extra: &[&str]) -> EvaluateArgs {
+        let mut argv = vec!["ssw", "--data", "log.csv", "--spec", "spec.json"];
+        argv.extend_from_slice(extra);
+        Wrapped::parse_from(argv).args
+    }
+
+    /// The Python binding's options (by the CLI's names) give the CLI's settings: at the
+    /// defaults, and with every option set as a user would spell it.
+    #[test]
+    fn the_bindings_options_map_as_the_cli_arguments_do() {
+        let args = parsed(&[]);
+        let options = EvaluateOptions::default();
+        assert_eq!(options.config().unwrap(), config_of(&args));
+        assert_eq!(
+            (
+                options.top_k,
+                options.policy_timeout,
+                options.interval_level
+            ),
+            (args.top_k, args.policy_timeout, args.interval_level)
+        );
+        let args = parsed(&[
+            "--members=3",
+            "--seed=7",
+            "--fqe-steps=900",
+            "--fqe-tol=0.01",
+            "--fqe-keep=within:1.5",
+            "--fqe-floor=off",
+            "--behavior=log-only",
+            "--is-clip=20",
+            "--mbe-steps=400",
+            "--reference=50",
+            "--k=3",
+            "--reward-model=state-action",
+            "--termination=learned",
+            "--bvft-transitions=0",
+            "--perturbation=bootstrap",
+            "--value-states=10",
+            "--model-check-transitions=99",
+            "--precision=f32",
+            "--action-samples=4",
+            "--interval-level=0.8",
+        ]);
+        let options = EvaluateOptions::from_json(
+            r#"{"members": 3, "seed": 7, "fqe_steps": 900, "fqe_tol": 0.01,
+                "fqe_keep": "within:1.5", "fqe_floor": "off", "behavior": "log-only",
+                "is_clip": 20, "mbe_steps": 400, "reference": 50, "k": 3,
+                "reward_model": "state-action", "termination": "learned",
+                "bvft_transitions": 0, "perturbation": "bootstrap", "value_states": 10,
+                "model_check_transitions": 99, "precision": "f32", "action_samples": 4,
+                "interval_level": 0.8}"#,
+        )
+        .unwrap();
+        assert_eq!(options.config().unwrap(), config_of(&args));
+        let err = EvaluateOptions::from_json(r#"{"membres": 3}"#).unwrap_err();
+        assert!(err.to_string().contains("membres"), "{err}");
+    }
+}

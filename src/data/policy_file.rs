@@ -94,6 +94,8 @@ pub enum EvalPolicy {
     Network(QPolicy),
     /// Another program answering batches of states (`--policy-command`).
     Program(std::sync::Arc<ProcessPolicy>),
+    /// A function of the caller's answering batches of states (a Python callable).
+    Callback(std::sync::Arc<crate::policy::callback::CallbackPolicy>),
     /// Actions at the logged states only.
     Table(ActionTable),
     /// A continuous-action actor (deterministic or Gaussian).
@@ -107,6 +109,7 @@ impl EvalPolicy {
         match self {
             EvalPolicy::Network(p) => Some(p),
             EvalPolicy::Program(p) if !p.is_continuous() => Some(&**p),
+            EvalPolicy::Callback(p) if !p.is_continuous() => Some(&**p),
             _ => None,
         }
     }
@@ -117,6 +120,7 @@ impl EvalPolicy {
         match self {
             EvalPolicy::Actor(a) => Some(a),
             EvalPolicy::Program(p) if p.is_continuous() => Some(&**p),
+            EvalPolicy::Callback(p) if p.is_continuous() => Some(&**p),
             _ => None,
         }
     }

@@ -74,6 +74,26 @@ pub enum CombineRule {
     Pssw,
 }
 
+impl std::str::FromStr for CombineRule {
+    type Err = Error;
+
+    /// A rule by its name as `ssw combine --rule` takes it (`ssw`, `avg`, `opera`,
+    /// `bvft`, `pssw`), in any case.
+    fn from_str(s: &str) -> Result<Self> {
+        match s.to_ascii_lowercase().as_str() {
+            "ssw" => Ok(CombineRule::Ssw),
+            "avg" => Ok(CombineRule::Avg),
+            "opera" => Ok(CombineRule::Opera),
+            "bvft" => Ok(CombineRule::Bvft),
+            "pssw" => Ok(CombineRule::Pssw),
+            _ => Err(Error::config(
+                "rule",
+                format!("`{s}` is not a rule (expected ssw, avg, opera, bvft or pssw)"),
+            )),
+        }
+    }
+}
+
 /// One rule's output.
 #[derive(Clone, Debug, PartialEq, Serialize)]
 #[serde(untagged)]

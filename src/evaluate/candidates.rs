@@ -25,6 +25,9 @@ pub enum PolicySource {
     File(PathBuf),
     /// A program serving the policy, as its command line.
     Command(String),
+    /// A function of the front end's (a Python callable), by the label it is recorded by;
+    /// the front end's loader makes it a policy.
+    Callable(String),
 }
 
 /// A candidate policy with its name.

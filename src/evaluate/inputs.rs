@@ -138,6 +138,11 @@ pub fn policy_record(candidate: &NamedPolicy) -> Result<InputRecord> {
     match &candidate.source {
         PolicySource::File(path) => InputRecord::file(InputRole::Policy, path),
         PolicySource::Command(command) => Ok(InputRecord::command(command)),
+        PolicySource::Callable(label) => Ok(InputRecord {
+            role: InputRole::PolicyCallable,
+            source: label.clone(),
+            sha256: crate::sha256::hex(label.as_bytes()),
+        }),
     }
 }
 
@@ -150,6 +155,7 @@ pub fn describe(candidate: &NamedPolicy) -> String {
         PolicySource::File(path) => path.display().to_string(),
         PolicySource::Command(c) if candidate.named => format!("{} (`{c}`)", candidate.name),
         PolicySource::Command(c) => format!("`{c}`"),
+        PolicySource::Callable(label) => format!("{} ({label})", candidate.name),
     }
 }
 
@@ -180,6 +186,10 @@ pub fn load_candidate(
 ) -> Result<EvalPolicy> {
     match &candidate.source {
         PolicySource::File(path) => load_policy(path, task),
+        PolicySource::Callable(label) => Err(Error::config(
+            "policy",
+            format!("{label} is a front end's function: its loader makes it a policy"),
+        )),
         PolicySource::Command(command) => {
             let timeout = program_timeout(timeout_seconds)?;
             let program = match task.action_space() {

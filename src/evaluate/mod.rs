@@ -30,6 +30,7 @@ pub mod importance;
 pub mod inputs;
 mod intervals;
 mod models;
+pub mod options;
 mod peers;
 mod termination;
 use self::combined::Combined;
@@ -247,6 +248,10 @@ pub enum InputRole {
     Policy,
     /// A policy served by a program: the command line.
     PolicyCommand,
+    /// A policy given as a function of the caller's (a Python callable): its label (the
+    /// digest is the label's, so a changed function under the same label resumes as the
+    /// same policy).
+    PolicyCallable,
     /// The policies' true values.
     Truth,
 }

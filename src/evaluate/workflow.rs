@@ -102,6 +102,13 @@ pub trait RunEvents: Progress {
     fn note(&self, kind: News, text: &str);
     /// A policy failed (the others go on).
     fn failed(&self, policy: &str, error: &Error);
+
+    /// Whether the front end asks the run to stop (Ctrl-C): checked before each policy's
+    /// evaluation, which then ends the run with [`Error::Interrupted`] (the evaluations
+    /// written are kept; the same run resumes).
+    fn stop_requested(&self) -> bool {
+        false
+    }
 }
 
 /// What a finished run holds.
@@ -368,6 +375,11 @@ impl Missing<'_> {
         let mut failed = Vec::new();
         for (n, (&i, policy)) in todo.iter().zip(&policies).enumerate() {
             let c = &run.candidates[i];
+            if self.events.stop_requested() {
+                return Err(Error::Interrupted {
+                    at: format!("policy {}/{}: {}", n + 1, todo.len(), describe(c)),
+                });
+            }
             let phase = format!("policy {}/{}: {}", n + 1, todo.len(), describe(c));
             self.events.note(News::Phase, &phase);
             let inputs = PolicyInputs {
@@ -383,6 +395,10 @@ impl Missing<'_> {
                     let text = path.with_file_name("summary.txt");
                     crate::artifact::write_atomic(&text, summary(&e).as_bytes())?;
                     done[i] = Some(e);
+                }
+                Err(e) if self.events.stop_requested() => {
+                    let at = format!("policy {}/{}: {}: {e}", n + 1, todo.len(), describe(c));
+                    return Err(Error::Interrupted { at });
                 }
                 Err(e) => {
                     self.events.failed(&describe(c), &e);

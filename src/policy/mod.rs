@@ -17,6 +17,7 @@ use crate::{Error, Result, Scalar};
 
 pub mod actor;
 pub mod behavior;
+pub mod callback;
 pub mod continuous_rollout;
 pub mod density;
 pub mod dqn;

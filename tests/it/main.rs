@@ -8,6 +8,7 @@ mod common;
 mod actors;
 mod benchmark;
 mod bootstrap;
+mod callback;
 mod candidates;
 mod cli_combine;
 mod cli_policies;

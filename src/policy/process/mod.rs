@@ -73,7 +73,6 @@ use std::sync::mpsc::{Receiver, RecvTimeoutError, channel};
 use std::time::Duration;
 
 use faer::MatRef;
-use rand::RngExt;
 
 use self::density::Requested;
 use super::actor::ContinuousPolicy;
@@ -577,26 +576,9 @@ impl Policy for ProcessPolicy {
                 return Err(self.error(0, "a continuous policy asked for indices"));
             }
             Answer::Probabilities(p) => {
+                let rows = states.nrows();
                 let n = self.n_actions();
-                for (i, (o, rng)) in out
-                    .iter_mut()
-                    .zip(rngs.iter_mut())
-                    .take(states.nrows())
-                    .enumerate()
-                {
-                    // One uniform draw per decision, the action by its cumulative share.
-                    let u: Scalar = rng.random();
-                    let row = &p[i * n..(i + 1) * n];
-                    let mut acc = 0.0;
-                    *o = n - 1;
-                    for (a, &q) in row.iter().enumerate() {
-                        acc += q;
-                        if u < acc {
-                            *o = a;
-                            break;
-                        }
-                    }
-                }
+                super::callback::draw_from(&p, n, &mut rngs[..rows], &mut out[..rows]);
             }
         }
         Ok(())
@@ -659,10 +641,7 @@ impl ContinuousPolicy for ProcessPolicy {
         }
         // One seed per decision from the state's own stream, below 2^53 so that every
         // JSON reader holds it exactly.
-        let seeds: Vec<u64> = rngs[..rows]
-            .iter_mut()
-            .map(|r| r.random::<u64>() >> 11)
-            .collect();
+        let seeds = super::callback::seeds_of(&mut rngs[..rows]);
         match self.ask(states, &seeds)? {
             Answer::Vectors(v) => out[..v.len()].copy_from_slice(&v),
             _ => return Err(self.error(0, "a discrete policy asked for action vectors")),
