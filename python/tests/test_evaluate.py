@@ -34,11 +34,17 @@ TINY = {"members": 3, "fqe_steps": 600, "mbe_steps": 300, "bvft_transitions": 40
         "reference": 100, "seed": 3}
 
 
+def ssw_command():
+    """The command line: `SSW_CLI` (scripts/test-python.sh points it at the binary
+    `cargo test` built), else through `cargo run`."""
+    cli_path = os.environ.get("SSW_CLI")
+    return [cli_path] if cli_path else ["cargo", "run", "--quiet", "--"]
+
+
 def cli(*args, out):
-    """`ssw ARGS --out OUT` through cargo (the build `cargo test` made), OUT's
-    evaluation.json as a dict."""
+    """`ssw ARGS --out OUT` with the tiny budgets, OUT's evaluation.json as a dict."""
     flags = [f"--{k.replace('_', '-')}={v}" for k, v in TINY.items()]
-    cmd = ["cargo", "run", "--quiet", "--", *args, *flags, "--out", str(out)]
+    cmd = [*ssw_command(), *map(str, args), *flags, "--out", str(out)]
     done = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True)
     assert done.returncode == 0, done.stderr
     return json.loads((out / "evaluation.json").read_text())
@@ -176,8 +182,7 @@ def test_bad_options_and_inputs_are_value_errors_naming_them():
 
 def test_combine_is_ssw_combine():
     doc = (FIX / "combine-example.json").read_text()
-    want = subprocess.run(["cargo", "run", "--quiet", "--", "combine",
-                           str(FIX / "combine-example.json")],
+    want = subprocess.run([*ssw_command(), "combine", str(FIX / "combine-example.json")],
                           cwd=ROOT, capture_output=True, text=True, check=True).stdout
     assert ssw.combine(json.loads(doc)) == json.loads(want)
     assert ssw.combine(doc, rule="avg")["rule"] == "avg"
@@ -209,8 +214,14 @@ def test_ctrl_c_stops_the_run_keeping_what_was_written(tmp_path, interrupt):
 
     out = tmp_path / "run"
     policies = {"first": good, "second": interrupted, "third": good}
-    with pytest.raises(KeyboardInterrupt):
-        ssw.evaluate(str(MC_LOG), str(MC_SPEC), policies, out=out, progress=False, **TINY)
+    # Python's own SIGINT handler (a shell that starts pytest in the background leaves
+    # SIGINT ignored, and then Python installs none).
+    before = signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            ssw.evaluate(str(MC_LOG), str(MC_SPEC), policies, out=out, progress=False, **TINY)
+    finally:
+        signal.signal(signal.SIGINT, before)
     assert (out / "policies/first/evaluation.json").exists()
     # Stopped there: the third policy was not evaluated, and no selection was written.
     assert not (out / "policies/third/evaluation.json").exists()
