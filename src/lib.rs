@@ -107,6 +107,8 @@ pub mod parallel;
 pub mod policy;
 pub mod predictions;
 pub mod progress;
+#[cfg(feature = "bars")]
+pub mod progress_bars;
 pub mod scaling;
 pub mod seed;
 pub mod sha256;

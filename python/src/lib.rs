@@ -24,6 +24,7 @@ use ssw::evaluate::inputs::{InputFiles, load_candidate};
 use ssw::evaluate::options::EvaluateOptions;
 use ssw::evaluate::workflow::{News, Run, RunEvents, RunOutcome, SelectionSettings};
 use ssw::policy::callback::{Answer, Answerer, CallbackPolicy, LoggedActions, Question};
+use ssw::progress_bars::{Bars, Terminal};
 use ssw::{Error, Scalar};
 
 /// How often the waiting thread looks for Ctrl-C while the run works.
@@ -147,33 +148,40 @@ impl Answerer for PyAnswerer {
     }
 }
 
-/// The run's news on standard error (with `progress`), its failures collected.
+/// The run's news on standard error as the CLI shows it (with `progress`: bars on a
+/// terminal, stage lines otherwise), its failures collected.
 struct Events<'a> {
-    progress: bool,
+    shown: Option<(&'a Terminal, Bars<'a>)>,
     stop: &'a AtomicBool,
     failures: std::sync::Mutex<Vec<String>>,
 }
 
 impl ssw::progress::Progress for Events<'_> {
     fn stage(&self, name: &str, total: usize) {
-        if self.progress {
-            eprintln!("  {name} ({total})");
+        if let Some((_, bars)) = &self.shown {
+            ssw::progress::Progress::stage(bars, name, total);
         }
     }
 
-    fn advance(&self) {}
+    fn advance(&self) {
+        if let Some((_, bars)) = &self.shown {
+            ssw::progress::Progress::advance(bars);
+        }
+    }
 }
 
 impl RunEvents for Events<'_> {
-    fn note(&self, _: News, text: &str) {
-        if self.progress {
-            eprintln!("{text}");
+    fn note(&self, kind: News, text: &str) {
+        match (&self.shown, kind) {
+            (Some((terminal, _)), News::Phase) => terminal.stage(text),
+            (Some(_), News::Line) => eprintln!("{text}"),
+            (None, _) => {}
         }
     }
 
     fn failed(&self, policy: &str, error: &Error) {
         let line = format!("policy {policy}: {error}");
-        if self.progress {
+        if self.shown.is_some() {
             eprintln!("error: {line}");
         }
         if let Ok(mut f) = self.failures.lock() {
@@ -265,8 +273,9 @@ fn evaluate(
         let policy = CallbackPolicy::new(&c.name, space, Box::new(answerer));
         Ok(EvalPolicy::Callback(Arc::new(policy)))
     };
+    let terminal = Terminal::new();
     let events = Events {
-        progress,
+        shown: progress.then(|| (&terminal, Bars::new(&terminal))),
         stop: &stop,
         failures: std::sync::Mutex::new(Vec::new()),
     };
@@ -292,6 +301,9 @@ fn evaluate(
         })
     };
     let outcome = py.detach(|| watched(work, &stop));
+    if let Some((_, bars)) = &events.shown {
+        bars.finish();
+    }
     finish(outcome, &events, &stop)
 }
 
