@@ -323,6 +323,15 @@ def evaluate(
             target,
             progress,
         )
+    except RuntimeError as e:
+        if out is None:
+            # The run's directory was temporary: say so instead of naming it.
+            text = str(e).replace(
+                str(target / "policies"),
+                "a temporary directory, removed (pass out= to keep them and resume)",
+            ).replace(str(target), "the run")
+            raise RuntimeError(text) from None
+        raise
     finally:
         staging.remove()
         if scratch is not None:

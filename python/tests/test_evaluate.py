@@ -164,9 +164,12 @@ def test_a_failing_callable_raises_naming_the_policy_and_the_batch_and_resumes(t
 
 
 def test_a_callable_answering_wrongly_is_an_error_naming_the_batch():
-    with pytest.raises(RuntimeError, match=r'policy "w", batch 1: action 7 for state 0'):
+    with pytest.raises(RuntimeError, match=r'policy "w", batch 1: action 7 for state 0') as err:
         ssw.evaluate(str(MC_LOG), str(MC_SPEC), {"w": lambda s: np.full(len(s), 7)},
                      progress=False, **TINY)
+    # Without out= the run's directory was temporary: the message does not send the user
+    # to it.
+    assert "ssw-run-" not in str(err.value) and "pass out=" in str(err.value), err.value
 
 
 def test_bad_options_and_inputs_are_value_errors_naming_them():
