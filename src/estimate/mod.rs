@@ -29,6 +29,7 @@ pub mod model_predictions;
 pub mod opera;
 pub mod partial_rollouts;
 pub mod rollout_index;
+pub mod rule;
 pub mod selection;
 pub mod sets;
 
