@@ -2,11 +2,11 @@
 """d3rlpy's continuous FQE on a benchmark task's log and candidates: the peer `ssw`'s FQE
 is compared with (docs/benchmark.md). Not a test dependency; run in a virtual
 environment with d3rlpy 2.8.1 and torch from PyPI (d3rlpy pins gymnasium 1.0, which its
-FQE does not use):
+FQE does not use, but imports gymnasium: 1.4 works):
 
     python3 -m venv /tmp/d3 && /tmp/d3/bin/pip install --no-deps d3rlpy==2.8.1
     /tmp/d3/bin/pip install torch numpy tqdm h5py click colorama dataclasses-json \\
-        structlog scikit-learn gym==0.26.2 typing_extensions
+        structlog scikit-learn gym==0.26.2 typing_extensions gymnasium==1.4.0
     /tmp/d3/bin/python benchmarks/d3rlpy_fqe.py TASK_DIR [--steps 75000] [--seed 0]
 
 TASK_DIR is a task directory `benchmarks/run.py` wrote (a box of actions). Settings are

@@ -14,7 +14,9 @@ use ssw::evaluate::inputs::InputFiles;
 pub(super) use ssw::evaluate::inputs::{KindOfLog, ReadInputs, describe, policy_record};
 use ssw::evaluate::{EvalPolicy, EvaluateConfig};
 use ssw::nn::Precision;
-use ssw::ope::{FqeConfig, FqeFloor, KeepRule, MbeConfig, Perturbation, RewardModel, Termination};
+use ssw::ope::{
+    FqeConfig, FqeFloor, FqeTime, KeepRule, MbeConfig, Perturbation, RewardModel, Termination,
+};
 use ssw::policy::behavior::BehaviorSource;
 
 use super::parse_from_str;
@@ -188,6 +190,18 @@ pub struct EvaluateArgs {
     /// stopping and keep rules alone.
     #[arg(long, default_value = "horizon", value_parser = parse_from_str::<FqeFloor>)]
     pub(super) fqe_floor: FqeFloor,
+    /// Whether FQE reads the step where the state does not count steps (docs/method.md
+    /// §14.24).
+    ///
+    /// A task without a time_feature whose time limit cuts off a part of the value: a Q
+    /// of the state alone bootstraps through the cut and estimates the value of going
+    /// on. With the step as one more input (each logged transition's t; every query read
+    /// at t = 0, a fresh start, as model rollouts run), the target ends at the horizon.
+    /// auto (the default): where more than 1% of a discounted value lies past the
+    /// horizon (gamma^horizon > 0.01: a horizon under 459 steps at gamma 0.99). on:
+    /// wherever the state has no time feature. off: the state alone.
+    #[arg(long, default_value = "auto", value_parser = parse_from_str::<FqeTime>)]
+    pub(super) fqe_time: FqeTime,
     /// Where importance sampling's behavior propensities come from (docs/method.md §20).
     ///
     /// A log may carry them (a behavior_prob, behavior_log_prob or pscore column;
@@ -358,6 +372,7 @@ pub(super) fn config_of(args: &EvaluateArgs) -> EvaluateConfig {
         interval_level: args.interval_level,
         model_check_transitions: args.model_check_transitions,
         fqe_floor: args.fqe_floor,
+        fqe_time: args.fqe_time,
         behavior: args.behavior,
         importance_clip: args.is_clip,
         ..EvaluateConfig::default()
@@ -414,6 +429,7 @@ mod tests {
             "--fqe-tol=0.01",
             "--fqe-keep=within:1.5",
             "--fqe-floor=off",
+            "--fqe-time=on",
             "--behavior=log-only",
             "--is-clip=20",
             "--mbe-steps=400",
@@ -431,7 +447,7 @@ mod tests {
         ]);
         let options = EvaluateOptions::from_json(
             r#"{"members": 3, "seed": 7, "fqe_steps": 900, "fqe_tol": 0.01,
-                "fqe_keep": "within:1.5", "fqe_floor": "off", "behavior": "log-only",
+                "fqe_keep": "within:1.5", "fqe_floor": "off", "fqe_time": "on", "behavior": "log-only",
                 "is_clip": 20, "mbe_steps": 400, "reference": 50, "k": 3,
                 "reward_model": "state-action", "termination": "learned",
                 "bvft_transitions": 0, "perturbation": "bootstrap", "value_states": 10,

@@ -49,7 +49,16 @@ pub(super) fn combine<C: EvaluatedActions>(
     let (Some((q, networks)), Some(r)) = (q, outputs[model].rollouts.as_ref()) else {
         return Ok(None);
     };
-    let at_rollouts = networks.predict_in(r.index.queries(), task.action_space())?;
+    // The model values a rollout state by the rest of its rollout, `t` steps in: a
+    // Q-network that reads the step reads it there too (docs/method.md §14.24).
+    let steps: Vec<usize> = r
+        .paths
+        .iter()
+        .flatten()
+        .flat_map(|p| 1..=p.states.len())
+        .collect();
+    let space = task.action_space();
+    let at_rollouts = networks.predict_in_at(r.index.queries(), space, Some(&steps))?;
     let none = Predictions::zeros(config.members, 0);
     let methods: Vec<NamedSets<'_>> = outputs
         .iter()

@@ -4,7 +4,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::checked::Checked;
 use crate::nn::Precision;
-use crate::ope::{FqeConfig, FqeFloor, MbeConfig, Perturbation, Termination};
+use crate::ope::{FqeConfig, FqeFloor, FqeTime, MbeConfig, Perturbation, Termination};
 use crate::policy::behavior::BehaviorSource;
 use crate::{Error, Result, Scalar};
 
@@ -84,6 +84,11 @@ pub struct EvaluateConfig {
     /// reads as [`FqeFloor::Off`], the rule it was run with.
     #[serde(default = "FqeFloor::off", skip_serializing_if = "FqeFloor::is_off")]
     pub fqe_floor: FqeFloor,
+    /// Whether FQE reads the step where the task's state does not count steps
+    /// (docs/method.md §14.24): [`FqeTime::Auto`] by default; a configuration written
+    /// without the field reads as [`FqeTime::Off`], the rule it was run with.
+    #[serde(default = "FqeTime::off", skip_serializing_if = "FqeTime::is_off")]
+    pub fqe_time: FqeTime,
     /// Where the importance-sampling family's behavior propensities come from when the
     /// log has none (docs/method.md §20): [`BehaviorSource::Estimate`] by default; a
     /// configuration written without the field reads as [`BehaviorSource::LogOnly`].
@@ -170,6 +175,7 @@ impl Default for EvaluateConfig {
             interval_level: DEFAULT_INTERVAL_LEVEL,
             model_check_transitions: DEFAULT_MODEL_CHECK_TRANSITIONS,
             fqe_floor: FqeFloor::default(),
+            fqe_time: FqeTime::default(),
             behavior: BehaviorSource::default(),
             importance_clip: None,
         }

@@ -10,7 +10,7 @@ use super::{EvalPolicy, EvaluateConfig, action_samples};
 use crate::data::{ActionColumn, Dataset};
 use crate::env::{Task, UserTask};
 use crate::estimate::Method;
-use crate::ope::{FittedFqe, FqeConfig, FqeFitIn, Perturbation};
+use crate::ope::{FittedFqe, FqeConfig, FqeFitIn, Perturbation, StepInput};
 use crate::parallel;
 use crate::progress::Progress;
 use crate::states::QuerySet;
@@ -63,9 +63,13 @@ pub(super) fn fit_fqe<C: EvaluatedActions>(
         seed: config.seed,
         label,
     };
+    let steps = step_input(task, config);
     let fqe_data = |part: &Dataset<C>, draws: ActionDraws<'_>| {
         let mut data = C::fqe_data(log, part, (task, policy), config.precision, draws)?;
         data.end_bootstrap_at(&actions::time_up(task, part))?;
+        if let Some(input) = steps {
+            data.with_steps(&part.t, input)?;
+        }
         Ok::<_, Error>(data)
     };
     // The stopping tolerance is per unit of the log's rewards (docs/method.md §14 item 5).
@@ -116,6 +120,14 @@ pub(super) fn fit_fqe<C: EvaluatedActions>(
         f
     })?;
     FittedFqe::from_members(task.scaler()?, members)
+}
+
+/// The step input FQE reads on `task` under `config` (docs/method.md §14.24), if any.
+pub(super) fn step_input(task: &UserTask, config: &EvaluateConfig) -> Option<StepInput> {
+    let has_time = task.time_feature().is_some();
+    config
+        .fqe_time
+        .input(has_time, task.horizon(), task.spec().gamma)
 }
 
 /// The scale FQE's stopping tolerance is measured in: the mean `|reward|` of the log (1

@@ -253,7 +253,8 @@ fn dr_terms<C: EvaluatedActions>(
         states: &log.data.states,
         actions: log.data.actions.rows(),
     };
-    let q_all = fqe.predict_in(logged, space)?;
+    // Each logged step at its own step, for an FQE that reads it (docs/method.md §14.24).
+    let q_all = fqe.predict_in_at(logged, space, Some(&log.data.t))?;
     let rows: Vec<usize> = (0..log.data.len()).collect();
     let draws = ActionDraws {
         samples: action_samples(config, policy),
@@ -261,7 +262,8 @@ fn dr_terms<C: EvaluatedActions>(
         label: "evaluate/dr-actions",
     };
     let at = C::state_queries(&log.data, task as &dyn Task, policy, &rows, draws)?;
-    let on = fqe.predict_in(at.queries.queries(), space)?;
+    let steps: Vec<usize> = at.starts.iter().map(|&s| log.data.t[s]).collect();
+    let on = fqe.predict_in_at(at.queries.queries(), space, Some(&steps))?;
     let mean_over_actions = |value: &dyn Fn(usize) -> Scalar| {
         let mut v = vec![0.0; rows.len()];
         for (i, (&s, w)) in at.starts.iter().zip(&at.weights).enumerate() {

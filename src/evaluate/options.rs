@@ -14,7 +14,7 @@ use super::config::{
 use crate::estimate::Method;
 use crate::nn::Precision;
 use crate::ope::{
-    FqeConfig, FqeFloor, KeepRule, MbeConfig, Perturbation, RewardModel, Termination,
+    FqeConfig, FqeFloor, FqeTime, KeepRule, MbeConfig, Perturbation, RewardModel, Termination,
 };
 use crate::policy::behavior::BehaviorSource;
 use crate::{Error, Result, Scalar};
@@ -35,6 +35,8 @@ pub struct EvaluateOptions {
     pub fqe_keep: String,
     /// `--fqe-floor` (`horizon` or `off`).
     pub fqe_floor: String,
+    /// `--fqe-time` (`auto`, `on` or `off`).
+    pub fqe_time: String,
     /// `--behavior`.
     pub behavior: BehaviorSource,
     /// `--is-clip`.
@@ -88,6 +90,7 @@ impl Default for EvaluateOptions {
             fqe_tol: 0.001,
             fqe_keep: "relative_within:1.15".into(),
             fqe_floor: "horizon".into(),
+            fqe_time: "auto".into(),
             behavior: BehaviorSource::Estimate,
             is_clip: None,
             mbe_steps: 50_000,
@@ -171,6 +174,7 @@ impl EvaluateOptions {
             interval_level: self.interval_level,
             model_check_transitions: self.model_check_transitions,
             fqe_floor: self.fqe_floor.parse::<FqeFloor>()?,
+            fqe_time: self.fqe_time.parse::<FqeTime>()?,
             behavior: self.behavior,
             importance_clip: self.is_clip,
             ..EvaluateConfig::default()

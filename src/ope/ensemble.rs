@@ -229,15 +229,25 @@ impl<T: Float> FqeEnsemble<T> {
         Ok(FqeEnsemble { scaler, members })
     }
 
-    /// Every member's `Q(s_i, a_i)`: a `members x queries` matrix.
+    /// Every member's `Q(s_i, a_i)`: a `members x queries` matrix (a member that reads
+    /// the step reads every query at step 0, a fresh start; [`FqeMember::q`]).
     ///
     /// # Errors
     /// If the queries do not fit the members' networks.
     pub fn predict(&self, queries: Queries<'_>) -> Result<Predictions> {
+        self.predict_at(queries, None)
+    }
+
+    /// [`predict`](Self::predict) with query `i` at step `at[i]` for members that read
+    /// the step (docs/method.md §14.24).
+    ///
+    /// # Errors
+    /// If the queries do not fit the members' networks or `at` holds another count.
+    pub fn predict_at(&self, queries: Queries<'_>, at: Option<&[usize]>) -> Result<Predictions> {
         let mut pred = Predictor::<T>::new();
         let mut out = Predictions::zeros(self.members.len(), queries.len());
         for (k, m) in self.members.iter().enumerate() {
-            let q = m.q(&self.scaler, queries, &mut pred)?;
+            let q = m.q(&self.scaler, queries, at, &mut pred)?;
             out.set_member(k, &q);
         }
         Ok(out)
@@ -253,8 +263,22 @@ impl<T: Float> FqeEnsemble<T> {
         queries: Queries<'_, C>,
         space: &ActionSpace,
     ) -> Result<Predictions> {
+        self.predict_in_at(queries, space, None)
+    }
+
+    /// [`predict_in`](Self::predict_in) with query `i` at step `at[i]` for members that
+    /// read the step (docs/method.md §14.24).
+    ///
+    /// # Errors
+    /// As [`predict_in`](Self::predict_in), or if `at` holds another count.
+    pub fn predict_in_at<C: QueryColumn>(
+        &self,
+        queries: Queries<'_, C>,
+        space: &ActionSpace,
+        at: Option<&[usize]>,
+    ) -> Result<Predictions> {
         if let Some(actions) = C::indices(queries.actions) {
-            return self.predict(Queries::new(queries.states, actions)?);
+            return self.predict_at(Queries::new(queries.states, actions)?, at);
         }
         let (Some(actions), Some(bounds)) = (C::vectors(queries.actions), space.as_box()) else {
             return Err(Error::input(
@@ -265,7 +289,8 @@ impl<T: Float> FqeEnsemble<T> {
         let mut pred = Predictor::<T>::new();
         let mut out = Predictions::zeros(self.members.len(), queries.len());
         for (k, m) in self.members.iter().enumerate() {
-            let q = m.q_continuous(&self.scaler, bounds, queries.states, actions, &mut pred)?;
+            let inputs = (bounds, queries.states, actions);
+            let q = m.q_continuous(&self.scaler, inputs, at, &mut pred)?;
             out.set_member(k, &q);
         }
         Ok(out)

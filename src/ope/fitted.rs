@@ -11,7 +11,7 @@
 
 use super::ensemble::{FqeEnsemble, FqeFit, MbeEnsemble, MbeFit, MbePredictions};
 use super::fqe::FqeRule;
-use super::fqe::{FqeConfig, FqeData, FqeMember};
+use super::fqe::{FqeConfig, FqeData, FqeMember, StepInput};
 use super::mbe::{
     LearnedTermination, MbeMember, MemberFit, ModelRollouts, RewardModel, RewardNets, RolloutEnds,
     RolloutRequest, Termination, TerminationRecord, TransitionModel, fit_member_reward,
@@ -186,6 +186,17 @@ impl PreparedFqeData {
         }
     }
 
+    /// [`FqeData::with_steps`] in whichever precision the data is.
+    ///
+    /// # Errors
+    /// As [`FqeData::with_steps`].
+    pub fn with_steps(&mut self, steps: &[usize], input: StepInput) -> Result<()> {
+        match self {
+            InPrecision::F64(d) => d.with_steps(steps, input),
+            InPrecision::F32(d) => d.with_steps(steps, input),
+        }
+    }
+
     /// [`FqeData::with_next_probabilities_in`] in `precision`.
     ///
     /// # Errors
@@ -333,6 +344,19 @@ impl FittedFqe {
         space: &ActionSpace,
     ) -> Result<Predictions> {
         each_precision!(self, e => e.predict_in(queries, space))
+    }
+
+    /// [`FqeEnsemble::predict_in_at`], in `f64`.
+    ///
+    /// # Errors
+    /// As [`FqeEnsemble::predict_in_at`].
+    pub fn predict_in_at<C: QueryColumn>(
+        &self,
+        queries: Queries<'_, C>,
+        space: &ActionSpace,
+        at: Option<&[usize]>,
+    ) -> Result<Predictions> {
+        each_precision!(self, e => e.predict_in_at(queries, space, at))
     }
 
     /// Per member: why and when it stopped.

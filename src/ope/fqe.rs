@@ -12,6 +12,7 @@ use rand::RngExt;
 use serde::{Deserialize, Serialize};
 
 pub use super::fqe_rules::{FqeFloor, KeepRule};
+pub use super::fqe_time::{FqeTime, StepInput};
 use super::stopping::{Decision, StopReason, StopRule, StoppingRule};
 use crate::checked::Checked;
 use crate::data::Dataset;
@@ -19,7 +20,6 @@ use crate::nn::{AdamConfig, Float, Loss, NetSpec, Network, Predictor, Trainer, c
 use crate::policy::{Policy, PolicyScratch};
 use crate::scaling::FeatureScaler;
 use crate::seed::Rng;
-use crate::states::Queries;
 use crate::{Error, Result, Scalar};
 
 /// FQE's hyperparameters (docs/method.md §6). `Default` is 2DWorld's (tolerance 0.001).
@@ -168,23 +168,25 @@ pub struct FqeRule {
 #[derive(Clone, Debug)]
 pub struct FqeData<T: Float = f64> {
     /// Width of a network input row.
-    d: usize,
+    pub(super) d: usize,
     /// Network outputs: one per discrete action, 1 for continuous actions.
-    n_actions: usize,
+    pub(super) n_actions: usize,
     /// Network input rows, row-major.
-    x: Vec<T>,
+    pub(super) x: Vec<T>,
     /// The output each transition's `Q(s, a)` is read from (0 for continuous actions).
-    actions: Vec<usize>,
-    rewards: Vec<Scalar>,
+    pub(super) actions: Vec<usize>,
+    pub(super) rewards: Vec<Scalar>,
     /// `1 - done`.
-    live: Vec<Scalar>,
+    pub(super) live: Vec<Scalar>,
     /// Next input rows, row-major, `samples` per transition.
-    next_x: Vec<T>,
+    pub(super) next_x: Vec<T>,
     /// Next input rows per transition: 1 for discrete actions, the number of policy
     /// draws for continuous ones.
-    samples: usize,
+    pub(super) samples: usize,
     /// `pi(a | s')`, row-major `len x n_actions` (empty for continuous actions).
-    next_probs: Vec<Scalar>,
+    pub(super) next_probs: Vec<Scalar>,
+    /// The step input the rows end with, if any (docs/method.md §14.24).
+    pub(super) steps: Option<StepInput>,
 }
 
 impl<T: Float> FqeData<T> {
@@ -317,6 +319,7 @@ impl<T: Float> FqeData<T> {
             next_x,
             samples: 1,
             next_probs,
+            steps: None,
         })
     }
 
@@ -389,6 +392,7 @@ impl<T: Float> FqeData<T> {
             next_x,
             samples,
             next_probs: Vec::new(),
+            steps: None,
         })
     }
 
@@ -453,6 +457,10 @@ pub struct FqeMember<T: Float = f64> {
     pub reason: StopReason,
     /// Step of the kept network's check.
     pub kept_step: usize,
+    /// The step input its network reads after its other inputs, if any (docs/method.md
+    /// §14.24; absent in a member written before the option existed).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub steps: Option<StepInput>,
 }
 
 /// Mean `|Q(s, a) - r - gamma (1 - done) E_pi Q(s', .)|` over `data` (online net on
@@ -616,7 +624,7 @@ impl<T: Float> RuleTrack<T> {
     }
 
     /// The member this rule keeps after training stopped at `step` with `net`.
-    fn member(self, net: &Network<T>, step: usize) -> FqeMember<T> {
+    fn member(self, net: &Network<T>, step: usize, steps: Option<StepInput>) -> FqeMember<T> {
         let (reason, stopped_at) = self.stopped.unwrap_or((StopReason::Capped, step));
         let chosen = match reason {
             StopReason::Diverged => self.lowest,
@@ -633,6 +641,7 @@ impl<T: Float> RuleTrack<T> {
             stopped_at,
             reason,
             kept_step,
+            steps,
         }
     }
 }
@@ -705,71 +714,10 @@ pub fn fit_rules<T: Float>(
             }
         }
     }
-    Ok(tracks.into_iter().map(|t| t.member(&net, step)).collect())
-}
-
-impl<T: Float> FqeMember<T> {
-    /// `Q(s_i, a_i)` for raw states and actions.
-    ///
-    /// # Errors
-    /// If the queries do not fit the scaler's width or the network's actions.
-    pub fn q(
-        &self,
-        scaler: &FeatureScaler,
-        queries: Queries<'_>,
-        pred: &mut Predictor<T>,
-    ) -> Result<Vec<Scalar>> {
-        queries.check("FQE queries", scaler.dim(), self.net.outputs())?;
-        let states = queries.states;
-        let x = Mat::from_fn(queries.len(), scaler.dim(), |i, j| {
-            T::from_f64(scaler.scale(j, states.row(i)[j]))
-        });
-        let q = pred.predict(&self.net, x.as_ref())?;
-        Ok(queries
-            .actions
-            .iter()
-            .enumerate()
-            .map(|(i, &a)| q[(i, a)].to_f64())
-            .collect())
-    }
-}
-
-impl<T: Float> FqeMember<T> {
-    /// `Q(s_i, a_i)` of a continuous-action member for raw states and action vectors
-    /// (the inputs of [`FqeData::continuous_in`]).
-    ///
-    /// # Errors
-    /// If the widths do not fit the scaler, the bounds or the network, or the counts
-    /// differ.
-    pub fn q_continuous(
-        &self,
-        scaler: &FeatureScaler,
-        bounds: &crate::env::ActionBox,
-        states: &crate::states::States,
-        actions: &crate::states::States,
-        pred: &mut Predictor<T>,
-    ) -> Result<Vec<Scalar>> {
-        let (d, k) = (scaler.dim(), bounds.dim());
-        if states.width() != d || actions.width() != k || self.net.inputs() != d + k {
-            return Err(Error::shape(
-                "continuous FQE queries",
-                format!("{d} state and {k} action values"),
-                format!("{} and {}", states.width(), actions.width()),
-            ));
-        }
-        if states.len() != actions.len() {
-            return Err(Error::shape("query actions", states.len(), actions.len()));
-        }
-        let x = Mat::from_fn(states.len(), d + k, |i, j| {
-            T::from_f64(if j < d {
-                scaler.scale(j, states.row(i)[j])
-            } else {
-                bounds.scale(j - d, actions.row(i)[j - d])
-            })
-        });
-        let q = pred.predict(&self.net, x.as_ref())?;
-        Ok((0..states.len()).map(|i| q[(i, 0)].to_f64()).collect())
-    }
+    Ok(tracks
+        .into_iter()
+        .map(|t| t.member(&net, step, train.steps))
+        .collect())
 }
 
 /// `samples` draws of a continuous `policy`'s action at each next state of `data`:

@@ -8,7 +8,9 @@
 pub mod ensemble;
 pub mod fitted;
 pub mod fqe;
+mod fqe_predict;
 pub mod fqe_rules;
+pub mod fqe_time;
 pub mod importance;
 pub mod mbe;
 pub mod stopping;
@@ -21,7 +23,7 @@ pub use fitted::{
     FittedFqe, FittedFqeMember, FittedFqeRules, FittedMbe, FittedMbeMember, FittedNet,
     FittedReward, FittedTermination, FittedTransition, FqeFitIn, MemberNet, PreparedFqeData,
 };
-pub use fqe::{FqeConfig, FqeData, FqeFloor, FqeMember, FqeRule, KeepRule};
+pub use fqe::{FqeConfig, FqeData, FqeFloor, FqeMember, FqeRule, FqeTime, KeepRule, StepInput};
 pub use importance::{DrTerms, IsEstimator, IsLog};
 pub use mbe::{
     LearnedTermination, MbeConfig, MbeMember, MemberFit, ModelPath, ModelRollouts, ModelStreams,

@@ -103,7 +103,12 @@ fn fqe_learns_a_known_continuous_q() {
         }
     }
     let q = member
-        .q_continuous(&scaler, &bounds, &states, &actions, &mut Predictor::new())
+        .q_continuous(
+            &scaler,
+            (&bounds, &states, &actions),
+            None,
+            &mut Predictor::new(),
+        )
         .unwrap();
     let err: Scalar = (0..81)
         .map(|r| (q[r] + (actions.row(r)[0] / 2.0 - states.row(r)[0]).powi(2)).abs())

@@ -1,7 +1,8 @@
 //! What `evaluate` changes in FQE beyond the paper (docs/method.md §14.22-23): a next
 //! state at the horizon by the task's time feature ends the bootstrap whatever the log's
-//! flags say, and no member stops or keeps a network before its target has been synced
-//! once per step of the effective horizon.
+//! flags say, no member stops or keeps a network before its target has been synced
+//! once per step of the effective horizon, and (§14.24) where the state does not count
+//! steps FQE reads the step so that a cut the state does not see ends the bootstrap.
 
 use std::process::Command;
 
@@ -114,28 +115,26 @@ fn no_member_stops_or_keeps_a_network_before_the_floor() {
     assert_eq!(free.td_curve[..], held.td_curve[..n]);
 }
 
-/// A task whose episodes last one step (horizon 1, the step count a feature) and are
-/// flagged `truncated`, as Gymnasium's time limit flags them: the value is the first
-/// reward, which `evaluate`'s FQE finds although no row says `terminated`.
-#[test]
-fn a_cut_at_the_horizon_ends_the_bootstrap_when_the_state_counts_steps() {
-    let dir = std::env::temp_dir().join(format!("ssw-fqe-floor-{}", std::process::id()));
+/// Writes `csv`, a spec of `horizon` steps over two state features (the second the
+/// step count when `time_feature`) and a policy always taking action 1 into a fresh
+/// directory, runs `evaluate` with `extra` arguments, and returns FQE's value.
+fn fqe_value(
+    name: &str,
+    csv: &str,
+    (horizon, time_feature): (usize, bool),
+    extra: &[&str],
+) -> Scalar {
+    let dir = std::env::temp_dir().join(format!("ssw-fqe-{name}-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
     std::fs::create_dir_all(&dir).unwrap();
-    let mut csv =
-        String::from("episode,t,s0,s1,action,reward,next_s0,next_s1,terminated,truncated\n");
-    let mut total = 0.0;
-    for e in 0..200 {
-        let s = 0.5 + (e as Scalar) / 200.0;
-        let a = e % 2;
-        total += s;
-        csv.push_str(&format!("{e},0,{s},0,{a},{s},{s},1,false,true\n"));
-    }
     std::fs::write(dir.join("log.csv"), csv).unwrap();
-    let spec = serde_json::json!({
-        "name": "one-step", "gamma": 0.99, "horizon": 1, "n_actions": 2,
-        "lower": [0.0, 0.0], "upper": [2.0, 1.0], "time_feature": 1
+    let mut spec = serde_json::json!({
+        "name": name, "gamma": if time_feature { 0.99 } else { 0.9 }, "horizon": horizon,
+        "n_actions": 2, "lower": [0.0, 0.0], "upper": [2.0, 1.0]
     });
+    if time_feature {
+        spec["time_feature"] = 1.into();
+    }
     std::fs::write(dir.join("spec.json"), spec.to_string()).unwrap();
     // Always action 1: a one-layer network whose second output is larger.
     let policy = serde_json::json!({
@@ -148,21 +147,33 @@ fn a_cut_at_the_horizon_ends_the_bootstrap_when_the_state_counts_steps() {
         .current_dir(&dir)
         .args(["evaluate", "--data", "log.csv", "--spec", "spec.json"])
         .args(["--policy", "policy.json", "--out", "out", "--members", "2"])
-        .args([
-            "--fqe-steps",
-            "3000",
-            "--mbe-steps",
-            "300",
-            "--reference",
-            "50",
-        ])
-        .args(["--bvft-transitions", "0"])
+        .args(["--fqe-steps", "3000", "--mbe-steps", "300"])
+        .args(["--reference", "50", "--bvft-transitions", "0"])
+        .args(extra)
         .output()
         .unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let v: serde_json::Value =
         serde_json::from_slice(&std::fs::read(dir.join("out/evaluation.json")).unwrap()).unwrap();
-    let fqe = v["value"]["fqe"].as_f64().unwrap();
+    let _ = std::fs::remove_dir_all(&dir);
+    v["value"]["fqe"].as_f64().unwrap()
+}
+
+/// A task whose episodes last one step (horizon 1, the step count a feature) and are
+/// flagged `truncated`, as Gymnasium's time limit flags them: the value is the first
+/// reward, which `evaluate`'s FQE finds although no row says `terminated`.
+#[test]
+fn a_cut_at_the_horizon_ends_the_bootstrap_when_the_state_counts_steps() {
+    let mut csv =
+        String::from("episode,t,s0,s1,action,reward,next_s0,next_s1,terminated,truncated\n");
+    let mut total = 0.0;
+    for e in 0..200 {
+        let s = 0.5 + (e as Scalar) / 200.0;
+        let a = e % 2;
+        total += s;
+        csv.push_str(&format!("{e},0,{s},0,{a},{s},{s},1,false,true\n"));
+    }
+    let fqe = fqe_value("floor", &csv, (1, true), &[]);
     let truth = total / 200.0;
     // Bootstrapping through the cut (reading Q at a state no transition starts from)
     // gave 1.90 against 1.00 here before the fix.
@@ -170,5 +181,32 @@ fn a_cut_at_the_horizon_ends_the_bootstrap_when_the_state_counts_steps() {
         (fqe - truth).abs() < 0.1 * truth,
         "FQE {fqe} against {truth}"
     );
-    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// A task whose state does not count steps, cut after 3 steps (truncated) with reward 1
+/// per step and a state that never changes within an episode: the value is
+/// `1 + 0.9 + 0.81 = 2.71`. A Q of the state alone cannot tell the last step from the
+/// first and bootstraps through the cut toward `1 / (1 - 0.9) = 10`; with the step as
+/// an input (the default where, as here, `0.9^3` of the value lies past the cut) FQE
+/// finds the three-step value.
+#[test]
+fn the_step_input_ends_the_bootstrap_at_a_cut_the_state_does_not_see() {
+    let mut csv =
+        String::from("episode,t,s0,s1,action,reward,next_s0,next_s1,terminated,truncated\n");
+    for e in 0..150 {
+        let s = 0.5 + (e as Scalar) / 150.0;
+        for t in 0..3 {
+            let a = (e + t) % 2;
+            let cut = t == 2;
+            csv.push_str(&format!("{e},{t},{s},0.5,{a},1,{s},0.5,false,{cut}\n"));
+        }
+    }
+    let truth = 2.71;
+    let with_steps = fqe_value("steps", &csv, (3, false), &[]);
+    assert!(
+        (with_steps - truth).abs() < 0.1 * truth,
+        "FQE {with_steps} against {truth}"
+    );
+    let without = fqe_value("nosteps", &csv, (3, false), &["--fqe-time", "off"]);
+    assert!(without > 5.0, "FQE without the step input: {without}");
 }
