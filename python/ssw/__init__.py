@@ -154,11 +154,12 @@ class _Callable:
     def act(self, states: np.ndarray, seeds):
         out = self.fn(states, seeds) if (self.seeds and seeds is not None) else self.fn(states)
         a = np.asarray(out)
+        # Seeds come with a box's questions only: there a flat array is one action
+        # dimension, whatever its dtype (integer torques included).
+        if a.ndim == 1 and seeds is not None and np.issubdtype(a.dtype, np.number):
+            return "vectors", np.ascontiguousarray(a.reshape(-1, 1), dtype=np.float64)
         if a.ndim == 1 and np.issubdtype(a.dtype, np.integer):
             return "actions", np.ascontiguousarray(a, dtype=np.int64)
-        if a.ndim == 1 and seeds is not None:
-            # One action dimension, given as a flat vector.
-            return "vectors", np.ascontiguousarray(a.reshape(-1, 1), dtype=np.float64)
         if a.ndim == 2 and seeds is None:
             return "probabilities", np.ascontiguousarray(a, dtype=np.float64)
         if a.ndim == 2:

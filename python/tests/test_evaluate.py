@@ -136,6 +136,18 @@ def test_pendulum_with_a_callable_gives_the_programs_numbers(tmp_path, callable_
     same_numbers(got.evaluations["c"], want)
 
 
+def test_a_box_callable_may_answer_a_flat_integer_array():
+    # Whole torques as integers, one action dimension: the box's values, not action indices.
+    def whole(states):
+        return np.rint(torque(states)[:, 0]).astype(np.int64)
+
+    got = ssw.evaluate(str(PEND / "log.csv"), str(PEND / "spec.json"),
+                       {"int": whole, "float": lambda s: np.rint(torque(s))},
+                       progress=False, **TINY)
+    # Before, the flat integers were read as discrete actions and the run refused.
+    assert got.values["int"] == got.values["float"]
+
+
 def test_a_failing_callable_raises_naming_the_policy_and_the_batch_and_resumes(tmp_path):
     good = e1_callable()
     calls = {"n": 0}
