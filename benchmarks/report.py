@@ -290,11 +290,20 @@ def other_totals(out, tasks, names):
         timing = results[0]["timing"]
         args = timing.get("command", [])
         args = args[args.index("eval") + 1:] if "eval" in args else args[args.index(name) + 1:] if name in args else []
-        sources = sorted({r["timing"].get("source", "unknown") for r in results})
+        sources = sorted({built_from(r["timing"]) for r in results})
         text += [f"### `{name}`: ssw at {', '.join(sources)}" + (f", `{' '.join(args)}`" if args else ""),
                  "", f"{len(results)} tasks: {', '.join(r['task'] for r in results)}.", ""]
         text += totals(results) + [""]
     return text
+
+
+def built_from(timing):
+    """What an evaluation's binary was built from: the sources' commit when it ran (with
+    `+changes` for uncommitted edits) and, where recorded, the binary's digest, which
+    tells one build from another."""
+    source = timing.get("source", "unknown")
+    digest = timing.get("binary_sha256")
+    return f"{source} (binary {digest[:8]})" if digest else source
 
 
 def write_report(out, tasks, doc, machine, extra, eval_name="eval", others=()):
@@ -340,7 +349,7 @@ def write_report(out, tasks, doc, machine, extra, eval_name="eval", others=()):
         secs = r["timing"].get("evaluate_seconds")
         text.append(f"| {r['task']} | {m['kind']} | {m['episodes']} episodes, {m['transitions']} transitions, "
                     f"{m['terminated']} terminated | {m['behavior']} | {fmt(secs, 0)} s "
-                    f"| {r['timing'].get('source', 'unknown')} |")
+                    f"| {built_from(r['timing'])} |")
     text += ["", "## Totals over the tasks", ""] + totals(results)
     text += ["", "## The recommended value", "",
              "What `ssw evaluate` recommends: the pick method's value (OPERA by default where it",

@@ -29,9 +29,11 @@ candidates within 10% of the truth, the share whose 90% interval holds the truth
 the totals; then every candidate's truth and estimates.
 """
 
+import hashlib
 import json
 import os
 import platform
+import shutil
 import subprocess
 import sys
 import time
@@ -103,6 +105,8 @@ def evaluate(d, binary, extra, name):
         return None
     cmd = [binary, "evaluate", "--data", "log.npz", "--spec", "spec.json", "--policies", "policies.txt",
            "--truth", "truth.json", "--perturbation", "bootstrap", "--out", name] + extra
+    # The sources as the binary was built from them: before the run, which may outlast edits.
+    source = source_state()
     start = time.time()
     with open(os.path.join(d, name + ".log"), "a") as log:
         log.write("$ " + " ".join(cmd) + "\n")
@@ -113,8 +117,22 @@ def evaluate(d, binary, extra, name):
         print(f"  evaluate failed (exit {result.returncode}); see {os.path.join(d, name + '.log')}", flush=True)
         return None
     with open(os.path.join(d, name, "timing.json"), "w") as f:
-        json.dump({"evaluate_seconds": wall, "command": cmd, "source": source_state()}, f, indent=2)
+        json.dump({"evaluate_seconds": wall, "command": cmd, "source": source,
+                   "binary_sha256": file_sha256(binary)}, f, indent=2)
     return wall
+
+
+def file_sha256(path):
+    """The SHA-256 of the file at `path` (found on PATH if it has no directory), which
+    tells evaluations by one build from those by another."""
+    found = path if os.path.dirname(path) else shutil.which(path)
+    if not found or not os.path.exists(found):
+        return None
+    h = hashlib.sha256()
+    with open(found, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
 
 
 def source_state():
