@@ -13,8 +13,9 @@ use crate::ope::StopReason;
 use crate::predictions::Predictions;
 
 /// If FQE and MB were both within 10% of the truth they would differ by at most about
-/// 20% of the larger value: a larger gap means at least one is farther off.
-pub const DISAGREE_SHARE: Scalar = 0.2;
+/// 20% of the larger value: a larger gap means at least one is farther off (shared with
+/// the degenerate-spread check).
+pub use super::checks::DISAGREE_SHARE;
 /// The gap must also exceed this many times the root sum of squares of the two
 /// ensembles' member-value standard deviations (what resampling alone explains).
 pub const DISAGREE_NOISE: Scalar = 2.0;

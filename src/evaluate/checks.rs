@@ -301,8 +301,38 @@ fn cannot_end(c: &CheckInputs<'_>) -> Option<Warning> {
     })
 }
 
-/// An ensemble whose members agree (nearly) exactly at most initial states.
+/// If FQE and MB were both within 10% of the truth they would differ by at most about
+/// 20% of the larger value (the same share as `methods_disagree`'s).
+pub const DISAGREE_SHARE: Scalar = 0.2;
+
+/// The mean over the initial-state queries of `method`'s member medians, when it ran.
+fn mean_estimate(c: &CheckInputs<'_>, method: &str) -> Option<Scalar> {
+    let (_, per_query) = c.spreads.iter().find(|(m, _)| *m == method)?;
+    let n = per_query.len();
+    (n > 0).then(|| per_query.iter().map(|(median, _)| median).sum::<Scalar>() / n as Scalar)
+}
+
+/// Whether the spread-weighted combinations' weight decides between values that cannot
+/// both be within 10% of the truth: FQE's and MB's mean estimates at the initial states
+/// more than [`DISAGREE_SHARE`] of the larger apart. Where they are closer, any weight
+/// gives a value between two that may both be right, so a degenerate spread deciding
+/// the weight is no sign of a wrong answer.
+fn weight_decides(c: &CheckInputs<'_>) -> bool {
+    match (mean_estimate(c, "FQE"), mean_estimate(c, "MB")) {
+        (Some(fqe), Some(mb)) => {
+            (fqe - mb).abs() > DISAGREE_SHARE * fqe.abs().max(mb.abs()) || !(fqe - mb).is_finite()
+        }
+        // One method alone: there is no weight to decide.
+        _ => false,
+    }
+}
+
+/// An ensemble whose members agree (nearly) exactly at most initial states, where the
+/// weight it decides matters ([`weight_decides`]).
 fn degenerate_spreads(c: &CheckInputs<'_>) -> Vec<Warning> {
+    if !weight_decides(c) {
+        return Vec::new();
+    }
     c.spreads
         .iter()
         .filter_map(|(method, per_query)| {
@@ -318,9 +348,11 @@ fn degenerate_spreads(c: &CheckInputs<'_>) -> Vec<Warning> {
                 message: format!(
                     "the {method} members agree (spread <= {ZERO_SPREAD:e} x (1 + |Q|)) at \
                      {zero} of {n} initial-state queries ({:.0}%): SSW reads a zero spread as \
-                     perfect stability, so its weight is decided by a degenerate ensemble, \
-                     not by how stable {method} is",
-                    100.0 * share
+                     perfect stability, so its weight between FQE and MB, whose values at \
+                     the initial states lie more than {:.0}% apart, is decided by a \
+                     degenerate ensemble, not by how stable {method} is",
+                    100.0 * share,
+                    100.0 * DISAGREE_SHARE
                 ),
                 remedy: if *method == "MB" {
                     "check that model rollouts can end (--termination, the spec's goal and \
@@ -568,14 +600,35 @@ mod tests {
             .map(|i| (100.0, if i < 9 { 0.0 } else { 1.0 }))
             .collect();
         let all_zero = vec![(100.0, 1e-5); 10];
-        let at_90 = [("MB", mostly_zero)];
+        let mb_at = |v: Scalar| vec![(v, 1.0); 10];
+        let at_90 = [("FQE", mb_at(70.0)), ("MB", mostly_zero)];
         assert!(
             warnings(&inputs(&[], &[], &at_90)).is_empty(),
             "90% is not above 90%"
         );
-        let w = warnings(&inputs(&[], &[], &[("FQE", all_zero)]));
+        // FQE's members agree everywhere; MB's value 30% below: the weight decides.
+        let w = warnings(&inputs(
+            &[],
+            &[],
+            &[("FQE", all_zero.clone()), ("MB", mb_at(70.0))],
+        ));
         assert_eq!(w.len(), 1);
         assert_eq!(w[0].kind, WarningKind::DegenerateSpread);
+        assert!(
+            w[0].message.contains("more than 20% apart"),
+            "{}",
+            w[0].message
+        );
+        // 15% apart, both may be right; and FQE alone has no weight to decide.
+        for spreads in [
+            &[("FQE", all_zero.clone()), ("MB", mb_at(85.0))][..],
+            &[("FQE", all_zero.clone())][..],
+        ] {
+            assert!(
+                warnings(&inputs(&[], &[], spreads)).is_empty(),
+                "{spreads:?}"
+            );
+        }
         // The members' lengths against each other, whatever the log's 50 steps.
         for (lengths, fires) in [
             (&[150.0][..], false),
