@@ -367,30 +367,46 @@ fn degenerate_spreads(c: &CheckInputs<'_>) -> Vec<Warning> {
         .collect()
 }
 
+/// The lengths the ensemble's median rests on: the lower and upper quartile of the
+/// members' mean rollout lengths (`sorted[n / 4]` and `sorted[n - 1 - n / 4]`; every
+/// member for fewer than four), `None` for fewer than two members.
+fn median_lengths(steps: &[Scalar]) -> Option<(Scalar, Scalar)> {
+    let mut sorted = steps.to_vec();
+    sorted.sort_by(Scalar::total_cmp);
+    let n = sorted.len();
+    (n >= 2).then(|| (sorted[n / 4], sorted[n - 1 - n / 4]))
+}
+
 /// The members' rollouts of this policy from the initial states disagree on how long its
-/// episodes last: the longest member's mean length more than [`LENGTH_FACTOR`] times the
-/// shortest's. A policy may well last longer or shorter than the behavior did, so the
-/// logged episodes' length is no yardstick; members fitted to resamples of the same log
-/// that disagree this much about the policy's own episodes say the model does not know
-/// when they end.
+/// episodes last: the upper quartile of the members' mean lengths more than
+/// [`LENGTH_FACTOR`] times the lower ([`median_lengths`]). A policy may well last longer
+/// or shorter than the behavior did, so the logged episodes' length is no yardstick;
+/// members fitted to resamples of the same log that disagree this much about the
+/// policy's own episodes say the model does not know when they end. MB takes the
+/// members' median at each query, so one member of five that disagrees with the rest
+/// does not move it: the quartiles are the members the median rests on.
 fn rollout_length(c: &CheckInputs<'_>) -> Option<Warning> {
     let steps = c.rollout_mean_steps;
-    let lo = steps.iter().copied().fold(Scalar::INFINITY, Scalar::min);
-    let hi = steps
-        .iter()
-        .copied()
-        .fold(Scalar::NEG_INFINITY, Scalar::max);
-    if steps.len() < 2 || lo.is_nan() || lo <= 0.0 || hi <= LENGTH_FACTOR * lo {
+    let (lo, hi) = median_lengths(steps)?;
+    if lo.is_nan() || lo <= 0.0 || hi <= LENGTH_FACTOR * lo {
         return None;
     }
+    let (min, max) = (
+        steps.iter().copied().fold(Scalar::INFINITY, Scalar::min),
+        steps
+            .iter()
+            .copied()
+            .fold(Scalar::NEG_INFINITY, Scalar::max),
+    );
     Some(Warning {
         kind: WarningKind::RolloutLength,
         methods: WarningKind::RolloutLength.methods(),
         message: format!(
             "the model-based members' rollouts of this policy from the log's initial states \
-             last {lo:.1} to {hi:.1} steps on average by member ({:.1}x apart, more than \
-             {LENGTH_FACTOR}x) under the {} termination rule (the logged episodes last \
-             {:.1}): the members disagree about when the policy's episodes end",
+             last {min:.1} to {max:.1} steps on average by member, their quartiles {lo:.1} \
+             and {hi:.1} ({:.1}x apart, more than {LENGTH_FACTOR}x) under the {} \
+             termination rule (the logged episodes last {:.1}): the members MB's median \
+             rests on disagree about when the policy's episodes end",
             hi / lo,
             c.termination,
             c.logged_mean_steps
@@ -636,6 +652,11 @@ mod tests {
             (&[151.0, 50.0, 60.0], true),
             (&[5.0, 16.0], true),
             (&[180.0, 190.0], false),
+            // One member of five apart from the rest: the median does not follow it.
+            (&[85.0, 99.0, 103.0, 104.0, 428.0], false),
+            (&[79.0, 776.0, 863.0, 886.0, 893.0], false),
+            // The quartiles themselves apart.
+            (&[50.0, 55.0, 200.0, 210.0, 220.0], true),
         ] {
             let w = warnings(&inputs(&[], lengths, &[]));
             assert_eq!(
