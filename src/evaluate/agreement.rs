@@ -3,7 +3,7 @@
 //! the side the members' spreads favour; and an FQE whose members stopped before their
 //! target networks could carry rewards over the candidate's horizon.
 
-use super::checks::{Warning, WarningKind};
+use super::checks::{Warning, WarningKind, beyond_share};
 use super::selection::DIRECT_METHODS;
 use super::{Estimates, EvaluateConfig, TerminationReport};
 use crate::Scalar;
@@ -12,10 +12,6 @@ use crate::estimate::Method;
 use crate::ope::StopReason;
 use crate::predictions::Predictions;
 
-/// If FQE and MB were both within 10% of the truth they would differ by at most about
-/// 20% of the larger value: a larger gap means at least one is farther off (shared with
-/// the degenerate-spread check).
-pub use super::checks::DISAGREE_SHARE;
 /// The gap must also exceed this many times the root sum of squares of the two
 /// ensembles' member-value standard deviations (what resampling alone explains).
 pub const DISAGREE_NOISE: Scalar = 2.0;
@@ -71,7 +67,8 @@ pub struct Suspect {
     pub mb: bool,
 }
 
-/// FQE and MB disagreeing by more than [`DISAGREE_SHARE`] of the larger value and by
+/// FQE and MB disagreeing by more than
+/// [`DISAGREE_SHARE`](super::checks::DISAGREE_SHARE) of the larger value and by
 /// more than [`DISAGREE_NOISE`] times what their members' values spread. It concerns
 /// every method but the favoured side: MB when its mean spread at the initial states is
 /// below [`FAVOUR_RATIO`] of FQE's, FQE the other way round, neither otherwise or when
@@ -80,7 +77,7 @@ pub fn disagreement(fqe: SideValue, mb: SideValue, suspect: Suspect) -> Option<W
     let gap = (fqe.value - mb.value).abs();
     let scale = fqe.value.abs().max(mb.value.abs());
     let noise = fqe.member_sd.hypot(mb.member_sd);
-    if !(gap > DISAGREE_SHARE * scale && gap > DISAGREE_NOISE * noise) {
+    if !(beyond_share(fqe.value, mb.value) && gap > DISAGREE_NOISE * noise) {
         return None;
     }
     let favoured = if mb.spread < FAVOUR_RATIO * fqe.spread && !suspect.mb {

@@ -305,6 +305,12 @@ fn cannot_end(c: &CheckInputs<'_>) -> Option<Warning> {
 /// 20% of the larger value (the same share as `methods_disagree`'s).
 pub const DISAGREE_SHARE: Scalar = 0.2;
 
+/// Whether `a` and `b` lie more than [`DISAGREE_SHARE`] of the larger magnitude apart
+/// (false when either is NaN).
+pub fn beyond_share(a: Scalar, b: Scalar) -> bool {
+    (a - b).abs() > DISAGREE_SHARE * a.abs().max(b.abs())
+}
+
 /// The mean over the initial-state queries of `method`'s member medians, when it ran.
 fn mean_estimate(c: &CheckInputs<'_>, method: &str) -> Option<Scalar> {
     let (_, per_query) = c.spreads.iter().find(|(m, _)| *m == method)?;
@@ -319,9 +325,7 @@ fn mean_estimate(c: &CheckInputs<'_>, method: &str) -> Option<Scalar> {
 /// the weight is no sign of a wrong answer.
 fn weight_decides(c: &CheckInputs<'_>) -> bool {
     match (mean_estimate(c, "FQE"), mean_estimate(c, "MB")) {
-        (Some(fqe), Some(mb)) => {
-            (fqe - mb).abs() > DISAGREE_SHARE * fqe.abs().max(mb.abs()) || !(fqe - mb).is_finite()
-        }
+        (Some(fqe), Some(mb)) => beyond_share(fqe, mb) || !(fqe - mb).is_finite(),
         // One method alone: there is no weight to decide.
         _ => false,
     }
