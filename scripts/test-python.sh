@@ -4,9 +4,11 @@
 # compares with the command line. Needs python3 with venv and PyPI (maturin, numpy and
 # pytest are installed into the environment).
 #
-# The build uses cargo's dev profile (optimized, as every test build here), so that after
-# `cargo test` the library's dependencies are reused rather than built again; a user's
-# `pip install ./python` builds the release profile.
+# The build uses cargo's dev profile (optimized, the settings `cargo test` builds with), so
+# that after `cargo test` the library's dependencies (faer and its kernels) are reused
+# rather than built again (the two manifests align their features for it); the library
+# itself is built again, with the binding's features. A user's `pip install ./python`
+# builds the release profile.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 venv=target/python-venv
