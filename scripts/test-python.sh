@@ -4,18 +4,19 @@
 # compares with the command line. Needs python3 with venv and PyPI (maturin, numpy and
 # pytest are installed into the environment).
 #
-# The build uses cargo's dev profile (optimized, the settings `cargo test` builds with), so
-# that after `cargo test` the library's dependencies (faer and its kernels) are reused
-# rather than built again (the two manifests align their features for it); the library
-# itself is built again, with the binding's features. A user's `pip install ./python`
-# builds the release profile.
+# The build uses cargo's dev profile (the settings `cargo test` builds with) and the
+# library's default features beside the binding's, so that after `cargo test` the library
+# and its dependencies are reused rather than built again (the two manifests align the
+# shared dependencies' features for it): only pyo3, numpy and the binding are compiled.
+# A user's `pip install ./python` builds the release profile without the command line's
+# features.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 venv=target/python-venv
 rm -rf "$venv"
 python3 -m venv "$venv"
 "$venv/bin/python" -m pip install --quiet --upgrade pip
-MATURIN_PEP517_ARGS="--profile dev" "$venv/bin/python" -m pip install --quiet "./python[test]"
+MATURIN_PEP517_ARGS="--profile dev --features pyo3/extension-module,ssw/default" "$venv/bin/python" -m pip install --quiet "./python[test]"
 # The tests compare with the command line `cargo test` builds (a no-op after it; a plain
 # `cargo run` would build it again without the dev-dependencies' features).
 cargo test --no-run --quiet
