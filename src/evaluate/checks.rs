@@ -371,37 +371,37 @@ fn degenerate_spreads(c: &CheckInputs<'_>) -> Vec<Warning> {
         .collect()
 }
 
-/// The lengths the ensemble's median rests on: the lower and upper quartile of the
-/// members' mean rollout lengths (`sorted[n / 4]` and `sorted[n - 1 - n / 4]`; every
-/// member for fewer than four), `None` for fewer than two members.
-fn median_lengths(steps: &[Scalar]) -> Option<(Scalar, Scalar)> {
+/// The members' mean rollout lengths in order, as the extremes and the lengths the
+/// ensemble's median rests on: `(min, lower quartile, upper quartile, max)`, the
+/// quartiles `sorted[n / 4]` and `sorted[n - 1 - n / 4]` (every member for fewer than
+/// four); `None` for fewer than two members.
+fn member_lengths(steps: &[Scalar]) -> Option<[Scalar; 4]> {
     let mut sorted = steps.to_vec();
     sorted.sort_by(Scalar::total_cmp);
     let n = sorted.len();
-    (n >= 2).then(|| (sorted[n / 4], sorted[n - 1 - n / 4]))
+    (n >= 2).then(|| {
+        [
+            sorted[0],
+            sorted[n / 4],
+            sorted[n - 1 - n / 4],
+            sorted[n - 1],
+        ]
+    })
 }
 
 /// The members' rollouts of this policy from the initial states disagree on how long its
 /// episodes last: the upper quartile of the members' mean lengths more than
-/// [`LENGTH_FACTOR`] times the lower ([`median_lengths`]). A policy may well last longer
+/// [`LENGTH_FACTOR`] times the lower ([`member_lengths`]). A policy may well last longer
 /// or shorter than the behavior did, so the logged episodes' length is no yardstick;
 /// members fitted to resamples of the same log that disagree this much about the
 /// policy's own episodes say the model does not know when they end. MB takes the
 /// members' median at each query, so one member of five that disagrees with the rest
 /// does not move it: the quartiles are the members the median rests on.
 fn rollout_length(c: &CheckInputs<'_>) -> Option<Warning> {
-    let steps = c.rollout_mean_steps;
-    let (lo, hi) = median_lengths(steps)?;
+    let [min, lo, hi, max] = member_lengths(c.rollout_mean_steps)?;
     if lo.is_nan() || lo <= 0.0 || hi <= LENGTH_FACTOR * lo {
         return None;
     }
-    let (min, max) = (
-        steps.iter().copied().fold(Scalar::INFINITY, Scalar::min),
-        steps
-            .iter()
-            .copied()
-            .fold(Scalar::NEG_INFINITY, Scalar::max),
-    );
     Some(Warning {
         kind: WarningKind::RolloutLength,
         methods: WarningKind::RolloutLength.methods(),
